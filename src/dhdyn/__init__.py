@@ -1,0 +1,51 @@
+"""dhdyn: kinematics and dynamics of Denavit-Hartenberg robot arms, symbolic and numeric.
+
+The contract between description and computation (as MuJoCo's "mjModel is constant, mjData is
+scratch"): a robot *file* (TOML, possibly symbolic, possibly with coupled joints) is read and
+checked once into an immutable :class:`~dhdyn.model.RobotModel`. Algorithms -- kinematics,
+the Newton-Euler recursion, the B / C / g partition, code generation, simulation -- are free
+functions of that model and a state; they never change the model and keep no hidden state
+between calls. :class:`Robot` bundles a model with those algorithms as methods.
+
+Every recursion is written once, against a small table of operations (:mod:`dhdyn.ops`), and
+runs both on sympy expressions and on batched NumPy arrays.
+
+>>> import dhdyn
+>>> robot = dhdyn.load("davinci-xi")
+>>> robot.coordinates, robot.dof
+(('theta1', 'theta2', 'd5'), 3)
+"""
+
+from dhdyn.errors import CompilerError, DhdynError, RobotFileError, SimulationError
+from dhdyn.model.loader import shipped_models
+from dhdyn.robot import BaseMotion, Robot, load
+
+__version__ = "0.1.0"
+
+
+def compile(robot: Robot, **kwargs):  # noqa: A001 - the public name of DESIGN.md
+    """Generate, build and cache C for ``robot``; returns an object with the same numeric methods."""
+    from dhdyn.codegen.compiled import compile_robot
+
+    return compile_robot(robot, **kwargs)
+
+
+def simulate(robot: Robot, t_final: float, controller=None, **kwargs):
+    """Integrate the forward dynamics; see :func:`dhdyn.simulation.simulate`."""
+    from dhdyn.simulation import simulate as _simulate
+
+    return _simulate(robot, t_final, controller=controller, **kwargs)
+
+
+__all__ = [
+    "BaseMotion",
+    "CompilerError",
+    "DhdynError",
+    "Robot",
+    "RobotFileError",
+    "SimulationError",
+    "compile",
+    "load",
+    "shipped_models",
+    "simulate",
+]

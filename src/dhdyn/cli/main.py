@@ -1,0 +1,64 @@
+"""Entry point of the ``dhdyn`` command.
+
+Each command lives in its own module of this package and exposes ``register(subparsers)``,
+which adds its parser and sets ``func(args) -> int``. Adding a command means adding a module
+and one line to :data:`COMMANDS`. Errors a user can act on (bad files, bad arguments) end
+with one line on stderr and a non-zero exit code, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from dhdyn import __version__
+
+# (command module, in the order `dhdyn --help` lists them)
+COMMANDS = [
+    "dhdyn.cli.models",
+    "dhdyn.cli.show",
+    "dhdyn.cli.check",
+]
+
+EPILOG = """examples:
+  dhdyn models                      list the shipped robot models
+  dhdyn show davinci-xi             DH table, coordinates and constants
+  dhdyn check davinci-xi            RCM and equivalence checks
+  dhdyn derive davinci-xi           derive everything into ./dhdyn-out/davinci-xi/
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="dhdyn",
+        description="Kinematics and dynamics of Denavit-Hartenberg robot arms.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"dhdyn {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        importlib.import_module(name).register(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("dhdyn: interrupted", file=sys.stderr)
+        return 130
+    except (ValueError, OSError, RuntimeError) as exc:  # DhdynError is a ValueError
+        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"dhdyn {args.command}: error: {message}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

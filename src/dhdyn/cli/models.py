@@ -1,0 +1,26 @@
+"""``dhdyn models``: the shipped robot models."""
+
+from __future__ import annotations
+
+from dhdyn.cli.common import table
+from dhdyn.model.loader import load_model, shipped_models
+
+
+def register(subparsers):
+    parser = subparsers.add_parser(
+        "models",
+        help="list the shipped robot models",
+        description="List the robot models shipped with dhdyn.\n\nexample:\n  dhdyn models",
+        formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
+    )
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    rows = []
+    for name in shipped_models():
+        model = load_model(name)
+        coupled = sum(1 for j in model.joints if j.variable is not None and len(j.variable.free_symbols & set(model.q)) and j.variable not in model.q)
+        rows.append((name, model.dof, model.n_joints, coupled, model.description))
+    print(table(["model", "dof", "DH rows", "coupled", "description"], rows, "lrrrl"))
+    return 0

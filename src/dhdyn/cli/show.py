@@ -1,0 +1,74 @@
+"""``dhdyn show MODEL``: the DH table, the coordinates and the constants."""
+
+from __future__ import annotations
+
+import argparse
+
+import sympy as sp
+
+from dhdyn.cli.common import add_constants_option, add_model_argument, parse_constants, table
+from dhdyn.robot import load
+
+
+def register(subparsers):
+    parser = subparsers.add_parser(
+        "show",
+        help="print a model's DH table, coordinates and constants",
+        description=(
+            "Print a model's Denavit-Hartenberg table (coupled entries as expressions of the\n"
+            "coordinates), its coordinates and its constants.\n\n"
+            "examples:\n  dhdyn show davinci-xi\n  dhdyn show puma560 --set d3=0.16\n"
+            "  dhdyn show davinci-xi --plot arm.png --q 0.3 -0.2 0.05"
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_model_argument(parser)
+    add_constants_option(parser)
+    parser.add_argument("--plot", metavar="PNG", help="also draw the arm into this PNG file")
+    parser.add_argument("--q", nargs="+", type=float, metavar="Q", help="configuration to draw (default: zeros)")
+    parser.set_defaults(func=run)
+
+
+def _text(expr: sp.Expr) -> str:
+    return str(expr).replace("**", "^")
+
+
+def run(args) -> int:
+    robot = load(args.model, constants=parse_constants(args.set))
+    model = robot.model
+    print(f"{model.name}: {model.description}")
+    print(f"convention: {model.convention.value} DH    file: {model.path}")
+    if model.reference:
+        print(f"numbers from: {model.reference}")
+    print()
+    rows = []
+    names = model.joint_names
+    for i, j in enumerate(model.joints):
+        parent = "base" if j.parent < 0 else names[j.parent]
+        rows.append((i + 1, j.name, j.type.value, parent, _text(j.d), _text(j.theta), _text(j.a), _text(j.alpha)))
+    print(table(["#", "joint", "type", "parent", "d", "theta", "a", "alpha"], rows, "rlllllll"))
+    print()
+    coords = []
+    for name in model.coordinates:
+        lim = model.limits.get(name)
+        pos = f"[{lim.lower:g}, {lim.upper:g}]" if lim and lim.lower is not None else "-"
+        eff = f"{lim.effort:g}" if lim and lim.effort is not None else "-"
+        coords.append((name, pos, eff))
+    print(f"coordinates ({model.dof}):")
+    print(table(["coordinate", "position limits", "effort limit"], coords))
+    coupled = [(j.name, _text(j.variable)) for j in model.joints if j.variable is not None and j.variable not in model.q]
+    if coupled:
+        print("\ncoupled joints (joint variable as a function of the coordinates):")
+        print(table(["joint", "variable"], coupled))
+    if model.rcm:
+        print(f"\nremote centre of motion: the axis of {names[model.rcm.joint]} passes through {model.rcm.point}")
+    print(f"\nconstants ({len(model.constants)}):")
+    print(table(["name", "value"], [(k, f"{v:.6g}") for k, v in model.constants.items()], "lr"))
+    print(f"\ngravity: {model.gravity} m/s^2")
+    if args.plot:
+        from dhdyn.viz.arm import plot_arm
+
+        q = args.q if args.q is not None else [0.0] * model.dof
+        plot_arm(robot, q, args.plot)
+        print(f"\ndrawing written to {args.plot}")
+    return 0

@@ -1,0 +1,147 @@
+"""The recursive Newton-Euler algorithm of the course notes (Siciliano et al., section 7.5).
+
+Written once against an ops table (:mod:`dhdyn.ops`) so that the same lines run on sympy
+expressions and on batched NumPy arrays. Every quantity of link i is expressed in frame i:
+
+forward recursion, base to tip (revolute / prismatic)
+    omega_i     = R^T omega_p + qd_i z_i                                     (eq. 7.107)
+    omegadot_i  = R^T omegadot_p + qdd_i z_i + qd_i (R^T omega_p) x z_i        (eq. 7.108)
+    pdd_i       = R^T pdd_p + omegadot_i x r_i + omega_i x (omega_i x r_i)     (eq. 7.109, revolute)
+                  (+ qdd_i z_i + 2 qd_i omega_i x z_i for a prismatic row)
+    pdd_Ci      = pdd_i + omegadot_i x r_Ci + omega_i x (omega_i x r_Ci)       (eq. 7.110)
+backward recursion, tip to base
+    f_i  = m_i pdd_Ci + sum_c R_c f_c                                        (eq. 7.111)
+    mu_i = I_i omegadot_i + omega_i x (I_i omega_i) + sum_c R_c mu_c
+           - r_Ci x (sum_c R_c f_c) + (r_i + r_Ci) x f_i                     (eq. 7.112)
+projection
+    tau_i = z_i . mu_i (revolute), z_i . f_i (prismatic)                     (eq. 7.114)
+
+Here R = R_i^p is the rotation of frame i in its parent p, z_i the joint axis in frame i
+(R^T k for standard DH), r_i the vector from origin p to origin i in frame i, r_Ci from origin i
+to the centre of mass. For standard DH mu_i is the moment about origin p, which lies on the
+joint axis. For modified (Craig) DH the joint moves about z_i through origin i, so origin i is
+carried by the parent link (pdd_i = R^T (pdd_p + omegadot_p x r + omega_p x (omega_p x r))) and
+mu_i is taken about origin i. Trees: the backward pass sums the wrenches of all children c.
+Gravity enters as a base acceleration pdd_0 = -g (ERRATA.md, point 4).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dhdyn.kinematics.dh import joint_axis, transform_from_dh
+from dhdyn.model.robot_model import Convention, JointType, RobotModel
+
+
+@dataclass
+class NewtonEulerTrace:
+    """Every intermediate of one pass, per row (index i is row i, in frame i).
+
+    ``tau`` has one entry per row; fixed rows get zero (they carry no coordinate).
+    """
+
+    omega: list
+    omegadot: list
+    pdd: list
+    pdd_com: list
+    f: list
+    mu: list
+    tau: list
+    R: list
+    r: list
+
+
+def newton_euler(
+    model: RobotModel,
+    params,
+    q_joint,
+    qd_joint,
+    qdd_joint,
+    omega0,
+    omegadot0,
+    pdd0,
+    ops,
+) -> NewtonEulerTrace:
+    """One Newton-Euler pass over the DH rows.
+
+    Parameters
+    ----------
+    model : RobotModel
+    params : sequence of RowParameters
+        Numeric (:func:`~dhdyn.model.parameters.numeric_parameters`) or symbolic.
+    q_joint, qd_joint, qdd_joint : sequence of scalars, one per row
+        Joint values, rates and accelerations (scalars, arrays of shape (N,), or expressions).
+    omega0, omegadot0, pdd0 : vector, shape (3,) or (N, 3)
+        Motion of the base frame 0 in frame 0; ``pdd0`` includes -gravity.
+    ops : NumpyOps or SympyOps
+
+    Returns
+    -------
+    NewtonEulerTrace
+    """
+    n = model.n_joints
+    modified = model.convention is Convention.MODIFIED
+    omega, omegadot, pdd, pdd_com = [None] * n, [None] * n, [None] * n, [None] * n
+    R_all, r_all, axes = [None] * n, [None] * n, [None] * n
+    for i, (joint, row) in enumerate(zip(model.joints, params, strict=True)):
+        R, p = transform_from_dh(*row.entries(q_joint[i]), model.convention, ops)
+        z = joint_axis(R, model.convention, ops)
+        if joint.parent >= 0:
+            w_p, wd_p, a_p = omega[joint.parent], omegadot[joint.parent], pdd[joint.parent]
+        else:
+            w_p, wd_p, a_p = omega0, omegadot0, pdd0
+        w_in = ops.rotate_back(R, w_p)
+        if joint.type is JointType.REVOLUTE:
+            w = w_in + ops.scale(qd_joint[i], z)
+            wd = (
+                ops.rotate_back(R, wd_p)
+                + ops.scale(qdd_joint[i], z)
+                + ops.scale(qd_joint[i], ops.cross(w_in, z))
+            )
+        else:
+            w, wd = w_in, ops.rotate_back(R, wd_p)
+        if modified:
+            r = p  # origin p -> origin i, in frame p: carried by the parent link
+            a = ops.rotate_back(R, a_p + ops.cross(wd_p, r) + ops.cross(w_p, ops.cross(w_p, r)))
+            r_i = ops.rotate_back(R, p)
+        else:
+            r_i = ops.rotate_back(R, p)  # origin p -> origin i, in frame i: carried by link i
+            a = ops.rotate_back(R, a_p) + ops.cross(wd, r_i) + ops.cross(w, ops.cross(w, r_i))
+        if joint.type is JointType.PRISMATIC:
+            a = a + ops.scale(qdd_joint[i], z) + ops.scale(2 * qd_joint[i], ops.cross(w, z))
+        c = row.com
+        omega[i], omegadot[i], pdd[i] = w, wd, a
+        pdd_com[i] = a + ops.cross(wd, c) + ops.cross(w, ops.cross(w, c))
+        R_all[i], r_all[i], axes[i] = R, r_i, z
+
+    f, mu, tau = [None] * n, [None] * n, [None] * n
+    for i in reversed(range(n)):
+        joint, row = model.joints[i], params[i]
+        c = row.com
+        f_children, mu_children = ops.zeros(), ops.zeros()
+        moment_arm_children = ops.zeros()
+        for k in model.children[i]:
+            fk = ops.rotate(R_all[k], f[k])
+            f_children = f_children + fk
+            mu_children = mu_children + ops.rotate(R_all[k], mu[k])
+            # Moment of child k's force about this link's reference point (see module text).
+            arm = ops.rotate(R_all[k], r_all[k]) if modified else r_all[i]
+            moment_arm_children = moment_arm_children + ops.cross(arm, fk)
+        f[i] = ops.scale(row.mass, pdd_com[i]) + f_children
+        Iw = ops.rotate(row.inertia, omega[i])
+        s = c if modified else r_all[i] + c  # reference point -> centre of mass
+        mu[i] = (
+            ops.rotate(row.inertia, omegadot[i])
+            + ops.cross(omega[i], Iw)
+            + mu_children
+            + moment_arm_children
+            - ops.cross(s, f_children)
+            + ops.cross(s, f[i])
+        )
+        if joint.type is JointType.REVOLUTE:
+            tau[i] = ops.dot(axes[i], mu[i])
+        elif joint.type is JointType.PRISMATIC:
+            tau[i] = ops.dot(axes[i], f[i])
+        else:
+            tau[i] = 0 * ops.dot(axes[i], f[i])
+    return NewtonEulerTrace(omega, omegadot, pdd, pdd_com, f, mu, tau, R_all, r_all)

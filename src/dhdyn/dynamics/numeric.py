@@ -1,0 +1,118 @@
+"""Numeric rigid-body dynamics on batches of states, built on the Newton-Euler recursion.
+
+The partition of the course notes is done by zeroing inputs of the same recursion:
+B(q) qdd with qd = 0 and no gravity, phi(q, qd) with qdd = 0 and no gravity, g(q) with
+qd = qdd = 0. The mass matrix takes one pass per column (unit accelerations, all columns of all
+states in one batched pass). The Coriolis matrix is the one of the Christoffel symbols: since
+phi_i = sum_jk Gamma_ijk qd_j qd_k with Gamma symmetric in j, k, C = (1/2) d phi / d qd, and
+because phi is exactly quadratic in qd, C e_j = (phi(qd + h e_j) - phi(qd - h e_j)) / (4 h)
+holds for any h with no truncation error.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import solve_triangular
+
+from dhdyn.dynamics.newton_euler import newton_euler
+from dhdyn.errors import DhdynError
+from dhdyn.model.parameters import NumericCoupling, numeric_parameters
+from dhdyn.model.robot_model import RobotModel
+from dhdyn.ops import NUMPY
+
+
+class NumericDynamics:
+    """Batched numeric dynamics of one model (its constants substituted).
+
+    All methods take arrays with a leading batch axis: q, qd, qdd of shape (N, dof); the base
+    motion vectors of shape (3,) or (N, 3). They return arrays with the same leading axis.
+    """
+
+    def __init__(self, model: RobotModel):
+        self.model = model
+        self.params = numeric_parameters(model)
+        self.coupling = NumericCoupling(model)
+        self.gravity = np.asarray(model.gravity, dtype=float)
+
+    # --- the recursion -----------------------------------------------------------------------
+    def joint_torques(self, q, qd, qdd, omega0=None, omegadot0=None, pdd0=None, gravity=True):
+        """Torque (force) of every DH row, shape (N, joints)."""
+        qj = self.coupling.values(q)
+        qdj = self.coupling.rates(q, qd)
+        qddj = self.coupling.accelerations(q, qd, qdd)
+        zeros = np.zeros(3)
+        omega0 = zeros if omega0 is None else omega0
+        omegadot0 = zeros if omegadot0 is None else omegadot0
+        pdd0 = zeros if pdd0 is None else pdd0
+        if gravity:
+            pdd0 = pdd0 - self.gravity
+        cols = range(self.model.n_joints)
+        trace = newton_euler(
+            self.model,
+            self.params,
+            [qj[:, i] for i in cols],
+            [qdj[:, i] for i in cols],
+            [qddj[:, i] for i in cols],
+            np.broadcast_to(omega0, (q.shape[0], 3)),
+            omegadot0,
+            pdd0,
+            NUMPY,
+        )
+        return np.stack([np.broadcast_to(t, (q.shape[0],)) for t in trace.tau], axis=-1)
+
+    def project(self, q, tau_joint):
+        """Generalized forces J(q)^T tau_joint, shape (N, dof)."""
+        J = self.coupling.jacobian(q)
+        if J.ndim == 2:
+            return tau_joint @ J
+        return np.einsum("ni,nij->nj", tau_joint, J)
+
+    def inverse_dynamics(self, q, qd, qdd, omega0=None, omegadot0=None, pdd0=None, gravity=True):
+        tau = self.joint_torques(q, qd, qdd, omega0, omegadot0, pdd0, gravity)
+        return self.project(q, tau)
+
+    # --- the partition -----------------------------------------------------------------------
+    def mass_matrix(self, q):
+        """B(q), shape (N, dof, dof): column j is the torque of a unit acceleration of q_j."""
+        n, dof = q.shape
+        q_rep = np.repeat(q, dof, axis=0)
+        qdd = np.tile(np.eye(dof), (n, 1))
+        cols = self.inverse_dynamics(q_rep, np.zeros_like(q_rep), qdd, gravity=False)
+        B = cols.reshape(n, dof, dof).transpose(0, 2, 1)
+        return 0.5 * (B + B.transpose(0, 2, 1))
+
+    def velocity_torques(self, q, qd):
+        """phi(q, qd) = C(q, qd) qd, shape (N, dof)."""
+        return self.inverse_dynamics(q, qd, np.zeros_like(q), gravity=False)
+
+    def gravity_torques(self, q):
+        """g(q), shape (N, dof)."""
+        zeros = np.zeros_like(q)
+        return self.inverse_dynamics(q, zeros, zeros, gravity=True)
+
+    def coriolis_matrix(self, q, qd):
+        """C(q, qd) of the Christoffel symbols, shape (N, dof, dof)."""
+        n, dof = q.shape
+        h = np.maximum(1.0, np.linalg.norm(qd, axis=1))  # scale of qd keeps rounding relative
+        step = np.einsum("n,jk->njk", h, np.eye(dof))  # (N, dof, dof): row j is h e_j
+        qd_plus = (qd[:, None, :] + step).reshape(n * dof, dof)
+        qd_minus = (qd[:, None, :] - step).reshape(n * dof, dof)
+        q_rep = np.repeat(q, dof, axis=0)
+        phi = self.velocity_torques(np.vstack([q_rep, q_rep]), np.vstack([qd_plus, qd_minus]))
+        diff = (phi[: n * dof] - phi[n * dof :]).reshape(n, dof, dof) / (4 * h[:, None, None])
+        return diff.transpose(0, 2, 1)
+
+    def forward_dynamics(self, q, qd, tau):
+        """qdd = B^-1 (tau - phi - g), by Cholesky factorisation; shape (N, dof)."""
+        B = self.mass_matrix(q)
+        bias = self.inverse_dynamics(q, qd, np.zeros_like(q), gravity=True)
+        try:
+            L = np.linalg.cholesky(B)
+        except np.linalg.LinAlgError:
+            raise DhdynError(
+                f"{self.model.name}: the mass matrix is not positive definite at this state "
+                "(a coordinate moves no mass?)"
+            ) from None
+        rhs = (tau - bias)[..., None]
+        y = solve_triangular(L, rhs, lower=True)
+        return solve_triangular(L.transpose(0, 2, 1), y, lower=False)[..., 0]

@@ -1,0 +1,192 @@
+"""The symbolic model: the Newton-Euler recursion run on sympy expressions.
+
+The expressions are built by the same recursion as the numeric path
+(:mod:`dhdyn.dynamics.newton_euler`), with subexpressions shared as Python objects, and are never
+blindly expanded or simplified: that is what keeps ``davinci-xi`` with all 54 constants symbolic
+down to seconds. :meth:`SymbolicDynamics.simplified` gives display forms.
+
+Partition (course notes, "Implementation in matlab/simulink"):
+    tau_0 = NE(qd = 0, qdd, no gravity)      B = d tau_0 / d qdd
+    phi   = NE(qd, qdd = 0, no gravity)      C = (1/2) d phi / d qd  (the Christoffel C)
+    g     = NE(qd = 0, qdd = 0, gravity)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+from dhdyn.dynamics.newton_euler import NewtonEulerTrace, newton_euler
+from dhdyn.model.parameters import symbolic_parameters
+from dhdyn.model.robot_model import RobotModel
+from dhdyn.ops import SYMPY, SYMPY_DUAL, Dual, DualVector
+
+CONSTANT_MODES = ("symbolic", "numeric")
+
+
+@dataclass
+class SymbolicDynamics:
+    """Equations of motion B(q) qdd + C(q, qd) qd + g(q) = tau as sympy matrices.
+
+    Attributes
+    ----------
+    q, qd, qdd : sympy.Matrix, shape (dof, 1)
+        Coordinate, rate and acceleration symbols.
+    tau : sympy.Matrix, shape (dof, 1)
+        Generalized forces J^T tau_joint.
+    B : sympy.Matrix, shape (dof, dof)
+    C : sympy.Matrix, shape (dof, dof)
+    phi : sympy.Matrix, shape (dof, 1)
+        C qd.
+    g : sympy.Matrix, shape (dof, 1)
+    tau_joint : sympy.Matrix, shape (joints, 1)
+        Torque of every DH row.
+    constants : tuple of sympy.Symbol
+        The constants left symbolic (empty when substituted).
+    """
+
+    model: RobotModel
+    q: sp.Matrix
+    qd: sp.Matrix
+    qdd: sp.Matrix
+    tau: sp.Matrix
+    B: sp.Matrix
+    C: sp.Matrix
+    phi: sp.Matrix
+    g: sp.Matrix
+    tau_joint: sp.Matrix
+    constants: tuple
+    timings: dict = field(default_factory=dict)
+
+    def simplified(self, name: str) -> sp.Matrix:
+        """A display form of ``tau``, ``B``, ``C``, ``phi`` or ``g`` (trigonometric simplification)."""
+        return simplify_matrix(getattr(self, name))
+
+    def subs_constants(self) -> dict:
+        """Substitution dict from the constants to the model's values."""
+        return dict(self.model.constant_values)
+
+
+def rate_symbols(model: RobotModel):
+    """Rate and acceleration symbols ``<name>_d`` and ``<name>_dd`` for each coordinate."""
+    qd = tuple(sp.Symbol(f"{c}_d", real=True) for c in model.coordinates)
+    qdd = tuple(sp.Symbol(f"{c}_dd", real=True) for c in model.coordinates)
+    return qd, qdd
+
+
+def symbolic_trace(
+    model: RobotModel, qd, qdd, gravity: bool, substitute: bool, direction: int | None = None
+) -> NewtonEulerTrace:
+    """One symbolic Newton-Euler pass; qd and qdd are sequences of expressions (or zeros).
+
+    With ``direction = j`` the pass also carries d/d qd_j of everything (dual numbers): the
+    torques come back as :class:`~dhdyn.ops.Dual` with the derivative in ``.tangent``.
+    """
+    params = symbolic_parameters(model, substitute=substitute)
+    coupling = model.coupling
+    subs = model.constant_values if substitute else {}
+    J = coupling.J.subs(subs) if subs else coupling.J
+    rates = dict(zip(coupling.qd, qd, strict=True))
+    Jdot_qd = coupling.Jdot_qd.subs(rates)
+    qd_joint = J * sp.Matrix(qd)
+    qdd_joint = J * sp.Matrix(qdd) + (Jdot_qd.subs(subs) if subs else Jdot_qd)
+    values = coupling.values.subs(subs) if subs else coupling.values
+    g = sp.Matrix([sp.nsimplify(v) for v in model.gravity]) if gravity else sp.zeros(3, 1)
+    ops = SYMPY
+    if direction is not None:
+        ops = SYMPY_DUAL
+        dJdot = coupling.Jdot_qd.diff(coupling.qd[direction]).subs(rates)
+        dJdot = dJdot.subs(subs) if subs else dJdot
+        qd_joint = [Dual(v, J[i, direction]) for i, v in enumerate(qd_joint)]
+        qdd_joint = [Dual(v, dJdot[i]) for i, v in enumerate(qdd_joint)]
+        zero = DualVector(sp.zeros(3, 1))
+        base = (zero, zero, DualVector(-g))
+    else:
+        base = (sp.zeros(3, 1), sp.zeros(3, 1), -g)
+    return newton_euler(
+        model, params, list(values), list(qd_joint), list(qdd_joint), *base, ops
+    )
+
+
+def symbolic_dynamics(model: RobotModel, constants: str = "symbolic") -> SymbolicDynamics:
+    """Derive tau, B, C, phi, g symbolically.
+
+    Parameters
+    ----------
+    model : RobotModel
+    constants : {"symbolic", "numeric"}
+        Keep the constants as symbols or substitute the model's values.
+
+    Returns
+    -------
+    SymbolicDynamics
+    """
+    import time
+
+    if constants not in CONSTANT_MODES:
+        raise ValueError(f"constants must be one of {CONSTANT_MODES}, not {constants!r}")
+    substitute = constants == "numeric"
+    qd, qdd = rate_symbols(model)
+    dof = model.dof
+    zeros = [sp.Integer(0)] * dof
+    coupling = model.coupling
+    J = coupling.J.subs(model.constant_values) if substitute else coupling.J
+    timings = {}
+
+    t0 = time.perf_counter()
+    full = symbolic_trace(model, qd, qdd, gravity=True, substitute=substitute)
+    tau_joint = sp.Matrix(full.tau)
+    tau = J.T * tau_joint
+    timings["tau"] = time.perf_counter() - t0
+
+    # tau_0 is linear in qdd, so d tau_0 / d qdd_j is tau_0 at qdd = e_j, exactly.
+    t0 = time.perf_counter()
+    columns = []
+    for j in range(dof):
+        unit = [sp.Integer(1) if k == j else sp.Integer(0) for k in range(dof)]
+        trace = symbolic_trace(model, zeros, unit, gravity=False, substitute=substitute)
+        columns.append(J.T * sp.Matrix(trace.tau))
+    B = sp.Matrix.hstack(*columns)
+    for i in range(dof):  # B is symmetric: keep one expression per pair
+        for j in range(i):
+            B[j, i] = B[i, j]
+    timings["B"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    phi = J.T * sp.Matrix(symbolic_trace(model, qd, zeros, gravity=False, substitute=substitute).tau)
+    timings["phi"] = time.perf_counter() - t0
+
+    # C e_j = (1/2) d phi / d qd_j (phi is quadratic in qd, Gamma symmetric in its last indices).
+    t0 = time.perf_counter()
+    columns = []
+    for j in range(dof):
+        trace = symbolic_trace(model, qd, zeros, gravity=False, substitute=substitute, direction=j)
+        columns.append(J.T * sp.Matrix([t.tangent if isinstance(t, Dual) else 0 for t in trace.tau]) / 2)
+    C = sp.Matrix.hstack(*columns)
+    timings["C"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    g = J.T * sp.Matrix(symbolic_trace(model, zeros, zeros, gravity=True, substitute=substitute).tau)
+    timings["g"] = time.perf_counter() - t0
+
+    consts = () if substitute else tuple(model.constant_symbols[k] for k in model.constants)
+    return SymbolicDynamics(
+        model=model,
+        q=sp.Matrix(model.q),
+        qd=sp.Matrix(qd),
+        qdd=sp.Matrix(qdd),
+        tau=tau,
+        B=B,
+        C=C,
+        phi=phi,
+        g=g,
+        tau_joint=tau_joint,
+        constants=consts,
+        timings=timings,
+    )
+
+
+def simplify_matrix(matrix: sp.Matrix) -> sp.Matrix:
+    """Entry-wise display simplification: expand products of sines and cosines, then trigsimp."""
+    return matrix.applyfunc(lambda e: sp.trigsimp(sp.expand_trig(e)) if e != 0 else e)

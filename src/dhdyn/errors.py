@@ -1,0 +1,45 @@
+"""Errors raised by dhdyn.
+
+Every error is a ``ValueError`` subclass (or a plain ``ValueError``) whose message says what is
+wrong and where, so that a user can act on it without reading a traceback.
+"""
+
+from __future__ import annotations
+
+
+class DhdynError(ValueError):
+    """Base class of dhdyn's own errors."""
+
+
+class RobotFileError(DhdynError):
+    """A robot file (or an override given at load time) is malformed.
+
+    The message names the file, the joint and the field, e.g.
+    ``polar.toml: joint 'joint2', field 'd': unknown name 'q3'``.
+    """
+
+    def __init__(self, message: str, *, source: str = "", joint: str = "", field: str = ""):
+        self.source = source
+        self.joint = joint
+        self.field = field
+        where = []
+        if joint:
+            where.append(f"joint '{joint}'")
+        if field:
+            where.append(f"field '{field}'")
+        prefix = f"{source}: " if source else ""
+        if where:
+            prefix += ", ".join(where) + ": "
+        super().__init__(prefix + message)
+
+
+class CompilerError(DhdynError):
+    """The compiled fast path could not be built (no C compiler, or the build failed)."""
+
+
+class SimulationError(DhdynError):
+    """A simulation stopped early; ``result`` holds what was computed up to then."""
+
+    def __init__(self, message: str, result=None):
+        super().__init__(message)
+        self.result = result

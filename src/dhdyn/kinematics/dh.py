@@ -1,0 +1,54 @@
+"""One Denavit-Hartenberg row as a rigid transform, for both conventions and both backends."""
+
+from __future__ import annotations
+
+from dhdyn.model.robot_model import Convention
+
+
+def transform_from_dh(d, theta, a, alpha, convention: Convention, ops):
+    """Rotation and translation of frame i in frame i-1 from one DH row.
+
+    Parameters
+    ----------
+    d, theta, a, alpha : scalar
+        The row's entries (floats, arrays of shape (N,), or sympy expressions).
+    convention : Convention
+        ``standard``: Rz(theta) Tz(d) Tx(a) Rx(alpha) (Siciliano eq. 2.52);
+        ``modified``: Rx(alpha) Tx(a) Rz(theta) Tz(d) (Craig eq. 3.6).
+    ops : NumpyOps or SympyOps
+
+    Returns
+    -------
+    R : rotation, shape (3, 3) or (N, 3, 3)
+        Columns are the axes of frame i in frame i-1.
+    p : vector, shape (3,) or (N, 3)
+        Origin of frame i in frame i-1.
+    """
+    ct, st = ops.cos(theta), ops.sin(theta)
+    ca, sa = ops.cos(alpha), ops.sin(alpha)
+    if convention is Convention.STANDARD:
+        R = ops.matrix([[ct, -st * ca, st * sa], [st, ct * ca, -ct * sa], [0, sa, ca]])
+        p = ops.vector(a * ct, a * st, d)
+    else:
+        R = ops.matrix([[ct, -st, 0], [st * ca, ct * ca, -sa], [st * sa, ct * sa, ca]])
+        p = ops.vector(a, -sa * d, ca * d)
+    return R, p
+
+
+def joint_axis(R, convention: Convention, ops):
+    """The axis of a row's joint, expressed in the row's own frame i.
+
+    Standard DH moves about z_{i-1}: in frame i that is R^T e_z, the last row of R.
+    Modified DH moves about z_i itself.
+    """
+    if convention is Convention.STANDARD:
+        return ops.row(R, 2)
+    return ops.vector(0, 0, 1) if ops.name == "sympy" else _unit_z_like(R)
+
+
+def _unit_z_like(R):
+    import numpy as np
+
+    out = np.zeros(R.shape[:-1])
+    out[..., 2] = 1.0
+    return out

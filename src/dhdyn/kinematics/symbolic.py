@@ -1,0 +1,38 @@
+"""Symbolic forward kinematics: the same composition of DH transforms, on sympy."""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from dhdyn.kinematics.forward import base_transforms, local_transforms
+from dhdyn.model.parameters import symbolic_parameters
+from dhdyn.model.robot_model import RobotModel
+from dhdyn.ops import SYMPY
+
+
+def symbolic_frames(model: RobotModel, substitute: bool = False) -> list[sp.Matrix]:
+    """Homogeneous transforms (4x4 sympy) of frames 1..n in frame 0, in the coordinates.
+
+    Parameters
+    ----------
+    substitute : bool
+        Replace the constants by their values.
+    """
+    params = symbolic_parameters(model, substitute=substitute)
+    values = model.coupling.values
+    if substitute:
+        values = values.subs(model.constant_values)
+    world = base_transforms(model, local_transforms(model, params, list(values), SYMPY), SYMPY)
+    out = []
+    for R, p in world:
+        T = sp.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = p
+        out.append(T)
+    return out
+
+
+def symbolic_forward_kinematics(model: RobotModel, substitute: bool = False, simplify: bool = True) -> sp.Matrix:
+    """Pose (4x4 sympy) of the last frame in frame 0; ``simplify`` applies trigsimp for display."""
+    T = symbolic_frames(model, substitute)[-1]
+    return T.applyfunc(lambda e: sp.trigsimp(e)) if simplify else T

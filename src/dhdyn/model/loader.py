@@ -1,0 +1,475 @@
+"""Reading robot files (TOML, the format of DESIGN.md) into checked :class:`RobotModel` objects."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import sympy as sp
+
+from dhdyn.errors import RobotFileError
+from dhdyn.model.expressions import (
+    BUILTIN_NAMES,
+    FUNCTIONS,
+    ExpressionError,
+    number_from_value,
+    parse_expression,
+)
+from dhdyn.model.robot_model import (
+    Convention,
+    Joint,
+    JointType,
+    Limits,
+    RcmSpec,
+    RobotModel,
+)
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+_TOP_KEYS = {
+    "name",
+    "description",
+    "convention",
+    "coordinates",
+    "gravity",
+    "constants",
+    "joints",
+    "limits",
+    "rcm",
+    "equivalent_to",
+    "source",
+}
+_JOINT_KEYS = {"name", "type", "parent", "d", "theta", "a", "alpha", "mass", "com", "inertia"}
+_DH_FIELDS = ("d", "theta", "a", "alpha")
+# Inertia tolerance: eigenvalues down to -1e-12 kg m^2 count as zero (rounding in the file).
+_INERTIA_TOL = 1e-12
+
+
+def shipped_models() -> list[str]:
+    """Names of the models shipped with dhdyn, sorted."""
+    return sorted(p.stem for p in MODELS_DIR.glob("*.toml"))
+
+
+def resolve_model_path(name_or_path: str | Path) -> Path:
+    """The file behind a shipped model name or a path; a clear error if there is none."""
+    text = str(name_or_path)
+    if text in shipped_models():
+        return MODELS_DIR / f"{text}.toml"
+    path = Path(text)
+    if path.is_file():
+        return path
+    raise RobotFileError(
+        f"no shipped model or file named '{text}'; shipped models: {', '.join(shipped_models())}"
+    )
+
+
+def load_model(
+    name_or_path: str | Path,
+    constants: Mapping[str, float] | None = None,
+    gravity: tuple[float, float, float] | None = None,
+) -> RobotModel:
+    """Read and check a robot file.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A shipped model name (``"davinci-xi"``) or the path of a ``.toml`` file.
+    constants : mapping of str to float, optional
+        Values overriding the file's defaults; an unknown name is an error.
+    gravity : sequence of 3 float, optional
+        Gravity in the base frame (m/s^2), overriding the file's.
+
+    Returns
+    -------
+    RobotModel
+
+    Raises
+    ------
+    RobotFileError
+        Naming the file, the joint and the field, for any problem.
+    """
+    path = resolve_model_path(name_or_path)
+    source = path.name
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise RobotFileError(f"not valid TOML: {exc}", source=source) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RobotFileError(f"cannot read the file: {exc}", source=source) from None
+    model = model_from_dict(data, source=source, constants=constants, gravity=gravity)
+    return _replace(model, path=str(path))
+
+
+def model_from_dict(
+    data: Mapping[str, Any],
+    *,
+    source: str = "<robot>",
+    constants: Mapping[str, float] | None = None,
+    gravity: tuple[float, float, float] | None = None,
+) -> RobotModel:
+    """Build a checked :class:`RobotModel` from the parsed TOML tables of a robot file."""
+    return _Reader(data, source).read(constants or {}, gravity)
+
+
+class _Reader:
+    def __init__(self, data: Mapping[str, Any], source: str):
+        self.data = data
+        self.source = source
+
+    def error(self, message: str, joint: str = "", field: str = "") -> RobotFileError:
+        return RobotFileError(message, source=self.source, joint=joint, field=field)
+
+    def read(self, overrides: Mapping[str, float], gravity_override) -> RobotModel:
+        data = self.data
+        if not isinstance(data, Mapping):
+            raise self.error("the file must be a TOML table")
+        unknown = set(data) - _TOP_KEYS
+        if unknown:
+            raise self.error(f"unknown top-level key(s) {sorted(unknown)}; known: {sorted(_TOP_KEYS)}")
+        name = self.string(data, "name")
+        description = str(data.get("description", ""))
+        convention_text = data.get("convention", "standard")
+        try:
+            convention = Convention(convention_text)
+        except ValueError:
+            raise self.error(
+                f"convention must be 'standard' or 'modified', not {convention_text!r}",
+                field="convention",
+            ) from None
+
+        coordinates = self.coordinates(data.get("coordinates"))
+        q = tuple(sp.Symbol(c, real=True) for c in coordinates)
+        exact, values, csyms = self.constants(data.get("constants", {}), overrides, coordinates)
+        names = {**csyms, **dict(zip(coordinates, q, strict=True))}
+
+        raw_joints = data.get("joints")
+        if not isinstance(raw_joints, list) or not raw_joints:
+            raise self.error("missing [[joints]]: a robot needs at least one DH row", field="joints")
+        joints = self.joints(raw_joints, names, set(q), csyms, values)
+        used = set().union(*(j.variable.free_symbols for j in joints if j.variable is not None))
+        for coord, sym in zip(coordinates, q, strict=True):
+            if sym not in used:
+                raise self.error(f"coordinate '{coord}' is used by no joint", field="coordinates")
+
+        model = RobotModel(
+            name=name,
+            description=description,
+            convention=convention,
+            coordinates=coordinates,
+            q=q,
+            constants=values,
+            constant_symbols=csyms,
+            exact_constants=exact,
+            gravity=self.gravity(data.get("gravity", [0.0, 0.0, -9.81]), gravity_override, csyms, values),
+            joints=joints,
+            limits=self.limits(data.get("limits", {}), coordinates),
+            rcm=None,
+            equivalent_to=data.get("equivalent_to"),
+            source=self.source,
+            reference=str(data.get("source", "")),
+        )
+        if "rcm" in data:
+            model = _replace(model, rcm=self.rcm(data["rcm"], model))
+        return model
+
+    # --- pieces -----------------------------------------------------------------------------
+    def string(self, table: Mapping[str, Any], key: str, joint: str = "") -> str:
+        if key not in table:
+            raise self.error(f"missing field '{key}'", joint=joint, field=key)
+        value = table[key]
+        if not isinstance(value, str) or not value:
+            raise self.error(f"'{key}' must be a non-empty string", joint=joint, field=key)
+        return value
+
+    def coordinates(self, raw) -> tuple[str, ...]:
+        if not isinstance(raw, list) or not all(isinstance(c, str) for c in raw):
+            raise self.error("'coordinates' must be a list of names", field="coordinates")
+        for c in raw:
+            if not c.isidentifier() or c in FUNCTIONS or c in BUILTIN_NAMES:
+                raise self.error(f"'{c}' cannot be a coordinate name", field="coordinates")
+        if len(set(raw)) != len(raw):
+            raise self.error("duplicate coordinate name", field="coordinates")
+        return tuple(raw)
+
+    def constants(self, raw, overrides: Mapping[str, float], coordinates):
+        if not isinstance(raw, Mapping):
+            raise self.error("[constants] must be a table of name = value", field="constants")
+        csyms: dict[str, sp.Symbol] = {}
+        for key in raw:
+            if not key.isidentifier() or key in FUNCTIONS or key in BUILTIN_NAMES:
+                raise self.error(f"'{key}' cannot be a constant name", field=f"constants.{key}")
+            if key in coordinates:
+                raise self.error(f"'{key}' is both a constant and a coordinate", field=f"constants.{key}")
+            csyms[key] = sp.Symbol(key, real=True)
+        unknown = set(overrides) - set(raw)
+        if unknown:
+            raise RobotFileError(
+                f"unknown constant(s) {sorted(unknown)} in the override; "
+                f"the model's constants are {sorted(raw)}",
+                source=self.source,
+            )
+        exprs: dict[str, sp.Expr] = {}
+        for key, value in raw.items():
+            if key in overrides:
+                value = overrides[key]
+                if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+                    raise self.error(f"override must be a number, not {value!r}", field=f"constants.{key}")
+                value = float(value)
+            if isinstance(value, bool) or not isinstance(value, int | float | str):
+                raise self.error(
+                    f"a constant must be a number or an expression string, not {value!r}",
+                    field=f"constants.{key}",
+                )
+            try:
+                exprs[key] = parse_expression(value, csyms)
+            except ExpressionError as exc:
+                raise self.error(str(exc), field=f"constants.{key}") from None
+        exact: dict[str, sp.Expr] = {}
+        visiting: set[str] = set()
+
+        def resolve(key: str) -> sp.Expr:
+            if key in exact:
+                return exact[key]
+            if key in visiting:
+                raise self.error("constants refer to each other in a cycle", field=f"constants.{key}")
+            visiting.add(key)
+            expr = exprs[key]
+            deps = {str(s): resolve(str(s)) for s in expr.free_symbols}
+            exact[key] = expr.subs({csyms[k]: v for k, v in deps.items()})
+            visiting.discard(key)
+            return exact[key]
+
+        values: dict[str, float] = {}
+        for key in exprs:
+            val = resolve(key)
+            try:
+                number = float(val)
+            except TypeError:
+                raise self.error(f"{val} is not a number", field=f"constants.{key}") from None
+            if not math.isfinite(number):
+                raise self.error(f"value {number} is not finite", field=f"constants.{key}")
+            values[key] = number
+        return exact, values, csyms
+
+    def expression(self, value, names, joint: str, field: str) -> sp.Expr:
+        if isinstance(value, bool) or not isinstance(value, int | float | str):
+            raise self.error(f"expected a number or an expression string, got {value!r}", joint, field)
+        try:
+            return parse_expression(value, names)
+        except ExpressionError as exc:
+            raise self.error(str(exc), joint, field) from None
+
+    def joints(self, raw_joints, names, qset, csyms, values) -> tuple[Joint, ...]:
+        seen: dict[str, int] = {}
+        parsed = []
+        for index, row in enumerate(raw_joints):
+            if not isinstance(row, Mapping):
+                raise self.error(f"row {index + 1} of [[joints]] is not a table", field="joints")
+            jname = row.get("name", f"joint{index + 1}")
+            if not isinstance(jname, str) or not jname:
+                raise self.error("'name' must be a non-empty string", f"#{index + 1}", "name")
+            if jname in seen or jname == "base":
+                raise self.error("duplicate joint name" if jname != "base" else "'base' is reserved", jname, "name")
+            seen[jname] = index
+            unknown = set(row) - _JOINT_KEYS
+            if unknown:
+                raise self.error(f"unknown field(s) {sorted(unknown)}", jname, sorted(unknown)[0])
+            type_text = row.get("type")
+            if type_text is None:
+                raise self.error("missing field 'type' (revolute, prismatic or fixed)", jname, "type")
+            try:
+                jtype = JointType(type_text)
+            except ValueError:
+                raise self.error(
+                    f"type must be revolute, prismatic or fixed, not {type_text!r}", jname, "type"
+                ) from None
+            dh = {}
+            for field in _DH_FIELDS:
+                if field not in row:
+                    raise self.error(f"missing field '{field}'", jname, field)
+                dh[field] = self.expression(row[field], names, jname, field)
+            self.check_variable(jtype, dh, qset, jname)
+            mass = self.expression(row.get("mass", 0), names, jname, "mass")
+            com = self.vector(row.get("com", [0, 0, 0]), 3, names, jname, "com")
+            inertia = self.inertia(row.get("inertia", [0] * 6), names, jname)
+            for field, exprs in (("mass", [mass]), ("com", com), ("inertia", inertia)):
+                for e in exprs:
+                    if not e.free_symbols.isdisjoint(qset):
+                        raise self.error("may use constants but not coordinates", jname, field)
+            self.check_inertial(mass, inertia, csyms, values, jname)
+            parsed.append((jname, jtype, row.get("parent"), dh, mass, com, inertia))
+
+        parents = []
+        for index, (jname, _, parent, *_rest) in enumerate(parsed):
+            if parent is None:
+                parents.append(index - 1)
+            elif parent == "base":
+                parents.append(-1)
+            elif isinstance(parent, str) and parent in seen:
+                if parent == jname:
+                    raise self.error("a joint cannot be its own parent", jname, "parent")
+                parents.append(seen[parent])
+            else:
+                raise self.error(f"unknown parent {parent!r}; use 'base' or a joint's name", jname, "parent")
+        order = self.topological_order(parents, [p[0] for p in parsed])
+        new_index = {old: new for new, old in enumerate(order)}
+        joints = []
+        for old in order:
+            jname, jtype, _, dh, mass, com, inertia = parsed[old]
+            parent = parents[old]
+            joints.append(
+                Joint(
+                    name=jname,
+                    type=jtype,
+                    parent=new_index[parent] if parent >= 0 else -1,
+                    mass=mass,
+                    com=tuple(com),
+                    inertia=tuple(inertia),
+                    **dh,
+                )
+            )
+        return tuple(joints)
+
+    def topological_order(self, parents: list[int], names: list[str]) -> list[int]:
+        order: list[int] = []
+        state = [0] * len(parents)  # 0 new, 1 on the current path, 2 done
+
+        def visit(i: int):
+            if state[i] == 2:
+                return
+            if state[i] == 1:
+                raise self.error("the parents form a cycle", names[i], "parent")
+            state[i] = 1
+            if parents[i] >= 0:
+                visit(parents[i])
+            state[i] = 2
+            order.append(i)
+
+        for i in range(len(parents)):
+            visit(i)
+        return order
+
+    def check_variable(self, jtype: JointType, dh, qset, jname: str):
+        allowed = {JointType.REVOLUTE: "theta", JointType.PRISMATIC: "d"}.get(jtype)
+        for field, expr in dh.items():
+            if field != allowed and not expr.free_symbols.isdisjoint(qset):
+                if jtype is JointType.FIXED:
+                    why = "a fixed row has no coordinate"
+                else:
+                    why = f"a {jtype.value} row's coordinates belong in '{allowed}' only"
+                raise self.error(why, jname, field)
+        if allowed and dh[allowed].free_symbols.isdisjoint(qset):
+            raise self.error(
+                f"a {jtype.value} row needs a coordinate in '{allowed}' (or make it type = 'fixed')",
+                jname,
+                allowed,
+            )
+
+    def vector(self, raw, n: int, names, jname: str, field: str) -> list[sp.Expr]:
+        if not isinstance(raw, list) or len(raw) != n:
+            raise self.error(f"must be a list of {n} values", jname, field)
+        return [self.expression(v, names, jname, field) for v in raw]
+
+    def inertia(self, raw, names, jname: str) -> list[sp.Expr]:
+        if isinstance(raw, list) and len(raw) == 3 and all(isinstance(r, list) for r in raw):
+            rows = [self.vector(r, 3, names, jname, "inertia") for r in raw]
+            matrix = sp.Matrix(rows)
+            if any(sp.simplify(matrix[i, j] - matrix[j, i]) != 0 for i in range(3) for j in range(i)):
+                raise self.error("the inertia matrix is not symmetric", jname, "inertia")
+            return [matrix[0, 0], matrix[1, 1], matrix[2, 2], matrix[0, 1], matrix[0, 2], matrix[1, 2]]
+        if not isinstance(raw, list) or len(raw) != 6:
+            raise self.error(
+                "must be [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] or a 3x3 list of lists", jname, "inertia"
+            )
+        return [self.expression(v, names, jname, "inertia") for v in raw]
+
+    def check_inertial(self, mass, inertia, csyms, values, jname: str):
+        subs = {csyms[k]: v for k, v in values.items()}
+        m = float(mass.subs(subs))
+        if not math.isfinite(m) or m < 0:
+            raise self.error(f"mass must be finite and non-negative, got {m}", jname, "mass")
+        xx, yy, zz, xy, xz, yz = (float(e.subs(subs)) for e in inertia)
+        matrix = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+        if not np.all(np.isfinite(matrix)):
+            raise self.error("inertia entries must be finite", jname, "inertia")
+        smallest = np.linalg.eigvalsh(matrix).min()
+        if smallest < -_INERTIA_TOL:
+            raise self.error(
+                f"the inertia is not positive semi-definite (smallest eigenvalue {smallest:.3g})",
+                jname,
+                "inertia",
+            )
+
+    def gravity(self, raw, override, csyms, values) -> tuple[float, float, float]:
+        if override is not None:
+            raw = list(override)
+        if not isinstance(raw, list | tuple) or len(raw) != 3:
+            raise self.error("gravity must be a list of 3 numbers", field="gravity")
+        subs = {csyms[k]: v for k, v in values.items()}
+        out = []
+        for v in raw:
+            if isinstance(v, np.number):
+                v = float(v)
+            expr = self.expression(v, csyms, "", "gravity")
+            number = float(expr.subs(subs))
+            if not math.isfinite(number):
+                raise self.error("gravity must be finite", field="gravity")
+            out.append(number)
+        return tuple(out)
+
+    def limits(self, raw, coordinates) -> dict[str, Limits]:
+        if not isinstance(raw, Mapping):
+            raise self.error("[limits] must be a table per coordinate", field="limits")
+        out = {}
+        for coord, table in raw.items():
+            if coord not in coordinates:
+                raise self.error(f"'{coord}' is not a coordinate", field=f"limits.{coord}")
+            if not isinstance(table, Mapping) or set(table) - {"position", "velocity", "effort"}:
+                raise self.error(
+                    "limits take position = [lower, upper], velocity = v, effort = e",
+                    field=f"limits.{coord}",
+                )
+            lower = upper = None
+            if "position" in table:
+                pos = table["position"]
+                if (
+                    not isinstance(pos, list)
+                    or len(pos) != 2
+                    or not all(isinstance(p, int | float) and not isinstance(p, bool) for p in pos)
+                    or pos[0] >= pos[1]
+                ):
+                    raise self.error("position must be [lower, upper] with lower < upper", field=f"limits.{coord}")
+                lower, upper = float(pos[0]), float(pos[1])
+            scalars = {}
+            for key in ("velocity", "effort"):
+                if key in table:
+                    v = table[key]
+                    if isinstance(v, bool) or not isinstance(v, int | float) or v <= 0:
+                        raise self.error(f"{key} must be a positive number", field=f"limits.{coord}")
+                    scalars[key] = float(v)
+            out[coord] = Limits(lower, upper, **scalars)
+        return out
+
+    def rcm(self, raw, model: RobotModel) -> RcmSpec:
+        if not isinstance(raw, Mapping) or "joint" not in raw:
+            raise self.error("[rcm] needs joint = '<name>' (and optionally point = [x, y, z])", field="rcm")
+        jname = raw["joint"]
+        if jname not in model.joint_names:
+            raise self.error(f"unknown joint {jname!r}", field="rcm.joint")
+        point = raw.get("point", [0.0, 0.0, 0.0])
+        if not isinstance(point, list) or len(point) != 3:
+            raise self.error("point must be [x, y, z]", field="rcm.point")
+        try:
+            coords = tuple(float(number_from_value(p)) for p in point)
+        except ExpressionError as exc:
+            raise self.error(str(exc), field="rcm.point") from None
+        return RcmSpec(joint=model.joint_index(jname), point=coords)
+
+
+def _replace(model: RobotModel, **changes) -> RobotModel:
+    import dataclasses
+
+    return dataclasses.replace(model, **changes)

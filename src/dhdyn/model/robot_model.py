@@ -1,0 +1,232 @@
+"""The robot model: what a robot file says, checked, with its constants resolved.
+
+A :class:`RobotModel` is immutable. It keeps every Denavit-Hartenberg entry, mass, centre of mass
+and inertia as a sympy expression in the coordinate symbols and the constant symbols, plus the
+numeric value of every constant. Algorithms (kinematics, dynamics, code generation) read it and
+never change it.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import sympy as sp
+
+
+class JointType(enum.StrEnum):
+    REVOLUTE = "revolute"
+    PRISMATIC = "prismatic"
+    FIXED = "fixed"
+
+
+class Convention(enum.StrEnum):
+    STANDARD = "standard"
+    """Denavit-Hartenberg: row i is Rz(theta) Tz(d) Tx(a) Rx(alpha); joint i moves about z_{i-1}."""
+    MODIFIED = "modified"
+    """Craig: row i is Rx(alpha) Tx(a) Rz(theta) Tz(d); joint i moves about z_i."""
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Limits of one coordinate; ``None`` where the robot file gives none."""
+
+    lower: float | None = None
+    upper: float | None = None
+    velocity: float | None = None
+    effort: float | None = None
+
+
+@dataclass(frozen=True)
+class Joint:
+    """One Denavit-Hartenberg row and the link it carries.
+
+    Attributes
+    ----------
+    name : str
+    type : JointType
+    parent : int
+        Index of the parent row in ``RobotModel.joints``; ``-1`` for the base (frame 0).
+    d, theta, a, alpha : sympy.Expr
+        The DH entries, in the coordinate and constant symbols.
+    mass : sympy.Expr
+    com : tuple of 3 sympy.Expr
+        Centre of mass in the row's frame.
+    inertia : tuple of 6 sympy.Expr
+        ``(Ixx, Iyy, Izz, Ixy, Ixz, Iyz)`` about the centre of mass, in the row's frame.
+    """
+
+    name: str
+    type: JointType
+    parent: int
+    d: sp.Expr
+    theta: sp.Expr
+    a: sp.Expr
+    alpha: sp.Expr
+    mass: sp.Expr = sp.Integer(0)
+    com: tuple[sp.Expr, sp.Expr, sp.Expr] = (sp.Integer(0),) * 3
+    inertia: tuple[sp.Expr, ...] = (sp.Integer(0),) * 6
+
+    @property
+    def variable(self) -> sp.Expr | None:
+        """The joint variable: ``theta`` of a revolute row, ``d`` of a prismatic one."""
+        if self.type is JointType.REVOLUTE:
+            return self.theta
+        if self.type is JointType.PRISMATIC:
+            return self.d
+        return None
+
+    @property
+    def inertia_matrix(self) -> sp.Matrix:
+        """The inertia tensor about the centre of mass, shape (3, 3), symmetric."""
+        xx, yy, zz, xy, xz, yz = self.inertia
+        return sp.Matrix([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+
+@dataclass(frozen=True)
+class RcmSpec:
+    """A remote centre of motion: the axis of ``joint`` passes through ``point`` (base frame)."""
+
+    joint: int
+    point: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, eq=False)
+class RobotModel:
+    """An immutable, checked robot description.
+
+    Attributes
+    ----------
+    name, description : str
+    convention : Convention
+    coordinates : tuple of str
+        The independent generalized coordinates, in order (``dof`` of them).
+    q : tuple of sympy.Symbol
+        One symbol per coordinate.
+    constants : mapping of str to float
+        The value of every constant (defaults of the file, overrides applied).
+    constant_symbols : mapping of str to sympy.Symbol
+    exact_constants : mapping of str to sympy.Expr
+        The same values as exact sympy numbers (``pi/2`` stays ``pi/2``).
+    gravity : tuple of 3 float
+        Gravity in the base frame, m/s^2.
+    joints : tuple of Joint
+        The DH rows, parents before children.
+    limits : mapping of str to Limits
+        Per coordinate, where the file gives them.
+    rcm : RcmSpec or None
+    equivalent_to : str or None
+        A model whose tool pose must equal this one's (checked by ``dhdyn check``).
+    source : str
+        Where the model was read from.
+    reference : str
+        Where the file's numbers come from (its ``source`` key).
+    """
+
+    name: str
+    description: str
+    convention: Convention
+    coordinates: tuple[str, ...]
+    q: tuple[sp.Symbol, ...]
+    constants: Mapping[str, float]
+    constant_symbols: Mapping[str, sp.Symbol]
+    exact_constants: Mapping[str, sp.Expr]
+    gravity: tuple[float, float, float]
+    joints: tuple[Joint, ...]
+    limits: Mapping[str, Limits] = field(default_factory=dict)
+    rcm: RcmSpec | None = None
+    equivalent_to: str | None = None
+    source: str = ""
+    reference: str = ""
+    path: str = ""
+
+    @property
+    def dof(self) -> int:
+        return len(self.coordinates)
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joints)
+
+    @cached_property
+    def is_chain(self) -> bool:
+        """True when every row's parent is the row before it."""
+        return all(j.parent == i - 1 for i, j in enumerate(self.joints))
+
+    @cached_property
+    def children(self) -> tuple[tuple[int, ...], ...]:
+        kids: list[list[int]] = [[] for _ in self.joints]
+        for i, joint in enumerate(self.joints):
+            if joint.parent >= 0:
+                kids[joint.parent].append(i)
+        return tuple(tuple(k) for k in kids)
+
+    def ancestors(self, index: int) -> tuple[int, ...]:
+        """Rows from the base to ``index`` (inclusive), base first."""
+        chain = []
+        while index >= 0:
+            chain.append(index)
+            index = self.joints[index].parent
+        return tuple(reversed(chain))
+
+    def joint_index(self, name: str) -> int:
+        for i, joint in enumerate(self.joints):
+            if joint.name == name:
+                return i
+        raise ValueError(f"{self.name}: no joint named '{name}' (joints: {self.joint_names})")
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    @cached_property
+    def constant_values(self) -> dict[sp.Symbol, sp.Expr]:
+        """Substitution dictionary: constant symbol -> exact value."""
+        return {self.constant_symbols[k]: v for k, v in self.exact_constants.items()}
+
+    @cached_property
+    def coupling(self) -> Coupling:
+        return Coupling.from_model(self)
+
+
+@dataclass(frozen=True, eq=False)
+class Coupling:
+    """How the DH rows' joint variables depend on the independent coordinates.
+
+    Attributes
+    ----------
+    values : sympy.Matrix, shape (joints, 1)
+        q_joint(q): each row's variable (zero for fixed rows).
+    J : sympy.Matrix, shape (joints, dof)
+        dq_joint/dq.
+    Jdot_qd : sympy.Matrix, shape (joints, 1)
+        (dJ/dt) qd, the acceleration term: qdd_joint = J qdd + Jdot_qd.
+    qd : tuple of sympy.Symbol
+        The rate symbols ``Jdot_qd`` is written in.
+    is_affine : bool
+        True when J is constant (q_joint = J q + offset).
+    offset : sympy.Matrix, shape (joints, 1)
+        q_joint(0); meaningful when ``is_affine``.
+    """
+
+    values: sp.Matrix
+    J: sp.Matrix
+    Jdot_qd: sp.Matrix
+    qd: tuple[sp.Symbol, ...]
+    is_affine: bool
+    offset: sp.Matrix
+
+    @classmethod
+    def from_model(cls, model: RobotModel) -> Coupling:
+        q = sp.Matrix(model.q)
+        qd = tuple(sp.Symbol(f"{name}_d") for name in model.coordinates)
+        values = sp.Matrix(
+            [j.variable if j.variable is not None else sp.Integer(0) for j in model.joints]
+        )
+        J = values.jacobian(q) if model.dof else sp.zeros(len(values), 0)
+        Jdot_qd = (J * sp.Matrix(qd)).jacobian(q) * sp.Matrix(qd) if model.dof else values * 0
+        is_affine = all(entry.free_symbols.isdisjoint(model.q) for entry in J)
+        offset = values.subs({s: 0 for s in model.q})
+        return cls(values, J, Jdot_qd, qd, is_affine, offset)

@@ -1,0 +1,242 @@
+"""The small table of operations the recursions are written against.
+
+Kinematics and Newton-Euler are written once, against an ``ops`` object, and run on sympy
+expressions (:data:`SYMPY`, for derivations and code generation) or on batched NumPy arrays
+(:data:`NUMPY`, for numerics). With NumPy, a scalar is a float or an array of shape (N,), a
+vector has shape (3,) or (N, 3), a rotation (3, 3) or (N, 3, 3); constants broadcast against
+batches. With sympy, a scalar is an expression, a vector a 3x1 Matrix, a rotation a 3x3 Matrix.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import sympy as sp
+
+
+class NumpyOps:
+    """Batched NumPy arrays."""
+
+    name = "numpy"
+    sin = staticmethod(np.sin)
+    cos = staticmethod(np.cos)
+
+    @staticmethod
+    def vector(x, y, z):
+        x, y, z = np.broadcast_arrays(x, y, z)
+        return np.stack([x, y, z], axis=-1).astype(float)
+
+    @staticmethod
+    def matrix(rows):
+        flat = np.broadcast_arrays(*(entry for row in rows for entry in row))
+        return np.stack(flat, axis=-1).astype(float).reshape(flat[0].shape + (3, 3))
+
+    @staticmethod
+    def zeros():
+        return np.zeros(3)
+
+    @staticmethod
+    def scale(s, v):
+        return np.asarray(s)[..., None] * v
+
+    @staticmethod
+    def cross(a, b):
+        return np.cross(a, b)
+
+    @staticmethod
+    def dot(a, b):
+        return np.sum(a * b, axis=-1)
+
+    @staticmethod
+    def rotate(R, v):
+        """R v."""
+        return np.einsum("...ij,...j->...i", R, v)
+
+    @staticmethod
+    def rotate_back(R, v):
+        """R^T v."""
+        return np.einsum("...ji,...j->...i", R, v)
+
+    @staticmethod
+    def compose(R1, R2):
+        return R1 @ R2
+
+    @staticmethod
+    def column(R, k):
+        return R[..., :, k]
+
+    @staticmethod
+    def row(R, k):
+        return R[..., k, :]
+
+
+class SympyOps:
+    """sympy expressions and 3x1 / 3x3 matrices."""
+
+    name = "sympy"
+    sin = staticmethod(sp.sin)
+    cos = staticmethod(sp.cos)
+
+    @staticmethod
+    def vector(x, y, z):
+        return sp.Matrix([x, y, z])
+
+    @staticmethod
+    def matrix(rows):
+        return sp.Matrix(rows)
+
+    @staticmethod
+    def zeros():
+        return sp.zeros(3, 1)
+
+    @staticmethod
+    def scale(s, v):
+        return v * s
+
+    @staticmethod
+    def cross(a, b):
+        return a.cross(b)
+
+    @staticmethod
+    def dot(a, b):
+        return (a.T * b)[0, 0]
+
+    @staticmethod
+    def rotate(R, v):
+        return R * v
+
+    @staticmethod
+    def rotate_back(R, v):
+        return R.T * v
+
+    @staticmethod
+    def compose(R1, R2):
+        return R1 * R2
+
+    @staticmethod
+    def column(R, k):
+        return R[:, k]
+
+    @staticmethod
+    def row(R, k):
+        return R[k, :].T
+
+
+NUMPY = NumpyOps()
+SYMPY = SympyOps()
+
+
+class Dual:
+    """A sympy scalar with a first-order tangent: value + tangent * eps, eps**2 = 0."""
+
+    __slots__ = ("value", "tangent")
+
+    def __init__(self, value, tangent=0):
+        self.value = value
+        self.tangent = tangent
+
+    def _parts(self, other):
+        return (other.value, other.tangent) if isinstance(other, Dual) else (other, 0)
+
+    def __add__(self, other):
+        v, t = self._parts(other)
+        return Dual(self.value + v, self.tangent + t)
+
+    __radd__ = __add__
+
+    def __sub__(self, other):
+        v, t = self._parts(other)
+        return Dual(self.value - v, self.tangent - t)
+
+    def __rsub__(self, other):
+        v, t = self._parts(other)
+        return Dual(v - self.value, t - self.tangent)
+
+    def __neg__(self):
+        return Dual(-self.value, -self.tangent)
+
+    def __mul__(self, other):
+        v, t = self._parts(other)
+        return Dual(self.value * v, self.tangent * v + self.value * t)
+
+    __rmul__ = __mul__
+
+
+class DualVector:
+    """A 3-vector of sympy expressions with a tangent 3-vector."""
+
+    __slots__ = ("value", "tangent")
+
+    def __init__(self, value, tangent=None):
+        self.value = value
+        self.tangent = sp.zeros(3, 1) if tangent is None else tangent
+
+    @staticmethod
+    def of(v):
+        return v if isinstance(v, DualVector) else DualVector(v)
+
+    def __add__(self, other):
+        other = DualVector.of(other)
+        return DualVector(self.value + other.value, self.tangent + other.tangent)
+
+    __radd__ = __add__
+
+    def __sub__(self, other):
+        other = DualVector.of(other)
+        return DualVector(self.value - other.value, self.tangent - other.tangent)
+
+    def __rsub__(self, other):
+        return DualVector.of(other) - self
+
+
+class DualSympyOps(SympyOps):
+    """sympy ops carrying one directional derivative (forward-mode differentiation).
+
+    Rotations and inertias never depend on rates, so they stay plain matrices; vectors and
+    scalars that do carry tangents. Used to get d phi / d qd_j through the same recursion in
+    one pass, without sympy's ``diff`` walking shared subexpressions as a tree.
+    """
+
+    name = "sympy-dual"
+
+    @staticmethod
+    def vector(x, y, z):
+        return DualVector(sp.Matrix([x, y, z]))
+
+    @staticmethod
+    def zeros():
+        return DualVector(sp.zeros(3, 1))
+
+    @staticmethod
+    def scale(s, v):
+        v = DualVector.of(v)
+        if isinstance(s, Dual):
+            return DualVector(v.value * s.value, v.tangent * s.value + v.value * s.tangent)
+        return DualVector(v.value * s, v.tangent * s)
+
+    @staticmethod
+    def cross(a, b):
+        a, b = DualVector.of(a), DualVector.of(b)
+        return DualVector(
+            a.value.cross(b.value), a.tangent.cross(b.value) + a.value.cross(b.tangent)
+        )
+
+    @staticmethod
+    def dot(a, b):
+        a, b = DualVector.of(a), DualVector.of(b)
+        return Dual(
+            (a.value.T * b.value)[0, 0],
+            (a.tangent.T * b.value)[0, 0] + (a.value.T * b.tangent)[0, 0],
+        )
+
+    @staticmethod
+    def rotate(R, v):
+        v = DualVector.of(v)
+        return DualVector(R * v.value, R * v.tangent)
+
+    @staticmethod
+    def rotate_back(R, v):
+        v = DualVector.of(v)
+        return DualVector(R.T * v.value, R.T * v.tangent)
+
+
+SYMPY_DUAL = DualSympyOps()

@@ -1,0 +1,377 @@
+"""The user-facing :class:`Robot`: an immutable model plus the algorithms run on it.
+
+``Robot`` holds a :class:`~dhdyn.model.RobotModel` (the description, never changed) and offers
+the numeric methods of the public contract. Every array argument accepts one state, shape
+(dof,), or a batch, shape (N, dof); the result has the matching shape.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from dhdyn.kinematics.forward import base_transforms, geometric_jacobian_joints, local_transforms
+from dhdyn.model.loader import load_model
+from dhdyn.model.parameters import numeric_parameters
+from dhdyn.model.robot_model import RobotModel
+from dhdyn.ops import NUMPY
+
+
+@dataclass(frozen=True)
+class BaseMotion:
+    """Motion of the base frame 0, in frame 0 (the notes' omega_0, omegadot_0, pdd_0).
+
+    Each field is a vector of shape (3,) or a batch of shape (N, 3). Gravity is added to the
+    linear acceleration by the dynamics (pdd_0 - g).
+    """
+
+    angular_velocity: object = (0.0, 0.0, 0.0)
+    angular_acceleration: object = (0.0, 0.0, 0.0)
+    linear_acceleration: object = (0.0, 0.0, 0.0)
+
+
+def check_states(name: str, value, dof: int) -> tuple[np.ndarray, bool]:
+    """An array of states as (N, dof) floats and whether the input was a batch.
+
+    Raises
+    ------
+    ValueError
+        For a wrong shape, a non-numeric entry, NaN or inf, naming the argument.
+    """
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of numbers, got {value!r}") from None
+    if arr.ndim == 1 and arr.shape[0] == dof:
+        batched = False
+        arr = arr[None, :]
+    elif arr.ndim == 2 and arr.shape[1] == dof:
+        batched = True
+    else:
+        raise ValueError(f"{name} must have shape ({dof},) or (N, {dof}); got shape {arr.shape}")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        where = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(f"{name} contains NaN or inf (at index {where if batched else where[1]})")
+    return arr, batched
+
+
+def _check_batch(named: Mapping[str, tuple[np.ndarray, bool]]):
+    """Broadcast single states against a batch; mismatched batch sizes are an error."""
+    sizes = {k: a.shape[0] for k, (a, b) in named.items() if b}
+    if len(set(sizes.values())) > 1:
+        shown = ", ".join(f"{k}: {n}" for k, n in sizes.items())
+        raise ValueError(f"batch sizes differ ({shown})")
+    n = next(iter(sizes.values()), 1)
+    batched = bool(sizes)
+    return [np.broadcast_to(a, (n, a.shape[1])) for a, _ in named.values()], batched
+
+
+def _check_vector3(name: str, value, n: int) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape not in ((3,), (n, 3)):
+        raise ValueError(f"{name} must have shape (3,) or ({n}, 3); got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or inf")
+    return arr
+
+
+class Robot:
+    """A robot arm described by a DH table: kinematics and dynamics.
+
+    Build one with :func:`dhdyn.load`. The model (``robot.model``) is immutable; numeric
+    helpers are created on first use and cached.
+
+    Examples
+    --------
+    >>> import dhdyn
+    >>> robot = dhdyn.load("polar")
+    >>> robot.coordinates
+    ('theta1', 'd2')
+    >>> robot.forward_kinematics([0.0, 0.5]).round(3)[:3, 3]
+    array([0. , 0.5, 0. ])
+    """
+
+    def __init__(self, model: RobotModel):
+        self.model = model
+
+    def __repr__(self) -> str:
+        return f"<Robot '{self.name}': {self.dof} coordinates {self.coordinates}, {self.model.n_joints} DH rows>"
+
+    # --- description --------------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        return self.model.name
+
+    @property
+    def coordinates(self) -> tuple[str, ...]:
+        return self.model.coordinates
+
+    @property
+    def dof(self) -> int:
+        return self.model.dof
+
+    @property
+    def joints(self):
+        return self.model.joints
+
+    @property
+    def constants(self) -> Mapping[str, float]:
+        return dict(self.model.constants)
+
+    @property
+    def gravity(self) -> tuple[float, float, float]:
+        return self.model.gravity
+
+    @cached_property
+    def _dynamics(self):
+        from dhdyn.dynamics.numeric import NumericDynamics
+
+        return NumericDynamics(self.model)
+
+    @cached_property
+    def _params(self):
+        return numeric_parameters(self.model)
+
+    # --- kinematics ----------------------------------------------------------------------
+    def _world(self, q: np.ndarray):
+        qj = self._dynamics.coupling.values(q)
+        local = local_transforms(
+            self.model, self._params, [qj[:, i] for i in range(self.model.n_joints)], NUMPY
+        )
+        return base_transforms(self.model, local, NUMPY)
+
+    def frames(self, q):
+        """Poses of frames 0..n in frame 0.
+
+        Parameters
+        ----------
+        q : array_like, shape (dof,) or (N, dof)
+
+        Returns
+        -------
+        ndarray, shape (joints + 1, 4, 4) or (N, joints + 1, 4, 4)
+        """
+        q, batched = check_states("q", q, self.dof)
+        world = self._world(q)
+        out = np.zeros((q.shape[0], self.model.n_joints + 1, 4, 4))
+        out[:, :, 3, 3] = 1.0
+        out[:, 0, :3, :3] = np.eye(3)
+        for i, (R, p) in enumerate(world, start=1):
+            out[:, i, :3, :3] = R
+            out[:, i, :3, 3] = p
+        return out if batched else out[0]
+
+    def forward_kinematics(self, q, frame: str | int | None = None):
+        """Pose of the last frame (or of row ``frame``, a name or index) in frame 0.
+
+        Parameters
+        ----------
+        q : array_like, shape (dof,) or (N, dof)
+        frame : str or int, optional
+
+        Returns
+        -------
+        ndarray, shape (4, 4) or (N, 4, 4)
+        """
+        index = self._frame_index(frame)
+        return self.frames(q)[..., index + 1, :, :]
+
+    def jacobian(self, q, frame: str | int | None = None):
+        """Geometric Jacobian [v; w] of the last frame's origin, in the base frame.
+
+        Parameters
+        ----------
+        q : array_like, shape (dof,) or (N, dof)
+        frame : str or int, optional
+            A row name or index (default: the last row).
+
+        Returns
+        -------
+        ndarray, shape (6, dof) or (N, 6, dof)
+            Maps coordinate rates qd to the twist; coupled rows enter through J = dq_joint/dq.
+        """
+        index = self._frame_index(frame)
+        q, batched = check_states("q", q, self.dof)
+        world = self._world(q)
+        cols = geometric_jacobian_joints(self.model, world, index, NUMPY)
+        n = q.shape[0]
+        Jg = np.zeros((n, 6, self.model.n_joints))
+        for i, (v, w) in enumerate(cols):
+            Jg[:, :3, i] = v
+            Jg[:, 3:, i] = w
+        Jc = self._dynamics.coupling.jacobian(q)
+        out = Jg @ Jc if Jc.ndim == 2 else np.einsum("nij,njk->nik", Jg, Jc)
+        return out if batched else out[0]
+
+    def _frame_index(self, frame) -> int:
+        if frame is None:
+            return self.model.n_joints - 1
+        if isinstance(frame, str):
+            return self.model.joint_index(frame)
+        if not -self.model.n_joints <= int(frame) < self.model.n_joints:
+            raise ValueError(f"frame index {frame} out of range for {self.model.n_joints} rows")
+        return int(frame) % self.model.n_joints
+
+    def joint_values(self, q):
+        """The DH rows' joint variables q_joint(q), shape (joints,) or (N, joints)."""
+        q, batched = check_states("q", q, self.dof)
+        out = self._dynamics.coupling.values(q)
+        return out if batched else out[0]
+
+    def coupling_jacobian(self, q=None):
+        """J = dq_joint/dq, shape (joints, dof) (or (N, joints, dof) for a batch q)."""
+        if q is None:
+            q = np.zeros(self.dof)
+        q, batched = check_states("q", q, self.dof)
+        J = np.asarray(self._dynamics.coupling.jacobian(q))
+        if J.ndim == 2:
+            return np.broadcast_to(J, (q.shape[0],) + J.shape).copy() if batched else J.copy()
+        return J if batched else J[0]
+
+    # --- dynamics ------------------------------------------------------------------------
+    def _states(self, **named):
+        checked = {k: check_states(k, v, self.dof) for k, v in named.items()}
+        return _check_batch(checked)
+
+    def _base(self, base: BaseMotion | None, n: int):
+        if base is None:
+            return None, None, None
+        if not isinstance(base, BaseMotion):
+            raise ValueError("base must be a dhdyn.BaseMotion")
+        return (
+            _check_vector3("base.angular_velocity", base.angular_velocity, n),
+            _check_vector3("base.angular_acceleration", base.angular_acceleration, n),
+            _check_vector3("base.linear_acceleration", base.linear_acceleration, n),
+        )
+
+    @staticmethod
+    def _out(arr, batched):
+        return arr if batched else arr[0]
+
+    def inverse_dynamics(self, q, qd, qdd, base: BaseMotion | None = None):
+        """Generalized forces tau-bar = J^T tau on the coordinates.
+
+        Parameters
+        ----------
+        q, qd, qdd : array_like, shape (dof,) or (N, dof)
+        base : BaseMotion, optional
+            Motion of frame 0; gravity is added to it.
+
+        Returns
+        -------
+        ndarray, shape (dof,) or (N, dof)
+        """
+        (q, qd, qdd), batched = self._states(q=q, qd=qd, qdd=qdd)
+        w0, wd0, a0 = self._base(base, q.shape[0])
+        return self._out(self._dynamics.inverse_dynamics(q, qd, qdd, w0, wd0, a0), batched)
+
+    def joint_torques(self, q, qd, qdd, base: BaseMotion | None = None):
+        """Torque (or force) of every DH row, before the coupling projection.
+
+        Returns
+        -------
+        ndarray, shape (joints,) or (N, joints)
+            Fixed rows give zero.
+        """
+        (q, qd, qdd), batched = self._states(q=q, qd=qd, qdd=qdd)
+        w0, wd0, a0 = self._base(base, q.shape[0])
+        return self._out(self._dynamics.joint_torques(q, qd, qdd, w0, wd0, a0), batched)
+
+    def mass_matrix(self, q):
+        """B(q), full and symmetric, shape (dof, dof) or (N, dof, dof)."""
+        (q,), batched = self._states(q=q)
+        return self._out(self._dynamics.mass_matrix(q), batched)
+
+    def coriolis_matrix(self, q, qd):
+        """C(q, qd) from the Christoffel symbols (Bdot - 2C is skew-symmetric).
+
+        Returns
+        -------
+        ndarray, shape (dof, dof) or (N, dof, dof)
+        """
+        (q, qd), batched = self._states(q=q, qd=qd)
+        return self._out(self._dynamics.coriolis_matrix(q, qd), batched)
+
+    def velocity_torques(self, q, qd):
+        """phi(q, qd) = C(q, qd) qd, shape (dof,) or (N, dof)."""
+        (q, qd), batched = self._states(q=q, qd=qd)
+        return self._out(self._dynamics.velocity_torques(q, qd), batched)
+
+    def gravity_torques(self, q):
+        """g(q), shape (dof,) or (N, dof)."""
+        (q,), batched = self._states(q=q)
+        return self._out(self._dynamics.gravity_torques(q), batched)
+
+    def forward_dynamics(self, q, qd, tau):
+        """Accelerations qdd = B^-1 (tau - phi - g), shape (dof,) or (N, dof)."""
+        (q, qd, tau), batched = self._states(q=q, qd=qd, tau=tau)
+        return self._out(self._dynamics.forward_dynamics(q, qd, tau), batched)
+
+    def kinetic_energy(self, q, qd):
+        """0.5 qd^T B(q) qd, shape () or (N,)."""
+        (q, qd), batched = self._states(q=q, qd=qd)
+        B = self._dynamics.mass_matrix(q)
+        return self._out(0.5 * np.einsum("ni,nij,nj->n", qd, B, qd), batched)
+
+    def potential_energy(self, q):
+        """-sum m_i g . p_Ci: gravitational energy, zero at the base origin; shape () or (N,)."""
+        (q,), batched = self._states(q=q)
+        world = self._world(q)
+        g = np.asarray(self.gravity)
+        total = np.zeros(q.shape[0])
+        for (R, p), row in zip(world, self._params, strict=True):
+            if row.mass:
+                com = p + np.einsum("nij,j->ni", R, row.com)
+                total -= row.mass * com @ g
+        return self._out(total, batched)
+
+    # --- symbolic and compiled paths -------------------------------------------------------
+    def symbolic(self, constants: str = "symbolic"):
+        """The symbolic model: tau, B, C, phi, g as sympy matrices.
+
+        Parameters
+        ----------
+        constants : {"symbolic", "numeric"}
+            Keep the model's constants as symbols, or substitute their values.
+
+        Returns
+        -------
+        dhdyn.dynamics.symbolic.SymbolicDynamics
+        """
+        from dhdyn.dynamics.symbolic import symbolic_dynamics
+
+        return symbolic_dynamics(self.model, constants=constants)
+
+    def compile(self, **kwargs):
+        """The compiled fast path (generated C); see :func:`dhdyn.compile`."""
+        from dhdyn.codegen.compiled import compile_robot
+
+        return compile_robot(self, **kwargs)
+
+    def with_constants(self, **values) -> Robot:
+        """A new robot with some constants changed (the file is read again)."""
+        merged = {**self.model.constants, **values}
+        return load(self.model.path, constants=merged, gravity=self.gravity)
+
+
+def load(name_or_path, constants: Mapping[str, float] | None = None, gravity=None) -> Robot:
+    """Load a shipped model by name, or a robot file by path.
+
+    Parameters
+    ----------
+    name_or_path : str or path
+        ``"davinci-xi"``, ``"puma560"``, ... (see ``dhdyn models``) or a ``.toml`` file.
+    constants : mapping of str to float, optional
+        Overrides of the file's constants; unknown names are an error.
+    gravity : sequence of 3 float, optional
+        Gravity in frame 0 (m/s^2).
+
+    Returns
+    -------
+    Robot
+    """
+    return Robot(load_model(name_or_path, constants=constants, gravity=gravity))
