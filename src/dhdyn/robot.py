@@ -330,13 +330,15 @@ class Robot:
         return self._out(total, batched)
 
     # --- symbolic and compiled paths -------------------------------------------------------
-    def symbolic(self, constants: str = "symbolic"):
+    def symbolic(self, constants: str = "symbolic", gravity: str = "numeric"):
         """The symbolic model: tau, B, C, phi, g as sympy matrices.
 
         Parameters
         ----------
         constants : {"symbolic", "numeric"}
             Keep the model's constants as symbols, or substitute their values.
+        gravity : {"numeric", "symbolic"}
+            The model's gravity, or symbols ``gravity_x, gravity_y, gravity_z``.
 
         Returns
         -------
@@ -344,7 +346,7 @@ class Robot:
         """
         from dhdyn.dynamics.symbolic import symbolic_dynamics
 
-        return symbolic_dynamics(self.model, constants=constants)
+        return symbolic_dynamics(self.model, constants=constants, gravity=gravity)
 
     def compile(self, **kwargs):
         """The compiled fast path (generated C); see :func:`dhdyn.compile`."""

@@ -75,8 +75,16 @@ def rate_symbols(model: RobotModel):
     return qd, qdd
 
 
+GRAVITY_SYMBOLS = tuple(sp.Symbol(f"gravity_{k}", real=True) for k in "xyz")
+
+
 def symbolic_trace(
-    model: RobotModel, qd, qdd, gravity: bool, substitute: bool, direction: int | None = None
+    model: RobotModel,
+    qd,
+    qdd,
+    gravity: bool | sp.Matrix,
+    substitute: bool,
+    direction: int | None = None,
 ) -> NewtonEulerTrace:
     """One symbolic Newton-Euler pass; qd and qdd are sequences of expressions (or zeros).
 
@@ -92,7 +100,12 @@ def symbolic_trace(
     qd_joint = J * sp.Matrix(qd)
     qdd_joint = J * sp.Matrix(qdd) + (Jdot_qd.subs(subs) if subs else Jdot_qd)
     values = coupling.values.subs(subs) if subs else coupling.values
-    g = sp.Matrix([sp.nsimplify(v) for v in model.gravity]) if gravity else sp.zeros(3, 1)
+    if isinstance(gravity, sp.MatrixBase):
+        g = sp.Matrix(gravity)
+    elif gravity:
+        g = sp.Matrix([sp.nsimplify(v) for v in model.gravity])
+    else:
+        g = sp.zeros(3, 1)
     ops = SYMPY
     if direction is not None:
         ops = SYMPY_DUAL
@@ -109,7 +122,9 @@ def symbolic_trace(
     )
 
 
-def symbolic_dynamics(model: RobotModel, constants: str = "symbolic") -> SymbolicDynamics:
+def symbolic_dynamics(
+    model: RobotModel, constants: str = "symbolic", gravity: str = "numeric"
+) -> SymbolicDynamics:
     """Derive tau, B, C, phi, g symbolically.
 
     Parameters
@@ -117,6 +132,9 @@ def symbolic_dynamics(model: RobotModel, constants: str = "symbolic") -> Symboli
     model : RobotModel
     constants : {"symbolic", "numeric"}
         Keep the constants as symbols or substitute the model's values.
+    gravity : {"numeric", "symbolic"}
+        The model's gravity vector, or the symbols ``gravity_x, gravity_y, gravity_z``
+        (:data:`GRAVITY_SYMBOLS`), e.g. for generated code with gravity as a parameter.
 
     Returns
     -------
@@ -126,7 +144,10 @@ def symbolic_dynamics(model: RobotModel, constants: str = "symbolic") -> Symboli
 
     if constants not in CONSTANT_MODES:
         raise ValueError(f"constants must be one of {CONSTANT_MODES}, not {constants!r}")
+    if gravity not in ("numeric", "symbolic"):
+        raise ValueError(f"gravity must be 'numeric' or 'symbolic', not {gravity!r}")
     substitute = constants == "numeric"
+    g_in = sp.Matrix(GRAVITY_SYMBOLS) if gravity == "symbolic" else True
     qd, qdd = rate_symbols(model)
     dof = model.dof
     zeros = [sp.Integer(0)] * dof
@@ -135,7 +156,7 @@ def symbolic_dynamics(model: RobotModel, constants: str = "symbolic") -> Symboli
     timings = {}
 
     t0 = time.perf_counter()
-    full = symbolic_trace(model, qd, qdd, gravity=True, substitute=substitute)
+    full = symbolic_trace(model, qd, qdd, gravity=g_in, substitute=substitute)
     tau_joint = sp.Matrix(full.tau)
     tau = J.T * tau_joint
     timings["tau"] = time.perf_counter() - t0
@@ -167,7 +188,7 @@ def symbolic_dynamics(model: RobotModel, constants: str = "symbolic") -> Symboli
     timings["C"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    g = J.T * sp.Matrix(symbolic_trace(model, zeros, zeros, gravity=True, substitute=substitute).tau)
+    g = J.T * sp.Matrix(symbolic_trace(model, zeros, zeros, gravity=g_in, substitute=substitute).tau)
     timings["g"] = time.perf_counter() - t0
 
     consts = () if substitute else tuple(model.constant_symbols[k] for k in model.constants)

@@ -1,0 +1,48 @@
+"""Shared fixtures: the shipped models, a seeded random generator, the hypothesis CI profile."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, settings
+
+import dhdyn
+
+# A seeded, bounded profile: CI runs are reproducible and keep to the time budget.
+settings.register_profile(
+    "ci",
+    max_examples=40,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+settings.register_profile("dev", max_examples=100, deadline=None)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+SHIPPED = dhdyn.shipped_models()
+
+
+def pytest_addoption(parser):
+    parser.addoption(
+        "--update-golden",
+        action="store_true",
+        default=False,
+        help="rewrite the golden files of the code generators instead of comparing with them",
+    )
+
+
+@pytest.fixture
+def update_golden(request) -> bool:
+    return bool(request.config.getoption("--update-golden"))
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(20231506)
+
+
+@pytest.fixture(params=SHIPPED)
+def shipped_robot(request) -> dhdyn.Robot:
+    return dhdyn.load(request.param)
