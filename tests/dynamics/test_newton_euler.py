@@ -1,0 +1,138 @@
+"""The Newton-Euler recursion against an independent energy-based Euler-Lagrange derivation.
+
+The oracle (tests/oracles/lagrange.py) shares no code with dhdyn: its own DH matrices, its own
+expression evaluation, exact derivatives of T - V by automatic differentiation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from oracles.lagrange import LagrangeOracle
+from oracles.models import (
+    modified_from_standard,
+    random_davinci_constants,
+    robot_file,
+    robot_from_dict,
+)
+
+import dhdyn
+
+ORACLE_TOL = 1e-9  # both sides are exact up to rounding (observed ~1e-14)
+POSE_TOL = 1e-12
+N_STATES = 3
+
+
+def random_states(rng, dof, n=N_STATES):
+    return [tuple(rng.uniform(-1.5, 1.5, size=(3, dof))) for _ in range(n)]
+
+
+def assert_matches_oracle(robot, rng, base=None, n=N_STATES):
+    oracle = LagrangeOracle(robot.model)
+    for q, qd, qdd in random_states(rng, robot.dof, n):
+        expected = oracle.inverse_dynamics(q, qd, qdd, base=base)
+        motion = None if base is None else dhdyn.BaseMotion(*base)
+        tau = robot.inverse_dynamics(q, qd, qdd, base=motion)
+        np.testing.assert_allclose(tau, expected, rtol=0, atol=ORACLE_TOL)
+
+
+@pytest.mark.parametrize("name", ["polar", "planar-2r", "puma560", "davinci-xi-reduced"])
+def test_shipped_model_matches_lagrange(name, rng):
+    assert_matches_oracle(dhdyn.load(name), rng)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_davinci_random_geometry_and_inertia_matches_lagrange(seed):
+    rng = np.random.default_rng(seed)
+    robot = dhdyn.load("davinci-xi", constants=random_davinci_constants(rng))
+    assert_matches_oracle(robot, rng, n=2)
+
+
+@pytest.mark.parametrize(
+    "file", ["spatial-rpr-modified.toml", "tree-two-branches.toml", "nonlinear-coupling.toml"]
+)
+@pytest.mark.parametrize("convention", ["standard", "modified"])
+def test_test_robots_match_lagrange(file, convention, rng):
+    """Modified DH, a tree (two branches off link 1), fixed and prismatic rows, both conventions."""
+    data = robot_file(file)
+    data["convention"] = convention
+    assert_matches_oracle(robot_from_dict(data, source=file), rng)
+
+
+@pytest.mark.parametrize("name", ["puma560", "davinci-xi", "tree-two-branches.toml"])
+def test_moving_base_matches_lagrange(name, rng):
+    """Base angular velocity, angular and linear acceleration: the oracle's base moves in time."""
+    robot = robot_from_dict(robot_file(name), source=name)
+    base = tuple(rng.normal(size=(3, 3)))
+    assert_matches_oracle(robot, rng, base=base, n=2)
+
+
+def test_oracle_sees_a_wrong_parameter(rng):
+    """The comparison is not vacuous: one changed mass is far outside the tolerance."""
+    robot = dhdyn.load("puma560")
+    oracle = LagrangeOracle(dhdyn.load("puma560", constants={"m3": 4.9}).model)
+    q, qd, qdd = random_states(rng, robot.dof, 1)[0]
+    diff = robot.inverse_dynamics(q, qd, qdd) - oracle.inverse_dynamics(q, qd, qdd)
+    assert np.abs(diff).max() > 1e3 * ORACLE_TOL
+
+
+def test_oracle_mass_matrix_agrees(rng):
+    robot = dhdyn.load("davinci-xi", constants=random_davinci_constants(rng))
+    oracle = LagrangeOracle(robot.model)
+    q = rng.uniform(-1, 1, size=robot.dof)
+    np.testing.assert_allclose(robot.mass_matrix(q), oracle.mass_matrix(q), atol=ORACLE_TOL)
+
+
+@pytest.mark.parametrize("name", ["puma560", "davinci-xi"])
+def test_standard_and_modified_tables_of_one_arm_agree(name, rng):
+    """Same physical arm in both conventions: same tool pose, same torques, base moving or not."""
+    standard = dhdyn.load(name)
+    modified = robot_from_dict(modified_from_standard(standard))
+    assert str(modified.model.convention) == "modified"
+    base = dhdyn.BaseMotion(*rng.normal(size=(3, 3)))
+    for q, qd, qdd in random_states(rng, standard.dof):
+        np.testing.assert_allclose(
+            modified.forward_kinematics(q), standard.forward_kinematics(q), atol=POSE_TOL
+        )
+        np.testing.assert_allclose(
+            modified.inverse_dynamics(q, qd, qdd),
+            standard.inverse_dynamics(q, qd, qdd),
+            atol=ORACLE_TOL,
+        )
+        np.testing.assert_allclose(
+            modified.inverse_dynamics(q, qd, qdd, base=base),
+            standard.inverse_dynamics(q, qd, qdd, base=base),
+            atol=ORACLE_TOL,
+        )
+        np.testing.assert_allclose(
+            modified.mass_matrix(q), standard.mass_matrix(q), atol=ORACLE_TOL
+        )
+
+
+def test_fixed_rows_have_zero_torque_and_carry_their_link(rng):
+    """A fixed row's torque is zero, yet its mass loads the joints before it."""
+    data = robot_file("tree-two-branches.toml")
+    robot = robot_from_dict(data)
+    fixed = [i for i, j in enumerate(robot.joints) if str(j.type) == "fixed"]
+    q, qd, qdd = random_states(rng, robot.dof, 1)[0]
+    assert np.all(robot.joint_torques(q, qd, qdd)[fixed] == 0)
+    lighter = robot_file("tree-two-branches.toml")
+    lighter["joints"] = [dict(j) for j in lighter["joints"]]
+    for i in fixed:
+        lighter["joints"][i]["mass"] = "0"
+    diff = robot.inverse_dynamics(q, qd, qdd) - robot_from_dict(lighter).inverse_dynamics(
+        q, qd, qdd
+    )
+    assert np.abs(diff).max() > 1e-3
+
+
+def test_tree_branches_are_independent(rng):
+    """Moving only the slide branch exerts no torque on the arm branch (q2) when the arm is at rest
+    and gravity is off; the base joint feels both."""
+    robot = robot_from_dict(robot_file("tree-two-branches.toml"), gravity=(0.0, 0.0, 0.0))
+    q = rng.uniform(-1, 1, size=4)
+    qd = np.array([0.0, 0.0, 0.7, -0.4])
+    qdd = np.array([0.0, 0.0, 1.3, 0.8])
+    tau = robot.inverse_dynamics(q, qd, qdd)
+    assert abs(tau[1]) < ORACLE_TOL
+    assert abs(tau[0]) > 1e-3

@@ -1,0 +1,1 @@
+"""Independent reference implementations the tests compare dhdyn against (share no dhdyn code)."""
