@@ -19,6 +19,7 @@ COMMANDS = [
     "dhdyn.cli.models",
     "dhdyn.cli.show",
     "dhdyn.cli.check",
+    "dhdyn.cli.export_urdf",
 ]
 
 EPILOG = """examples:

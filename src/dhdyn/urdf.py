@@ -1,0 +1,371 @@
+"""URDF export: a robot file as links, joints and inertials for Pinocchio and ROS tools.
+
+How a DH row becomes URDF. URDF moves a child link about (or along) an axis of the *joint
+frame*, which sits at a fixed ``origin`` in the parent link's frame; the child link's frame is
+the joint frame after the motion. Each DH row ``<row>`` gives:
+
+- a joint ``<row>`` (revolute, prismatic or fixed) from the parent row's frame link (``base``
+  for a row on the base) to the moving body link ``<row>_link``;
+- a fixed joint ``<row>_frame_joint`` from ``<row>_link`` to a massless link ``<row>_frame``,
+  whose frame is the row's DH frame i (children attach to it, and ``robot.frames(q)[i + 1]``
+  is its pose).
+
+Standard DH (row i is Rz(theta) Tz(d) Tx(a) Rx(alpha)) moves about z_{i-1}: the joint frame is
+frame i-1 turned by the constant part of theta (revolute) or shifted by the constant part of d
+(prismatic), the axis is z, and the rest of the row (Tz(d) Tx(a) Rx(alpha), or
+Rz(theta) Tx(a) Rx(alpha)) is the origin of ``<row>_frame_joint``. Modified DH (Craig) moves
+about z_i: the whole row's constant part is the joint origin and the DH frame is the body
+frame itself. The link's inertial is written in the body link's frame: centre of mass and the
+inertia tensor about it, rotated into that frame (``rpy = 0``).
+
+Joint values. A URDF joint that *drives* a coordinate has the coordinate itself as its value
+(the constant offset of the DH variable is built into the origin; a variable ``-q + c`` turns
+the axis to ``-z``), so a Pinocchio configuration is dhdyn's ``q`` in the order of
+:attr:`Urdf.coordinate_joints`. Every other row whose variable is affine in one coordinate
+(the da Vinci parallelogram: ``theta3 = -theta2 - gamma + sigma - pi/2``) becomes a
+``<mimic joint=driver multiplier=m offset=c>``, and its URDF value is then its DH variable
+(URDF: value = multiplier * driver + offset). A row that depends on two coordinates, or on one
+nonlinearly, cannot be written as URDF and is an error naming the row.
+
+Defaults URDF requires but a robot file may not give (:attr:`Urdf.notes` lists those used):
+``effort`` :data:`DEFAULT_EFFORT` and ``velocity`` :data:`DEFAULT_VELOCITY` for every moving
+joint; a revolute coordinate without position limits becomes a ``continuous`` joint; a
+prismatic one without them keeps URDF's default ``lower = upper = 0`` (a tool that enforces
+limits will hold it still). URDF has no gravity: the file's gravity is written in a comment.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+import sympy as sp
+
+from dhdyn.model.parameters import numeric_parameters
+from dhdyn.model.robot_model import Convention, JointType, RobotModel
+
+DEFAULT_EFFORT = 1000.0
+"""Effort limit (N m or N) written where the robot file gives none: large, so not binding."""
+DEFAULT_VELOCITY = 10.0
+"""Velocity limit (rad/s or m/s) written where the robot file gives none."""
+
+_ZERO = 1e-14
+"""Numbers smaller than this in magnitude are written as 0 (cos(pi/2) is 6e-17)."""
+_UNIT_SLOPE_TOL = 1e-12
+
+
+@dataclass(frozen=True)
+class JointMotion:
+    """How one DH row's variable depends on the coordinates: ``slope * q[coordinate] + offset``."""
+
+    coordinate: int
+    slope: float
+    offset: float
+
+
+@dataclass(frozen=True)
+class Mimic:
+    """A URDF mimic joint: value = ``multiplier`` * value of ``joint`` + ``offset``."""
+
+    joint: str
+    multiplier: float
+    offset: float
+
+
+@dataclass(frozen=True)
+class Urdf:
+    """An exported URDF document.
+
+    Attributes
+    ----------
+    text : str
+        The XML document.
+    coordinate_joints : tuple of str
+        The URDF joint whose value is each coordinate, in ``robot.coordinates`` order.
+    mimics : dict of str to Mimic
+        The mimic joints, by name.
+    notes : tuple of str
+        The defaults written where the robot file gives none, one ``"<joint>: <what>"`` each.
+    """
+
+    text: str
+    coordinate_joints: tuple[str, ...]
+    mimics: dict[str, Mimic]
+    notes: tuple[str, ...]
+
+    def write(self, path) -> None:
+        """Write the document to ``path`` (UTF-8)."""
+        with open(path, "w", encoding="utf-8") as stream:
+            stream.write(self.text)
+
+
+def joint_motions(model: RobotModel) -> list[JointMotion | None]:
+    """Each row's variable as an affine function of one coordinate (``None`` for fixed rows).
+
+    Raises
+    ------
+    ValueError
+        Naming the row, when its variable depends on two or more coordinates or on one
+        nonlinearly: URDF's mimic joints are affine in one other joint.
+    """
+    out: list[JointMotion | None] = []
+    subs = model.constant_values
+    for joint in model.joints:
+        if joint.variable is None:
+            out.append(None)
+            continue
+        expr = sp.expand(joint.variable.subs(subs))
+        used = [k for k, s in enumerate(model.q) if s in expr.free_symbols]
+        if len(used) != 1:
+            names = ", ".join(model.coordinates[k] for k in used)
+            raise ValueError(
+                f"{model.name}: joint '{joint.name}' depends on {len(used)} coordinates ({names}); "
+                "a URDF mimic joint follows exactly one other joint"
+            )
+        k = used[0]
+        slope = sp.diff(expr, model.q[k])
+        if slope.free_symbols:
+            raise ValueError(
+                f"{model.name}: joint '{joint.name}' is not affine in '{model.coordinates[k]}' "
+                f"(variable {joint.variable}); a URDF mimic joint is multiplier * other + offset"
+            )
+        offset = expr.subs(model.q[k], 0)
+        out.append(JointMotion(k, float(slope), float(offset)))
+    return out
+
+
+def urdf_from_robot(robot) -> Urdf:
+    """The URDF of a robot: links with inertials, joints from the DH rows, limits, mimics.
+
+    Parameters
+    ----------
+    robot : dhdyn.Robot
+
+    Returns
+    -------
+    Urdf
+
+    Raises
+    ------
+    ValueError
+        For a coupling URDF cannot express (see :func:`joint_motions`), or a coordinate that no
+        row carries with slope +1 or -1.
+
+    Examples
+    --------
+    >>> import dhdyn
+    >>> doc = urdf_from_robot(dhdyn.load("davinci-xi"))
+    >>> doc.coordinate_joints
+    ('joint1', 'joint2', 'joint5')
+    >>> doc.mimics["joint3"].joint, doc.mimics["joint3"].multiplier
+    ('joint2', -1.0)
+    """
+    model = robot.model
+    motions = joint_motions(model)
+    drivers = _drivers(model, motions)
+    params = numeric_parameters(model)
+    notes: list[str] = []
+    lines = [
+        '<?xml version="1.0"?>',
+        "<!-- Generated by dhdyn (dhdyn export-urdf) from the robot model "
+        f"{_comment(model.name)}: do not edit. -->",
+        f"<!-- {_comment(model.convention.value)} DH; coordinates: {', '.join(model.coordinates)}. "
+        f"URDF has no gravity: this model's is {_vec(model.gravity)} m/s^2 in the base frame. -->",
+        f"<robot name={quoteattr(model.name)}>",
+        '  <link name="base"/>',
+    ]
+    mimics: dict[str, Mimic] = {}
+    for i, (joint, row, motion) in enumerate(zip(model.joints, params, motions, strict=True)):
+        parent = "base" if joint.parent < 0 else f"{model.joints[joint.parent].name}_frame"
+        before, after, axis_sign = _split_row(model.convention, row, joint.type, motion, drivers, i)
+        link = f"{joint.name}_link"
+        lines.append(f"  <link name={quoteattr(link)}>")
+        lines += _inertial(row, after)
+        lines.append("  </link>")
+        lines.append(f'  <link name="{joint.name}_frame"/>')
+        mimic = None
+        if motion is not None and drivers[motion.coordinate] != i:
+            driver = drivers[motion.coordinate]
+            drive = motions[driver]
+            # driver value = q_k, so this row's variable slope * q_k + offset is a mimic of it
+            mimic = Mimic(model.joints[driver].name, motion.slope / drive.slope, motion.offset)
+            mimics[joint.name] = mimic
+        urdf_type, limit_line = _limits(model, joint, motion, mimic, notes)
+        lines.append(f"  <joint name={quoteattr(joint.name)} type={quoteattr(urdf_type)}>")
+        lines.append(f"    <parent link={quoteattr(parent)}/>")
+        lines.append(f"    <child link={quoteattr(link)}/>")
+        lines.append(f"    {_origin(before)}")
+        if joint.type is not JointType.FIXED:
+            lines.append(f'    <axis xyz="0 0 {_num(axis_sign)}"/>')
+        if limit_line:
+            lines.append(f"    {limit_line}")
+        if mimic is not None:
+            lines.append(
+                f"    <mimic joint={quoteattr(mimic.joint)} multiplier={_q(mimic.multiplier)} "
+                f"offset={_q(mimic.offset)}/>"
+            )
+        lines.append("  </joint>")
+        lines.append(f'  <joint name="{joint.name}_frame_joint" type="fixed">')
+        lines.append(f"    <parent link={quoteattr(link)}/>")
+        lines.append(f'    <child link="{joint.name}_frame"/>')
+        lines.append(f"    {_origin(after)}")
+        lines.append("  </joint>")
+    lines.append("</robot>")
+    coordinate_joints = tuple(model.joints[d].name for d in drivers)
+    return Urdf("\n".join(lines) + "\n", coordinate_joints, mimics, tuple(notes))
+
+
+def _drivers(model: RobotModel, motions) -> list[int]:
+    """For each coordinate, the first row that carries it with slope +1 or -1."""
+    drivers = []
+    for k, name in enumerate(model.coordinates):
+        rows = [
+            i
+            for i, m in enumerate(motions)
+            if m is not None and m.coordinate == k and abs(abs(m.slope) - 1) < _UNIT_SLOPE_TOL
+        ]
+        if not rows:
+            raise ValueError(
+                f"{model.name}: no joint has coordinate '{name}' (times 1 or -1) as its variable; "
+                "URDF needs one joint whose value is the coordinate"
+            )
+        drivers.append(rows[0])
+    return drivers
+
+
+def _split_row(convention, row, jtype, motion, drivers, i):
+    """(origin of the joint, transform from the body link to DH frame i, axis sign)."""
+    # The constant part of the variable goes into the origin for a driver; a mimic keeps it in
+    # its URDF value (the mimic offset), so its origin has none.
+    is_driver = motion is not None and drivers[motion.coordinate] == i
+    const = motion.offset if is_driver else 0.0
+    sign = float(np.sign(motion.slope)) if is_driver else 1.0
+    d, theta, a, alpha = row.entries(const)
+    if convention is Convention.STANDARD:
+        if jtype is JointType.REVOLUTE:
+            return _rz(theta), _tz(d) @ _tx(a) @ _rx(alpha), sign
+        if jtype is JointType.PRISMATIC:
+            return _tz(d), _rz(theta) @ _tx(a) @ _rx(alpha), sign
+        return _rz(theta) @ _tz(d) @ _tx(a) @ _rx(alpha), np.eye(4), sign
+    # Craig eq. 3.6: the motion Rz or Tz is the last factor, about z_i of the row's own frame.
+    return _rx(alpha) @ _tx(a) @ _rz(theta) @ _tz(d), np.eye(4), sign
+
+
+def _limits(model, joint, motion, mimic, notes):
+    """(URDF joint type, <limit .../> line or "")."""
+    if motion is None:
+        return "fixed", ""
+    coord = model.coordinates[motion.coordinate]
+    lim = model.limits.get(coord)
+    scale = abs(mimic.multiplier) if mimic else 1.0
+    effort = lim.effort if lim and lim.effort is not None else None
+    velocity = lim.velocity if lim and lim.velocity is not None else None
+    if effort is None:
+        notes.append(f"{joint.name}: effort = {DEFAULT_EFFORT:g}")
+    if velocity is None:
+        notes.append(f"{joint.name}: velocity = {DEFAULT_VELOCITY:g}")
+    # A mimic's torque and rate are its driver's divided / multiplied by |multiplier|.
+    effort = DEFAULT_EFFORT if effort is None else effort / scale
+    velocity = DEFAULT_VELOCITY * scale if velocity is None else velocity * scale
+    attrs = f"effort={_q(effort)} velocity={_q(velocity)}"
+    if lim is None or lim.lower is None:
+        if joint.type is JointType.REVOLUTE:
+            notes.append(f"{joint.name}: a continuous joint (no position limits)")
+            return "continuous", f"<limit {attrs}/>"
+        notes.append(f"{joint.name}: lower = upper = 0, URDF's default (no position limits)")
+        return joint.type.value, f"<limit {attrs}/>"
+    lower, upper = lim.lower, lim.upper
+    if mimic:
+        ends = sorted(mimic.multiplier * v + mimic.offset for v in (lower, upper))
+        lower, upper = ends
+    return joint.type.value, f"<limit lower={_q(lower)} upper={_q(upper)} {attrs}/>"
+
+
+def _inertial(row, after) -> list[str]:
+    """The <inertial> of a row's link, in the body link's frame (DH frame i is ``after``)."""
+    if row.mass == 0 and not np.any(row.inertia):
+        return []
+    R, p = after[:3, :3], after[:3, 3]
+    com = p + R @ row.com
+    inertia = R @ row.inertia @ R.T
+    ixx, iyy, izz = inertia[0, 0], inertia[1, 1], inertia[2, 2]
+    ixy, ixz, iyz = inertia[0, 1], inertia[0, 2], inertia[1, 2]
+    return [
+        "    <inertial>",
+        f'      <origin xyz="{_vec(com)}" rpy="0 0 0"/>',
+        f"      <mass value={_q(row.mass)}/>",
+        f"      <inertia ixx={_q(ixx)} ixy={_q(ixy)} ixz={_q(ixz)} "
+        f"iyy={_q(iyy)} iyz={_q(iyz)} izz={_q(izz)}/>",
+        "    </inertial>",
+    ]
+
+
+def _origin(T) -> str:
+    return f'<origin xyz="{_vec(T[:3, 3])}" rpy="{_vec(rpy_from_matrix(T[:3, :3]))}"/>'
+
+
+def rpy_from_matrix(R) -> tuple[float, float, float]:
+    """URDF's roll, pitch, yaw of a rotation: R = Rz(yaw) Ry(pitch) Rx(roll).
+
+    Parameters
+    ----------
+    R : array_like, shape (3, 3)
+
+    Returns
+    -------
+    tuple of 3 float
+    """
+    R = np.asarray(R, dtype=float)
+    pitch = math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
+    if math.hypot(R[0, 0], R[1, 0]) < 1e-12:  # gimbal lock: only roll - yaw (or +) is defined
+        return math.atan2(-R[1, 2], R[1, 1]), pitch, 0.0
+    return math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])
+
+
+def _rz(t):
+    c, s = math.cos(t), math.sin(t)
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    return T
+
+
+def _rx(t):
+    c, s = math.cos(t), math.sin(t)
+    T = np.eye(4)
+    T[1:3, 1:3] = [[c, -s], [s, c]]
+    return T
+
+
+def _tz(d):
+    T = np.eye(4)
+    T[2, 3] = d
+    return T
+
+
+def _tx(a):
+    T = np.eye(4)
+    T[0, 3] = a
+    return T
+
+
+def _num(value: float) -> str:
+    """Shortest round-trip text of a float; tiny values and -0 as 0 (deterministic output)."""
+    value = float(value)
+    if abs(value) < _ZERO:
+        return "0"
+    text = repr(value)
+    return text[:-2] if text.endswith(".0") else text
+
+
+def _q(value: float) -> str:
+    return f'"{_num(value)}"'
+
+
+def _vec(values) -> str:
+    return " ".join(_num(v) for v in values)
+
+
+def _comment(text: str) -> str:
+    return str(text).replace("--", "- -")
