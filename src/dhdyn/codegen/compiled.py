@@ -1,0 +1,481 @@
+"""The compiled fast path: generated C for one robot, built into a CPython extension and cached.
+
+``dhdyn.compile(robot)`` generates the C99 dynamics of the robot (:mod:`dhdyn.codegen.c`), adds a
+small extension module around it (``compiled_templates/module.c.tmpl``) and builds both with the
+system C compiler. A single state given as float64 arrays (or lists of floats) goes straight to C
+with no Python in between; a batch (N, dof) is validated in Python and computed in one C call.
+
+The build is cached on disk, in ``$DHDYN_CACHE_DIR`` or ``~/.cache/dhdyn/``:
+
+- ``index/<fingerprint>`` names the entry of a model. The fingerprint hashes what the generated
+  source depends on (the model's description, its constants and gravity, the source of dhdyn
+  itself), the compiler and the Python and NumPy versions, so that a warm start skips the symbolic
+  derivation.
+- ``<key>/`` is the entry: the extension, its SHA-256 and the sources it was built from. ``key``
+  hashes the generated and wrapper sources, the constants, the compiler and the Python version.
+- Builds happen in a temporary folder under a lock file and are moved in with ``os.replace``, so
+  processes compiling at once do not corrupt an entry; an extension whose SHA-256 does not match
+  the stored one (a truncated file) is rebuilt, never loaded.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.machinery
+import importlib.util
+import os
+import re
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from collections.abc import Callable
+from contextlib import contextmanager
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from dhdyn.errors import CompilerError, DhdynError
+from dhdyn.robot import Robot, _check_batch, check_states
+
+TEMPLATE = Path(__file__).with_name("compiled_templates") / "module.c.tmpl"
+
+# (method, its state arguments), in the order of the extension's fallback table
+METHODS = (
+    ("inverse_dynamics", ("q", "qd", "qdd")),
+    ("mass_matrix", ("q",)),
+    ("coriolis_matrix", ("q", "qd")),
+    ("velocity_torques", ("q", "qd")),
+    ("gravity_torques", ("q",)),
+    ("forward_kinematics", ("q",)),
+    ("jacobian", ("q",)),
+    ("forward_dynamics", ("q", "qd", "tau")),
+)
+
+# Bumped when the layout of a cache entry or the build command changes.
+CACHE_FORMAT = "1"
+
+
+@dataclass(frozen=True)
+class Sources:
+    """C sources of one model: the generator's files and their prefix.
+
+    Attributes
+    ----------
+    prefix : str
+        The C identifier prefix (``PREFIX_inverse_dynamics``, ...).
+    header : str
+        File name of the header (``PREFIX.h``).
+    files : dict of str to str
+        File name -> text: the header and the C files to compile.
+    """
+
+    prefix: str
+    header: str
+    files: dict[str, str]
+
+
+@dataclass(frozen=True)
+class BuildInfo:
+    """Where a compiled model came from: its cache entry and whether this call built it."""
+
+    path: Path
+    key: str
+    built: bool
+    seconds: float
+
+
+def c_prefix(name: str) -> str:
+    """The model name as a C identifier (non-identifier characters become ``_``)."""
+    prefix = re.sub(r"\W", "_", name, flags=re.ASCII)
+    return f"_{prefix}" if prefix[:1].isdigit() else prefix
+
+
+def cache_dir() -> Path:
+    """``$DHDYN_CACHE_DIR``, else ``~/.cache/dhdyn``."""
+    env = os.environ.get("DHDYN_CACHE_DIR")
+    return Path(env).expanduser() if env else Path.home() / ".cache" / "dhdyn"
+
+
+def find_compiler(compiler: str | None = None) -> str:
+    """Path of the C compiler: ``compiler``, else ``$CC``, else ``cc`` or ``gcc`` on the PATH.
+
+    Raises
+    ------
+    CompilerError
+        When none is found.
+    """
+    names = (
+        [compiler] if compiler else [os.environ["CC"]] if os.environ.get("CC") else ["cc", "gcc"]
+    )
+    for name in names:
+        path = shutil.which(name)
+        if path:
+            return path
+    tried = ", ".join(repr(n) for n in names)
+    raise CompilerError(
+        f"no C compiler found (tried {tried}): install gcc or clang, or set CC; "
+        "the NumPy methods of the robot (robot.inverse_dynamics, ...) work without one"
+    )
+
+
+@cache
+def _compiler_identity(path: str) -> str:
+    try:
+        run = subprocess.run([path, "--version"], capture_output=True, text=True, timeout=30)
+        first = (run.stdout or run.stderr).strip().splitlines()[:1]
+    except (OSError, subprocess.SubprocessError):
+        first = []
+    return f"{path} {first[0] if first else '?'}"
+
+
+@cache
+def _dhdyn_source_hash() -> str:
+    """Hash of dhdyn's own source: a new generator must never reuse an old build."""
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*")):
+        if path.suffix in (".py", ".tmpl") and "__pycache__" not in path.parts:
+            digest.update(str(path.relative_to(root)).encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _platform_identity() -> str:
+    return "|".join(
+        [sys.version, sysconfig.get_config_var("EXT_SUFFIX") or "", np.__version__, CACHE_FORMAT]
+    )
+
+
+def _model_fingerprint(robot: Robot, compiler: str) -> str:
+    model = robot.model
+    parts = [
+        model.name,
+        str(model.convention),
+        repr(model.coordinates),
+        repr(sorted(model.constants.items())),
+        repr(model.gravity),
+    ]
+    for joint in model.joints:
+        fields = (
+            joint.d,
+            joint.theta,
+            joint.a,
+            joint.alpha,
+            joint.mass,
+            *joint.com,
+            *joint.inertia,
+        )
+        parts.append(f"{joint.name}|{joint.type}|{joint.parent}|" + "|".join(map(str, fields)))
+    parts += [_dhdyn_source_hash(), _compiler_identity(compiler), _platform_identity()]
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()
+
+
+def generate_sources(robot: Robot) -> Sources:
+    """The C99 sources of ``robot`` from the C generator (:mod:`dhdyn.codegen.c`)."""
+    try:
+        from dhdyn.codegen import c as c_backend
+    except ImportError as exc:
+        raise CompilerError(f"the C code generator is not available ({exc})") from None
+    prefix = c_prefix(robot.name)
+    files = c_backend.generate(robot, prefix=prefix)
+    return Sources(prefix=prefix, header=f"{prefix}.h", files=dict(files))
+
+
+def _c_double(value: float) -> str:
+    text = repr(float(value))
+    return text if any(ch in text for ch in ".eEn") else text + ".0"
+
+
+def wrapper_source(robot: Robot, sources: Sources, module: str) -> str:
+    """The extension module's C text: the template with the model's names and constants."""
+    constants = robot.constants
+    set_params = [f"    P.{name} = {_c_double(value)};" for name, value in constants.items()]
+    set_params += [f"    P.gravity[{k}] = {_c_double(v)};" for k, v in enumerate(robot.gravity)]
+    values = "".join(f'"{name}", P.{name}, ' for name in constants)
+    text = TEMPLATE.read_text()
+    for marker, value in (
+        ("@SET_PARAMS@", "\n".join(set_params)),
+        ("@PARAM_FORMAT@", "sd" * len(constants)),
+        ("@PARAM_VALUES@", values),
+        ("@HEADER@", sources.header),
+        ("@PREFIX@", sources.prefix),
+        ("@MODULE@", module),
+        ("@MODEL@", robot.name),
+    ):
+        text = text.replace(marker, value)
+    return text
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _valid_entry(entry: Path) -> Path | None:
+    """The extension of a cache entry whose SHA-256 matches the stored one, else None."""
+    try:
+        module = (entry / "module").read_text().strip()
+        library = entry / module
+        if library.is_file() and (entry / "sha256").read_text().strip() == _sha256(library):
+            return library
+    except OSError:
+        pass
+    return None
+
+
+@contextmanager
+def _locked(path: Path):
+    """An exclusive lock on ``path`` between processes (a no-op where fcntl is missing)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+") as handle:
+        try:
+            import fcntl
+        except ImportError:  # Windows: builds still land atomically, two may just both build
+            yield
+            return
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _include_dirs() -> list[str]:
+    paths = sysconfig.get_paths()
+    return sorted({paths["include"], paths["platinclude"], np.get_include()})
+
+
+def build_extension(
+    robot: Robot, sources: Sources, compiler: str, root: Path, module: str, key: str
+) -> Path:
+    """Compile ``sources`` and the wrapper into ``root/key/``; returns the extension's path."""
+    entry = root / key
+    entry.mkdir(parents=True, exist_ok=True)
+    library_name = module + (sysconfig.get_config_var("EXT_SUFFIX") or ".so")
+    with tempfile.TemporaryDirectory(prefix=f".build-{key[:12]}-", dir=root) as tmp:
+        tmp = Path(tmp)
+        src = tmp / "sources"
+        src.mkdir()
+        for name, text in sources.files.items():
+            (src / name).write_text(text)
+        (src / "module.c").write_text(wrapper_source(robot, sources, module))
+        c_files = sorted(str(src / n) for n in [*sources.files, "module.c"] if n.endswith(".c"))
+        out = tmp / library_name
+        cmd = [compiler, "-O2", "-shared", "-fPIC", "-o", str(out), *c_files, f"-I{src}"]
+        cmd += [f"-I{d}" for d in _include_dirs()]
+        if sys.platform == "darwin":
+            cmd += ["-undefined", "dynamic_lookup"]
+        cmd += ["-lm"]
+        run = subprocess.run(cmd, capture_output=True, text=True)
+        if run.returncode != 0 or not out.is_file():
+            lines = (run.stderr or run.stdout).strip().splitlines()
+            detail = "; ".join(lines[:3]) if lines else f"exit code {run.returncode}"
+            raise CompilerError(f"building the compiled module of '{robot.name}' failed: {detail}")
+        (tmp / "sha256").write_text(_sha256(out) + "\n")
+        (tmp / "module").write_text(library_name + "\n")
+        # sources first (for inspection), then the library, then the files that validate it
+        dest_src = entry / "sources"
+        dest_src.mkdir(exist_ok=True)
+        for path in src.iterdir():
+            os.replace(path, dest_src / path.name)
+        os.replace(out, entry / library_name)
+        os.replace(tmp / "module", entry / "module")
+        os.replace(tmp / "sha256", entry / "sha256")
+    return entry / library_name
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}-")
+    with os.fdopen(fd, "w") as handle:
+        handle.write(text)
+    os.replace(tmp, path)
+
+
+_LOADED: dict[str, object] = {}
+
+
+def _load(library: Path, key: str):
+    if key in _LOADED:
+        return _LOADED[key]
+    name = library.name.split(".")[0]
+    loader = importlib.machinery.ExtensionFileLoader(name, str(library))
+    spec = importlib.util.spec_from_file_location(name, str(library), loader=loader)
+    module = importlib.util.module_from_spec(spec)
+    loader.exec_module(module)
+    _LOADED[key] = module
+    return module
+
+
+def compile_robot(
+    robot: Robot,
+    *,
+    compiler: str | None = None,
+    cache: str | os.PathLike | None = None,
+    sources: Sources | Callable[[Robot], Sources] | None = None,
+) -> CompiledRobot:
+    """Generate, build (or find in the cache) and load the compiled dynamics of ``robot``.
+
+    Parameters
+    ----------
+    robot : Robot
+    compiler : str, optional
+        The C compiler (default: ``$CC``, else ``cc`` or ``gcc``).
+    cache : path, optional
+        The cache folder (default: ``$DHDYN_CACHE_DIR`` or ``~/.cache/dhdyn``).
+    sources : Sources or callable, optional
+        The C sources (or a function of the robot giving them) instead of :mod:`dhdyn.codegen.c`.
+
+    Returns
+    -------
+    CompiledRobot
+
+    Raises
+    ------
+    CompilerError
+        No C compiler, or the build failed. The NumPy path of ``robot`` works regardless.
+    """
+    import time
+
+    if not isinstance(robot, Robot):
+        raise ValueError(f"dhdyn.compile takes a dhdyn.Robot, got {type(robot).__name__}")
+    t0 = time.perf_counter()
+    cc = find_compiler(compiler)
+    root = Path(cache).expanduser() if cache is not None else cache_dir()
+    root.mkdir(parents=True, exist_ok=True)
+    fingerprint = _model_fingerprint(robot, cc)
+    if sources is not None:  # explicit sources: they are part of the fingerprint
+        sources = sources(robot) if callable(sources) else sources
+        fingerprint = hashlib.sha256(
+            (fingerprint + repr(sorted(sources.files.items()))).encode()
+        ).hexdigest()
+    index = root / "index" / fingerprint
+    try:
+        key = index.read_text().strip()
+    except OSError:
+        key = ""
+    library = _valid_entry(root / key) if key else None
+    built = False
+    if library is None:
+        if sources is None:
+            sources = generate_sources(robot)
+        module = f"_dhdyn_{sources.prefix}"
+        wrapper = wrapper_source(robot, sources, module)
+        digest = hashlib.sha256()
+        for part in (
+            repr(sorted(sources.files.items())),
+            wrapper,
+            repr(sorted(robot.constants.items())),
+            repr(robot.gravity),
+            _compiler_identity(cc),
+            _platform_identity(),
+        ):
+            digest.update(part.encode())
+            digest.update(b"\0")
+        key = digest.hexdigest()
+        # one module name per key: two entries never clash in one process
+        module = f"_dhdyn_{sources.prefix}_{key[:16]}"
+        with _locked(root / f"{key}.lock"):
+            library = _valid_entry(root / key)
+            if library is None:
+                library = build_extension(robot, sources, cc, root, module, key)
+                built = True
+        _write_atomic(index, key + "\n")
+    module = _load(library, key)
+    info = BuildInfo(path=library.parent, key=key, built=built, seconds=time.perf_counter() - t0)
+    return CompiledRobot(robot, module, info)
+
+
+def _fallback(module, name: str, args: tuple[str, ...], dof: int, model: str):
+    """The validating path of one method: any input the C fast path does not take."""
+    batch = getattr(module, f"_batch_{name}")
+    extra = {"forward_kinematics": "frame", "jacobian": "frame", "inverse_dynamics": "base"}
+
+    def method(*values, **named):
+        if extra.get(name) in named:
+            raise ValueError(
+                f"the compiled {name} has no '{extra[name]}' argument; "
+                f"use the NumPy path (robot.{name}) for it"
+            )
+        if len(values) > len(args):
+            raise TypeError(f"{name}() takes {len(args)} arguments ({', '.join(args)})")
+        bound = dict(zip(args, values, strict=False))
+        for key, value in named.items():
+            if key not in args or key in bound:
+                raise TypeError(f"{name}() got an unexpected or repeated argument '{key}'")
+            bound[key] = value
+        missing = [a for a in args if a not in bound]
+        if missing:
+            raise TypeError(f"{name}() missing argument(s): {', '.join(missing)}")
+        checked = {a: check_states(a, bound[a], dof) for a in args}
+        arrays, batched = _check_batch(checked)
+        arrays = [np.ascontiguousarray(a, dtype=float) for a in arrays]
+        out = batch(*arrays)
+        if name == "forward_dynamics":
+            out, bad = out
+            if bad >= 0:
+                where = f" (batch index {bad})" if batched else ""
+                raise DhdynError(
+                    f"{model}: the mass matrix is not positive definite at this state{where}"
+                )
+        return out if batched else out[0]
+
+    method.__name__ = name
+    return method
+
+
+class CompiledRobot:
+    """The numeric methods of a :class:`~dhdyn.Robot`, computed by generated, compiled C.
+
+    Made by :func:`dhdyn.compile`. The constants and gravity are those of the robot when it was
+    compiled. Each method takes one state (arrays of shape (dof,)) or a batch (N, dof), like the
+    robot's own:
+
+    - ``inverse_dynamics(q, qd, qdd)`` -> tau, (dof,) or (N, dof)
+    - ``mass_matrix(q)`` -> B, (dof, dof) or (N, dof, dof)
+    - ``coriolis_matrix(q, qd)`` -> C, (dof, dof) or (N, dof, dof)
+    - ``velocity_torques(q, qd)`` -> phi = C qd, (dof,) or (N, dof)
+    - ``gravity_torques(q)`` -> g, (dof,) or (N, dof)
+    - ``forward_dynamics(q, qd, tau)`` -> qdd, (dof,) or (N, dof)
+    - ``forward_kinematics(q)`` -> pose of the last frame, (4, 4) or (N, 4, 4)
+    - ``jacobian(q)`` -> [v; w] of the last frame, (6, dof) or (N, 6, dof)
+
+    Attributes
+    ----------
+    robot : Robot
+    build : BuildInfo
+        The cache entry and whether this call compiled it.
+    """
+
+    def __init__(self, robot: Robot, module, build: BuildInfo):
+        self.robot = robot
+        self.build = build
+        self._module = module
+        module._set_fallbacks(
+            tuple(_fallback(module, n, a, robot.dof, robot.name) for n, a in METHODS)
+        )
+        # the extension's functions themselves: one state costs a single C call
+        for name, _ in METHODS:
+            setattr(self, name, getattr(module, name))
+
+    @property
+    def name(self) -> str:
+        return self.robot.name
+
+    @property
+    def dof(self) -> int:
+        return self.robot.dof
+
+    @property
+    def coordinates(self) -> tuple[str, ...]:
+        return self.robot.coordinates
+
+    def params(self) -> dict:
+        """The constants and gravity compiled in, as the C side sees them."""
+        return self._module.params()
+
+    def __repr__(self) -> str:
+        return f"<CompiledRobot '{self.name}': {self.dof} coordinates, cache {self.build.path}>"

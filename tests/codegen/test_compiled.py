@@ -1,0 +1,259 @@
+"""The compiled fast path against the NumPy path, and the build cache under stress."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import dhdyn
+from dhdyn.codegen import compiled
+from dhdyn.codegen.compiled import Sources, compile_robot
+
+# Generated C and the NumPy recursion differ only in the order of floating-point operations.
+RTOL = 1e-10
+N_BATCH = 7
+
+SCAFFOLD = Path(__file__).with_name("scaffold")
+
+
+def have_generator() -> bool:
+    try:
+        from dhdyn.codegen import c  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def sources_for(name: str):
+    """The real generator's sources, or (until it lands) the hand-made polar scaffold."""
+    if have_generator():
+        return None
+    if name != "polar":
+        pytest.skip("dhdyn.codegen.c is not available yet")
+    files = {n: (SCAFFOLD / n).read_text() for n in ("polar.h", "polar.c")}
+    return Sources(prefix="polar", header="polar.h", files=files)
+
+
+@pytest.fixture(scope="session")
+def cache_root(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("dhdyn-cache")
+
+
+_COMPILED: dict[str, compiled.CompiledRobot] = {}
+
+
+@pytest.fixture(params=dhdyn.shipped_models())
+def fast(request, cache_root) -> compiled.CompiledRobot:
+    """One compiled robot per shipped model and session."""
+    name = request.param
+    if name not in _COMPILED:
+        _COMPILED[name] = compile_robot(
+            dhdyn.load(name), cache=cache_root, sources=sources_for(name)
+        )
+    return _COMPILED[name]
+
+
+def states(robot, rng, n=None):
+    shape = (robot.dof,) if n is None else (n, robot.dof)
+    return [rng.uniform(-1.5, 1.5, shape) for _ in range(3)]
+
+
+def assert_close(actual, expected):
+    scale = max(1.0, float(np.max(np.abs(expected))))
+    np.testing.assert_allclose(actual, expected, rtol=RTOL, atol=RTOL * scale)
+
+
+CALLS = {
+    "inverse_dynamics": lambda r, q, qd, qdd: r.inverse_dynamics(q, qd, qdd),
+    "mass_matrix": lambda r, q, qd, qdd: r.mass_matrix(q),
+    "coriolis_matrix": lambda r, q, qd, qdd: r.coriolis_matrix(q, qd),
+    "velocity_torques": lambda r, q, qd, qdd: r.velocity_torques(q, qd),
+    "gravity_torques": lambda r, q, qd, qdd: r.gravity_torques(q),
+    "forward_kinematics": lambda r, q, qd, qdd: r.forward_kinematics(q),
+    "jacobian": lambda r, q, qd, qdd: r.jacobian(q),
+    "forward_dynamics": lambda r, q, qd, tau: r.forward_dynamics(q, qd, tau),
+}
+
+
+@pytest.mark.parametrize("method", CALLS)
+def test_single_state_matches_numpy(fast, method, rng):
+    call = CALLS[method]
+    for _ in range(3):
+        args = states(fast.robot, rng)
+        expected = call(fast.robot, *args)
+        actual = call(fast, *args)
+        assert actual.shape == expected.shape
+        assert_close(actual, expected)
+
+
+@pytest.mark.parametrize("method", CALLS)
+def test_batch_matches_numpy(fast, method, rng):
+    call = CALLS[method]
+    args = states(fast.robot, rng, N_BATCH)
+    expected = call(fast.robot, *args)
+    actual = call(fast, *args)
+    assert actual.shape == expected.shape
+    assert_close(actual, expected)
+
+
+def test_lists_transposed_and_int_inputs_agree(fast, rng):
+    q, qd, qdd = states(fast.robot, rng)
+    expected = fast.robot.inverse_dynamics(q, qd, qdd)
+    assert_close(fast.inverse_dynamics(list(q), tuple(qd), list(qdd)), expected)
+    assert_close(fast.inverse_dynamics(q=q, qd=qd, qdd=qdd), expected)
+    batch = np.asfortranarray(np.tile(q, (4, 1)))  # not C-contiguous
+    assert_close(fast.inverse_dynamics(batch, qd, qdd), np.tile(expected, (4, 1)))
+    ones = np.ones(fast.dof, dtype=int)
+    assert_close(fast.gravity_torques(ones), fast.robot.gravity_torques(ones.astype(float)))
+
+
+def test_constants_and_gravity_are_the_robots(fast):
+    params = fast.params()
+    assert params.pop("gravity") == pytest.approx(fast.robot.gravity)
+    assert params == pytest.approx(fast.robot.constants)
+
+
+@pytest.fixture
+def polar_fast(cache_root):
+    return compile_robot(dhdyn.load("polar"), cache=cache_root, sources=sources_for("polar"))
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (([0.1, 0.2, 0.3], [0, 0], [0, 0]), r"q must have shape \(2,\) or \(N, 2\)"),
+        (([0.1, 0.2], [0, np.nan], [0, 0]), r"qd contains NaN or inf"),
+        (([0.1, 0.2], [0, 0], "fast"), r"qdd must be an array of numbers"),
+        ((np.zeros((3, 2)), np.zeros((4, 2)), [0, 0]), r"batch sizes differ"),
+    ],
+)
+def test_bad_inputs_are_rejected_like_the_numpy_path(polar_fast, args, match):
+    with pytest.raises(ValueError, match=match):
+        polar_fast.inverse_dynamics(*args)
+    with pytest.raises(ValueError, match=match):
+        polar_fast.robot.inverse_dynamics(*args)
+
+
+def test_arguments_the_compiled_path_does_not_have(polar_fast):
+    with pytest.raises(ValueError, match="compiled inverse_dynamics has no 'base' argument"):
+        polar_fast.inverse_dynamics([0, 0], [0, 0], [0, 0], base=dhdyn.BaseMotion())
+    with pytest.raises(ValueError, match="compiled jacobian has no 'frame' argument"):
+        polar_fast.jacobian([0, 0], frame=0)
+    with pytest.raises(TypeError, match="missing argument"):
+        polar_fast.inverse_dynamics([0, 0], [0, 0])
+
+
+def test_singular_mass_matrix_is_an_error(cache_root):
+    # polar with a massless, inertia-free second link: B[1, 1] = m2 = 0
+    robot = dhdyn.load("polar", constants={"m2": 0.0})
+    fast = compile_robot(robot, cache=cache_root, sources=sources_for("polar"))
+    with pytest.raises(dhdyn.DhdynError, match="not positive definite"):
+        robot.forward_dynamics([0.1, 0.2], [0, 0], [0, 0])
+    with pytest.raises(dhdyn.DhdynError, match="not positive definite at this state"):
+        fast.forward_dynamics([0.1, 0.2], [0.0, 0.0], [0.0, 0.0])
+    with pytest.raises(dhdyn.DhdynError, match=r"batch index 0"):
+        fast.forward_dynamics(np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 2)))
+
+
+def test_no_compiler_raises_and_numpy_path_stays(monkeypatch, tmp_path):
+    monkeypatch.setenv("CC", "dhdyn-no-such-compiler")
+    robot = dhdyn.load("polar")
+    with pytest.raises(dhdyn.CompilerError, match="no C compiler found.*dhdyn-no-such-compiler"):
+        dhdyn.compile(robot, cache=tmp_path)
+    with pytest.raises(dhdyn.CompilerError, match="no C compiler found"):
+        robot.compile(cache=tmp_path)
+    assert robot.inverse_dynamics([0.1, 0.2], [0, 0], [0, 0]).shape == (2,)
+
+
+def test_build_failure_names_the_model(tmp_path):
+    broken = Sources(prefix="polar", header="polar.h", files={"polar.h": "#error broken\n"})
+    with pytest.raises(dhdyn.CompilerError, match="building the compiled module of 'polar' failed"):
+        compile_robot(dhdyn.load("polar"), cache=tmp_path, sources=broken)
+
+
+def test_not_a_robot_is_an_error():
+    with pytest.raises(ValueError, match="dhdyn.compile takes a dhdyn.Robot"):
+        compile_robot("polar")
+
+
+# --- the cache, across processes ------------------------------------------------------------
+
+CHILD = textwrap.dedent(
+    """
+    import json, sys
+    sys.path.insert(0, {tests!r})
+    import dhdyn
+    from test_compiled import compile_polar
+    fast = compile_polar({cache!r})
+    print(json.dumps({{"built": fast.build.built, "tau": list(fast.gravity_torques([0.3, 0.2]))}}))
+    """
+)
+
+
+def compile_polar(cache: str):
+    """Compile polar into ``cache`` (also run in child processes)."""
+    return compile_robot(dhdyn.load("polar"), cache=cache, sources=sources_for("polar"))
+
+
+def run_child(cache: Path) -> dict:
+    import json
+
+    code = CHILD.format(tests=str(Path(__file__).parent), cache=str(cache))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _entry_library(cache: Path) -> Path:
+    (entry,) = [p for p in cache.iterdir() if p.is_dir() and (p / "sha256").exists()]
+    return entry / (entry / "module").read_text().strip()
+
+
+def test_truncated_entry_is_detected_and_rebuilt(tmp_path):
+    expected = dhdyn.load("polar").gravity_torques([0.3, 0.2])
+    # built in another process: truncating a library this process has mapped would crash it
+    assert run_child(tmp_path)["built"]
+    library = _entry_library(tmp_path)
+    size = library.stat().st_size
+    with open(library, "r+b") as handle:  # a build cut short
+        handle.truncate(size // 2)
+    assert compiled._valid_entry(library.parent) is None
+    child = run_child(tmp_path)
+    assert child["built"]
+    assert library.stat().st_size == size
+    assert compiled._valid_entry(library.parent) == library
+    np.testing.assert_allclose(child["tau"], expected, rtol=RTOL)
+
+
+def _compile_in_child(cache: str) -> tuple[bool, list[float]]:
+    fast = compile_polar(cache)
+    return fast.build.built, list(fast.gravity_torques([0.3, 0.2]))
+
+
+def test_two_processes_compiling_at_once(tmp_path):
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(2) as pool:
+        results = pool.map(_compile_in_child, [str(tmp_path)] * 2)
+    expected = dhdyn.load("polar").gravity_torques([0.3, 0.2])
+    assert sorted(built for built, _ in results) == [False, True]  # the lock let one build
+    for _, tau in results:
+        np.testing.assert_allclose(tau, expected, rtol=RTOL)
+    library = _entry_library(tmp_path)
+    assert compiled._valid_entry(library.parent) == library
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".build-")]
+    # a third process (this one) finds the entry and builds nothing
+    assert not compile_polar(str(tmp_path)).build.built
+
+
+def test_cache_dir_from_environment(monkeypatch, tmp_path):
+    monkeypatch.setenv("DHDYN_CACHE_DIR", str(tmp_path / "here"))
+    assert compiled.cache_dir() == tmp_path / "here"
+    monkeypatch.delenv("DHDYN_CACHE_DIR")
+    assert compiled.cache_dir() == Path.home() / ".cache" / "dhdyn"
+    assert os.fspath(compiled.cache_dir()).endswith(os.path.join(".cache", "dhdyn"))
