@@ -24,7 +24,7 @@ __version__ = "0.1.0"
 
 
 def compile(robot: Robot, **kwargs):  # noqa: A001 - the public name of DESIGN.md
-    """Generate, build and cache C for ``robot``; returns an object with the same numeric methods."""
+    """Generate, build and cache C for ``robot``: an object with the same numeric methods."""
     from dhdyn.codegen.compiled import compile_robot
 
     return compile_robot(robot, **kwargs)

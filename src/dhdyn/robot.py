@@ -15,7 +15,6 @@ import numpy as np
 
 from dhdyn.kinematics.forward import base_transforms, geometric_jacobian_joints, local_transforms
 from dhdyn.model.loader import load_model
-from dhdyn.model.parameters import numeric_parameters
 from dhdyn.model.robot_model import RobotModel
 from dhdyn.ops import NUMPY
 
@@ -99,7 +98,8 @@ class Robot:
         self.model = model
 
     def __repr__(self) -> str:
-        return f"<Robot '{self.name}': {self.dof} coordinates {self.coordinates}, {self.model.n_joints} DH rows>"
+        rows = self.model.n_joints
+        return f"<Robot '{self.name}': {self.dof} coordinates {self.coordinates}, {rows} DH rows>"
 
     # --- description --------------------------------------------------------------------
     @property
@@ -132,9 +132,9 @@ class Robot:
 
         return NumericDynamics(self.model)
 
-    @cached_property
+    @property
     def _params(self):
-        return numeric_parameters(self.model)
+        return self._dynamics.params
 
     # --- kinematics ----------------------------------------------------------------------
     def _world(self, q: np.ndarray):

@@ -8,7 +8,13 @@ import sys
 import numpy as np
 import sympy as sp
 
-from dhdyn.cli.common import add_constants_option, add_model_argument, parse_constants, progress, table
+from dhdyn.cli.common import (
+    add_constants_option,
+    add_model_argument,
+    parse_constants,
+    progress,
+    table,
+)
 from dhdyn.kinematics.rcm import (
     pose_difference,
     rcm_error,
@@ -33,14 +39,21 @@ def register(subparsers):
             "  (b) the largest tool-pose difference from its equivalent model (e.g.\n"
             "      davinci-xi-reduced) over random configurations;\n"
             "  (c) the symbolic proof: both residuals simplify to zero for symbolic geometry.\n\n"
-            "examples:\n  dhdyn check davinci-xi\n  dhdyn check davinci-xi --samples 100000 --no-symbolic"
+            "examples:\n  dhdyn check davinci-xi\n"
+            "  dhdyn check davinci-xi --samples 100000 --no-symbolic"
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_model_argument(parser)
     add_constants_option(parser)
-    parser.add_argument("--against", metavar="MODEL", help="model to compare tool poses with (default: the file's equivalent_to)")
-    parser.add_argument("--samples", type=int, default=10000, help="random configurations (default 10000)")
+    parser.add_argument(
+        "--against",
+        metavar="MODEL",
+        help="model to compare tool poses with (default: the file's equivalent_to)",
+    )
+    parser.add_argument(
+        "--samples", type=int, default=10000, help="random configurations (default 10000)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--no-symbolic", action="store_true", help="skip the symbolic proofs")
     parser.set_defaults(func=run)
@@ -63,15 +76,36 @@ def run(args) -> int:
             err = rcm_error(robot, q)
         ok = err.max() < TOLERANCE
         failed |= not ok
-        rows.append(("RCM error |(P0 - p) x z| (m)", f"{len(q)} configurations", f"{err.max():.2e}", _mark(ok)))
+        rows.append(
+            (
+                "RCM error |(P0 - p) x z| (m)",
+                f"{len(q)} configurations",
+                f"{err.max():.2e}",
+                _mark(ok),
+            )
+        )
     if other_name:
         other = load(other_name)
         with progress(f"tool pose vs {other.name} over {args.samples} random configurations"):
             eq = pose_difference(robot, other, sample_configurations(robot, args.samples, rng))
         ok = max(eq.max_position_error, eq.max_rotation_error) < TOLERANCE
         failed |= not ok
-        rows.append((f"tool position vs {other.name} (m)", f"{eq.samples} configurations", f"{eq.max_position_error:.2e}", _mark(ok)))
-        rows.append((f"tool orientation vs {other.name}", f"{eq.samples} configurations", f"{eq.max_rotation_error:.2e}", _mark(ok)))
+        rows.append(
+            (
+                f"tool position vs {other.name} (m)",
+                f"{eq.samples} configurations",
+                f"{eq.max_position_error:.2e}",
+                _mark(ok),
+            )
+        )
+        rows.append(
+            (
+                f"tool orientation vs {other.name}",
+                f"{eq.samples} configurations",
+                f"{eq.max_rotation_error:.2e}",
+                _mark(ok),
+            )
+        )
     if not args.no_symbolic:
         consts = ", ".join(str(s) for s in _geometry_symbols(model)) or "none"
         if model.rcm is not None:
@@ -79,15 +113,32 @@ def run(args) -> int:
                 res = symbolic_rcm_residual(model)
             ok = all(e == 0 for e in res)
             failed |= not ok
-            rows.append(("symbolic RCM residual", f"symbolic {consts}", "0" if ok else _short(res), _mark(ok, "proved")))
+            rows.append(
+                (
+                    "symbolic RCM residual",
+                    f"symbolic {consts}",
+                    "0" if ok else _short(res),
+                    _mark(ok, "proved"),
+                )
+            )
         if other_name:
             with progress(f"symbolic tool pose difference vs {other.name}"):
                 diff = symbolic_pose_difference(model, load(other_name).model)
             ok = all(e == 0 for e in diff)
             failed |= not ok
-            rows.append((f"symbolic T - T({other.name})", f"symbolic {consts}", "0" if ok else _short(diff), _mark(ok, "proved")))
+            rows.append(
+                (
+                    f"symbolic T - T({other.name})",
+                    f"symbolic {consts}",
+                    "0" if ok else _short(diff),
+                    _mark(ok, "proved"),
+                )
+            )
     if not rows:
-        print(f"{model.name} declares no [rcm] and no equivalent_to model: nothing to check", file=sys.stderr)
+        print(
+            f"{model.name} declares no [rcm] and no equivalent_to model: nothing to check",
+            file=sys.stderr,
+        )
         return 0
     print(table(["check", "over", "largest", "result"], rows, "lllr"))
     return 1 if failed else 0

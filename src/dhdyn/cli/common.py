@@ -14,7 +14,9 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
 
 
 def add_model_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("model", metavar="MODEL", help="a shipped model name (see `dhdyn models`) or a .toml path")
+    parser.add_argument(
+        "model", metavar="MODEL", help="a shipped model name (see `dhdyn models`) or a .toml path"
+    )
 
 
 def parse_constants(items: Sequence[str] | None) -> dict[str, float]:
@@ -40,14 +42,19 @@ def add_constants_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def table(headers: Sequence[str], rows: Sequence[Sequence[object]], align: str | None = None) -> str:
+def table(
+    headers: Sequence[str], rows: Sequence[Sequence[object]], align: str | None = None
+) -> str:
     """A plain-text table with a header rule; ``align`` is one letter per column (l or r)."""
     cells = [[str(h) for h in headers]] + [[str(c) for c in row] for row in rows]
     widths = [max(len(r[k]) for r in cells) for k in range(len(headers))]
     align = align or "l" * len(headers)
 
     def fmt(row):
-        parts = [c.rjust(w) if a == "r" else c.ljust(w) for c, w, a in zip(row, widths, align, strict=True)]
+        parts = [
+            c.rjust(w) if a == "r" else c.ljust(w)
+            for c, w, a in zip(row, widths, align, strict=True)
+        ]
         return "  ".join(parts).rstrip()
 
     lines = [fmt(cells[0]), "  ".join("-" * w for w in widths)]

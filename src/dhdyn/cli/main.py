@@ -19,6 +19,7 @@ COMMANDS = [
     "dhdyn.cli.models",
     "dhdyn.cli.show",
     "dhdyn.cli.check",
+    "dhdyn.cli.simulate",
     "dhdyn.cli.export_urdf",
 ]
 
@@ -52,6 +53,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args) or 0)
+    except BrokenPipeError:  # output piped into `head` and closed: not an error of ours
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:
         print("dhdyn: interrupted", file=sys.stderr)
         return 130

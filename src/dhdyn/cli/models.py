@@ -20,7 +20,8 @@ def run(args) -> int:
     rows = []
     for name in shipped_models():
         model = load_model(name)
-        coupled = sum(1 for j in model.joints if j.variable is not None and len(j.variable.free_symbols & set(model.q)) and j.variable not in model.q)
-        rows.append((name, model.dof, model.n_joints, coupled, model.description))
+        text = model.description
+        text = text if len(text) <= 72 else text[:69] + "..."
+        rows.append((name, model.dof, model.n_joints, len(model.coupled_joints), text))
     print(table(["model", "dof", "DH rows", "coupled", "description"], rows, "lrrrl"))
     return 0

@@ -25,7 +25,9 @@ def register(subparsers):
     add_model_argument(parser)
     add_constants_option(parser)
     parser.add_argument("--plot", metavar="PNG", help="also draw the arm into this PNG file")
-    parser.add_argument("--q", nargs="+", type=float, metavar="Q", help="configuration to draw (default: zeros)")
+    parser.add_argument(
+        "--q", nargs="+", type=float, metavar="Q", help="configuration to draw (default: zeros)"
+    )
     parser.set_defaults(func=run)
 
 
@@ -45,7 +47,18 @@ def run(args) -> int:
     names = model.joint_names
     for i, j in enumerate(model.joints):
         parent = "base" if j.parent < 0 else names[j.parent]
-        rows.append((i + 1, j.name, j.type.value, parent, _text(j.d), _text(j.theta), _text(j.a), _text(j.alpha)))
+        rows.append(
+            (
+                i + 1,
+                j.name,
+                j.type.value,
+                parent,
+                _text(j.d),
+                _text(j.theta),
+                _text(j.a),
+                _text(j.alpha),
+            )
+        )
     print(table(["#", "joint", "type", "parent", "d", "theta", "a", "alpha"], rows, "rlllllll"))
     print()
     coords = []
@@ -56,12 +69,17 @@ def run(args) -> int:
         coords.append((name, pos, eff))
     print(f"coordinates ({model.dof}):")
     print(table(["coordinate", "position limits", "effort limit"], coords))
-    coupled = [(j.name, _text(j.variable)) for j in model.joints if j.variable is not None and j.variable not in model.q]
+    coupled = [
+        (model.joints[i].name, _text(model.joints[i].variable)) for i in model.coupled_joints
+    ]
     if coupled:
         print("\ncoupled joints (joint variable as a function of the coordinates):")
         print(table(["joint", "variable"], coupled))
     if model.rcm:
-        print(f"\nremote centre of motion: the axis of {names[model.rcm.joint]} passes through {model.rcm.point}")
+        print(
+            f"\nremote centre of motion: the axis of {names[model.rcm.joint]} "
+            f"passes through {model.rcm.point}"
+        )
     print(f"\nconstants ({len(model.constants)}):")
     print(table(["name", "value"], [(k, f"{v:.6g}") for k, v in model.constants.items()], "lr"))
     print(f"\ngravity: {model.gravity} m/s^2")

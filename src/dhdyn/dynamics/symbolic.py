@@ -60,7 +60,8 @@ class SymbolicDynamics:
     timings: dict = field(default_factory=dict)
 
     def simplified(self, name: str) -> sp.Matrix:
-        """A display form of ``tau``, ``B``, ``C``, ``phi`` or ``g`` (trigonometric simplification)."""
+        """A display form of ``tau``, ``B``, ``C``, ``phi`` or ``g`` (trigonometric
+        simplification)."""
         return simplify_matrix(getattr(self, name))
 
     def subs_constants(self) -> dict:
@@ -94,12 +95,12 @@ def symbolic_trace(
     params = symbolic_parameters(model, substitute=substitute)
     coupling = model.coupling
     subs = model.constant_values if substitute else {}
-    J = coupling.J.subs(subs) if subs else coupling.J
+    J = coupling.J.xreplace(subs) if subs else coupling.J
     rates = dict(zip(coupling.qd, qd, strict=True))
-    Jdot_qd = coupling.Jdot_qd.subs(rates)
+    Jdot_qd = coupling.Jdot_qd.xreplace(rates)
     qd_joint = J * sp.Matrix(qd)
-    qdd_joint = J * sp.Matrix(qdd) + (Jdot_qd.subs(subs) if subs else Jdot_qd)
-    values = coupling.values.subs(subs) if subs else coupling.values
+    qdd_joint = J * sp.Matrix(qdd) + (Jdot_qd.xreplace(subs) if subs else Jdot_qd)
+    values = coupling.values.xreplace(subs) if subs else coupling.values
     if isinstance(gravity, sp.MatrixBase):
         g = sp.Matrix(gravity)
     elif gravity:
@@ -109,17 +110,15 @@ def symbolic_trace(
     ops = SYMPY
     if direction is not None:
         ops = SYMPY_DUAL
-        dJdot = coupling.Jdot_qd.diff(coupling.qd[direction]).subs(rates)
-        dJdot = dJdot.subs(subs) if subs else dJdot
+        dJdot = coupling.Jdot_qd.diff(coupling.qd[direction]).xreplace(rates)
+        dJdot = dJdot.xreplace(subs) if subs else dJdot
         qd_joint = [Dual(v, J[i, direction]) for i, v in enumerate(qd_joint)]
         qdd_joint = [Dual(v, dJdot[i]) for i, v in enumerate(qdd_joint)]
         zero = DualVector(sp.zeros(3, 1))
         base = (zero, zero, DualVector(-g))
     else:
         base = (sp.zeros(3, 1), sp.zeros(3, 1), -g)
-    return newton_euler(
-        model, params, list(values), list(qd_joint), list(qdd_joint), *base, ops
-    )
+    return newton_euler(model, params, list(values), list(qd_joint), list(qdd_joint), *base, ops)
 
 
 def symbolic_dynamics(
@@ -152,7 +151,7 @@ def symbolic_dynamics(
     dof = model.dof
     zeros = [sp.Integer(0)] * dof
     coupling = model.coupling
-    J = coupling.J.subs(model.constant_values) if substitute else coupling.J
+    J = coupling.J.xreplace(model.constant_values) if substitute else coupling.J
     timings = {}
 
     t0 = time.perf_counter()
@@ -175,7 +174,9 @@ def symbolic_dynamics(
     timings["B"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    phi = J.T * sp.Matrix(symbolic_trace(model, qd, zeros, gravity=False, substitute=substitute).tau)
+    phi = J.T * sp.Matrix(
+        symbolic_trace(model, qd, zeros, gravity=False, substitute=substitute).tau
+    )
     timings["phi"] = time.perf_counter() - t0
 
     # C e_j = (1/2) d phi / d qd_j (phi is quadratic in qd, Gamma symmetric in its last indices).
@@ -183,12 +184,16 @@ def symbolic_dynamics(
     columns = []
     for j in range(dof):
         trace = symbolic_trace(model, qd, zeros, gravity=False, substitute=substitute, direction=j)
-        columns.append(J.T * sp.Matrix([t.tangent if isinstance(t, Dual) else 0 for t in trace.tau]) / 2)
+        columns.append(
+            J.T * sp.Matrix([t.tangent if isinstance(t, Dual) else 0 for t in trace.tau]) / 2
+        )
     C = sp.Matrix.hstack(*columns)
     timings["C"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    g = J.T * sp.Matrix(symbolic_trace(model, zeros, zeros, gravity=g_in, substitute=substitute).tau)
+    g = J.T * sp.Matrix(
+        symbolic_trace(model, zeros, zeros, gravity=g_in, substitute=substitute).tau
+    )
     timings["g"] = time.perf_counter() - t0
 
     consts = () if substitute else tuple(model.constant_symbols[k] for k in model.constants)

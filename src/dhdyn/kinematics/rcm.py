@@ -56,7 +56,8 @@ def sample_configurations(robot, n: int, rng: np.random.Generator) -> np.ndarray
             highs.append(lim.upper)
             continue
         prismatic = any(
-            coupling.J[i, k] != 0 and j.type.value == "prismatic" for i, j in enumerate(robot.joints)
+            coupling.J[i, k] != 0 and j.type.value == "prismatic"
+            for i, j in enumerate(robot.joints)
         )
         lows.append(-0.3 if prismatic else -np.pi)
         highs.append(0.3 if prismatic else np.pi)

@@ -21,7 +21,7 @@ def symbolic_frames(model: RobotModel, substitute: bool = False) -> list[sp.Matr
     params = symbolic_parameters(model, substitute=substitute)
     values = model.coupling.values
     if substitute:
-        values = values.subs(model.constant_values)
+        values = values.xreplace(model.constant_values)
     world = base_transforms(model, local_transforms(model, params, list(values), SYMPY), SYMPY)
     out = []
     for R, p in world:
@@ -32,7 +32,9 @@ def symbolic_frames(model: RobotModel, substitute: bool = False) -> list[sp.Matr
     return out
 
 
-def symbolic_forward_kinematics(model: RobotModel, substitute: bool = False, simplify: bool = True) -> sp.Matrix:
+def symbolic_forward_kinematics(
+    model: RobotModel, substitute: bool = False, simplify: bool = True
+) -> sp.Matrix:
     """Pose (4x4 sympy) of the last frame in frame 0; ``simplify`` applies trigsimp for display."""
     T = symbolic_frames(model, substitute)[-1]
     return T.applyfunc(lambda e: sp.trigsimp(e)) if simplify else T

@@ -128,7 +128,9 @@ class _Reader:
             raise self.error("the file must be a TOML table")
         unknown = set(data) - _TOP_KEYS
         if unknown:
-            raise self.error(f"unknown top-level key(s) {sorted(unknown)}; known: {sorted(_TOP_KEYS)}")
+            raise self.error(
+                f"unknown top-level key(s) {sorted(unknown)}; known: {sorted(_TOP_KEYS)}"
+            )
         name = self.string(data, "name")
         description = str(data.get("description", ""))
         convention_text = data.get("convention", "standard")
@@ -147,7 +149,9 @@ class _Reader:
 
         raw_joints = data.get("joints")
         if not isinstance(raw_joints, list) or not raw_joints:
-            raise self.error("missing [[joints]]: a robot needs at least one DH row", field="joints")
+            raise self.error(
+                "missing [[joints]]: a robot needs at least one DH row", field="joints"
+            )
         joints = self.joints(raw_joints, names, set(q), csyms, values)
         used = set().union(*(j.variable.free_symbols for j in joints if j.variable is not None))
         for coord, sym in zip(coordinates, q, strict=True):
@@ -163,7 +167,9 @@ class _Reader:
             constants=values,
             constant_symbols=csyms,
             exact_constants=exact,
-            gravity=self.gravity(data.get("gravity", [0.0, 0.0, -9.81]), gravity_override, csyms, values),
+            gravity=self.gravity(
+                data.get("gravity", [0.0, 0.0, -9.81]), gravity_override, csyms, values
+            ),
             joints=joints,
             limits=self.limits(data.get("limits", {}), coordinates),
             rcm=None,
@@ -202,7 +208,9 @@ class _Reader:
             if not key.isidentifier() or key in FUNCTIONS or key in BUILTIN_NAMES:
                 raise self.error(f"'{key}' cannot be a constant name", field=f"constants.{key}")
             if key in coordinates:
-                raise self.error(f"'{key}' is both a constant and a coordinate", field=f"constants.{key}")
+                raise self.error(
+                    f"'{key}' is both a constant and a coordinate", field=f"constants.{key}"
+                )
             csyms[key] = sp.Symbol(key, real=True)
         unknown = set(overrides) - set(raw)
         if unknown:
@@ -216,7 +224,9 @@ class _Reader:
             if key in overrides:
                 value = overrides[key]
                 if isinstance(value, bool) or not isinstance(value, int | float | np.number):
-                    raise self.error(f"override must be a number, not {value!r}", field=f"constants.{key}")
+                    raise self.error(
+                        f"override must be a number, not {value!r}", field=f"constants.{key}"
+                    )
                 value = float(value)
             if isinstance(value, bool) or not isinstance(value, int | float | str):
                 raise self.error(
@@ -234,7 +244,9 @@ class _Reader:
             if key in exact:
                 return exact[key]
             if key in visiting:
-                raise self.error("constants refer to each other in a cycle", field=f"constants.{key}")
+                raise self.error(
+                    "constants refer to each other in a cycle", field=f"constants.{key}"
+                )
             visiting.add(key)
             expr = exprs[key]
             deps = {str(s): resolve(str(s)) for s in expr.free_symbols}
@@ -256,7 +268,9 @@ class _Reader:
 
     def expression(self, value, names, joint: str, field: str) -> sp.Expr:
         if isinstance(value, bool) or not isinstance(value, int | float | str):
-            raise self.error(f"expected a number or an expression string, got {value!r}", joint, field)
+            raise self.error(
+                f"expected a number or an expression string, got {value!r}", joint, field
+            )
         try:
             return parse_expression(value, names)
         except ExpressionError as exc:
@@ -272,14 +286,20 @@ class _Reader:
             if not isinstance(jname, str) or not jname:
                 raise self.error("'name' must be a non-empty string", f"#{index + 1}", "name")
             if jname in seen or jname == "base":
-                raise self.error("duplicate joint name" if jname != "base" else "'base' is reserved", jname, "name")
+                raise self.error(
+                    "duplicate joint name" if jname != "base" else "'base' is reserved",
+                    jname,
+                    "name",
+                )
             seen[jname] = index
             unknown = set(row) - _JOINT_KEYS
             if unknown:
                 raise self.error(f"unknown field(s) {sorted(unknown)}", jname, sorted(unknown)[0])
             type_text = row.get("type")
             if type_text is None:
-                raise self.error("missing field 'type' (revolute, prismatic or fixed)", jname, "type")
+                raise self.error(
+                    "missing field 'type' (revolute, prismatic or fixed)", jname, "type"
+                )
             try:
                 jtype = JointType(type_text)
             except ValueError:
@@ -313,7 +333,9 @@ class _Reader:
                     raise self.error("a joint cannot be its own parent", jname, "parent")
                 parents.append(seen[parent])
             else:
-                raise self.error(f"unknown parent {parent!r}; use 'base' or a joint's name", jname, "parent")
+                raise self.error(
+                    f"unknown parent {parent!r}; use 'base' or a joint's name", jname, "parent"
+                )
         order = self.topological_order(parents, [p[0] for p in parsed])
         new_index = {old: new for new, old in enumerate(order)}
         joints = []
@@ -363,7 +385,8 @@ class _Reader:
                 raise self.error(why, jname, field)
         if allowed and dh[allowed].free_symbols.isdisjoint(qset):
             raise self.error(
-                f"a {jtype.value} row needs a coordinate in '{allowed}' (or make it type = 'fixed')",
+                f"a {jtype.value} row needs a coordinate in '{allowed}' "
+                "(or make it type = 'fixed')",
                 jname,
                 allowed,
             )
@@ -377,9 +400,18 @@ class _Reader:
         if isinstance(raw, list) and len(raw) == 3 and all(isinstance(r, list) for r in raw):
             rows = [self.vector(r, 3, names, jname, "inertia") for r in raw]
             matrix = sp.Matrix(rows)
-            if any(sp.simplify(matrix[i, j] - matrix[j, i]) != 0 for i in range(3) for j in range(i)):
+            if any(
+                sp.simplify(matrix[i, j] - matrix[j, i]) != 0 for i in range(3) for j in range(i)
+            ):
                 raise self.error("the inertia matrix is not symmetric", jname, "inertia")
-            return [matrix[0, 0], matrix[1, 1], matrix[2, 2], matrix[0, 1], matrix[0, 2], matrix[1, 2]]
+            return [
+                matrix[0, 0],
+                matrix[1, 1],
+                matrix[2, 2],
+                matrix[0, 1],
+                matrix[0, 2],
+                matrix[1, 2],
+            ]
         if not isinstance(raw, list) or len(raw) != 6:
             raise self.error(
                 "must be [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] or a 3x3 list of lists", jname, "inertia"
@@ -387,11 +419,11 @@ class _Reader:
         return [self.expression(v, names, jname, "inertia") for v in raw]
 
     def check_inertial(self, mass, inertia, csyms, values, jname: str):
-        subs = {csyms[k]: v for k, v in values.items()}
-        m = float(mass.subs(subs))
+        subs = {csyms[k]: sp.Float(v) for k, v in values.items()}
+        m = float(mass.xreplace(subs))
         if not math.isfinite(m) or m < 0:
             raise self.error(f"mass must be finite and non-negative, got {m}", jname, "mass")
-        xx, yy, zz, xy, xz, yz = (float(e.subs(subs)) for e in inertia)
+        xx, yy, zz, xy, xz, yz = (float(e.xreplace(subs)) for e in inertia)
         matrix = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
         if not np.all(np.isfinite(matrix)):
             raise self.error("inertia entries must be finite", jname, "inertia")
@@ -408,13 +440,13 @@ class _Reader:
             raw = list(override)
         if not isinstance(raw, list | tuple) or len(raw) != 3:
             raise self.error("gravity must be a list of 3 numbers", field="gravity")
-        subs = {csyms[k]: v for k, v in values.items()}
+        subs = {csyms[k]: sp.Float(v) for k, v in values.items()}
         out = []
         for v in raw:
             if isinstance(v, np.number):
                 v = float(v)
             expr = self.expression(v, csyms, "", "gravity")
-            number = float(expr.subs(subs))
+            number = float(expr.xreplace(subs))
             if not math.isfinite(number):
                 raise self.error("gravity must be finite", field="gravity")
             out.append(number)
@@ -441,21 +473,28 @@ class _Reader:
                     or not all(isinstance(p, int | float) and not isinstance(p, bool) for p in pos)
                     or pos[0] >= pos[1]
                 ):
-                    raise self.error("position must be [lower, upper] with lower < upper", field=f"limits.{coord}")
+                    raise self.error(
+                        "position must be [lower, upper] with lower < upper",
+                        field=f"limits.{coord}",
+                    )
                 lower, upper = float(pos[0]), float(pos[1])
             scalars = {}
             for key in ("velocity", "effort"):
                 if key in table:
                     v = table[key]
                     if isinstance(v, bool) or not isinstance(v, int | float) or v <= 0:
-                        raise self.error(f"{key} must be a positive number", field=f"limits.{coord}")
+                        raise self.error(
+                            f"{key} must be a positive number", field=f"limits.{coord}"
+                        )
                     scalars[key] = float(v)
             out[coord] = Limits(lower, upper, **scalars)
         return out
 
     def rcm(self, raw, model: RobotModel) -> RcmSpec:
         if not isinstance(raw, Mapping) or "joint" not in raw:
-            raise self.error("[rcm] needs joint = '<name>' (and optionally point = [x, y, z])", field="rcm")
+            raise self.error(
+                "[rcm] needs joint = '<name>' (and optionally point = [x, y, z])", field="rcm"
+            )
         jname = raw["joint"]
         if jname not in model.joint_names:
             raise self.error(f"unknown joint {jname!r}", field="rcm.joint")

@@ -51,14 +51,16 @@ def numeric_parameters(model: RobotModel) -> tuple[RowParameters, ...]:
     rows = []
     for joint in model.joints:
         var = _variable_field(joint)
-        entries = {f: None if f == var else float(getattr(joint, f).subs(subs)) for f in _FIELDS}
+        entries = {
+            f: None if f == var else float(getattr(joint, f).xreplace(subs)) for f in _FIELDS
+        }
         rows.append(
             RowParameters(
                 **entries,
                 variable=var,
-                mass=float(joint.mass.subs(subs)),
-                com=np.array([float(c.subs(subs)) for c in joint.com]),
-                inertia=np.array(joint.inertia_matrix.subs(subs), dtype=float),
+                mass=float(joint.mass.xreplace(subs)),
+                com=np.array([float(c.xreplace(subs)) for c in joint.com]),
+                inertia=np.array(joint.inertia_matrix.xreplace(subs), dtype=float),
                 type=joint.type,
             )
         )
@@ -70,7 +72,7 @@ def symbolic_parameters(model: RobotModel, substitute: bool = False) -> tuple[Ro
     subs = model.constant_values if substitute else {}
 
     def s(expr):
-        return expr.subs(subs) if subs else expr
+        return expr.xreplace(subs) if subs else expr
 
     rows = []
     for joint in model.joints:
@@ -104,13 +106,15 @@ class NumericCoupling:
         self.n_joints = model.n_joints
         self.is_affine = coupling.is_affine
         if self.is_affine:
-            self.J = np.array(coupling.J.subs(subs), dtype=float).reshape(self.n_joints, self.dof)
-            self.offset = np.array(coupling.offset.subs(subs), dtype=float).reshape(-1)
+            self.J = np.array(coupling.J.xreplace(subs), dtype=float).reshape(
+                self.n_joints, self.dof
+            )
+            self.offset = np.array(coupling.offset.xreplace(subs), dtype=float).reshape(-1)
         else:
             args = list(model.q)
-            self._values = _vectorized(coupling.values.subs(subs), args)
-            self._J = _vectorized(coupling.J.subs(subs), args)
-            self._Jdot_qd = _vectorized(coupling.Jdot_qd.subs(subs), args + list(coupling.qd))
+            self._values = _vectorized(coupling.values.xreplace(subs), args)
+            self._J = _vectorized(coupling.J.xreplace(subs), args)
+            self._Jdot_qd = _vectorized(coupling.Jdot_qd.xreplace(subs), args + list(coupling.qd))
 
     def values(self, q: np.ndarray) -> np.ndarray:
         """Joint values, shape (N, joints), for q of shape (N, dof)."""

@@ -187,6 +187,21 @@ class RobotModel:
         return {self.constant_symbols[k]: v for k, v in self.exact_constants.items()}
 
     @cached_property
+    def coupled_joints(self) -> tuple[int, ...]:
+        """Rows whose joint variable is not simply one coordinate of its own plus a constant:
+        it shares a coordinate with another row, or depends on it nonlinearly."""
+        J = self.coupling.J
+        out = []
+        for i in range(self.n_joints):
+            used = [k for k in range(self.dof) if J[i, k] != 0]
+            if not used:
+                continue
+            shared = any(J[m, k] != 0 for k in used for m in range(self.n_joints) if m != i)
+            if len(used) > 1 or shared or J[i, used[0]] != 1 or not self.coupling.is_affine:
+                out.append(i)
+        return tuple(out)
+
+    @cached_property
     def coupling(self) -> Coupling:
         return Coupling.from_model(self)
 
