@@ -172,39 +172,64 @@ def _map(obj, fn):
 _FUNCS = {sp.sin: sin, sp.cos: cos, sp.tan: tan, sp.asin: asin, sp.acos: acos, sp.atan: atan}
 
 
-def evaluate(expr, env):
-    """Value of a sympy expression with the symbols of ``env`` (symbol -> scalar or dual)."""
+def evaluate(expr, env, cache=None):
+    """Value of a sympy expression with the symbols of ``env`` (symbol -> scalar or dual).
+
+    ``cache`` (a dict) memoizes shared subexpressions, which keeps large expression DAGs (the
+    symbolic dynamics) linear in their number of distinct nodes.
+    """
+    if cache is None:
+        cache = {}
+    hit = cache.get(expr)
+    if hit is not None:
+        return hit
+    value = _evaluate_node(expr, env, cache)
+    cache[expr] = value
+    return value
+
+
+def _evaluate_node(expr, env, cache):
     if expr.is_Symbol:
         return env[expr]
-    if expr.is_Number or expr is sp.pi or expr.is_NumberSymbol:
+    if expr.is_Number or expr.is_NumberSymbol:
         return float(expr)
+    args = expr.args
     if expr.is_Add:
         total = 0.0
-        for arg in expr.args:
-            total = total + evaluate(arg, env)
+        for arg in args:
+            total = total + evaluate(arg, env, cache)
         return total
     if expr.is_Mul:
         total = 1.0
-        for arg in expr.args:
-            total = total * evaluate(arg, env)
+        for arg in args:
+            total = total * evaluate(arg, env, cache)
         return total
     if expr.is_Pow:
-        base, power = expr.args
+        base, power = args
         if power == sp.Rational(1, 2):
-            return sqrt(evaluate(base, env))
+            return sqrt(evaluate(base, env, cache))
         if power.is_Integer and int(power) < 0:
-            return 1.0 / _int_power(evaluate(base, env), -int(power))
+            return 1.0 / _int_power(evaluate(base, env, cache), -int(power))
         if power.is_Integer:
-            return _int_power(evaluate(base, env), int(power))
-        return evaluate(base, env) ** evaluate(power, env)
+            return _int_power(evaluate(base, env, cache), int(power))
+        return evaluate(base, env, cache) ** evaluate(power, env, cache)
     if expr.func is sp.exp:
-        return exp(evaluate(expr.args[0], env))
+        return exp(evaluate(args[0], env, cache))
     if expr.func is sp.atan2:
-        y, x = (evaluate(a, env) for a in expr.args)
+        y, x = (evaluate(a, env, cache) for a in args)
         return _atan2(y, x)
     if expr.func in _FUNCS:
-        return _FUNCS[expr.func](evaluate(expr.args[0], env))
+        return _FUNCS[expr.func](evaluate(args[0], env, cache))
     raise NotImplementedError(f"oracle cannot evaluate {expr.func}")
+
+
+def evaluate_matrix(matrix, env) -> np.ndarray:
+    """Float values of a sympy matrix, shared subexpressions evaluated once."""
+    cache: dict = {}
+    rows, cols = matrix.shape
+    return np.array(
+        [[_float(evaluate(matrix[i, j], env, cache)) for j in range(cols)] for i in range(rows)]
+    )
 
 
 def _int_power(x, n):
