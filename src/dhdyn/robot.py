@@ -355,7 +355,18 @@ class Robot:
         return compile_robot(self, **kwargs)
 
     def with_constants(self, **values) -> Robot:
-        """A new robot with some constants changed (the file is read again)."""
+        """A new robot with some constants changed (the robot file is read again).
+
+        Raises
+        ------
+        ValueError
+            For an unknown constant, or a robot not read from a file.
+        """
+        if not self.model.path:
+            raise ValueError(
+                f"{self.name} was not read from a file; build it again with "
+                "dhdyn.model.model_from_dict(data, constants=...)"
+            )
         merged = {**self.model.constants, **values}
         return load(self.model.path, constants=merged, gravity=self.gravity)
 

@@ -350,3 +350,24 @@ def test_nonlinear_coupling_rates(tmp_path):
     q = np.array([0.3, 0.2])
     J = robot.coupling_jacobian(q)
     np.testing.assert_allclose(J, [[1, 0], [0.1 * np.cos(0.3), 0.4]], atol=1e-15)
+
+
+def test_with_constants_reloads_the_file():
+    robot = dhdyn.load("puma560")
+    heavier = robot.with_constants(m2=20.0)
+    assert heavier.constants["m2"] == 20.0
+    assert robot.constants["m2"] == 17.4  # the original is immutable
+    with pytest.raises(RobotFileError, match=r"unknown constant\(s\) \['mass2'\]"):
+        robot.with_constants(mass2=1.0)
+
+
+def test_with_constants_needs_a_file():
+    import tomllib
+
+    from dhdyn.model import model_from_dict
+    from dhdyn.model.loader import resolve_model_path
+    from dhdyn.robot import Robot
+
+    data = tomllib.loads(resolve_model_path("polar").read_text())
+    with pytest.raises(ValueError, match="polar was not read from a file"):
+        Robot(model_from_dict(data)).with_constants(m1=1.0)

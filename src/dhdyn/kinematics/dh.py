@@ -43,12 +43,4 @@ def joint_axis(R, convention: Convention, ops):
     """
     if convention is Convention.STANDARD:
         return ops.row(R, 2)
-    return ops.vector(0, 0, 1) if ops.name == "sympy" else _unit_z_like(R)
-
-
-def _unit_z_like(R):
-    import numpy as np
-
-    out = np.zeros(R.shape[:-1])
-    out[..., 2] = 1.0
-    return out
+    return ops.vector(0, 0, 1)
