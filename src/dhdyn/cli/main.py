@@ -21,6 +21,7 @@ COMMANDS = [
     "dhdyn.cli.check",
     "dhdyn.cli.simulate",
     "dhdyn.cli.export_urdf",
+    "dhdyn.cli.export_fmu",
 ]
 
 EPILOG = """examples:

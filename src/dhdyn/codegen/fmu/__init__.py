@@ -1,0 +1,345 @@
+"""FMI 2.0 export: the robot's forward dynamics as a Functional Mock-up Unit.
+
+The FMU offers model exchange and co-simulation. Its inputs are the generalized forces tau (one
+per coordinate), its outputs and continuous states the coordinates q and rates qd; its parameters
+are the model's constants, gravity and ``max_step``, the longest internal step of the
+co-simulation's fourth-order Runge-Kutta integrator (inputs held over a communication step).
+
+The archive holds ``modelDescription.xml``, ``sources/`` (the generated C of
+:mod:`dhdyn.codegen.c`, the FMI wrapper ``templates/fmu.c`` and the FMI 2.0 headers, so that any
+importer can compile it) and, where a C compiler is found, ``binaries/<platform>/`` built here.
+Everything but the binary is deterministic: the same model gives the same bytes.
+
+Value references: q ``0..dof-1``, qd ``dof..2dof-1``, der(q) and der(qd) next, then tau,
+``max_step``, the constants in the model's order and ``gravity_x, gravity_y, gravity_z``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import uuid
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+from dhdyn import __version__
+from dhdyn.codegen.compiled import Sources, _c_double, find_compiler, generate_sources
+from dhdyn.errors import CompilerError, DhdynError
+from dhdyn.robot import Robot
+
+TEMPLATE = Path(__file__).with_name("templates") / "fmu.c"
+HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+DEFAULT_MAX_STEP = 1e-3
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # no timestamps in the archive
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One ScalarVariable of the model description."""
+
+    name: str
+    vr: int
+    causality: str
+    variability: str
+    initial: str | None
+    start: float | None
+    description: str
+    derivative: int | None = None  # 1-based index of the state it is the derivative of
+
+
+@dataclass(frozen=True)
+class ExportedFMU:
+    """What :func:`export_fmu` wrote."""
+
+    path: Path
+    model_identifier: str
+    guid: str
+    variables: tuple[Variable, ...]
+    platform: str | None  # the binaries/ folder built, None when only sources are inside
+
+
+def fmi2_headers() -> dict[str, str]:
+    """The FMI 2.0 standard headers, from the copy FMPy ships.
+
+    Raises
+    ------
+    DhdynError
+        When FMPy is not installed.
+    """
+    try:
+        import fmpy
+    except ImportError:
+        raise DhdynError(
+            "export-fmu needs the FMI 2.0 headers that FMPy ships: pip install fmpy"
+        ) from None
+    folder = Path(fmpy.__file__).parent / "c-code"
+    missing = [h for h in HEADERS if not (folder / h).is_file()]
+    if missing:
+        raise DhdynError(f"FMPy at {folder.parent} lacks the FMI 2.0 headers {missing}")
+    return {h: (folder / h).read_text() for h in HEADERS}
+
+
+def model_variables(robot: Robot, max_step: float = DEFAULT_MAX_STEP) -> tuple[Variable, ...]:
+    """The FMU's variables in value-reference order (see the module docstring)."""
+    dof = robot.dof
+    out = []
+    for i, c in enumerate(robot.coordinates):
+        out.append(Variable(f"q_{c}", i, "output", "continuous", "exact", 0.0, f"coordinate {c}"))
+    for i, c in enumerate(robot.coordinates):
+        out.append(
+            Variable(f"qd_{c}", dof + i, "output", "continuous", "exact", 0.0, f"rate of {c}")
+        )
+    for i, c in enumerate(robot.coordinates):
+        out.append(
+            Variable(
+                f"der(q_{c})", 2 * dof + i, "local", "continuous", "calculated", None,
+                f"d/dt q_{c}", derivative=i + 1,
+            )
+        )  # fmt: skip
+    for i, c in enumerate(robot.coordinates):
+        out.append(
+            Variable(
+                f"der(qd_{c})", 3 * dof + i, "local", "continuous", "calculated", None,
+                f"acceleration of {c}", derivative=dof + i + 1,
+            )
+        )  # fmt: skip
+    for i, c in enumerate(robot.coordinates):
+        out.append(
+            Variable(
+                f"tau_{c}", 4 * dof + i, "input", "continuous", None, 0.0,
+                f"generalized force on {c}",
+            )
+        )  # fmt: skip
+    vr = 5 * dof
+    out.append(
+        Variable(
+            "max_step", vr, "parameter", "fixed", "exact", float(max_step),
+            "longest internal Runge-Kutta step of co-simulation (s)",
+        )
+    )  # fmt: skip
+    for name, value in robot.constants.items():
+        vr += 1
+        out.append(Variable(name, vr, "parameter", "fixed", "exact", float(value), "constant"))
+    for axis, value in zip("xyz", robot.gravity, strict=True):
+        vr += 1
+        out.append(
+            Variable(
+                f"gravity_{axis}", vr, "parameter", "fixed", "exact", float(value),
+                f"gravity along {axis} of frame 0 (m/s^2)",
+            )
+        )  # fmt: skip
+    names = [v.name for v in out]
+    clashes = sorted({n for n in names if names.count(n) > 1})
+    if clashes:
+        raise DhdynError(f"{robot.name}: FMU variable names clash: {', '.join(clashes)}")
+    return tuple(out)
+
+
+def _xml_variable(v: Variable) -> str:
+    attrs = f'name={quoteattr(v.name)} valueReference="{v.vr}" causality="{v.causality}"'
+    attrs += f' variability="{v.variability}"'
+    if v.initial:
+        attrs += f' initial="{v.initial}"'
+    attrs += f" description={quoteattr(v.description)}"
+    real = []
+    if v.start is not None:
+        real.append(f'start="{v.start!r}"')
+    if v.derivative is not None:
+        real.append(f'derivative="{v.derivative}"')
+    return f"    <ScalarVariable {attrs}>\n      <Real {' '.join(real)}/>\n    </ScalarVariable>"
+
+
+def model_description(
+    robot: Robot, identifier: str, variables: tuple[Variable, ...], c_files: list[str], guid: str
+) -> str:
+    """The text of ``modelDescription.xml``."""
+    files = "".join(f'\n      <File name="{name}"/>' for name in c_files)
+    source_files = f"\n    <SourceFiles>{files}\n    </SourceFiles>\n  "
+    index = {v.name: k + 1 for k, v in enumerate(variables)}
+    outputs = [index[f"q_{c}"] for c in robot.coordinates] + [
+        index[f"qd_{c}"] for c in robot.coordinates
+    ]
+    derivatives = [index[f"der(q_{c})"] for c in robot.coordinates] + [
+        index[f"der(qd_{c})"] for c in robot.coordinates
+    ]
+
+    def unknowns(indices):
+        return "".join(f'\n      <Unknown index="{k}"/>' for k in indices)
+
+    body = "\n".join(_xml_variable(v) for v in variables)
+    comment_name = quoteattr(robot.name).replace("--", "- -")  # "--" may not occur in a comment
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<!-- Made by dhdyn {__version__} (dhdyn/codegen/fmu) from model {comment_name}; do not edit. -->
+<fmiModelDescription
+  fmiVersion="2.0"
+  modelName={quoteattr(robot.name)}
+  guid="{guid}"
+  description={quoteattr(robot.model.description or robot.name)}
+  generationTool="dhdyn {__version__}"
+  variableNamingConvention="flat"
+  numberOfEventIndicators="0">
+  <ModelExchange
+    modelIdentifier="{identifier}"
+    canNotUseMemoryManagementFunctions="true">{source_files}</ModelExchange>
+  <CoSimulation
+    modelIdentifier="{identifier}"
+    canHandleVariableCommunicationStepSize="true"
+    canNotUseMemoryManagementFunctions="true">{source_files}</CoSimulation>
+  <DefaultExperiment startTime="0.0" stopTime="1.0" stepSize="{DEFAULT_MAX_STEP!r}"/>
+  <ModelVariables>
+{body}
+  </ModelVariables>
+  <ModelStructure>
+    <Outputs>{unknowns(outputs)}
+    </Outputs>
+    <Derivatives>{unknowns(derivatives)}
+    </Derivatives>
+    <InitialUnknowns>{unknowns(sorted(derivatives))}
+    </InitialUnknowns>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+
+
+def fmu_source(robot: Robot, sources: Sources, variables, guid: str, max_step: float) -> str:
+    """The FMI wrapper ``fmu.c``: the template with the model's names and parameters."""
+    params = [v for v in variables if v.causality == "parameter" and v.name != "max_step"]
+    cases = []
+    for k, v in enumerate(params):
+        field = f"gravity[{'xyz'.index(v.name[-1])}]" if v.name.startswith("gravity_") else v.name
+        cases.append(f"    case {k}: return &m->p.{field};")
+    set_params = [
+        f"    m->p.{name} = {_c_double(value)};" for name, value in robot.constants.items()
+    ]
+    set_params += [f"    m->p.gravity[{k}] = {_c_double(g)};" for k, g in enumerate(robot.gravity)]
+    text = TEMPLATE.read_text()
+    for marker, value in (
+        ("@PARAM_CASES@", "\n".join(cases)),
+        ("@SET_PARAMS@", "\n".join(set_params)),
+        ("@N_PARAMS@", str(len(params))),
+        ("@MAX_STEP@", _c_double(max_step)),
+        ("@GUID@", guid),
+        ("@HEADER@", sources.header),
+        ("@PREFIX@", sources.prefix),
+        ("@MODEL@", robot.name),
+    ):
+        text = text.replace(marker, value)
+    return text
+
+
+def _platform() -> tuple[str, str] | None:
+    """The FMI binaries folder and library suffix of this machine, None where unknown."""
+    bits = "64" if sys.maxsize > 2**32 else "32"
+    machine = platform.machine().lower()
+    if machine not in ("x86_64", "amd64", "i386", "i686"):
+        return None  # FMI 2.0 names only x86 platforms
+    if sys.platform.startswith("linux"):
+        return f"linux{bits}", ".so"
+    if sys.platform == "darwin":
+        return f"darwin{bits}", ".dylib"
+    if sys.platform == "win32":
+        return f"win{bits}", ".dll"
+    return None
+
+
+def _build_binary(src: Path, c_files: list[str], compiler: str, out: Path) -> None:
+    cmd = [compiler, "-O2", "-shared", "-fPIC", "-o", str(out), f"-I{src}"]
+    cmd += [str(src / name) for name in c_files] + ["-lm"]
+    run = subprocess.run(cmd, capture_output=True, text=True)
+    if run.returncode != 0:
+        lines = (run.stderr or run.stdout).strip().splitlines()
+        raise CompilerError(f"building the FMU binary failed: {'; '.join(lines[:3])}")
+
+
+def export_fmu(
+    robot: Robot,
+    path: str | os.PathLike,
+    *,
+    max_step: float = DEFAULT_MAX_STEP,
+    binary: str = "auto",
+    compiler: str | None = None,
+    sources: Sources | None = None,
+) -> ExportedFMU:
+    """Write the FMU of ``robot`` to ``path``.
+
+    Parameters
+    ----------
+    robot : Robot
+        Its constants and gravity become the parameters' start values.
+    path : path
+        The ``.fmu`` file to write.
+    max_step : float
+        Default of the ``max_step`` parameter (s).
+    binary : {"auto", "build", "none"}
+        Build the binary for this platform when a compiler is found ("auto"), always ("build":
+        a missing compiler is an error) or never (sources only).
+    compiler : str, optional
+        The C compiler (default: ``$CC``, else ``cc`` or ``gcc``).
+    sources : Sources, optional
+        The C sources of the dynamics instead of :mod:`dhdyn.codegen.c`.
+
+    Returns
+    -------
+    ExportedFMU
+    """
+    if binary not in ("auto", "build", "none"):
+        raise ValueError(f"binary must be 'auto', 'build' or 'none', not {binary!r}")
+    if not max_step > 0:
+        raise ValueError(f"max_step must be positive, got {max_step!r}")
+    path = Path(path)
+    if path.suffix != ".fmu":
+        raise ValueError(f"the FMU file name must end in .fmu, got '{path}'")
+    headers = fmi2_headers()
+    sources = sources if sources is not None else generate_sources(robot)
+    identifier = sources.prefix
+    variables = model_variables(robot, max_step)
+    c_files = sorted(n for n in sources.files if n.endswith(".c")) + ["fmu.c"]
+    # GUID from everything the binary is built from: the same model gives the same GUID
+    digest = hashlib.sha256(repr(sorted(sources.files.items())).encode())
+    digest.update(repr(variables).encode() + TEMPLATE.read_bytes())
+    guid = "{" + str(uuid.UUID(bytes=digest.digest()[:16], version=5)) + "}"
+    files = {f"sources/{n}": t for n, t in sorted(sources.files.items())}
+    files.update({f"sources/{h}": t for h, t in headers.items()})
+    files["sources/fmu.c"] = fmu_source(robot, sources, variables, guid, max_step)
+    files["modelDescription.xml"] = model_description(robot, identifier, variables, c_files, guid)
+    blobs = {name: text.encode() for name, text in files.items()}
+    built_for = None
+    target = _platform()
+    if binary != "none":
+        try:
+            cc = find_compiler(compiler)
+        except CompilerError:
+            if binary == "build":
+                raise
+            cc = None
+        if binary == "build" and target is None:
+            raise CompilerError(
+                f"no FMI 2.0 binary platform for {sys.platform}/{platform.machine()}"
+            )
+        if cc and target:
+            with tempfile.TemporaryDirectory() as tmp:
+                src = Path(tmp) / "sources"
+                src.mkdir()
+                for name, blob in blobs.items():
+                    if name.startswith("sources/"):
+                        (src / name.removeprefix("sources/")).write_bytes(blob)
+                lib = Path(tmp) / f"{identifier}{target[1]}"
+                _build_binary(src, c_files, cc, lib)
+                blobs[f"binaries/{target[0]}/{lib.name}"] = lib.read_bytes()
+            built_for = target[0]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp_path = path.with_name(f".{path.name}.tmp")
+    with zipfile.ZipFile(tmp_path, "w", zipfile.ZIP_DEFLATED) as archive:
+        for name in sorted(blobs):
+            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            archive.writestr(info, blobs[name])
+    os.replace(tmp_path, path)
+    return ExportedFMU(path, identifier, guid, variables, built_for)

@@ -1,0 +1,404 @@
+/* FMI 2.0 model exchange and co-simulation of model "@MODEL@" on the generated dynamics.
+ * Made by dhdyn from dhdyn/codegen/fmu/templates/fmu.c -- do not edit.
+ *
+ * States x = (q, qd); der(q) = qd, der(qd) = forward_dynamics(q, qd, tau). Co-simulation holds the
+ * inputs tau constant over a communication step and integrates it with classical fourth-order
+ * Runge-Kutta in equal substeps no longer than the parameter max_step. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "@HEADER@"
+
+#define DOF @PREFIX@_DOF
+#define NX (2 * DOF)
+#define GUID "@GUID@"
+
+/* value references, as in modelDescription.xml */
+#define VR_Q 0
+#define VR_QD (DOF)
+#define VR_DER_Q (2 * DOF)
+#define VR_DER_QD (3 * DOF)
+#define VR_TAU (4 * DOF)
+#define VR_MAX_STEP (5 * DOF)
+#define VR_PARAMS (5 * DOF + 1)
+#define N_PARAMS @N_PARAMS@
+
+typedef struct {
+    fmi2CallbackFunctions cb;
+    char *name;
+    fmi2Type type;
+    int logging;
+    double time;
+    double x[NX];
+    double xdot[NX];
+    int xdot_valid;
+    double tau[DOF > 0 ? DOF : 1];
+    double max_step;
+    @PREFIX@_params p;
+} Instance;
+
+static void log_error(Instance *m, const char *message)
+{
+    if (m && m->cb.logger)
+        m->cb.logger(m->cb.componentEnvironment, m->name, fmi2Error, "logStatusError", "%s", message);
+}
+
+static double *param_ptr(Instance *m, fmi2ValueReference k)
+{
+    switch (k) {
+@PARAM_CASES@
+    default: return NULL;
+    }
+}
+
+static double *real_ptr(Instance *m, fmi2ValueReference vr)
+{
+    if (vr < VR_DER_Q) return &m->x[vr];
+    if (vr < VR_TAU) return &m->xdot[vr - VR_DER_Q];
+    if (vr < VR_MAX_STEP) return &m->tau[vr - VR_TAU];
+    if (vr == VR_MAX_STEP) return &m->max_step;
+    return param_ptr(m, vr - VR_PARAMS);
+}
+
+/* xdot = f(x, tau); nonzero when the mass matrix is singular */
+static int rhs(Instance *m, const double *x, double *xdot)
+{
+    memcpy(xdot, x + DOF, DOF * sizeof(double));
+    return @PREFIX@_forward_dynamics(&m->p, x, x + DOF, m->tau, xdot + DOF);
+}
+
+static int update_derivatives(Instance *m)
+{
+    if (!m->xdot_valid) {
+        if (rhs(m, m->x, m->xdot)) return 1;
+        m->xdot_valid = 1;
+    }
+    return 0;
+}
+
+/* --- common functions ------------------------------------------------------------------- */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[])
+{
+    (void)n;
+    (void)cats;
+    ((Instance *)c)->logging = on;
+    return fmi2OK;
+}
+
+static void defaults(Instance *m)
+{
+    memset(m->x, 0, sizeof m->x);
+    memset(m->tau, 0, sizeof m->tau);
+    m->xdot_valid = 0;
+    m->time = 0.0;
+    m->max_step = @MAX_STEP@;
+    @PREFIX@_default_params(&m->p);
+@SET_PARAMS@
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi2String guid,
+                              fmi2String location, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn)
+{
+    Instance *m;
+    (void)location;
+    (void)visible;
+    if (!functions || !instanceName) return NULL;
+    if (guid && strcmp(guid, GUID) != 0) {
+        if (functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Error,
+                              "logStatusError", "GUID %s does not match this binary's %s", guid, GUID);
+        return NULL;
+    }
+    m = (Instance *)calloc(1, sizeof(Instance));
+    if (!m) return NULL;
+    m->cb = *functions;
+    m->name = (char *)malloc(strlen(instanceName) + 1);
+    if (!m->name) {
+        free(m);
+        return NULL;
+    }
+    strcpy(m->name, instanceName);
+    m->type = type;
+    m->logging = loggingOn;
+    defaults(m);
+    return m;
+}
+
+void fmi2FreeInstance(fmi2Component c)
+{
+    Instance *m = (Instance *)c;
+    if (!m) return;
+    free(m->name);
+    free(m);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
+    (void)toleranceDefined;
+    (void)tolerance;
+    (void)stopTimeDefined;
+    (void)stopTime;
+    ((Instance *)c)->time = startTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    Instance *m = (Instance *)c;
+    if (!(m->max_step > 0.0)) {
+        log_error(m, "max_step must be positive");
+        return fmi2Error;
+    }
+    m->xdot_valid = 0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
+
+fmi2Status fmi2Reset(fmi2Component c)
+{
+    defaults((Instance *)c);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
+{
+    Instance *m = (Instance *)c;
+    size_t i;
+    for (i = 0; i < nvr; ++i) {
+        double *ptr;
+        if (vr[i] >= VR_DER_Q && vr[i] < VR_TAU && update_derivatives(m)) {
+            log_error(m, "the mass matrix is singular at this state");
+            return fmi2Error;
+        }
+        ptr = real_ptr(m, vr[i]);
+        if (!ptr) {
+            log_error(m, "fmi2GetReal: unknown value reference");
+            return fmi2Error;
+        }
+        value[i] = *ptr;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
+{
+    Instance *m = (Instance *)c;
+    size_t i;
+    for (i = 0; i < nvr; ++i) {
+        double *ptr = (vr[i] >= VR_DER_Q && vr[i] < VR_TAU) ? NULL : real_ptr(m, vr[i]);
+        if (!ptr) {
+            log_error(m, "fmi2SetReal: unknown or read-only value reference");
+            return fmi2Error;
+        }
+        *ptr = value[i];
+    }
+    m->xdot_valid = 0;
+    return fmi2OK;
+}
+
+static fmi2Status no_variables(Instance *m, size_t nvr, const char *what)
+{
+    if (nvr == 0) return fmi2OK;
+    log_error(m, what);
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
+{ (void)vr; (void)value; return no_variables((Instance *)c, nvr, "the model has no Integer variables"); }
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
+{ (void)vr; (void)value; return no_variables((Instance *)c, nvr, "the model has no Boolean variables"); }
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
+{ (void)vr; (void)value; return no_variables((Instance *)c, nvr, "the model has no String variables"); }
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
+{ (void)vr; (void)value; return no_variables((Instance *)c, nvr, "the model has no Integer variables"); }
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[])
+{ (void)vr; (void)value; return no_variables((Instance *)c, nvr, "the model has no Boolean variables"); }
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
+{ (void)vr; (void)value; return no_variables((Instance *)c, nvr, "the model has no String variables"); }
+
+/* canGetAndSetFMUstate and canSerializeFMUstate are false */
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)s; log_error((Instance *)c, "FMU state not supported"); return fmi2Error; }
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { (void)s; log_error((Instance *)c, "FMU state not supported"); return fmi2Error; }
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)s; log_error((Instance *)c, "FMU state not supported"); return fmi2Error; }
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) { (void)s; (void)n; log_error((Instance *)c, "FMU state not supported"); return fmi2Error; }
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n) { (void)s; (void)b; (void)n; log_error((Instance *)c, "FMU state not supported"); return fmi2Error; }
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s) { (void)b; (void)n; (void)s; log_error((Instance *)c, "FMU state not supported"); return fmi2Error; }
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[], size_t nz, const fmi2Real du[], fmi2Real dz[])
+{ (void)u; (void)nu; (void)z; (void)nz; (void)du; (void)dz; log_error((Instance *)c, "directional derivatives not supported"); return fmi2Error; }
+
+/* --- model exchange --------------------------------------------------------------------- */
+
+fmi2Status fmi2EnterEventMode(fmi2Component c) { (void)c; return fmi2OK; }
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info)
+{
+    (void)c;
+    info->newDiscreteStatesNeeded = fmi2False;
+    info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { (void)c; return fmi2OK; }
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation)
+{
+    (void)c;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    *enterEventMode = fmi2False;
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
+{
+    ((Instance *)c)->time = time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
+{
+    Instance *m = (Instance *)c;
+    if (nx != NX) {
+        log_error(m, "fmi2SetContinuousStates: wrong number of states");
+        return fmi2Error;
+    }
+    memcpy(m->x, x, NX * sizeof(double));
+    m->xdot_valid = 0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
+{
+    Instance *m = (Instance *)c;
+    if (nx != NX) {
+        log_error(m, "fmi2GetContinuousStates: wrong number of states");
+        return fmi2Error;
+    }
+    memcpy(x, m->x, NX * sizeof(double));
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real xdot[], size_t nx)
+{
+    Instance *m = (Instance *)c;
+    if (nx != NX) {
+        log_error(m, "fmi2GetDerivatives: wrong number of states");
+        return fmi2Error;
+    }
+    if (update_derivatives(m)) {
+        log_error(m, "the mass matrix is singular at this state");
+        return fmi2Error;
+    }
+    memcpy(xdot, m->xdot, NX * sizeof(double));
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t nz)
+{
+    (void)z;
+    return no_variables((Instance *)c, nz, "the model has no event indicators");
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real nominals[], size_t nx)
+{
+    size_t i;
+    (void)c;
+    for (i = 0; i < nx; ++i) nominals[i] = 1.0;
+    return fmi2OK;
+}
+
+/* --- co-simulation ---------------------------------------------------------------------- */
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[])
+{
+    (void)vr; (void)order; (void)value;
+    return no_variables((Instance *)c, nvr, "input derivatives not supported");
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[])
+{
+    (void)vr; (void)order; (void)value;
+    return no_variables((Instance *)c, nvr, "output derivatives not supported");
+}
+
+/* One step of classical Runge-Kutta (Hairer, Norsett & Wanner, Table 1.2 of II.1). */
+static int rk4(Instance *m, double h)
+{
+    double k1[NX], k2[NX], k3[NX], k4[NX], y[NX];
+    int i;
+    if (rhs(m, m->x, k1)) return 1;
+    for (i = 0; i < NX; ++i) y[i] = m->x[i] + 0.5 * h * k1[i];
+    if (rhs(m, y, k2)) return 1;
+    for (i = 0; i < NX; ++i) y[i] = m->x[i] + 0.5 * h * k2[i];
+    if (rhs(m, y, k3)) return 1;
+    for (i = 0; i < NX; ++i) y[i] = m->x[i] + h * k3[i];
+    if (rhs(m, y, k4)) return 1;
+    for (i = 0; i < NX; ++i) m->x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    return 0;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
+{
+    Instance *m = (Instance *)c;
+    long n, k;
+    double h;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (communicationStepSize < 0.0) {
+        log_error(m, "fmi2DoStep: negative step size");
+        return fmi2Error;
+    }
+    n = (long)ceil(communicationStepSize / m->max_step - 1e-9);
+    if (n < 1) n = 1;
+    h = communicationStepSize / (double)n;
+    for (k = 0; k < n; ++k) {
+        if (rk4(m, h)) {
+            log_error(m, "the mass matrix is singular at this state");
+            return fmi2Error;
+        }
+    }
+    m->time = currentCommunicationPoint + communicationStepSize;
+    m->xdot_valid = 0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) { log_error((Instance *)c, "fmi2CancelStep: steps are never asynchronous"); return fmi2Error; }
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
+{ (void)s; (void)value; log_error((Instance *)c, "fmi2GetStatus: not supported"); return fmi2Discard; }
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
+{
+    Instance *m = (Instance *)c;
+    if (s == fmi2LastSuccessfulTime) {
+        *value = m->time;
+        return fmi2OK;
+    }
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
+{ (void)c; (void)s; (void)value; return fmi2Discard; }
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
+{ (void)c; (void)s; (void)value; return fmi2Discard; }
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
+{ (void)c; (void)s; (void)value; return fmi2Discard; }
