@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import sys
 import zipfile
 from pathlib import Path
@@ -196,3 +197,17 @@ def test_missing_fmpy_headers_is_a_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "fmpy", None)
     with pytest.raises(dhdyn.DhdynError, match="pip install fmpy"):
         fmu_export.fmi2_headers()
+
+
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="FMPy builds FMU sources with CMake")
+def test_fmpy_compiles_the_sources_only_fmu(robot, tmp_path, fmu_path):
+    from fmpy.build import build_platform_binary
+
+    path = tmp_path / "sources-only.fmu"
+    export_fmu(robot, path, binary="none", sources=sources_for(MODEL))
+    unzipped = tmp_path / "unzipped"
+    zipfile.ZipFile(path).extractall(unzipped)
+    build_platform_binary(str(unzipped))
+    _, x = simulate(robot, unzipped)
+    _, x_ref = simulate(robot, fmu_path)
+    np.testing.assert_allclose(x, x_ref, rtol=0, atol=RK4_TOL)
