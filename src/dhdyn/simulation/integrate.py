@@ -1,0 +1,510 @@
+"""Integration of the forward dynamics under a controller.
+
+The state is x = (q, qd, W): the coordinates, their rates and the work W done by tau since
+t = 0 (dW/dt = tau . qd), integrated with the motion so that the energy balance
+E(t) - E(0) = W(t) can be checked to the integrator's accuracy. The integrator is stepped by
+hand (scipy's ``OdeSolver`` classes, or a fixed-step RK4) so that a failure at any step keeps
+every sample computed before it.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy import integrate as _ivp
+
+from dhdyn.errors import CompilerError, DhdynError, SimulationError
+from dhdyn.simulation.control import FreeMotion
+from dhdyn.simulation.result import SimulationResult
+
+ADAPTIVE = {
+    "RK45": _ivp.RK45,
+    "RK23": _ivp.RK23,
+    "DOP853": _ivp.DOP853,
+    "Radau": _ivp.Radau,
+    "BDF": _ivp.BDF,
+    "LSODA": _ivp.LSODA,
+}
+METHODS = (*ADAPTIVE, "rk4")
+BACKENDS = ("numpy", "compiled", "auto")
+SATURATIONS = ("effort", "none")
+JOINT_LIMIT_MODES = ("record", "stop")
+
+
+class _StepError(Exception):
+    """Raised inside the right-hand side; carries the time and what went wrong."""
+
+    def __init__(self, t: float, what: str):
+        super().__init__(what)
+        self.t = t
+        self.what = what
+
+
+class NumpyForwardDynamics:
+    """qdd = B(q)^-1 (tau - phi(q, qd) - g(q)) in one batched Newton-Euler pass per call.
+
+    The dof unit-acceleration columns of B and the bias phi + g go through the recursion as one
+    batch of dof + 1 states. Gravity enters the bias row as an upward acceleration -g of the
+    base (the equivalence principle, as the notes' pdd_0 - g), so the B rows see none.
+    """
+
+    name = "numpy"
+
+    def __init__(self, robot):
+        self.dynamics = robot._dynamics
+        n = self.dof = robot.dof
+        self._qdd = np.vstack([np.eye(n), np.zeros(n)])
+        self._pdd0 = np.zeros((n + 1, 3))
+        self._pdd0[-1] = -np.asarray(robot.gravity, dtype=float)
+        self._qd = np.zeros((n + 1, n))
+
+    def __call__(self, q, qd, tau):
+        n = self.dof
+        self._qd[-1] = qd
+        out = self.dynamics.inverse_dynamics(
+            np.broadcast_to(q, (n + 1, n)),
+            self._qd,
+            self._qdd,
+            None,
+            None,
+            self._pdd0,
+            gravity=False,
+        )
+        B = out[:n].T
+        return np.linalg.solve(0.5 * (B + B.T), tau - out[n])
+
+
+class CompiledForwardDynamics:
+    """The compiled fast path's ``forward_dynamics`` for one state."""
+
+    name = "compiled"
+
+    def __init__(self, fast):
+        self.fast = fast
+
+    def __call__(self, q, qd, tau):
+        return np.asarray(self.fast.forward_dynamics(q, qd, tau), dtype=float).reshape(-1)
+
+
+def forward_dynamics_backend(robot, backend: str = "numpy"):
+    """The per-state forward dynamics ``f(q, qd, tau) -> qdd`` and a note on the choice.
+
+    ``"compiled"`` raises :class:`dhdyn.CompilerError` when the compiled path cannot be built;
+    ``"auto"`` falls back to NumPy then (and when the compiled result disagrees with NumPy).
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
+    numpy_fd = NumpyForwardDynamics(robot)
+    if backend == "numpy":
+        return numpy_fd, ""
+    try:
+        fd = CompiledForwardDynamics(robot.compile())
+    except ImportError as exc:
+        if backend == "compiled":
+            raise CompilerError(f"the compiled backend is not available: {exc}") from exc
+        return numpy_fd, f"compiled backend unavailable ({exc}); using numpy"
+    except CompilerError as exc:
+        if backend == "compiled":
+            raise
+        return numpy_fd, f"compiled backend unavailable ({str(exc).splitlines()[0]}); using numpy"
+    if backend == "auto":
+        # one spot check before trusting generated code for a whole run
+        rng = np.random.default_rng(0)
+        q, qd, tau = rng.uniform(-0.5, 0.5, size=(3, robot.dof))
+        a, b = fd(q, qd, tau), numpy_fd(q, qd, tau)
+        if not np.allclose(a, b, rtol=1e-8, atol=1e-8):
+            return numpy_fd, "compiled backend disagrees with numpy; using numpy"
+    return fd, ""
+
+
+def _check_initial(name: str, value, dof: int) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of {dof} numbers, got {value!r}") from None
+    if arr.shape != (dof,):
+        raise ValueError(f"{name} must have shape ({dof},); got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.flatnonzero(~np.isfinite(arr))[0])
+        raise ValueError(f"{name} contains NaN or inf (at index {bad})")
+    return arr
+
+
+def _effort_limits(robot) -> np.ndarray:
+    lim = np.full(robot.dof, np.inf)
+    for k, c in enumerate(robot.coordinates):
+        spec = robot.model.limits.get(c)
+        if spec is not None and spec.effort is not None:
+            lim[k] = spec.effort
+    return lim
+
+
+def _position_limits(robot):
+    lower = np.full(robot.dof, -np.inf)
+    upper = np.full(robot.dof, np.inf)
+    for k, c in enumerate(robot.coordinates):
+        spec = robot.model.limits.get(c)
+        if spec is not None and spec.lower is not None:
+            lower[k], upper[k] = spec.lower, spec.upper
+    return lower, upper
+
+
+def _empty_result(robot, name, method, backend, message) -> SimulationResult:
+    n = robot.dof
+    z, z1 = np.zeros((0, n)), np.zeros(0)
+    return SimulationResult(
+        model=robot.name,
+        controller=name,
+        coordinates=robot.coordinates,
+        t=z1,
+        q=z,
+        qd=z.copy(),
+        qdd=z.copy(),
+        tau=z.copy(),
+        tool=np.zeros((0, 4, 4)),
+        kinetic=z1.copy(),
+        potential=z1.copy(),
+        work=z1.copy(),
+        status="failed",
+        message=message,
+        method=method,
+        backend=backend,
+    )
+
+
+def simulate(
+    robot,
+    t_final: float,
+    controller=None,
+    *,
+    q0=None,
+    qd0=None,
+    method: str = "RK45",
+    dt: float = 0.01,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    reference=None,
+    backend: str = "numpy",
+    saturation: str = "effort",
+    on_joint_limit: str = "record",
+    progress=None,
+) -> SimulationResult:
+    """Integrate B(q) qdd + C(q, qd) qd + g(q) = tau with tau from a controller.
+
+    Parameters
+    ----------
+    robot : Robot
+    t_final : float
+        End time, s (the run starts at t = 0).
+    controller : callable ``(t, q, qd) -> tau``, optional
+        ``tau`` of shape (dof,). Default: zero torque (free motion). Built-in controllers are in
+        :mod:`dhdyn.simulation.control`.
+    q0, qd0 : array_like, shape (dof,), optional
+        Initial state; default ``q0`` is the reference at t = 0 if there is one, else zeros;
+        default ``qd0`` likewise, else zeros.
+    method : {"RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA", "rk4"}
+        scipy's adaptive integrators, or the classical fixed-step Runge-Kutta of order 4 with
+        step ``dt`` (as a real-time controller's loop would run).
+    dt : float
+        Sampling interval of the result, s; for ``"rk4"`` also the integration step (the last
+        step is shortened to end at ``t_final``).
+    rtol, atol : float
+        Tolerances of the adaptive integrators.
+    reference : Reference, optional
+        Recorded in the result (default: the controller's ``reference`` attribute, if any).
+    backend : {"numpy", "compiled", "auto"}
+        Forward dynamics through NumPy, the compiled C path (:func:`dhdyn.compile`), or the
+        compiled path when it can be built and NumPy otherwise.
+    saturation : {"effort", "none"}
+        Clip the controller's torques at the robot file's effort limits, or not.
+    on_joint_limit : {"record", "stop"}
+        Position limits of the file: record the first sample outside each (``limit_events``),
+        or end the run there with status ``"joint-limit"``.
+    progress : callable ``(fraction, t)``, optional
+        Called after each integrator step.
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    dhdyn.SimulationError
+        For a bad initial state or option, or when the controller raises or returns a wrong
+        shape or NaN, or the dynamics fail; the message names the time and integrator step,
+        and ``error.result`` holds the samples computed up to then.
+    dhdyn.CompilerError
+        For ``backend="compiled"`` when the compiled path cannot be built.
+
+    Examples
+    --------
+    >>> import dhdyn
+    >>> from dhdyn.simulation import GravityCompensation
+    >>> robot = dhdyn.load("planar-2r")
+    >>> res = dhdyn.simulate(robot, 0.1, GravityCompensation(robot), q0=[0.3, -0.2])
+    >>> res.q.shape, bool(abs(res.q - [0.3, -0.2]).max() < 1e-9)
+    ((11, 2), True)
+    """
+    started = time.perf_counter()
+    name = getattr(controller, "name", None) or getattr(controller, "__name__", "custom")
+    if controller is None:
+        controller, name = FreeMotion(robot), "free"
+    if reference is None:
+        reference = getattr(controller, "reference", None)
+    dof = robot.dof
+    try:
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+        if saturation not in SATURATIONS:
+            raise ValueError(
+                f"saturation must be one of {', '.join(SATURATIONS)}; got {saturation!r}"
+            )
+        if on_joint_limit not in JOINT_LIMIT_MODES:
+            raise ValueError(
+                f"on_joint_limit must be one of {', '.join(JOINT_LIMIT_MODES)}; "
+                f"got {on_joint_limit!r}"
+            )
+        if not callable(controller):
+            raise ValueError(f"controller must be a callable (t, q, qd) -> tau, got {controller!r}")
+        t_final = float(t_final)
+        if not (np.isfinite(t_final) and t_final > 0):
+            raise ValueError(f"t_final must be a positive number of seconds, got {t_final}")
+        dt = float(dt)
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a positive number of seconds, got {dt}")
+        r_q, r_qd = np.zeros(dof), np.zeros(dof)
+        if reference is not None:
+            r_q, r_qd, _ = reference.evaluate(0.0)
+        q0 = _check_initial("q0", r_q if q0 is None else q0, dof)
+        qd0 = _check_initial("qd0", r_qd if qd0 is None else qd0, dof)
+        fd, note = forward_dynamics_backend(robot, backend)
+    except CompilerError:
+        raise  # backend="compiled" was asked for and cannot be had: say so as it is
+    except ValueError as exc:
+        result = _empty_result(robot, name, method, backend, str(exc))
+        raise SimulationError(f"{robot.name}: {exc}", result) from exc
+
+    effort = _effort_limits(robot) if saturation == "effort" else np.full(dof, np.inf)
+    lower, upper = _position_limits(robot)
+
+    def torque(t, q, qd):
+        try:
+            tau = controller(t, q.copy(), qd.copy())
+        except Exception as exc:  # a user's controller: any failure ends the run, reported
+            raise _StepError(t, f"controller {name!r} raised {type(exc).__name__}: {exc}") from exc
+        try:
+            tau = np.asarray(tau, dtype=float)
+        except (TypeError, ValueError):
+            raise _StepError(t, f"controller {name!r} returned {tau!r}, not numbers") from None
+        if tau.shape != (dof,):
+            raise _StepError(t, f"controller {name!r} returned shape {tau.shape}, not ({dof},)")
+        if not np.all(np.isfinite(tau)):
+            raise _StepError(t, f"controller {name!r} returned NaN or inf: tau = {tau}")
+        return np.clip(tau, -effort, effort)
+
+    def rhs(t, x):
+        q, qd = x[:dof], x[dof : 2 * dof]
+        tau = torque(t, q, qd)
+        try:
+            qdd = fd(q, qd, tau)
+        except (DhdynError, np.linalg.LinAlgError) as exc:
+            raise _StepError(t, f"forward dynamics failed: {exc}") from None
+        if not np.all(np.isfinite(qdd)):
+            raise _StepError(t, f"forward dynamics gave NaN or inf at q = {q}, qd = {qd}")
+        return np.concatenate([qd, qdd, [tau @ qd]])
+
+    x0 = np.concatenate([q0, qd0, [0.0]])
+    grid = np.linspace(0.0, t_final, int(np.ceil(t_final / dt - 1e-9)) + 1)
+    samples_t, samples_x = [0.0], [x0]
+    failure, status, message, nfev, steps = None, "success", "", 0, 0
+    limit_hit = None
+
+    def outside(x):
+        q = x[:dof]
+        return np.flatnonzero((q < lower) | (q > upper))
+
+    if method == "rk4":
+        x = x0
+        for k in range(1, grid.shape[0]):
+            t0, h = grid[k - 1], grid[k] - grid[k - 1]
+            try:
+                k1 = rhs(t0, x)
+                k2 = rhs(t0 + h / 2, x + h / 2 * k1)
+                k3 = rhs(t0 + h / 2, x + h / 2 * k2)
+                k4 = rhs(t0 + h, x + h * k3)
+            except _StepError as exc:
+                failure, steps = exc, k
+                break
+            nfev += 4
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            samples_t.append(grid[k])
+            samples_x.append(x)
+            if on_joint_limit == "stop" and outside(x).size:
+                limit_hit = (grid[k], outside(x))
+                break
+            if progress is not None:
+                progress(grid[k] / t_final, grid[k])
+    else:
+        try:
+            solver = ADAPTIVE[method](rhs, 0.0, x0, t_final, rtol=rtol, atol=atol)
+        except _StepError as exc:
+            failure = exc
+            solver = None
+        next_sample = 1
+        while solver is not None and solver.status == "running":
+            steps += 1
+            t_old = solver.t
+            try:
+                message = solver.step() or ""
+            except _StepError as exc:
+                failure = exc
+                break
+            if solver.status == "failed":
+                failure = _StepError(solver.t, f"the integrator failed: {message}")
+                break
+            dense = solver.dense_output()
+            stop = next_sample
+            while stop < grid.shape[0] and grid[stop] <= solver.t + 1e-12 * t_final:
+                stop += 1
+            for tk in grid[next_sample:stop]:
+                samples_t.append(float(tk))
+                samples_x.append(dense(min(tk, solver.t)))
+            next_sample = stop
+            if on_joint_limit == "stop" and outside(solver.y).size:
+                limit_hit = _locate_limit(dense, t_old, solver.t, dof, lower, upper)
+                samples_t.append(limit_hit[0])
+                samples_x.append(dense(limit_hit[0]))
+                break
+            if progress is not None:
+                progress(solver.t / t_final, solver.t)
+        nfev = solver.nfev if solver is not None else 0
+
+    if limit_hit is not None:
+        status = "joint-limit"
+        t_hit, which = limit_hit
+        names = ", ".join(robot.coordinates[k] for k in which)
+        message = f"stopped at t = {t_hit:.6g} s: {names} reached its position limit"
+    elif failure is None:
+        message = note or message or "integration finished"
+
+    result = _assemble(
+        robot,
+        name,
+        controller,
+        reference,
+        np.array(samples_t),
+        np.array(samples_x),
+        method,
+        fd.name,
+        nfev,
+        started,
+        status,
+        message,
+        lower,
+        upper,
+        effort,
+        torque,
+    )
+    if failure is not None:
+        result.status = "failed"
+        result.message = (
+            f"{robot.name}: simulation stopped at t = {failure.t:.6g} s (integrator step {steps}): "
+            f"{failure.what}"
+        )
+        raise SimulationError(result.message, result)
+    return result
+
+
+def _locate_limit(dense, t_old, t_new, dof, lower, upper):
+    """First time in [t_old, t_new] at which a coordinate leaves its range (bisection)."""
+
+    def out(t):
+        q = dense(t)[:dof]
+        return np.flatnonzero((q < lower) | (q > upper))
+
+    a, b = t_old, t_new
+    for _ in range(60):
+        m = 0.5 * (a + b)
+        if out(m).size:
+            b = m
+        else:
+            a = m
+    return b, out(b)
+
+
+def _assemble(
+    robot,
+    name,
+    controller,
+    reference,
+    t,
+    x,
+    method,
+    backend,
+    nfev,
+    started,
+    status,
+    message,
+    lower,
+    upper,
+    effort,
+    torque,
+) -> SimulationResult:
+    dof = robot.dof
+    x = x.reshape(-1, 2 * dof + 1)
+    q, qd, work = x[:, :dof], x[:, dof : 2 * dof], x[:, -1]
+    tau = np.full_like(q, np.nan)
+    batch = getattr(controller, "batch", None)
+    if batch is not None and t.shape[0]:
+        tau = np.clip(np.asarray(batch(t, q, qd), dtype=float).reshape(q.shape), -effort, effort)
+    else:
+        for k in range(t.shape[0]):
+            try:
+                tau[k] = torque(t[k], q[k], qd[k])
+            except _StepError:
+                break  # samples after a failing controller call keep NaN torques
+    good = np.all(np.isfinite(tau), axis=1)
+    qdd = np.full_like(q, np.nan)
+    if good.any():
+        qdd[good] = robot.forward_dynamics(q[good], qd[good], tau[good])
+    refs = (None, None, None)
+    if reference is not None and t.shape[0]:
+        refs = tuple(np.asarray(a, dtype=float) for a in reference.evaluate(t))
+    rcm = None
+    if robot.model.rcm is not None and t.shape[0]:
+        from dhdyn.kinematics.rcm import rcm_error
+
+        rcm = rcm_error(robot, q)
+    empty = t.shape[0] == 0
+    events = []
+    for k, c in enumerate(robot.coordinates):
+        for side, hit in (("lower", q[:, k] < lower[k]), ("upper", q[:, k] > upper[k])):
+            if hit.any():
+                events.append((float(t[np.argmax(hit)]), c, side))
+    events.sort()
+    return SimulationResult(
+        model=robot.name,
+        controller=name,
+        coordinates=robot.coordinates,
+        t=t,
+        q=q,
+        qd=qd,
+        qdd=qdd,
+        tau=tau,
+        tool=np.zeros((0, 4, 4)) if empty else robot.forward_kinematics(q),
+        kinetic=np.zeros(0) if empty else robot.kinetic_energy(q, qd),
+        potential=np.zeros(0) if empty else robot.potential_energy(q),
+        work=work,
+        q_ref=refs[0],
+        qd_ref=refs[1],
+        qdd_ref=refs[2],
+        rcm_error=rcm,
+        status=status,
+        message=message,
+        method=method,
+        backend=backend,
+        nfev=int(nfev),
+        wall_time=time.perf_counter() - started,
+        limit_events=events,
+    )
