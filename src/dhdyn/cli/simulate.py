@@ -1,0 +1,215 @@
+"""``dhdyn simulate MODEL``: run a controller, write plots, an animation and the run data."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dhdyn.cli.common import (
+    add_constants_option,
+    add_model_argument,
+    parse_constants,
+    progress,
+    table,
+)
+from dhdyn.robot import load
+
+DESCRIPTION = """\
+Simulate a model under one of the built-in controllers: integrate the forward dynamics,
+then write the plots (positions, velocities, torques, tracking error, RCM error, energy
+balance), an animation of the arm and the run data (run.npz, run.csv) into DIR, and print
+a summary. The reference (for pd and computed-torque) starts at the initial pose.
+
+examples:
+  dhdyn simulate davinci-xi
+  dhdyn simulate davinci-xi --controller pd --reference sine --t-final 4
+  dhdyn simulate puma560 --controller gravity --no-animation -o /tmp/puma
+"""
+
+CONTROLLER_NAMES = ("free", "gravity", "pd", "computed-torque")
+
+
+def register(subparsers):
+    parser = subparsers.add_parser(
+        "simulate",
+        help="simulate a controller and write plots, an animation and the run data",
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_model_argument(parser)
+    add_constants_option(parser)
+    parser.add_argument(
+        "--controller",
+        choices=CONTROLLER_NAMES,
+        default="computed-torque",
+        help="control law (default: computed-torque)",
+    )
+    parser.add_argument(
+        "--reference",
+        choices=("quintic", "sine"),
+        default="quintic",
+        help="reference for pd and computed-torque (default: quintic)",
+    )
+    parser.add_argument(
+        "--t-final", type=float, default=2.0, metavar="T", help="simulated time in s (default: 2)"
+    )
+    parser.add_argument(
+        "--dt", type=float, default=0.01, help="sampling interval in s (default: 0.01)"
+    )
+    parser.add_argument(
+        "--method",
+        default="RK45",
+        help="RK45 (default), RK23, DOP853, Radau, BDF, LSODA or rk4 (fixed step dt)",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=("auto", "numpy", "compiled"),
+        default="auto",
+        help="forward dynamics: compiled C when it can be built (auto, default)",
+    )
+    parser.add_argument(
+        "--q0", nargs="+", type=float, metavar="Q", help="initial configuration (default: zeros)"
+    )
+    parser.add_argument(
+        "-o", "--output", metavar="DIR", help="output folder (default: ./dhdyn-out/MODEL/sim/)"
+    )
+    parser.add_argument("--no-animation", action="store_true", help="skip the GIF animation")
+    parser.add_argument(
+        "--frames", type=int, default=40, help="frames of the animation (default: 40)"
+    )
+    parser.set_defaults(func=run)
+
+
+def default_goal(robot, q0: np.ndarray) -> np.ndarray:
+    """A point-to-point goal inside the position limits: 70 % of the way to the upper limit,
+    or +0.5 rad / +0.1 m where the file gives no limits."""
+    from dhdyn.viz.plots import coordinate_kinds
+
+    goal = q0.copy()
+    for k, (c, kind) in enumerate(zip(robot.coordinates, coordinate_kinds(robot), strict=True)):
+        spec = robot.model.limits.get(c)
+        if spec is not None and spec.upper is not None:
+            goal[k] = q0[k] + 0.7 * (spec.upper - q0[k])
+        else:
+            goal[k] = q0[k] + (0.1 if kind == "prismatic" else 0.5)
+    return goal
+
+
+def make_reference(kind: str, robot, q0: np.ndarray, t_final: float):
+    from dhdyn.simulation import Quintic, Sinusoid
+
+    goal = default_goal(robot, q0)
+    if kind == "quintic":
+        return Quintic(q0, goal, duration=0.75 * t_final)
+    # a sine through q0 with half the quintic's amplitude, one period per 2 s
+    return Sinusoid(q0, 0.5 * (goal - q0), frequency=0.5)
+
+
+class _Bar:
+    """A one-line progress display on stderr."""
+
+    def __init__(self, stream=None, width: int = 30):
+        self.stream = stream or sys.stderr
+        self.width = width
+        self.last = -1
+
+    def __call__(self, fraction: float, t: float) -> None:
+        filled = int(round(self.width * min(max(fraction, 0.0), 1.0)))
+        if filled == self.last:
+            return
+        self.last = filled
+        bar = "#" * filled + "." * (self.width - filled)
+        print(f"\r  integrating [{bar}] t = {t:6.3f} s", end="", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        print("", file=self.stream, flush=True)
+
+
+def run(args) -> int:
+    from dhdyn.errors import SimulationError
+    from dhdyn.simulation import make_controller, simulate
+    from dhdyn.viz.plots import plot_run
+
+    robot = load(args.model, constants=parse_constants(args.set))
+    if args.t_final is None or not args.t_final > 0:
+        raise ValueError(f"--t-final must be positive, got {args.t_final}")
+    q0 = np.zeros(robot.dof) if args.q0 is None else np.asarray(args.q0, dtype=float)
+    if q0.shape != (robot.dof,):
+        raise ValueError(
+            f"--q0 takes {robot.dof} numbers ({', '.join(robot.coordinates)}), got {q0.size}"
+        )
+    reference = None
+    if args.controller in ("pd", "computed-torque"):
+        reference = make_reference(args.reference, robot, q0, args.t_final)
+    controller = make_controller(args.controller, robot, reference=reference)
+    out = Path(args.output) if args.output else Path("dhdyn-out") / robot.name / "sim"
+    out.mkdir(parents=True, exist_ok=True)
+
+    print(
+        f"{robot.name}: {args.controller} control for {args.t_final:g} s "
+        f"({args.method}, backend {args.backend})"
+    )
+    bar = _Bar()
+    started = time.perf_counter()
+    try:
+        result = simulate(
+            robot,
+            args.t_final,
+            controller,
+            q0=q0,
+            method=args.method,
+            dt=args.dt,
+            backend=args.backend,
+            progress=bar,
+        )
+    except SimulationError as exc:
+        bar.close()
+        if exc.result is not None and len(exc.result.t):
+            exc.result.save(out / "run.npz")
+        raise
+    bar.close()
+    sim_time = time.perf_counter() - started
+    with progress("writing run data"):
+        result.save(out / "run.npz")
+        result.save(out / "run.csv")
+    with progress("drawing plots"):
+        written = plot_run(result, robot, out)
+    if not args.no_animation:
+        from dhdyn.viz.animate import animate_run
+
+        with progress(f"animating ({args.frames} frames)"):
+            written.append(animate_run(result, robot, out / "animation.gif", frames=args.frames))
+    total = time.perf_counter() - started
+
+    print()
+    print(table(["quantity", "value"], summary_rows(result, sim_time, total), "lr"))
+    print(f"\nwritten to {out}/: " + ", ".join(p.name for p in written) + ", run.npz, run.csv")
+    return 0
+
+
+def summary_rows(result, sim_time: float, total: float) -> list[tuple[str, str]]:
+    rows = [
+        ("status", result.status),
+        ("samples", str(len(result.t))),
+        ("backend", result.backend),
+        ("dynamics evaluations", str(result.nfev)),
+    ]
+    if result.tracking_error is not None:
+        final = np.abs(result.tracking_error[-1])
+        rows.append(("final tracking error (max over coordinates)", f"{final.max():.3e}"))
+        rows.append(("max tracking error", f"{np.abs(result.tracking_error).max():.3e}"))
+    if result.rcm_error is not None:
+        rows.append(("max RCM error (m)", f"{np.max(result.rcm_error):.3e}"))
+    scale = max(float(np.max(np.abs(result.energy))), float(np.max(np.abs(result.work))), 1e-12)
+    drift = float(np.max(np.abs(result.energy_balance_error)))
+    rows.append(("energy balance |E - E0 - W| max (J)", f"{drift:.3e}"))
+    rows.append(("  relative to max(|E|, |W|)", f"{drift / scale:.3e}"))
+    for t, c, side in result.limit_events:
+        rows.append((f"left {side} position limit of {c}", f"t = {t:.3f} s"))
+    rows.append(("simulation wall time (s)", f"{sim_time:.2f}"))
+    rows.append(("total wall time (s)", f"{total:.2f}"))
+    return rows

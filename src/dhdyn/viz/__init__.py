@@ -1,0 +1,1 @@
+"""Pictures: the arm in 3-D, plots of simulated runs, animations (matplotlib, Agg backend)."""

@@ -1,0 +1,206 @@
+"""Plots of a simulated run (PNG): positions, rates, torques, tracking and RCM errors, energy."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+REFERENCE_STYLE = {"color": "black", "ls": "--", "lw": 1.2}
+LIMIT_STYLE = {"color": "#9e9e9e", "ls": ":", "lw": 1.2}
+DPI = 110
+
+
+def coordinate_kinds(robot) -> list[str]:
+    """``"prismatic"`` for a coordinate that drives a prismatic row, else ``"revolute"``."""
+    J = robot.model.coupling.J
+    kinds = []
+    for k in range(robot.dof):
+        prismatic = any(
+            J[i, k] != 0 and j.type.value == "prismatic" for i, j in enumerate(robot.joints)
+        )
+        kinds.append("prismatic" if prismatic else "revolute")
+    return kinds
+
+
+def _units(robot, quantity: str) -> list[str]:
+    table = {
+        "position": ("rad", "m"),
+        "velocity": ("rad/s", "m/s"),
+        "torque": ("N m", "N"),
+    }
+    rev, pri = table[quantity]
+    return [pri if k == "prismatic" else rev for k in coordinate_kinds(robot)]
+
+
+def _title(result, what: str) -> str:
+    return f"{result.model}: {what}  (controller: {result.controller})"
+
+
+def _stack(result, height=1.9):
+    n = result.dof
+    fig, axes = plt.subplots(
+        n, 1, figsize=(8, 1.2 + height * n), dpi=DPI, sharex=True, squeeze=False
+    )
+    return fig, axes[:, 0]
+
+
+def _finish(fig, axes, path) -> Path:
+    axes[-1].set_xlabel("time t (s)")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
+
+
+def _limits(robot, name: str):
+    return robot.model.limits.get(name)
+
+
+def _limit_lines(ax, values, label: str) -> None:
+    """Dotted lines at limits that lie in view; the legend says when they are off scale.
+
+    The axis is never stretched to a limit far from the data (it would flatten the curves).
+    """
+    lo, hi = ax.get_ylim()
+    shown = [v for v in values if lo <= v <= hi]
+    for v in shown:
+        ax.axhline(v, **LIMIT_STYLE)
+    ax.plot([], [], **LIMIT_STYLE, label=label if shown else f"{label} (off scale)")
+    ax.set_ylim(lo, hi)
+
+
+def plot_positions(result, robot, path) -> Path:
+    """Coordinates q(t) with the reference and the position limits."""
+    fig, axes = _stack(result)
+    for k, (ax, c, unit) in enumerate(
+        zip(axes, result.coordinates, _units(robot, "position"), strict=True)
+    ):
+        ax.plot(result.t, result.q[:, k], lw=1.8, label=f"{c} (simulated)")
+        if result.q_ref is not None:
+            ax.plot(result.t, result.q_ref[:, k], **REFERENCE_STYLE, label=f"{c} (reference)")
+        spec = _limits(robot, c)
+        if spec is not None and spec.lower is not None:
+            _limit_lines(
+                ax,
+                (spec.lower, spec.upper),
+                f"position limits [{spec.lower:g}, {spec.upper:g}] {unit}",
+            )
+        ax.set_ylabel(f"{c} ({unit})")
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(_title(result, "joint positions"))
+    return _finish(fig, axes, path)
+
+
+def plot_velocities(result, robot, path) -> Path:
+    """Rates qd(t) with the reference rates."""
+    fig, axes = _stack(result)
+    for k, (ax, c, unit) in enumerate(
+        zip(axes, result.coordinates, _units(robot, "velocity"), strict=True)
+    ):
+        ax.plot(result.t, result.qd[:, k], lw=1.8, color="C1", label=f"d{c}/dt (simulated)")
+        if result.qd_ref is not None:
+            ax.plot(result.t, result.qd_ref[:, k], **REFERENCE_STYLE, label=f"d{c}/dt (reference)")
+        ax.set_ylabel(f"d{c}/dt ({unit})")
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(_title(result, "joint velocities"))
+    return _finish(fig, axes, path)
+
+
+def plot_torques(result, robot, path) -> Path:
+    """Generalized forces tau(t) (after saturation) with the effort limits."""
+    fig, axes = _stack(result)
+    for k, (ax, c, unit) in enumerate(
+        zip(axes, result.coordinates, _units(robot, "torque"), strict=True)
+    ):
+        ax.plot(result.t, result.tau[:, k], lw=1.8, color="C2", label=f"tau {c}")
+        spec = _limits(robot, c)
+        if spec is not None and spec.effort is not None:
+            _limit_lines(ax, (-spec.effort, spec.effort), f"effort limit +-{spec.effort:g} {unit}")
+        ax.set_ylabel(f"tau {c} ({unit})")
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(_title(result, "generalized forces"))
+    return _finish(fig, axes, path)
+
+
+def plot_tracking_error(result, robot, path) -> Path:
+    """Tracking error q_ref - q per coordinate."""
+    if result.q_ref is None:
+        raise ValueError("the run has no reference, so no tracking error to plot")
+    fig, axes = _stack(result)
+    err = result.tracking_error
+    for k, (ax, c, unit) in enumerate(
+        zip(axes, result.coordinates, _units(robot, "position"), strict=True)
+    ):
+        ax.plot(result.t, err[:, k], lw=1.8, color="C3", label=f"{c}_ref - {c}")
+        ax.axhline(0.0, color="black", lw=0.6)
+        ax.set_ylabel(f"error ({unit})")
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(_title(result, "tracking error"))
+    return _finish(fig, axes, path)
+
+
+def plot_rcm_error(result, robot, path) -> Path:
+    """Distance of the tool axis from the RCM point over time (log scale)."""
+    if result.rcm_error is None:
+        raise ValueError(f"{result.model} has no remote centre of motion, so no RCM error to plot")
+    fig, ax = plt.subplots(figsize=(8, 3.6), dpi=DPI)
+    floor = 1e-18  # exact zeros have no logarithm
+    ax.semilogy(
+        result.t,
+        np.maximum(result.rcm_error, floor),
+        lw=1.8,
+        color="C4",
+        label="distance of the tool axis from the RCM point",
+    )
+    ax.axhline(np.finfo(float).eps, **LIMIT_STYLE, label="machine epsilon (2.2e-16)")
+    ax.set_ylabel("RCM error (m)")
+    ax.set_ylim(floor, max(1e-12, 10 * float(np.nanmax(result.rcm_error, initial=floor))))
+    ax.legend(loc="upper left", fontsize=8)
+    fig.suptitle(_title(result, "remote centre of motion error"))
+    return _finish(fig, [ax], path)
+
+
+def plot_energy(result, robot, path) -> Path:
+    """Kinetic, potential and total energy with the work of tau, and the balance E - E0 - W."""
+    fig, (ax, bx) = plt.subplots(
+        2, 1, figsize=(8, 6.2), dpi=DPI, sharex=True, gridspec_kw={"height_ratios": [2, 1]}
+    )
+    e0 = result.energy[0] if len(result.t) else 0.0
+    ax.plot(result.t, result.kinetic, lw=1.6, label="kinetic T")
+    ax.plot(result.t, result.potential, lw=1.6, label="potential U")
+    ax.plot(result.t, result.energy, lw=2.2, color="black", label="total E = T + U")
+    ax.plot(result.t, e0 + result.work, lw=1.6, ls="--", color="C3", label="E(0) + work of tau")
+    ax.set_ylabel("energy (J)")
+    ax.legend(loc="best", fontsize=8)
+    bx.plot(result.t, result.energy_balance_error, lw=1.6, color="C3")
+    bx.axhline(0.0, color="black", lw=0.6)
+    bx.set_ylabel("E - E(0) - W (J)")
+    bx.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
+    fig.suptitle(_title(result, "energy balance"))
+    return _finish(fig, [ax, bx], path)
+
+
+def plot_run(result, robot, directory) -> list[Path]:
+    """Every plot that applies to the run, as PNGs in ``directory``; returns their paths."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    out = [
+        plot_positions(result, robot, directory / "positions.png"),
+        plot_velocities(result, robot, directory / "velocities.png"),
+        plot_torques(result, robot, directory / "torques.png"),
+    ]
+    if result.q_ref is not None:
+        out.append(plot_tracking_error(result, robot, directory / "tracking_error.png"))
+    if result.rcm_error is not None:
+        out.append(plot_rcm_error(result, robot, directory / "rcm_error.png"))
+    out.append(plot_energy(result, robot, directory / "energy.png"))
+    return out

@@ -1,0 +1,84 @@
+"""Plots and animation of a simulated run are written and show something."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import dhdyn
+from dhdyn.simulation import ComputedTorque, Quintic
+from dhdyn.viz.animate import animate_run
+from dhdyn.viz.plots import coordinate_kinds, plot_rcm_error, plot_run, plot_tracking_error
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return dhdyn.load("davinci-xi")
+
+
+@pytest.fixture(scope="module")
+def run(robot):
+    ref = Quintic([0.0, 0.0, 0.0], [0.4, 0.3, 0.1], duration=0.1)
+    return dhdyn.simulate(robot, 0.12, ComputedTorque(robot, ref), dt=0.01, rtol=1e-6, atol=1e-8)
+
+
+def test_every_plot_is_written(run, robot, tmp_path, picture):
+    paths = plot_run(run, robot, tmp_path / "plots")
+    names = [p.name for p in paths]
+    assert names == [
+        "positions.png",
+        "velocities.png",
+        "torques.png",
+        "tracking_error.png",
+        "rcm_error.png",
+        "energy.png",
+    ]
+    for p in paths:
+        picture(p)
+
+
+def test_plots_that_do_not_apply_are_refused(robot, tmp_path):
+    res = dhdyn.simulate(robot, 0.02, dt=0.01)
+    with pytest.raises(ValueError, match="no reference"):
+        plot_tracking_error(res, robot, tmp_path / "e.png")
+    puma = dhdyn.load("puma560")
+    res = dhdyn.simulate(puma, 0.01, dt=0.01, rtol=1e-6, atol=1e-8)
+    with pytest.raises(ValueError, match="puma560 has no remote centre of motion"):
+        plot_rcm_error(res, puma, tmp_path / "r.png")
+    assert [p.name for p in plot_run(res, puma, tmp_path)] == [
+        "positions.png",
+        "velocities.png",
+        "torques.png",
+        "energy.png",
+    ]
+
+
+def test_coordinate_kinds(robot):
+    assert coordinate_kinds(robot) == ["revolute", "revolute", "prismatic"]
+
+
+def test_gif_animation(run, robot, tmp_path, picture):
+    path = animate_run(run, robot, tmp_path / "arm.gif", frames=3, dpi=60)
+    with Image.open(path) as im:
+        assert im.format == "GIF" and im.n_frames == 3
+        frames = []
+        for k in range(im.n_frames):
+            im.seek(k)
+            frames.append(np.asarray(im.convert("RGB"), dtype=float))
+            im.convert("RGB").save(tmp_path / f"frame{k}.png")
+            picture(tmp_path / f"frame{k}.png", min_size=(300, 300))
+    assert np.abs(frames[0] - frames[-1]).max() > 0  # the arm moved
+
+
+def test_animation_errors(run, robot, tmp_path, monkeypatch):
+    with pytest.raises(ValueError, match="written as .gif or .mp4"):
+        animate_run(run, robot, tmp_path / "arm.avi")
+    monkeypatch.setattr("dhdyn.viz.animate.shutil.which", lambda name: None)
+    with pytest.raises(ValueError, match="MP4 needs ffmpeg"):
+        animate_run(run, robot, tmp_path / "arm.mp4")
+    empty = dhdyn.simulate(robot, 0.01, dt=0.01)
+    empty.t = empty.t[:0]
+    with pytest.raises(ValueError, match="no samples"):
+        animate_run(empty, robot, tmp_path / "arm.gif")
+    assert np.isfinite(run.q).all()
