@@ -45,14 +45,6 @@ ROBOTS = ("puma560", "davinci-xi")
 QUICK_ROBOTS = ("planar-2r",)
 """A smoke run: building the compiled path of the PUMA takes a minute, of the planar 2R seconds."""
 QUANTITIES = ("inverse dynamics", "mass matrix", "gravity", "Coriolis matrix", "forward dynamics")
-PEERS = (
-    "dhdyn NumPy",
-    "dhdyn compiled",
-    "Pinocchio",
-    "Pinocchio (parallel)",
-    "Pinocchio (mimic)",
-    "Robotics Toolbox",
-)
 CHECK_RTOL = 1e-9
 N_BATCH = 10_000
 N_BATCH_QUICK = 50
@@ -189,21 +181,8 @@ def pinocchio_impls(robot, urdf_path: str, doc) -> list[Impl]:
         )
     out.append(Impl("Pinocchio", single, {k: _loop(f) for k, f in single.items()}, note))
     if P.identity:
-        threads = os.cpu_count() or 1
-        pool = pin.ModelPool(model, threads)
-        parallel = {
-            "inverse dynamics": lambda Q, QD, X: (
-                pin.rneaInParallel(threads, pool, Q.T, QD.T, X.T).T
-            ),
-            "forward dynamics": lambda Q, QD, X: pin.abaInParallel(threads, pool, Q.T, QD.T, X.T).T,
-        }
-        out.append(
-            Impl(
-                "Pinocchio (parallel)",
-                batch=parallel,
-                note=f"batch calls pin.rneaInParallel / pin.abaInParallel, {threads} threads",
-            )
-        )
+        for threads in sorted({1, os.cpu_count() or 1}):
+            out.append(_parallel_impl(pin, model, threads))
     if doc.mimics:
         mm = pin.buildModelFromUrdf(urdf_path, mimic=True)
         mm.gravity.linear = np.asarray(robot.gravity)
@@ -224,6 +203,20 @@ def pinocchio_impls(robot, urdf_path: str, doc) -> list[Impl]:
             )
         )
     return out
+
+
+def _parallel_impl(pin, model, threads: int) -> Impl:
+    """Pinocchio's batched calls (OpenMP over a pool of model/data pairs)."""
+    pool = pin.ModelPool(model, threads)
+    batch = {
+        "inverse dynamics": lambda Q, QD, X: pin.rneaInParallel(threads, pool, Q.T, QD.T, X.T).T,
+        "forward dynamics": lambda Q, QD, X: pin.abaInParallel(threads, pool, Q.T, QD.T, X.T).T,
+    }
+    return Impl(
+        f"Pinocchio (parallel, {threads} thread{'s' if threads > 1 else ''})",
+        batch=batch,
+        note=f"batches through pin.rneaInParallel / pin.abaInParallel with {threads} thread(s)",
+    )
 
 
 def toolbox_impl(robot, doc) -> Impl:
@@ -581,13 +574,13 @@ def _pin_best(rows: list[Row], robot: str, mode: str, quantity: str) -> float | 
 
 
 def results_table(rows: list[Row], robot: str, mode: str, peers: list[str], n_batch: int):
-    """Markdown lines of one table, and its footnotes (why a peer was not timed)."""
-    lines = ["| quantity | " + " | ".join(peers) + " |", "|" + "---|" * (len(peers) + 1)]
+    """Markdown lines of one table (a row per peer, a column per quantity) and its footnotes."""
+    lines = ["| peer | " + " | ".join(QUANTITIES) + " |", "|" + "---|" * (len(QUANTITIES) + 1)]
     footnotes: list[str] = []
-    for quantity in QUANTITIES:
-        best = _pin_best(rows, robot, mode, quantity)
+    for peer in peers:
         cells = []
-        for peer in peers:
+        for quantity in QUANTITIES:
+            best = _pin_best(rows, robot, mode, quantity)
             row = _find(rows, robot, mode, quantity, peer)
             if row is None or row.status == "not offered":
                 cells.append("-")
@@ -603,7 +596,8 @@ def results_table(rows: list[Row], robot: str, mode: str, peers: list[str], n_ba
                 if mode == "batch" and row.states != n_batch:
                     text += f" on {row.states}"
                 cells.append(text)
-        lines.append(f"| {quantity} | " + " | ".join(cells) + " |")
+        if any(c != "-" for c in cells):
+            lines.append(f"| {peer} | " + " | ".join(cells) + " |")
     if footnotes:
         lines.append("")
         lines += [f"[{k}] {text}" + "  " for k, text in enumerate(footnotes, start=1)]
@@ -680,7 +674,7 @@ def target_lines(rows: list[Row], counts: dict) -> list[str]:
 
 
 def write_report(out: Path, info, rows, symbolic, counts, quick: bool, repeats: int, n_batch: int):
-    peers = [p for p in PEERS if any(r.peer == p for r in rows)]
+    peers = list(dict.fromkeys(r.peer for r in rows))
     lines = [
         "# dhdyn benchmarks",
         "",
@@ -766,7 +760,7 @@ def write_chart(out: Path, rows: list[Row]) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    peers = [p for p in PEERS if not p.startswith("Pinocchio") and any(r.peer == p for r in rows)]
+    peers = [p for p in dict.fromkeys(r.peer for r in rows) if not p.startswith("Pinocchio")]
     robots = list(dict.fromkeys(r.robot for r in rows))
     fig, axes = plt.subplots(len(robots), 2, figsize=(12, 3.6 * len(robots)), squeeze=False)
     colors = {
