@@ -19,6 +19,7 @@ COMMANDS = [
     "dhdyn.cli.models",
     "dhdyn.cli.show",
     "dhdyn.cli.check",
+    "dhdyn.cli.derive",
     "dhdyn.cli.simulate",
     "dhdyn.cli.export_urdf",
     "dhdyn.cli.export_fmu",

@@ -1,0 +1,290 @@
+"""Display forms of derived expressions: affordable simplification, shared subexpressions, LaTeX.
+
+The derivation keeps its expressions unexpanded, with subexpressions shared as Python objects
+(:mod:`dhdyn.dynamics.symbolic`). Printing such a tree writes every shared part out again: for
+``davinci-xi`` with all constants symbolic, ``str(tau)`` alone is 5 MB and takes minutes. The
+reports therefore
+
+* simplify an entry (:func:`display_form`) only when its tree is small (:data:`SIMPLIFY_NODES`),
+  keeping whichever form is smaller;
+* write small entries out in full and express the others through common subexpressions
+  ``x_0, x_1, ...`` (``sympy.cse``), which is linear in the size of the shared graph.
+
+Every choice depends on expression sizes only, never on a clock, so the same model always gives
+the same files.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping, Sequence
+
+import sympy as sp
+from sympy.simplify.fu import TR10i
+
+SIMPLIFY_NODES = 5000
+"""Trees up to this many nodes are simplified (g_1 of davinci-xi, 4630 nodes, collapses to 0)."""
+
+INLINE_NODES = 400
+"""Entries up to this many nodes are written out in full; larger ones go through ``cse``."""
+
+LINE_CHARS = 75
+"""Target width (plain-text characters) of one line when a long sum is broken over lines."""
+
+GREEK = {
+    "alpha",
+    "beta",
+    "gamma",
+    "delta",
+    "epsilon",
+    "zeta",
+    "eta",
+    "theta",
+    "iota",
+    "kappa",
+    "lambda",
+    "mu",
+    "nu",
+    "xi",
+    "omicron",
+    "pi",
+    "rho",
+    "sigma",
+    "tau",
+    "upsilon",
+    "phi",
+    "chi",
+    "psi",
+    "omega",
+    "Gamma",
+    "Delta",
+    "Theta",
+    "Lambda",
+    "Xi",
+    "Pi",
+    "Sigma",
+    "Phi",
+    "Psi",
+    "Omega",
+}
+
+_NAME = re.compile(r"^([A-Za-z]+?)(\d+)([A-Za-z]*)$")
+
+
+def tree_size(expr: sp.Basic, _memo: dict | None = None) -> int:
+    """Number of nodes of ``expr`` printed as a tree (shared parts counted each time).
+
+    Linear in the number of distinct objects: ``sp.count_ops`` walks the tree itself and takes
+    seconds on the large derivations.
+    """
+    memo = {} if _memo is None else _memo
+    stack = [expr]
+    while stack:
+        node = stack[-1]
+        if id(node) in memo:
+            stack.pop()
+            continue
+        pending = [a for a in node.args if id(a) not in memo]
+        if pending:
+            stack.extend(pending)
+            continue
+        memo[id(node)] = 1 + sum(memo[id(a)] for a in node.args)
+        stack.pop()
+    return memo[id(expr)]
+
+
+def operation_count(exprs: Sequence[sp.Expr]) -> int:
+    """Arithmetic operations to evaluate ``exprs`` once common subexpressions are shared."""
+    exprs = [e for e in exprs if e != 0]
+    if not exprs:
+        return 0
+    replacements, reduced = sp.cse(exprs, order="none")
+    return int(
+        sum(sp.count_ops(v) for _, v in replacements) + sum(sp.count_ops(e) for e in reduced)
+    )
+
+
+def display_form(expr: sp.Expr) -> sp.Expr:
+    """A smaller equal form of ``expr`` where one is affordable, otherwise ``expr`` itself.
+
+    Expand (products of sines and cosines of sums into products of single angles), reduce even
+    powers of sines with sin^2 = 1 - cos^2, expand again so that terms cancel, then recombine
+    sin(a)cos(b) + cos(a)sin(b) into sin(a + b) (``TR10i``) and pull out common factors. This
+    finds the textbook forms (B_11 of planar-2r: ``I1zz + ... + l1*l2*m2*cos(q2)``) about
+    twenty times faster than ``trigsimp``.
+    """
+    expr = sp.sympify(expr)
+    size = tree_size(expr)
+    if size <= 1 or size > SIMPLIFY_NODES:
+        return expr
+    candidate = sp.expand(sp.expand_trig(expr))
+    if tree_size(candidate) > 4 * size:
+        return expr
+    candidate = sp.expand(candidate.replace(_is_sine_power, _pythagoras))
+    candidate = sp.factor_terms(TR10i(candidate))
+    return candidate if tree_size(candidate) < size else expr
+
+
+def _is_sine_power(node) -> bool:
+    return node.is_Pow and isinstance(node.base, sp.sin) and node.exp.is_Integer and node.exp >= 2
+
+
+def _pythagoras(node):
+    angle, n = node.base.args[0], int(node.exp)
+    return sp.sin(angle) ** (n % 2) * (1 - sp.cos(angle) ** 2) ** (n // 2)
+
+
+def display_matrix(matrix: sp.Matrix) -> sp.Matrix:
+    """:func:`display_form` entry by entry (a symmetric matrix is simplified once per pair)."""
+    out = sp.zeros(*matrix.shape)
+    symmetric = matrix.is_square and all(
+        matrix[i, j] is matrix[j, i] or matrix[i, j] == matrix[j, i]
+        for i in range(matrix.rows)
+        for j in range(i)
+    )
+    for i in range(matrix.rows):
+        for j in range(matrix.cols):
+            if not (symmetric and j > i):
+                out[i, j] = display_form(matrix[i, j])
+    if symmetric:
+        for i in range(matrix.rows):
+            for j in range(i + 1, matrix.cols):
+                out[i, j] = out[j, i]
+    return out
+
+
+class SharedForms:
+    """Expressions written through common subexpressions where they are large.
+
+    Parameters
+    ----------
+    exprs : sequence of sympy.Expr
+        The expressions to show, in a fixed order.
+    reserved : set of str
+        Names already in use (coordinates, constants): subexpression names avoid them.
+
+    Attributes
+    ----------
+    subexpressions : list of (sympy.Symbol, sympy.Expr)
+        ``x_k = ...`` in evaluation order; each uses only symbols and earlier ``x``.
+    forms : list of sympy.Expr
+        One per input: the expression itself when small, otherwise in terms of the ``x_k``.
+    """
+
+    def __init__(self, exprs: Sequence[sp.Expr], reserved: set[str]):
+        prefix = "x"
+        while any(name.startswith(prefix) for name in reserved):
+            prefix += "x"
+        self.prefix = prefix
+        memo: dict = {}
+        large = [k for k, e in enumerate(exprs) if tree_size(e, memo) > INLINE_NODES]
+        self.forms = list(exprs)
+        self.subexpressions: list[tuple[sp.Symbol, sp.Expr]] = []
+        if large:
+            symbols = sp.numbered_symbols(prefix, real=True)
+            replacements, reduced = sp.cse([exprs[k] for k in large], symbols=symbols)
+            self.subexpressions = list(replacements)
+            for k, form in zip(large, reduced, strict=True):
+                self.forms[k] = form
+
+
+def latex_symbol_names(
+    coordinates: Sequence[str], constants: Sequence[str], extra: Sequence[str] = ()
+) -> dict[sp.Symbol, str]:
+    """LaTeX of the model's names: ``theta1_d`` -> ``\\dot{\\theta}_{1}``, ``I1xx`` -> ``I_{1,xx}``.
+
+    Returns a ``symbol_names`` mapping for :func:`sympy.latex` (real symbols, as in the model).
+    """
+    names: dict[sp.Symbol, str] = {}
+    for c in coordinates:
+        base = latex_name(c)
+        names[sp.Symbol(c, real=True)] = base
+        names[sp.Symbol(f"{c}_d", real=True)] = _accent("dot", base)
+        names[sp.Symbol(f"{c}_dd", real=True)] = _accent("ddot", base)
+    for c in list(constants) + list(extra):
+        names[sp.Symbol(c, real=True)] = latex_name(c)
+    return names
+
+
+def latex_name(name: str) -> str:
+    """``theta2`` -> ``\\theta_{2}``, ``c1x`` -> ``c_{1,x}``, ``gravity_y`` -> ``g_{y}``."""
+    if name.startswith("gravity_"):
+        return "g_{" + name[len("gravity_") :] + "}"
+    m = _NAME.match(name)
+    if m:
+        base, digits, rest = m.groups()
+        sub = f"{digits},{rest}" if rest else digits
+        return f"{_greek(base)}_{{{sub}}}"
+    if name in GREEK:
+        return _greek(name)
+    return sp.latex(sp.Symbol(name))
+
+
+def _greek(base: str) -> str:
+    return f"\\{base}" if base in GREEK else (base if len(base) == 1 else f"\\mathrm{{{base}}}")
+
+
+def _accent(kind: str, base: str) -> str:
+    head, sep, sub = base.partition("_")
+    return f"\\{kind}{{{head}}}{sep}{sub}"
+
+
+def latex_lines(
+    expr: sp.Expr, names: Mapping[sp.Symbol, str], width: int = LINE_CHARS
+) -> list[str]:
+    """LaTeX of ``expr``; a long sum is cut between terms into lines of about ``width`` characters.
+
+    Widths are measured on the plain-text form, which is close to the rendered width (the LaTeX
+    source of ``cos(theta1)`` is three times longer than what it shows).
+    """
+    if len(sp.sstr(expr)) <= width or not isinstance(expr, sp.Add):
+        return [to_latex(expr, names)]
+    lines: list[str] = []
+    current, current_width = "", 0
+    for term in expr.as_ordered_terms():
+        text = to_latex(term, names)
+        term_width = len(sp.sstr(term))
+        sign, body = ("-", text[1:].lstrip()) if text.startswith("-") else ("+", text)
+        if current and current_width + term_width > width:
+            lines.append(current)
+            current, current_width = "", 0
+        if current:
+            current += f" {sign} {body}"
+        else:
+            current = f"{sign} {body}" if lines or sign == "-" else body
+        current_width += term_width + 3
+    lines.append(current)
+    return lines
+
+
+def str_form(expr: sp.Expr) -> str:
+    """Plain infix syntax that :func:`dhdyn.model.expressions.parse_expression` reads back."""
+    return sp.sstr(expr, order="none")
+
+
+def decimal_form(expr: sp.Expr) -> sp.Expr:
+    """Fractions with a decimal denominator shown as decimals (``981/100`` -> ``9.81``).
+
+    For display only: the JSON keeps the exact fractions.
+    """
+
+    def is_decimal(node) -> bool:
+        if not (isinstance(node, sp.Rational) and node.q >= 20):
+            return False
+        q = int(node.q)
+        for p in (2, 5):
+            while q % p == 0:
+                q //= p
+        return q == 1
+
+    def to_float(node):
+        return sp.Float(str(sp.Float(node, 15)).rstrip("0"), 15)
+
+    expr = sp.sympify(expr)
+    return expr.replace(is_decimal, to_float) if expr.has(sp.Rational) else expr
+
+
+def to_latex(expr: sp.Expr, names: Mapping[sp.Symbol, str]) -> str:
+    """LaTeX with the model's symbol names and decimals for decimal fractions."""
+    text = sp.latex(decimal_form(expr), symbol_names=dict(names))
+    return text
