@@ -85,11 +85,17 @@ def _dhdyn_impl(name: str, obj) -> Impl:
 
 
 def compiled_impl(robot) -> Impl:
+    t0 = time.perf_counter()
     try:
         fast = dhdyn.compile(robot)
     except Exception as exc:  # any failure of the compiled path is reported, not fatal
         return Impl("dhdyn compiled", status=f"unavailable ({_short(exc)})")
-    return _dhdyn_impl("dhdyn compiled", fast)
+    impl = _dhdyn_impl("dhdyn compiled", fast)
+    impl.note = (
+        f"dhdyn.compile(robot) took {time.perf_counter() - t0:.1f} s (generation and C build, "
+        "or loading from its disk cache)"
+    )
+    return impl
 
 
 @dataclass
@@ -592,7 +598,7 @@ def results_table(rows: list[Row], robot: str, mode: str, peers: list[str], n_ba
             else:
                 text = _fmt_time(row.seconds_per_state)
                 if best:
-                    text += f" ({row.seconds_per_state / best:.2f}x)"
+                    text += f" ({_ratio(row.seconds_per_state / best)})"
                 if mode == "batch" and row.states != n_batch:
                     text += f" on {row.states}"
                 cells.append(text)
@@ -602,6 +608,10 @@ def results_table(rows: list[Row], robot: str, mode: str, peers: list[str], n_ba
         lines.append("")
         lines += [f"[{k}] {text}" + "  " for k, text in enumerate(footnotes, start=1)]
     return lines
+
+
+def _ratio(value: float) -> str:
+    return f"{value:.2f}x" if value >= 0.1 else f"{value:.3f}x"
 
 
 def _find(rows: list[Row], robot: str, mode: str, quantity: str, peer: str) -> Row | None:
@@ -674,7 +684,6 @@ def target_lines(rows: list[Row], counts: dict) -> list[str]:
 
 
 def write_report(out: Path, info, rows, symbolic, counts, quick: bool, repeats: int, n_batch: int):
-    peers = list(dict.fromkeys(r.peer for r in rows))
     lines = [
         "# dhdyn benchmarks",
         "",
@@ -690,7 +699,9 @@ def write_report(out: Path, info, rows, symbolic, counts, quick: bool, repeats: 
         f"of {repeats} repeats; batches of {n_batch} seeded random states within the joint "
         "limits. In parentheses: time / Pinocchio's fastest time for the same case in the same run "
         "(below 1 is faster than Pinocchio). Every peer is first checked against dhdyn's NumPy "
-        f"path at three states (relative {CHECK_RTOL:g}); a disagreeing peer is not timed.",
+        f"path at three states (relative {CHECK_RTOL:g}); a disagreeing peer is not timed. "
+        "Times from Python include each library's call overhead. On a shared machine times "
+        "move by tens of percent between runs; the ratios within one run move less.",
         "",
     ]
     notes = {}
@@ -702,6 +713,7 @@ def write_report(out: Path, info, rows, symbolic, counts, quick: bool, repeats: 
         for peer, note in notes.get(robot, {}).items():
             lines.append(f"- {peer}: {note}")
         lines += ["", "### One state per call, from Python", ""]
+        peers = list(dict.fromkeys(r.peer for r in rows if r.robot == robot))
         lines += results_table(rows, robot, "single", peers, n_batch)
         lines += ["", f"### Batch of {n_batch} states (time per state)", ""]
         lines += results_table(rows, robot, "batch", peers, n_batch)
@@ -803,7 +815,7 @@ def write_chart(out: Path, rows: list[Row]) -> None:
             title = "one state per call" if mode == "single" else "per state, batched"
             ax.set_title(f"{robot}: {title} (below 1 = faster than Pinocchio)", fontsize=10)
             ax.grid(axis="y", which="both", alpha=0.3)
-            ax.legend(fontsize=7, loc="upper left")
+            ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     fig.savefig(out / "results.png", dpi=110)
     plt.close(fig)
