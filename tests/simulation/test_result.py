@@ -26,7 +26,7 @@ ARRAYS = (
 @pytest.fixture(scope="module")
 def run():
     robot = dhdyn.load("davinci-xi")
-    ref = Quintic([0.0, 0.0, 0.0], [0.2, 0.1, 0.05], duration=0.05)
+    ref = Quintic([0.0, 0.0, 0.0], [0.2, 0.1, 0.05], duration=0.5)
     return dhdyn.simulate(robot, 0.05, ComputedTorque(robot, ref), dt=0.01, rtol=1e-6, atol=1e-8)
 
 

@@ -15,9 +15,10 @@ def assert_picture(path, min_size=(300, 200)):
         im.verify()
     with Image.open(path) as im:
         assert im.size[0] >= min_size[0] and im.size[1] >= min_size[1], im.size
-        rgb = np.asarray(im.convert("RGB"), dtype=float)
+        rgb = np.asarray(im.convert("RGB"), dtype=np.int64)
     assert rgb.std() > MIN_STD
-    assert len(np.unique(rgb.reshape(-1, 3), axis=0)) >= MIN_COLOURS
+    packed = (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
+    assert np.unique(packed).size >= MIN_COLOURS
 
 
 @pytest.fixture

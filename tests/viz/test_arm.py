@@ -44,3 +44,11 @@ def test_show_command_draws_the_arm(tmp_path, picture, capsys):
     picture(path)
     assert main(["show", "davinci-xi", "--plot", str(path), "--q", "0.3"]) == 1
     assert "q must have shape (3,)" in capsys.readouterr().err
+
+
+def test_the_picture_check_rejects_a_blank_image(tmp_path, picture):
+    from PIL import Image
+
+    Image.new("RGB", (400, 300), "white").save(tmp_path / "blank.png")
+    with pytest.raises(AssertionError):
+        picture(tmp_path / "blank.png")

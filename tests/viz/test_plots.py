@@ -19,7 +19,7 @@ def robot():
 
 @pytest.fixture(scope="module")
 def run(robot):
-    ref = Quintic([0.0, 0.0, 0.0], [0.4, 0.3, 0.1], duration=0.1)
+    ref = Quintic([0.0, 0.0, 0.0], [1.0, 0.8, 0.2], duration=0.5)
     return dhdyn.simulate(robot, 0.12, ComputedTorque(robot, ref), dt=0.01, rtol=1e-6, atol=1e-8)
 
 
@@ -82,3 +82,18 @@ def test_animation_errors(run, robot, tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="no samples"):
         animate_run(empty, robot, tmp_path / "arm.gif")
     assert np.isfinite(run.q).all()
+
+
+def test_interactive_page(run, robot, tmp_path):
+    import json
+
+    from dhdyn.viz.html import write_html
+
+    path = write_html(run, robot, tmp_path / "run.html", frames=5)
+    text = path.read_text()
+    assert text.startswith("<!DOCTYPE html>") and "do not edit" in text
+    data = json.loads(text.split("const DATA = ", 1)[1].split(";\n", 1)[0])
+    assert len(data["frames"]) == 5
+    first = data["frames"][0]["pieces"][0][0]  # the first link: frame 0 to frame 1
+    np.testing.assert_allclose(first, robot.frames(run.q[0])[:2, :3, 3], atol=1e-6)
+    np.testing.assert_allclose(data["tip"], run.tool[:, :3, 3], atol=1e-6)

@@ -77,6 +77,16 @@ def register(subparsers):
     parser.add_argument(
         "-o", "--output", metavar="DIR", help="output folder (default: ./dhdyn-out/MODEL/sim/)"
     )
+    parser.add_argument(
+        "--on-joint-limit",
+        choices=("record", "stop"),
+        default="record",
+        help="at a position limit of the file: note it in the summary (record, "
+        "default) or end the run (stop)",
+    )
+    parser.add_argument(
+        "--html", action="store_true", help="also write an interactive page run.html"
+    )
     parser.add_argument("--no-animation", action="store_true", help="skip the GIF animation")
     parser.add_argument(
         "--frames", type=int, default=40, help="frames of the animation (default: 40)"
@@ -107,6 +117,21 @@ def make_reference(kind: str, robot, q0: np.ndarray, t_final: float):
         return Quintic(q0, goal, duration=0.75 * t_final)
     # a sine through q0 with half the quintic's amplitude, one period per 2 s
     return Sinusoid(q0, 0.5 * (goal - q0), frequency=0.5)
+
+
+def _controller_dynamics(robot, backend: str):
+    """The robot itself, or its compiled fast path for the controllers' model terms."""
+    from dhdyn.errors import CompilerError
+
+    if backend == "numpy":
+        return robot
+    try:
+        with progress("building the compiled dynamics (cached after the first run)"):
+            return robot.compile()
+    except (CompilerError, ImportError):
+        if backend == "compiled":
+            raise
+        return robot
 
 
 class _Bar:
@@ -145,7 +170,9 @@ def run(args) -> int:
     reference = None
     if args.controller in ("pd", "computed-torque"):
         reference = make_reference(args.reference, robot, q0, args.t_final)
-    controller = make_controller(args.controller, robot, reference=reference)
+    controller = make_controller(
+        args.controller, _controller_dynamics(robot, args.backend), reference=reference
+    )
     out = Path(args.output) if args.output else Path("dhdyn-out") / robot.name / "sim"
     out.mkdir(parents=True, exist_ok=True)
 
@@ -164,6 +191,7 @@ def run(args) -> int:
             method=args.method,
             dt=args.dt,
             backend=args.backend,
+            on_joint_limit=args.on_joint_limit,
             progress=bar,
         )
     except SimulationError as exc:
@@ -183,6 +211,11 @@ def run(args) -> int:
 
         with progress(f"animating ({args.frames} frames)"):
             written.append(animate_run(result, robot, out / "animation.gif", frames=args.frames))
+    if args.html:
+        from dhdyn.viz.html import write_html
+
+        with progress("writing the interactive page"):
+            written.append(write_html(result, robot, out / "run.html"))
     total = time.perf_counter() - started
 
     print()
@@ -198,6 +231,8 @@ def summary_rows(result, sim_time: float, total: float) -> list[tuple[str, str]]
         ("backend", result.backend),
         ("dynamics evaluations", str(result.nfev)),
     ]
+    if result.status != "success":
+        rows.append(("note", result.message))
     if result.tracking_error is not None:
         final = np.abs(result.tracking_error[-1])
         rows.append(("final tracking error (max over coordinates)", f"{final.max():.3e}"))

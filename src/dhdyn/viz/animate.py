@@ -12,8 +12,17 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from dhdyn.viz.arm import SHAFT_COLOR, _points, arm_geometry, draw_arm, format_q, set_equal_box  # noqa: E402
+from dhdyn.viz.arm import (  # noqa: E402
+    SHAFT_COLOR,
+    _points,
+    arm_geometry,
+    draw_arm,
+    format_q,
+    set_equal_box,
+    update_arm,
+)
 
 
 def animate_run(result, robot, path, *, frames: int = 40, fps: int = 15, dpi: int = 80) -> Path:
@@ -57,21 +66,24 @@ def animate_run(result, robot, path, *, frames: int = 40, fps: int = 15, dpi: in
     fig = plt.figure(figsize=(6, 5.6), dpi=dpi)
     ax = fig.add_subplot(projection="3d")
     fig.subplots_adjust(left=0.0, right=0.95, bottom=0.03, top=0.9)
+    lines = draw_arm(ax, geometries[0], frames=False)
+    (trace,) = ax.plot(*tip[:1].T, color=SHAFT_COLOR, lw=1, alpha=0.5, label="tool tip path")
+    set_equal_box(ax, points)
+    ax.view_init(elev=22, azim=-60)
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(4))  # tick labels are most of each frame's drawing
+    fig.legend(*ax.get_legend_handles_labels(), loc="upper left", fontsize=6, framealpha=0.7)
+    title = ax.set_title("", fontsize=9)
 
     def frame(n):
-        ax.cla()
         k = index[n]
-        draw_arm(ax, geometries[n], frames=False, labels=True)
-        ax.plot(*tip[: k + 1].T, color=SHAFT_COLOR, lw=1, alpha=0.5, label="tool tip path")
-        set_equal_box(ax, points)
-        ax.view_init(elev=22, azim=-60)
-        ax.set_title(
+        update_arm(lines, geometries[n], frames=False)
+        trace.set_data_3d(*tip[: k + 1].T)
+        title.set_text(
             f"{result.model} ({result.controller})   t = {result.t[k]:.2f} s\n"
-            f"{format_q(robot, result.q[k])}",
-            fontsize=9,
+            f"{format_q(robot, result.q[k])}"
         )
-        ax.legend(loc="upper left", bbox_to_anchor=(-0.12, 1.02), fontsize=6, framealpha=0.7)
-        return []
+        return [*lines, trace, title]
 
     anim = FuncAnimation(fig, frame, frames=len(index), blit=False)
     anim.save(str(path), writer=writer, dpi=dpi)

@@ -89,71 +89,60 @@ def arm_geometry(robot, q) -> ArmGeometry:
     return ArmGeometry(origins, links, frames[:, :3, :3], axes, rcm, shaft)
 
 
-def draw_arm(ax, geometry: ArmGeometry, *, frames: bool = True, labels: bool = True):
-    """Draw ``geometry`` into a 3-D axes; returns the list of artists."""
+def arm_pieces(geometry: ArmGeometry, *, frames: bool = True):
+    """The drawing as a list of (points (M, 3), style) pieces, in a fixed order per robot.
+
+    The order depends only on the robot, so an animation can update the lines of one
+    configuration with the pieces of the next.
+    """
     g = geometry
     s = g.scale
-    artists = []
+    pieces = []
     for k, (a, b) in enumerate(g.links):
-        (line,) = ax.plot(
-            *np.column_stack([g.origins[a], g.origins[b]]),
-            color=LINK_COLOR,
-            lw=3,
-            solid_capstyle="round",
-            label="links" if k == 0 and labels else None,
-        )
-        artists.append(line)
-    artists.append(ax.scatter(*g.origins.T, color=LINK_COLOR, s=18, depthshade=False))
-    artists.append(
-        ax.scatter(
-            *g.origins[0],
-            color="black",
-            s=50,
-            marker="s",
-            depthshade=False,
-            label="frame 0 (base)" if labels else None,
-        )
-    )
+        style = {"color": LINK_COLOR, "lw": 3, "solid_capstyle": "round"}
+        if k == 0:
+            style["label"] = "links"
+        pieces.append((np.vstack([g.origins[a], g.origins[b]]), style))
+    pieces.append((g.origins, {"color": LINK_COLOR, "ls": "none", "marker": "o", "ms": 4}))
+    base = {"color": "black", "ls": "none", "marker": "s", "ms": 7, "label": "frame 0 (base)"}
+    pieces.append((g.origins[:1], base))
     seen = set()
+    half = 0.08 * s
     for p, z, kind in g.axes:
-        half = 0.08 * s
         color = REVOLUTE_COLOR if kind == "revolute" else PRISMATIC_COLOR
-        label = f"{kind} joint axis" if labels and kind not in seen else None
+        style = {"color": color, "lw": 1.5, "ls": "--"}
+        if kind not in seen:
+            style["label"] = f"{kind} joint axis"
         seen.add(kind)
-        (line,) = ax.plot(
-            *np.column_stack([p - half * z, p + half * z]),
-            color=color,
-            lw=1.5,
-            ls="--",
-            label=label,
-        )
-        artists.append(line)
+        pieces.append((np.vstack([p - half * z, p + half * z]), style))
     if frames:
         length = 0.06 * s
         for R, o in zip(g.rotations, g.origins, strict=True):
             for k in range(3):
-                (line,) = ax.plot(
-                    *np.column_stack([o, o + length * R[:, k]]), color=FRAME_COLORS[k], lw=1
+                pieces.append(
+                    (np.vstack([o, o + length * R[:, k]]), {"color": FRAME_COLORS[k], "lw": 1})
                 )
-                artists.append(line)
     if g.shaft is not None:
-        (line,) = ax.plot(
-            *g.shaft.T, color=SHAFT_COLOR, lw=2.5, label="tool shaft" if labels else None
-        )
-        artists.append(line)
+        pieces.append((g.shaft, {"color": SHAFT_COLOR, "lw": 2.5, "label": "tool shaft"}))
     if g.rcm is not None:
-        artists.append(
-            ax.scatter(
-                *g.rcm,
-                color=RCM_COLOR,
-                s=60,
-                marker="X",
-                depthshade=False,
-                label="RCM point" if labels else None,
-                zorder=5,
-            )
-        )
-    return artists
+        rcm = {"color": RCM_COLOR, "ls": "none", "marker": "X", "ms": 9, "label": "RCM point"}
+        pieces.append((g.rcm[None, :], rcm))
+    return pieces
+
+
+def draw_arm(ax, geometry: ArmGeometry, *, frames: bool = True):
+    """Draw ``geometry`` into 3-D axes; returns the lines, one per piece of :func:`arm_pieces`."""
+    lines = []
+    for points, style in arm_pieces(geometry, frames=frames):
+        (line,) = ax.plot(*points.T, **style)
+        lines.append(line)
+    return lines
+
+
+def update_arm(lines, geometry: ArmGeometry, *, frames: bool = True) -> None:
+    """Move the lines of :func:`draw_arm` to another configuration of the same robot."""
+    for line, (points, _) in zip(lines, arm_pieces(geometry, frames=frames), strict=True):
+        line.set_data_3d(*points.T)
 
 
 def set_equal_box(ax, points: np.ndarray, margin: float = 0.1) -> None:

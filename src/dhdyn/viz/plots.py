@@ -105,10 +105,12 @@ def plot_velocities(result, robot, path) -> Path:
     for k, (ax, c, unit) in enumerate(
         zip(axes, result.coordinates, _units(robot, "velocity"), strict=True)
     ):
-        ax.plot(result.t, result.qd[:, k], lw=1.8, color="C1", label=f"d{c}/dt (simulated)")
+        ax.plot(result.t, result.qd[:, k], lw=1.8, color="C1", label=f"d({c})/dt (simulated)")
         if result.qd_ref is not None:
-            ax.plot(result.t, result.qd_ref[:, k], **REFERENCE_STYLE, label=f"d{c}/dt (reference)")
-        ax.set_ylabel(f"d{c}/dt ({unit})")
+            ax.plot(
+                result.t, result.qd_ref[:, k], **REFERENCE_STYLE, label=f"d({c})/dt (reference)"
+            )
+        ax.set_ylabel(f"d({c})/dt ({unit})")
         ax.legend(loc="best", fontsize=8)
     fig.suptitle(_title(result, "joint velocities"))
     return _finish(fig, axes, path)
