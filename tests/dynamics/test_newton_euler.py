@@ -49,7 +49,13 @@ def test_davinci_random_geometry_and_inertia_matches_lagrange(seed):
 
 
 @pytest.mark.parametrize(
-    "file", ["spatial-rpr-modified.toml", "tree-two-branches.toml", "nonlinear-coupling.toml"]
+    "file",
+    [
+        "spatial-rpr-modified.toml",
+        "tree-two-branches.toml",
+        "fixed-hub-tree.toml",
+        "nonlinear-coupling.toml",
+    ],
 )
 @pytest.mark.parametrize("convention", ["standard", "modified"])
 def test_test_robots_match_lagrange(file, convention, rng):
@@ -59,7 +65,9 @@ def test_test_robots_match_lagrange(file, convention, rng):
     assert_matches_oracle(robot_from_dict(data, source=file), rng)
 
 
-@pytest.mark.parametrize("name", ["puma560", "davinci-xi", "tree-two-branches.toml"])
+@pytest.mark.parametrize(
+    "name", ["puma560", "davinci-xi", "tree-two-branches.toml", "fixed-hub-tree.toml"]
+)
 def test_moving_base_matches_lagrange(name, rng):
     """Base angular velocity, angular and linear acceleration: the oracle's base moves in time."""
     robot = robot_from_dict(robot_file(name), source=name)

@@ -10,13 +10,21 @@ from oracles.lagrange import LagrangeOracle, evaluate_matrix
 from oracles.models import random_davinci_constants, robot_file, robot_from_dict, uncoupled
 
 import dhdyn
+from dhdyn.dynamics.symbolic import GRAVITY_SYMBOLS
 
 EXACT_TOL = 1e-9  # identities that hold exactly up to rounding
 FD_STEP = 1e-5  # central differences: truncation ~ h^2 |B'''| ~ 1e-10, rounding ~ eps/h ~ 1e-11
 FD_TOL = 1e-7
 SPD_MIN_EIGENVALUE = 1e-9
 
-PARTITION_MODELS = ["polar", "planar-2r", "puma560", "davinci-xi", "nonlinear-coupling.toml"]
+PARTITION_MODELS = [
+    "polar",
+    "planar-2r",
+    "puma560",
+    "davinci-xi",
+    "nonlinear-coupling.toml",
+    "fixed-hub-tree.toml",
+]
 _ROBOTS: dict[str, dhdyn.Robot] = {}
 
 
@@ -180,18 +188,33 @@ def test_nonlinear_coupling_matches_lagrange(rng):
 
 
 # --- symbolic = numeric ------------------------------------------------------------------------
-@pytest.fixture(scope="module", params=["polar", "davinci-xi"])
+SYMBOLIC_CASES = [
+    ("polar", "symbolic", "numeric"),
+    ("davinci-xi", "symbolic", "numeric"),
+    ("davinci-xi-reduced", "numeric", "symbolic"),
+    ("nonlinear-coupling.toml", "symbolic", "numeric"),
+    ("nonlinear-coupling.toml", "numeric", "symbolic"),
+    ("tree-two-branches.toml", "symbolic", "symbolic"),
+    ("spatial-rpr-modified.toml", "numeric", "numeric"),
+]
+
+
+@pytest.fixture(scope="module", params=SYMBOLIC_CASES, ids=lambda c: "-".join(c))
 def symbolic_pair(request):
+    name, constants, gravity = request.param
     rng = np.random.default_rng(7)
-    constants = random_davinci_constants(rng) if request.param == "davinci-xi" else None
-    r = dhdyn.load(request.param, constants=constants)
-    return r, r.symbolic()
+    values = random_davinci_constants(rng) if name == "davinci-xi" else None
+    r = robot_from_dict(robot_file(name), constants=values)
+    return r, r.symbolic(constants=constants, gravity=gravity), constants
 
 
 def test_symbolic_equals_numeric(symbolic_pair, rng):
-    r, sym = symbolic_pair
-    assert sym.constants, "the constants should stay symbolic"
+    """tau, B, C, phi, g, tau_joint of the symbolic model, evaluated with the constants (and the
+    gravity symbols) substituted, equal the numeric path."""
+    r, sym, constants = symbolic_pair
+    assert len(sym.constants) == (len(r.model.constants) if constants == "symbolic" else 0)
     consts = {s: float(v) for s, v in sym.subs_constants().items()}
+    consts.update(zip(GRAVITY_SYMBOLS, r.gravity, strict=True))
     for _ in range(3):
         q, qd, qdd = rng.uniform(-1.5, 1.5, size=(3, r.dof))
         env = {**consts}

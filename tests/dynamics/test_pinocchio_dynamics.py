@@ -59,7 +59,14 @@ def test_puma560_forward_dynamics_matches_aba(rng):
 
 
 @pytest.mark.parametrize(
-    "name", ["davinci-xi", "polar", "tree-two-branches.toml", "spatial-rpr-modified.toml"]
+    "name",
+    [
+        "davinci-xi",
+        "polar",
+        "tree-two-branches.toml",
+        "fixed-hub-tree.toml",
+        "spatial-rpr-modified.toml",
+    ],
 )
 @pytest.mark.parametrize("convention", ["standard", "modified"])
 def test_other_robots_match_pinocchio(name, convention, rng):
