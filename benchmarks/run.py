@@ -815,8 +815,9 @@ def write_chart(out: Path, rows: list[Row]) -> None:
             title = "one state per call" if mode == "single" else "per state, batched"
             ax.set_title(f"{robot}: {title} (below 1 = faster than Pinocchio)", fontsize=10)
             ax.grid(axis="y", which="both", alpha=0.3)
-            ax.legend(fontsize=7, loc="best")
-    fig.tight_layout()
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=len(labels), fontsize=9, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / (3.6 * len(robots))))
     fig.savefig(out / "results.png", dpi=110)
     plt.close(fig)
 
