@@ -20,6 +20,7 @@ COMMANDS = [
     "dhdyn.cli.show",
     "dhdyn.cli.check",
     "dhdyn.cli.derive",
+    "dhdyn.cli.codegen",
     "dhdyn.cli.simulate",
     "dhdyn.cli.export_urdf",
     "dhdyn.cli.export_fmu",

@@ -1,0 +1,79 @@
+"""``dhdyn codegen MODEL --lang c|python|matlab -o DIR``: generated code and its cost."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from dhdyn.cli.common import (
+    add_constants_option,
+    add_model_argument,
+    parse_constants,
+    progress,
+    table,
+)
+from dhdyn.robot import load
+
+COLUMNS = ("adds", "mults", "divs", "trig", "other", "total")
+
+
+def register(subparsers):
+    from dhdyn.codegen import languages
+
+    parser = subparsers.add_parser(
+        "codegen",
+        help="generate C, Python/NumPy or MATLAB/Octave code of a model's dynamics",
+        description=(
+            "Generate the kinematics and dynamics of a model (inverse dynamics, B, C, phi, g,\n"
+            "forward kinematics, Jacobian, forward dynamics) as source code, print the\n"
+            "operation count of each generated function and store it in DIR/opcounts.json.\n\n"
+            "examples:\n"
+            "  dhdyn codegen davinci-xi --lang c -o build/davinci\n"
+            "  dhdyn codegen puma560 --lang python -o gen --constants numeric\n"
+            "  dhdyn codegen polar --lang matlab -o matlab/polar --set m2=1.2"
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_model_argument(parser)
+    parser.add_argument("--lang", required=True, choices=languages(), help="target language")
+    parser.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
+    parser.add_argument(
+        "--constants",
+        choices=("symbolic", "numeric"),
+        default="symbolic",
+        help="constants as parameters of the code (default) or their values baked in",
+    )
+    add_constants_option(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from dhdyn.codegen import collect, generate
+
+    robot = load(args.model, constants=parse_constants(args.set))
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output {out} exists and is not a folder")
+    with progress(f"deriving and simplifying {robot.name} ({args.constants} constants)"):
+        cmodel = collect(robot, constants=args.constants)
+    files = generate(robot, args.lang, model=cmodel)
+    counts = cmodel.operation_counts()
+    out.mkdir(parents=True, exist_ok=True)
+    for name, text in files.items():
+        (out / name).write_text(text, encoding="utf-8")
+    record = {
+        "model": robot.name,
+        "language": args.lang,
+        "constants": args.constants,
+        "functions": counts,
+    }
+    (out / "opcounts.json").write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+    rows = [(name, *(c[k] for k in COLUMNS)) for name, c in counts.items()]
+    print(f"{robot.name}: {len(files)} {args.lang} file(s) written to {out}")
+    print()
+    print(table(("function", *COLUMNS), rows, "l" + "r" * len(COLUMNS)))
+    print()
+    print("forward_dynamics = mass_matrix + inverse_dynamics(qdd = 0) + a Cholesky solve")
+    print(f"operation counts also in {out / 'opcounts.json'}")
+    return 0

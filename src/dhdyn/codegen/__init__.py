@@ -1,0 +1,89 @@
+"""Code generation: the robot's kinematics and dynamics as C99, Python/NumPy or MATLAB/Octave.
+
+Each language is a self-contained subpackage (``dhdyn.codegen.c``, ``.python``, ``.matlab``):
+a printer for expressions and template files for the file structure. A subpackage is a
+backend when it defines ``LANGUAGE`` and ``render(codegen_model) -> {file name: text}``;
+:func:`languages` finds them by name, so adding a language means adding a folder.
+:mod:`dhdyn.codegen.common` derives and CSEs the expressions all backends print.
+
+>>> import dhdyn
+>>> from dhdyn.codegen import generate
+>>> files = generate(dhdyn.load("polar"), "c")
+>>> sorted(files)
+['polar.c', 'polar.h']
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from pathlib import Path
+
+from dhdyn.codegen.common import (
+    EXPRESSION_FUNCTIONS,
+    CodegenModel,
+    OperationCount,
+    collect,
+    count_operations,
+    operation_counts,
+)
+
+_HERE = Path(__file__).resolve().parent
+
+
+def languages() -> list[str]:
+    """Names of the available backends (subpackages with ``LANGUAGE`` and ``render``), sorted."""
+    found = []
+    for info in pkgutil.iter_modules([str(_HERE)]):
+        if not info.ispkg or not (_HERE / info.name / "templates").is_dir():
+            continue
+        module = importlib.import_module(f"{__name__}.{info.name}")
+        if getattr(module, "LANGUAGE", None) == info.name and callable(
+            getattr(module, "render", None)
+        ):
+            found.append(info.name)
+    return sorted(found)
+
+
+def backend(language: str):
+    """The backend module of ``language``; a clear error for an unknown one."""
+    available = languages()
+    if language not in available:
+        raise ValueError(f"unknown code generation language {language!r}; choose from {available}")
+    return importlib.import_module(f"{__name__}.{language}")
+
+
+def generate(robot, language: str, constants: str = "symbolic", model: CodegenModel | None = None):
+    """The generated files of ``robot`` in ``language``.
+
+    Parameters
+    ----------
+    robot : dhdyn.Robot
+    language : str
+        One of :func:`languages` (``"c"``, ``"matlab"``, ``"python"``).
+    constants : {"symbolic", "numeric"}
+        Constants as parameters of the generated code, or their values baked in.
+    model : CodegenModel, optional
+        Expressions already collected by :func:`collect` (skips the derivation).
+
+    Returns
+    -------
+    dict of str to str
+        File name -> text, byte-identical for the same robot.
+    """
+    module = backend(language)
+    cmodel = model if model is not None else collect(robot, constants=constants)
+    return module.render(cmodel)
+
+
+__all__ = [
+    "EXPRESSION_FUNCTIONS",
+    "CodegenModel",
+    "OperationCount",
+    "backend",
+    "collect",
+    "count_operations",
+    "generate",
+    "languages",
+    "operation_counts",
+]

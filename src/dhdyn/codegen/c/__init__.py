@@ -1,0 +1,198 @@
+"""The C99 backend: ``PREFIX.h`` and ``PREFIX.c`` for one robot.
+
+The C API (the contract the compiled path and the FMU build on), PREFIX being the model name
+as an identifier (``davinci_xi``)::
+
+    #define PREFIX_DOF 3
+    #define PREFIX_N_CONSTANTS 54
+    typedef struct { double <each constant>; double gravity[3]; } PREFIX_params;
+    void PREFIX_default_params(PREFIX_params *p);
+    void PREFIX_inverse_dynamics(const PREFIX_params *p, const double *q, const double *qd,
+                                 const double *qdd, double *tau);
+    void PREFIX_mass_matrix(const PREFIX_params *p, const double *q, double *B);
+    void PREFIX_coriolis_matrix(const PREFIX_params *p, const double *q, const double *qd,
+                                double *C);
+    void PREFIX_velocity_torques(const PREFIX_params *p, const double *q, const double *qd,
+                                 double *phi);
+    void PREFIX_gravity_torques(const PREFIX_params *p, const double *q, double *g);
+    void PREFIX_forward_kinematics(const PREFIX_params *p, const double *q, double *T);
+    void PREFIX_jacobian(const PREFIX_params *p, const double *q, double *J);
+    int  PREFIX_forward_dynamics(const PREFIX_params *p, const double *q, const double *qd,
+                                 const double *tau, double *qdd);  /* 0, or -1: B not PD */
+    /* and PREFIX_F_batch(p, long n, <the same arrays, n states each>) for each F */
+
+Matrices are row-major (B, C: dof*dof; T: 4*4; J: 6*dof). Nothing allocates; there are no
+globals.
+"""
+
+from __future__ import annotations
+
+from dhdyn.codegen.c.printer import CPrinter
+from dhdyn.codegen.common import CodegenModel, collect, count_table, fill, template_text
+
+LANGUAGE = "c"
+
+_SIZES = {"q": "dof", "qd": "dof", "qdd": "dof", "tau": "dof"}
+
+
+def c_double(value: float) -> str:
+    """A double literal that reads back to the same value (``repr`` has 17 digits when needed)."""
+    text = repr(float(value))
+    return text if any(ch in text for ch in ".eEn") else text + ".0"
+
+
+def _names(cmodel: CodegenModel, function) -> dict:
+    names = {}
+    for arg in function.arguments:
+        for i, s in enumerate(arg.symbols):
+            names[s] = f"{arg.name}[{i}]"
+    for const, sym in cmodel.constant_symbols.items():
+        names[sym] = f"p->{cmodel.field_names[const]}"
+    for k, sym in enumerate(cmodel.gravity_symbols):
+        names[sym] = f"p->gravity[{k}]"
+    return names
+
+
+def _body(cmodel: CodegenModel, function) -> str:
+    printer = CPrinter(_names(cmodel, function))
+    used = function.free_symbols()
+    lines = []
+    uses_params = any(
+        s in used for s in (*cmodel.constant_symbols.values(), *cmodel.gravity_symbols)
+    )
+    if not uses_params:
+        lines.append("    (void)p;")
+    for arg in function.arguments:
+        if not used.intersection(arg.symbols):
+            lines.append(f"    (void){arg.name};")
+    for sym, expr in function.temporaries:
+        lines.append(f"    const double {sym.name} = {printer.doprint(expr)};")
+    for k, expr in enumerate(function.outputs):
+        lines.append(f"    {function.output}[{k}] = {printer.doprint(expr)};")
+    return "\n".join(lines)
+
+
+def _shape_text(function) -> str:
+    if len(function.shape) == 1:
+        return f"{function.shape[0]} entries"
+    rows, cols = function.shape
+    return f"{rows}x{cols}, row-major"
+
+
+def _signatures(prefix: str, function) -> tuple[str, str, str]:
+    ins = [f"const double *{a.name}" for a in function.arguments]
+    single = ", ".join([f"const {prefix}_params *p", *ins, f"double *{function.output}"])
+    batch = ", ".join([f"const {prefix}_params *p", "long n", *ins, f"double *{function.output}"])
+    dof = f"{prefix}_DOF"
+    call = ["p"] + [f"{a.name} + k * {dof}" for a in function.arguments]
+    call.append(f"{function.output} + k * {function.size}")
+    return single, batch, ", ".join(call)
+
+
+def render(cmodel: CodegenModel) -> dict[str, str]:
+    """``{"PREFIX.h": ..., "PREFIX.c": ...}`` for a collected model."""
+    prefix = cmodel.prefix
+    table = count_table(cmodel, comment=" *   ")
+    header_tmpl, header_name = template_text(__file__, "header.h.tmpl")
+    source_tmpl, source_name = template_text(__file__, "source.c.tmpl")
+    function_tmpl, function_name = template_text(__file__, "function.c.tmpl")
+
+    prototypes, functions = [], []
+    for function in cmodel.functions.values():
+        single, batch, call = _signatures(prefix, function)
+        prototypes.append(f"/* {function.summary}; {function.output}: {_shape_text(function)}. */")
+        prototypes.append(f"void {prefix}_{function.name}({single});")
+        prototypes.append(f"void {prefix}_{function.name}_batch({batch});")
+        functions.append(
+            fill(
+                function_tmpl,
+                summary=function.summary,
+                output=function.output,
+                shape=_shape_text(function),
+                prefix=prefix,
+                name=function.name,
+                signature=single,
+                body=_body(cmodel, function),
+                batch_signature=batch,
+                batch_call=call,
+            )
+        )
+    fd_args = "const double *q, const double *qd, const double *tau, double *qdd"
+    prototypes.append(
+        "/* qdd = B^-1 (tau - phi - g) by Cholesky; returns 0, or -1 if B is not positive"
+        " definite. */"
+    )
+    prototypes.append(f"int {prefix}_forward_dynamics(const {prefix}_params *p, {fd_args});")
+    prototypes.append(
+        "/* Returns 0, or the index + 1 of the first state where B is not positive definite. */"
+    )
+    prototypes.append(
+        f"int {prefix}_forward_dynamics_batch(const {prefix}_params *p, long n, {fd_args});"
+    )
+
+    fields = [
+        f"    double {cmodel.field_names[name]}; /* default {c_double(value)} */"
+        for name, value in cmodel.constants.items()
+    ]
+    defaults = [
+        f"    p->{cmodel.field_names[name]} = {c_double(value)};"
+        for name, value in cmodel.constants.items()
+    ]
+    defaults += [f"    p->gravity[{k}] = {c_double(v)};" for k, v in enumerate(cmodel.gravity)]
+    common = {
+        "prefix": prefix,
+        "name": cmodel.name,
+        "source": cmodel.source,
+        "constants_mode": _mode_text(cmodel),
+        "count_table": table,
+    }
+    header = fill(
+        header_tmpl,
+        **common,
+        template=header_name,
+        last=str(cmodel.dof - 1),
+        coordinates=", ".join(cmodel.coordinates),
+        guard=f"DHDYN_{prefix.upper()}_H",
+        dof=str(cmodel.dof),
+        n_constants=str(len(cmodel.constants)),
+        fields="\n".join(fields),
+        prototypes="\n".join(prototypes),
+    )
+    source = fill(
+        source_tmpl,
+        **common,
+        template=f"{source_name},\n * {function_name}",
+        defaults="\n".join(defaults),
+        functions="".join(functions),
+    )
+    return {f"{prefix}.h": header, f"{prefix}.c": source}
+
+
+def _mode_text(cmodel: CodegenModel) -> str:
+    if cmodel.constants_mode == "symbolic":
+        return "parameters (the fields of PREFIX_params), gravity too".replace(
+            "PREFIX", cmodel.prefix
+        )
+    return "the file's values, substituted; only gravity is read from the parameters"
+
+
+def generate(robot, prefix: str | None = None, constants: str = "symbolic") -> dict[str, str]:
+    """The C files of ``robot``: ``{"PREFIX.h": text, "PREFIX.c": text}``.
+
+    Parameters
+    ----------
+    robot : dhdyn.Robot
+    prefix : str, optional
+        Must equal the model name as an identifier (the default); given by callers that
+        computed it themselves.
+    constants : {"symbolic", "numeric"}
+
+    Raises
+    ------
+    ValueError
+        When ``prefix`` differs from the model's.
+    """
+    cmodel = collect(robot, constants=constants)
+    if prefix is not None and prefix != cmodel.prefix:
+        raise ValueError(f"prefix {prefix!r} differs from the model's identifier {cmodel.prefix!r}")
+    return render(cmodel)

@@ -1,0 +1,709 @@
+"""What every code generator shares: the expressions of each function, CSE'd, and their cost.
+
+:func:`collect` derives the symbolic model once (constants and gravity as parameters, or the
+constants substituted) and turns each generated function into a :class:`GeneratedFunction`:
+its arguments, its temporaries and its outputs after one ``sympy.cse`` over *all* outputs of
+the function together (so ``sin`` and ``cos`` of a joint angle, or a link's angular velocity,
+are computed once), and the operation count of that code. A backend only prints.
+
+Every symbol a backend has to name is a :class:`Argument` entry (``q``, ``qd``, ``qdd``), a
+constant or a gravity component; temporaries are ``t0_``, ``t1_``, ... so that no constant
+name (``e``, ``b``) can collide with them, and backends reach constants through a struct or a
+dictionary (``p->e``, ``p["e"]``), never as bare identifiers.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import keyword
+import re
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import sympy as sp
+from sympy.core.parameters import distribute
+
+from dhdyn.dynamics.symbolic import GRAVITY_SYMBOLS, rate_symbols, symbolic_trace
+from dhdyn.kinematics.forward import base_transforms, geometric_jacobian_joints, local_transforms
+from dhdyn.model.parameters import symbolic_parameters
+from dhdyn.ops import SYMPY
+
+CONSTANT_MODES = ("symbolic", "numeric")
+
+# The functions a backend generates from expressions, in the order files list them.
+EXPRESSION_FUNCTIONS = (
+    "inverse_dynamics",
+    "mass_matrix",
+    "coriolis_matrix",
+    "velocity_torques",
+    "gravity_torques",
+    "forward_kinematics",
+    "jacobian",
+)
+
+TRIG_FUNCTIONS = (sp.sin, sp.cos, sp.tan, sp.asin, sp.acos, sp.atan, sp.atan2)
+
+# Names that no language may use as a struct field or a dictionary key of the parameters:
+# C99 keywords (C99 6.4.1), C99 library macros a field could shadow, MATLAB keywords, the
+# gravity field itself.
+RESERVED_NAMES = frozenset(
+    """auto break case char const continue default do double else enum extern float for goto
+    if inline int long register restrict return short signed sizeof static struct switch
+    typedef union unsigned void volatile while _Bool _Complex _Imaginary
+    NAN INFINITY HUGE_VAL errno assert
+    classdef elseif end endfunction function global otherwise parfor persistent spmd try catch
+    gravity""".split()
+) | frozenset(keyword.kwlist)
+
+
+@dataclass(frozen=True)
+class OperationCount:
+    """Arithmetic of one generated function, as the printed code performs it.
+
+    Attributes
+    ----------
+    adds : int
+        Additions and subtractions.
+    mults : int
+        Multiplications (an integer power x**n counts n - 1; a sign change counts nothing).
+    divs : int
+        Divisions.
+    trig : int
+        Calls of sin, cos, tan and their inverses.
+    other : int
+        Other function calls (sqrt, exp, non-integer powers).
+    """
+
+    adds: int = 0
+    mults: int = 0
+    divs: int = 0
+    trig: int = 0
+    other: int = 0
+
+    @property
+    def total(self) -> int:
+        return self.adds + self.mults + self.divs + self.trig + self.other
+
+    def as_dict(self) -> dict[str, int]:
+        return {
+            "adds": self.adds,
+            "mults": self.mults,
+            "divs": self.divs,
+            "trig": self.trig,
+            "other": self.other,
+            "total": self.total,
+        }
+
+
+@dataclass(frozen=True)
+class Argument:
+    """An array argument of a generated function: its name and the symbol of each entry."""
+
+    name: str
+    symbols: tuple[sp.Symbol, ...]
+
+
+@dataclass(frozen=True)
+class GeneratedFunction:
+    """One function, ready to print.
+
+    Attributes
+    ----------
+    name : str
+        ``inverse_dynamics``, ``mass_matrix``, ... (:data:`EXPRESSION_FUNCTIONS`).
+    summary : str
+        One line on what it computes, for the generated comments.
+    arguments : tuple of Argument
+        The input arrays, in order (``q``, then ``qd``, ``qdd`` where used).
+    output : str
+        Name of the output array (``tau``, ``B``, ``C``, ``phi``, ``g``, ``T``, ``J``).
+    shape : tuple of int
+        ``(rows,)`` or ``(rows, cols)``; outputs are flattened row-major.
+    temporaries : tuple of (sympy.Symbol, sympy.Expr)
+        Assignments, in order.
+    outputs : tuple of sympy.Expr
+        The output entries in the temporaries, row-major.
+    count : OperationCount
+    """
+
+    name: str
+    summary: str
+    arguments: tuple[Argument, ...]
+    output: str
+    shape: tuple[int, ...]
+    temporaries: tuple[tuple[sp.Symbol, sp.Expr], ...]
+    outputs: tuple[sp.Expr, ...]
+    count: OperationCount
+
+    @property
+    def size(self) -> int:
+        n = 1
+        for k in self.shape:
+            n *= k
+        return n
+
+    def free_symbols(self) -> set[sp.Symbol]:
+        """Input symbols the code reads (constants, gravity, coordinates)."""
+        temps = {s for s, _ in self.temporaries}
+        used: set[sp.Symbol] = set()
+        for _, e in self.temporaries:
+            used |= e.free_symbols
+        for e in self.outputs:
+            used |= e.free_symbols
+        return used - temps
+
+
+@dataclass(frozen=True)
+class CodegenModel:
+    """Everything a backend prints for one robot.
+
+    Attributes
+    ----------
+    name : str
+        The model's name (``davinci-xi``).
+    prefix : str
+        The model name as an identifier (``davinci_xi``): the prefix of every generated name.
+    source : str
+        File name of the robot file the code comes from (no directory: output is the same
+        wherever the package lives).
+    dof : int
+    coordinates : tuple of str
+    constants : mapping of str to float
+        Every constant of the model and its value, in the file's order.
+    field_names : mapping of str to str
+        Constant name -> the name of its struct field / key in generated code (reserved
+        words get a trailing ``_``).
+    constant_symbols : mapping of str to sympy.Symbol
+    gravity : tuple of 3 float
+    gravity_symbols : tuple of 3 sympy.Symbol
+    constants_mode : {"symbolic", "numeric"}
+        ``numeric``: the constants' values are baked into the expressions (the parameters
+        still carry gravity; the constants' fields are then unused).
+    functions : mapping of str to GeneratedFunction
+    """
+
+    name: str
+    prefix: str
+    source: str
+    dof: int
+    coordinates: tuple[str, ...]
+    constants: Mapping[str, float]
+    field_names: Mapping[str, str]
+    constant_symbols: Mapping[str, sp.Symbol]
+    gravity: tuple[float, float, float]
+    gravity_symbols: tuple[sp.Symbol, sp.Symbol, sp.Symbol]
+    constants_mode: str
+    functions: Mapping[str, GeneratedFunction] = field(default_factory=dict)
+
+    def operation_counts(self) -> dict[str, dict[str, int]]:
+        return {name: f.count.as_dict() for name, f in self.functions.items()}
+
+
+def prefix_from_name(name: str) -> str:
+    """The model name as an identifier: non-identifier characters become ``_``."""
+    prefix = re.sub(r"\W", "_", name, flags=re.ASCII)
+    return f"_{prefix}" if prefix[:1].isdigit() else prefix
+
+
+def field_names(constants) -> dict[str, str]:
+    """Struct-field names of the constants: ASCII identifiers, reserved words get ``_``.
+
+    Raises
+    ------
+    ValueError
+        When two constants would get the same field name.
+    """
+    out: dict[str, str] = {}
+    taken: dict[str, str] = {}
+    for name in constants:
+        safe = re.sub(r"\W", "_", name, flags=re.ASCII)
+        if safe[:1].isdigit() or safe[:1] == "_":
+            safe = "k" + safe
+        if safe in RESERVED_NAMES:
+            safe += "_"
+        if safe in taken:
+            raise ValueError(
+                f"constants '{taken[safe]}' and '{name}' would both be called '{safe}' in "
+                "generated code; rename one of them"
+            )
+        taken[safe] = name
+        out[name] = safe
+    return out
+
+
+def temporary_symbols() -> Iterator[sp.Symbol]:
+    """``t0_``, ``t1_``, ...: temporaries no constant or argument is ever named after."""
+    k = 0
+    while True:
+        yield sp.Symbol(f"t{k}_")
+        k += 1
+
+
+# --- operation counts ----------------------------------------------------------------------
+def _count(expr: sp.Expr, tally: dict[str, int]) -> None:
+    if expr.is_Atom:
+        return
+    if isinstance(expr, sp.Add):
+        tally["adds"] += len(expr.args) - 1
+        for arg in expr.args:
+            _count(arg, tally)
+        return
+    if isinstance(expr, sp.Mul):
+        coeff, factors = expr.as_coeff_mul()
+        numer = [f for f in factors if not (f.is_Pow and f.exp.is_negative)]
+        denom = [f.base ** (-f.exp) for f in factors if f.is_Pow and f.exp.is_negative]
+        # a coefficient of +-1 is a sign (folded into an add); p/q is one constant factor
+        n_factors = len(numer) + (0 if coeff in (1, -1) else 1)
+        if not numer:
+            n_factors += 1  # 1/x: the numerator is the constant
+        tally["mults"] += max(n_factors - 1, 0) + max(len(denom) - 1, 0)
+        tally["divs"] += 1 if denom else 0
+        for f in numer + denom:
+            _count(f, tally)
+        return
+    if isinstance(expr, sp.Pow):
+        exp = expr.exp
+        if exp.is_Integer and exp > 0:
+            tally["mults"] += int(exp) - 1
+        elif exp.is_Integer:
+            tally["divs"] += 1
+            tally["mults"] += int(-exp) - 1
+        else:
+            tally["other"] += 1
+        _count(expr.base, tally)
+        return
+    if isinstance(expr, TRIG_FUNCTIONS):
+        tally["trig"] += 1
+    elif isinstance(expr, sp.Function):
+        tally["other"] += 1
+    for arg in expr.args:
+        _count(arg, tally)
+
+
+def count_operations(temporaries, outputs) -> OperationCount:
+    """Operations of straight-line code: the temporaries' right-hand sides and the outputs.
+
+    Parameters
+    ----------
+    temporaries : sequence of (sympy.Symbol, sympy.Expr)
+    outputs : sequence of sympy.Expr
+
+    Returns
+    -------
+    OperationCount
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> x, y = sp.symbols("x y")
+    >>> count_operations([(sp.Symbol("t0_"), sp.sin(x))], [x * y - 2 * x / y])
+    OperationCount(adds=1, mults=2, divs=1, trig=1, other=0)
+    """
+    tally = dict.fromkeys(("adds", "mults", "divs", "trig", "other"), 0)
+    for _, expr in temporaries:
+        _count(sp.sympify(expr), tally)
+    for expr in outputs:
+        _count(sp.sympify(expr), tally)
+    return OperationCount(**tally)
+
+
+# --- collecting the expressions ------------------------------------------------------------
+def _merge_pythagoras(add: sp.Add) -> sp.Expr:
+    """``k sin(x)**2 + k cos(x)**2 -> k`` among the terms of one sum."""
+    found: dict[tuple, int] = {}
+    terms = list(add.args)
+    for index, term in enumerate(terms):
+        factors = sp.Mul.make_args(term)
+        for k, f in enumerate(factors):
+            if f.is_Pow and f.exp == 2 and isinstance(f.base, (sp.sin, sp.cos)):
+                rest = sp.Mul(*(factors[:k] + factors[k + 1 :]))
+                found[(type(f.base), f.base.args[0], rest)] = index
+    merged, drop = [], set()
+    for (kind, arg, rest), index in found.items():
+        if kind is sp.sin and (sp.cos, arg, rest) in found:
+            other = found[(sp.cos, arg, rest)]
+            if index not in drop and other not in drop:
+                drop |= {index, other}
+                merged.append(rest)
+    if not drop:
+        return add
+    return sp.Add(*[t for i, t in enumerate(terms) if i not in drop], *merged)
+
+
+def pythagoras(exprs):
+    """Apply sin(x)**2 + cos(x)**2 = 1 inside every sum, once per distinct subexpression.
+
+    The recursion builds the position of origin i in frame i as R^T p, whose entries come out
+    as ``a cos(theta)**2 + a sin(theta)**2``; CSE alone cannot see that this is ``a``. The
+    expressions share subtrees as Python objects, so a memo keeps this linear in their size.
+    """
+    memo: dict[sp.Basic, sp.Basic] = {}
+
+    def visit(expr):
+        if expr.is_Atom:
+            return expr
+        done = memo.get(expr)
+        if done is not None:
+            return done
+        args = tuple(visit(a) for a in expr.args)
+        new = expr.func(*args) if args != expr.args else expr
+        if new.is_Add:
+            new = _merge_pythagoras(new)
+        memo[expr] = new
+        return new
+
+    return [visit(sp.sympify(e)) for e in exprs]
+
+
+def _cse(exprs, cse_options: Mapping | None):
+    options = {"optimizations": None, "order": "canonical", **(cse_options or {})}
+    replacements, reduced = sp.cse(list(exprs), symbols=temporary_symbols(), **options)
+    return tuple(replacements), tuple(reduced)
+
+
+def _substitute(temporaries, outputs, values):
+    """Constants -> values in straight-line code; temporaries that become a number or a
+    single symbol are folded into their uses, unused ones dropped, the rest renumbered."""
+    known = dict(values)
+    kept = []
+    # Number * Add distributes by default in sympy (2*(x + y) -> 2*x + 2*y), which would
+    # multiply the terms of every sum that meets a constant: keep the factored forms.
+    with distribute(False):
+        for sym, expr in temporaries:
+            value = expr.xreplace(known)
+            if value.is_Atom or (
+                value.is_Mul
+                and len(value.args) == 2
+                and value.args[0] == -1
+                and value.args[1].is_Atom
+            ):
+                known[sym] = value
+            else:
+                kept.append((sym, value))
+                known[sym] = sym
+        outputs = [e.xreplace(known) for e in outputs]
+    # Folding numbers in makes new repeats ((2159/5000)*t40_ in several places): CSE again.
+    with distribute(False):
+        names = [sym for sym, _ in kept]
+        extra, reduced = sp.cse(
+            [e for _, e in kept] + list(outputs),
+            symbols=(sp.Symbol(f"r{k}_") for k in itertools.count()),
+            optimizations=None,
+            order="canonical",
+        )
+    assignments = dict(extra) | dict(zip(names, reduced[: len(names)], strict=True))
+    return _ordered(assignments, reduced[len(names) :])
+
+
+def _ordered(assignments: Mapping, outputs) -> tuple[tuple, tuple]:
+    """Straight-line code for ``outputs``: the assignments they need, each after the ones it
+    reads, in first-use order, renamed t0_, t1_, ...; unused ones are dropped."""
+    # a temporary that is only another name (t8_ = t7_) is replaced by what it names
+    aliases: dict[sp.Symbol, sp.Expr] = {}
+    for sym, expr in assignments.items():
+        if expr.is_Atom:
+            aliases[sym] = expr
+    for sym in list(aliases):
+        value = aliases[sym]
+        while value in aliases:
+            value = aliases[value]
+        aliases[sym] = value
+    if aliases:
+        with distribute(False):
+            assignments = {
+                s: e.xreplace(aliases) for s, e in assignments.items() if s not in aliases
+            }
+            outputs = [e.xreplace(aliases) for e in outputs]
+    order: list[sp.Symbol] = []
+    placed: set[sp.Symbol] = set()
+
+    def place(expr):
+        stack = [(expr, False)]
+        while stack:
+            node, ready = stack.pop()
+            if ready:
+                if node not in placed:
+                    placed.add(node)
+                    order.append(node)
+                continue
+            deps = sorted(
+                (s for s in node.free_symbols if s in assignments and s not in placed),
+                key=sp.default_sort_key,
+                reverse=True,
+            )
+            if isinstance(node, sp.Symbol) and node in assignments:
+                if node in placed:
+                    continue
+                stack.append((node, True))
+                deps = sorted(
+                    (
+                        s
+                        for s in assignments[node].free_symbols
+                        if s in assignments and s not in placed
+                    ),
+                    key=sp.default_sort_key,
+                    reverse=True,
+                )
+            stack.extend((d, False) for d in deps)
+
+    for expr in outputs:
+        place(expr)
+    rename = dict(zip(order, temporary_symbols(), strict=False))  # endless names
+    with distribute(False):
+        code = tuple((rename[s], assignments[s].xreplace(rename)) for s in order)
+        outs = tuple(e.xreplace(rename) for e in outputs)
+    return code, outs
+
+
+def _function(name, summary, arguments, output, matrix: sp.Matrix, cse_options, values=None):
+    shape = (matrix.rows,) if matrix.cols == 1 else (matrix.rows, matrix.cols)
+    entries = [matrix[i, j] for i in range(matrix.rows) for j in range(matrix.cols)]
+    temporaries, outputs = _cse(pythagoras(entries), cse_options)
+    if values is not None:
+        temporaries, outputs = _substitute(temporaries, outputs, values)
+    return GeneratedFunction(
+        name=name,
+        summary=summary,
+        arguments=tuple(arguments),
+        output=output,
+        shape=shape,
+        temporaries=temporaries,
+        outputs=outputs,
+        count=count_operations(temporaries, outputs),
+    )
+
+
+def _kinematics(model, substitute: bool):
+    """Pose (4x4) and geometric Jacobian (6 x dof, [v; w] in frame 0) of the last frame."""
+    params = symbolic_parameters(model, substitute=substitute)
+    subs = model.constant_values if substitute else {}
+    values = model.coupling.values.subs(subs) if subs else model.coupling.values
+    world = base_transforms(model, local_transforms(model, params, list(values), SYMPY), SYMPY)
+    R, p = world[-1]
+    T = sp.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = p
+    columns = geometric_jacobian_joints(model, world, model.n_joints - 1, SYMPY)
+    Jg = sp.zeros(6, model.n_joints)
+    for i, (v, w) in enumerate(columns):
+        Jg[:3, i] = v
+        Jg[3:, i] = w
+    Jc = model.coupling.J.subs(subs) if subs else model.coupling.J
+    return T, Jg * Jc
+
+
+def _inverse_dynamics_only(model, substitute: bool):
+    """tau alone (one Newton-Euler pass), without the B / C / phi / g passes."""
+    from types import SimpleNamespace
+
+    qd, qdd = rate_symbols(model)
+    trace = symbolic_trace(
+        model, qd, qdd, gravity=sp.Matrix(GRAVITY_SYMBOLS), substitute=substitute
+    )
+    J = model.coupling.J.subs(model.constant_values) if substitute else model.coupling.J
+    tau = J.T * sp.Matrix(trace.tau)
+    return SimpleNamespace(
+        q=sp.Matrix(model.q),
+        qd=sp.Matrix(qd),
+        qdd=sp.Matrix(qdd),
+        tau=tau,
+        B=None,
+        C=None,
+        phi=None,
+        g=None,
+    )
+
+
+def collect(
+    robot,
+    constants: str = "symbolic",
+    cse_options: Mapping | None = None,
+    functions=EXPRESSION_FUNCTIONS,
+) -> CodegenModel:
+    """Derive and CSE every generated function of ``robot``.
+
+    Parameters
+    ----------
+    robot : dhdyn.Robot
+    constants : {"symbolic", "numeric"}
+        ``symbolic``: the constants are parameters of the generated code. ``numeric``: their
+        values are substituted before CSE (leaner code for one fixed robot).
+    cse_options : mapping, optional
+        Passed to ``sympy.cse`` (e.g. ``{"order": "none"}``).
+    functions : sequence of str, optional
+        A subset of :data:`EXPRESSION_FUNCTIONS` (default: all).
+
+    Returns
+    -------
+    CodegenModel
+
+    Raises
+    ------
+    ValueError
+        For an unknown ``constants`` mode or function name.
+    """
+    if constants not in CONSTANT_MODES:
+        raise ValueError(f"constants must be one of {CONSTANT_MODES}, not {constants!r}")
+    unknown = [f for f in functions if f not in EXPRESSION_FUNCTIONS]
+    if unknown:
+        raise ValueError(f"unknown function(s) {unknown}; choose from {EXPRESSION_FUNCTIONS}")
+    key = _cache_key(robot.model, constants, cse_options, functions)
+    if key is not None and key in _CACHE:
+        return _CACHE[key]
+    result = _collect(robot, constants, cse_options, tuple(functions))
+    if key is not None:
+        _CACHE[key] = result
+        while len(_CACHE) > _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+    return result
+
+
+# The derivation and CSE of a 6-joint arm take tens of seconds; callers in one process (the
+# CLI, dhdyn.compile, the FMU export, tests) often ask for the same model again. The key is
+# everything the expressions depend on: the robot file's text, the constants, gravity and
+# the options (a model built without a file is not cached).
+_CACHE: dict[tuple, CodegenModel] = {}
+_CACHE_SIZE = 8
+
+
+def _cache_key(model, constants, cse_options, functions):
+    if not model.path or not Path(model.path).is_file():
+        return None
+    text = Path(model.path).read_bytes()
+    return (
+        str(Path(model.path).resolve()),
+        hashlib.sha256(text).hexdigest(),
+        tuple(sorted(model.constants.items())),
+        tuple(model.gravity),
+        constants,
+        tuple(sorted((cse_options or {}).items())),
+        tuple(functions),
+    )
+
+
+def _collect(robot, constants, cse_options, functions) -> CodegenModel:
+    model = robot.model
+    # The derivation always keeps the constants symbolic; numeric constants are substituted
+    # into the CSE'd code (see _substitute), which keeps its factored structure.
+    if set(functions) <= {"inverse_dynamics", "forward_kinematics", "jacobian"}:
+        sym = _inverse_dynamics_only(model, False)
+    else:
+        sym = robot.symbolic(constants="symbolic", gravity="symbolic")
+    if {"forward_kinematics", "jacobian"} & set(functions):
+        T, J = _kinematics(model, False)
+    else:
+        T, J = None, None
+    q = Argument("q", tuple(sym.q))
+    qd = Argument("qd", tuple(sym.qd))
+    qdd = Argument("qdd", tuple(sym.qdd))
+    plan = {
+        "inverse_dynamics": (
+            "generalized forces tau = B(q) qdd + C(q, qd) qd + g(q)",
+            (q, qd, qdd),
+            "tau",
+            sym.tau,
+        ),
+        "mass_matrix": ("mass matrix B(q), full and symmetric", (q,), "B", sym.B),
+        "coriolis_matrix": (
+            "Coriolis matrix C(q, qd) of the Christoffel symbols",
+            (q, qd),
+            "C",
+            sym.C,
+        ),
+        "velocity_torques": ("velocity torques phi(q, qd) = C(q, qd) qd", (q, qd), "phi", sym.phi),
+        "gravity_torques": ("gravity torques g(q)", (q,), "g", sym.g),
+        "forward_kinematics": ("pose T(q) of the last frame in frame 0", (q,), "T", T),
+        "jacobian": (
+            "geometric Jacobian [v; w] of the last frame, in frame 0",
+            (q,),
+            "J",
+            J,
+        ),
+    }
+    values = model.constant_values if constants == "numeric" else None
+    generated = {}
+    for name in EXPRESSION_FUNCTIONS:
+        if name in functions:
+            summary, args, output, matrix = plan[name]
+            generated[name] = _function(name, summary, args, output, matrix, cse_options, values)
+    return CodegenModel(
+        name=model.name,
+        prefix=prefix_from_name(model.name),
+        source=Path(model.path).name if model.path else "<no file>",
+        dof=model.dof,
+        coordinates=tuple(model.coordinates),
+        constants=dict(model.constants),
+        field_names=field_names(model.constants),
+        constant_symbols=dict(model.constant_symbols),
+        gravity=tuple(float(v) for v in model.gravity),
+        gravity_symbols=GRAVITY_SYMBOLS,
+        constants_mode=constants,
+        functions=generated,
+    )
+
+
+def operation_counts(
+    robot, constants: str = "symbolic", cse_options: Mapping | None = None, functions=None
+) -> dict[str, dict[str, int]]:
+    """Operations of each generated function: adds, mults, divs, trig, other and total.
+
+    Parameters
+    ----------
+    robot : dhdyn.Robot
+    constants : {"symbolic", "numeric"}
+        Constants as parameters, or their values substituted.
+    cse_options : mapping, optional
+        Passed to ``sympy.cse``.
+    functions : sequence of str, optional
+        A subset of :data:`EXPRESSION_FUNCTIONS` (default: all).
+
+    Returns
+    -------
+    dict of str to dict of str to int
+        ``{"inverse_dynamics": {"adds": ..., "mults": ..., ...}, ...}``.
+    """
+    chosen = EXPRESSION_FUNCTIONS if functions is None else tuple(functions)
+    cmodel = collect(robot, constants=constants, cse_options=cse_options, functions=chosen)
+    return cmodel.operation_counts()
+
+
+# --- templates -----------------------------------------------------------------------------
+def template_text(package_file: str, name: str) -> tuple[str, str]:
+    """The text of template ``name`` of a backend and the path generated files cite.
+
+    Parameters
+    ----------
+    package_file : str
+        The backend's ``__file__``.
+    name : str
+        File name under the backend's ``templates/`` folder.
+    """
+    folder = Path(package_file).resolve().parent
+    path = folder / "templates" / name
+    return path.read_text(encoding="utf-8"), f"dhdyn/codegen/{folder.name}/templates/{name}"
+
+
+def fill(text: str, /, **values) -> str:
+    """``string.Template`` substitution; a missing value is an error, not a silent blank."""
+    import string
+
+    return string.Template(text).substitute(values)
+
+
+def count_table(cmodel: CodegenModel, comment: str = "") -> str:
+    """The operation counts as a fixed-width table, each line starting with ``comment``."""
+    headers = ("function", "adds", "mults", "divs", "trig", "other", "total")
+    rows = [
+        (name, *(str(f.count.as_dict()[k]) for k in headers[1:]))
+        for name, f in cmodel.functions.items()
+    ]
+    widths = [max(len(r[k]) for r in [headers, *rows]) for k in range(len(headers))]
+
+    def line(row):
+        cells = [row[0].ljust(widths[0])]
+        cells += [c.rjust(w) for c, w in zip(row[1:], widths[1:], strict=True)]
+        return (comment + "  ".join(cells)).rstrip()
+
+    return "\n".join([line(headers)] + [line(r) for r in rows])

@@ -1,0 +1,240 @@
+"""The C99 backend: golden files, and the generated code compiled with gcc and run."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import (
+    ATOL,
+    GOLDEN_MODELS,
+    RTOL,
+    changed_robot,
+    check_golden,
+    collected,
+    random_states,
+    reference,
+)
+
+import dhdyn
+from dhdyn.codegen import c as c_backend
+from dhdyn.codegen import generate
+
+GOLDEN = Path(__file__).parent / "golden" / "c"
+CFLAGS = ["-Wall", "-Wextra", "-Werror", "-std=c99", "-pedantic", "-O1"]
+GCC = shutil.which("gcc")
+needs_gcc = pytest.mark.skipif(GCC is None, reason="gcc not installed")
+
+# (function, C arguments taken from the state arrays)
+CALLS = [
+    ("inverse_dynamics", ("q", "qd", "qdd")),
+    ("mass_matrix", ("q",)),
+    ("coriolis_matrix", ("q", "qd")),
+    ("velocity_torques", ("q", "qd")),
+    ("gravity_torques", ("q",)),
+    ("forward_kinematics", ("q",)),
+    ("jacobian", ("q",)),
+    ("forward_dynamics", ("q", "qd", "tau")),
+]
+
+
+def size(name: str, dof: int) -> int:
+    return {
+        "mass_matrix": dof * dof,
+        "coriolis_matrix": dof * dof,
+        "forward_kinematics": 16,
+        "jacobian": 6 * dof,
+    }.get(name, dof)
+
+
+def driver_source(cmodel, overrides: dict[str, float] | None, gravity) -> str:
+    """A test program: reads n states (q qd qdd tau) on stdin, prints every output of every
+    function, once per state and once through the _batch functions."""
+    p, dof = cmodel.prefix, cmodel.dof
+    set_params = [f"    {p}_default_params(&p);"]
+    for name, value in (overrides or {}).items():
+        set_params.append(f"    p.{cmodel.field_names[name]} = {value!r};")
+    if gravity is not None:
+        set_params += [f"    p.gravity[{k}] = {v!r};" for k, v in enumerate(gravity)]
+    lines = [
+        "#include <stdio.h>",
+        f'#include "{p}.h"',
+        "#define MAXN 64",
+        f"static double q[MAXN * {dof}], qd[MAXN * {dof}], qdd[MAXN * {dof}], tau[MAXN * {dof}];",
+        f"static double out[MAXN * {max(16, 6 * dof, dof * dof)}];",
+        "static void print(const double *x, long n) { long i; for (i = 0; i < n; ++i)"
+        ' printf("%.17g ", x[i]); printf("\\n"); }',
+        "int main(void)",
+        "{",
+        f"    {p}_params p;",
+        "    long n, k, i;",
+        "    int rc;",
+        *set_params,
+        '    if (scanf("%ld", &n) != 1 || n > MAXN) return 2;',
+        "    for (k = 0; k < n; ++k) {",
+        *(
+            f"        for (i = 0; i < {dof}; ++i)"
+            f' if (scanf("%lf", &{a}[k * {dof} + i]) != 1) return 2;'
+            for a in ("q", "qd", "qdd", "tau")
+        ),
+        "    }",
+    ]
+    for name, args in CALLS:
+        m = size(name, dof)
+        single = ", ".join(["&p", *(f"{a} + k * {dof}" for a in args), "out"])
+        batch = ", ".join(["&p", "n", *args, "out"])
+        if name == "forward_dynamics":
+            lines += [
+                f"    for (k = 0; k < n; ++k) {{ rc = {p}_{name}({single});"
+                f' printf("rc %d\\n", rc); print(out, {m}); }}',
+                f'    rc = {p}_{name}_batch({batch}); printf("rc %d\\n", rc); print(out, n * {m});',
+            ]
+        else:
+            lines += [
+                f"    for (k = 0; k < n; ++k) {{ {p}_{name}({single}); print(out, {m}); }}",
+                f"    {p}_{name}_batch({batch}); print(out, n * {m});",
+            ]
+    lines += ["    return 0;", "}", ""]
+    return "\n".join(lines)
+
+
+def build(tmp_path: Path, files: dict[str, str], driver: str) -> Path:
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    (tmp_path / "driver.c").write_text(driver)
+    sources = [str(tmp_path / n) for n in files if n.endswith(".c")] + [str(tmp_path / "driver.c")]
+    exe = tmp_path / "driver"
+    result = subprocess.run(
+        [GCC, *CFLAGS, "-o", str(exe), *sources, "-lm"], capture_output=True, text=True
+    )
+    assert result.returncode == 0, result.stderr
+    return exe
+
+
+def run_driver(exe: Path, q, qd, qdd, tau, dof: int) -> dict[str, np.ndarray]:
+    n = q.shape[0]
+    stdin = f"{n}\n" + "\n".join(
+        " ".join(repr(float(v)) for v in np.concatenate([q[k], qd[k], qdd[k], tau[k]]))
+        for k in range(n)
+    )
+    result = subprocess.run([str(exe)], input=stdin, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    lines = iter(result.stdout.splitlines())
+    out = {}
+    for name, _ in CALLS:
+        m = size(name, dof)
+        rows, codes = [], []
+        for _ in range(n):
+            if name == "forward_dynamics":
+                codes.append(int(next(lines).split()[1]))
+            rows.append(np.array(next(lines).split(), dtype=float))
+        if name == "forward_dynamics":
+            out["forward_dynamics_rc"] = np.array(codes)
+            out["forward_dynamics_batch_rc"] = int(next(lines).split()[1])
+        single = np.array(rows).reshape(n, m)
+        batch = np.array(next(lines).split(), dtype=float).reshape(n, m)
+        out[name] = single
+        out[name + "_batch"] = batch
+    return out
+
+
+@pytest.mark.parametrize("name", GOLDEN_MODELS)
+def test_golden(name, update_golden):
+    check_golden(c_backend.render(collected(name)), GOLDEN / name, update_golden)
+
+
+def test_generation_is_deterministic():
+    robot = dhdyn.load("polar")
+    first = generate(robot, "c")
+    second = generate(dhdyn.load("polar"), "c")
+    assert first == second
+
+
+@needs_gcc
+@pytest.mark.parametrize("name", dhdyn.shipped_models())
+def test_compiled_matches_numpy(name, tmp_path):
+    robot = dhdyn.load(name)
+    cmodel = collected(name)
+    exe = build(tmp_path, c_backend.render(cmodel), driver_source(cmodel, None, None))
+    states = random_states(robot, seed=11)
+    got = run_driver(exe, *states, robot.dof)
+    expected = reference(robot, *states)
+    for key, value in expected.items():
+        np.testing.assert_allclose(got[key], value, rtol=RTOL, atol=ATOL, err_msg=key)
+        # the _batch functions run the same code state by state: identical bits
+        np.testing.assert_array_equal(got[key + "_batch"], got[key], err_msg=key)
+    assert list(got["forward_dynamics_rc"]) == [0] * states[0].shape[0]
+    assert got["forward_dynamics_batch_rc"] == 0
+
+
+@needs_gcc
+@pytest.mark.parametrize("name", ["polar", "davinci-xi"])
+def test_parameters_change_the_results(name, tmp_path):
+    """Constants and gravity set in the struct give the dynamics of the changed robot."""
+    changed, constants, gravity = changed_robot(name)
+    cmodel = collected(name)
+    exe = build(tmp_path, c_backend.render(cmodel), driver_source(cmodel, constants, gravity))
+    states = random_states(changed, seed=12)
+    got = run_driver(exe, *states, changed.dof)
+    for key, value in reference(changed, *states).items():
+        np.testing.assert_allclose(got[key], value, rtol=RTOL, atol=ATOL, err_msg=key)
+
+
+@needs_gcc
+def test_forward_dynamics_reports_a_singular_mass_matrix(tmp_path):
+    # polar with m2 = 0: the prismatic coordinate moves no mass, B[1, 1] = m2 = 0
+    cmodel = collected("polar")
+    exe = build(tmp_path, c_backend.render(cmodel), driver_source(cmodel, {"m2": 0.0}, None))
+    robot = dhdyn.load("polar")
+    states = random_states(robot, seed=13, n=3)
+    got = run_driver(exe, *states, robot.dof)
+    assert list(got["forward_dynamics_rc"]) == [-1, -1, -1]
+    assert got["forward_dynamics_batch_rc"] == 1  # the first state, index 0, plus one
+
+
+@needs_gcc
+def test_reserved_constant_names_are_mangled(tmp_path):
+    """Constants called like C keywords, the gravity field or a temporary still compile."""
+    text = (Path(dhdyn.__file__).parent / "models" / "polar.toml").read_text()
+    for old, new in (("l1", "int"), ("l2", "t0_"), ("m1", "gravity"), ("m2", "e")):
+        text = text.replace(old, new)
+    path = tmp_path / "odd-names.toml"
+    path.write_text(text.replace('name = "polar"', 'name = "odd-names"'))
+    robot = dhdyn.load(path)
+    cmodel = dhdyn.codegen.collect(robot)
+    assert cmodel.field_names == {
+        "int": "int_",
+        "t0_": "t0_",
+        "gravity": "gravity_",
+        "e": "e",
+        "I1xx": "I1xx",
+        "I1yy": "I1yy",
+        "I1zz": "I1zz",
+        "I2xx": "I2xx",
+        "I2yy": "I2yy",
+        "I2zz": "I2zz",
+    }
+    files = c_backend.render(cmodel)
+    assert set(files) == {"odd_names.h", "odd_names.c"}
+    exe = build(tmp_path, files, driver_source(cmodel, None, None))
+    states = random_states(robot, seed=14, n=3)
+    got = run_driver(exe, *states, robot.dof)
+    for key, value in reference(robot, *states).items():
+        np.testing.assert_allclose(got[key], value, rtol=RTOL, atol=ATOL, err_msg=key)
+
+
+def test_generated_c_has_no_pow_and_computes_each_sine_once():
+    """Integer powers are products; puma560's inverse dynamics calls sin and cos of each of
+    its six joint angles exactly once (its DH twists are multiples of pi/2)."""
+    cmodel = collected("puma560")
+    assert cmodel.functions["inverse_dynamics"].count.trig == 12
+    source = c_backend.render(cmodel)["puma560.c"]
+    assert "pow(" not in source and "M_PI" not in source
+
+
+def test_prefix_must_match_the_model():
+    with pytest.raises(ValueError, match="prefix 'other' differs"):
+        c_backend.generate(dhdyn.load("polar"), prefix="other")

@@ -1,0 +1,128 @@
+"""Expression collection, operation counts, names and backend discovery."""
+
+from __future__ import annotations
+
+import pytest
+import sympy as sp
+from conftest import collected
+
+import dhdyn
+from dhdyn.codegen import backend, collect, count_operations, generate, languages
+from dhdyn.codegen.common import EXPRESSION_FUNCTIONS, field_names, prefix_from_name
+
+x, y, z = sp.symbols("x y z")
+
+
+@pytest.mark.parametrize(
+    ("expr", "expected"),
+    [
+        (x + y + z, dict(adds=2)),
+        (x - y, dict(adds=1)),
+        (-x, {}),  # a sign folds into the enclosing add
+        (2 * x * y, dict(mults=2)),
+        (x / y, dict(divs=1)),
+        (x / (y * z), dict(mults=1, divs=1)),
+        (x**3, dict(mults=2)),
+        (1 / x**2, dict(mults=1, divs=1)),
+        (sp.Rational(1, 2) * x, dict(mults=1)),
+        (sp.sin(x) * sp.cos(y), dict(mults=1, trig=2)),
+        (sp.sqrt(x + y), dict(adds=1, other=1)),
+    ],
+)
+def test_count_operations_by_hand(expr, expected):
+    counted = count_operations([], [expr]).as_dict()
+    full = {**dict(adds=0, mults=0, divs=0, trig=0, other=0), **expected}
+    full["total"] = sum(full.values())
+    assert counted == full
+
+
+def test_count_operations_adds_temporaries_and_outputs():
+    t0 = sp.Symbol("t0_")
+    count = count_operations([(t0, sp.sin(x) + y)], [t0 * x, t0 * y])
+    assert (count.adds, count.mults, count.trig) == (1, 2, 1)
+
+
+def test_cse_shares_work_across_all_outputs_of_a_function():
+    """B's symmetric pair is one expression; sin/cos of the polar joint angle appear once."""
+    cmodel = collected("davinci-xi")
+    B = cmodel.functions["mass_matrix"]
+    dof = cmodel.dof
+    for i in range(dof):
+        for j in range(i):
+            assert B.outputs[i * dof + j] == B.outputs[j * dof + i]
+    tau = collected("polar").functions["inverse_dynamics"]
+    assert tau.count.trig == 2  # sin(theta1), cos(theta1)
+
+
+def test_generated_cost_is_below_a_general_rnea():
+    """puma560 with symbolic parameters: below the 852 mults + 738 adds of a general
+    recursive Newton-Euler for six joints (Luh, Walker and Paul)."""
+    count = collected("puma560").functions["inverse_dynamics"].count
+    assert count.mults < 852 and count.adds < 738
+
+
+def test_numeric_constants_substitute_and_fold():
+    robot = dhdyn.load("polar")
+    numeric = collect(robot, constants="numeric", functions=("inverse_dynamics",))
+    f = numeric.functions["inverse_dynamics"]
+    constants = set(numeric.constant_symbols.values())
+    assert not constants & f.free_symbols()
+    assert f.count.total <= collected("polar").functions["inverse_dynamics"].count.total
+
+
+def test_operation_counts_api():
+    counts = dhdyn.codegen.operation_counts(dhdyn.load("polar"), functions=["mass_matrix"])
+    assert list(counts) == ["mass_matrix"]
+    assert counts["mass_matrix"] == collected("polar").functions["mass_matrix"].count.as_dict()
+
+
+def test_collect_rejects_bad_arguments():
+    robot = dhdyn.load("polar")
+    with pytest.raises(ValueError, match="constants must be one of"):
+        collect(robot, constants="exact")
+    with pytest.raises(ValueError, match=r"unknown function\(s\) \['energy'\]"):
+        collect(robot, functions=["energy"])
+
+
+def test_names():
+    assert prefix_from_name("davinci-xi") == "davinci_xi"
+    assert prefix_from_name("6dof arm") == "_6dof_arm"
+    assert field_names(["e", "b", "int", "gravity", "end", "_x"]) == {
+        "e": "e",
+        "b": "b",
+        "int": "int_",
+        "gravity": "gravity_",
+        "end": "end_",
+        "_x": "k_x",
+    }
+    with pytest.raises(ValueError, match="constants 'int' and 'int_' would both be called 'int_'"):
+        field_names(["int", "int_"])
+
+
+def test_backends_are_discovered_by_folder():
+    assert languages() == ["c", "matlab", "python"]
+    assert backend("c").LANGUAGE == "c"
+    with pytest.raises(ValueError, match="unknown code generation language 'fortran'"):
+        backend("fortran")
+
+
+@pytest.mark.parametrize("language", ["c", "matlab", "python"])
+def test_generation_is_deterministic(language):
+    """Two fresh derivations of the same model give byte-identical files."""
+    first = generate(dhdyn.load("planar-2r"), language)
+    second = generate(dhdyn.load("planar-2r"), language)
+    assert first == second
+    for text in first.values():
+        assert "do not edit" in text and "planar-2r.toml" in text
+
+
+def test_expression_functions_cover_the_c_api():
+    assert EXPRESSION_FUNCTIONS == (
+        "inverse_dynamics",
+        "mass_matrix",
+        "coriolis_matrix",
+        "velocity_torques",
+        "gravity_torques",
+        "forward_kinematics",
+        "jacobian",
+    )
