@@ -13,32 +13,13 @@ import numpy as np
 import pytest
 
 import dhdyn
-from dhdyn.codegen import compiled
+from dhdyn.codegen import compiled, generate
+from dhdyn.codegen.common import prefix_from_name
 from dhdyn.codegen.compiled import Sources, compile_robot
 
 # Generated C and the NumPy recursion differ only in the order of floating-point operations.
 RTOL = 1e-10
 N_BATCH = 7
-
-SCAFFOLD = Path(__file__).with_name("scaffold")
-
-
-def have_generator() -> bool:
-    try:
-        from dhdyn.codegen import c  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-def sources_for(name: str):
-    """The real generator's sources, or (until it lands) the hand-made polar scaffold."""
-    if have_generator():
-        return None
-    if name != "polar":
-        pytest.skip("dhdyn.codegen.c is not available yet")
-    files = {n: (SCAFFOLD / n).read_text() for n in ("polar.h", "polar.c")}
-    return Sources(prefix="polar", header="polar.h", files=files)
 
 
 @pytest.fixture(scope="session")
@@ -51,12 +32,18 @@ _COMPILED: dict[str, compiled.CompiledRobot] = {}
 
 @pytest.fixture(params=dhdyn.shipped_models())
 def fast(request, cache_root) -> compiled.CompiledRobot:
-    """One compiled robot per shipped model and session."""
+    """One compiled robot per shipped model and session (constants filled in by the wrapper;
+    the default mode, constants folded into the C, is checked on polar below)."""
     name = request.param
     if name not in _COMPILED:
-        _COMPILED[name] = compile_robot(
-            dhdyn.load(name), cache=cache_root, sources=sources_for(name)
-        )
+        # the session's derivation (constants as struct fields), shared with the generator's tests
+        from conftest import collected
+
+        robot = dhdyn.load(name)
+        prefix = prefix_from_name(name)
+        files = generate(robot, "c", model=collected(name))
+        sources = Sources(prefix=prefix, header=f"{prefix}.h", files=files)
+        _COMPILED[name] = compile_robot(robot, cache=cache_root, sources=sources)
     return _COMPILED[name]
 
 
@@ -122,7 +109,7 @@ def test_constants_and_gravity_are_the_robots(fast):
 
 @pytest.fixture
 def polar_fast(cache_root):
-    return compile_robot(dhdyn.load("polar"), cache=cache_root, sources=sources_for("polar"))
+    return compile_robot(dhdyn.load("polar"), cache=cache_root)
 
 
 @pytest.mark.parametrize(
@@ -153,7 +140,7 @@ def test_arguments_the_compiled_path_does_not_have(polar_fast):
 def test_singular_mass_matrix_is_an_error(cache_root):
     # polar with a massless, inertia-free second link: B[1, 1] = m2 = 0
     robot = dhdyn.load("polar", constants={"m2": 0.0})
-    fast = compile_robot(robot, cache=cache_root, sources=sources_for("polar"))
+    fast = compile_robot(robot, cache=cache_root)
     with pytest.raises(dhdyn.DhdynError, match="not positive definite"):
         robot.forward_dynamics([0.1, 0.2], [0, 0], [0, 0])
     with pytest.raises(dhdyn.DhdynError, match="not positive definite at this state"):
@@ -183,6 +170,15 @@ def test_not_a_robot_is_an_error():
         compile_robot("polar")
 
 
+def test_symbolic_constants_mode_computes_the_same(cache_root, rng):
+    robot = dhdyn.load("polar", constants={"m2": 1.3}, gravity=(0.5, -9.0, 0.0))
+    fast = compile_robot(robot, cache=cache_root, constants="symbolic")
+    q, qd, qdd = states(robot, rng, N_BATCH)
+    assert_close(fast.inverse_dynamics(q, qd, qdd), robot.inverse_dynamics(q, qd, qdd))
+    with pytest.raises(ValueError, match="constants must be 'numeric' or 'symbolic'"):
+        compile_robot(robot, cache=cache_root, constants="baked")
+
+
 # --- the cache, across processes ------------------------------------------------------------
 
 CHILD = textwrap.dedent(
@@ -199,7 +195,7 @@ CHILD = textwrap.dedent(
 
 def compile_polar(cache: str):
     """Compile polar into ``cache`` (also run in child processes)."""
-    return compile_robot(dhdyn.load("polar"), cache=cache, sources=sources_for("polar"))
+    return compile_robot(dhdyn.load("polar"), cache=cache)
 
 
 def run_child(cache: Path) -> dict:

@@ -19,9 +19,6 @@ from dhdyn.codegen.fmu import export_fmu
 fmpy = pytest.importorskip("fmpy")
 from fmpy.validation import validate_fmu  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).parent))
-from test_compiled import sources_for  # noqa: E402
-
 MODEL = "polar"
 T_FINAL = 1.0
 COMMUNICATION_STEP = 0.01
@@ -49,7 +46,7 @@ def robot():
 @pytest.fixture(scope="module")
 def fmu_path(robot, tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("fmu") / f"{MODEL}.fmu"
-    export_fmu(robot, path, binary="build", sources=sources_for(MODEL))
+    export_fmu(robot, path, binary="build")
     return path
 
 
@@ -129,7 +126,7 @@ def test_variables_are_the_models(robot, fmu_path):
 def test_sources_are_deterministic(robot, tmp_path):
     a, b = tmp_path / "a.fmu", tmp_path / "b.fmu"
     for path in (a, b):
-        export_fmu(robot, path, binary="none", sources=sources_for(MODEL))
+        export_fmu(robot, path, binary="none")
     assert a.read_bytes() == b.read_bytes()
     assert not [n for n in zipfile.ZipFile(a).namelist() if n.startswith("binaries/")]
 
@@ -166,8 +163,7 @@ def test_parameters_reach_the_dynamics(robot, fmu_path):
     np.testing.assert_allclose(x, reference(other, np.zeros(robot.dof), t), rtol=0, atol=RK4_TOL)
 
 
-def test_cli_writes_the_fmu(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(fmu_export, "generate_sources", lambda robot: sources_for(MODEL))
+def test_cli_writes_the_fmu(tmp_path, capsys):
     path = tmp_path / "out.fmu"
     assert main(["export-fmu", MODEL, "-o", str(path), "--set", "m2=1.5"]) == 0
     out = capsys.readouterr().out
@@ -204,7 +200,7 @@ def test_fmpy_compiles_the_sources_only_fmu(robot, tmp_path, fmu_path):
     from fmpy.build import build_platform_binary
 
     path = tmp_path / "sources-only.fmu"
-    export_fmu(robot, path, binary="none", sources=sources_for(MODEL))
+    export_fmu(robot, path, binary="none")
     unzipped = tmp_path / "unzipped"
     zipfile.ZipFile(path).extractall(unzipped)
     build_platform_binary(str(unzipped))

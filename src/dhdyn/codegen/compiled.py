@@ -24,12 +24,12 @@ import hashlib
 import importlib.machinery
 import importlib.util
 import os
-import re
 import shutil
 import subprocess
 import sys
 import sysconfig
 import tempfile
+import time
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -88,12 +88,6 @@ class BuildInfo:
     seconds: float
 
 
-def c_prefix(name: str) -> str:
-    """The model name as a C identifier (non-identifier characters become ``_``)."""
-    prefix = re.sub(r"\W", "_", name, flags=re.ASCII)
-    return f"_{prefix}" if prefix[:1].isdigit() else prefix
-
-
 def cache_dir() -> Path:
     """``$DHDYN_CACHE_DIR``, else ``~/.cache/dhdyn``."""
     env = os.environ.get("DHDYN_CACHE_DIR")
@@ -132,15 +126,24 @@ def _compiler_identity(path: str) -> str:
     return f"{path} {first[0] if first else '?'}"
 
 
+# The parts of dhdyn the generated source and the extension depend on (not the CLI, plots, ...).
+SOURCE_PARTS = ("model", "kinematics", "dynamics", "ops.py", "robot.py", "codegen/common.py",
+                "codegen/__init__.py", "codegen/c", "codegen/compiled.py",
+                "codegen/compiled_templates")  # fmt: skip
+
+
 @cache
 def _dhdyn_source_hash() -> str:
-    """Hash of dhdyn's own source: a new generator must never reuse an old build."""
+    """Hash of the dhdyn source the build depends on: a new generator never reuses a build."""
     root = Path(__file__).resolve().parents[1]
     digest = hashlib.sha256()
-    for path in sorted(root.rglob("*")):
-        if path.suffix in (".py", ".tmpl") and "__pycache__" not in path.parts:
-            digest.update(str(path.relative_to(root)).encode())
-            digest.update(path.read_bytes())
+    for part in SOURCE_PARTS:
+        base = root / part
+        paths = [base] if base.is_file() else sorted(base.rglob("*"))
+        for path in paths:
+            if path.suffix in (".py", ".tmpl") and "__pycache__" not in path.parts:
+                digest.update(str(path.relative_to(root)).encode())
+                digest.update(path.read_bytes())
     return digest.hexdigest()
 
 
@@ -150,9 +153,10 @@ def _platform_identity() -> str:
     )
 
 
-def _model_fingerprint(robot: Robot, compiler: str) -> str:
+def _model_fingerprint(robot: Robot, compiler: str, constants: str) -> str:
     model = robot.model
     parts = [
+        constants,
         model.name,
         str(model.convention),
         repr(model.coordinates),
@@ -174,15 +178,31 @@ def _model_fingerprint(robot: Robot, compiler: str) -> str:
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 
 
-def generate_sources(robot: Robot) -> Sources:
-    """The C99 sources of ``robot`` from the C generator (:mod:`dhdyn.codegen.c`)."""
+def generate_sources(robot: Robot, constants: str = "numeric") -> Sources:
+    """The C99 sources of ``robot`` from the C generator (:mod:`dhdyn.codegen.c`).
+
+    Parameters
+    ----------
+    robot : Robot
+    constants : {"numeric", "symbolic"}
+        Bake the constants' values into the expressions (leaner code for the compiled path) or
+        keep them as fields of the parameter struct (an FMU's parameters).
+    """
     try:
-        from dhdyn.codegen import c as c_backend
+        from dhdyn.codegen import generate
+        from dhdyn.codegen.common import prefix_from_name
     except ImportError as exc:
         raise CompilerError(f"the C code generator is not available ({exc})") from None
-    prefix = c_prefix(robot.name)
-    files = c_backend.generate(robot, prefix=prefix)
+    prefix = prefix_from_name(robot.name)
+    files = generate(robot, "c", constants=constants)
     return Sources(prefix=prefix, header=f"{prefix}.h", files=dict(files))
+
+
+def struct_fields(robot: Robot) -> dict[str, str]:
+    """Constant name -> its field in the generated parameter struct."""
+    from dhdyn.codegen.common import field_names
+
+    return field_names(robot.constants)
 
 
 def _c_double(value: float) -> str:
@@ -193,9 +213,10 @@ def _c_double(value: float) -> str:
 def wrapper_source(robot: Robot, sources: Sources, module: str) -> str:
     """The extension module's C text: the template with the model's names and constants."""
     constants = robot.constants
-    set_params = [f"    P.{name} = {_c_double(value)};" for name, value in constants.items()]
+    fields = struct_fields(robot)
+    set_params = [f"    P.{fields[n]} = {_c_double(v)};" for n, v in constants.items()]
     set_params += [f"    P.gravity[{k}] = {_c_double(v)};" for k, v in enumerate(robot.gravity)]
-    values = "".join(f'"{name}", P.{name}, ' for name in constants)
+    values = "".join(f'"{name}", P.{fields[name]}, ' for name in constants)
     text = TEMPLATE.read_text()
     for marker, value in (
         ("@SET_PARAMS@", "\n".join(set_params)),
@@ -315,6 +336,7 @@ def compile_robot(
     *,
     compiler: str | None = None,
     cache: str | os.PathLike | None = None,
+    constants: str = "numeric",
     sources: Sources | Callable[[Robot], Sources] | None = None,
 ) -> CompiledRobot:
     """Generate, build (or find in the cache) and load the compiled dynamics of ``robot``.
@@ -326,6 +348,9 @@ def compile_robot(
         The C compiler (default: ``$CC``, else ``cc`` or ``gcc``).
     cache : path, optional
         The cache folder (default: ``$DHDYN_CACHE_DIR`` or ``~/.cache/dhdyn``).
+    constants : {"numeric", "symbolic"}
+        Generate the C with the constants' values folded in (leaner, the default) or as fields
+        of the parameter struct. Either way the build computes with ``robot``'s constants.
     sources : Sources or callable, optional
         The C sources (or a function of the robot giving them) instead of :mod:`dhdyn.codegen.c`.
 
@@ -338,15 +363,15 @@ def compile_robot(
     CompilerError
         No C compiler, or the build failed. The NumPy path of ``robot`` works regardless.
     """
-    import time
-
     if not isinstance(robot, Robot):
         raise ValueError(f"dhdyn.compile takes a dhdyn.Robot, got {type(robot).__name__}")
+    if constants not in ("numeric", "symbolic"):
+        raise ValueError(f"constants must be 'numeric' or 'symbolic', not {constants!r}")
     t0 = time.perf_counter()
     cc = find_compiler(compiler)
     root = Path(cache).expanduser() if cache is not None else cache_dir()
     root.mkdir(parents=True, exist_ok=True)
-    fingerprint = _model_fingerprint(robot, cc)
+    fingerprint = _model_fingerprint(robot, cc, constants)
     if sources is not None:  # explicit sources: they are part of the fingerprint
         sources = sources(robot) if callable(sources) else sources
         fingerprint = hashlib.sha256(
@@ -361,7 +386,7 @@ def compile_robot(
     built = False
     if library is None:
         if sources is None:
-            sources = generate_sources(robot)
+            sources = generate_sources(robot, constants)
         module = f"_dhdyn_{sources.prefix}"
         wrapper = wrapper_source(robot, sources, module)
         digest = hashlib.sha256()
@@ -411,7 +436,10 @@ def _fallback(module, name: str, args: tuple[str, ...], dof: int, model: str):
         if missing:
             raise TypeError(f"{name}() missing argument(s): {', '.join(missing)}")
         checked = {a: check_states(a, bound[a], dof) for a in args}
-        arrays, batched = _check_batch(checked)
+        if any(b for _, b in checked.values()):
+            arrays, batched = _check_batch(checked)
+        else:  # single states: nothing to broadcast
+            arrays, batched = [a for a, _ in checked.values()], False
         arrays = [np.ascontiguousarray(a, dtype=float) for a in arrays]
         out = batch(*arrays)
         if name == "forward_dynamics":

@@ -29,7 +29,13 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from dhdyn import __version__
-from dhdyn.codegen.compiled import Sources, _c_double, find_compiler, generate_sources
+from dhdyn.codegen.compiled import (
+    Sources,
+    _c_double,
+    find_compiler,
+    generate_sources,
+    struct_fields,
+)
 from dhdyn.errors import CompilerError, DhdynError
 from dhdyn.robot import Robot
 
@@ -210,12 +216,10 @@ def model_description(
 def fmu_source(robot: Robot, sources: Sources, variables, guid: str, max_step: float) -> str:
     """The FMI wrapper ``fmu.c``: the template with the model's names and parameters."""
     params = [v for v in variables if v.causality == "parameter" and v.name != "max_step"]
-    cases = []
-    for k, v in enumerate(params):
-        field = f"gravity[{'xyz'.index(v.name[-1])}]" if v.name.startswith("gravity_") else v.name
-        cases.append(f"    case {k}: return &m->p.{field};")
+    fields = struct_fields(robot) | {f"gravity_{a}": f"gravity[{k}]" for k, a in enumerate("xyz")}
+    cases = [f"    case {k}: return &m->p.{fields[v.name]};" for k, v in enumerate(params)]
     set_params = [
-        f"    m->p.{name} = {_c_double(value)};" for name, value in robot.constants.items()
+        f"    m->p.{fields[name]} = {_c_double(value)};" for name, value in robot.constants.items()
     ]
     set_params += [f"    m->p.gravity[{k}] = {_c_double(g)};" for k, g in enumerate(robot.gravity)]
     text = TEMPLATE.read_text()
@@ -296,7 +300,8 @@ def export_fmu(
     if path.suffix != ".fmu":
         raise ValueError(f"the FMU file name must end in .fmu, got '{path}'")
     headers = fmi2_headers()
-    sources = sources if sources is not None else generate_sources(robot)
+    # the constants stay fields of the struct: they are the FMU's parameters
+    sources = sources if sources is not None else generate_sources(robot, constants="symbolic")
     identifier = sources.prefix
     variables = model_variables(robot, max_step)
     c_files = sorted(n for n in sources.files if n.endswith(".c")) + ["fmu.c"]
