@@ -207,3 +207,28 @@ def test_fmpy_compiles_the_sources_only_fmu(robot, tmp_path, fmu_path):
     _, x = simulate(robot, unzipped)
     _, x_ref = simulate(robot, fmu_path)
     np.testing.assert_allclose(x, x_ref, rtol=0, atol=RK4_TOL)
+
+
+def test_three_coordinate_arm(tmp_path):
+    """davinci-xi-reduced (two revolute coordinates, one prismatic): validation, co-simulation."""
+    robot = dhdyn.load("davinci-xi-reduced")
+    path = tmp_path / "reduced.fmu"
+    export_fmu(robot, path)
+    assert validate_fmu(str(path)) == []
+    q0 = np.array([0.2, -0.1, 0.05])
+    start = {f"q_{c}": v for c, v in zip(robot.coordinates, q0, strict=True)}
+    t_final = 0.3
+    result = fmpy.simulate_fmu(
+        str(path), stop_time=t_final, output_interval=COMMUNICATION_STEP, start_values=start
+    )
+    x = np.column_stack([result[f"{s}_{c}"] for s in ("q", "qd") for c in robot.coordinates])
+    dof = robot.dof
+
+    def f(_t, y):
+        return np.concatenate([y[dof:], robot.forward_dynamics(y[:dof], y[dof:], np.zeros(dof))])
+
+    x0 = np.concatenate([q0, np.zeros(dof)])
+    sol = solve_ivp(
+        f, (0, t_final), x0, method="DOP853", t_eval=result["time"], rtol=REF_TOL, atol=REF_TOL
+    )
+    np.testing.assert_allclose(x, sol.y.T, rtol=0, atol=RK4_TOL)
