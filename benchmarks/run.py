@@ -549,6 +549,7 @@ def machine() -> dict[str, str]:
         f"{k}={os.environ[k]}" for k in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE") if k in os.environ
     )
     return {
+        "source": _source(),
         "cpu": cpu,
         "cores": str(os.cpu_count()),
         "os": f"{platform.system()} {platform.release()}",
@@ -556,6 +557,31 @@ def machine() -> dict[str, str]:
         "openblas": blas or "OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE not set",
         "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
     }
+
+
+def _source() -> str:
+    """Which dhdyn was measured: its git commit, and whether the checkout had local changes."""
+    import subprocess
+
+    where = Path(dhdyn.__file__).resolve().parent
+    try:
+        sha = subprocess.run(
+            ["git", "-C", str(where), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=10,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(where), "status", "--porcelain", "--", "."],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=10,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "dhdyn from a folder that is not a git checkout"
+    return f"dhdyn at commit {sha}" + (" with uncommitted changes" if dirty else "")
 
 
 def _fmt_time(seconds: float | None) -> str:
@@ -691,6 +717,7 @@ def write_report(out: Path, info, rows, symbolic, counts, quick: bool, repeats: 
         + (" --quick" if quick else "")
         + f" --repeats {repeats}`. Do not edit; rerun it.",
         "",
+        f"- code: {info['source']}",
         f"- machine: {info['cpu']}, {info['cores']} cores, {info['os']}",
         f"- versions: {info['versions']}",
         f"- BLAS: {info['openblas']}",
