@@ -232,3 +232,17 @@ def test_three_coordinate_arm(tmp_path):
         f, (0, t_final), x0, method="DOP853", t_eval=result["time"], rtol=REF_TOL, atol=REF_TOL
     )
     np.testing.assert_allclose(x, sol.y.T, rtol=0, atol=RK4_TOL)
+
+
+def test_singular_mass_matrix_is_an_fmi_error(tmp_path):
+    # polar without a second link: B[1, 1] = m2 = 0
+    path = tmp_path / "singular.fmu"
+    export_fmu(dhdyn.load(MODEL, constants={"m2": 0.0}), path)
+    messages = []
+
+    def logger(_env, _name, _status, _category, message):
+        messages.append(message.decode())
+
+    with pytest.raises(fmpy.fmi1.FMICallException, match="fmi2DoStep failed"):
+        fmpy.simulate_fmu(str(path), stop_time=0.1, logger=logger)
+    assert "the mass matrix is singular at this state" in messages
