@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracles import lagrange as lg
 from oracles.lagrange import LagrangeOracle
 from oracles.models import (
     modified_from_standard,
@@ -144,3 +145,44 @@ def test_tree_branches_are_independent(rng):
     tau = robot.inverse_dynamics(q, qd, qdd)
     assert abs(tau[1]) < ORACLE_TOL
     assert abs(tau[0]) > 1e-3
+
+
+def test_planar_2r_matches_textbook_closed_form(rng):
+    """Siciliano et al. eq. 7.82 (two-link planar arm), with the file's numbers: link lengths
+    a_i = l_i, centres of mass at l_i / 2 from the joints, I_i = m_i l_i^2 / 12 about them."""
+    robot = dhdyn.load("planar-2r")
+    c = robot.constants
+    a1, m1, m2 = c["l1"], c["m1"], c["m2"]
+    r1, r2 = c["l1"] / 2, c["l2"] / 2
+    I1, I2 = c["m1"] * c["l1"] ** 2 / 12, c["m2"] * c["l2"] ** 2 / 12
+    g = 9.81
+    oracle = LagrangeOracle(robot.model)
+    for q, qd, qdd in random_states(rng, 2):
+        c1, c2, c12, s2 = np.cos(q[0]), np.cos(q[1]), np.cos(q[0] + q[1]), np.sin(q[1])
+        b11 = I1 + m1 * r1**2 + I2 + m2 * (a1**2 + r2**2 + 2 * a1 * r2 * c2)
+        b12 = I2 + m2 * (r2**2 + a1 * r2 * c2)
+        b22 = I2 + m2 * r2**2
+        h = -m2 * a1 * r2 * s2
+        g1 = (m1 * r1 + m2 * a1) * g * c1 + m2 * r2 * g * c12
+        g2 = m2 * r2 * g * c12
+        expected = [
+            b11 * qdd[0] + b12 * qdd[1] + 2 * h * qd[0] * qd[1] + h * qd[1] ** 2 + g1,
+            b12 * qdd[0] + b22 * qdd[1] - h * qd[0] ** 2 + g2,
+        ]
+        np.testing.assert_allclose(robot.inverse_dynamics(q, qd, qdd), expected, atol=ORACLE_TOL)
+        np.testing.assert_allclose(oracle.inverse_dynamics(q, qd, qdd), expected, atol=ORACLE_TOL)
+
+
+def test_oracle_derivatives_are_exact():
+    """Nested duals: d^2/dx^2 sin(x^2) = 2 cos(x^2) - 4 x^2 sin(x^2), and a mixed partial."""
+    x = 0.7
+    second = lg.derivative(
+        lambda u: lg.derivative(lambda v: lg.sin(v[0] * v[0]), u, [1.0]), [x], [1.0]
+    )
+    assert second == pytest.approx(2 * np.cos(x**2) - 4 * x**2 * np.sin(x**2), abs=1e-15)
+    # d/dy d/dx (asin(x y)) = 1 / sqrt(1 - (xy)^2)^3 at x = 0.3, y = 0.5
+    x, y = 0.3, 0.5
+    mixed = lg.derivative(
+        lambda p: lg.derivative(lambda u: lg.asin(u[0] * u[1]), p, [1.0, 0.0]), [x, y], [0.0, 1.0]
+    )
+    assert mixed == pytest.approx((1 - (x * y) ** 2) ** -1.5, abs=1e-14)
