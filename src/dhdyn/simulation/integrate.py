@@ -454,11 +454,17 @@ def _assemble(
     dof = robot.dof
     x = x.reshape(-1, 2 * dof + 1)
     q, qd, work = x[:, :dof], x[:, dof : 2 * dof], x[:, -1]
-    tau = np.full_like(q, np.nan)
+    tau = None
     batch = getattr(controller, "batch", None)
     if batch is not None and t.shape[0]:
-        tau = np.clip(np.asarray(batch(t, q, qd), dtype=float).reshape(q.shape), -effort, effort)
-    else:
+        try:
+            tau = np.clip(
+                np.asarray(batch(t, q, qd), dtype=float).reshape(q.shape), -effort, effort
+            )
+        except Exception:  # rebuilt sample by sample below, where failures are kept as NaN
+            tau = None
+    if tau is None:
+        tau = np.full_like(q, np.nan)
         for k in range(t.shape[0]):
             try:
                 tau[k] = torque(t[k], q[k], qd[k])
@@ -467,7 +473,10 @@ def _assemble(
     good = np.all(np.isfinite(tau), axis=1)
     qdd = np.full_like(q, np.nan)
     if good.any():
-        qdd[good] = robot.forward_dynamics(q[good], qd[good], tau[good])
+        try:
+            qdd[good] = robot.forward_dynamics(q[good], qd[good], tau[good])
+        except DhdynError:
+            pass  # a singular mass matrix was reported by the integration; keep NaN here
     refs = (None, None, None)
     if reference is not None and t.shape[0]:
         refs = tuple(np.asarray(a, dtype=float) for a in reference.evaluate(t))
