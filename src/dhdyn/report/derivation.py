@@ -152,7 +152,7 @@ def derive(
         "J": coupling.J.subs(subs) if subs else coupling.J,
         "T": symbolic_forward_kinematics(model, substitute=substitute, simplify=False),
     }
-    for name in QUANTITIES[:-1]:
+    for name in ("B", "C", "g"):
         raw[name] = getattr(dyn, name)
 
     matrices = timed(
@@ -160,15 +160,17 @@ def derive(
         "simplifying for display",
         lambda: {k: display_matrix(v) for k, v in raw.items()},
     )
-    # tau = B qdd + phi + g holds exactly (the partition of the notes), so its display form is
-    # built from the simplified parts instead of simplifying the much larger tree of tau.
+    # phi = C qd and tau = B qdd + phi + g hold exactly (the partition of the notes), so their
+    # display forms are built from the simplified parts instead of simplifying larger trees.
+    matrices["phi"] = (matrices["C"] * dyn.qd).applyfunc(display_form)
     matrices["tau"] = matrices["B"] * dyn.qdd + matrices["phi"] + matrices["g"]
+    matrices = {k: matrices[k] for k in ("q_joint", "J", "T", *QUANTITIES)}
 
     operations = timed(
         "operation count",
         "counting operations",
         lambda: {
-            name: operation_count(list(dyn.tau if name == "tau" else raw[name]))
+            name: operation_count(list(getattr(dyn, name) if name in QUANTITIES else raw[name]))
             for name in ("T", *QUANTITIES)
         },
     )

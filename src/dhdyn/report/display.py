@@ -234,16 +234,35 @@ def latex_lines(
 ) -> list[str]:
     """LaTeX of ``expr``; a long sum is cut between terms into lines of about ``width`` characters.
 
-    Widths are measured on the plain-text form, which is close to the rendered width (the LaTeX
-    source of ``cos(theta1)`` is three times longer than what it shows).
+    A term too long for one line that is a product with a sum, ``a (b + c + ...)``, is opened
+    as ``a \\Big( b + c ...`` and its sum cut in turn. Widths are measured on the plain-text
+    form, which is close to the rendered width (the LaTeX source of ``cos(theta1)`` is three
+    times longer than what it shows).
     """
-    if len(sp.sstr(expr)) <= width or not isinstance(expr, sp.Add):
-        return [to_latex(expr, names)]
+    return _lines(decimal_form(expr), names, width)
+
+
+def _lines(expr, names, width) -> list[str]:
+    if len(sp.sstr(expr)) <= width:
+        return [_latex(expr, names)]
+    if isinstance(expr, sp.Mul):
+        sums = [f for f in expr.args if isinstance(f, sp.Add)]
+        if sums:
+            inner = max(sums, key=lambda f: len(sp.sstr(f)))
+            rest = sp.Mul(*[f for f in expr.args if f is not inner])
+            head = "-" if rest == -1 else ("" if rest == 1 else _latex(rest, names))
+            lines = _lines(inner, names, width)
+            lines[0] = f"{head} \\Big( {lines[0]}"
+            lines[-1] += " \\Big)"
+            return lines
+    if not isinstance(expr, sp.Add):
+        return [_latex(expr, names)]
     lines: list[str] = []
     current, current_width = "", 0
     for term in expr.as_ordered_terms():
-        text = to_latex(term, names)
-        term_width = len(sp.sstr(term))
+        term_lines = _lines(term, names, width)
+        term_width = len(sp.sstr(term)) if len(term_lines) == 1 else width
+        text = term_lines[0]
         sign, body = ("-", text[1:].lstrip()) if text.startswith("-") else ("+", text)
         if current and current_width + term_width > width:
             lines.append(current)
@@ -253,8 +272,16 @@ def latex_lines(
         else:
             current = f"{sign} {body}" if lines or sign == "-" else body
         current_width += term_width + 3
+        if len(term_lines) > 1:
+            lines.append(current)
+            lines += term_lines[1:-1]
+            current, current_width = term_lines[-1], width // 2
     lines.append(current)
     return lines
+
+
+def _latex(expr, names) -> str:
+    return sp.latex(expr, symbol_names=dict(names))
 
 
 def str_form(expr: sp.Expr) -> str:
