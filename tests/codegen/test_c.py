@@ -238,3 +238,18 @@ def test_generated_c_has_no_pow_and_computes_each_sine_once():
 def test_prefix_must_match_the_model():
     with pytest.raises(ValueError, match="prefix 'other' differs"):
         c_backend.generate(dhdyn.load("polar"), prefix="other")
+
+
+@needs_gcc
+@pytest.mark.parametrize("name", ["polar", "planar-2r", "davinci-xi-reduced"])
+def test_numeric_constants_compiled_match_numpy(name, tmp_path):
+    """Constants baked in (--constants numeric): same numbers, gravity still a parameter."""
+    robot = dhdyn.load(name)
+    cmodel = dhdyn.codegen.collect(robot, constants="numeric")
+    gravity = (0.5, -3.0, -8.0)
+    exe = build(tmp_path, c_backend.render(cmodel), driver_source(cmodel, None, gravity))
+    states = random_states(robot, seed=15)
+    got = run_driver(exe, *states, robot.dof)
+    changed = dhdyn.load(name, gravity=gravity)
+    for key, value in reference(changed, *states).items():
+        np.testing.assert_allclose(got[key], value, rtol=RTOL, atol=ATOL, err_msg=key)

@@ -144,3 +144,24 @@ def test_module_defaults_are_the_model_file(polar_module):
     robot = dhdyn.load("polar")
     assert polar_module.DEFAULT_PARAMS == {**robot.constants, "gravity": robot.gravity}
     assert polar_module.COORDINATES == robot.coordinates
+
+
+def test_numeric_constants_with_a_coupled_row(tmp_path):
+    """A coupled row (theta = -q1 - 0.3) takes the substitute-after-CSE path; same numbers."""
+    text = (Path(dhdyn.__file__).parent / "models" / "polar.toml").read_text()
+    text = text.replace('theta = "theta1"', 'theta = "-theta1 - 0.3"')
+    path = tmp_path / "coupled-polar.toml"
+    path.write_text(text.replace('name = "polar"', 'name = "coupled-polar"'))
+    robot = dhdyn.load(path)
+    from dhdyn.codegen.common import _distribution_safe
+
+    assert not _distribution_safe(robot.model)
+    cmodel = dhdyn.codegen.collect(robot, constants="numeric")
+    for f in cmodel.functions.values():
+        assert not set(cmodel.constant_symbols.values()) & f.free_symbols()
+    states = random_states(robot, seed=23)
+    work = tmp_path / "run"
+    work.mkdir()
+    got = run_module(work, "coupled-polar", python_backend.render(cmodel), states)
+    for key, value in reference(robot, *states).items():
+        np.testing.assert_allclose(got[key], value, rtol=RTOL, atol=ATOL, err_msg=key)

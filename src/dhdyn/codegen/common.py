@@ -6,6 +6,11 @@ its arguments, its temporaries and its outputs after one ``sympy.cse`` over *all
 the function together (so ``sin`` and ``cos`` of a joint angle, or a link's angular velocity,
 are computed once), and the operation count of that code. A backend only prints.
 
+Leaner code, beyond plain CSE: ``sin(x)**2 + cos(x)**2`` is merged inside every sum before
+CSE (:func:`pythagoras`); with numeric constants the model is derived with sympy's
+distribution of numbers over sums switched off (``2*(x + y)`` stays one product) and the
+CSE'd code is folded and CSE'd again (:func:`_substitute`).
+
 Every symbol a backend has to name is a :class:`Argument` entry (``q``, ``qd``, ``qdd``), a
 constant or a gravity component; temporaries are ``t0_``, ``t1_``, ... so that no constant
 name (``e``, ``b``) can collide with them, and backends reach constants through a struct or a
@@ -457,12 +462,17 @@ def _ordered(assignments: Mapping, outputs) -> tuple[tuple, tuple]:
     return code, outs
 
 
-def _function(name, summary, arguments, output, matrix: sp.Matrix, cse_options, values=None):
+def _function(name, summary, arguments, output, matrix, cse_options, numeric, values):
+    """CSE one function; ``values``: constants still to substitute (numeric mode only)."""
     shape = (matrix.rows,) if matrix.cols == 1 else (matrix.rows, matrix.cols)
     entries = [matrix[i, j] for i in range(matrix.rows) for j in range(matrix.cols)]
-    temporaries, outputs = _cse(pythagoras(entries), cse_options)
-    if values is not None:
-        temporaries, outputs = _substitute(temporaries, outputs, values)
+    if numeric and values is None:
+        with distribute(False):
+            temporaries, outputs = _cse(pythagoras(entries), cse_options)
+    else:
+        temporaries, outputs = _cse(pythagoras(entries), cse_options)
+    if numeric:
+        temporaries, outputs = _substitute(temporaries, outputs, values or {})
     return GeneratedFunction(
         name=name,
         summary=summary,
@@ -492,6 +502,36 @@ def _kinematics(model, substitute: bool):
         Jg[3:, i] = w
     Jc = model.coupling.J.subs(subs) if subs else model.coupling.J
     return T, Jg * Jc
+
+
+def _distribution_safe(model) -> bool:
+    """Whether sin/cos of every DH angle evaluate with products kept undistributed: sympy
+    loops forever on the cosine of a negated sum then (a coupled row, -theta2 - gamma ...)."""
+    subs = model.constant_values
+    with distribute(False):
+        for joint in model.joints:
+            for entry in (joint.theta, joint.alpha):
+                arg = entry.subs(subs)
+                try:
+                    sp.cos(arg), sp.sin(arg)
+                except RecursionError:
+                    return False
+    return True
+
+
+def _derive(robot, functions, substitute: bool):
+    """The sympy matrices of the requested functions: (dynamics, T, J)."""
+    model = robot.model
+    if set(functions) <= {"inverse_dynamics", "forward_kinematics", "jacobian"}:
+        sym = _inverse_dynamics_only(model, substitute)
+    else:
+        mode = "numeric" if substitute else "symbolic"
+        sym = robot.symbolic(constants=mode, gravity="symbolic")
+    if {"forward_kinematics", "jacobian"} & set(functions):
+        T, J = _kinematics(model, substitute)
+    else:
+        T, J = None, None
+    return sym, T, J
 
 
 def _inverse_dynamics_only(model, substitute: bool):
@@ -529,7 +569,7 @@ def collect(
     robot : dhdyn.Robot
     constants : {"symbolic", "numeric"}
         ``symbolic``: the constants are parameters of the generated code. ``numeric``: their
-        values are substituted before CSE (leaner code for one fixed robot).
+        values are substituted (leaner code for one fixed robot; gravity stays a parameter).
     cse_options : mapping, optional
         Passed to ``sympy.cse`` (e.g. ``{"order": "none"}``).
     functions : sequence of str, optional
@@ -585,16 +625,25 @@ def _cache_key(model, constants, cse_options, functions):
 
 def _collect(robot, constants, cse_options, functions) -> CodegenModel:
     model = robot.model
-    # The derivation always keeps the constants symbolic; numeric constants are substituted
-    # into the CSE'd code (see _substitute), which keeps its factored structure.
-    if set(functions) <= {"inverse_dynamics", "forward_kinematics", "jacobian"}:
-        sym = _inverse_dynamics_only(model, False)
-    else:
-        sym = robot.symbolic(constants="symbolic", gravity="symbolic")
-    if {"forward_kinematics", "jacobian"} & set(functions):
-        T, J = _kinematics(model, False)
-    else:
-        T, J = None, None
+    numeric = constants == "numeric"
+    model.coupling  # noqa: B018 - built (and cached) with sympy's default evaluation
+    derived = None
+    if numeric and _distribution_safe(model):
+        # Number * Add distributes by default in sympy (2*(x + y) -> 2*x + 2*y), which
+        # multiplies the terms of every sum that meets a numeric constant: derive with the
+        # factored forms kept.
+        try:
+            with distribute(False):
+                derived = _derive(robot, functions, substitute=True)
+        except RecursionError:
+            derived = None
+    values = None
+    if derived is None:
+        # Symbolic constants (or a model the above cannot take): numeric values are then
+        # substituted into the CSE'd code (see _substitute).
+        derived = _derive(robot, functions, substitute=False)
+        values = model.constant_values if numeric else None
+    sym, T, J = derived
     q = Argument("q", tuple(sym.q))
     qd = Argument("qd", tuple(sym.qd))
     qdd = Argument("qdd", tuple(sym.qdd))
@@ -622,12 +671,13 @@ def _collect(robot, constants, cse_options, functions) -> CodegenModel:
             J,
         ),
     }
-    values = model.constant_values if constants == "numeric" else None
     generated = {}
     for name in EXPRESSION_FUNCTIONS:
         if name in functions:
             summary, args, output, matrix = plan[name]
-            generated[name] = _function(name, summary, args, output, matrix, cse_options, values)
+            generated[name] = _function(
+                name, summary, args, output, matrix, cse_options, numeric, values
+            )
     return CodegenModel(
         name=model.name,
         prefix=prefix_from_name(model.name),
