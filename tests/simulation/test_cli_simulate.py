@@ -80,3 +80,13 @@ def test_simulate_errors_are_one_line(tmp_path, capsys, extra, message):
     err = capsys.readouterr().err.strip().splitlines()
     assert message in err[-1] and err[-1].startswith("dhdyn simulate: error:")
     assert "Traceback" not in "\n".join(err)
+
+
+def test_free_fall_stops_at_the_joint_limit_by_default(tmp_path, capsys):
+    argv = ["simulate", "davinci-xi", "--controller", "free", "--t-final", "0.3",
+            "--backend", "numpy", "--no-animation", "-o", str(tmp_path)]  # fmt: skip
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "joint-limit: stopped at t = 0.238" in out and "d5 reached its position limit" in out
+    res = SimulationResult.load(tmp_path / "run.csv")
+    assert res.status == "joint-limit" and res.t[-1] == pytest.approx(0.2384, abs=1e-3)

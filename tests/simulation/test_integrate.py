@@ -119,7 +119,9 @@ def test_joint_limits_are_recorded_or_stop_the_run(robot):
         stopped.status == "joint-limit" and "theta2 reached its position limit" in stopped.message
     )
     assert stopped.q[-1, 1] == pytest.approx(1.0, abs=1e-6)
-    assert stopped.t[-1] < 0.3
+    assert stopped.t[-1] < 0.3 and np.all(np.diff(stopped.t) > 0)
+    assert [(c, side) for _, c, side in stopped.limit_events] == [("theta2", "upper")]
+    assert stopped.limit_events[0][0] == stopped.t[-1]
 
 
 def test_torques_saturate_at_the_effort_limits(robot):

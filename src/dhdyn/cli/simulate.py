@@ -80,9 +80,9 @@ def register(subparsers):
     parser.add_argument(
         "--on-joint-limit",
         choices=("record", "stop"),
-        default="record",
-        help="at a position limit of the file: note it in the summary (record, "
-        "default) or end the run (stop)",
+        default="stop",
+        help="at a position limit of the file: end the run there, as a hard stop would "
+        "(stop, default), or carry on and note it in the summary (record)",
     )
     parser.add_argument(
         "--html", action="store_true", help="also write an interactive page run.html"
@@ -220,6 +220,8 @@ def run(args) -> int:
 
     print()
     print(table(["quantity", "value"], summary_rows(result, sim_time, total), "lr"))
+    if result.status != "success":
+        print(f"\n{result.status}: {result.message}")
     print(f"\nwritten to {out}/: " + ", ".join(p.name for p in written) + ", run.npz, run.csv")
     return 0
 
@@ -231,8 +233,6 @@ def summary_rows(result, sim_time: float, total: float) -> list[tuple[str, str]]
         ("backend", result.backend),
         ("dynamics evaluations", str(result.nfev)),
     ]
-    if result.status != "success":
-        rows.append(("note", result.message))
     if result.tracking_error is not None:
         final = np.abs(result.tracking_error[-1])
         rows.append(("final tracking error (max over coordinates)", f"{final.max():.3e}"))

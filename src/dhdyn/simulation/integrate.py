@@ -373,6 +373,9 @@ def simulate(
             next_sample = stop
             if on_joint_limit == "stop" and outside(solver.y).size:
                 limit_hit = _locate_limit(dense, t_old, solver.t, dof, lower, upper)
+                while samples_t[-1] > limit_hit[0]:  # grid samples of this step past the stop
+                    samples_t.pop()
+                    samples_x.pop()
                 samples_t.append(limit_hit[0])
                 samples_x.append(dense(limit_hit[0]))
                 break
