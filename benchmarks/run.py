@@ -205,7 +205,10 @@ def pinocchio_impls(robot, urdf_path: str, doc) -> list[Impl]:
                 "Pinocchio (mimic)",
                 msingle,
                 {k: _loop(f) for k, f in msingle.items()},
-                "URDF export with mimic=True (Pinocchio's own coupled joints)",
+                "URDF export with mimic=True (Pinocchio's own coupled joints); in pin 4.1 its crba "
+                "is right on a fresh Data only (tests/test_urdf.py), computeCoriolisMatrix "
+                "disagrees with its own nonLinearEffects - g (C qd != phi), and aba refuses "
+                "mimic joints",
             )
         )
     return out
