@@ -24,7 +24,14 @@ from dhdyn.dynamics.symbolic import (
 )
 from dhdyn.kinematics.symbolic import symbolic_forward_kinematics
 from dhdyn.model.robot_model import RobotModel
-from dhdyn.report.display import SharedForms, display_form, display_matrix, operation_count
+from dhdyn.report.display import (
+    SIMPLIFY_BUDGET,
+    NodeBudget,
+    SharedForms,
+    display_form,
+    display_matrix,
+    operation_count,
+)
 
 QUANTITIES = ("B", "C", "phi", "g", "tau")
 """The dynamics matrices of the reports, in the order they are shown."""
@@ -152,17 +159,18 @@ def derive(
         "J": coupling.J.subs(subs) if subs else coupling.J,
         "T": symbolic_forward_kinematics(model, substitute=substitute, simplify=False),
     }
-    for name in ("B", "C", "g"):
+    for name in ("B", "g", "C"):  # the order they draw on the simplification budget
         raw[name] = getattr(dyn, name)
 
+    budget = NodeBudget(SIMPLIFY_BUDGET)
     matrices = timed(
         "simplification",
         "simplifying for display",
-        lambda: {k: display_matrix(v) for k, v in raw.items()},
+        lambda: {k: display_matrix(v, budget) for k, v in raw.items()},
     )
     # phi = C qd and tau = B qdd + phi + g hold exactly (the partition of the notes), so their
     # display forms are built from the simplified parts instead of simplifying larger trees.
-    matrices["phi"] = (matrices["C"] * dyn.qd).applyfunc(display_form)
+    matrices["phi"] = (matrices["C"] * dyn.qd).applyfunc(lambda e: display_form(e, budget))
     matrices["tau"] = matrices["B"] * dyn.qdd + matrices["phi"] + matrices["g"]
     matrices = {k: matrices[k] for k in ("q_joint", "J", "T", *QUANTITIES)}
 
@@ -201,10 +209,15 @@ def worked_solution(model: RobotModel, dyn: SymbolicDynamics, substitute: bool) 
     (entering as pdd_0 = -g, ERRATA.md point 4); each component in display form.
     """
     trace = symbolic_trace(model, list(dyn.qd), list(dyn.qdd), gravity=True, substitute=substitute)
+    budget = NodeBudget(SIMPLIFY_BUDGET)
     out = []
     for i, joint in enumerate(model.joints):
-        vectors = {name: display_matrix(sp.Matrix(getattr(trace, name)[i])) for name in STEP_FIELDS}
+        vectors = {
+            name: display_matrix(sp.Matrix(getattr(trace, name)[i]), budget) for name in STEP_FIELDS
+        }
         out.append(
-            LinkStep(i + 1, joint.name, joint.type.value, vectors, display_form(trace.tau[i]))
+            LinkStep(
+                i + 1, joint.name, joint.type.value, vectors, display_form(trace.tau[i], budget)
+            )
         )
     return out

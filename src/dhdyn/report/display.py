@@ -25,6 +25,10 @@ from sympy.simplify.fu import TR10i
 SIMPLIFY_NODES = 5000
 """Trees up to this many nodes are simplified (g_1 of davinci-xi, 4630 nodes, collapses to 0)."""
 
+SIMPLIFY_BUDGET = 40000
+"""Nodes one derivation may simplify in all (about 30 s on a busy 2-core machine): entries
+beyond it stay as derived (puma560 with 64 symbolic constants)."""
+
 INLINE_NODES = 400
 """Entries up to this many nodes are written out in full; larger ones go through ``cse``."""
 
@@ -104,18 +108,37 @@ def operation_count(exprs: Sequence[sp.Expr]) -> int:
     )
 
 
-def display_form(expr: sp.Expr) -> sp.Expr:
+class NodeBudget:
+    """How many tree nodes the simplification of one derivation may still spend.
+
+    Counted in nodes, not seconds, so the result never depends on the machine's speed.
+    """
+
+    def __init__(self, nodes: int):
+        self.nodes = nodes
+
+    def spend(self, nodes: int) -> bool:
+        if nodes > self.nodes:
+            return False
+        self.nodes -= nodes
+        return True
+
+
+def display_form(expr: sp.Expr, budget: NodeBudget | None = None) -> sp.Expr:
     """A smaller equal form of ``expr`` where one is affordable, otherwise ``expr`` itself.
 
     Expand (products of sines and cosines of sums into products of single angles), reduce even
     powers of sines with sin^2 = 1 - cos^2, expand again so that terms cancel, then recombine
     sin(a)cos(b) + cos(a)sin(b) into sin(a + b) (``TR10i``) and pull out common factors. This
     finds the textbook forms (B_11 of planar-2r: ``I1zz + ... + l1*l2*m2*cos(q2)``) about
-    twenty times faster than ``trigsimp``.
+    twenty times faster than ``trigsimp``. With a ``budget``, an entry is only simplified while
+    the budget covers its size.
     """
     expr = sp.sympify(expr)
     size = tree_size(expr)
     if size <= 1 or size > SIMPLIFY_NODES:
+        return expr
+    if budget is not None and not budget.spend(size):
         return expr
     candidate = sp.expand(sp.expand_trig(expr))
     if tree_size(candidate) > 4 * size:
@@ -134,7 +157,7 @@ def _pythagoras(node):
     return sp.sin(angle) ** (n % 2) * (1 - sp.cos(angle) ** 2) ** (n // 2)
 
 
-def display_matrix(matrix: sp.Matrix) -> sp.Matrix:
+def display_matrix(matrix: sp.Matrix, budget: NodeBudget | None = None) -> sp.Matrix:
     """:func:`display_form` entry by entry (a symmetric matrix is simplified once per pair)."""
     out = sp.zeros(*matrix.shape)
     symmetric = matrix.is_square and all(
@@ -145,7 +168,7 @@ def display_matrix(matrix: sp.Matrix) -> sp.Matrix:
     for i in range(matrix.rows):
         for j in range(matrix.cols):
             if not (symmetric and j > i):
-                out[i, j] = display_form(matrix[i, j])
+                out[i, j] = display_form(matrix[i, j], budget)
     if symmetric:
         for i in range(matrix.rows):
             for j in range(i + 1, matrix.cols):

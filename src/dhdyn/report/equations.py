@@ -43,16 +43,17 @@ def symbol_names(derivation: Derivation) -> dict:
     return names
 
 
-def _matrix_equations(matrix: sp.Matrix, lhs: str, label: str, names, symmetric=False):
-    """The whole matrix when its entries are short, else one equation per (non-repeated) entry."""
-    cells = [
-        [to_latex(matrix[i, j], names) for j in range(matrix.cols)] for i in range(matrix.rows)
-    ]
+def _matrix_equations(
+    matrix: sp.Matrix, lhs: str, label: str, names, symmetric=False, rows=None
+) -> list[Equation]:
+    """The whole matrix when its entries are short, else one equation per (non-repeated) entry
+    of the first ``rows`` rows (all by default)."""
     if all(len(sp.sstr(e)) <= MATRIX_CELL_CHARS for e in matrix):
+        cells = [[to_latex(e, names) for e in matrix.row(i)] for i in range(matrix.rows)]
         body = r" \\ ".join(" & ".join(row) for row in cells)
         return [Equation(lhs, [r"\begin{bmatrix} " + body + r" \end{bmatrix}"])]
     out = []
-    for i in range(matrix.rows):
+    for i in range(matrix.rows if rows is None else rows):
         for j in range(matrix.cols):
             if symmetric and j > i:
                 continue
@@ -92,8 +93,9 @@ def dynamics_sections(derivation: Derivation) -> list[Section]:
         Section(
             "fk",
             "Forward kinematics",
-            r"Pose of the last frame in frame 0, $T^0_n(q) = A_1 A_2 \cdots A_n$.",
-            _matrix_equations(m("T"), "T^0_n", "T", names),
+            r"Pose of the last frame in frame 0, $T^0_n(q) = A_1 A_2 \cdots A_n$ "
+            r"(its last row is $(0, 0, 0, 1)$).",
+            _matrix_equations(m("T"), "T^0_n", "T", names, rows=3),
         )
     )
     dyn_text = {
