@@ -66,13 +66,14 @@ def _doc(polar_derivation, tmp_path):
         "(lambda: 1)()",
         "[theta1][0]",
         "exec('1')",
+        "-" * 200_000 + "theta1",
     ],
 )
 def test_malicious_expression_is_rejected(polar_derivation, tmp_path, text):
     path, doc = _doc(polar_derivation, tmp_path)
     doc["matrices"]["B"]["entries"][0] = text
     path.write_text(json.dumps(doc))
-    with pytest.raises(ValueError, match=r"matrices\.B\[0\]"):
+    with pytest.raises(ValueError, match=r"matrices\.B\[0\]: .*(not allowed|nested too deeply)"):
         load_json(path)
 
 

@@ -195,3 +195,5 @@ def _parse(path: Path, where: str, text, names) -> sp.Expr:
         return parse_expression(text, names)
     except ExpressionError as exc:
         raise ValueError(f"{path}: {where}: {exc}") from None
+    except (RecursionError, MemoryError):  # Python's parser on absurdly deep nesting
+        raise ValueError(f"{path}: {where}: expression nested too deeply") from None
