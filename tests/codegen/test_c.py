@@ -21,7 +21,6 @@ from conftest import (
 
 import dhdyn
 from dhdyn.codegen import c as c_backend
-from dhdyn.codegen import generate
 
 GOLDEN = Path(__file__).parent / "golden" / "c"
 CFLAGS = ["-Wall", "-Wextra", "-Werror", "-std=c99", "-pedantic", "-O1"]
@@ -144,13 +143,6 @@ def run_driver(exe: Path, q, qd, qdd, tau, dof: int) -> dict[str, np.ndarray]:
 @pytest.mark.parametrize("name", GOLDEN_MODELS)
 def test_golden(name, update_golden):
     check_golden(c_backend.render(collected(name)), GOLDEN / name, update_golden)
-
-
-def test_generation_is_deterministic():
-    robot = dhdyn.load("polar")
-    first = generate(robot, "c")
-    second = generate(dhdyn.load("polar"), "c")
-    assert first == second
 
 
 @needs_gcc

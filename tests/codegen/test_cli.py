@@ -25,7 +25,9 @@ def test_codegen_writes_files_and_counts(language, expected, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "function" in text and "mults" in text and "inverse_dynamics" in text
     tau = record["functions"]["inverse_dynamics"]
-    assert f"{tau['adds']}" in text.splitlines()[4]
+    columns = ("adds", "mults", "divs", "trig", "other", "total")
+    row = next(line.split() for line in text.splitlines() if line.startswith("inverse_dynamics"))
+    assert row == ["inverse_dynamics", *(str(tau[k]) for k in columns)]
 
 
 def test_codegen_numeric_constants(tmp_path):

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import pytest
 import sympy as sp
 from conftest import collected
@@ -106,14 +110,36 @@ def test_backends_are_discovered_by_folder():
         backend("fortran")
 
 
-@pytest.mark.parametrize("language", ["c", "matlab", "python"])
-def test_generation_is_deterministic(language):
-    """Two fresh derivations of the same model give byte-identical files."""
-    first = generate(dhdyn.load("planar-2r"), language)
-    second = generate(dhdyn.load("planar-2r"), language)
-    assert first == second
-    for text in first.values():
-        assert "do not edit" in text and "planar-2r.toml" in text
+DIGEST = """
+import hashlib, sys
+import dhdyn
+from dhdyn.codegen import generate
+for language in ("c", "matlab", "python"):
+    for name, text in sorted(generate(dhdyn.load(sys.argv[1]), language).items()):
+        print(language, name, hashlib.sha256(text.encode()).hexdigest())
+"""
+
+
+@pytest.mark.parametrize("name", ["planar-2r", "davinci-xi-reduced"])
+def test_generation_is_deterministic(name):
+    """Two fresh processes with different string hashing give byte-identical files."""
+    runs = []
+    for seed in ("1", "2"):
+        env = {**os.environ, "PYTHONHASHSEED": seed}
+        result = subprocess.run(
+            [sys.executable, "-c", DIGEST, name],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=300,
+        )
+        assert result.returncode == 0, result.stderr
+        runs.append(result.stdout)
+    assert runs[0] == runs[1]
+    assert len(runs[0].splitlines()) == 2 + 10 + 1  # .c/.h, ten .m files, one .py
+    for language in ("c", "matlab", "python"):
+        for text in generate(dhdyn.load(name), language).values():
+            assert "do not edit" in text and f"{name}.toml" in text
 
 
 def test_expression_functions_cover_the_c_api():
