@@ -25,6 +25,10 @@ from sympy.simplify.fu import TR10i
 SIMPLIFY_NODES = 5000
 """Trees up to this many nodes are simplified (g_1 of davinci-xi, 4630 nodes, collapses to 0)."""
 
+RECOMBINE_NODES = 1000
+"""``TR10i`` (sin(a)cos(b) + cos(a)sin(b) -> sin(a + b)) pairs up terms: superlinear, so only
+expanded forms up to this size get it (a 3000-node C entry of puma560 takes 20 s)."""
+
 SIMPLIFY_BUDGET = 40000
 """Nodes one derivation may simplify in all (about 30 s on a busy 2-core machine): entries
 beyond it stay as derived (puma560 with 64 symbolic constants)."""
@@ -144,7 +148,9 @@ def display_form(expr: sp.Expr, budget: NodeBudget | None = None) -> sp.Expr:
     if tree_size(candidate) > 4 * size:
         return expr
     candidate = sp.expand(candidate.replace(_is_sine_power, _pythagoras))
-    candidate = sp.factor_terms(TR10i(candidate))
+    if tree_size(candidate) <= RECOMBINE_NODES:
+        candidate = TR10i(candidate)
+    candidate = sp.factor_terms(candidate)
     return candidate if tree_size(candidate) < size else expr
 
 
