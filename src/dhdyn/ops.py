@@ -12,9 +12,15 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
+_LARGE_BATCH = 3 * 64
+
 
 class NumpyOps:
-    """Batched NumPy arrays."""
+    """Batched NumPy arrays.
+
+    Written out component by component: ``np.cross`` and ``np.einsum`` spend more time checking
+    and moving axes than computing on 3-vectors, and they dominated single-state calls.
+    """
 
     name = "numpy"
     sin = staticmethod(np.sin)
@@ -23,12 +29,13 @@ class NumpyOps:
     @staticmethod
     def vector(x, y, z):
         x, y, z = np.broadcast_arrays(x, y, z)
-        return np.stack([x, y, z], axis=-1).astype(float)
+        return np.stack([x, y, z], axis=-1).astype(float, copy=False)
 
     @staticmethod
     def matrix(rows):
         flat = np.broadcast_arrays(*(entry for row in rows for entry in row))
-        return np.stack(flat, axis=-1).astype(float).reshape(flat[0].shape + (3, 3))
+        out = np.stack(flat, axis=-1).astype(float, copy=False)
+        return out.reshape(flat[0].shape + (3, 3))
 
     @staticmethod
     def zeros():
@@ -40,20 +47,27 @@ class NumpyOps:
 
     @staticmethod
     def cross(a, b):
-        return np.cross(a, b)
+        a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+        b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+        return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
     @staticmethod
     def dot(a, b):
-        return np.sum(a * b, axis=-1)
+        return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
+    # matmul has the smaller call overhead, einsum the faster loop over a large stack.
     @staticmethod
     def rotate(R, v):
         """R v."""
+        if v.size < _LARGE_BATCH:
+            return np.matmul(R, v[..., None])[..., 0]
         return np.einsum("...ij,...j->...i", R, v)
 
     @staticmethod
     def rotate_back(R, v):
         """R^T v."""
+        if v.size < _LARGE_BATCH:
+            return np.matmul(v[..., None, :], R)[..., 0, :]
         return np.einsum("...ji,...j->...i", R, v)
 
     @staticmethod

@@ -237,16 +237,25 @@ class Robot:
         checked = {k: check_states(k, v, self.dof) for k, v in named.items()}
         return _check_batch(checked)
 
-    def _base(self, base: BaseMotion | None, n: int):
+    def _with_base(self, base: BaseMotion | None, states: dict):
+        """Checked states and base motion; a batch of base motions broadcasts single states."""
+        arrays, batched = self._states(**states)
         if base is None:
-            return None, None, None
+            return arrays, (None, None, None), batched
         if not isinstance(base, BaseMotion):
             raise ValueError("base must be a dhdyn.BaseMotion")
-        return (
-            _check_vector3("base.angular_velocity", base.angular_velocity, n),
-            _check_vector3("base.angular_acceleration", base.angular_acceleration, n),
-            _check_vector3("base.linear_acceleration", base.linear_acceleration, n),
-        )
+        fields = ("angular_velocity", "angular_acceleration", "linear_acceleration")
+        n = arrays[0].shape[0]
+        if not batched:
+            sizes = {
+                np.shape(getattr(base, f))[0] for f in fields if np.ndim(getattr(base, f)) == 2
+            }
+            if sizes:  # several sizes: the check below names the one that does not fit
+                n = max(sizes)
+                arrays = [np.broadcast_to(a, (n, a.shape[1])) for a in arrays]
+                batched = True
+        vectors = tuple(_check_vector3(f"base.{f}", getattr(base, f), n) for f in fields)
+        return arrays, vectors, batched
 
     @staticmethod
     def _out(arr, batched):
@@ -259,14 +268,14 @@ class Robot:
         ----------
         q, qd, qdd : array_like, shape (dof,) or (N, dof)
         base : BaseMotion, optional
-            Motion of frame 0; gravity is added to it.
+            Motion of frame 0; gravity is added to it. A batch of base motions, shape (N, 3),
+            with a single state gives N results.
 
         Returns
         -------
         ndarray, shape (dof,) or (N, dof)
         """
-        (q, qd, qdd), batched = self._states(q=q, qd=qd, qdd=qdd)
-        w0, wd0, a0 = self._base(base, q.shape[0])
+        (q, qd, qdd), (w0, wd0, a0), batched = self._with_base(base, dict(q=q, qd=qd, qdd=qdd))
         return self._out(self._dynamics.inverse_dynamics(q, qd, qdd, w0, wd0, a0), batched)
 
     def joint_torques(self, q, qd, qdd, base: BaseMotion | None = None):
@@ -277,8 +286,7 @@ class Robot:
         ndarray, shape (joints,) or (N, joints)
             Fixed rows give zero.
         """
-        (q, qd, qdd), batched = self._states(q=q, qd=qd, qdd=qdd)
-        w0, wd0, a0 = self._base(base, q.shape[0])
+        (q, qd, qdd), (w0, wd0, a0), batched = self._with_base(base, dict(q=q, qd=qd, qdd=qdd))
         return self._out(self._dynamics.joint_torques(q, qd, qdd, w0, wd0, a0), batched)
 
     def mass_matrix(self, q):

@@ -130,8 +130,10 @@ ZERO3 = [0.0] * 3
     [
         (dhdyn.BaseMotion(angular_velocity=[0.0, 1.0]), r"base.angular_velocity must have shape"),
         (
-            dhdyn.BaseMotion(angular_acceleration=np.zeros((2, 3))),
-            r"base.angular_acceleration must have shape \(3,\) or \(1, 3\); got \(2, 3\)",
+            dhdyn.BaseMotion(
+                angular_velocity=np.zeros((2, 3)), angular_acceleration=np.zeros((4, 3))
+            ),
+            r"base.angular_velocity must have shape \(3,\) or \(4, 3\); got \(2, 3\)",
         ),
         (
             dhdyn.BaseMotion(linear_acceleration=[0.0, np.nan, 0.0]),
@@ -151,6 +153,18 @@ def test_base_motion_batch_must_match_the_states(robot):
         ValueError, match=r"base.angular_velocity must have shape \(3,\) or \(2, 3\)"
     ):
         robot.inverse_dynamics(np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)), base=base)
+
+
+def test_base_motion_batch_broadcasts_a_single_state(robot, rng):
+    q, qd, qdd = (rng.uniform(-1, 1, 3) for _ in range(3))
+    omegas = rng.uniform(-1, 1, (4, 3))
+    batch = robot.inverse_dynamics(q, qd, qdd, base=dhdyn.BaseMotion(angular_velocity=omegas))
+    assert batch.shape == (4, 3)
+    for k in range(4):
+        single = robot.inverse_dynamics(
+            q, qd, qdd, base=dhdyn.BaseMotion(angular_velocity=omegas[k])
+        )
+        np.testing.assert_allclose(batch[k], single, rtol=1e-13, atol=1e-13)
 
 
 def test_forward_dynamics_of_a_massless_coordinate_is_an_error():
