@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import collected
+from codegen_support import collected
 
 from dhdyn.cli.main import main
 

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 import sympy as sp
-from conftest import collected
+from codegen_support import collected
 
 import dhdyn
 from dhdyn.codegen import backend, collect, count_operations, generate, languages

@@ -37,7 +37,7 @@ def fast(request, cache_root) -> compiled.CompiledRobot:
     name = request.param
     if name not in _COMPILED:
         # the session's derivation (constants as struct fields), shared with the generator's tests
-        from conftest import collected
+        from codegen_support import collected
 
         robot = dhdyn.load(name)
         prefix = prefix_from_name(name)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import (
+from codegen_support import (
     ATOL,
     GOLDEN_MODELS,
     RTOL,

@@ -13,6 +13,7 @@ backward recursion, tip to base
     f_i  = m_i pdd_Ci + sum_c R_c f_c                                        (eq. 7.111)
     mu_i = I_i omegadot_i + omega_i x (I_i omega_i) + sum_c R_c mu_c
            - r_Ci x (sum_c R_c f_c) + (r_i + r_Ci) x f_i                     (eq. 7.112)
+         (computed as ... + sum_c r_i x R_c f_c + (r_i + r_Ci) x m_i pdd_Ci, the same sum)
 projection
     tau_i = z_i . mu_i (revolute), z_i . f_i (prismatic)                     (eq. 7.114)
 
@@ -29,7 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from dhdyn.kinematics.dh import joint_axis, transform_from_dh
+from dhdyn.kinematics.dh import joint_axis, origin_in_own_frame, transform_from_dh
 from dhdyn.model.robot_model import Convention, JointType, RobotModel
 
 
@@ -84,7 +85,9 @@ def newton_euler(
     omega, omegadot, pdd, pdd_com = [None] * n, [None] * n, [None] * n, [None] * n
     R_all, r_all, axes = [None] * n, [None] * n, [None] * n
     for i, (joint, row) in enumerate(zip(model.joints, params, strict=True)):
-        R, p = transform_from_dh(*row.entries(q_joint[i]), model.convention, ops)
+        entries = row.entries(q_joint[i])
+        R, p = transform_from_dh(*entries, model.convention, ops)
+        r_i = origin_in_own_frame(*entries, model.convention, ops)  # R^T p
         z = joint_axis(R, model.convention, ops)
         if joint.parent >= 0:
             w_p, wd_p, a_p = omega[joint.parent], omegadot[joint.parent], pdd[joint.parent]
@@ -103,9 +106,8 @@ def newton_euler(
         if modified:
             r = p  # origin p -> origin i, in frame p: carried by the parent link
             a = ops.rotate_back(R, a_p + ops.cross(wd_p, r) + ops.cross(w_p, ops.cross(w_p, r)))
-            r_i = ops.rotate_back(R, p)
         else:
-            r_i = ops.rotate_back(R, p)  # origin p -> origin i, in frame i: carried by link i
+            # origin p -> origin i, in frame i: carried by link i
             a = ops.rotate_back(R, a_p) + ops.cross(wd, r_i) + ops.cross(w, ops.cross(w, r_i))
         if joint.type is JointType.PRISMATIC:
             a = a + ops.scale(qdd_joint[i], z) + ops.scale(2 * qd_joint[i], ops.cross(w, z))
@@ -127,16 +129,17 @@ def newton_euler(
             # Moment of child k's force about this link's reference point (see module text).
             arm = ops.rotate(R_all[k], r_all[k]) if modified else r_all[i]
             moment_arm_children = moment_arm_children + ops.cross(arm, fk)
-        f[i] = ops.scale(row.mass, pdd_com[i]) + f_children
+        inertial_force = ops.scale(row.mass, pdd_com[i])
+        f[i] = inertial_force + f_children
         Iw = ops.rotate(row.inertia, omega[i])
         s = c if modified else r_all[i] + c  # reference point -> centre of mass
+        # eq. 7.112 with f_i = m pdd_C + sum R f_c: s x f_i - s x sum R f_c = s x m pdd_C
         mu[i] = (
             ops.rotate(row.inertia, omegadot[i])
             + ops.cross(omega[i], Iw)
             + mu_children
             + moment_arm_children
-            - ops.cross(s, f_children)
-            + ops.cross(s, f[i])
+            + ops.cross(s, inertial_force)
         )
         if joint.type is JointType.REVOLUTE:
             tau[i] = ops.dot(axes[i], mu[i])

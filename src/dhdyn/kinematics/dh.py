@@ -35,6 +35,18 @@ def transform_from_dh(d, theta, a, alpha, convention: Convention, ops):
     return R, p
 
 
+def origin_in_own_frame(d, theta, a, alpha, convention: Convention, ops):
+    """The vector from origin i-1 to origin i, expressed in frame i: R^T p in closed form.
+
+    Standard DH: (a, d sin(alpha), d cos(alpha)) (Siciliano eq. 7.112); modified DH:
+    (a cos(theta), -a sin(theta), d). Written out, it carries no cos^2 + sin^2 left for a
+    simplifier to find.
+    """
+    if convention is Convention.STANDARD:
+        return ops.vector(a, d * ops.sin(alpha), d * ops.cos(alpha))
+    return ops.vector(a * ops.cos(theta), -a * ops.sin(theta), d)
+
+
 def joint_axis(R, convention: Convention, ops):
     """The axis of a row's joint, expressed in the row's own frame i.
 

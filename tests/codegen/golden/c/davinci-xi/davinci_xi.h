@@ -11,11 +11,11 @@
  *
  * Operation counts (adds, mults, divs, trig calls of the generated code):
  *   function            adds  mults  divs  trig  other  total
- *   inverse_dynamics     259    328     0    11      0    598
- *   mass_matrix          150    175     0     9      0    334
- *   coriolis_matrix      403    582     0     9      0    994
- *   velocity_torques     228    315     0     9      0    552
- *   gravity_torques       86    108     0    11      0    205
+ *   inverse_dynamics     233    308     0    11      0    552
+ *   mass_matrix          117    153     0     9      0    279
+ *   coriolis_matrix      357    549     0     9      0    915
+ *   velocity_torques     202    296     0     9      0    507
+ *   gravity_torques       59     85     0    11      0    155
  *   forward_kinematics    34     52     0    12      0     98
  *   jacobian              39     58     0    11      0    108
  */

@@ -8,11 +8,11 @@
  *
  * Operation counts (adds, mults, divs, trig calls of the generated code):
  *   function            adds  mults  divs  trig  other  total
- *   inverse_dynamics      15     20     0     2      0     37
- *   mass_matrix            6      6     0     0      0     12
+ *   inverse_dynamics      13     19     0     2      0     34
+ *   mass_matrix            4      4     0     0      0      8
  *   coriolis_matrix        2      9     0     0      0     11
  *   velocity_torques       2      8     0     0      0     10
- *   gravity_torques        6     10     0     2      0     18
+ *   gravity_torques        4      9     0     2      0     15
  *   forward_kinematics     0      2     0     2      0      4
  *   jacobian               0      2     0     2      0      4
  */
@@ -43,10 +43,9 @@ void polar_inverse_dynamics(const polar_params *p, const double *q, const double
     const double t0_ = cos(q[0]);
     const double t1_ = sin(q[0]);
     const double t2_ = p->gravity[0]*t0_ + p->gravity[1]*t1_;
-    const double t3_ = p->m2*(q[1]*qdd[0] + 2*qd[1]*qd[0] - p->l2*qdd[0] - t2_);
-    const double t4_ = (qd[0]*qd[0]);
-    tau[0] = p->I1yy*qdd[0] + p->I2yy*qdd[0] - p->l1*t3_ + p->l1*(p->m1*(p->l1*qdd[0] - t2_) + t3_) + t3_*(q[1] - p->l2);
-    tau[1] = p->m2*(-q[1]*t4_ + qdd[1] - p->gravity[0]*t1_ + p->gravity[1]*t0_ + p->l2*t4_);
+    const double t3_ = (qd[0]*qd[0]);
+    tau[0] = p->I1yy*qdd[0] + p->I2yy*qdd[0] + p->l1*p->m1*(p->l1*qdd[0] - t2_) + p->m2*(q[1] - p->l2)*(q[1]*qdd[0] + 2*qd[1]*qd[0] - p->l2*qdd[0] - t2_);
+    tau[1] = p->m2*(-q[1]*t3_ + qdd[1] - p->gravity[0]*t1_ + p->gravity[1]*t0_ + p->l2*t3_);
 }
 
 void polar_inverse_dynamics_batch(const polar_params *p, long n, const double *q, const double *qd, const double *qdd, double *tau)
@@ -60,9 +59,7 @@ void polar_inverse_dynamics_batch(const polar_params *p, long n, const double *q
 /* mass matrix B(q), full and symmetric; B: 2x2, row-major. */
 void polar_mass_matrix(const polar_params *p, const double *q, double *B)
 {
-    const double t0_ = q[1] - p->l2;
-    const double t1_ = p->m2*t0_;
-    B[0] = p->I1yy + p->I2yy - p->l1*t1_ + p->l1*(p->l1*p->m1 + t1_) + p->m2*(t0_*t0_);
+    B[0] = p->I1yy + p->I2yy + (p->l1*p->l1)*p->m1 + p->m2*((q[1] - p->l2)*(q[1] - p->l2));
     B[1] = 0;
     B[2] = 0;
     B[3] = p->m2;
@@ -116,8 +113,7 @@ void polar_gravity_torques(const polar_params *p, const double *q, double *g)
     const double t0_ = cos(q[0]);
     const double t1_ = sin(q[0]);
     const double t2_ = -p->gravity[0]*t0_ - p->gravity[1]*t1_;
-    const double t3_ = p->m2*t2_;
-    g[0] = -p->l1*t3_ + p->l1*(p->m1*t2_ + t3_) + t3_*(q[1] - p->l2);
+    g[0] = p->l1*p->m1*t2_ + p->m2*t2_*(q[1] - p->l2);
     g[1] = p->m2*(-p->gravity[0]*t1_ + p->gravity[1]*t0_);
 }
 

@@ -11,11 +11,11 @@
  *
  * Operation counts (adds, mults, divs, trig calls of the generated code):
  *   function            adds  mults  divs  trig  other  total
- *   inverse_dynamics      15     20     0     2      0     37
- *   mass_matrix            6      6     0     0      0     12
+ *   inverse_dynamics      13     19     0     2      0     34
+ *   mass_matrix            4      4     0     0      0      8
  *   coriolis_matrix        2      9     0     0      0     11
  *   velocity_torques       2      8     0     0      0     10
- *   gravity_torques        6     10     0     2      0     18
+ *   gravity_torques        4      9     0     2      0     15
  *   forward_kinematics     0      2     0     2      0      4
  *   jacobian               0      2     0     2      0      4
  */

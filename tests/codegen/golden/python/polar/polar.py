@@ -12,11 +12,11 @@ may also be an array of shape (N,) to vary it across a batch of N states.
 
 Operation counts (adds, mults, divs, trig calls of the generated code):
     function            adds  mults  divs  trig  other  total
-    inverse_dynamics      15     20     0     2      0     37
-    mass_matrix            6      6     0     0      0     12
+    inverse_dynamics      13     19     0     2      0     34
+    mass_matrix            4      4     0     0      0      8
     coriolis_matrix        2      9     0     0      0     11
     velocity_torques       2      8     0     0      0     10
-    gravity_torques        6     10     0     2      0     18
+    gravity_torques        4      9     0     2      0     15
     forward_kinematics     0      2     0     2      0      4
     jacobian               0      2     0     2      0      4
 """
@@ -39,11 +39,11 @@ DEFAULT_PARAMS = {
     "gravity": (0.0, -9.81, 0.0),
 }
 OPERATION_COUNTS = {
-    "inverse_dynamics": {'adds': 15, 'mults': 20, 'divs': 0, 'trig': 2, 'other': 0, 'total': 37},
-    "mass_matrix": {'adds': 6, 'mults': 6, 'divs': 0, 'trig': 0, 'other': 0, 'total': 12},
+    "inverse_dynamics": {'adds': 13, 'mults': 19, 'divs': 0, 'trig': 2, 'other': 0, 'total': 34},
+    "mass_matrix": {'adds': 4, 'mults': 4, 'divs': 0, 'trig': 0, 'other': 0, 'total': 8},
     "coriolis_matrix": {'adds': 2, 'mults': 9, 'divs': 0, 'trig': 0, 'other': 0, 'total': 11},
     "velocity_torques": {'adds': 2, 'mults': 8, 'divs': 0, 'trig': 0, 'other': 0, 'total': 10},
-    "gravity_torques": {'adds': 6, 'mults': 10, 'divs': 0, 'trig': 2, 'other': 0, 'total': 18},
+    "gravity_torques": {'adds': 4, 'mults': 9, 'divs': 0, 'trig': 2, 'other': 0, 'total': 15},
     "forward_kinematics": {'adds': 0, 'mults': 2, 'divs': 0, 'trig': 2, 'other': 0, 'total': 4},
     "jacobian": {'adds': 0, 'mults': 2, 'divs': 0, 'trig': 2, 'other': 0, 'total': 4},
 }
@@ -94,11 +94,10 @@ def inverse_dynamics(q, qd, qdd, params=None):
     t0_ = numpy.cos(q_0)
     t1_ = numpy.sin(q_0)
     t2_ = gravity_0*t0_ + gravity_1*t1_
-    t3_ = c_m2*(q_1*qdd_0 + 2*qd_1*qd_0 - c_l2*qdd_0 - t2_)
-    t4_ = qd_0**2
+    t3_ = qd_0**2
     tau = numpy.empty(batch + (2,))
-    tau[..., 0] = c_I1yy*qdd_0 + c_I2yy*qdd_0 - c_l1*t3_ + c_l1*(c_m1*(c_l1*qdd_0 - t2_) + t3_) + t3_*(q_1 - c_l2)
-    tau[..., 1] = c_m2*(-q_1*t4_ + qdd_1 - gravity_0*t1_ + gravity_1*t0_ + c_l2*t4_)
+    tau[..., 0] = c_I1yy*qdd_0 + c_I2yy*qdd_0 + c_l1*c_m1*(c_l1*qdd_0 - t2_) + c_m2*(q_1 - c_l2)*(q_1*qdd_0 + 2*qd_1*qd_0 - c_l2*qdd_0 - t2_)
+    tau[..., 1] = c_m2*(-q_1*t3_ + qdd_1 - gravity_0*t1_ + gravity_1*t0_ + c_l2*t3_)
     return tau
 
 
@@ -113,10 +112,8 @@ def mass_matrix(q, params=None):
     c_m2 = numpy.asarray(p["m2"], dtype=float)
     c_I1yy = numpy.asarray(p["I1yy"], dtype=float)
     c_I2yy = numpy.asarray(p["I2yy"], dtype=float)
-    t0_ = q_1 - c_l2
-    t1_ = c_m2*t0_
     B = numpy.empty(batch + (2, 2))
-    B[..., 0, 0] = c_I1yy + c_I2yy - c_l1*t1_ + c_l1*(c_l1*c_m1 + t1_) + c_m2*t0_**2
+    B[..., 0, 0] = c_I1yy + c_I2yy + c_l1**2*c_m1 + c_m2*(q_1 - c_l2)**2
     B[..., 0, 1] = 0
     B[..., 1, 0] = 0
     B[..., 1, 1] = c_m2
@@ -172,9 +169,8 @@ def gravity_torques(q, params=None):
     t0_ = numpy.cos(q_0)
     t1_ = numpy.sin(q_0)
     t2_ = -gravity_0*t0_ - gravity_1*t1_
-    t3_ = c_m2*t2_
     g = numpy.empty(batch + (2,))
-    g[..., 0] = -c_l1*t3_ + c_l1*(c_m1*t2_ + t3_) + t3_*(q_1 - c_l2)
+    g[..., 0] = c_l1*c_m1*t2_ + c_m2*t2_*(q_1 - c_l2)
     g[..., 1] = c_m2*(-gravity_0*t1_ + gravity_1*t0_)
     return g
 

@@ -1,4 +1,6 @@
-"""Shared by the code generation tests: each model is derived and CSE'd once per session."""
+"""Helpers shared by the code generation tests (a plain module, not a conftest: pytest keeps
+one `conftest` module name for all folders, so `from conftest import` picks whichever it
+imported last). Each model is derived and CSE'd once per session."""
 
 from __future__ import annotations
 
