@@ -56,6 +56,9 @@ def test_whitelisted_expressions(text, expected):
         ("e", "unknown name 'e'"),  # e is not Euler's number: only pi is built in
         ("x +", "syntax error"),
         ("", "empty expression"),
+        ("-" * 200_000 + "x", "characters; the limit is 10000"),
+        ("(" * 4_000 + "x" + ")" * 4_000, "nested too deeply|too many nested parentheses"),
+        ("-" * 9_000 + "x", "nested too deeply"),
     ],
 )
 def test_rejected_expressions(text, message):

@@ -38,6 +38,10 @@ _BINARY = {
 }
 
 
+MAX_LENGTH = 10_000
+"""Longest expression accepted (characters): a DH entry is a line, not a program."""
+
+
 class ExpressionError(ValueError):
     """An expression is not in the robot-file language; the message says which part."""
 
@@ -86,11 +90,15 @@ def parse_expression(text: str | int | float, names: Mapping[str, sp.Expr]) -> s
         return number_from_value(text)
     if not text.strip():
         raise ExpressionError("empty expression")
+    if len(text) > MAX_LENGTH:
+        raise ExpressionError(f"expression of {len(text)} characters; the limit is {MAX_LENGTH}")
     try:
         tree = ast.parse(text.strip(), mode="eval")
+        return _build(tree.body, names, text)
     except SyntaxError as exc:
-        raise ExpressionError(f"syntax error in {text!r}: {exc.msg}") from None
-    return _build(tree.body, names, text)
+        raise ExpressionError(f"syntax error in {text[:60]!r}: {exc.msg}") from None
+    except (RecursionError, MemoryError):
+        raise ExpressionError(f"expression nested too deeply: {text[:60]!r}...") from None
 
 
 def _build(node: ast.AST, names: Mapping[str, sp.Expr], text: str) -> sp.Expr:

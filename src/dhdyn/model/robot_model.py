@@ -236,7 +236,7 @@ class Coupling:
     @classmethod
     def from_model(cls, model: RobotModel) -> Coupling:
         q = sp.Matrix(model.q)
-        qd = tuple(sp.Symbol(f"{name}_d") for name in model.coordinates)
+        qd = tuple(sp.Symbol(f"{name}_d", real=True) for name in model.coordinates)
         values = sp.Matrix(
             [j.variable if j.variable is not None else sp.Integer(0) for j in model.joints]
         )
