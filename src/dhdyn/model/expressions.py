@@ -39,7 +39,7 @@ _BINARY = {
 
 
 MAX_LENGTH = 10_000
-"""Longest expression accepted (characters): a DH entry is a line, not a program."""
+"""Longest robot-file expression accepted (characters): a DH entry is a line, not a program."""
 
 
 class ExpressionError(ValueError):
@@ -55,7 +55,9 @@ def number_from_value(value: float | int) -> sp.Expr:
     return sp.Integer(value) if isinstance(value, int) else sp.Rational(repr(value))
 
 
-def parse_expression(text: str | int | float, names: Mapping[str, sp.Expr]) -> sp.Expr:
+def parse_expression(
+    text: str | int | float, names: Mapping[str, sp.Expr], max_length: int | None = None
+) -> sp.Expr:
     """Parse a robot-file expression into a sympy expression.
 
     Parameters
@@ -64,6 +66,9 @@ def parse_expression(text: str | int | float, names: Mapping[str, sp.Expr]) -> s
         The expression, e.g. ``"d5 + b*cos(gamma)"``, or a plain number.
     names : mapping of str to sympy.Expr
         The names the expression may use (constants and coordinates); ``pi`` is always known.
+    max_length : int, optional
+        Longest text accepted, in characters (default :data:`MAX_LENGTH`, meant for robot
+        files; derived expressions read back from a report may be longer).
 
     Returns
     -------
@@ -90,8 +95,9 @@ def parse_expression(text: str | int | float, names: Mapping[str, sp.Expr]) -> s
         return number_from_value(text)
     if not text.strip():
         raise ExpressionError("empty expression")
-    if len(text) > MAX_LENGTH:
-        raise ExpressionError(f"expression of {len(text)} characters; the limit is {MAX_LENGTH}")
+    limit = MAX_LENGTH if max_length is None else max_length
+    if len(text) > limit:
+        raise ExpressionError(f"expression of {len(text)} characters; the limit is {limit}")
     try:
         tree = ast.parse(text.strip(), mode="eval")
         return _build(tree.body, names, text)

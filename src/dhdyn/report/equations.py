@@ -74,7 +74,9 @@ def dynamics_sections(derivation: Derivation) -> list[Section]:
     )
     text = (
         "Joint variable of every DH row as a function of the coordinates, and its Jacobian "
-        r"$J = \partial \bar{q} / \partial q$ (joint rates $\dot{\bar{q}} = J \dot{q}$)."
+        r"$J = \partial q^{\mathrm{DH}} / \partial q$ (joint rates "
+        r"$\dot{q}^{\mathrm{DH}} = J \dot{q}$). In the course notes' letters, "
+        r"$q^{\mathrm{DH}}$ is their $q$ and dhdyn's coordinates $q$ are their reduced $\bar{q}$."
     )
     if not coupled:
         text += " Every row's variable is a coordinate (or zero for a fixed row)."
@@ -84,7 +86,7 @@ def dynamics_sections(derivation: Derivation) -> list[Section]:
             "Coupling",
             text,
             [
-                *_matrix_equations(m("q_joint"), r"\bar{q}(q)", r"\bar{q}", names),
+                *_matrix_equations(m("q_joint"), r"q^{\mathrm{DH}}(q)", r"q^{\mathrm{DH}}", names),
                 *_matrix_equations(m("J"), "J", "J", names),
             ],
         )

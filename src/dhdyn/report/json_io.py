@@ -31,6 +31,9 @@ import sympy as sp
 from dhdyn.model.expressions import ExpressionError, parse_expression
 from dhdyn.report.display import str_form
 
+# Derived entries can be long; deep nesting is caught separately (RecursionError).
+_MAX_EXPRESSION = 10_000_000
+
 FORMAT = "dhdyn-derivation/1"
 HEADER = "dhdyn derive: generated file, do not edit (rerun `dhdyn derive` instead)"
 
@@ -192,7 +195,7 @@ def _parse(path: Path, where: str, text, names) -> sp.Expr:
     if not isinstance(text, str):
         raise ValueError(f"{path}: {where} must be an expression string, got {text!r}")
     try:
-        return parse_expression(text, names)
+        return parse_expression(text, names, max_length=_MAX_EXPRESSION)
     except ExpressionError as exc:
         raise ValueError(f"{path}: {where}: {exc}") from None
     except (RecursionError, MemoryError):  # Python's parser on absurdly deep nesting
