@@ -47,6 +47,19 @@ def test_free_motion_conserves_energy_over_5_s():
     assert res.rcm_error.max() < RCM_TOL
 
 
+def test_free_motion_under_gravity_conserves_energy_over_5_s(robot):
+    # The case with gravity on: the insertion slides out along the shaft without a
+    # stop (it falls over 100 m in 5 s), which takes thousands of steps: the compiled path.
+    res = dhdyn.simulate(
+        robot, 5.0, q0=Q0, qd0=[0.5, -0.4, 0.0], backend="compiled", dt=0.05, **TIGHT
+    )
+    assert res.status == "success" and res.t[-1] == pytest.approx(5.0)
+    assert np.ptp(res.potential) > 100.0  # J: it really fell
+    drift = np.abs(res.energy - res.energy[0]).max() / np.abs(res.energy).max()
+    assert drift < ENERGY_DRIFT
+    assert res.rcm_error.max() < RCM_TOL
+
+
 def test_free_fall_conserves_kinetic_plus_potential(robot):
     res = dhdyn.simulate(robot, 0.3, q0=Q0, backend="numpy", dt=0.02, **TIGHT)
     assert np.ptp(res.potential) > 0.1  # J: it fell
