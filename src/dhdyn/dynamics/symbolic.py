@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import sympy as sp
 
 from dhdyn.dynamics.newton_euler import NewtonEulerTrace, newton_euler
+from dhdyn.dynamics.simplify import display_matrix
 from dhdyn.model.parameters import symbolic_parameters
 from dhdyn.model.robot_model import RobotModel
 from dhdyn.ops import SYMPY, SYMPY_DUAL, Dual, DualVector
@@ -60,9 +61,15 @@ class SymbolicDynamics:
     timings: dict = field(default_factory=dict)
 
     def simplified(self, name: str) -> sp.Matrix:
-        """A display form of ``tau``, ``B``, ``C``, ``phi`` or ``g`` (trigonometric
-        simplification)."""
-        return simplify_matrix(getattr(self, name))
+        """A display form of ``tau``, ``B``, ``C``, ``phi`` or ``g``.
+
+        Entry by entry, the smaller of the derived expression and its expanded, trigonometrically
+        recombined form (:func:`dhdyn.dynamics.simplify.display_form`); large entries stay as
+        derived.
+        """
+        if name not in ("tau", "B", "C", "phi", "g", "tau_joint"):
+            raise ValueError(f"no symbolic quantity {name!r}; use tau, B, C, phi, g or tau_joint")
+        return display_matrix(getattr(self, name))
 
     def subs_constants(self) -> dict:
         """Substitution dict from the constants to the model's values."""
@@ -211,8 +218,3 @@ def symbolic_dynamics(
         constants=consts,
         timings=timings,
     )
-
-
-def simplify_matrix(matrix: sp.Matrix) -> sp.Matrix:
-    """Entry-wise display simplification: expand products of sines and cosines, then trigsimp."""
-    return matrix.applyfunc(lambda e: sp.trigsimp(sp.expand_trig(e)) if e != 0 else e)

@@ -20,14 +20,15 @@ import re
 from collections.abc import Mapping, Sequence
 
 import sympy as sp
-from sympy.simplify.fu import TR10i
 
-SIMPLIFY_NODES = 5000
-"""Trees up to this many nodes are simplified (g_1 of davinci-xi, 4630 nodes, collapses to 0)."""
-
-RECOMBINE_NODES = 1000
-"""``TR10i`` (sin(a)cos(b) + cos(a)sin(b) -> sin(a + b)) pairs up terms: superlinear, so only
-expanded forms up to this size get it (a 3000-node C entry of puma560 takes 20 s)."""
+from dhdyn.dynamics.simplify import (  # noqa: F401 - re-exported for the report modules
+    RECOMBINE_NODES,
+    SIMPLIFY_NODES,
+    NodeBudget,
+    display_form,
+    display_matrix,
+    tree_size,
+)
 
 SIMPLIFY_BUDGET = 40000
 """Nodes one derivation may simplify in all (about 30 s on a busy 2-core machine): entries
@@ -79,28 +80,6 @@ GREEK = {
 _NAME = re.compile(r"^([A-Za-z]+?)(\d+)([A-Za-z]*)$")
 
 
-def tree_size(expr: sp.Basic, _memo: dict | None = None) -> int:
-    """Number of nodes of ``expr`` printed as a tree (shared parts counted each time).
-
-    Linear in the number of distinct objects: ``sp.count_ops`` walks the tree itself and takes
-    seconds on the large derivations.
-    """
-    memo = {} if _memo is None else _memo
-    stack = [expr]
-    while stack:
-        node = stack[-1]
-        if id(node) in memo:
-            stack.pop()
-            continue
-        pending = [a for a in node.args if id(a) not in memo]
-        if pending:
-            stack.extend(pending)
-            continue
-        memo[id(node)] = 1 + sum(memo[id(a)] for a in node.args)
-        stack.pop()
-    return memo[id(expr)]
-
-
 def operation_count(exprs: Sequence[sp.Expr]) -> int:
     """Arithmetic operations to evaluate ``exprs`` once common subexpressions are shared."""
     exprs = [e for e in exprs if e != 0]
@@ -110,76 +89,6 @@ def operation_count(exprs: Sequence[sp.Expr]) -> int:
     return int(
         sum(sp.count_ops(v) for _, v in replacements) + sum(sp.count_ops(e) for e in reduced)
     )
-
-
-class NodeBudget:
-    """How many tree nodes the simplification of one derivation may still spend.
-
-    Counted in nodes, not seconds, so the result never depends on the machine's speed.
-    """
-
-    def __init__(self, nodes: int):
-        self.nodes = nodes
-
-    def spend(self, nodes: int) -> bool:
-        if nodes > self.nodes:
-            return False
-        self.nodes -= nodes
-        return True
-
-
-def display_form(expr: sp.Expr, budget: NodeBudget | None = None) -> sp.Expr:
-    """A smaller equal form of ``expr`` where one is affordable, otherwise ``expr`` itself.
-
-    Expand (products of sines and cosines of sums into products of single angles), reduce even
-    powers of sines with sin^2 = 1 - cos^2, expand again so that terms cancel, then recombine
-    sin(a)cos(b) + cos(a)sin(b) into sin(a + b) (``TR10i``) and pull out common factors. This
-    finds the textbook forms (B_11 of planar-2r: ``I1zz + ... + l1*l2*m2*cos(q2)``) about
-    twenty times faster than ``trigsimp``. With a ``budget``, an entry is only simplified while
-    the budget covers its size.
-    """
-    expr = sp.sympify(expr)
-    size = tree_size(expr)
-    if size <= 1 or size > SIMPLIFY_NODES:
-        return expr
-    if budget is not None and not budget.spend(size):
-        return expr
-    candidate = sp.expand(sp.expand_trig(expr))
-    if tree_size(candidate) > 4 * size:
-        return expr
-    candidate = sp.expand(candidate.replace(_is_sine_power, _pythagoras))
-    if tree_size(candidate) <= RECOMBINE_NODES:
-        candidate = TR10i(candidate)
-    candidate = sp.factor_terms(candidate)
-    return candidate if tree_size(candidate) < size else expr
-
-
-def _is_sine_power(node) -> bool:
-    return node.is_Pow and isinstance(node.base, sp.sin) and node.exp.is_Integer and node.exp >= 2
-
-
-def _pythagoras(node):
-    angle, n = node.base.args[0], int(node.exp)
-    return sp.sin(angle) ** (n % 2) * (1 - sp.cos(angle) ** 2) ** (n // 2)
-
-
-def display_matrix(matrix: sp.Matrix, budget: NodeBudget | None = None) -> sp.Matrix:
-    """:func:`display_form` entry by entry (a symmetric matrix is simplified once per pair)."""
-    out = sp.zeros(*matrix.shape)
-    symmetric = matrix.is_square and all(
-        matrix[i, j] is matrix[j, i] or matrix[i, j] == matrix[j, i]
-        for i in range(matrix.rows)
-        for j in range(i)
-    )
-    for i in range(matrix.rows):
-        for j in range(matrix.cols):
-            if not (symmetric and j > i):
-                out[i, j] = display_form(matrix[i, j], budget)
-    if symmetric:
-        for i in range(matrix.rows):
-            for j in range(i + 1, matrix.cols):
-                out[i, j] = out[j, i]
-    return out
 
 
 class SharedForms:

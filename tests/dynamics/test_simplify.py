@@ -1,0 +1,33 @@
+"""Display forms of the symbolic model: equal to the derivation, and the textbook form."""
+
+import pytest
+import sympy as sp
+
+import dhdyn
+from dhdyn.dynamics.simplify import tree_size
+
+
+def test_planar_2r_mass_matrix_display_form_is_the_textbook_one():
+    """Siciliano eq. 7.83 with centres of mass at mid-link, I = m l^2 / 12 about z."""
+    robot = dhdyn.load("planar-2r")
+    sym = robot.symbolic()
+    c = robot.model.constant_symbols
+    l1, l2, m1, m2, I1, I2 = (c[k] for k in ("l1", "l2", "m1", "m2", "I1zz", "I2zz"))
+    q2 = robot.model.q[1]
+    expected = sp.Matrix(
+        [
+            [
+                I1 + m1 * l1**2 / 4 + I2 + m2 * (l1**2 + l2**2 / 4 + l1 * l2 * sp.cos(q2)),
+                I2 + m2 * (l2**2 / 4 + l1 * l2 * sp.cos(q2) / 2),
+            ],
+            [I2 + m2 * (l2**2 / 4 + l1 * l2 * sp.cos(q2) / 2), I2 + m2 * l2**2 / 4],
+        ]
+    )
+    shown = sym.simplified("B")
+    assert sp.expand(shown - expected) == sp.zeros(2, 2)
+    assert sum(tree_size(e) for e in shown) < sum(tree_size(e) for e in sym.B)
+
+
+def test_unknown_quantity():
+    with pytest.raises(ValueError, match="no symbolic quantity 'M'"):
+        dhdyn.load("polar").symbolic().simplified("M")
