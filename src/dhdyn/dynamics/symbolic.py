@@ -18,10 +18,10 @@ from dataclasses import dataclass, field
 import sympy as sp
 
 from dhdyn.dynamics.newton_euler import NewtonEulerTrace, newton_euler
-from dhdyn.dynamics.simplify import display_matrix
 from dhdyn.model.parameters import symbolic_parameters
 from dhdyn.model.robot_model import RobotModel
 from dhdyn.ops import SYMPY, SYMPY_DUAL, Dual, DualVector
+from dhdyn.simplify import display_matrix
 
 CONSTANT_MODES = ("symbolic", "numeric")
 
@@ -64,7 +64,7 @@ class SymbolicDynamics:
         """A display form of ``tau``, ``B``, ``C``, ``phi`` or ``g``.
 
         Entry by entry, the smaller of the derived expression and its expanded, trigonometrically
-        recombined form (:func:`dhdyn.dynamics.simplify.display_form`); large entries stay as
+        recombined form (:func:`dhdyn.simplify.display_form`); large entries stay as
         derived.
         """
         if name not in ("tau", "B", "C", "phi", "g", "tau_joint"):

@@ -8,6 +8,7 @@ from dhdyn.kinematics.forward import base_transforms, local_transforms
 from dhdyn.model.parameters import symbolic_parameters
 from dhdyn.model.robot_model import RobotModel
 from dhdyn.ops import SYMPY
+from dhdyn.simplify import display_matrix
 
 
 def symbolic_frames(model: RobotModel, substitute: bool = False) -> list[sp.Matrix]:
@@ -35,6 +36,7 @@ def symbolic_frames(model: RobotModel, substitute: bool = False) -> list[sp.Matr
 def symbolic_forward_kinematics(
     model: RobotModel, substitute: bool = False, simplify: bool = True
 ) -> sp.Matrix:
-    """Pose (4x4 sympy) of the last frame in frame 0; ``simplify`` applies trigsimp for display."""
+    """Pose (4x4 sympy) of the last frame in frame 0; ``simplify`` gives display forms
+    (:func:`dhdyn.simplify.display_matrix`)."""
     T = symbolic_frames(model, substitute)[-1]
-    return T.applyfunc(lambda e: sp.trigsimp(e)) if simplify else T
+    return display_matrix(T) if simplify else T

@@ -21,7 +21,7 @@ from collections.abc import Mapping, Sequence
 
 import sympy as sp
 
-from dhdyn.dynamics.simplify import (  # noqa: F401 - re-exported for the report modules
+from dhdyn.simplify import (  # noqa: F401 - re-exported for the report modules
     RECOMBINE_NODES,
     SIMPLIFY_NODES,
     NodeBudget,

@@ -4,7 +4,7 @@ import pytest
 import sympy as sp
 
 import dhdyn
-from dhdyn.dynamics.simplify import tree_size
+from dhdyn.simplify import tree_size
 
 
 def test_planar_2r_mass_matrix_display_form_is_the_textbook_one():
@@ -31,3 +31,15 @@ def test_planar_2r_mass_matrix_display_form_is_the_textbook_one():
 def test_unknown_quantity():
     with pytest.raises(ValueError, match="no symbolic quantity 'M'"):
         dhdyn.load("polar").symbolic().simplified("M")
+
+
+def test_forward_kinematics_display_form():
+    from dhdyn.kinematics.symbolic import symbolic_forward_kinematics
+
+    model = dhdyn.load("polar").model
+    T = symbolic_forward_kinematics(model)
+    theta1, d2 = model.q
+    # RP arm: the prismatic joint slides along z1 = (sin theta1, -cos theta1, 0)
+    assert sp.expand(
+        T[:3, 3] - sp.Matrix([d2 * sp.sin(theta1), -d2 * sp.cos(theta1), 0])
+    ) == sp.zeros(3, 1)
