@@ -12,9 +12,7 @@ import pytest
 import dhdyn
 from dhdyn.urdf import urdf_from_robot
 
-# Pinocchio is a test dependency; the Robotics Toolbox is only in the `bench` extra (CI does not
-# install it): the suite then reports it as unavailable, and its agreement check is skipped.
-pytest.importorskip("pinocchio")
+# Pinocchio and the Robotics Toolbox are test dependencies: the peers are checked for real.
 
 RUN = Path(__file__).resolve().parents[2] / "benchmarks" / "run.py"
 
@@ -30,16 +28,15 @@ def bench():
 
 @pytest.mark.parametrize("name", ["puma560", "davinci-xi"])
 def test_peers_agree_with_dhdyn(bench, name, tmp_path, rng):
-    """Pinocchio on the URDF export and the toolbox (its own Puma560 for the PUMA), where it is
-    installed, give dhdyn's numbers for every quantity: the benchmark compares the same robot."""
+    """Pinocchio on the URDF export and the toolbox (its own Puma560 for the PUMA) give dhdyn's
+    numbers for every quantity: the benchmark compares the same robot."""
     robot = dhdyn.load(name)
     doc = urdf_from_robot(robot)
     path = tmp_path / f"{name}.urdf"
     doc.write(path)
     reference = bench._dhdyn_impl("dhdyn NumPy", robot)
     peers = [p for p in bench.pinocchio_impls(robot, str(path), doc) if "mimic" not in p.name]
-    if importlib.util.find_spec("roboticstoolbox") is not None:
-        peers.append(bench.toolbox_impl(robot, doc))
+    peers.append(bench.toolbox_impl(robot, doc))
     states = bench._states(robot, 3, rng)
     for peer in peers:
         assert not peer.status, peer.status

@@ -285,7 +285,7 @@ def build_extension(
         (src / "module.c").write_text(wrapper_source(robot, sources, module))
         c_files = sorted(str(src / n) for n in [*sources.files, "module.c"] if n.endswith(".c"))
         out = tmp / library_name
-        cmd = [compiler, "-O2", "-shared", "-fPIC", "-o", str(out), *c_files, f"-I{src}"]
+        cmd = [compiler, "-O2", "-fno-math-errno", "-shared", "-fPIC", "-o", str(out), *c_files, f"-I{src}"]
         cmd += [f"-I{d}" for d in _include_dirs()]
         if sys.platform == "darwin":
             cmd += ["-undefined", "dynamic_lookup"]
