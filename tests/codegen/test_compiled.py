@@ -253,3 +253,34 @@ def test_cache_dir_from_environment(monkeypatch, tmp_path):
     monkeypatch.delenv("DHDYN_CACHE_DIR")
     assert compiled.cache_dir() == Path.home() / ".cache" / "dhdyn"
     assert os.fspath(compiled.cache_dir()).endswith(os.path.join(".cache", "dhdyn"))
+
+
+def test_large_batches_split_over_threads_agree(monkeypatch, fast, rng):
+    """A batch above PARALLEL_MIN_STATES runs as slices on a thread pool: same numbers."""
+    n = 2 * compiled.PARALLEL_MIN_STATES + 17
+    q, qd, qdd = states(fast.robot, rng, n)
+    monkeypatch.setenv("DHDYN_THREADS", "1")
+    serial = fast.inverse_dynamics(q, qd, qdd)
+    monkeypatch.setenv("DHDYN_THREADS", "3")
+    threaded = fast.inverse_dynamics(q, qd, qdd)
+    np.testing.assert_array_equal(threaded, serial)  # the same C, state by state
+    assert_close(threaded[::997], fast.robot.inverse_dynamics(q[::997], qd[::997], qdd[::997]))
+
+
+def test_singular_state_in_a_later_slice_is_named(monkeypatch, cache_root, rng):
+    """planar-2r with all mass at the tip of link 2: B is singular exactly when q2 = 0."""
+    robot = dhdyn.load("planar-2r", constants={"m1": 0.0, "I2zz": 0.0})
+    fast = compile_robot(robot, cache=cache_root)
+    n = 3 * compiled.PARALLEL_MIN_STATES
+    q = rng.uniform(0.3, 1.0, (n, 2))
+    q[n - 5, 1] = 0.0
+    monkeypatch.setenv("DHDYN_THREADS", "2")
+    with pytest.raises(dhdyn.DhdynError, match=rf"batch index {n - 5}\)"):
+        fast.forward_dynamics(q, np.zeros((n, 2)), np.zeros((n, 2)))
+
+
+@pytest.mark.parametrize(("value", "match"), [("two", "a whole number"), ("0", "at least 1")])
+def test_bad_thread_count(monkeypatch, value, match):
+    monkeypatch.setenv("DHDYN_THREADS", value)
+    with pytest.raises(ValueError, match=f"DHDYN_THREADS must be {match}"):
+        compiled.batch_threads()

@@ -20,6 +20,7 @@ The build is cached on disk, in ``$DHDYN_CACHE_DIR`` or ``~/.cache/dhdyn/``:
 
 from __future__ import annotations
 
+import concurrent.futures
 import hashlib
 import importlib.machinery
 import importlib.util
@@ -285,7 +286,17 @@ def build_extension(
         (src / "module.c").write_text(wrapper_source(robot, sources, module))
         c_files = sorted(str(src / n) for n in [*sources.files, "module.c"] if n.endswith(".c"))
         out = tmp / library_name
-        cmd = [compiler, "-O2", "-fno-math-errno", "-shared", "-fPIC", "-o", str(out), *c_files, f"-I{src}"]
+        cmd = [
+            compiler,
+            "-O2",
+            "-fno-math-errno",
+            "-shared",
+            "-fPIC",
+            "-o",
+            str(out),
+            *c_files,
+            f"-I{src}",
+        ]
         cmd += [f"-I{d}" for d in _include_dirs()]
         if sys.platform == "darwin":
             cmd += ["-undefined", "dynamic_lookup"]
@@ -414,6 +425,52 @@ def compile_robot(
     return CompiledRobot(robot, module, info)
 
 
+PARALLEL_MIN_STATES = 2048
+"""Batches at least this large are split over the cores (the C batch releases the GIL)."""
+
+_POOLS: dict[int, concurrent.futures.ThreadPoolExecutor] = {}
+
+
+def batch_threads() -> int:
+    """Threads a large batch is split over: ``$DHDYN_THREADS``, else the cores available."""
+    text = os.environ.get("DHDYN_THREADS", "").strip()
+    if text:
+        try:
+            threads = int(text)
+        except ValueError:
+            raise ValueError(f"DHDYN_THREADS must be a whole number, not {text!r}") from None
+        if threads < 1:
+            raise ValueError(f"DHDYN_THREADS must be at least 1, not {threads}")
+        return threads
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _run_batch(batch, arrays: list[np.ndarray], returns_index: bool):
+    """One C batch call, or one per contiguous slice of rows on a thread pool.
+
+    The generated functions are pure (no globals, no allocation), so slices can run at once;
+    the extension releases the GIL while the C loop runs.
+    """
+    n = arrays[0].shape[0]
+    threads = min(batch_threads(), n // (PARALLEL_MIN_STATES // 2) or 1)
+    if n < PARALLEL_MIN_STATES or threads < 2:
+        return batch(*arrays)
+    pool = _POOLS.get(threads)
+    if pool is None:
+        pool = _POOLS[threads] = concurrent.futures.ThreadPoolExecutor(max_workers=threads)
+    bounds = np.linspace(0, n, threads + 1).astype(int)
+    slices = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+    results = list(pool.map(lambda sl: batch(*(a[sl] for a in arrays)), slices))
+    if not returns_index:
+        return np.concatenate(results)
+    out = np.concatenate([r[0] for r in results])
+    bad = next((sl.start + r[1] for sl, r in zip(slices, results, strict=True) if r[1] >= 0), -1)
+    return out, bad
+
+
 def _fallback(module, name: str, args: tuple[str, ...], dof: int, model: str):
     """The validating path of one method: any input the C fast path does not take."""
     batch = getattr(module, f"_batch_{name}")
@@ -441,7 +498,7 @@ def _fallback(module, name: str, args: tuple[str, ...], dof: int, model: str):
         else:  # single states: nothing to broadcast
             arrays, batched = [a for a, _ in checked.values()], False
         arrays = [np.ascontiguousarray(a, dtype=float) for a in arrays]
-        out = batch(*arrays)
+        out = _run_batch(batch, arrays, name == "forward_dynamics")
         if name == "forward_dynamics":
             out, bad = out
             if bad >= 0:
