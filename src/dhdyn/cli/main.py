@@ -31,6 +31,11 @@ EPILOG = """examples:
   dhdyn show davinci-xi             DH table, coordinates and constants
   dhdyn check davinci-xi            RCM and equivalence checks
   dhdyn derive davinci-xi           derive everything into ./dhdyn-out/davinci-xi/
+  dhdyn derive polar --steps        the worked Newton-Euler solution, link by link
+  dhdyn codegen puma560 --lang c -o gen/
+  dhdyn export-fmu davinci-xi -o davinci-xi.fmu
+  dhdyn simulate davinci-xi --controller computed-torque
+  dhdyn export-urdf puma560 -o puma560.urdf
 """
 
 
