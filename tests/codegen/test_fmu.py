@@ -189,9 +189,18 @@ def test_bad_arguments(robot, tmp_path, kwargs, match):
         export_fmu(robot, tmp_path / "x.fmu", **kwargs)
 
 
-def test_missing_fmpy_headers_is_a_clear_error(monkeypatch):
-    monkeypatch.setitem(sys.modules, "fmpy", None)
-    with pytest.raises(dhdyn.DhdynError, match="pip install fmpy"):
+def test_export_needs_no_fmpy(monkeypatch, robot, tmp_path):
+    """The FMI 2.0 headers ship with dhdyn: a plain `pip install .` can export an FMU."""
+    monkeypatch.setitem(sys.modules, "fmpy", None)  # importing fmpy now fails
+    headers = fmu_export.fmi2_headers()
+    assert '#define fmi2Version "2.0"' in headers["fmi2Functions.h"]
+    export_fmu(robot, tmp_path / "plain.fmu", binary="none")
+    assert (tmp_path / "plain.fmu").stat().st_size > 1000
+
+
+def test_missing_headers_are_a_clear_error(monkeypatch, tmp_path):
+    monkeypatch.setattr(fmu_export, "FMI2_DIR", tmp_path)
+    with pytest.raises(dhdyn.DhdynError, match="lacks the FMI 2.0 headers"):
         fmu_export.fmi2_headers()
 
 

@@ -70,25 +70,24 @@ class ExportedFMU:
     platform: str | None  # the binaries/ folder built, None when only sources are inside
 
 
+FMI2_DIR = Path(__file__).resolve().parent / "fmi2"
+"""The FMI 2.0.1 standard headers, shipped with dhdyn (2-Clause BSD License, in each file)."""
+
+
 def fmi2_headers() -> dict[str, str]:
-    """The FMI 2.0 standard headers, from the copy FMPy ships.
+    """The FMI 2.0 standard headers, from the copy shipped in :data:`FMI2_DIR`.
 
     Raises
     ------
     DhdynError
-        When FMPy is not installed.
+        When the installation lacks them.
     """
-    try:
-        import fmpy
-    except ImportError:
-        raise DhdynError(
-            "export-fmu needs the FMI 2.0 headers that FMPy ships: pip install fmpy"
-        ) from None
-    folder = Path(fmpy.__file__).parent / "c-code"
-    missing = [h for h in HEADERS if not (folder / h).is_file()]
+    missing = [h for h in HEADERS if not (FMI2_DIR / h).is_file()]
     if missing:
-        raise DhdynError(f"FMPy at {folder.parent} lacks the FMI 2.0 headers {missing}")
-    return {h: (folder / h).read_text() for h in HEADERS}
+        raise DhdynError(
+            f"the dhdyn installation lacks the FMI 2.0 headers {missing} in {FMI2_DIR}"
+        )
+    return {h: (FMI2_DIR / h).read_text() for h in HEADERS}
 
 
 def model_variables(robot: Robot, max_step: float = DEFAULT_MAX_STEP) -> tuple[Variable, ...]:
