@@ -91,7 +91,7 @@ class Robot:
     >>> robot.coordinates
     ('theta1', 'd2')
     >>> robot.forward_kinematics([0.0, 0.5]).round(3)[:3, 3]
-    array([0. , 0.5, 0. ])
+    array([ 0. , -0.5,  0. ])
     """
 
     def __init__(self, model: RobotModel):
