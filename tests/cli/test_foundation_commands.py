@@ -95,3 +95,20 @@ def test_installed_entry_point():
         check=True,
     ).stdout
     assert "theta1" in out and "d2" in out
+
+
+def test_an_internal_error_is_one_line_too(capsys, monkeypatch):
+    import dhdyn.cli.models as models
+
+    def broken(args):
+        raise KeyError("boom")
+
+    monkeypatch.setattr(models, "run", broken)
+    monkeypatch.delenv("DHDYN_DEBUG", raising=False)
+    code, _, err = run(capsys, "models")
+    assert code == 2
+    assert "dhdyn models: internal error: KeyError: 'boom'" in err
+    assert "DHDYN_DEBUG=1" in err and "Traceback" not in err
+    monkeypatch.setenv("DHDYN_DEBUG", "1")
+    with pytest.raises(KeyError, match="boom"):
+        main(["models"])

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from dhdyn import __version__
@@ -68,9 +69,20 @@ def main(argv: list[str] | None = None) -> int:
         print("dhdyn: interrupted", file=sys.stderr)
         return 130
     except (ValueError, OSError, RuntimeError) as exc:  # DhdynError is a ValueError
+        if os.environ.get("DHDYN_DEBUG"):
+            raise
         message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         print(f"dhdyn {args.command}: error: {message}", file=sys.stderr)
         return 1
+    except Exception as exc:  # a bug of ours: still one line, and how to see more
+        if os.environ.get("DHDYN_DEBUG"):
+            raise
+        print(
+            f"dhdyn {args.command}: internal error: {type(exc).__name__}: {exc} "
+            "(please report it; DHDYN_DEBUG=1 shows the traceback)",
+            file=sys.stderr,
+        )
+        return 2
 
 
 if __name__ == "__main__":
