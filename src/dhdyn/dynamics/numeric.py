@@ -103,9 +103,25 @@ class NumericDynamics:
         return diff.transpose(0, 2, 1)
 
     def forward_dynamics(self, q, qd, tau):
-        """qdd = B^-1 (tau - phi - g), by Cholesky factorisation; shape (N, dof)."""
-        B = self.mass_matrix(q)
-        bias = self.inverse_dynamics(q, qd, np.zeros_like(q), gravity=True)
+        """qdd = B^-1 (tau - phi - g), by Cholesky factorisation; shape (N, dof).
+
+        B and the bias phi + g come from one batched pass of N (dof + 1) states: per state, the
+        dof unit-acceleration columns of B (no rate, no gravity) and the bias (the state's rates,
+        gravity as the base acceleration pdd_0 = -g).
+        """
+        n, dof = q.shape
+        rows = dof + 1
+        q_all = np.repeat(q, rows, axis=0)
+        qd_all = np.zeros_like(q_all)
+        qd_all[dof::rows] = qd
+        qdd_all = np.tile(np.vstack([np.eye(dof), np.zeros(dof)]), (n, 1))
+        pdd0 = np.zeros((n * rows, 3))
+        pdd0[dof::rows] = -self.gravity
+        out = self.inverse_dynamics(q_all, qd_all, qdd_all, None, None, pdd0, gravity=False)
+        out = out.reshape(n, rows, dof)
+        B = out[:, :dof, :].transpose(0, 2, 1)
+        B = 0.5 * (B + B.transpose(0, 2, 1))
+        bias = out[:, dof, :]
         try:
             L = np.linalg.cholesky(B)
         except np.linalg.LinAlgError:

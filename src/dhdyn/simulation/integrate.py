@@ -42,37 +42,16 @@ class _StepError(Exception):
 
 
 class NumpyForwardDynamics:
-    """qdd = B(q)^-1 (tau - phi(q, qd) - g(q)) in one batched Newton-Euler pass per call.
-
-    The dof unit-acceleration columns of B and the bias phi + g go through the recursion as one
-    batch of dof + 1 states. Gravity enters the bias row as an upward acceleration -g of the
-    base (the equivalence principle, as the notes' pdd_0 - g), so the B rows see none.
-    """
+    """The NumPy path's forward dynamics for one state (one batched Newton-Euler pass of
+    dof + 1 states and a Cholesky solve: :meth:`NumericDynamics.forward_dynamics`)."""
 
     name = "numpy"
 
     def __init__(self, robot):
         self.dynamics = robot._dynamics
-        n = self.dof = robot.dof
-        self._qdd = np.vstack([np.eye(n), np.zeros(n)])
-        self._pdd0 = np.zeros((n + 1, 3))
-        self._pdd0[-1] = -np.asarray(robot.gravity, dtype=float)
-        self._qd = np.zeros((n + 1, n))
 
     def __call__(self, q, qd, tau):
-        n = self.dof
-        self._qd[-1] = qd
-        out = self.dynamics.inverse_dynamics(
-            np.broadcast_to(q, (n + 1, n)),
-            self._qd,
-            self._qdd,
-            None,
-            None,
-            self._pdd0,
-            gravity=False,
-        )
-        B = out[:n].T
-        return np.linalg.solve(0.5 * (B + B.T), tau - out[n])
+        return self.dynamics.forward_dynamics(q[None, :], qd[None, :], tau[None, :])[0]
 
 
 class CompiledForwardDynamics:
