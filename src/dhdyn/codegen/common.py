@@ -30,7 +30,7 @@ from pathlib import Path
 import sympy as sp
 from sympy.core.parameters import distribute
 
-from dhdyn.dynamics.symbolic import GRAVITY_SYMBOLS, rate_symbols, symbolic_trace
+from dhdyn.dynamics.symbolic import GRAVITY_SYMBOLS, rate_symbols, symbolic_inverse_dynamics
 from dhdyn.kinematics.forward import base_transforms, geometric_jacobian_joints, local_transforms
 from dhdyn.model.parameters import symbolic_parameters
 from dhdyn.ops import SYMPY
@@ -539,11 +539,8 @@ def _inverse_dynamics_only(model, substitute: bool):
     from types import SimpleNamespace
 
     qd, qdd = rate_symbols(model)
-    trace = symbolic_trace(
-        model, qd, qdd, gravity=sp.Matrix(GRAVITY_SYMBOLS), substitute=substitute
-    )
-    J = model.coupling.J.subs(model.constant_values) if substitute else model.coupling.J
-    tau = J.T * sp.Matrix(trace.tau)
+    mode = "numeric" if substitute else "symbolic"
+    tau, _ = symbolic_inverse_dynamics(model, constants=mode, gravity="symbolic")
     return SimpleNamespace(
         q=sp.Matrix(model.q),
         qd=sp.Matrix(qd),

@@ -72,14 +72,30 @@ class NumericDynamics:
         return self.project(q, tau)
 
     # --- the partition -----------------------------------------------------------------------
+    def _unit_accelerations(self, q, qd=None):
+        """B(q), and with ``qd`` also the bias phi + g, from one batched Newton-Euler pass.
+
+        Per state: dof rows with qdd = e_j (no rate, no gravity), the columns of B; with ``qd``
+        one more row with the state's rates, qdd = 0 and gravity as the base acceleration
+        pdd_0 = -g. Returns (B of shape (N, dof, dof), bias of shape (N, dof) or None).
+        """
+        n, dof = q.shape
+        rows = dof + (qd is not None)
+        q_all = np.repeat(q, rows, axis=0)
+        qd_all = np.zeros_like(q_all)
+        qdd_all = np.tile(np.eye(rows, dof), (n, 1))
+        pdd0 = np.zeros((n * rows, 3))
+        if qd is not None:
+            qd_all[dof::rows] = qd
+            pdd0[dof::rows] = -self.gravity
+        out = self.inverse_dynamics(q_all, qd_all, qdd_all, None, None, pdd0, gravity=False)
+        out = out.reshape(n, rows, dof)
+        B = out[:, :dof, :].transpose(0, 2, 1)
+        return 0.5 * (B + B.transpose(0, 2, 1)), (out[:, dof, :] if qd is not None else None)
+
     def mass_matrix(self, q):
         """B(q), shape (N, dof, dof): column j is the torque of a unit acceleration of q_j."""
-        n, dof = q.shape
-        q_rep = np.repeat(q, dof, axis=0)
-        qdd = np.tile(np.eye(dof), (n, 1))
-        cols = self.inverse_dynamics(q_rep, np.zeros_like(q_rep), qdd, gravity=False)
-        B = cols.reshape(n, dof, dof).transpose(0, 2, 1)
-        return 0.5 * (B + B.transpose(0, 2, 1))
+        return self._unit_accelerations(q)[0]
 
     def velocity_torques(self, q, qd):
         """phi(q, qd) = C(q, qd) qd, shape (N, dof)."""
@@ -105,23 +121,9 @@ class NumericDynamics:
     def forward_dynamics(self, q, qd, tau):
         """qdd = B^-1 (tau - phi - g), by Cholesky factorisation; shape (N, dof).
 
-        B and the bias phi + g come from one batched pass of N (dof + 1) states: per state, the
-        dof unit-acceleration columns of B (no rate, no gravity) and the bias (the state's rates,
-        gravity as the base acceleration pdd_0 = -g).
+        B and the bias phi + g come from one batched pass (:meth:`_unit_accelerations`).
         """
-        n, dof = q.shape
-        rows = dof + 1
-        q_all = np.repeat(q, rows, axis=0)
-        qd_all = np.zeros_like(q_all)
-        qd_all[dof::rows] = qd
-        qdd_all = np.tile(np.vstack([np.eye(dof), np.zeros(dof)]), (n, 1))
-        pdd0 = np.zeros((n * rows, 3))
-        pdd0[dof::rows] = -self.gravity
-        out = self.inverse_dynamics(q_all, qd_all, qdd_all, None, None, pdd0, gravity=False)
-        out = out.reshape(n, rows, dof)
-        B = out[:, :dof, :].transpose(0, 2, 1)
-        B = 0.5 * (B + B.transpose(0, 2, 1))
-        bias = out[:, dof, :]
+        B, bias = self._unit_accelerations(q, qd)
         try:
             L = np.linalg.cholesky(B)
         except np.linalg.LinAlgError:

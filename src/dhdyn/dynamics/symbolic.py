@@ -128,6 +128,25 @@ def symbolic_trace(
     return newton_euler(model, params, list(values), list(qd_joint), list(qdd_joint), *base, ops)
 
 
+def symbolic_inverse_dynamics(
+    model: RobotModel, constants: str = "symbolic", gravity: str = "numeric"
+) -> tuple[sp.Matrix, sp.Matrix]:
+    """tau alone, one Newton-Euler pass, in the symbols of :func:`rate_symbols`.
+
+    Returns
+    -------
+    tau : sympy.Matrix, shape (dof, 1)
+        Generalized forces J^T tau_joint.
+    tau_joint : sympy.Matrix, shape (joints, 1)
+    """
+    substitute = constants == "numeric"
+    g_in = sp.Matrix(GRAVITY_SYMBOLS) if gravity == "symbolic" else True
+    qd, qdd = rate_symbols(model)
+    J = model.coupling.J.xreplace(model.constant_values) if substitute else model.coupling.J
+    tau_joint = sp.Matrix(symbolic_trace(model, qd, qdd, gravity=g_in, substitute=substitute).tau)
+    return J.T * tau_joint, tau_joint
+
+
 def symbolic_dynamics(
     model: RobotModel, constants: str = "symbolic", gravity: str = "numeric"
 ) -> SymbolicDynamics:
@@ -162,9 +181,7 @@ def symbolic_dynamics(
     timings = {}
 
     t0 = time.perf_counter()
-    full = symbolic_trace(model, qd, qdd, gravity=g_in, substitute=substitute)
-    tau_joint = sp.Matrix(full.tau)
-    tau = J.T * tau_joint
+    tau, tau_joint = symbolic_inverse_dynamics(model, constants, gravity)
     timings["tau"] = time.perf_counter() - t0
 
     # tau_0 is linear in qdd, so d tau_0 / d qdd_j is tau_0 at qdd = e_j, exactly.
