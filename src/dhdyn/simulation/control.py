@@ -74,7 +74,17 @@ class GravityCompensation(Controller):
         return self.robot.gravity_torques(q)
 
 
-class PDGravity(Controller):
+class _Tracking(Controller):
+    """A controller that follows a reference with gains kp, kd (one per coordinate)."""
+
+    def __init__(self, robot, reference=None, kp=100.0, kd=20.0, q_desired=None):
+        self.robot = robot
+        self.reference = _reference(reference, q_desired, robot.dof)
+        self.kp = _gains("kp", kp, robot.dof)
+        self.kd = _gains("kd", kd, robot.dof)
+
+
+class PDGravity(_Tracking):
     """tau = Kp (q_r - q) + Kd (qd_r - qd) + g(q) (Siciliano eq. 8.51, with a moving reference).
 
     Parameters
@@ -89,18 +99,12 @@ class PDGravity(Controller):
 
     name = "pd"
 
-    def __init__(self, robot, reference=None, kp=100.0, kd=20.0, q_desired=None):
-        self.robot = robot
-        self.reference = _reference(reference, q_desired, robot.dof)
-        self.kp = _gains("kp", kp, robot.dof)
-        self.kd = _gains("kd", kd, robot.dof)
-
     def batch(self, t, q, qd):
         q_r, qd_r, _ = self.reference.evaluate(np.asarray(t, dtype=float))
         return self.kp * (q_r - q) + self.kd * (qd_r - qd) + self.robot.gravity_torques(q)
 
 
-class ComputedTorque(Controller):
+class ComputedTorque(_Tracking):
     """Inverse dynamics control: tau = B(q) v + C(q, qd) qd + g(q) (Siciliano eqs. 8.57-8.58).
 
     v = qdd_r + Kd (qd_r - qd) + Kp (q_r - q), so the error obeys e'' + Kd e' + Kp e = 0
@@ -118,12 +122,6 @@ class ComputedTorque(Controller):
     """
 
     name = "computed-torque"
-
-    def __init__(self, robot, reference=None, kp=100.0, kd=20.0, q_desired=None):
-        self.robot = robot
-        self.reference = _reference(reference, q_desired, robot.dof)
-        self.kp = _gains("kp", kp, robot.dof)
-        self.kd = _gains("kd", kd, robot.dof)
 
     def batch(self, t, q, qd):
         q_r, qd_r, qdd_r = self.reference.evaluate(np.asarray(t, dtype=float))
