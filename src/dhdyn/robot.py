@@ -337,6 +337,45 @@ class Robot:
                 total -= row.mass * com @ g
         return self._out(total, batched)
 
+    # --- identification: the regressor --------------------------------------------------------
+    @cached_property
+    def _regressor(self):
+        from dhdyn.dynamics.regressor import NumericRegressor
+
+        return NumericRegressor(self.model)
+
+    @property
+    def parameters(self) -> tuple[str, ...]:
+        """Names of the standard parameters pi, in order: ``<row>.m``, ``<row>.mx``, ... (10 per
+        DH row; see docs/identification.md)."""
+        from dhdyn.dynamics.regressor import parameter_names
+
+        return parameter_names(self.model)
+
+    def parameter_vector(self):
+        """The robot file's standard parameters pi, shape (p,), in the order of ``parameters``."""
+        from dhdyn.dynamics.regressor import parameter_values
+
+        return parameter_values(self.model)
+
+    def regressor(self, q, qd, qdd, base: BaseMotion | None = None):
+        """The regressor Y with ``inverse_dynamics(q, qd, qdd) = Y @ parameter_vector()``.
+
+        Parameters
+        ----------
+        q, qd, qdd : array_like, shape (dof,) or (N, dof)
+        base : BaseMotion, optional
+
+        Returns
+        -------
+        ndarray, shape (dof, p) or (N * dof, p)
+            A batch is stacked state by state: rows ``k * dof .. k * dof + dof - 1`` are
+            state k's coordinates, so ``Y @ pi`` reshaped to (N, dof) is the batch of tau.
+        """
+        (q, qd, qdd), (w0, wd0, a0), batched = self._with_base(base, dict(q=q, qd=qd, qdd=qdd))
+        Y = self._regressor.regressor(q, qd, qdd, w0, wd0, a0)
+        return Y.reshape(-1, Y.shape[-1]) if batched else Y[0]
+
     # --- symbolic and compiled paths -------------------------------------------------------
     def symbolic(self, constants: str = "symbolic", gravity: str = "numeric"):
         """The symbolic model: tau, B, C, phi, g as sympy matrices.

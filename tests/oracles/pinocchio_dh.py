@@ -62,6 +62,15 @@ def _split(kind, convention, d, theta, a, alpha):
 def pinocchio_from_dh(model) -> tuple[pin.Model, list[int]]:
     """A ``pin.Model`` of a dhdyn RobotModel (constants substituted), and its moving rows.
 
+    See :func:`pinocchio_with_frames`, which also returns where each row's frame is.
+    """
+    pm, moving, _ = pinocchio_with_frames(model)
+    return pm, moving
+
+
+def pinocchio_with_frames(model) -> tuple[pin.Model, list[int], list[tuple[int, pin.SE3]]]:
+    """A ``pin.Model`` of a dhdyn RobotModel (constants substituted), and its moving rows.
+
     Parameters
     ----------
     model : dhdyn.model.RobotModel
@@ -73,6 +82,8 @@ def pinocchio_from_dh(model) -> tuple[pin.Model, list[int]]:
         Gravity set to the model's.
     moving : list of int
         The non-fixed rows, in the order of the Pinocchio joints (configuration entries).
+    frames : list of (int, pinocchio.SE3)
+        Per row: the Pinocchio joint its DH frame moves with, and that frame in the joint's.
     """
     subs = model.constant_values
     convention = str(model.convention)
@@ -103,7 +114,7 @@ def pinocchio_from_dh(model) -> tuple[pin.Model, list[int]]:
         com = np.array([float(c.subs(subs)) for c in joint.com])
         inertia = np.array(joint.inertia_matrix.subs(subs), dtype=float)
         pm.appendBodyToJoint(jid, pin.Inertia(mass, com, inertia), placement)
-    return pm, moving
+    return pm, moving, frames
 
 
 def full_mass_matrix(pin_model: pin.Model, q_joint: np.ndarray) -> np.ndarray:

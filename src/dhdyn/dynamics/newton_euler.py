@@ -52,6 +52,68 @@ class NewtonEulerTrace:
     r: list
 
 
+@dataclass
+class Kinematics:
+    """The forward recursion's result, per row (index i is row i, in frame i).
+
+    ``R`` and ``p`` are row i's rotation and origin in its parent's frame, ``r`` the vector from
+    the parent's origin to origin i in frame i (R^T p), ``axis`` the joint axis in frame i;
+    ``pdd`` is the acceleration of origin i, gravity included as a base acceleration.
+    """
+
+    omega: list
+    omegadot: list
+    pdd: list
+    R: list
+    p: list
+    r: list
+    axis: list
+
+
+def forward_recursion(
+    model: RobotModel, params, q_joint, qd_joint, qdd_joint, omega0, omegadot0, pdd0, ops
+) -> Kinematics:
+    """Velocities and accelerations of every row's frame, base to tip (eqs. 7.107-7.109).
+
+    Arguments as for :func:`newton_euler`; the inertial parameters of ``params`` are not read.
+    Shared by the Newton-Euler pass and the regressor (:mod:`dhdyn.dynamics.regressor`).
+    """
+    n = model.n_joints
+    modified = model.convention is Convention.MODIFIED
+    omega, omegadot, pdd = [None] * n, [None] * n, [None] * n
+    R_all, p_all, r_all, axes = [None] * n, [None] * n, [None] * n, [None] * n
+    for i, (joint, row) in enumerate(zip(model.joints, params, strict=True)):
+        entries = row.entries(q_joint[i])
+        R, p = transform_from_dh(*entries, model.convention, ops)
+        r_i = origin_in_own_frame(*entries, model.convention, ops)  # R^T p
+        z = joint_axis(R, model.convention, ops)
+        if joint.parent >= 0:
+            w_p, wd_p, a_p = omega[joint.parent], omegadot[joint.parent], pdd[joint.parent]
+        else:
+            w_p, wd_p, a_p = omega0, omegadot0, pdd0
+        w_in = ops.rotate_back(R, w_p)
+        if joint.type is JointType.REVOLUTE:
+            w = w_in + ops.scale(qd_joint[i], z)
+            wd = (
+                ops.rotate_back(R, wd_p)
+                + ops.scale(qdd_joint[i], z)
+                + ops.scale(qd_joint[i], ops.cross(w_in, z))
+            )
+        else:
+            w, wd = w_in, ops.rotate_back(R, wd_p)
+        if modified:
+            r = p  # origin p -> origin i, in frame p: carried by the parent link
+            a = ops.rotate_back(R, a_p + ops.cross(wd_p, r) + ops.cross(w_p, ops.cross(w_p, r)))
+        else:
+            # origin p -> origin i, in frame i: carried by link i
+            a = ops.rotate_back(R, a_p) + ops.cross(wd, r_i) + ops.cross(w, ops.cross(w, r_i))
+        if joint.type is JointType.PRISMATIC:
+            a = a + ops.scale(qdd_joint[i], z) + ops.scale(2 * qd_joint[i], ops.cross(w, z))
+        omega[i], omegadot[i], pdd[i] = w, wd, a
+        R_all[i], p_all[i], r_all[i], axes[i] = R, p, r_i, z
+    return Kinematics(omega, omegadot, pdd, R_all, p_all, r_all, axes)
+
+
 def newton_euler(
     model: RobotModel,
     params,
@@ -82,39 +144,15 @@ def newton_euler(
     """
     n = model.n_joints
     modified = model.convention is Convention.MODIFIED
-    omega, omegadot, pdd, pdd_com = [None] * n, [None] * n, [None] * n, [None] * n
-    R_all, r_all, axes = [None] * n, [None] * n, [None] * n
-    for i, (joint, row) in enumerate(zip(model.joints, params, strict=True)):
-        entries = row.entries(q_joint[i])
-        R, p = transform_from_dh(*entries, model.convention, ops)
-        r_i = origin_in_own_frame(*entries, model.convention, ops)  # R^T p
-        z = joint_axis(R, model.convention, ops)
-        if joint.parent >= 0:
-            w_p, wd_p, a_p = omega[joint.parent], omegadot[joint.parent], pdd[joint.parent]
-        else:
-            w_p, wd_p, a_p = omega0, omegadot0, pdd0
-        w_in = ops.rotate_back(R, w_p)
-        if joint.type is JointType.REVOLUTE:
-            w = w_in + ops.scale(qd_joint[i], z)
-            wd = (
-                ops.rotate_back(R, wd_p)
-                + ops.scale(qdd_joint[i], z)
-                + ops.scale(qd_joint[i], ops.cross(w_in, z))
-            )
-        else:
-            w, wd = w_in, ops.rotate_back(R, wd_p)
-        if modified:
-            r = p  # origin p -> origin i, in frame p: carried by the parent link
-            a = ops.rotate_back(R, a_p + ops.cross(wd_p, r) + ops.cross(w_p, ops.cross(w_p, r)))
-        else:
-            # origin p -> origin i, in frame i: carried by link i
-            a = ops.rotate_back(R, a_p) + ops.cross(wd, r_i) + ops.cross(w, ops.cross(w, r_i))
-        if joint.type is JointType.PRISMATIC:
-            a = a + ops.scale(qdd_joint[i], z) + ops.scale(2 * qd_joint[i], ops.cross(w, z))
-        c = row.com
-        omega[i], omegadot[i], pdd[i] = w, wd, a
-        pdd_com[i] = a + ops.cross(wd, c) + ops.cross(w, ops.cross(w, c))
-        R_all[i], r_all[i], axes[i] = R, r_i, z
+    kin = forward_recursion(
+        model, params, q_joint, qd_joint, qdd_joint, omega0, omegadot0, pdd0, ops
+    )
+    omega, omegadot, pdd = kin.omega, kin.omegadot, kin.pdd
+    R_all, r_all, axes = kin.R, kin.r, kin.axis
+    pdd_com = [
+        a + ops.cross(wd, row.com) + ops.cross(w, ops.cross(w, row.com))
+        for w, wd, a, row in zip(omega, omegadot, pdd, params, strict=True)
+    ]
 
     f, mu, tau = [None] * n, [None] * n, [None] * n
     for i in reversed(range(n)):

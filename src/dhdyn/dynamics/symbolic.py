@@ -14,6 +14,7 @@ Partition (course notes, "Implementation in matlab/simulink"):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import sympy as sp
 
@@ -45,6 +46,8 @@ class SymbolicDynamics:
         Torque of every DH row.
     constants : tuple of sympy.Symbol
         The constants left symbolic (empty when substituted).
+    Y : sympy.Matrix, shape (dof, p)
+        The regressor, tau = Y pi (:mod:`dhdyn.dynamics.regressor`); derived on first use.
     """
 
     model: RobotModel
@@ -59,6 +62,14 @@ class SymbolicDynamics:
     tau_joint: sp.Matrix
     constants: tuple
     timings: dict = field(default_factory=dict)
+    constants_mode: str = "symbolic"
+    gravity_mode: str = "numeric"
+
+    @cached_property
+    def Y(self) -> sp.Matrix:  # noqa: N802 - the notes' name
+        from dhdyn.dynamics.regressor import symbolic_regressor
+
+        return symbolic_regressor(self.model, self.constants_mode, self.gravity_mode)[0]
 
     def simplified(self, name: str) -> sp.Matrix:
         """A display form of ``tau``, ``B``, ``C``, ``phi`` or ``g``.
@@ -86,18 +97,20 @@ def rate_symbols(model: RobotModel):
 GRAVITY_SYMBOLS = tuple(sp.Symbol(f"gravity_{k}", real=True) for k in "xyz")
 
 
-def symbolic_trace(
+def symbolic_inputs(
     model: RobotModel,
     qd,
     qdd,
     gravity: bool | sp.Matrix,
     substitute: bool,
     direction: int | None = None,
-) -> NewtonEulerTrace:
-    """One symbolic Newton-Euler pass; qd and qdd are sequences of expressions (or zeros).
+):
+    """The arguments of one symbolic recursion over the rows: (params, q_joint, qd_joint,
+    qdd_joint, omega0, omegadot0, pdd0, ops), as :func:`~dhdyn.dynamics.newton_euler.newton_euler`
+    and :func:`~dhdyn.dynamics.regressor.regressor_rows` take them.
 
-    With ``direction = j`` the pass also carries d/d qd_j of everything (dual numbers): the
-    torques come back as :class:`~dhdyn.ops.Dual` with the derivative in ``.tangent``.
+    qd and qdd are sequences of expressions (or zeros), one per coordinate. With
+    ``direction = j`` the inputs carry d/d qd_j (dual numbers, :data:`~dhdyn.ops.SYMPY_DUAL`).
     """
     params = symbolic_parameters(model, substitute=substitute)
     coupling = model.coupling
@@ -125,7 +138,23 @@ def symbolic_trace(
         base = (zero, zero, DualVector(-g))
     else:
         base = (sp.zeros(3, 1), sp.zeros(3, 1), -g)
-    return newton_euler(model, params, list(values), list(qd_joint), list(qdd_joint), *base, ops)
+    return (params, list(values), list(qd_joint), list(qdd_joint), *base, ops)
+
+
+def symbolic_trace(
+    model: RobotModel,
+    qd,
+    qdd,
+    gravity: bool | sp.Matrix,
+    substitute: bool,
+    direction: int | None = None,
+) -> NewtonEulerTrace:
+    """One symbolic Newton-Euler pass; qd and qdd are sequences of expressions (or zeros).
+
+    With ``direction = j`` the pass also carries d/d qd_j of everything (dual numbers): the
+    torques come back as :class:`~dhdyn.ops.Dual` with the derivative in ``.tangent``.
+    """
+    return newton_euler(model, *symbolic_inputs(model, qd, qdd, gravity, substitute, direction))
 
 
 def symbolic_inverse_dynamics(
@@ -234,4 +263,6 @@ def symbolic_dynamics(
         tau_joint=tau_joint,
         constants=consts,
         timings=timings,
+        constants_mode=constants,
+        gravity_mode=gravity,
     )
