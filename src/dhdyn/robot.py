@@ -376,6 +376,20 @@ class Robot:
         Y = self._regressor.regressor(q, qd, qdd, w0, wd0, a0)
         return Y.reshape(-1, Y.shape[-1]) if batched else Y[0]
 
+    def base_parameters(self, n_states: int | None = None, seed: int = 0):
+        """The base parameters: the combinations of ``parameters`` the torques determine.
+
+        Returns
+        -------
+        dhdyn.dynamics.base_parameters.BaseParameters
+            ``.names``, ``.expressions`` (sympy, in the standard parameters), ``.combination``
+            (K, shape (b, p): pi_b = K pi), ``.values()`` and ``.regressor(q, qd, qdd)`` (Y_b,
+            shape (dof, b) or (N * dof, b)).
+        """
+        from dhdyn.dynamics.base_parameters import base_parameters
+
+        return base_parameters(self, n_states=n_states, seed=seed)
+
     # --- symbolic and compiled paths -------------------------------------------------------
     def symbolic(self, constants: str = "symbolic", gravity: str = "numeric"):
         """The symbolic model: tau, B, C, phi, g as sympy matrices.

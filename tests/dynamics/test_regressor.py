@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
-from oracles.models import random_inertia, robot_file, robot_from_dict
+from oracles.models import robot_file, robot_from_dict, with_random_inertials
 
 import dhdyn
 from dhdyn.dynamics.regressor import symbolic_regressor
@@ -28,20 +28,6 @@ PIN_ORDER = [0, 1, 2, 3, 4, 7, 5, 8, 9, 6]
 
 def states(rng, dof, n=6):
     return rng.uniform(-2.0, 2.0, size=(3, n, dof))
-
-
-def with_random_inertials(data: dict, rng) -> dict:
-    """The same table with every row's mass, centre of mass and inertia random numbers."""
-    out = dict(data)
-    rows = []
-    for row in data["joints"]:
-        row = dict(row)
-        row["mass"] = repr(float(rng.uniform(0.2, 3.0)))
-        row["com"] = [repr(float(c)) for c in rng.uniform(-0.2, 0.2, size=3)]
-        row["inertia"] = [repr(float(v)) for v in random_inertia(rng, 0.05)]
-        rows.append(row)
-    out["joints"] = rows
-    return out
 
 
 @pytest.mark.parametrize("name", SHIPPED + list(TEST_ROBOTS))

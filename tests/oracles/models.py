@@ -48,6 +48,20 @@ def random_inertia(rng: np.random.Generator, scale: float) -> list[float]:
     ]
 
 
+def with_random_inertials(data: dict, rng) -> dict:
+    """The same table with every row's mass, centre of mass and inertia random numbers."""
+    out = dict(data)
+    rows = []
+    for row in data["joints"]:
+        row = dict(row)
+        row["mass"] = repr(float(rng.uniform(0.2, 3.0)))
+        row["com"] = [repr(float(c)) for c in rng.uniform(-0.2, 0.2, size=3)]
+        row["inertia"] = [repr(float(v)) for v in random_inertia(rng, 0.05)]
+        rows.append(row)
+    out["joints"] = rows
+    return out
+
+
 def random_davinci_constants(rng: np.random.Generator) -> dict[str, float]:
     """Random geometry e, b, sigma, gamma and random link parameters for ``davinci-xi``."""
     values = {

@@ -1,0 +1,77 @@
+"""Base parameters: the count of the PUMA 560 (36, as SymPyBotics finds), Y_b pi_b = tau,
+and expressions in the constants that hold at other geometries than the file's."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy as sp
+from oracles.models import robot_file, robot_from_dict, with_random_inertials
+
+import dhdyn
+
+TOL = 1e-9
+
+
+def states(rng, dof, n=6):
+    return rng.uniform(-2.0, 2.0, size=(3, n, dof))
+
+
+@pytest.mark.parametrize("name", dhdyn.shipped_models())
+def test_base_regressor_reproduces_tau(name, rng):
+    """For random standard parameters (not the file's), Y_b (K pi) = Y pi = tau."""
+    robot = robot_from_dict(with_random_inertials(robot_file(name), rng))
+    base = robot.base_parameters()
+    pi = robot.parameter_vector()
+    q, qd, qdd = states(rng, robot.dof)
+    tau = robot.inverse_dynamics(q, qd, qdd)
+    np.testing.assert_allclose(
+        (base.regressor(q, qd, qdd) @ base.values(pi)).reshape(tau.shape), tau, atol=TOL
+    )
+    K = base.combination
+    assert K.shape == (base.count, len(robot.parameters))
+    np.testing.assert_array_equal(K[:, list(base.independent)], np.eye(base.count))
+    assert np.linalg.matrix_rank(robot.regressor(*states(rng, robot.dof, 40))) == base.count
+
+
+def test_puma560_has_36_base_parameters():
+    """SymPyBotics (and Gautier and Khalil) find 36 for the PUMA 560 without drives: the count
+    depends on the geometry alone, not on the inertial values."""
+    robot = dhdyn.load("puma560")
+    base = robot.base_parameters()
+    assert base.count == 36
+    names = robot.parameters
+    unidentifiable = {names[j] for j in base.unidentifiable}
+    # the base link turns about its own axis only; the last link's mass moves nothing alone
+    assert {"joint1.m", "joint1.mx", "joint1.Ixx"} <= unidentifiable
+    assert robot.base_parameters(seed=7).count == 36
+
+
+@pytest.mark.parametrize("name", ["planar-2r", "puma560"])
+def test_expressions_hold_at_another_geometry(name, rng):
+    """The expressions, fitted near the file's geometry, give K of a robot with other lengths."""
+    robot = dhdyn.load(name)
+    base = robot.base_parameters()
+    exprs = base.expressions
+    constants = {str(s) for e in exprs for s in e.free_symbols} & set(robot.constants)
+    assert constants  # lengths appear as symbols (a2**2*joint2.m, ...)
+    other = robot.with_constants(**{c: robot.constants[c] * 1.37 for c in constants})
+    K_other = other.base_parameters().combination
+    symbols = [sp.Symbol(n, real=True) for n in base.parameter_names]
+    subs = {sp.Symbol(c, real=True): other.constants[c] for c in constants}
+    for k, e in enumerate(exprs):
+        row = [float(e.xreplace(subs).coeff(s)) for s in symbols]
+        np.testing.assert_allclose(row, K_other[k], atol=1e-9)
+
+
+def test_planar_2r_regroups_as_by_hand():
+    """pi_1 is about origin 1, at joint 2: the first moment about joint 1 is m1 c1 + l1 m1, and
+    link 2's mass acts there as a point mass too (Khalil and Dombre's regrouping); neither mass
+    is seen alone."""
+    robot = dhdyn.load("planar-2r")
+    base = robot.base_parameters()
+    by_name = dict(zip(base.names, base.expressions, strict=True))
+    l1 = sp.Symbol("l1", real=True)
+    m1, mx1, m2 = (sp.Symbol(n, real=True) for n in ("joint1.m", "joint1.mx", "joint2.m"))
+    assert sp.expand(by_name["joint1.mxR"] - (mx1 + l1 * m1 + l1 * m2)) == 0
+    assert base.count == 6
