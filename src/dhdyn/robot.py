@@ -16,6 +16,7 @@ import numpy as np
 from dhdyn.kinematics.forward import base_transforms, geometric_jacobian_joints, local_transforms
 from dhdyn.model.loader import load_model
 from dhdyn.model.robot_model import RobotModel
+from dhdyn.model.transforms import compose_base_tool, shift_jacobian_columns
 from dhdyn.ops import NUMPY
 
 
@@ -124,7 +125,32 @@ class Robot:
 
     @property
     def gravity(self) -> tuple[float, float, float]:
+        """Gravity in frame 0 (m/s^2), what the dynamics uses: the file's world gravity
+        turned by the ``[base]`` rotation."""
         return self.model.gravity
+
+    @property
+    def world_gravity(self) -> tuple[float, float, float]:
+        """Gravity in the world frame (m/s^2), as the file or ``load(gravity=...)`` gives it."""
+        return self.model.world_gravity or self.model.gravity
+
+    @property
+    def poses(self) -> dict[str, tuple[float, ...]]:
+        """The named configurations of the file's ``[poses]``."""
+        return dict(self.model.poses)
+
+    def pose(self, name: str) -> np.ndarray:
+        """The named configuration ``name`` of ``[poses]``, shape (dof,).
+
+        Raises
+        ------
+        ValueError
+            For a name the file does not define (the message lists those it does).
+        """
+        if name not in self.model.poses:
+            known = ", ".join(sorted(self.model.poses)) or "none"
+            raise ValueError(f"{self.name}: no pose named {name!r} (poses: {known})")
+        return np.array(self.model.poses[name], dtype=float)
 
     @cached_property
     def _dynamics(self):
@@ -144,8 +170,15 @@ class Robot:
         )
         return base_transforms(self.model, local, NUMPY)
 
+    @cached_property
+    def _base_tool(self):
+        from dhdyn.model.parameters import numeric_base_tool
+
+        return numeric_base_tool(self.model)
+
     def frames(self, q):
-        """Poses of frames 0..n in frame 0.
+        """Poses of frames 0..n in the world (frame 0 is the ``[base]`` pose; without one the
+        world is frame 0).
 
         Parameters
         ----------
@@ -157,16 +190,22 @@ class Robot:
         """
         q, batched = check_states("q", q, self.dof)
         world = self._world(q)
+        base, _ = self._base_tool
         out = np.zeros((q.shape[0], self.model.n_joints + 1, 4, 4))
         out[:, :, 3, 3] = 1.0
-        out[:, 0, :3, :3] = np.eye(3)
+        out[:, 0, :3, :3] = np.eye(3) if base is None else base[0]
+        out[:, 0, :3, 3] = 0.0 if base is None else base[1]
         for i, (R, p) in enumerate(world, start=1):
+            R, p = compose_base_tool(base, None, R, p, NUMPY)
             out[:, i, :3, :3] = R
             out[:, i, :3, 3] = p
         return out if batched else out[0]
 
     def forward_kinematics(self, q, frame: str | int | None = None):
-        """Pose of the last frame (or of row ``frame``, a name or index) in frame 0.
+        """Pose of the tool (or of row ``frame``, a name or index) in the world.
+
+        Without ``[base]`` and ``[tool]`` this is the last frame in frame 0; with them, the
+        tool point ``T_base T_0n T_tool`` (row frames get the base, not the tool).
 
         Parameters
         ----------
@@ -178,16 +217,25 @@ class Robot:
         ndarray, shape (4, 4) or (N, 4, 4)
         """
         index = self._frame_index(frame)
-        return self.frames(q)[..., index + 1, :, :]
+        q, batched = check_states("q", q, self.dof)
+        base, tool = self._base_tool
+        R, p = self._world(q)[index]
+        R, p = compose_base_tool(base, tool if frame is None else None, R, p, NUMPY)
+        out = np.zeros((q.shape[0], 4, 4))
+        out[:, :3, :3] = R
+        out[:, :3, 3] = p
+        out[:, 3, 3] = 1.0
+        return out if batched else out[0]
 
     def jacobian(self, q, frame: str | int | None = None):
-        """Geometric Jacobian [v; w] of the last frame's origin, in the base frame.
+        """Geometric Jacobian [v; w] of the tool point (or of row ``frame``'s origin), in the
+        world frame.
 
         Parameters
         ----------
         q : array_like, shape (dof,) or (N, dof)
         frame : str or int, optional
-            A row name or index (default: the last row).
+            A row name or index (default: the tool, or the last row without ``[tool]``).
 
         Returns
         -------
@@ -198,6 +246,11 @@ class Robot:
         q, batched = check_states("q", q, self.dof)
         world = self._world(q)
         cols = geometric_jacobian_joints(self.model, world, index, NUMPY)
+        base, tool = self._base_tool
+        offset = None
+        if frame is None and tool is not None:
+            offset = NUMPY.rotate(world[index][0], tool[1])
+        cols = shift_jacobian_columns(cols, offset, base, NUMPY)
         n = q.shape[0]
         Jg = np.zeros((n, 6, self.model.n_joints))
         for i, (v, w) in enumerate(cols):
@@ -429,7 +482,7 @@ class Robot:
                 "dhdyn.model.model_from_dict(data, constants=...)"
             )
         merged = {**self.model.constants, **values}
-        return load(self.model.path, constants=merged, gravity=self.gravity)
+        return load(self.model.path, constants=merged, gravity=self.world_gravity)
 
 
 def load(name_or_path, constants: Mapping[str, float] | None = None, gravity=None) -> Robot:
@@ -442,7 +495,8 @@ def load(name_or_path, constants: Mapping[str, float] | None = None, gravity=Non
     constants : mapping of str to float, optional
         Overrides of the file's constants; unknown names are an error.
     gravity : sequence of 3 float, optional
-        Gravity in frame 0 (m/s^2).
+        Gravity in the world frame (m/s^2); the world is frame 0 unless the file has
+        ``[base]``.
 
     Returns
     -------

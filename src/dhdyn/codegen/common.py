@@ -31,8 +31,8 @@ import sympy as sp
 from sympy.core.parameters import distribute
 
 from dhdyn.dynamics.symbolic import GRAVITY_SYMBOLS, rate_symbols, symbolic_inverse_dynamics
-from dhdyn.kinematics.forward import base_transforms, geometric_jacobian_joints, local_transforms
-from dhdyn.model.parameters import symbolic_parameters
+from dhdyn.kinematics.forward import base_transforms, local_transforms, tool_kinematics
+from dhdyn.model.parameters import symbolic_base_tool, symbolic_parameters
 from dhdyn.ops import SYMPY
 
 CONSTANT_MODES = ("symbolic", "numeric")
@@ -486,16 +486,17 @@ def _function(name, summary, arguments, output, matrix, cse_options, numeric, va
 
 
 def _kinematics(model, substitute: bool):
-    """Pose (4x4) and geometric Jacobian (6 x dof, [v; w] in frame 0) of the last frame."""
+    """Pose (4x4) and geometric Jacobian (6 x dof, [v; w]) of the tool in the world (the
+    last frame in frame 0 without ``[base]`` and ``[tool]``)."""
     params = symbolic_parameters(model, substitute=substitute)
     subs = model.constant_values if substitute else {}
     values = model.coupling.values.subs(subs) if subs else model.coupling.values
     world = base_transforms(model, local_transforms(model, params, list(values), SYMPY), SYMPY)
-    R, p = world[-1]
+    base, tool = symbolic_base_tool(model, substitute=substitute)
+    (R, p), columns = tool_kinematics(model, world, base, tool, SYMPY)
     T = sp.eye(4)
     T[:3, :3] = R
     T[:3, 3] = p
-    columns = geometric_jacobian_joints(model, world, model.n_joints - 1, SYMPY)
     Jg = sp.zeros(6, model.n_joints)
     for i, (v, w) in enumerate(columns):
         Jg[:3, i] = v
@@ -644,6 +645,8 @@ def _collect(robot, constants, cse_options, functions) -> CodegenModel:
     q = Argument("q", tuple(sym.q))
     qd = Argument("qd", tuple(sym.qd))
     qdd = Argument("qdd", tuple(sym.qdd))
+    placed = model.base is not None or model.tool is not None
+    where = "tool in the world" if placed else "last frame in frame 0"
     plan = {
         "inverse_dynamics": (
             "generalized forces tau = B(q) qdd + C(q, qd) qd + g(q)",
@@ -660,9 +663,9 @@ def _collect(robot, constants, cse_options, functions) -> CodegenModel:
         ),
         "velocity_torques": ("velocity torques phi(q, qd) = C(q, qd) qd", (q, qd), "phi", sym.phi),
         "gravity_torques": ("gravity torques g(q)", (q,), "g", sym.g),
-        "forward_kinematics": ("pose T(q) of the last frame in frame 0", (q,), "T", T),
+        "forward_kinematics": (f"pose T(q) of the {where}", (q,), "T", T),
         "jacobian": (
-            "geometric Jacobian [v; w] of the last frame, in frame 0",
+            f"geometric Jacobian [v; w] of the {where.replace(' in ', ', in ')}",
             (q,),
             "J",
             J,

@@ -163,6 +163,7 @@ def _model_fingerprint(robot: Robot, compiler: str, constants: str) -> str:
         repr(model.coordinates),
         repr(sorted(model.constants.items())),
         repr(model.gravity),
+        *(t.key() if t is not None else "-" for t in (model.base, model.tool)),
     ]
     for joint in model.joints:
         fields = (
@@ -174,7 +175,10 @@ def _model_fingerprint(robot: Robot, compiler: str, constants: str) -> str:
             *joint.com,
             *joint.inertia,
         )
-        parts.append(f"{joint.name}|{joint.type}|{joint.parent}|" + "|".join(map(str, fields)))
+        origin = joint.origin.key() if joint.origin is not None else "-"
+        parts.append(
+            f"{joint.name}|{joint.type}|{joint.parent}|{origin}|" + "|".join(map(str, fields))
+        )
     parts += [_dhdyn_source_hash(), _compiler_identity(compiler), _platform_identity()]
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 

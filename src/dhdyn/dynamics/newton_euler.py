@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from dhdyn.kinematics.dh import joint_axis, origin_in_own_frame, transform_from_dh
+from dhdyn.kinematics.dh import joint_axis, row_origin_in_own_frame, row_transform
 from dhdyn.model.robot_model import Convention, JointType, RobotModel
 
 
@@ -83,10 +83,9 @@ def forward_recursion(
     omega, omegadot, pdd = [None] * n, [None] * n, [None] * n
     R_all, p_all, r_all, axes = [None] * n, [None] * n, [None] * n, [None] * n
     for i, (joint, row) in enumerate(zip(model.joints, params, strict=True)):
-        entries = row.entries(q_joint[i])
-        R, p = transform_from_dh(*entries, model.convention, ops)
-        r_i = origin_in_own_frame(*entries, model.convention, ops)  # R^T p
-        z = joint_axis(R, model.convention, ops)
+        R, p = row_transform(row, q_joint[i], model.convention, ops)
+        r_i = row_origin_in_own_frame(row, q_joint[i], R, p, model.convention, ops)  # R^T p
+        z = ops.vector(0, 0, 1) if row.origin is not None else joint_axis(R, model.convention, ops)
         if joint.parent >= 0:
             w_p, wd_p, a_p = omega[joint.parent], omegadot[joint.parent], pdd[joint.parent]
         else:

@@ -124,7 +124,7 @@ def symbolic_inputs(
     if isinstance(gravity, sp.MatrixBase):
         g = sp.Matrix(gravity)
     elif gravity:
-        g = sp.Matrix([sp.nsimplify(v) for v in model.gravity])
+        g = exact_gravity(model)
     else:
         g = sp.zeros(3, 1)
     ops = SYMPY
@@ -155,6 +155,23 @@ def symbolic_trace(
     torques come back as :class:`~dhdyn.ops.Dual` with the derivative in ``.tangent``.
     """
     return newton_euler(model, *symbolic_inputs(model, qd, qdd, gravity, substitute, direction))
+
+
+def exact_gravity(model: RobotModel) -> sp.Matrix:
+    """Gravity in frame 0 as exact numbers where they are: the world gravity turned by the
+    base rotation (constants' values substituted), floats where the rotation has no exact
+    value (``cos(3/10)``)."""
+    world = model.world_gravity or model.gravity
+    g = sp.Matrix([sp.nsimplify(v) for v in world])
+    if model.base is None:
+        return g
+    g = model.base.R.xreplace(model.constant_values).T * g
+    out = []
+    for entry, value in zip(g, model.gravity, strict=True):
+        entry = sp.simplify(entry)
+        exact = entry.is_number and not entry.has(sp.sin, sp.cos, sp.tan, sp.exp)
+        out.append(entry if exact else sp.Float(value, 17))
+    return sp.Matrix(out)
 
 
 def symbolic_inverse_dynamics(

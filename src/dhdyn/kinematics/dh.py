@@ -56,3 +56,18 @@ def joint_axis(R, convention: Convention, ops):
     if convention is Convention.STANDARD:
         return ops.row(R, 2)
     return ops.vector(0, 0, 1)
+
+
+def row_transform(row, joint_value, convention: Convention, ops):
+    """(R, p) of one row (:class:`~dhdyn.model.parameters.RowParameters`) in its parent's
+    frame: its DH transform, or the fixed transform of a row given by ``origin``."""
+    if row.origin is not None:
+        return row.origin
+    return transform_from_dh(*row.entries(joint_value), convention, ops)
+
+
+def row_origin_in_own_frame(row, joint_value, R, p, convention: Convention, ops):
+    """R^T p of one row: :func:`origin_in_own_frame`, or R^T p of an ``origin`` row."""
+    if row.origin is not None:
+        return ops.rotate_back(R, p)
+    return origin_in_own_frame(*row.entries(joint_value), convention, ops)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dhdyn.kinematics.dh import transform_from_dh
+from dhdyn.kinematics.dh import row_transform
 from dhdyn.model.robot_model import Convention, JointType, RobotModel
 
 
@@ -15,7 +15,7 @@ def local_transforms(model: RobotModel, params, joint_values, ops):
     joint_values : sequence of scalars, one per row (ignored for fixed rows)
     """
     return [
-        transform_from_dh(*row.entries(value), model.convention, ops)
+        row_transform(row, value, model.convention, ops)
         for row, value in zip(params, joint_values, strict=True)
     ]
 
@@ -71,3 +71,31 @@ def geometric_jacobian_joints(model: RobotModel, world, target: int, ops):
         else:
             columns.append((z, ops.zeros()))
     return columns
+
+
+def tool_kinematics(model: RobotModel, world, base, tool, ops, jacobian: bool = True):
+    """Pose and Jacobian columns of the tool point in the world, for both backends.
+
+    Parameters
+    ----------
+    world : list of (R, p)
+        :func:`base_transforms` of the rows (frame 0).
+    base, tool : (R, p) or None
+        The model's ``[base]`` and ``[tool]`` in the backend's form
+        (:func:`~dhdyn.model.parameters.numeric_base_tool` or ``symbolic_base_tool``).
+    jacobian : bool
+        Also return the columns (v, w) of the geometric Jacobian per row (joint space).
+
+    Returns
+    -------
+    (R, p), columns or None
+    """
+    from dhdyn.model.transforms import compose_base_tool, shift_jacobian_columns
+
+    R_n, p_n = world[-1]
+    pose = compose_base_tool(base, tool, R_n, p_n, ops)
+    if not jacobian:
+        return pose, None
+    columns = geometric_jacobian_joints(model, world, model.n_joints - 1, ops)
+    offset = None if tool is None else ops.rotate(R_n, tool[1])
+    return pose, shift_jacobian_columns(columns, offset, base, ops)

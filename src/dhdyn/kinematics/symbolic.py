@@ -36,7 +36,14 @@ def symbolic_frames(model: RobotModel, substitute: bool = False) -> list[sp.Matr
 def symbolic_forward_kinematics(
     model: RobotModel, substitute: bool = False, simplify: bool = True
 ) -> sp.Matrix:
-    """Pose (4x4 sympy) of the last frame in frame 0; ``simplify`` gives display forms
+    """Pose (4x4 sympy) of the tool in the world (the last frame in frame 0 without
+    ``[base]`` and ``[tool]``); ``simplify`` gives display forms
     (:func:`dhdyn.simplify.display_matrix`)."""
     T = symbolic_frames(model, substitute)[-1]
+    if model.base is not None or model.tool is not None:
+        subs = model.constant_values if substitute else {}
+        for transform, left in ((model.tool, False), (model.base, True)):
+            if transform is not None:
+                M = transform.substituted(subs).matrix
+                T = M * T if left else T * M
     return display_matrix(T) if simplify else T

@@ -27,6 +27,7 @@ from dhdyn.model.robot_model import (
     RcmSpec,
     RobotModel,
 )
+from dhdyn.model.transforms import Transform, read_transform
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 _TOP_KEYS = {
@@ -41,8 +42,23 @@ _TOP_KEYS = {
     "rcm",
     "equivalent_to",
     "source",
+    "base",
+    "tool",
+    "poses",
 }
-_JOINT_KEYS = {"name", "type", "parent", "d", "theta", "a", "alpha", "mass", "com", "inertia"}
+_JOINT_KEYS = {
+    "name",
+    "type",
+    "parent",
+    "d",
+    "theta",
+    "a",
+    "alpha",
+    "origin",
+    "mass",
+    "com",
+    "inertia",
+}
 _DH_FIELDS = ("d", "theta", "a", "alpha")
 # Inertia tolerance: eigenvalues down to -1e-12 kg m^2 count as zero (rounding in the file).
 _INERTIA_TOL = 1e-12
@@ -158,6 +174,15 @@ class _Reader:
             if sym not in used:
                 raise self.error(f"coordinate '{coord}' is used by no joint", field="coordinates")
 
+        base = self.transform(data, "base", csyms, values)
+        tool = self.transform(data, "tool", csyms, values)
+        world_gravity = self.gravity(
+            data.get("gravity", [0.0, 0.0, -9.81]), gravity_override, csyms, values
+        )
+        gravity = world_gravity
+        if base is not None:
+            Rb, _ = base.numeric({csyms[k]: sp.Float(v) for k, v in values.items()})
+            gravity = tuple(float(v) for v in Rb.T @ np.asarray(world_gravity))
         model = RobotModel(
             name=name,
             description=description,
@@ -167,9 +192,10 @@ class _Reader:
             constants=values,
             constant_symbols=csyms,
             exact_constants=exact,
-            gravity=self.gravity(
-                data.get("gravity", [0.0, 0.0, -9.81]), gravity_override, csyms, values
-            ),
+            gravity=gravity,
+            world_gravity=world_gravity,
+            base=base,
+            tool=tool,
             joints=joints,
             limits=self.limits(data.get("limits", {}), coordinates),
             rcm=None,
@@ -179,7 +205,57 @@ class _Reader:
         )
         if "rcm" in data:
             model = _replace(model, rcm=self.rcm(data["rcm"], model))
+        if "poses" in data:
+            model = _replace(model, poses=self.poses(data["poses"], model, csyms, values))
         return model
+
+    def transform(self, data, key: str, csyms, values) -> Transform | None:
+        """``[base]`` or ``[tool]``: None when absent or the identity."""
+        if key not in data:
+            return None
+        subs = {csyms[k]: sp.Float(v) for k, v in values.items()}
+        out = read_transform(
+            data[key],
+            lambda v, field: self.expression(v, csyms, "", field),
+            lambda message, field: self.error(message, field=field),
+            key,
+            subs,
+        )
+        return None if out.is_identity(subs) else out
+
+    def poses(self, raw, model: RobotModel, csyms, values) -> dict[str, tuple[float, ...]]:
+        if not isinstance(raw, Mapping):
+            raise self.error("[poses] must be a table of name = [values]", field="poses")
+        subs = {csyms[k]: sp.Float(v) for k, v in values.items()}
+        out = {}
+        for pose, entries in raw.items():
+            where = f"poses.{pose}"
+            if not isinstance(entries, list) or len(entries) != model.dof:
+                raise self.error(
+                    f"a pose is a list of {model.dof} values, one per coordinate "
+                    f"({', '.join(model.coordinates)})",
+                    field=where,
+                )
+            numbers = []
+            for v in entries:
+                expr = self.expression(v, csyms, "", where)
+                try:
+                    number = float(expr.xreplace(subs))
+                except TypeError:
+                    raise self.error(f"{expr} is not a number", field=where) from None
+                if not math.isfinite(number):
+                    raise self.error("values must be finite", field=where)
+                numbers.append(number)
+            for coord, number in zip(model.coordinates, numbers, strict=True):
+                lim = model.limits.get(coord)
+                if lim and lim.lower is not None and not lim.lower <= number <= lim.upper:
+                    raise self.error(
+                        f"{coord} = {number:g} is outside its limits [{lim.lower:g}, "
+                        f"{lim.upper:g}]",
+                        field=where,
+                    )
+            out[pose] = tuple(numbers)
+        return out
 
     # --- pieces -----------------------------------------------------------------------------
     def string(self, table: Mapping[str, Any], key: str, joint: str = "") -> str:
@@ -307,7 +383,29 @@ class _Reader:
                     f"type must be revolute, prismatic or fixed, not {type_text!r}", jname, "type"
                 ) from None
             dh = {}
-            for field in _DH_FIELDS:
+            origin = None
+            if "origin" in row:
+                given = [f for f in _DH_FIELDS if f in row]
+                if jtype is not JointType.FIXED:
+                    raise self.error(
+                        "only a fixed row may give 'origin' instead of DH entries", jname, "origin"
+                    )
+                if given:
+                    raise self.error(
+                        f"give either 'origin' or the DH entries, not both ({given[0]})",
+                        jname,
+                        "origin",
+                    )
+                subs = {csyms[k]: sp.Float(v) for k, v in values.items()}
+                origin = read_transform(
+                    row["origin"],
+                    lambda v, field, jname=jname: self.expression(v, csyms, jname, field),
+                    lambda message, field, jname=jname: self.error(message, jname, field),
+                    "origin",
+                    subs,
+                )
+                dh = {f: sp.Integer(0) for f in _DH_FIELDS}
+            for field in _DH_FIELDS if origin is None else ():
                 if field not in row:
                     raise self.error(f"missing field '{field}'", jname, field)
                 dh[field] = self.expression(row[field], names, jname, field)
@@ -320,7 +418,7 @@ class _Reader:
                     if not e.free_symbols.isdisjoint(qset):
                         raise self.error("may use constants but not coordinates", jname, field)
             self.check_inertial(mass, inertia, csyms, values, jname)
-            parsed.append((jname, jtype, row.get("parent"), dh, mass, com, inertia))
+            parsed.append((jname, jtype, row.get("parent"), dh, mass, com, inertia, origin))
 
         parents = []
         for index, (jname, _, parent, *_rest) in enumerate(parsed):
@@ -340,7 +438,7 @@ class _Reader:
         new_index = {old: new for new, old in enumerate(order)}
         joints = []
         for old in order:
-            jname, jtype, _, dh, mass, com, inertia = parsed[old]
+            jname, jtype, _, dh, mass, com, inertia, origin = parsed[old]
             parent = parents[old]
             joints.append(
                 Joint(
@@ -350,6 +448,7 @@ class _Reader:
                     mass=mass,
                     com=tuple(com),
                     inertia=tuple(inertia),
+                    origin=origin,
                     **dh,
                 )
             )

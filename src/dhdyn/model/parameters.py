@@ -32,6 +32,8 @@ class RowParameters:
     com: Any
     inertia: Any
     type: JointType
+    origin: Any = None
+    """(R, p) of a fixed row given by a transform, in the backend's form; else ``None``."""
 
     def entries(self, joint_value):
         """(d, theta, a, alpha) with the joint value placed in the variable field."""
@@ -62,6 +64,7 @@ def numeric_parameters(model: RobotModel) -> tuple[RowParameters, ...]:
                 com=np.array([float(c.xreplace(subs)) for c in joint.com]),
                 inertia=np.array(joint.inertia_matrix.xreplace(subs), dtype=float),
                 type=joint.type,
+                origin=None if joint.origin is None else joint.origin.numeric(subs),
             )
         )
     return tuple(rows)
@@ -86,9 +89,25 @@ def symbolic_parameters(model: RobotModel, substitute: bool = False) -> tuple[Ro
                 com=sp.Matrix([s(c) for c in joint.com]),
                 inertia=s(joint.inertia_matrix),
                 type=joint.type,
+                origin=None if joint.origin is None else (s(joint.origin.R), s(joint.origin.p)),
             )
         )
     return tuple(rows)
+
+
+def numeric_base_tool(model: RobotModel):
+    """(base, tool) as float (R (3, 3), p (3,)) pairs, ``None`` where the model has none."""
+    subs = model.constant_values
+    return tuple(None if t is None else t.numeric(subs) for t in (model.base, model.tool))
+
+
+def symbolic_base_tool(model: RobotModel, substitute: bool = False):
+    """(base, tool) as sympy (R, p) pairs, ``None`` where the model has none."""
+    subs = model.constant_values if substitute else {}
+    return tuple(
+        None if t is None else (t.R.xreplace(subs), t.p.xreplace(subs))
+        for t in (model.base, model.tool)
+    )
 
 
 class NumericCoupling:

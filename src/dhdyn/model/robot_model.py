@@ -15,6 +15,8 @@ from functools import cached_property
 
 import sympy as sp
 
+from dhdyn.model.transforms import Transform
+
 
 class JointType(enum.StrEnum):
     REVOLUTE = "revolute"
@@ -68,6 +70,9 @@ class Joint:
     mass: sp.Expr = sp.Integer(0)
     com: tuple[sp.Expr, sp.Expr, sp.Expr] = (sp.Integer(0),) * 3
     inertia: tuple[sp.Expr, ...] = (sp.Integer(0),) * 6
+    origin: Transform | None = None
+    """A fixed row given by a transform (``origin = {xyz, rpy}``) instead of DH entries, which
+    are then zero; the frame of the row in its parent's frame, in either convention."""
 
     @property
     def variable(self) -> sp.Expr | None:
@@ -111,7 +116,15 @@ class RobotModel:
     exact_constants : mapping of str to sympy.Expr
         The same values as exact sympy numbers (``pi/2`` stays ``pi/2``).
     gravity : tuple of 3 float
-        Gravity in the base frame, m/s^2.
+        Gravity in frame 0, m/s^2: what the dynamics uses (``world_gravity`` turned into frame
+        0 by the base rotation).
+    world_gravity : tuple of 3 float
+        Gravity in the world frame, as the file (or the override) gives it.
+    base, tool : Transform or None
+        World -> frame 0 and last frame -> tool point (``[base]``, ``[tool]``); ``None`` when
+        the file gives none.
+    poses : mapping of str to tuple of float
+        Named configurations (``[poses]``), one value per coordinate.
     joints : tuple of Joint
         The DH rows, parents before children.
     limits : mapping of str to Limits
@@ -141,6 +154,10 @@ class RobotModel:
     source: str = ""
     reference: str = ""
     path: str = ""
+    world_gravity: tuple[float, float, float] | None = None
+    base: Transform | None = None
+    tool: Transform | None = None
+    poses: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
 
     @property
     def dof(self) -> int:
