@@ -19,7 +19,7 @@ COLUMNS = ("adds", "mults", "divs", "trig", "other", "total")
 
 
 def register(subparsers):
-    from dhdyn.codegen import languages
+    from dhdyn.codegen import OPTIONAL_FUNCTIONS, languages
 
     parser = subparsers.add_parser(
         "codegen",
@@ -31,7 +31,8 @@ def register(subparsers):
             "examples:\n"
             "  dhdyn codegen davinci-xi --lang c -o build/davinci\n"
             "  dhdyn codegen puma560 --lang python -o gen --constants numeric\n"
-            "  dhdyn codegen polar --lang matlab -o matlab/polar --set m2=1.2"
+            "  dhdyn codegen polar --lang matlab -o matlab/polar --set m2=1.2\n"
+            "  dhdyn codegen puma560 --lang c -o build/puma --extra regressor"
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -44,19 +45,27 @@ def register(subparsers):
         default="symbolic",
         help="constants as parameters of the code (default) or their values baked in",
     )
+    parser.add_argument(
+        "--extra",
+        action="append",
+        default=[],
+        choices=OPTIONAL_FUNCTIONS,
+        help="also generate this function: regressor (Y with tau = Y pi, docs/identification.md)",
+    )
     add_constants_option(parser)
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from dhdyn.codegen import collect, generate
+    from dhdyn.codegen import EXPRESSION_FUNCTIONS, collect, generate
 
     robot = load(args.model, constants=parse_constants(args.set))
     out = Path(args.output)
     if out.exists() and not out.is_dir():
         raise ValueError(f"output {out} exists and is not a folder")
     with progress(f"deriving and simplifying {robot.name} ({args.constants} constants)"):
-        cmodel = collect(robot, constants=args.constants)
+        functions = EXPRESSION_FUNCTIONS + tuple(dict.fromkeys(args.extra))
+        cmodel = collect(robot, constants=args.constants, functions=functions)
     files = generate(robot, args.lang, model=cmodel)
     counts = cmodel.operation_counts()
     out.mkdir(parents=True, exist_ok=True)

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from dhdyn.codegen.common import (
     EXPRESSION_FUNCTIONS,
+    OPTIONAL_FUNCTIONS,
     CodegenModel,
     OperationCount,
     collect,
@@ -53,7 +54,13 @@ def backend(language: str):
     return importlib.import_module(f"{__name__}.{language}")
 
 
-def generate(robot, language: str, constants: str = "symbolic", model: CodegenModel | None = None):
+def generate(
+    robot,
+    language: str,
+    constants: str = "symbolic",
+    model: CodegenModel | None = None,
+    functions=EXPRESSION_FUNCTIONS,
+):
     """The generated files of ``robot`` in ``language``.
 
     Parameters
@@ -65,6 +72,9 @@ def generate(robot, language: str, constants: str = "symbolic", model: CodegenMo
         Constants as parameters of the generated code, or their values baked in.
     model : CodegenModel, optional
         Expressions already collected by :func:`collect` (skips the derivation).
+    functions : sequence of str, optional
+        What to generate (default :data:`EXPRESSION_FUNCTIONS`); add ``"regressor"`` for the
+        regressor Y(q, qd, qdd).
 
     Returns
     -------
@@ -72,12 +82,13 @@ def generate(robot, language: str, constants: str = "symbolic", model: CodegenMo
         File name -> text, byte-identical for the same robot.
     """
     module = backend(language)
-    cmodel = model if model is not None else collect(robot, constants=constants)
+    cmodel = model if model is not None else collect(robot, constants, functions=functions)
     return module.render(cmodel)
 
 
 __all__ = [
     "EXPRESSION_FUNCTIONS",
+    "OPTIONAL_FUNCTIONS",
     "CodegenModel",
     "OperationCount",
     "backend",

@@ -48,6 +48,9 @@ EXPRESSION_FUNCTIONS = (
     "jacobian",
 )
 
+# Generated on request only (``collect(..., functions=...)``, ``dhdyn codegen --regressor``).
+OPTIONAL_FUNCTIONS = ("regressor",)
+
 TRIG_FUNCTIONS = (sp.sin, sp.cos, sp.tan, sp.asin, sp.acos, sp.atan, sp.atan2)
 
 # Names that no language may use as a struct field or a dictionary key of the parameters:
@@ -523,7 +526,7 @@ def _distribution_safe(model) -> bool:
 def _derive(robot, functions, substitute: bool):
     """The sympy matrices of the requested functions: (dynamics, T, J)."""
     model = robot.model
-    if set(functions) <= {"inverse_dynamics", "forward_kinematics", "jacobian"}:
+    if set(functions) <= {"inverse_dynamics", "forward_kinematics", "jacobian", "regressor"}:
         sym = _inverse_dynamics_only(model, substitute)
     else:
         mode = "numeric" if substitute else "symbolic"
@@ -532,6 +535,11 @@ def _derive(robot, functions, substitute: bool):
         T, J = _kinematics(model, substitute)
     else:
         T, J = None, None
+    if "regressor" in functions:
+        from dhdyn.dynamics.regressor import symbolic_regressor
+
+        mode = "numeric" if substitute else "symbolic"
+        sym.Y = symbolic_regressor(model, constants=mode, gravity="symbolic")[0]
     return sym, T, J
 
 
@@ -571,7 +579,9 @@ def collect(
     cse_options : mapping, optional
         Passed to ``sympy.cse`` (e.g. ``{"order": "none"}``).
     functions : sequence of str, optional
-        A subset of :data:`EXPRESSION_FUNCTIONS` (default: all).
+        A subset of :data:`EXPRESSION_FUNCTIONS` (default: all) and of
+        :data:`OPTIONAL_FUNCTIONS` (the regressor Y, (dof, p), of
+        :mod:`dhdyn.dynamics.regressor`).
 
     Returns
     -------
@@ -584,9 +594,10 @@ def collect(
     """
     if constants not in CONSTANT_MODES:
         raise ValueError(f"constants must be one of {CONSTANT_MODES}, not {constants!r}")
-    unknown = [f for f in functions if f not in EXPRESSION_FUNCTIONS]
+    known = EXPRESSION_FUNCTIONS + OPTIONAL_FUNCTIONS
+    unknown = [f for f in functions if f not in known]
     if unknown:
-        raise ValueError(f"unknown function(s) {unknown}; choose from {EXPRESSION_FUNCTIONS}")
+        raise ValueError(f"unknown function(s) {unknown}; choose from {known}")
     key = _cache_key(robot.model, constants, cse_options, functions)
     if key is not None and key in _CACHE:
         return _CACHE[key]
@@ -670,9 +681,15 @@ def _collect(robot, constants, cse_options, functions) -> CodegenModel:
             "J",
             J,
         ),
+        "regressor": (
+            "regressor Y(q, qd, qdd): tau = Y pi, pi the standard parameters",
+            (q, qd, qdd),
+            "Y",
+            getattr(sym, "Y", None),
+        ),
     }
     generated = {}
-    for name in EXPRESSION_FUNCTIONS:
+    for name in EXPRESSION_FUNCTIONS + OPTIONAL_FUNCTIONS:
         if name in functions:
             summary, args, output, matrix = plan[name]
             generated[name] = _function(

@@ -56,6 +56,9 @@ METHODS = (
     ("forward_dynamics", ("q", "qd", "tau")),
 )
 
+# Methods built on request (dhdyn.compile(robot, functions=...)), after METHODS in the fallbacks
+OPTIONAL_METHODS = {"regressor": ("q", "qd", "qdd")}
+
 # Bumped when the layout of a cache entry or the build command changes.
 CACHE_FORMAT = "1"
 
@@ -154,10 +157,11 @@ def _platform_identity() -> str:
     )
 
 
-def _model_fingerprint(robot: Robot, compiler: str, constants: str) -> str:
+def _model_fingerprint(robot: Robot, compiler: str, constants: str, functions=()) -> str:
     model = robot.model
     parts = [
         constants,
+        repr(tuple(functions)),
         model.name,
         str(model.convention),
         repr(model.coordinates),
@@ -183,7 +187,7 @@ def _model_fingerprint(robot: Robot, compiler: str, constants: str) -> str:
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 
 
-def generate_sources(robot: Robot, constants: str = "numeric") -> Sources:
+def generate_sources(robot: Robot, constants: str = "numeric", functions=()) -> Sources:
     """The C99 sources of ``robot`` from the C generator (:mod:`dhdyn.codegen.c`).
 
     Parameters
@@ -192,14 +196,16 @@ def generate_sources(robot: Robot, constants: str = "numeric") -> Sources:
     constants : {"numeric", "symbolic"}
         Bake the constants' values into the expressions (leaner code for the compiled path) or
         keep them as fields of the parameter struct (an FMU's parameters).
+    functions : sequence of str
+        Optional functions (:data:`OPTIONAL_METHODS`) generated besides the standard ones.
     """
     try:
-        from dhdyn.codegen import generate
+        from dhdyn.codegen import EXPRESSION_FUNCTIONS, generate
         from dhdyn.codegen.common import prefix_from_name
     except ImportError as exc:
         raise CompilerError(f"the C code generator is not available ({exc})") from None
     prefix = prefix_from_name(robot.name)
-    files = generate(robot, "c", constants=constants)
+    files = generate(robot, "c", constants, functions=EXPRESSION_FUNCTIONS + tuple(functions))
     return Sources(prefix=prefix, header=f"{prefix}.h", files=dict(files))
 
 
@@ -215,7 +221,25 @@ def _c_double(value: float) -> str:
     return text if any(ch in text for ch in ".eEn") else text + ".0"
 
 
-def wrapper_source(robot: Robot, sources: Sources, module: str) -> str:
+def _extra_methods(robot: Robot, prefix: str, functions) -> tuple[str, str]:
+    """C of the optional methods: their SINGLE / BATCH lines and their method table entries."""
+    code, defs = [], []
+    p = len(robot.parameters)
+    for k, name in enumerate(functions, start=len(METHODS)):
+        if name != "regressor":
+            raise ValueError(
+                f"no optional compiled method {name!r}; choose from {OPTIONAL_METHODS}"
+            )
+        call = f"{prefix}_regressor(&P, x[0], x[1], x[2], y)"
+        code.append(f"SINGLE({k}, regressor, 3, {call}, 2, DOF, {p})")
+        call = f"{prefix}_regressor_batch(&P, (long)n, x[0], x[1], x[2], y)"
+        code.append(f"BATCH(regressor, 3, {call}, 3, DOF, {p})")
+        doc = f"regressor(q, qd, qdd) -> Y, shape (dof, {p}) or (N * dof, {p})"
+        defs += [f'    FAST(regressor, "{doc}"),', "    BATCHDEF(regressor),"]
+    return "\n".join(code), "\n".join(defs)
+
+
+def wrapper_source(robot: Robot, sources: Sources, module: str, functions=()) -> str:
     """The extension module's C text: the template with the model's names and constants."""
     constants = robot.constants
     fields = struct_fields(robot)
@@ -223,7 +247,11 @@ def wrapper_source(robot: Robot, sources: Sources, module: str) -> str:
     set_params += [f"    P.gravity[{k}] = {_c_double(v)};" for k, v in enumerate(robot.gravity)]
     values = "".join(f'"{name}", P.{fields[name]}, ' for name in constants)
     text = TEMPLATE.read_text()
+    extra_code, extra_defs = _extra_methods(robot, sources.prefix, functions)
     for marker, value in (
+        ("@N_METHODS@", str(len(METHODS) + len(functions))),
+        ("@EXTRA_FUNCTIONS@", extra_code),
+        ("@EXTRA_DEFS@", extra_defs),
         ("@SET_PARAMS@", "\n".join(set_params)),
         ("@PARAM_FORMAT@", "sd" * len(constants)),
         ("@PARAM_VALUES@", values),
@@ -275,7 +303,13 @@ def _include_dirs() -> list[str]:
 
 
 def build_extension(
-    robot: Robot, sources: Sources, compiler: str, root: Path, module: str, key: str
+    robot: Robot,
+    sources: Sources,
+    compiler: str,
+    root: Path,
+    module: str,
+    key: str,
+    functions=(),
 ) -> Path:
     """Compile ``sources`` and the wrapper into ``root/key/``; returns the extension's path."""
     entry = root / key
@@ -287,7 +321,7 @@ def build_extension(
         src.mkdir()
         for name, text in sources.files.items():
             (src / name).write_text(text)
-        (src / "module.c").write_text(wrapper_source(robot, sources, module))
+        (src / "module.c").write_text(wrapper_source(robot, sources, module, functions))
         c_files = sorted(str(src / n) for n in [*sources.files, "module.c"] if n.endswith(".c"))
         out = tmp / library_name
         cmd = [
@@ -353,6 +387,7 @@ def compile_robot(
     cache: str | os.PathLike | None = None,
     constants: str = "numeric",
     sources: Sources | Callable[[Robot], Sources] | None = None,
+    functions=(),
 ) -> CompiledRobot:
     """Generate, build (or find in the cache) and load the compiled dynamics of ``robot``.
 
@@ -368,6 +403,9 @@ def compile_robot(
         of the parameter struct. Either way the build computes with ``robot``'s constants.
     sources : Sources or callable, optional
         The C sources (or a function of the robot giving them) instead of :mod:`dhdyn.codegen.c`.
+    functions : sequence of str, optional
+        Optional methods to build besides the standard ones: ``("regressor",)`` adds
+        ``regressor(q, qd, qdd)`` (Y, as ``robot.regressor``; a longer derivation).
 
     Returns
     -------
@@ -382,11 +420,18 @@ def compile_robot(
         raise ValueError(f"dhdyn.compile takes a dhdyn.Robot, got {type(robot).__name__}")
     if constants not in ("numeric", "symbolic"):
         raise ValueError(f"constants must be 'numeric' or 'symbolic', not {constants!r}")
+    functions = tuple(dict.fromkeys(functions))
+    unknown = [f for f in functions if f not in OPTIONAL_METHODS]
+    if unknown:
+        raise ValueError(
+            f"unknown compiled function(s) {unknown}; "
+            f"the optional ones are {tuple(OPTIONAL_METHODS)}"
+        )
     t0 = time.perf_counter()
     cc = find_compiler(compiler)
     root = Path(cache).expanduser() if cache is not None else cache_dir()
     root.mkdir(parents=True, exist_ok=True)
-    fingerprint = _model_fingerprint(robot, cc, constants)
+    fingerprint = _model_fingerprint(robot, cc, constants, functions)
     if sources is not None:  # explicit sources: they are part of the fingerprint
         sources = sources(robot) if callable(sources) else sources
         fingerprint = hashlib.sha256(
@@ -401,9 +446,9 @@ def compile_robot(
     built = False
     if library is None:
         if sources is None:
-            sources = generate_sources(robot, constants)
+            sources = generate_sources(robot, constants, functions)
         module = f"_dhdyn_{sources.prefix}"
-        wrapper = wrapper_source(robot, sources, module)
+        wrapper = wrapper_source(robot, sources, module, functions)
         digest = hashlib.sha256()
         for part in (
             repr(sorted(sources.files.items())),
@@ -421,12 +466,12 @@ def compile_robot(
         with _locked(root / f"{key}.lock"):
             library = _valid_entry(root / key)
             if library is None:
-                library = build_extension(robot, sources, cc, root, module, key)
+                library = build_extension(robot, sources, cc, root, module, key, functions)
                 built = True
         _write_atomic(index, key + "\n")
     module = _load(library, key)
     info = BuildInfo(path=library.parent, key=key, built=built, seconds=time.perf_counter() - t0)
-    return CompiledRobot(robot, module, info)
+    return CompiledRobot(robot, module, info, functions)
 
 
 PARALLEL_MIN_STATES = 2048
@@ -478,7 +523,12 @@ def _run_batch(batch, arrays: list[np.ndarray], returns_index: bool):
 def _fallback(module, name: str, args: tuple[str, ...], dof: int, model: str):
     """The validating path of one method: any input the C fast path does not take."""
     batch = getattr(module, f"_batch_{name}")
-    extra = {"forward_kinematics": "frame", "jacobian": "frame", "inverse_dynamics": "base"}
+    extra = {
+        "forward_kinematics": "frame",
+        "jacobian": "frame",
+        "inverse_dynamics": "base",
+        "regressor": "base",
+    }
 
     def method(*values, **named):
         if extra.get(name) in named:
@@ -503,6 +553,8 @@ def _fallback(module, name: str, args: tuple[str, ...], dof: int, model: str):
             arrays, batched = [a for a, _ in checked.values()], False
         arrays = [np.ascontiguousarray(a, dtype=float) for a in arrays]
         out = _run_batch(batch, arrays, name == "forward_dynamics")
+        if name == "regressor" and batched:  # (N, dof, p) -> (N * dof, p), state by state
+            out = out.reshape(-1, out.shape[-1])
         if name == "forward_dynamics":
             out, bad = out
             if bad >= 0:
@@ -531,6 +583,8 @@ class CompiledRobot:
     - ``forward_dynamics(q, qd, tau)`` -> qdd, (dof,) or (N, dof)
     - ``forward_kinematics(q)`` -> pose of the last frame, (4, 4) or (N, 4, 4)
     - ``jacobian(q)`` -> [v; w] of the last frame, (6, dof) or (N, 6, dof)
+    - ``regressor(q, qd, qdd)`` -> Y, (dof, p) or (N * dof, p), when compiled with
+      ``functions=("regressor",)``
 
     Attributes
     ----------
@@ -539,15 +593,16 @@ class CompiledRobot:
         The cache entry and whether this call compiled it.
     """
 
-    def __init__(self, robot: Robot, module, build: BuildInfo):
+    def __init__(self, robot: Robot, module, build: BuildInfo, functions=()):
         self.robot = robot
         self.build = build
         self._module = module
+        methods = METHODS + tuple((f, OPTIONAL_METHODS[f]) for f in functions)
         module._set_fallbacks(
-            tuple(_fallback(module, n, a, robot.dof, robot.name) for n, a in METHODS)
+            tuple(_fallback(module, n, a, robot.dof, robot.name) for n, a in methods)
         )
         # the extension's functions themselves: one state costs a single C call
-        for name, _ in METHODS:
+        for name, _ in methods:
             setattr(self, name, getattr(module, name))
 
     @property
