@@ -16,7 +16,13 @@ runs both on sympy expressions and on batched NumPy arrays.
 (('theta1', 'theta2', 'd5'), 3)
 """
 
-from dhdyn.errors import CompilerError, DhdynError, RobotFileError, SimulationError
+from dhdyn.errors import (
+    CompilerError,
+    DhdynError,
+    RobotFileError,
+    RobotFileWarning,
+    SimulationError,
+)
 from dhdyn.model.loader import shipped_models
 from dhdyn.robot import BaseMotion, Robot, load
 
@@ -43,6 +49,7 @@ __all__ = [
     "DhdynError",
     "Robot",
     "RobotFileError",
+    "RobotFileWarning",
     "SimulationError",
     "compile",
     "load",

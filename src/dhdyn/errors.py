@@ -33,6 +33,11 @@ class RobotFileError(DhdynError):
         super().__init__(prefix + message)
 
 
+class RobotFileWarning(UserWarning):
+    """A robot file loads but holds something a person should look at (a value undefined at
+    q = 0, an inertia no rigid body has); the message names the file, the joint and the field."""
+
+
 class CompilerError(DhdynError):
     """The compiled fast path could not be built (no C compiler, or the build failed)."""
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -11,13 +12,14 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from dhdyn.errors import RobotFileError
+from dhdyn.errors import RobotFileError, RobotFileWarning
 from dhdyn.model.expressions import (
     BUILTIN_NAMES,
     FUNCTIONS,
     ExpressionError,
     number_from_value,
     parse_expression,
+    real_value,
 )
 from dhdyn.model.robot_model import (
     Convention,
@@ -62,6 +64,8 @@ _JOINT_KEYS = {
 _DH_FIELDS = ("d", "theta", "a", "alpha")
 # Inertia tolerance: eigenvalues down to -1e-12 kg m^2 count as zero (rounding in the file).
 _INERTIA_TOL = 1e-12
+# Triangle inequality of the principal moments, relative to their sum (rounding in the file).
+_TRIANGLE_TOL = 1e-9
 
 
 def shipped_models() -> list[str]:
@@ -115,7 +119,11 @@ def load_model(
         raise RobotFileError(f"not valid TOML: {exc}", source=source) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise RobotFileError(f"cannot read the file: {exc}", source=source) from None
-    model = model_from_dict(data, source=source, constants=constants, gravity=gravity)
+    reader = _Reader(data, source)
+    # the shipped models keep their published parameters (PUMA 560 link 3 breaks the triangle
+    # inequality, as published); the tests check them
+    reader.shipped = path.resolve().parent == MODELS_DIR
+    model = reader.read(constants or {}, gravity)
     return _replace(model, path=str(path))
 
 
@@ -134,6 +142,10 @@ class _Reader:
     def __init__(self, data: Mapping[str, Any], source: str):
         self.data = data
         self.source = source
+        # constants -> exact values, coordinates -> 0: what value checks parse a field with
+        self.value_names: dict[str, sp.Expr] = {}
+        self.coordinate_names: set[str] = set()
+        self.shipped = False
 
     def error(self, message: str, joint: str = "", field: str = "") -> RobotFileError:
         return RobotFileError(message, source=self.source, joint=joint, field=field)
@@ -162,6 +174,8 @@ class _Reader:
         q = tuple(sp.Symbol(c, real=True) for c in coordinates)
         exact, values, csyms = self.constants(data.get("constants", {}), overrides, coordinates)
         names = {**csyms, **dict(zip(coordinates, q, strict=True))}
+        self.coordinate_names = set(coordinates)
+        self.value_names = {**exact, **{c: sp.Integer(0) for c in coordinates}}
 
         raw_joints = data.get("joints")
         if not isinstance(raw_joints, list) or not raw_joints:
@@ -274,6 +288,11 @@ class _Reader:
                 raise self.error(f"'{c}' cannot be a coordinate name", field="coordinates")
         if len(set(raw)) != len(raw):
             raise self.error("duplicate coordinate name", field="coordinates")
+        if not raw:
+            raise self.error(
+                "a robot needs at least one coordinate (a file of fixed rows only has no motion)",
+                field="coordinates",
+            )
         return tuple(raw)
 
     def constants(self, raw, overrides: Mapping[str, float], coordinates):
@@ -296,6 +315,7 @@ class _Reader:
                 source=self.source,
             )
         exprs: dict[str, sp.Expr] = {}
+        texts: dict[str, object] = {}
         for key, value in raw.items():
             if key in overrides:
                 value = overrides[key]
@@ -313,6 +333,7 @@ class _Reader:
                 exprs[key] = parse_expression(value, csyms)
             except ExpressionError as exc:
                 raise self.error(str(exc), field=f"constants.{key}") from None
+            texts[key] = value
         exact: dict[str, sp.Expr] = {}
         visiting: set[str] = set()
 
@@ -324,23 +345,47 @@ class _Reader:
                     "constants refer to each other in a cycle", field=f"constants.{key}"
                 )
             visiting.add(key)
-            expr = exprs[key]
-            deps = {str(s): resolve(str(s)) for s in expr.free_symbols}
-            exact[key] = expr.subs({csyms[k]: v for k, v in deps.items()})
+            deps = {str(s): resolve(str(s)) for s in exprs[key].free_symbols}
+            # parsed again with the values in: the expression bounds hold for what is computed
+            exact[key] = self.parsed_value(texts[key], deps, field=f"constants.{key}")
             visiting.discard(key)
             return exact[key]
 
         values: dict[str, float] = {}
         for key in exprs:
-            val = resolve(key)
-            try:
-                number = float(val)
-            except TypeError:
-                raise self.error(f"{val} is not a number", field=f"constants.{key}") from None
-            if not math.isfinite(number):
-                raise self.error(f"value {number} is not finite", field=f"constants.{key}")
-            values[key] = number
+            values[key] = self.real(resolve(key), field=f"constants.{key}")
         return exact, values, csyms
+
+    def parsed_value(self, raw, names, joint: str = "", field: str = "") -> sp.Expr:
+        try:
+            return parse_expression(raw, names)
+        except ExpressionError as exc:
+            raise self.error(f"with the constants' values: {exc}", joint, field) from None
+
+    def real(self, expr: sp.Expr, joint: str = "", field: str = "") -> float:
+        try:
+            return real_value(expr, "the value")
+        except ExpressionError as exc:
+            raise self.error(str(exc), joint, field) from None
+
+    def check_value(self, raw, expr: sp.Expr, joint: str, field: str) -> None:
+        """A field must be a real, finite number once the constants' values are put in.
+
+        A field that depends on coordinates is evaluated at q = 0, and a bad value there is only
+        a warning (``theta = "1/q1"`` may be meant for q1 away from zero).
+        """
+        if not self.value_names:
+            return
+        moving = any(str(s) in self.coordinate_names for s in expr.free_symbols)
+        try:
+            real_value(parse_expression(raw, self.value_names), "the value")
+        except ExpressionError as exc:
+            if not moving:
+                raise self.error(f"with the constants' values: {exc}", joint, field) from None
+            where = f"{self.source}: " + (f"joint '{joint}', " if joint else "")
+            warnings.warn(
+                f"{where}field '{field}': at q = 0, {exc}", RobotFileWarning, stacklevel=2
+            )
 
     def expression(self, value, names, joint: str, field: str) -> sp.Expr:
         if isinstance(value, bool) or not isinstance(value, int | float | str):
@@ -348,9 +393,11 @@ class _Reader:
                 f"expected a number or an expression string, got {value!r}", joint, field
             )
         try:
-            return parse_expression(value, names)
+            expr = parse_expression(value, names)
         except ExpressionError as exc:
             raise self.error(str(exc), joint, field) from None
+        self.check_value(value, expr, joint, field)
+        return expr
 
     def joints(self, raw_joints, names, qset, csyms, values) -> tuple[Joint, ...]:
         seen: dict[str, int] = {}
@@ -518,20 +565,43 @@ class _Reader:
         return [self.expression(v, names, jname, "inertia") for v in raw]
 
     def check_inertial(self, mass, inertia, csyms, values, jname: str):
-        subs = {csyms[k]: sp.Float(v) for k, v in values.items()}
-        m = float(mass.xreplace(subs))
-        if not math.isfinite(m) or m < 0:
+        subs = {csyms[k]: self.value_names[k] for k in values}
+        m = self.real(mass.xreplace(subs), jname, "mass")
+        if m < 0:
             raise self.error(f"mass must be finite and non-negative, got {m}", jname, "mass")
-        xx, yy, zz, xy, xz, yz = (float(e.xreplace(subs)) for e in inertia)
+        xx, yy, zz, xy, xz, yz = (self.real(e.xreplace(subs), jname, "inertia") for e in inertia)
         matrix = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
         if not np.all(np.isfinite(matrix)):
             raise self.error("inertia entries must be finite", jname, "inertia")
-        smallest = np.linalg.eigvalsh(matrix).min()
+        moments = np.linalg.eigvalsh(matrix)
+        smallest = moments.min()
         if smallest < -_INERTIA_TOL:
             raise self.error(
                 f"the inertia is not positive semi-definite (smallest eigenvalue {smallest:.3g})",
                 jname,
                 "inertia",
+            )
+        self.check_triangle(moments, jname)
+
+    def check_triangle(self, moments: np.ndarray, jname: str) -> None:
+        """Principal moments of a rigid body: each at most the sum of the other two.
+
+        Only a warning: identified parameter sets (not physically consistent) break it and still
+        give a positive definite mass matrix. An inertia given in part (a principal moment of
+        zero, as in tables that give only the moment about the joint axis) is not checked.
+        """
+        if self.shipped or moments.min() <= _INERTIA_TOL:
+            return
+        total = float(moments.sum())
+        worst = float(2 * moments.max() - total)  # largest moment minus the other two
+        if worst > _TRIANGLE_TOL * total + _INERTIA_TOL:
+            shown = ", ".join(f"{v:.4g}" for v in sorted(moments))
+            warnings.warn(
+                f"{self.source}: joint '{jname}', field 'inertia': principal moments {shown} "
+                "break the triangle inequality (each at most the sum of the other two): "
+                "no rigid body has this inertia",
+                RobotFileWarning,
+                stacklevel=2,
             )
 
     def gravity(self, raw, override, csyms, values) -> tuple[float, float, float]:
@@ -539,16 +609,13 @@ class _Reader:
             raw = list(override)
         if not isinstance(raw, list | tuple) or len(raw) != 3:
             raise self.error("gravity must be a list of 3 numbers", field="gravity")
-        subs = {csyms[k]: sp.Float(v) for k, v in values.items()}
+        subs = {csyms[k]: self.value_names[k] for k in values}
         out = []
         for v in raw:
             if isinstance(v, np.number):
                 v = float(v)
             expr = self.expression(v, csyms, "", "gravity")
-            number = float(expr.xreplace(subs))
-            if not math.isfinite(number):
-                raise self.error("gravity must be finite", field="gravity")
-            out.append(number)
+            out.append(self.real(expr.xreplace(subs), field="gravity"))
         return tuple(out)
 
     def limits(self, raw, coordinates) -> dict[str, Limits]:
@@ -569,11 +636,12 @@ class _Reader:
                 if (
                     not isinstance(pos, list)
                     or len(pos) != 2
-                    or not all(isinstance(p, int | float) and not isinstance(p, bool) for p in pos)
+                    or not all(_finite_number(p) for p in pos)
                     or pos[0] >= pos[1]
                 ):
                     raise self.error(
-                        "position must be [lower, upper] with lower < upper",
+                        "position must be [lower, upper] with lower < upper, finite numbers "
+                        "(leave it out for no limit)",
                         field=f"limits.{coord}",
                     )
                 lower, upper = float(pos[0]), float(pos[1])
@@ -581,9 +649,10 @@ class _Reader:
             for key in ("velocity", "effort"):
                 if key in table:
                     v = table[key]
-                    if isinstance(v, bool) or not isinstance(v, int | float) or v <= 0:
+                    if not _finite_number(v) or v <= 0:
                         raise self.error(
-                            f"{key} must be a positive number", field=f"limits.{coord}"
+                            f"{key} must be a positive finite number (leave it out for no limit)",
+                            field=f"limits.{coord}",
                         )
                     scalars[key] = float(v)
             out[coord] = Limits(lower, upper, **scalars)
@@ -601,10 +670,20 @@ class _Reader:
         if not isinstance(point, list) or len(point) != 3:
             raise self.error("point must be [x, y, z]", field="rcm.point")
         try:
-            coords = tuple(float(number_from_value(p)) for p in point)
+            coords = tuple(real_value(number_from_value(p), "the point") for p in point)
         except ExpressionError as exc:
             raise self.error(str(exc), field="rcm.point") from None
         return RcmSpec(joint=model.joint_index(jname), point=coords)
+
+
+def _finite_number(value) -> bool:
+    """A TOML number that a float holds (not a bool, NaN, inf or a 400-digit integer)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False
 
 
 def _replace(model: RobotModel, **changes) -> RobotModel:
