@@ -16,10 +16,12 @@ the same files.
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Mapping, Sequence
 
 import sympy as sp
+from sympy.printing.str import StrPrinter
 
 from dhdyn.simplify import (  # noqa: F401 - re-exported for the report modules
     RECOMBINE_NODES,
@@ -222,9 +224,69 @@ def _latex(expr, names) -> str:
     return sp.latex(expr, symbol_names=dict(names))
 
 
+class _RobotFilePrinter(StrPrinter):
+    """sympy's plain printer, held to the robot-file language.
+
+    ``exp(1)`` is written ``exp(1)`` (sympy writes ``E``, which reads back as an unknown name,
+    or as a constant of that name); ``Abs(x)`` (from ``sqrt(x**2)`` of a real ``x``) is written
+    ``sqrt(x**2)``; a float is written with the shortest digits that give it back.
+    """
+
+    def _print_Exp1(self, expr):
+        return "exp(1)"
+
+    def _print_Abs(self, expr):
+        return f"sqrt(({self._print(expr.args[0])})**2)"
+
+    def _print_Float(self, expr):
+        return repr(float(expr))
+
+
+# the node types of the language (sqrt is a Pow); Abs is written as sqrt(x**2)
+_WRITABLE = (sp.Symbol, sp.Rational, sp.Float, sp.Add, sp.Mul, sp.Pow, sp.Abs, sp.exp, sp.atan2)
+_WRITABLE += (sp.sin, sp.cos, sp.tan, sp.asin, sp.acos, sp.atan)
+
+
+def _check_writable(expr: sp.Expr) -> None:
+    """Refuse what the robot-file language cannot say (``I``, ``oo``, ``Derivative``, ...)."""
+    seen: set[int] = set()
+    stack = [expr]
+    while stack:
+        node = stack.pop()
+        if id(node) in seen:
+            continue
+        seen.add(id(node))
+        if node in (sp.zoo, sp.oo, -sp.oo, sp.nan) or node is sp.I:
+            raise ValueError(f"{node} is not a real number; the derivation cannot be written")
+        if isinstance(node, sp.Float) and not math.isfinite(float(node)):
+            raise ValueError(f"{node} is not finite; the derivation cannot be written")
+        ok = isinstance(node, _WRITABLE) or node is sp.pi or node is sp.E
+        if not ok:
+            raise ValueError(
+                f"{type(node).__name__} is outside the robot-file language; "
+                "the derivation cannot be written"
+            )
+        stack.extend(node.args)
+
+
 def str_form(expr: sp.Expr) -> str:
-    """Plain infix syntax that :func:`dhdyn.model.expressions.parse_expression` reads back."""
-    return sp.sstr(expr, order="none")
+    """Infix text in the robot-file language: :func:`dhdyn.model.expressions.parse_expression`
+    reads it back to the same expression (``exp(1)``, not sympy's ``E``).
+
+    Raises
+    ------
+    ValueError
+        For anything the language cannot say (``I``, ``oo``, ``Derivative``...).
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> str_form(sp.exp(1) * sp.Symbol("E"))
+    'exp(1)*E'
+    """
+    expr = sp.sympify(expr)
+    _check_writable(expr)
+    return _RobotFilePrinter({"order": "none"}).doprint(expr)
 
 
 def decimal_form(expr: sp.Expr) -> sp.Expr:

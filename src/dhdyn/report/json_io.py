@@ -23,16 +23,20 @@ sympy expressions from a whitelist of syntax nodes: a file from elsewhere can ne
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import sympy as sp
 
-from dhdyn.model.expressions import ExpressionError, parse_expression
+from dhdyn.model.expressions import BUILTIN_NAMES, FUNCTIONS, ExpressionError, parse_expression
 from dhdyn.report.display import str_form
 
 # Derived entries can be long; deep nesting is caught separately (RecursionError).
 _MAX_EXPRESSION = 10_000_000
+# Tree size of an entry with its subexpressions put back: 10^5 on the da Vinci Xi; a chain
+# of subexpressions that doubles at each step would reach 2^100 in a 2 KB file.
+_MAX_NODES = 50_000_000
 
 FORMAT = "dhdyn-derivation/1"
 HEADER = "dhdyn derive: generated file, do not edit (rerun `dhdyn derive` instead)"
@@ -107,6 +111,9 @@ class LoadedDerivation:
 def load_json(path: str | Path) -> LoadedDerivation:
     """Rebuild the sympy matrices of a ``model.json`` written by ``dhdyn derive``.
 
+    The file is untrusted input: every expression goes through the safe parser with its bounds
+    (:mod:`dhdyn.model.expressions`), and every field is checked for its type.
+
     Parameters
     ----------
     path : str or Path
@@ -118,85 +125,157 @@ def load_json(path: str | Path) -> LoadedDerivation:
     Raises
     ------
     ValueError
-        When the file is not a dhdyn derivation, or an expression uses anything outside the
-        robot-file language (the message names the file and the entry).
+        When the file is not a dhdyn derivation, a field has the wrong type, or an expression
+        uses anything outside the robot-file language or past its bounds (the message names
+        the file and the entry).
     """
     path = Path(path)
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
         raise ValueError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+    except (RecursionError, MemoryError):
+        raise ValueError(f"{path}: not a dhdyn derivation (JSON nested too deeply)") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not a dhdyn derivation (not UTF-8 text)") from None
+    except ValueError as exc:  # e.g. an integer of more digits than Python converts
+        raise ValueError(f"{path}: not valid JSON ({exc})") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise ValueError(f'{path}: not a dhdyn derivation (expected "format": "{FORMAT}")')
-    try:
-        symbols = doc["symbols"]
-        groups = {
-            k: tuple(_symbol(path, n) for n in symbols[k])
-            for k in ("coordinates", "rates", "accelerations", "constants")
-        }
-        subexpr_items, matrix_items = doc["subexpressions"], doc["matrices"]
-    except (KeyError, TypeError) as exc:
-        raise ValueError(f"{path}: missing or malformed field {exc}") from None
+    reader = _JsonReader(path)
+    symbols = reader.table(doc, "symbols")
+    groups = {
+        k: tuple(reader.symbol(f"symbols.{k}", n) for n in reader.array(symbols, k, "symbols."))
+        for k in ("coordinates", "rates", "accelerations", "constants")
+    }
+    names: dict[str, sp.Symbol] = {}
+    for group in groups.values():
+        for s in group:
+            if str(s) in names:
+                raise ValueError(f"{path}: symbol '{s}' is listed twice")
+            names[str(s)] = s
+    subexpr_items = reader.array(doc, "subexpressions")
+    matrix_items = reader.table(doc, "matrices")
 
-    names = {str(s): s for group in groups.values() for s in group}
     expanded = dict(names)  # name -> expression in the model's symbols only
     subexpressions = []
     for k, item in enumerate(subexpr_items):
         if not (isinstance(item, list) and len(item) == 2):
             raise ValueError(f"{path}: subexpressions[{k}] must be [name, expression]")
         name, text = item
-        symbol = _symbol(path, name)
+        symbol = reader.symbol(f"subexpressions[{k}]", name)
         if name in names:
             raise ValueError(f"{path}: subexpression name '{name}' is already a symbol")
         where = f"subexpressions[{k}] ({name})"
-        subexpressions.append((symbol, _parse(path, where, text, names)))
-        expanded[name] = _parse(path, where, text, expanded)
+        subexpressions.append((symbol, reader.parse(where, text, names)))
+        expanded[name] = reader.parse(where, text, expanded)
         names[name] = symbol
 
     reduced, matrices = {}, {}
     for key, item in matrix_items.items():
-        try:
-            rows, cols = (int(n) for n in item["shape"])
-            texts = list(item["entries"])
-        except (KeyError, TypeError, ValueError):
+        shape = item.get("shape") if isinstance(item, dict) else None
+        texts = item.get("entries") if isinstance(item, dict) else None
+        if not (
+            isinstance(shape, list)
+            and len(shape) == 2
+            and all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape)
+            and isinstance(texts, list)
+        ):
             raise ValueError(
-                f"{path}: matrices.{key} needs a shape [rows, cols] and entries"
-            ) from None
+                f"{path}: matrices.{key} needs a shape [rows, cols] and a list of entries"
+            )
+        rows, cols = shape
         if len(texts) != rows * cols:
             raise ValueError(
                 f"{path}: matrices.{key} has {len(texts)} entries for shape {rows}x{cols}"
             )
         where = [f"matrices.{key}[{k}]" for k in range(len(texts))]
         reduced[key] = sp.Matrix(
-            rows, cols, [_parse(path, w, t, names) for w, t in zip(where, texts, strict=True)]
+            rows, cols, [reader.parse(w, t, names) for w, t in zip(where, texts, strict=True)]
         )
         matrices[key] = sp.Matrix(
-            rows, cols, [_parse(path, w, t, expanded) for w, t in zip(where, texts, strict=True)]
+            rows, cols, [reader.parse(w, t, expanded) for w, t in zip(where, texts, strict=True)]
         )
+    values = reader.table(doc, "constant_values", default={})
+    gravity = doc.get("gravity", [0.0, 0.0, 0.0])
+    if not (isinstance(gravity, list) and len(gravity) == 3):
+        raise ValueError(f"{path}: gravity must be a list of 3 numbers")
     return LoadedDerivation(
-        model=str(doc.get("model", "")),
-        constants_mode=str(doc.get("constants_mode", "")),
+        model=reader.text(doc, "model"),
+        constants_mode=reader.text(doc, "constants_mode"),
         **groups,
-        constant_values={str(k): float(v) for k, v in doc.get("constant_values", {}).items()},
-        gravity=tuple(float(v) for v in doc.get("gravity", (0.0, 0.0, 0.0))),
+        constant_values={
+            reader.symbol("constant_values", k).name: reader.number(f"constant_values.{k}", v)
+            for k, v in values.items()
+        },
+        gravity=tuple(reader.number(f"gravity[{i}]", v) for i, v in enumerate(gravity)),
         subexpressions=subexpressions,
         reduced=reduced,
         matrices=matrices,
     )
 
 
-def _symbol(path: Path, name) -> sp.Symbol:
-    if not isinstance(name, str) or not name.isidentifier():
-        raise ValueError(f"{path}: {name!r} is not a valid symbol name")
-    return sp.Symbol(name, real=True)
+class _JsonReader:
+    """Typed access to the fields of one document; every error names the file and field."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.memo: dict = {}  # tree sizes, shared by all entries (they share subexpressions)
+
+    def table(self, doc: dict, key: str, default=None) -> dict:
+        value = doc.get(key, default)
+        if not isinstance(value, dict):
+            raise ValueError(f"{self.path}: missing or malformed field '{key}' (a table)")
+        return value
+
+    def array(self, doc: dict, key: str, prefix: str = "") -> list:
+        value = doc.get(key)
+        if not isinstance(value, list):
+            raise ValueError(f"{self.path}: missing or malformed field '{prefix}{key}' (a list)")
+        return value
+
+    def text(self, doc: dict, key: str) -> str:
+        value = doc.get(key, "")
+        if not isinstance(value, str):
+            raise ValueError(f"{self.path}: field '{key}' must be a string")
+        return value
+
+    def number(self, where: str, value) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"{self.path}: {where} must be a number, got {_shown(value)}")
+        try:
+            number = float(value)
+        except OverflowError:
+            number = math.inf
+        if not math.isfinite(number):
+            raise ValueError(f"{self.path}: {where} must be a finite number")
+        return number
+
+    def symbol(self, where: str, name) -> sp.Symbol:
+        if (
+            not isinstance(name, str)
+            or not name.isidentifier()
+            or name in FUNCTIONS
+            or name in BUILTIN_NAMES
+        ):
+            raise ValueError(f"{self.path}: {where}: {_shown(name)} is not a valid symbol name")
+        return sp.Symbol(name, real=True)
+
+    def parse(self, where: str, text, names) -> sp.Expr:
+        if not isinstance(text, str):
+            raise ValueError(
+                f"{self.path}: {where} must be an expression string, got {_shown(text)}"
+            )
+        try:
+            return parse_expression(
+                text, names, max_length=_MAX_EXPRESSION, max_nodes=_MAX_NODES, memo=self.memo
+            )
+        except ExpressionError as exc:
+            raise ValueError(f"{self.path}: {where}: {exc}") from None
+        except (RecursionError, MemoryError):  # Python's parser on absurdly deep nesting
+            raise ValueError(f"{self.path}: {where}: expression nested too deeply") from None
 
 
-def _parse(path: Path, where: str, text, names) -> sp.Expr:
-    if not isinstance(text, str):
-        raise ValueError(f"{path}: {where} must be an expression string, got {text!r}")
-    try:
-        return parse_expression(text, names, max_length=_MAX_EXPRESSION)
-    except ExpressionError as exc:
-        raise ValueError(f"{path}: {where}: {exc}") from None
-    except (RecursionError, MemoryError):  # Python's parser on absurdly deep nesting
-        raise ValueError(f"{path}: {where}: expression nested too deeply") from None
+def _shown(value) -> str:
+    text = repr(value) if not isinstance(value, list | dict) else type(value).__name__
+    return text if len(text) <= 40 else text[:37] + "..."
