@@ -793,7 +793,25 @@ def write_report(out: Path, info, rows, symbolic, counts, quick: bool, repeats: 
     ]
     lines += target_lines(rows, counts)
     lines.append("")
+    lines += kept_sections(out / "RESULTS.md")
     (out / "RESULTS.md").write_text("\n".join(lines), encoding="utf-8")
+
+
+def kept_sections(path: Path) -> list[str]:
+    """Sections other benchmark scripts maintain in RESULTS.md, between
+    ``<!-- section:NAME -->`` and ``<!-- /section:NAME -->`` (benchmarks/regressor.py): kept."""
+    import re
+
+    if not path.is_file():
+        return []
+    text = path.read_text(encoding="utf-8")
+    found = re.findall(r"<!-- section:([\w-]+) -->.*?<!-- /section:\1 -->", text, flags=re.S)
+    blocks = []
+    for name in found:
+        start = text.index(f"<!-- section:{name} -->")
+        end = text.index(f"<!-- /section:{name} -->") + len(f"<!-- /section:{name} -->")
+        blocks += [text[start:end], ""]
+    return blocks
 
 
 def write_chart(out: Path, rows: list[Row]) -> None:
