@@ -57,12 +57,33 @@ def independent_fk(robot, q):
     return frames
 
 
+def file_transform(robot, key):
+    """The file's [base] or [tool] (xyz, rpy form) as a 4x4, by scipy's extrinsic xyz Euler
+    angles (URDF's rpy); the identity when the file has none."""
+    import tomllib
+
+    from scipy.spatial.transform import Rotation
+
+    from dhdyn.model.expressions import parse_expression
+
+    table = tomllib.loads(open(robot.model.path, encoding="utf-8").read()).get(key, {})
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler(
+        "xyz", [float(parse_expression(v, {})) for v in table.get("rpy", [0, 0, 0])]
+    ).as_matrix()
+    T[:3, 3] = [float(parse_expression(v, {})) for v in table.get("xyz", [0, 0, 0])]
+    return T
+
+
 def test_fk_is_the_product_of_dh_matrices(shipped_robot, rng):
+    base, tool = file_transform(shipped_robot, "base"), file_transform(shipped_robot, "tool")
     for _ in range(5):
         q = rng.uniform(-1.0, 1.0, shipped_robot.dof)
-        expected = independent_fk(shipped_robot, q)
+        expected = [base @ T for T in independent_fk(shipped_robot, q)]
         np.testing.assert_allclose(shipped_robot.frames(q)[1:], expected, atol=FK_TOL)
-        np.testing.assert_allclose(shipped_robot.forward_kinematics(q), expected[-1], atol=FK_TOL)
+        np.testing.assert_allclose(
+            shipped_robot.forward_kinematics(q), expected[-1] @ tool, atol=FK_TOL
+        )
 
 
 def test_batched_fk_equals_single(shipped_robot, rng):
