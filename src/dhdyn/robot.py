@@ -372,6 +372,82 @@ class Robot:
         (q, qd, tau), batched = self._states(q=q, qd=qd, tau=tau)
         return self._out(self._dynamics.forward_dynamics(q, qd, tau), batched)
 
+    def friction_torques(self, qd):
+        """Friction on the coordinates, A^-T (Fv md + Fc sign(md) + Fo) with md = A^-1 qd.
+
+        The effort that overcomes friction (it enters ``inverse_dynamics`` with a plus sign;
+        the Robotics Toolbox's ``friction`` is its negative). Zero without ``[drives]``.
+
+        Parameters
+        ----------
+        qd : array_like, shape (dof,) or (N, dof)
+
+        Returns
+        -------
+        ndarray, shape (dof,) or (N, dof)
+        """
+        (qd,), batched = self._states(qd=qd)
+        return self._out(self._dynamics.friction_torques(qd), batched)
+
+    def actuator_torques(self, q, qd, qdd, base: BaseMotion | None = None):
+        """Actuator efforts tau_m = A^T tau, tau the full ``inverse_dynamics``.
+
+        With q = A m (``[transmission]``), this is A^T tau_rigid plus the actuator-side rotor
+        inertia, friction and A^T of the springs; without a transmission it equals
+        ``inverse_dynamics``.
+
+        Parameters
+        ----------
+        q, qd, qdd : array_like, shape (dof,) or (N, dof)
+        base : BaseMotion, optional
+
+        Returns
+        -------
+        ndarray, shape (dof,) or (N, dof)
+            In the order of ``robot.actuators``.
+        """
+        tau = self.inverse_dynamics(q, qd, qdd, base=base)
+        drives = self._dynamics.drives
+        return tau if drives is None else drives.actuator_efforts(tau)
+
+    @property
+    def actuators(self) -> tuple[str, ...]:
+        """Actuator names: the ``[transmission]``'s, else the coordinates'."""
+        spec = self.model.drives
+        return spec.actuators if spec is not None else self.coordinates
+
+    @property
+    def coordinates_from_actuators(self) -> np.ndarray:
+        """A with q = A m, shape (dof, dof) (the identity without ``[transmission]``)."""
+        drives = self._dynamics.drives
+        return np.eye(self.dof) if drives is None else drives.A.copy()
+
+    def rigid_body(self) -> Robot:
+        """The same robot without drives, friction and springs (a payload stays)."""
+        from dhdyn.model.drives import without_drives
+
+        return Robot(without_drives(self.model))
+
+    def with_payload(self, mass=0.0, com=(0.0, 0.0, 0.0), inertia=(0.0,) * 6) -> Robot:
+        """A copy with another payload on the last frame (replacing the file's ``[payload]``).
+
+        Parameters
+        ----------
+        mass : float
+            kg, non-negative.
+        com : array_like, shape (3,)
+            Centre of mass in the last frame.
+        inertia : array_like, shape (6,) or (3, 3)
+            (Ixx, Iyy, Izz, Ixy, Ixz, Iyz) about the centre of mass, in the last frame.
+
+        Returns
+        -------
+        Robot
+        """
+        from dhdyn.model.drives import payload_fields, with_payload_row
+
+        return Robot(with_payload_row(self.model, payload_fields(mass, com, inertia)))
+
     def kinetic_energy(self, q, qd):
         """0.5 qd^T B(q) qd, shape () or (N,)."""
         (q, qd), batched = self._states(q=q, qd=qd)
@@ -379,7 +455,8 @@ class Robot:
         return self._out(0.5 * np.einsum("ni,nij,nj->n", qd, B, qd), batched)
 
     def potential_energy(self, q):
-        """-sum m_i g . p_Ci: gravitational energy, zero at the base origin; shape () or (N,)."""
+        """-sum m_i g . p_Ci + 1/2 sum K (q - rest)^2: gravity (zero at the base origin) and
+        springs; shape () or (N,)."""
         (q,), batched = self._states(q=q)
         world = self._world(q)
         g = np.asarray(self.gravity)
@@ -388,6 +465,8 @@ class Robot:
             if row.mass:
                 com = p + np.einsum("nij,j->ni", R, row.com)
                 total -= row.mass * com @ g
+        if self._dynamics.drives is not None:
+            total += self._dynamics.drives.spring_energy(q)
         return self._out(total, batched)
 
     # --- identification: the regressor --------------------------------------------------------
@@ -482,7 +561,10 @@ class Robot:
                 "dhdyn.model.model_from_dict(data, constants=...)"
             )
         merged = {**self.model.constants, **values}
-        return load(self.model.path, constants=merged, gravity=self.world_gravity)
+        from dhdyn.model.drives import carry_drives
+
+        fresh = load(self.model.path, constants=merged, gravity=self.world_gravity).model
+        return Robot(carry_drives(self.model, fresh))
 
 
 def load(name_or_path, constants: Mapping[str, float] | None = None, gravity=None) -> Robot:

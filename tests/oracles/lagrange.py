@@ -7,7 +7,10 @@ each row's homogeneous transform from elementary rotations and translations, and
 
     T = sum_i 1/2 m_i v_Ci . v_Ci + 1/2 w_i^T I_i w_i,   w_i = vee(R_i^T dR_i/dt) (body frame)
     V = -sum_i m_i g . p_Ci
-    tau = d/dt dL/dqd - dL/dq,   L = T - V
+    tau = d/dt dL/dqd - dL/dq + Q_friction,   L = T - V
+
+plus, where the model has drives, the rotors' kinetic energy, the springs' potential energy and
+the friction forces by virtual work (:meth:`LagrangeOracle._read_drives`)
 
 in the independent coordinates (the coupling is substitution of q into the DH entries). The
 derivatives are exact: forward-mode automatic differentiation with nested, tagged dual numbers
@@ -324,6 +327,45 @@ class LagrangeOracle:
             )
             inertia = [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]
             self.rows.append((entries, mass, com, inertia, joint.parent))
+        self._read_drives(model)
+
+    def _read_drives(self, model):
+        """Transmission A (q = A m), per-actuator Jm, Fv, Fc, Fo, per-coordinate springs.
+
+        Rotor inertia enters the kinetic energy as 1/2 md^T diag(Jm) md with md = A^-1 qd,
+        springs the potential as 1/2 K (q - rest)^2; friction is a non-conservative force,
+        the generalized force of the actuator efforts f_m by virtual work: Q = A^-T f_m.
+        """
+        n = len(self.q_symbols)
+        self.A_inv = np.eye(n)
+        self.Jm = self.Fv = self.Fc = self.Fo = np.zeros(n)
+        self.K, self.rest = np.zeros(n), np.zeros(n)
+        spec = getattr(model, "drives", None)
+        if spec is None:
+            return
+
+        def num(e):
+            return float(sp.sympify(e).subs(model.constant_values))
+
+        A = np.array(
+            [[num(spec.coordinates_from_actuators[i, j]) for j in range(n)] for i in range(n)]
+        )
+        self.A_inv = np.linalg.inv(A)
+        for name in ("rotor_inertia", "viscous", "coulomb", "offset"):
+            values = np.array([num(getattr(d, name)) for d in spec.drives])
+            setattr(
+                self,
+                {"rotor_inertia": "Jm", "viscous": "Fv", "coulomb": "Fc", "offset": "Fo"}[name],
+                values,
+            )
+        for spring in spec.springs:
+            self.K[spring.coordinate] = num(spring.stiffness)
+            self.rest[spring.coordinate] = num(spring.rest)
+
+    def friction(self, qd):
+        """Generalized friction forces A^-T (Fv md + Fc sign(md) + Fo), md = A^-1 qd."""
+        md = self.A_inv @ np.asarray(qd, dtype=float)
+        return self.A_inv.T @ (self.Fv * md + self.Fc * np.sign(md) + self.Fo)
 
     # --- kinematics -----------------------------------------------------------------------------
     def world_transforms(self, q, t=0.0, base=None):
@@ -358,6 +400,14 @@ class LagrangeOracle:
             rotational = _sum(a * b for a, b in zip(w, Iw, strict=True))
             T = T + 0.5 * mass * _sum(v * v for v in v_c) + 0.5 * rotational
             V = V - mass * _sum(g * p for g, p in zip(self.gravity, p_c, strict=True))
+        n = len(q)
+        for a in range(n):
+            if self.Jm[a]:
+                md = _sum(self.A_inv[a][k] * qd[k] for k in range(n))
+                T = T + 0.5 * self.Jm[a] * md * md
+        for k in range(n):
+            if self.K[k]:
+                V = V + 0.5 * self.K[k] * (q[k] - self.rest[k]) * (q[k] - self.rest[k])
         return T - V
 
     # --- dynamics -------------------------------------------------------------------------------
@@ -379,7 +429,7 @@ class LagrangeOracle:
             ddt = derivative(dL_dqd, q + qd + [0.0], qd + qdd + [1.0])
             dq = derivative(lambda x: self.lagrangian(x, qd, 0.0, base), q, e)
             tau[i] = _float(ddt) - _float(dq)
-        return tau
+        return tau + self.friction(qd)
 
     def mass_matrix(self, q):
         """B(q), shape (dof, dof): T = 1/2 qd^T B qd, so column j is dT/dqd at qd = e_j."""

@@ -167,3 +167,39 @@ def modified_from_standard(robot: dhdyn.Robot) -> dict:
         "gravity": list(model.gravity),
         "joints": rows,
     }
+
+
+def with_random_drives(data: dict, rng: np.random.Generator, transmission: bool = True) -> dict:
+    """The robot file ``data`` plus random drives on every actuator, a spring on the first
+    coordinate and (with ``transmission``) a random, well-conditioned transmission A
+    (q = A m) whose entries are constants of the file."""
+    out = {k: v for k, v in data.items()}
+    coords = list(data["coordinates"])
+    n = len(coords)
+    constants = dict(data.get("constants", {}))
+    if transmission:
+        A = np.eye(n) + 0.4 * rng.uniform(-1.0, 1.0, size=(n, n))
+        actuators = [f"motor{i + 1}" for i in range(n)]
+        rows = []
+        for i in range(n):
+            row = []
+            for j in range(n):
+                constants[f"A{i + 1}{j + 1}"] = float(A[i, j])
+                row.append(f"A{i + 1}{j + 1}")
+            rows.append(row)
+        out["transmission"] = {"actuators": actuators, "coordinates_from_actuators": rows}
+    else:
+        actuators = coords
+    drives = {}
+    for k, name in enumerate(actuators, start=1):
+        constants[f"Jm{k}"] = float(rng.uniform(0.01, 0.2))
+        drives[name] = {
+            "rotor_inertia": f"Jm{k}",
+            "viscous": float(rng.uniform(0.0, 0.5)),
+            "coulomb": float(rng.uniform(0.0, 0.5)),
+            "offset": float(rng.uniform(-0.2, 0.2)),
+        }
+    out["constants"] = constants
+    out["drives"] = drives
+    out["springs"] = {coords[0]: {"stiffness": float(rng.uniform(0.5, 3.0)), "rest": 0.2}}
+    return out

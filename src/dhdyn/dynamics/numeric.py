@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_triangular
 
+from dhdyn.dynamics.drives import NumericDrives
 from dhdyn.dynamics.newton_euler import newton_euler
 from dhdyn.errors import DhdynError
 from dhdyn.model.parameters import NumericCoupling, numeric_parameters
@@ -33,6 +34,7 @@ class NumericDynamics:
         self.params = numeric_parameters(model)
         self.coupling = NumericCoupling(model)
         self.gravity = np.asarray(model.gravity, dtype=float)
+        self.drives = NumericDrives(model) if model.drives is not None else None
 
     # --- the recursion -----------------------------------------------------------------------
     def joint_torques(self, q, qd, qdd, omega0=None, omegadot0=None, pdd0=None, gravity=True):
@@ -67,17 +69,34 @@ class NumericDynamics:
             return tau_joint @ J
         return np.einsum("ni,nij->nj", tau_joint, J)
 
-    def inverse_dynamics(self, q, qd, qdd, omega0=None, omegadot0=None, pdd0=None, gravity=True):
+    def rigid_inverse_dynamics(
+        self, q, qd, qdd, omega0=None, omegadot0=None, pdd0=None, gravity=True
+    ):
+        """J^T tau_joint of the rigid bodies alone, shape (N, dof)."""
         tau = self.joint_torques(q, qd, qdd, omega0, omegadot0, pdd0, gravity)
         return self.project(q, tau)
 
+    def inverse_dynamics(self, q, qd, qdd, omega0=None, omegadot0=None, pdd0=None, gravity=True):
+        """Everything the model holds: rigid bodies plus drives, friction and springs."""
+        tau = self.rigid_inverse_dynamics(q, qd, qdd, omega0, omegadot0, pdd0, gravity)
+        if self.drives is not None:
+            tau = tau + self.drives.torques(q, qd, qdd)
+        return tau
+
+    def friction_torques(self, qd, coulomb: str = "sign"):
+        """Friction on the coordinates, shape (N, dof) (zero without drives)."""
+        if self.drives is None:
+            return np.zeros_like(qd)
+        return self.drives.friction(qd, coulomb)
+
     # --- the partition -----------------------------------------------------------------------
-    def _unit_accelerations(self, q, qd=None):
+    def _unit_accelerations(self, q, qd=None, coulomb: str = "sign"):
         """B(q), and with ``qd`` also the bias phi + g, from one batched Newton-Euler pass.
 
         Per state: dof rows with qdd = e_j (no rate, no gravity), the columns of B; with ``qd``
         one more row with the state's rates, qdd = 0 and gravity as the base acceleration
-        pdd_0 = -g. Returns (B of shape (N, dof, dof), bias of shape (N, dof) or None).
+        pdd_0 = -g. The drives add the reflected rotor inertia to B and friction and springs
+        to the bias. Returns (B of shape (N, dof, dof), bias of shape (N, dof) or None).
         """
         n, dof = q.shape
         rows = dof + (qd is not None)
@@ -88,10 +107,16 @@ class NumericDynamics:
         if qd is not None:
             qd_all[dof::rows] = qd
             pdd0[dof::rows] = -self.gravity
-        out = self.inverse_dynamics(q_all, qd_all, qdd_all, None, None, pdd0, gravity=False)
+        out = self.rigid_inverse_dynamics(q_all, qd_all, qdd_all, None, None, pdd0, gravity=False)
         out = out.reshape(n, rows, dof)
         B = out[:, :dof, :].transpose(0, 2, 1)
-        return 0.5 * (B + B.transpose(0, 2, 1)), (out[:, dof, :] if qd is not None else None)
+        B = 0.5 * (B + B.transpose(0, 2, 1))
+        bias = out[:, dof, :] if qd is not None else None
+        if self.drives is not None:
+            B = B + self.drives.rotor_matrix
+            if qd is not None:
+                bias = bias + self.drives.friction(qd, coulomb) + self.drives.springs(q)
+        return B, bias
 
     def mass_matrix(self, q):
         """B(q), shape (N, dof, dof): column j is the torque of a unit acceleration of q_j."""
@@ -99,12 +124,15 @@ class NumericDynamics:
 
     def velocity_torques(self, q, qd):
         """phi(q, qd) = C(q, qd) qd, shape (N, dof)."""
-        return self.inverse_dynamics(q, qd, np.zeros_like(q), gravity=False)
+        return self.rigid_inverse_dynamics(q, qd, np.zeros_like(q), gravity=False)
 
     def gravity_torques(self, q):
-        """g(q), shape (N, dof)."""
+        """g(q), shape (N, dof): gravity and springs (the gradient of the potential energy)."""
         zeros = np.zeros_like(q)
-        return self.inverse_dynamics(q, zeros, zeros, gravity=True)
+        g = self.rigid_inverse_dynamics(q, zeros, zeros, gravity=True)
+        if self.drives is not None:
+            g = g + self.drives.springs(q)
+        return g
 
     def coriolis_matrix(self, q, qd):
         """C(q, qd) of the Christoffel symbols, shape (N, dof, dof)."""
@@ -118,12 +146,14 @@ class NumericDynamics:
         diff = (phi[: n * dof] - phi[n * dof :]).reshape(n, dof, dof) / (4 * h[:, None, None])
         return diff.transpose(0, 2, 1)
 
-    def forward_dynamics(self, q, qd, tau):
-        """qdd = B^-1 (tau - phi - g), by Cholesky factorisation; shape (N, dof).
+    def forward_dynamics(self, q, qd, tau, coulomb: str = "sign"):
+        """qdd = B^-1 (tau - phi - g - friction), by Cholesky factorisation; shape (N, dof).
 
-        B and the bias phi + g come from one batched pass (:meth:`_unit_accelerations`).
+        B and the bias come from one batched pass (:meth:`_unit_accelerations`). ``coulomb``:
+        ``"sign"`` (the exact inverse of :meth:`inverse_dynamics`) or ``"smooth"`` (the
+        simulation's tanh(md / coulomb_width)).
         """
-        B, bias = self._unit_accelerations(q, qd)
+        B, bias = self._unit_accelerations(q, qd, coulomb)
         try:
             L = np.linalg.cholesky(B)
         except np.linalg.LinAlgError:

@@ -18,6 +18,7 @@ from functools import cached_property
 
 import sympy as sp
 
+from dhdyn.dynamics.drives import symbolic_drive_terms
 from dhdyn.dynamics.newton_euler import NewtonEulerTrace, newton_euler
 from dhdyn.model.parameters import symbolic_parameters
 from dhdyn.model.robot_model import RobotModel
@@ -29,7 +30,10 @@ CONSTANT_MODES = ("symbolic", "numeric")
 
 @dataclass
 class SymbolicDynamics:
-    """Equations of motion B(q) qdd + C(q, qd) qd + g(q) = tau as sympy matrices.
+    """Equations of motion B(q) qdd + C(q, qd) qd + g(q) + friction(qd) = tau as sympy matrices.
+
+    With drives (``[drives]``, ``[transmission]``, ``[springs]``), B includes the reflected
+    rotor inertia, g the springs, and ``friction`` holds A^-T (Fv md + Fc sign(md) + Fo).
 
     Attributes
     ----------
@@ -44,6 +48,8 @@ class SymbolicDynamics:
     g : sympy.Matrix, shape (dof, 1)
     tau_joint : sympy.Matrix, shape (joints, 1)
         Torque of every DH row.
+    friction : sympy.Matrix, shape (dof, 1)
+        Friction on the coordinates (zeros without drives), with ``sign`` Coulomb terms.
     constants : tuple of sympy.Symbol
         The constants left symbolic (empty when substituted).
     Y : sympy.Matrix, shape (dof, p)
@@ -70,6 +76,7 @@ class SymbolicDynamics:
         from dhdyn.dynamics.regressor import symbolic_regressor
 
         return symbolic_regressor(self.model, self.constants_mode, self.gravity_mode)[0]
+    friction: sp.Matrix | None = None
 
     def simplified(self, name: str) -> sp.Matrix:
         """A display form of ``tau``, ``B``, ``C``, ``phi`` or ``g``.
@@ -78,7 +85,7 @@ class SymbolicDynamics:
         recombined form (:func:`dhdyn.simplify.display_form`); large entries stay as
         derived.
         """
-        if name not in ("tau", "B", "C", "phi", "g", "tau_joint"):
+        if name not in ("tau", "B", "C", "phi", "g", "tau_joint", "friction"):
             raise ValueError(f"no symbolic quantity {name!r}; use tau, B, C, phi, g or tau_joint")
         return display_matrix(getattr(self, name))
 
@@ -190,7 +197,11 @@ def symbolic_inverse_dynamics(
     qd, qdd = rate_symbols(model)
     J = model.coupling.J.xreplace(model.constant_values) if substitute else model.coupling.J
     tau_joint = sp.Matrix(symbolic_trace(model, qd, qdd, gravity=g_in, substitute=substitute).tau)
-    return J.T * tau_joint, tau_joint
+    tau = J.T * tau_joint
+    drives = symbolic_drive_terms(model, model.q, qd, qdd, substitute)
+    if drives is not None:  # rotor inertia, friction (sign(md) Coulomb) and springs
+        tau = tau + drives[0] + drives[1] + drives[2]
+    return tau, tau_joint
 
 
 def symbolic_dynamics(
@@ -266,6 +277,15 @@ def symbolic_dynamics(
     )
     timings["g"] = time.perf_counter() - t0
 
+    # Drives (an extra step after the rigid bodies): B gains A^-T diag(Jm) A^-1, g the
+    # springs; friction is its own term, so that phi stays C qd.
+    friction = sp.zeros(dof, 1)
+    drives = symbolic_drive_terms(model, model.q, qd, qdd, substitute)
+    if drives is not None:
+        rotor, friction, springs = drives
+        B = B + sp.Matrix(rotor).jacobian(sp.Matrix(qdd))
+        g = g + springs
+
     consts = () if substitute else tuple(model.constant_symbols[k] for k in model.constants)
     return SymbolicDynamics(
         model=model,
@@ -282,4 +302,5 @@ def symbolic_dynamics(
         timings=timings,
         constants_mode=constants,
         gravity_mode=gravity,
+        friction=friction,
     )

@@ -13,6 +13,7 @@ import numpy as np
 import sympy as sp
 
 from dhdyn.errors import RobotFileError, RobotFileWarning
+from dhdyn.model.drives import EXTRA_TOP_KEYS, add_drives
 from dhdyn.model.expressions import (
     BUILTIN_NAMES,
     FUNCTIONS,
@@ -47,6 +48,7 @@ _TOP_KEYS = {
     "base",
     "tool",
     "poses",
+    *EXTRA_TOP_KEYS,
 }
 _JOINT_KEYS = {
     "name",
@@ -221,7 +223,7 @@ class _Reader:
             model = _replace(model, rcm=self.rcm(data["rcm"], model))
         if "poses" in data:
             model = _replace(model, poses=self.poses(data["poses"], model, csyms, values))
-        return model
+        return add_drives(model, data, csyms, values, self.source)
 
     def transform(self, data, key: str, csyms, values) -> Transform | None:
         """``[base]`` or ``[tool]``: None when absent or the identity."""

@@ -16,6 +16,7 @@ from functools import cached_property
 import sympy as sp
 
 from dhdyn.model.transforms import Transform
+from dhdyn.model.drives import DriveModel
 
 
 class JointType(enum.StrEnum):
@@ -132,6 +133,9 @@ class RobotModel:
     rcm : RcmSpec or None
     equivalent_to : str or None
         A model whose tool pose must equal this one's (checked by ``dhdyn check``).
+    drives : DriveModel or None
+        Transmission, drives and springs (:mod:`dhdyn.model.drives`); None when the file
+        has none. A ``[payload]`` is a fixed row named ``payload`` after the last row.
     source : str
         Where the model was read from.
     reference : str
@@ -158,6 +162,7 @@ class RobotModel:
     base: Transform | None = None
     tool: Transform | None = None
     poses: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
+    drives: DriveModel | None = None
 
     @property
     def dof(self) -> int:

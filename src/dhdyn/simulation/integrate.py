@@ -1,10 +1,12 @@
 """Integration of the forward dynamics under a controller.
 
-The state is x = (q, qd, W): the coordinates, their rates and the work W done by tau since
-t = 0 (dW/dt = tau . qd), integrated with the motion so that the energy balance
-E(t) - E(0) = W(t) can be checked to the integrator's accuracy. The integrator is stepped by
-hand (scipy's ``OdeSolver`` classes, or a fixed-step RK4) so that a failure at any step keeps
-every sample computed before it.
+The state is x = (q, qd, W, D): the coordinates, their rates, the work W done by tau since
+t = 0 (dW/dt = tau . qd) and the work D dissipated by friction (dD/dt = friction . qd),
+integrated with the motion so that the energy balance E(t) - E(0) = W(t) - D(t) can be checked
+to the integrator's accuracy. Coulomb friction is smoothed, sign(md) -> tanh(md / width) per
+actuator (the drives' ``coulomb_width``), so that no integrator stalls at zero velocity.
+The integrator is stepped by hand (scipy's ``OdeSolver`` classes, or a fixed-step RK4) so
+that a failure at any step keeps every sample computed before it.
 """
 
 from __future__ import annotations
@@ -95,6 +97,23 @@ def forward_dynamics_backend(robot, backend: str = "numpy"):
         if not np.allclose(a, b, rtol=1e-8, atol=1e-8):
             return numpy_fd, "compiled backend disagrees with numpy; using numpy"
     return fd, ""
+
+
+def _smooth_coulomb(drives, qd):
+    """(correction, smoothed friction) for rates qd of shape (dof,) or (N, dof).
+
+    The forward dynamics subtract the exact friction (sign Coulomb); adding ``correction``
+    = friction_sign - friction_smooth to tau leaves the smoothed friction in its place.
+    """
+    if drives is None:
+        zero = np.zeros_like(qd)
+        return zero, zero
+    rates = np.atleast_2d(qd)
+    smooth = drives.friction(rates, "smooth")
+    correction = drives.friction(rates, "sign") - smooth
+    if qd.ndim == 1:
+        return correction[0], smooth[0]
+    return correction, smooth
 
 
 def _check_initial(name: str, value, dof: int) -> np.ndarray:
@@ -282,18 +301,21 @@ def simulate(
             raise _StepError(t, f"controller {name!r} returned NaN or inf: tau = {tau}")
         return np.clip(tau, -effort, effort)
 
+    drives = robot._dynamics.drives
+
     def rhs(t, x):
         q, qd = x[:dof], x[dof : 2 * dof]
         tau = torque(t, q, qd)
+        correction, friction = _smooth_coulomb(drives, qd)
         try:
-            qdd = fd(q, qd, tau)
+            qdd = fd(q, qd, tau + correction)
         except (DhdynError, np.linalg.LinAlgError) as exc:
             raise _StepError(t, f"forward dynamics failed: {exc}") from None
         if not np.all(np.isfinite(qdd)):
             raise _StepError(t, f"forward dynamics gave NaN or inf at q = {q}, qd = {qd}")
-        return np.concatenate([qd, qdd, [tau @ qd]])
+        return np.concatenate([qd, qdd, [tau @ qd, friction @ qd]])
 
-    x0 = np.concatenate([q0, qd0, [0.0]])
+    x0 = np.concatenate([q0, qd0, [0.0, 0.0]])
     grid = np.linspace(0.0, t_final, int(np.ceil(t_final / dt - 1e-9)) + 1)
     samples_t, samples_x = [0.0], [x0]
     failure, status, message, nfev, steps = None, "success", "", 0, 0
@@ -434,8 +456,9 @@ def _assemble(
     torque,
 ) -> SimulationResult:
     dof = robot.dof
-    x = x.reshape(-1, 2 * dof + 1)
-    q, qd, work = x[:, :dof], x[:, dof : 2 * dof], x[:, -1]
+    x = x.reshape(-1, 2 * dof + 2)
+    q, qd, work, dissipated = x[:, :dof], x[:, dof : 2 * dof], x[:, -2], x[:, -1]
+    drives = robot._dynamics.drives
     tau = None
     batch = getattr(controller, "batch", None)
     if batch is not None and t.shape[0]:
@@ -456,7 +479,8 @@ def _assemble(
     qdd = np.full_like(q, np.nan)
     if good.any():
         try:
-            qdd[good] = robot.forward_dynamics(q[good], qd[good], tau[good])
+            correction = _smooth_coulomb(drives, qd[good])[0]
+            qdd[good] = robot.forward_dynamics(q[good], qd[good], tau[good] + correction)
         except DhdynError:
             pass  # a singular mass matrix was reported by the integration; keep NaN here
     refs = (None, None, None)
@@ -487,6 +511,7 @@ def _assemble(
         kinetic=np.zeros(0) if empty else robot.kinetic_energy(q, qd),
         potential=np.zeros(0) if empty else robot.potential_energy(q),
         work=work,
+        dissipated=dissipated if drives is not None else None,
         q_ref=refs[0],
         qd_ref=refs[1],
         qdd_ref=refs[2],

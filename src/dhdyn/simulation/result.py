@@ -18,7 +18,7 @@ _SERIES = (
     ("qd_ref", True),
     ("qdd_ref", True),
 )
-_SCALARS = ("kinetic", "potential", "work", "rcm_error")
+_SCALARS = ("kinetic", "potential", "work", "dissipated", "rcm_error")
 _META = ("model", "controller", "status", "message", "method", "backend")
 
 
@@ -41,6 +41,9 @@ class SimulationResult:
         Energies, J (potential zero at the base origin).
     work : ndarray, shape (T,)
         Work done by tau since t = 0, J (integrated with the state, not from the samples).
+    dissipated : ndarray, shape (T,), or None
+        Work done against friction since t = 0, J (robots with drives only; integrated with
+        the state, with the simulation's smoothed Coulomb term).
     q_ref, qd_ref, qdd_ref : ndarray, shape (T, dof), or None
         The reference, where there is one.
     rcm_error : ndarray, shape (T,), or None
@@ -69,6 +72,7 @@ class SimulationResult:
     kinetic: np.ndarray
     potential: np.ndarray
     work: np.ndarray
+    dissipated: np.ndarray | None = None
     q_ref: np.ndarray | None = None
     qd_ref: np.ndarray | None = None
     qdd_ref: np.ndarray | None = None
@@ -99,10 +103,11 @@ class SimulationResult:
 
     @property
     def energy_balance_error(self) -> np.ndarray:
-        """E(t) - E(0) - W(t), shape (T,), J: zero for exact dynamics without friction."""
+        """E(t) - E(0) - W(t) + D(t), shape (T,), J: zero for exact dynamics (D: friction)."""
         if not len(self.t):
             return np.zeros(0)
-        return self.energy - self.energy[0] - self.work
+        lost = 0.0 if self.dissipated is None else self.dissipated
+        return self.energy - self.energy[0] - self.work + lost
 
     @property
     def tracking_error(self) -> np.ndarray | None:

@@ -1,0 +1,133 @@
+"""Drive terms added to the rigid-body dynamics: rotor inertia, friction, springs, transmission.
+
+With actuator positions m and coordinates q = A m (A constant), actuator efforts
+tau_m = A^T tau, and per actuator the effort ``Jm mdd + Fv md + Fc sign(md) + Fo``, the
+equations of motion on the coordinates are (docs/robot-file-drives.md)
+
+    tau = B_rb(q) qdd + C(q, qd) qd + g_rb(q)                         rigid body
+          + A^-T diag(Jm) A^-1 qdd                                     reflected rotor inertia
+          + A^-T (Fv md + Fc sign(md) + Fo),  md = A^-1 qd             friction
+          + K (q - q_rest)                                             springs
+
+The same terms are written once here for NumPy arrays (:class:`NumericDrives`) and once for
+sympy (:func:`symbolic_drive_terms`); the rigid-body recursion is not touched.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import sympy as sp
+
+COULOMB_MODES = ("sign", "smooth")
+
+
+class NumericDrives:
+    """The drive terms of one model with its constants substituted, on batches of states.
+
+    Every method takes arrays of shape (N, dof) and returns (N, dof) (the rotor matrix is
+    constant, shape (dof, dof)).
+    """
+
+    def __init__(self, model):
+        spec = model.drives
+        subs = model.constant_values
+        dof = model.dof
+
+        def num(expr):
+            return float(sp.sympify(expr).xreplace(subs))
+
+        self.actuators = spec.actuators
+        self.A = np.array(
+            [[num(spec.coordinates_from_actuators[i, j]) for j in range(dof)] for i in range(dof)]
+        )
+        self.A_inv = np.linalg.inv(self.A)
+        self.rotor_inertia = np.array([num(d.rotor_inertia) for d in spec.drives])
+        self.viscous = np.array([num(d.viscous) for d in spec.drives])
+        self.coulomb = np.array([num(d.coulomb) for d in spec.drives])
+        self.offset = np.array([num(d.offset) for d in spec.drives])
+        self.coulomb_width = np.array([num(d.coulomb_width) for d in spec.drives])
+        self.stiffness = np.zeros(dof)
+        self.rest = np.zeros(dof)
+        for s in spec.springs:
+            self.stiffness[s.coordinate] = num(s.stiffness)
+            self.rest[s.coordinate] = num(s.rest)
+        # A^-T diag(Jm) A^-1: the rotor kinetic energy 1/2 md^T diag(Jm) md with md = A^-1 qd.
+        self.rotor_matrix = self.A_inv.T @ np.diag(self.rotor_inertia) @ self.A_inv
+
+    # --- maps between the two sides ---------------------------------------------------------
+    def actuator_rates(self, qd):
+        """md = A^-1 qd, shape (N, dof)."""
+        return qd @ self.A_inv.T
+
+    def coordinate_efforts(self, tau_m):
+        """tau = A^-T tau_m, shape (N, dof)."""
+        return tau_m @ self.A_inv
+
+    def actuator_efforts(self, tau):
+        """tau_m = A^T tau, shape (N, dof)."""
+        return tau @ self.A
+
+    # --- the terms ---------------------------------------------------------------------------
+    def actuator_friction(self, md, coulomb: str = "sign"):
+        """Fv md + Fc sign(md) + Fo per actuator (``smooth``: tanh(md / width) for sign)."""
+        if coulomb == "sign":
+            s = np.sign(md)
+        elif coulomb == "smooth":
+            s = np.tanh(md / self.coulomb_width)
+        else:
+            raise ValueError(f"coulomb must be one of {COULOMB_MODES}, not {coulomb!r}")
+        return self.viscous * md + self.coulomb * s + self.offset
+
+    def friction(self, qd, coulomb: str = "sign"):
+        """Friction on the coordinates, A^-T f_m(A^-1 qd), shape (N, dof)."""
+        return self.coordinate_efforts(self.actuator_friction(self.actuator_rates(qd), coulomb))
+
+    def springs(self, q):
+        """K (q - rest), shape (N, dof)."""
+        return self.stiffness * (q - self.rest)
+
+    def spring_energy(self, q):
+        """1/2 K (q - rest)^2 summed, shape (N,)."""
+        return 0.5 * np.sum(self.stiffness * (q - self.rest) ** 2, axis=-1)
+
+    def rotor(self, qdd):
+        """A^-T diag(Jm) A^-1 qdd, shape (N, dof)."""
+        return qdd @ self.rotor_matrix.T
+
+    def torques(self, q, qd, qdd, coulomb: str = "sign"):
+        """Everything the drives add to the rigid-body tau, shape (N, dof)."""
+        return self.rotor(qdd) + self.friction(qd, coulomb) + self.springs(q)
+
+
+def symbolic_drive_terms(model, q, qd, qdd, substitute: bool):
+    """The drive terms as sympy column matrices (rotor, friction, springs), shape (dof, 1).
+
+    ``q, qd, qdd`` are sequences of symbols (or zeros); Coulomb friction is ``sign(md)``.
+    Returns None for a model without drives.
+    """
+    spec = model.drives
+    if spec is None:
+        return None
+    subs = model.constant_values if substitute else {}
+
+    def ex(expr):
+        expr = sp.sympify(expr)
+        return expr.xreplace(subs) if subs else expr
+
+    dof = model.dof
+    A = spec.coordinates_from_actuators
+    A = A.xreplace(subs) if subs else A
+    A_inv = sp.eye(dof) if A == sp.eye(dof) else A.inv()
+    md = A_inv * sp.Matrix(qd)
+    mdd = A_inv * sp.Matrix(qdd)
+    rotor_m = sp.Matrix([ex(d.rotor_inertia) * mdd[i] for i, d in enumerate(spec.drives)])
+    friction_m = sp.Matrix(
+        [
+            ex(d.viscous) * md[i] + ex(d.coulomb) * sp.sign(md[i]) + ex(d.offset)
+            for i, d in enumerate(spec.drives)
+        ]
+    )
+    springs = sp.zeros(dof, 1)
+    for s in spec.springs:
+        springs[s.coordinate] = ex(s.stiffness) * (q[s.coordinate] - ex(s.rest))
+    return A_inv.T * rotor_m, A_inv.T * friction_m, springs
