@@ -209,3 +209,31 @@ def test_symbolic_tau_B_g_friction_match_numeric(constants, rng):
         np.testing.assert_allclose(got["g"][:, 0], robot.gravity_torques(q), atol=TOL)
         np.testing.assert_allclose(got["friction"][:, 0], robot.friction_torques(qd), atol=TOL)
         np.testing.assert_allclose(got["phi"][:, 0], robot.velocity_torques(q, qd), atol=TOL)
+
+
+def test_regressor_carries_the_drive_parameters(rng):
+    """tau = Y pi with 4 parameters per actuator and 2 per spring, numeric and symbolic."""
+    import sympy as sp
+
+    robot = random_drive_robot("polar", rng)
+    pi = robot.parameter_vector()
+    names = robot.parameters
+    assert names[-10:] == (
+        "motor1.rotor_inertia",
+        "motor1.viscous",
+        "motor1.coulomb",
+        "motor1.offset",
+        "motor2.rotor_inertia",
+        "motor2.viscous",
+        "motor2.coulomb",
+        "motor2.offset",
+        "theta1.stiffness",
+        "theta1.stiffness_rest",
+    )
+    q, qd, qdd = rng.uniform(-1.0, 1.0, size=(3, 4, robot.dof))
+    tau = robot.inverse_dynamics(q, qd, qdd)
+    np.testing.assert_allclose((robot.regressor(q, qd, qdd) @ pi).reshape(tau.shape), tau, atol=TOL)
+    sym = robot.symbolic(constants="numeric")
+    f = sp.lambdify((*sym.q, *sym.qd, *sym.qdd), sym.Y, modules="numpy")
+    Y = np.asarray(f(*q[0], *qd[0], *qdd[0]), dtype=float)
+    np.testing.assert_allclose(Y @ pi, tau[0], atol=TOL)

@@ -131,3 +131,71 @@ def symbolic_drive_terms(model, q, qd, qdd, substitute: bool):
     for s in spec.springs:
         springs[s.coordinate] = ex(s.stiffness) * (q[s.coordinate] - ex(s.rest))
     return A_inv.T * rotor_m, A_inv.T * friction_m, springs
+
+
+# --- identification: the drive terms are linear in their parameters ---------------------------
+DRIVE_PARAMETERS = ("rotor_inertia", "viscous", "coulomb", "offset")
+
+
+def drive_parameter_names(model) -> tuple[str, ...]:
+    """``<actuator>.<term>`` for 4 drive parameters per actuator, then per spring
+    ``<coordinate>.stiffness`` and ``<coordinate>.stiffness_rest`` (K * rest)."""
+    spec = model.drives
+    if spec is None:
+        return ()
+    names = [f"{a}.{p}" for a in spec.actuators for p in DRIVE_PARAMETERS]
+    for s in spec.springs:
+        c = model.coordinates[s.coordinate]
+        names += [f"{c}.stiffness", f"{c}.stiffness_rest"]
+    return tuple(names)
+
+
+def drive_parameter_expressions(model) -> tuple[sp.Expr, ...]:
+    """The drive parameters as sympy expressions of the constants (order of the names)."""
+    spec = model.drives
+    if spec is None:
+        return ()
+    out = [sp.sympify(getattr(d, p)) for d in spec.drives for p in DRIVE_PARAMETERS]
+    for s in spec.springs:
+        out += [sp.sympify(s.stiffness), sp.sympify(s.stiffness * s.rest)]
+    return tuple(out)
+
+
+def drive_regressor(drives: NumericDrives, model, q, qd, qdd):
+    """Columns of the drive parameters, shape (N, dof, p_drives): tau_drives = Y_d pi_d."""
+    n, dof = q.shape
+    md, mdd = drives.actuator_rates(qd), drives.actuator_rates(qdd)
+    cols = []
+    for a in range(dof):
+        back = drives.A_inv[a]  # tau = A^-T tau_m: actuator a's effort e reaches tau as e A^-1[a]
+        for per_state in (mdd[:, a], md[:, a], np.sign(md[:, a]), np.ones(n)):
+            cols.append(per_state[:, None] * back[None, :])
+    for s in model.drives.springs:
+        unit = np.zeros(dof)
+        unit[s.coordinate] = 1.0
+        cols.append(q[:, s.coordinate, None] * unit[None, :])
+        cols.append(-np.ones((n, 1)) * unit[None, :])
+    return np.stack(cols, axis=-1)
+
+
+def symbolic_drive_regressor(model, q, qd, qdd, substitute: bool) -> sp.Matrix | None:
+    """The drive columns as a sympy matrix, shape (dof, p_drives), or None without drives."""
+    spec = model.drives
+    if spec is None:
+        return None
+    subs = model.constant_values if substitute else {}
+    dof = model.dof
+    A = spec.coordinates_from_actuators
+    A = A.xreplace(subs) if subs else A
+    A_inv = sp.eye(dof) if A == sp.eye(dof) else A.inv()
+    md, mdd = A_inv * sp.Matrix(qd), A_inv * sp.Matrix(qdd)
+    cols = []
+    for a in range(dof):
+        back = A_inv[a, :].T
+        for factor in (mdd[a], md[a], sp.sign(md[a]), sp.Integer(1)):
+            cols.append(back * factor)
+    for s in spec.springs:
+        unit = sp.zeros(dof, 1)
+        unit[s.coordinate] = 1
+        cols += [unit * q[s.coordinate], -unit]
+    return sp.Matrix.hstack(*cols)

@@ -28,6 +28,13 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
+from dhdyn.dynamics.drives import (
+    NumericDrives,
+    drive_parameter_expressions,
+    drive_parameter_names,
+    drive_regressor,
+    symbolic_drive_regressor,
+)
 from dhdyn.dynamics.newton_euler import forward_recursion
 from dhdyn.model.inertial import BODY_FIELDS, body_parameters
 from dhdyn.model.parameters import NumericCoupling, numeric_parameters
@@ -58,14 +65,16 @@ def body_parameter_expressions(model: RobotModel) -> tuple[sp.Expr, ...]:
 
 
 def parameter_names(model: RobotModel) -> tuple[str, ...]:
-    """Names of the standard parameters, in the order of pi (see :mod:`dhdyn.model.inertial`)."""
-    return body_parameter_names(model)
+    """Names of the standard parameters, in the order of pi (see :mod:`dhdyn.model.inertial`);
+    the drives' after the bodies' (:func:`dhdyn.dynamics.drives.drive_parameter_names`)."""
+    return body_parameter_names(model) + drive_parameter_names(model)
 
 
 def parameter_values(model: RobotModel) -> np.ndarray:
     """The robot file's value of every standard parameter, shape (p,)."""
     subs = model.constant_values
-    return np.array([float(e.xreplace(subs)) for e in body_parameter_expressions(model)])
+    exprs = body_parameter_expressions(model) + drive_parameter_expressions(model)
+    return np.array([float(e.xreplace(subs)) for e in exprs])
 
 
 def body_wrench_columns(omega, omegadot, acc, ops):
@@ -155,6 +164,7 @@ class NumericRegressor:
         self.params = numeric_parameters(model)
         self.coupling = NumericCoupling(model)
         self.gravity = np.asarray(model.gravity, dtype=float)
+        self.drives = NumericDrives(model) if model.drives is not None else None
 
     def joint_regressor(self, q, qd, qdd, omega0=None, omegadot0=None, pdd0=None):
         """Y_rows, shape (N, joints, 10 joints), for q, qd, qdd of shape (N, dof)."""
@@ -190,8 +200,12 @@ class NumericRegressor:
         Yj = self.joint_regressor(q, qd, qdd, omega0, omegadot0, pdd0)
         J = self.coupling.jacobian(q)
         if J.ndim == 2:
-            return np.einsum("ij,nip->njp", J, Yj)
-        return np.einsum("nij,nip->njp", J, Yj)
+            Y = np.einsum("ij,nip->njp", J, Yj)
+        else:
+            Y = np.einsum("nij,nip->njp", J, Yj)
+        if self.drives is not None:
+            Y = np.concatenate([Y, drive_regressor(self.drives, self.model, q, qd, qdd)], axis=-1)
+        return Y
 
 
 def symbolic_regressor(
@@ -211,7 +225,7 @@ def symbolic_regressor(
 
     Returns
     -------
-    Y : sympy.Matrix, shape (dof, 10 joints)
+    Y : sympy.Matrix, shape (dof, 10 joints + drive parameters)
     Y_rows : sympy.Matrix, shape (joints, 10 joints)
     """
     from dhdyn.dynamics.symbolic import GRAVITY_SYMBOLS, rate_symbols, symbolic_inputs
@@ -222,4 +236,8 @@ def symbolic_regressor(
     inputs = symbolic_inputs(model, qd, qdd, gravity=g_in, substitute=substitute)
     rows = sp.Matrix(regressor_rows(model, *inputs))
     J = model.coupling.J.xreplace(model.constant_values) if substitute else model.coupling.J
-    return J.T * rows, rows
+    Y = J.T * rows
+    drive_columns = symbolic_drive_regressor(model, model.q, qd, qdd, substitute)
+    if drive_columns is not None:
+        Y = Y.row_join(drive_columns)
+    return Y, rows

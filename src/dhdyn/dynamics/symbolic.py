@@ -70,13 +70,13 @@ class SymbolicDynamics:
     timings: dict = field(default_factory=dict)
     constants_mode: str = "symbolic"
     gravity_mode: str = "numeric"
+    friction: sp.Matrix | None = None
 
     @cached_property
     def Y(self) -> sp.Matrix:  # noqa: N802 - the notes' name
         from dhdyn.dynamics.regressor import symbolic_regressor
 
         return symbolic_regressor(self.model, self.constants_mode, self.gravity_mode)[0]
-    friction: sp.Matrix | None = None
 
     def simplified(self, name: str) -> sp.Matrix:
         """A display form of ``tau``, ``B``, ``C``, ``phi`` or ``g``.
