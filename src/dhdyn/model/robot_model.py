@@ -15,8 +15,8 @@ from functools import cached_property
 
 import sympy as sp
 
-from dhdyn.model.transforms import Transform
 from dhdyn.model.drives import DriveModel
+from dhdyn.model.transforms import Transform
 
 
 class JointType(enum.StrEnum):
