@@ -102,6 +102,22 @@ class Robot:
         rows = self.model.n_joints
         return f"<Robot '{self.name}': {self.dof} coordinates {self.coordinates}, {rows} DH rows>"
 
+    def __str__(self) -> str:
+        """The DH table as text, as ``print(robot)`` shows it."""
+        from dhdyn.model.describe import text
+
+        return text(self.model)
+
+    def _repr_markdown_(self) -> str:
+        from dhdyn.model.describe import markdown
+
+        return markdown(self.model)
+
+    def _repr_html_(self) -> str:
+        from dhdyn.model.describe import html
+
+        return html(self.model)
+
     # --- description --------------------------------------------------------------------
     @property
     def name(self) -> str:

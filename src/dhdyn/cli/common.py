@@ -8,6 +8,8 @@ import time
 from collections.abc import Sequence
 from contextlib import contextmanager
 
+from dhdyn.tables import text_table
+
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
     pass
@@ -46,20 +48,7 @@ def table(
     headers: Sequence[str], rows: Sequence[Sequence[object]], align: str | None = None
 ) -> str:
     """A plain-text table with a header rule; ``align`` is one letter per column (l or r)."""
-    cells = [[str(h) for h in headers]] + [[str(c) for c in row] for row in rows]
-    widths = [max(len(r[k]) for r in cells) for k in range(len(headers))]
-    align = align or "l" * len(headers)
-
-    def fmt(row):
-        parts = [
-            c.rjust(w) if a == "r" else c.ljust(w)
-            for c, w, a in zip(row, widths, align, strict=True)
-        ]
-        return "  ".join(parts).rstrip()
-
-    lines = [fmt(cells[0]), "  ".join("-" * w for w in widths)]
-    lines += [fmt(r) for r in cells[1:]]
-    return "\n".join(lines)
+    return text_table(headers, rows, align)
 
 
 @contextmanager

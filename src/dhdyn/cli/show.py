@@ -7,7 +7,9 @@ import argparse
 import sympy as sp
 
 from dhdyn.cli.common import add_constants_option, add_model_argument, parse_constants, table
+from dhdyn.model.describe import DH_HEADERS, dh_rows
 from dhdyn.robot import load
+from dhdyn.tables import expression_text
 
 
 def register(subparsers):
@@ -32,7 +34,7 @@ def register(subparsers):
 
 
 def _text(expr: sp.Expr) -> str:
-    return str(expr).replace("**", "^")
+    return expression_text(expr)
 
 
 def run(args) -> int:
@@ -43,23 +45,8 @@ def run(args) -> int:
     if model.reference:
         print(f"numbers from: {model.reference}")
     print()
-    rows = []
     names = model.joint_names
-    for i, j in enumerate(model.joints):
-        parent = "base" if j.parent < 0 else names[j.parent]
-        rows.append(
-            (
-                i + 1,
-                j.name,
-                j.type.value,
-                parent,
-                _text(j.d),
-                _text(j.theta),
-                _text(j.a),
-                _text(j.alpha),
-            )
-        )
-    print(table(["#", "joint", "type", "parent", "d", "theta", "a", "alpha"], rows, "rlllllll"))
+    print(table(DH_HEADERS, dh_rows(model), "rlllllll"))
     print()
     coords = []
     for name in model.coordinates:

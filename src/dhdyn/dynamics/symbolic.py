@@ -78,6 +78,17 @@ class SymbolicDynamics:
 
         return symbolic_regressor(self.model, self.constants_mode, self.gravity_mode)[0]
 
+    def __repr__(self) -> str:
+        from dhdyn.dynamics.summary import short_repr
+
+        return short_repr(self)
+
+    def _repr_markdown_(self) -> str:
+        """Sizes and the small entries, bounded (a few kB, well under a second)."""
+        from dhdyn.dynamics.summary import markdown
+
+        return markdown(self)
+
     def simplified(self, name: str) -> sp.Matrix:
         """A display form of ``tau``, ``B``, ``C``, ``phi`` or ``g``.
 

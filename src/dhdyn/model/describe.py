@@ -1,0 +1,60 @@
+"""A model described for people: its DH table as text, Markdown and HTML.
+
+Used by ``print(robot)``, Jupyter's rich display of a :class:`~dhdyn.Robot` and ``dhdyn show``.
+"""
+
+from __future__ import annotations
+
+from dhdyn.model.robot_model import RobotModel
+from dhdyn.tables import (
+    expression_text,
+    html_table,
+    markdown_escape,
+    markdown_table,
+    text_table,
+)
+
+DH_HEADERS = ("#", "joint", "type", "parent", "d", "theta", "a", "alpha")
+
+
+def dh_rows(model: RobotModel) -> list[tuple]:
+    """One tuple per DH row: index, name, type, parent, d, theta, a, alpha (as text)."""
+    names = model.joint_names
+    rows = []
+    for i, j in enumerate(model.joints):
+        parent = "base" if j.parent < 0 else names[j.parent]
+        entries = (expression_text(e) for e in (j.d, j.theta, j.a, j.alpha))
+        rows.append((i + 1, j.name, j.type.value, parent, *entries))
+    return rows
+
+
+def _heading(model: RobotModel) -> str:
+    coords = ", ".join(model.coordinates)
+    return (
+        f"{model.name}: {model.dof} coordinates ({coords}), {model.n_joints} DH rows, "
+        f"{model.convention.value} DH"
+    )
+
+
+def text(model: RobotModel) -> str:
+    """The heading, the description and the DH table as plain text."""
+    lines = [_heading(model)]
+    if model.description:
+        lines.append(model.description)
+    lines += ["", text_table(DH_HEADERS, dh_rows(model), "rlllllll")]
+    return "\n".join(lines)
+
+
+def markdown(model: RobotModel) -> str:
+    """The same as Markdown (escaped: names cannot add markup)."""
+    parts = [f"**{markdown_escape(_heading(model))}**"]
+    if model.description:
+        parts.append(markdown_escape(model.description))
+    parts.append(markdown_table(DH_HEADERS, dh_rows(model)))
+    return "\n\n".join(parts)
+
+
+def html(model: RobotModel) -> str:
+    """The same as an HTML table with the heading as its caption (escaped)."""
+    caption = _heading(model) + (f" -- {model.description}" if model.description else "")
+    return html_table(DH_HEADERS, dh_rows(model), caption=caption)
