@@ -23,17 +23,14 @@ import hashlib
 import itertools
 import keyword
 import re
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import sympy as sp
 from sympy.core.parameters import distribute
 
-from dhdyn.dynamics.symbolic import GRAVITY_SYMBOLS, rate_symbols, symbolic_inverse_dynamics
-from dhdyn.kinematics.forward import base_transforms, local_transforms, tool_kinematics
-from dhdyn.model.parameters import symbolic_base_tool, symbolic_parameters
-from dhdyn.ops import SYMPY
+from dhdyn.dynamics.symbolic import GRAVITY_SYMBOLS, rate_symbols
 
 CONSTANT_MODES = ("symbolic", "numeric")
 
@@ -365,8 +362,9 @@ def pythagoras(exprs):
     return [visit(sp.sympify(e)) for e in exprs]
 
 
+# The regressor (a matrix not made by the recursions below) is still CSE'd as expression trees.
 def _cse(exprs, cse_options: Mapping | None):
-    options = {"optimizations": None, "order": "canonical", **(cse_options or {})}
+    options = {"optimizations": None, "order": "none", **(cse_options or {})}
     replacements, reduced = sp.cse(list(exprs), symbols=temporary_symbols(), **options)
     return tuple(replacements), tuple(reduced)
 
@@ -488,26 +486,6 @@ def _function(name, summary, arguments, output, matrix, cse_options, numeric, va
     )
 
 
-def _kinematics(model, substitute: bool):
-    """Pose (4x4) and geometric Jacobian (6 x dof, [v; w]) of the tool in the world (the
-    last frame in frame 0 without ``[base]`` and ``[tool]``)."""
-    params = symbolic_parameters(model, substitute=substitute)
-    subs = model.constant_values if substitute else {}
-    values = model.coupling.values.subs(subs) if subs else model.coupling.values
-    world = base_transforms(model, local_transforms(model, params, list(values), SYMPY), SYMPY)
-    base, tool = symbolic_base_tool(model, substitute=substitute)
-    (R, p), columns = tool_kinematics(model, world, base, tool, SYMPY)
-    T = sp.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = p
-    Jg = sp.zeros(6, model.n_joints)
-    for i, (v, w) in enumerate(columns):
-        Jg[:3, i] = v
-        Jg[3:, i] = w
-    Jc = model.coupling.J.subs(subs) if subs else model.coupling.J
-    return T, Jg * Jc
-
-
 def _distribution_safe(model) -> bool:
     """Whether sin/cos of every DH angle evaluate with products kept undistributed: sympy
     loops forever on the cosine of a negated sum then (a coupled row, -theta2 - gamma ...)."""
@@ -523,52 +501,13 @@ def _distribution_safe(model) -> bool:
     return True
 
 
-def _derive(robot, functions, substitute: bool):
-    """The sympy matrices of the requested functions: (dynamics, T, J)."""
-    model = robot.model
-    if set(functions) <= {"inverse_dynamics", "forward_kinematics", "jacobian", "regressor"}:
-        sym = _inverse_dynamics_only(model, substitute)
-    else:
-        mode = "numeric" if substitute else "symbolic"
-        sym = robot.symbolic(constants=mode, gravity="symbolic")
-    if {"forward_kinematics", "jacobian"} & set(functions):
-        T, J = _kinematics(model, substitute)
-    else:
-        T, J = None, None
-    if "regressor" in functions:
-        from dhdyn.dynamics.regressor import symbolic_regressor
-
-        mode = "numeric" if substitute else "symbolic"
-        sym.Y = symbolic_regressor(model, constants=mode, gravity="symbolic")[0]
-    return sym, T, J
-
-
-def _inverse_dynamics_only(model, substitute: bool):
-    """tau alone (one Newton-Euler pass), without the B / C / phi / g passes."""
-    from types import SimpleNamespace
-
-    qd, qdd = rate_symbols(model)
-    mode = "numeric" if substitute else "symbolic"
-    tau, _ = symbolic_inverse_dynamics(model, constants=mode, gravity="symbolic")
-    return SimpleNamespace(
-        q=sp.Matrix(model.q),
-        qd=sp.Matrix(qd),
-        qdd=sp.Matrix(qdd),
-        tau=tau,
-        B=None,
-        C=None,
-        phi=None,
-        g=None,
-    )
-
-
 def collect(
     robot,
     constants: str = "symbolic",
-    cse_options: Mapping | None = None,
     functions=EXPRESSION_FUNCTIONS,
+    progress: Callable[[str], None] | None = None,
 ) -> CodegenModel:
-    """Derive and CSE every generated function of ``robot``.
+    """Derive every generated function of ``robot`` as straight-line code.
 
     Parameters
     ----------
@@ -576,12 +515,12 @@ def collect(
     constants : {"symbolic", "numeric"}
         ``symbolic``: the constants are parameters of the generated code. ``numeric``: their
         values are substituted (leaner code for one fixed robot; gravity stays a parameter).
-    cse_options : mapping, optional
-        Passed to ``sympy.cse`` (e.g. ``{"order": "none"}``).
     functions : sequence of str, optional
         A subset of :data:`EXPRESSION_FUNCTIONS` (default: all) and of
         :data:`OPTIONAL_FUNCTIONS` (the regressor Y, (dof, p), of
         :mod:`dhdyn.dynamics.regressor`).
+    progress : callable, optional
+        Called with one line of text per derived function and per column of B and C.
 
     Returns
     -------
@@ -590,7 +529,8 @@ def collect(
     Raises
     ------
     ValueError
-        For an unknown ``constants`` mode or function name.
+        For an unknown ``constants`` mode or function name, or a derivation too large for
+        memory.
     """
     if constants not in CONSTANT_MODES:
         raise ValueError(f"constants must be one of {CONSTANT_MODES}, not {constants!r}")
@@ -598,10 +538,10 @@ def collect(
     unknown = [f for f in functions if f not in known]
     if unknown:
         raise ValueError(f"unknown function(s) {unknown}; choose from {known}")
-    key = _cache_key(robot.model, constants, cse_options, functions)
+    key = _cache_key(robot.model, constants, functions)
     if key is not None and key in _CACHE:
         return _CACHE[key]
-    result = _collect(robot, constants, cse_options, tuple(functions))
+    result = _collect(robot, constants, tuple(functions), progress)
     if key is not None:
         _CACHE[key] = result
         while len(_CACHE) > _CACHE_SIZE:
@@ -609,15 +549,14 @@ def collect(
     return result
 
 
-# The derivation and CSE of a 6-joint arm take tens of seconds; callers in one process (the
-# CLI, dhdyn.compile, the FMU export, tests) often ask for the same model again. The key is
-# everything the expressions depend on: the robot file's text, the constants, gravity and
-# the options (a model built without a file is not cached).
+# Callers in one process (the CLI, dhdyn.compile, the FMU export, tests) often ask for the same
+# model again. The key is everything the expressions depend on: the robot file's text, the
+# constants, gravity and the functions (a model built without a file is not cached).
 _CACHE: dict[tuple, CodegenModel] = {}
 _CACHE_SIZE = 8
 
 
-def _cache_key(model, constants, cse_options, functions):
+def _cache_key(model, constants, functions):
     if not model.path or not Path(model.path).is_file():
         return None
     text = Path(model.path).read_bytes()
@@ -627,35 +566,55 @@ def _cache_key(model, constants, cse_options, functions):
         tuple(sorted(model.constants.items())),
         tuple(model.gravity),
         constants,
-        tuple(sorted((cse_options or {}).items())),
         tuple(functions),
     )
 
 
-def _collect(robot, constants, cse_options, functions) -> CodegenModel:
+def _programs(model, numeric: bool, functions, progress=None) -> dict:
+    """Function name -> (program, outputs) of the straight-line recursions."""
+    from dhdyn.dynamics import straightline as sl
+
+    setup = sl.setup_for(
+        model, "numeric" if numeric else "symbolic", gravity="symbolic", progress=progress
+    )
+    estimate = sl.estimate_temporaries(model, functions)
+    if estimate > sl.MAX_TEMPORARIES:
+        raise ValueError(
+            f"{model.name}: generating {', '.join(functions)} would take about {estimate} "
+            f"temporaries (limit {sl.MAX_TEMPORARIES}); generate fewer functions at once"
+        )
+    zeros = [sp.Integer(0)] * model.dof
+    builders = {
+        "inverse_dynamics": lambda: sl.inverse_dynamics_program(setup),
+        "gravity_torques": lambda: sl.inverse_dynamics_program(setup, zeros, zeros),
+        "velocity_torques": lambda: sl.inverse_dynamics_program(setup, qdd=zeros, gravity=False),
+        "mass_matrix": lambda: sl.mass_matrix_program(setup),
+        "coriolis_matrix": lambda: sl.coriolis_program(setup),
+    }
+    out = {}
+    # With numeric constants, Number * Add would distribute (2*(x + y) -> 2*x + 2*y), which
+    # multiplies the terms of every sum that meets a constant: keep the factored forms.
+    with distribute(not numeric):
+        for name in functions:
+            if name in builders:
+                out[name] = sl.timed(setup, name, builders[name])
+            elif name not in out:  # the pose and the Jacobian share one program
+                program, T, J = sl.timed(setup, name, lambda: sl.kinematics_program(setup))
+                out["forward_kinematics"] = (program, T)
+                out["jacobian"] = (program, J)
+            if progress is not None:
+                progress(f"{model.name}: {name} derived")
+    return out
+
+
+def _collect(robot, constants, functions, progress=None) -> CodegenModel:
     model = robot.model
     numeric = constants == "numeric"
-    model.coupling  # noqa: B018 - built (and cached) with sympy's default evaluation
-    derived = None
-    if numeric and _distribution_safe(model):
-        # Number * Add distributes by default in sympy (2*(x + y) -> 2*x + 2*y), which
-        # multiplies the terms of every sum that meets a numeric constant: derive with the
-        # factored forms kept.
-        try:
-            with distribute(False):
-                derived = _derive(robot, functions, substitute=True)
-        except RecursionError:
-            derived = None
-    values = None
-    if derived is None:
-        # Symbolic constants (or a model the above cannot take): numeric values are then
-        # substituted into the CSE'd code (see _substitute).
-        derived = _derive(robot, functions, substitute=False)
-        values = model.constant_values if numeric else None
-    sym, T, J = derived
-    q = Argument("q", tuple(sym.q))
-    qd = Argument("qd", tuple(sym.qd))
-    qdd = Argument("qdd", tuple(sym.qdd))
+    qd, qdd = rate_symbols(model)
+    q = Argument("q", tuple(model.q))
+    qd = Argument("qd", qd)
+    qdd = Argument("qdd", qdd)
+    dof = model.dof
     placed = model.base is not None or model.tool is not None
     where = "tool in the world" if placed else "last frame in frame 0"
     plan = {
@@ -663,37 +622,44 @@ def _collect(robot, constants, cse_options, functions) -> CodegenModel:
             "generalized forces tau = B(q) qdd + C(q, qd) qd + g(q)",
             (q, qd, qdd),
             "tau",
-            sym.tau,
+            (dof,),
         ),
-        "mass_matrix": ("mass matrix B(q), full and symmetric", (q,), "B", sym.B),
+        "mass_matrix": ("mass matrix B(q), full and symmetric", (q,), "B", (dof, dof)),
         "coriolis_matrix": (
             "Coriolis matrix C(q, qd) of the Christoffel symbols",
             (q, qd),
             "C",
-            sym.C,
+            (dof, dof),
         ),
-        "velocity_torques": ("velocity torques phi(q, qd) = C(q, qd) qd", (q, qd), "phi", sym.phi),
-        "gravity_torques": ("gravity torques g(q)", (q,), "g", sym.g),
-        "forward_kinematics": (f"pose T(q) of the {where}", (q,), "T", T),
+        "velocity_torques": ("velocity torques phi(q, qd) = C(q, qd) qd", (q, qd), "phi", (dof,)),
+        "gravity_torques": ("gravity torques g(q)", (q,), "g", (dof,)),
+        "forward_kinematics": (f"pose T(q) of the {where}", (q,), "T", (4, 4)),
         "jacobian": (
             f"geometric Jacobian [v; w] of the {where.replace(' in ', ', in ')}",
             (q,),
             "J",
-            J,
-        ),
-        "regressor": (
-            "regressor Y(q, qd, qdd): tau = Y pi, pi the standard parameters",
-            (q, qd, qdd),
-            "Y",
-            getattr(sym, "Y", None),
+            (6, dof),
         ),
     }
+    programs = _programs(model, numeric, [f for f in functions if f in plan], progress)
     generated = {}
     for name in EXPRESSION_FUNCTIONS + OPTIONAL_FUNCTIONS:
-        if name in functions:
-            summary, args, output, matrix = plan[name]
-            generated[name] = _function(
-                name, summary, args, output, matrix, cse_options, numeric, values
+        if name == "regressor" and name in functions:
+            generated[name] = _regressor(model, numeric, (q, qd, qdd))
+        elif name in functions:
+            summary, args, output, shape = plan[name]
+            program, outputs = programs[name]
+            with distribute(not numeric):
+                temporaries, outs = _ordered(program.assignments, outputs)
+            generated[name] = GeneratedFunction(
+                name=name,
+                summary=summary,
+                arguments=tuple(args),
+                output=output,
+                shape=shape,
+                temporaries=temporaries,
+                outputs=outs,
+                count=count_operations(temporaries, outs),
             )
     return CodegenModel(
         name=model.name,
@@ -711,8 +677,26 @@ def _collect(robot, constants, cse_options, functions) -> CodegenModel:
     )
 
 
+def _regressor(model, numeric: bool, arguments) -> GeneratedFunction:
+    """The regressor Y (dof x p) as one CSE'd function of expression trees."""
+    from dhdyn.dynamics.regressor import symbolic_regressor
+
+    Y, values = None, None
+    if numeric and _distribution_safe(model):
+        try:
+            with distribute(False):
+                Y = symbolic_regressor(model, constants="numeric", gravity="symbolic")[0]
+        except RecursionError:
+            Y = None
+    if Y is None:
+        Y = symbolic_regressor(model, constants="symbolic", gravity="symbolic")[0]
+        values = model.constant_values if numeric else None
+    summary = "regressor Y(q, qd, qdd): tau = Y pi, pi the standard parameters"
+    return _function("regressor", summary, arguments, "Y", Y, None, numeric, values)
+
+
 def operation_counts(
-    robot, constants: str = "symbolic", cse_options: Mapping | None = None, functions=None
+    robot, constants: str = "symbolic", functions=None
 ) -> dict[str, dict[str, int]]:
     """Operations of each generated function: adds, mults, divs, trig, other and total.
 
@@ -721,8 +705,6 @@ def operation_counts(
     robot : dhdyn.Robot
     constants : {"symbolic", "numeric"}
         Constants as parameters, or their values substituted.
-    cse_options : mapping, optional
-        Passed to ``sympy.cse``.
     functions : sequence of str, optional
         A subset of :data:`EXPRESSION_FUNCTIONS` (default: all).
 
@@ -732,7 +714,7 @@ def operation_counts(
         ``{"inverse_dynamics": {"adds": ..., "mults": ..., ...}, ...}``.
     """
     chosen = EXPRESSION_FUNCTIONS if functions is None else tuple(functions)
-    cmodel = collect(robot, constants=constants, cse_options=cse_options, functions=chosen)
+    cmodel = collect(robot, constants=constants, functions=chosen)
     return cmodel.operation_counts()
 
 

@@ -19,7 +19,8 @@ class CPrinter(C99CodePrinter):
     """
 
     def __init__(self, names: Mapping[sp.Symbol, str]):
-        super().__init__({"strict": False})
+        # no math macros: M_PI_2 and friends are POSIX, not C99 (numbers print as values)
+        super().__init__({"strict": False, "math_macros": {}})
         self._names = dict(names)
 
     def _print_Symbol(self, expr):

@@ -11,13 +11,13 @@
  *
  * Operation counts (adds, mults, divs, trig calls of the generated code):
  *   function            adds  mults  divs  trig  other  total
- *   inverse_dynamics     233    308     0    11      0    552
- *   mass_matrix          117    153     0     9      0    279
- *   coriolis_matrix      357    549     0     9      0    915
- *   velocity_torques     202    296     0     9      0    507
- *   gravity_torques       59     85     0    11      0    155
- *   forward_kinematics    34     52     0    12      0     98
- *   jacobian              39     58     0    11      0    108
+ *   inverse_dynamics     279    367     0    18      0    664
+ *   mass_matrix          214    295     0    11      0    520
+ *   coriolis_matrix      411    565     0    14      0    990
+ *   velocity_torques     242    329     0    14      0    585
+ *   gravity_torques       69     97     0    13      0    179
+ *   forward_kinematics    38     60     0    14      0    112
+ *   jacobian              53     66     0    14      0    133
  */
 #ifndef DHDYN_DAVINCI_XI_H
 #define DHDYN_DAVINCI_XI_H

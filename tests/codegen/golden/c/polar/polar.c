@@ -8,11 +8,11 @@
  *
  * Operation counts (adds, mults, divs, trig calls of the generated code):
  *   function            adds  mults  divs  trig  other  total
- *   inverse_dynamics      13     19     0     2      0     34
- *   mass_matrix            4      4     0     0      0      8
- *   coriolis_matrix        2      9     0     0      0     11
- *   velocity_torques       2      8     0     0      0     10
- *   gravity_torques        4      9     0     2      0     15
+ *   inverse_dynamics      14     25     0     2      0     41
+ *   mass_matrix            5      9     0     0      0     14
+ *   coriolis_matrix        5     17     0     0      0     22
+ *   velocity_torques       2     11     0     0      0     13
+ *   gravity_torques        4     11     0     2      0     17
  *   forward_kinematics     0      2     0     2      0      4
  *   jacobian               0      2     0     2      0      4
  */
@@ -40,12 +40,37 @@ void polar_default_params(polar_params *p)
 /* generalized forces tau = B(q) qdd + C(q, qd) qd + g(q); tau: 2 entries. */
 void polar_inverse_dynamics(const polar_params *p, const double *q, const double *qd, const double *qdd, double *tau)
 {
-    const double t0_ = cos(q[0]);
-    const double t1_ = sin(q[0]);
-    const double t2_ = p->gravity[0]*t0_ + p->gravity[1]*t1_;
-    const double t3_ = (qd[0]*qd[0]);
-    tau[0] = p->I1yy*qdd[0] + p->I2yy*qdd[0] + p->l1*p->m1*(p->l1*qdd[0] - t2_) + p->m2*(q[1] - p->l2)*(q[1]*qdd[0] + 2*qd[1]*qd[0] - p->l2*qdd[0] - t2_);
-    tau[1] = p->m2*(-q[1]*t3_ + qdd[1] - p->gravity[0]*t1_ + p->gravity[1]*t0_ + p->l2*t3_);
+    const double t0_ = p->I1yy + (p->l1*p->l1)*p->m1;
+    const double t1_ = t0_*qdd[0];
+    const double t2_ = p->l1*p->m1;
+    const double t3_ = cos(q[0]);
+    const double t4_ = sin(q[0]);
+    const double t5_ = p->gravity[0]*t3_ + p->gravity[1]*t4_;
+    const double t6_ = t2_*t5_;
+    const double t7_ = p->I2yy + (p->l2*p->l2)*p->m2;
+    const double t8_ = t7_*qdd[0];
+    const double t9_ = q[1]*qdd[0];
+    const double t10_ = 2*qd[1];
+    const double t11_ = t10_*qd[0];
+    const double t12_ = t11_ - t5_ + t9_;
+    const double t13_ = p->l2*p->m2;
+    const double t14_ = t12_*t13_;
+    const double t15_ = -t14_ + t8_;
+    const double t16_ = p->m2*t12_;
+    const double t17_ = t13_*qdd[0];
+    const double t18_ = t16_ - t17_;
+    const double t19_ = q[1]*t18_;
+    const double t20_ = t15_ + t19_ + t1_ - t6_;
+    const double t21_ = q[1]*qd[0];
+    const double t22_ = t21_*qd[0];
+    const double t23_ = -p->gravity[0]*t4_ + p->gravity[1]*t3_;
+    const double t24_ = qdd[1] - t22_ + t23_;
+    const double t25_ = p->m2*t24_;
+    const double t26_ = t13_*qd[0];
+    const double t27_ = t26_*qd[0];
+    const double t28_ = t25_ + t27_;
+    tau[0] = t20_;
+    tau[1] = t28_;
 }
 
 void polar_inverse_dynamics_batch(const polar_params *p, long n, const double *q, const double *qd, const double *qdd, double *tau)
@@ -59,7 +84,11 @@ void polar_inverse_dynamics_batch(const polar_params *p, long n, const double *q
 /* mass matrix B(q), full and symmetric; B: 2x2, row-major. */
 void polar_mass_matrix(const polar_params *p, const double *q, double *B)
 {
-    B[0] = p->I1yy + p->I2yy + (p->l1*p->l1)*p->m1 + p->m2*((q[1] - p->l2)*(q[1] - p->l2));
+    const double t0_ = p->l2*p->m2;
+    const double t1_ = p->I2yy + (p->l2*p->l2)*p->m2;
+    const double t2_ = p->I1yy + (p->l1*p->l1)*p->m1;
+    const double t3_ = (q[1]*q[1])*p->m2 - 2*q[1]*t0_ + t1_ + t2_;
+    B[0] = t3_;
     B[1] = 0;
     B[2] = 0;
     B[3] = p->m2;
@@ -76,10 +105,26 @@ void polar_mass_matrix_batch(const polar_params *p, long n, const double *q, dou
 /* Coriolis matrix C(q, qd) of the Christoffel symbols; C: 2x2, row-major. */
 void polar_coriolis_matrix(const polar_params *p, const double *q, const double *qd, double *C)
 {
-    const double t0_ = p->m2*(q[1] - p->l2);
-    C[0] = qd[1]*t0_;
-    C[1] = t0_*qd[0];
-    C[2] = (1.0/2.0)*p->m2*(-2*q[1]*qd[0] + 2*p->l2*qd[0]);
+    const double t0_ = 2*qd[1];
+    const double t1_ = p->l2*p->m2;
+    const double t2_ = t0_*t1_;
+    const double t3_ = p->m2*t0_;
+    const double t4_ = q[1]*t3_;
+    const double t5_ = t2_ - t4_;
+    const double t6_ = 2*qd[0];
+    const double t7_ = t1_*t6_;
+    const double t8_ = p->m2*t6_;
+    const double t9_ = q[1]*t8_;
+    const double t10_ = t7_ - t9_;
+    const double t11_ = q[1]*qd[0];
+    const double t12_ = q[1]*qd[0] + t11_;
+    const double t13_ = p->m2*t12_;
+    const double t14_ = t1_*qd[0];
+    const double t15_ = t14_ + t1_*qd[0];
+    const double t16_ = t13_ - t15_;
+    C[0] = -1.0/2.0*t5_;
+    C[1] = -1.0/2.0*t10_;
+    C[2] = -1.0/2.0*t16_;
     C[3] = 0;
 }
 
@@ -94,9 +139,21 @@ void polar_coriolis_matrix_batch(const polar_params *p, long n, const double *q,
 /* velocity torques phi(q, qd) = C(q, qd) qd; phi: 2 entries. */
 void polar_velocity_torques(const polar_params *p, const double *q, const double *qd, double *phi)
 {
-    const double t0_ = (qd[0]*qd[0]);
-    phi[0] = 2*qd[1]*p->m2*qd[0]*(q[1] - p->l2);
-    phi[1] = p->m2*(-q[1]*t0_ + p->l2*t0_);
+    const double t0_ = 2*qd[1];
+    const double t1_ = t0_*qd[0];
+    const double t2_ = p->l2*p->m2;
+    const double t3_ = t1_*t2_;
+    const double t4_ = p->m2*t1_;
+    const double t5_ = q[1]*t4_;
+    const double t6_ = t3_ - t5_;
+    const double t7_ = q[1]*qd[0];
+    const double t8_ = t7_*qd[0];
+    const double t9_ = p->m2*t8_;
+    const double t10_ = t2_*qd[0];
+    const double t11_ = t10_*qd[0];
+    const double t12_ = -t11_ + t9_;
+    phi[0] = -t6_;
+    phi[1] = -t12_;
 }
 
 void polar_velocity_torques_batch(const polar_params *p, long n, const double *q, const double *qd, double *phi)
@@ -110,11 +167,20 @@ void polar_velocity_torques_batch(const polar_params *p, long n, const double *q
 /* gravity torques g(q); g: 2 entries. */
 void polar_gravity_torques(const polar_params *p, const double *q, double *g)
 {
-    const double t0_ = cos(q[0]);
-    const double t1_ = sin(q[0]);
-    const double t2_ = -p->gravity[0]*t0_ - p->gravity[1]*t1_;
-    g[0] = p->l1*p->m1*t2_ + p->m2*t2_*(q[1] - p->l2);
-    g[1] = p->m2*(-p->gravity[0]*t1_ + p->gravity[1]*t0_);
+    const double t0_ = p->l2*p->m2;
+    const double t1_ = cos(q[0]);
+    const double t2_ = sin(q[0]);
+    const double t3_ = p->gravity[0]*t1_ + p->gravity[1]*t2_;
+    const double t4_ = t0_*t3_;
+    const double t5_ = p->l1*p->m1;
+    const double t6_ = t3_*t5_;
+    const double t7_ = p->m2*t3_;
+    const double t8_ = q[1]*t7_;
+    const double t9_ = -t4_ + t6_ + t8_;
+    const double t10_ = -p->gravity[0]*t2_ + p->gravity[1]*t1_;
+    const double t11_ = p->m2*t10_;
+    g[0] = -t9_;
+    g[1] = t11_;
 }
 
 void polar_gravity_torques_batch(const polar_params *p, long n, const double *q, double *g)
@@ -131,14 +197,16 @@ void polar_forward_kinematics(const polar_params *p, const double *q, double *T)
     (void)p;
     const double t0_ = cos(q[0]);
     const double t1_ = sin(q[0]);
+    const double t2_ = q[1]*t1_;
+    const double t3_ = q[1]*t0_;
     T[0] = t0_;
     T[1] = 0;
     T[2] = t1_;
-    T[3] = q[1]*t1_;
+    T[3] = t2_;
     T[4] = t1_;
     T[5] = 0;
     T[6] = -t0_;
-    T[7] = -q[1]*t0_;
+    T[7] = -t3_;
     T[8] = 0;
     T[9] = 1;
     T[10] = 0;
@@ -162,10 +230,12 @@ void polar_jacobian(const polar_params *p, const double *q, double *J)
 {
     (void)p;
     const double t0_ = cos(q[0]);
-    const double t1_ = sin(q[0]);
-    J[0] = q[1]*t0_;
-    J[1] = t1_;
-    J[2] = q[1]*t1_;
+    const double t1_ = q[1]*t0_;
+    const double t2_ = sin(q[0]);
+    const double t3_ = q[1]*t2_;
+    J[0] = t1_;
+    J[1] = t2_;
+    J[2] = t3_;
     J[3] = -t0_;
     J[4] = 0;
     J[5] = 0;
@@ -201,12 +271,13 @@ int polar_forward_dynamics(const polar_params *p, const double *q, const double 
     polar_mass_matrix(p, q, L);
     polar_inverse_dynamics(p, q, qd, zero, bias); /* phi + g */
     for (j = 0; j < n; ++j) {
-        double d = L[j * n + j];
+        const double bjj = L[j * n + j];
+        double d = bjj;
         for (k = 0; k < j; ++k) {
             d -= L[j * n + k] * L[j * n + k];
         }
-        if (!(d > 0.0)) {
-            return -1; /* B is not positive definite (or NaN) */
+        if (!(d > 1e-13 * bjj)) {
+            return -1; /* B is not positive definite to working precision (or NaN) */
         }
         d = sqrt(d);
         L[j * n + j] = d;

@@ -11,11 +11,11 @@
  *
  * Operation counts (adds, mults, divs, trig calls of the generated code):
  *   function            adds  mults  divs  trig  other  total
- *   inverse_dynamics      13     19     0     2      0     34
- *   mass_matrix            4      4     0     0      0      8
- *   coriolis_matrix        2      9     0     0      0     11
- *   velocity_torques       2      8     0     0      0     10
- *   gravity_torques        4      9     0     2      0     15
+ *   inverse_dynamics      14     25     0     2      0     41
+ *   mass_matrix            5      9     0     0      0     14
+ *   coriolis_matrix        5     17     0     0      0     22
+ *   velocity_torques       2     11     0     0      0     13
+ *   gravity_torques        4     11     0     2      0     17
  *   forward_kinematics     0      2     0     2      0      4
  *   jacobian               0      2     0     2      0      4
  */

@@ -12,11 +12,11 @@ may also be an array of shape (N,) to vary it across a batch of N states.
 
 Operation counts (adds, mults, divs, trig calls of the generated code):
     function            adds  mults  divs  trig  other  total
-    inverse_dynamics      13     19     0     2      0     34
-    mass_matrix            4      4     0     0      0      8
-    coriolis_matrix        2      9     0     0      0     11
-    velocity_torques       2      8     0     0      0     10
-    gravity_torques        4      9     0     2      0     15
+    inverse_dynamics      14     25     0     2      0     41
+    mass_matrix            5      9     0     0      0     14
+    coriolis_matrix        5     17     0     0      0     22
+    velocity_torques       2     11     0     0      0     13
+    gravity_torques        4     11     0     2      0     17
     forward_kinematics     0      2     0     2      0      4
     jacobian               0      2     0     2      0      4
 """
@@ -39,11 +39,11 @@ DEFAULT_PARAMS = {
     "gravity": (0.0, -9.81, 0.0),
 }
 OPERATION_COUNTS = {
-    "inverse_dynamics": {'adds': 13, 'mults': 19, 'divs': 0, 'trig': 2, 'other': 0, 'total': 34},
-    "mass_matrix": {'adds': 4, 'mults': 4, 'divs': 0, 'trig': 0, 'other': 0, 'total': 8},
-    "coriolis_matrix": {'adds': 2, 'mults': 9, 'divs': 0, 'trig': 0, 'other': 0, 'total': 11},
-    "velocity_torques": {'adds': 2, 'mults': 8, 'divs': 0, 'trig': 0, 'other': 0, 'total': 10},
-    "gravity_torques": {'adds': 4, 'mults': 9, 'divs': 0, 'trig': 2, 'other': 0, 'total': 15},
+    "inverse_dynamics": {'adds': 14, 'mults': 25, 'divs': 0, 'trig': 2, 'other': 0, 'total': 41},
+    "mass_matrix": {'adds': 5, 'mults': 9, 'divs': 0, 'trig': 0, 'other': 0, 'total': 14},
+    "coriolis_matrix": {'adds': 5, 'mults': 17, 'divs': 0, 'trig': 0, 'other': 0, 'total': 22},
+    "velocity_torques": {'adds': 2, 'mults': 11, 'divs': 0, 'trig': 0, 'other': 0, 'total': 13},
+    "gravity_torques": {'adds': 4, 'mults': 11, 'divs': 0, 'trig': 2, 'other': 0, 'total': 17},
     "forward_kinematics": {'adds': 0, 'mults': 2, 'divs': 0, 'trig': 2, 'other': 0, 'total': 4},
     "jacobian": {'adds': 0, 'mults': 2, 'divs': 0, 'trig': 2, 'other': 0, 'total': 4},
 }
@@ -91,13 +91,38 @@ def inverse_dynamics(q, qd, qdd, params=None):
     c_I2yy = numpy.asarray(p["I2yy"], dtype=float)
     gravity_0 = numpy.asarray(p["gravity"][0], dtype=float)
     gravity_1 = numpy.asarray(p["gravity"][1], dtype=float)
-    t0_ = numpy.cos(q_0)
-    t1_ = numpy.sin(q_0)
-    t2_ = gravity_0*t0_ + gravity_1*t1_
-    t3_ = qd_0**2
+    t0_ = c_I1yy + c_l1**2*c_m1
+    t1_ = t0_*qdd_0
+    t2_ = c_l1*c_m1
+    t3_ = numpy.cos(q_0)
+    t4_ = numpy.sin(q_0)
+    t5_ = gravity_0*t3_ + gravity_1*t4_
+    t6_ = t2_*t5_
+    t7_ = c_I2yy + c_l2**2*c_m2
+    t8_ = t7_*qdd_0
+    t9_ = q_1*qdd_0
+    t10_ = 2*qd_1
+    t11_ = t10_*qd_0
+    t12_ = t11_ - t5_ + t9_
+    t13_ = c_l2*c_m2
+    t14_ = t12_*t13_
+    t15_ = -t14_ + t8_
+    t16_ = c_m2*t12_
+    t17_ = t13_*qdd_0
+    t18_ = t16_ - t17_
+    t19_ = q_1*t18_
+    t20_ = t15_ + t19_ + t1_ - t6_
+    t21_ = q_1*qd_0
+    t22_ = t21_*qd_0
+    t23_ = -gravity_0*t4_ + gravity_1*t3_
+    t24_ = qdd_1 - t22_ + t23_
+    t25_ = c_m2*t24_
+    t26_ = t13_*qd_0
+    t27_ = t26_*qd_0
+    t28_ = t25_ + t27_
     tau = numpy.empty(batch + (2,))
-    tau[..., 0] = c_I1yy*qdd_0 + c_I2yy*qdd_0 + c_l1*c_m1*(c_l1*qdd_0 - t2_) + c_m2*(q_1 - c_l2)*(q_1*qdd_0 + 2*qd_1*qd_0 - c_l2*qdd_0 - t2_)
-    tau[..., 1] = c_m2*(-q_1*t3_ + qdd_1 - gravity_0*t1_ + gravity_1*t0_ + c_l2*t3_)
+    tau[..., 0] = t20_
+    tau[..., 1] = t28_
     return tau
 
 
@@ -112,8 +137,12 @@ def mass_matrix(q, params=None):
     c_m2 = numpy.asarray(p["m2"], dtype=float)
     c_I1yy = numpy.asarray(p["I1yy"], dtype=float)
     c_I2yy = numpy.asarray(p["I2yy"], dtype=float)
+    t0_ = c_l2*c_m2
+    t1_ = c_I2yy + c_l2**2*c_m2
+    t2_ = c_I1yy + c_l1**2*c_m1
+    t3_ = q_1**2*c_m2 - 2*q_1*t0_ + t1_ + t2_
     B = numpy.empty(batch + (2, 2))
-    B[..., 0, 0] = c_I1yy + c_I2yy + c_l1**2*c_m1 + c_m2*(q_1 - c_l2)**2
+    B[..., 0, 0] = t3_
     B[..., 0, 1] = 0
     B[..., 1, 0] = 0
     B[..., 1, 1] = c_m2
@@ -129,11 +158,27 @@ def coriolis_matrix(q, qd, params=None):
     qd_1 = qd[..., 1]
     c_l2 = numpy.asarray(p["l2"], dtype=float)
     c_m2 = numpy.asarray(p["m2"], dtype=float)
-    t0_ = c_m2*(q_1 - c_l2)
+    t0_ = 2*qd_1
+    t1_ = c_l2*c_m2
+    t2_ = t0_*t1_
+    t3_ = c_m2*t0_
+    t4_ = q_1*t3_
+    t5_ = t2_ - t4_
+    t6_ = 2*qd_0
+    t7_ = t1_*t6_
+    t8_ = c_m2*t6_
+    t9_ = q_1*t8_
+    t10_ = t7_ - t9_
+    t11_ = q_1*qd_0
+    t12_ = q_1*qd_0 + t11_
+    t13_ = c_m2*t12_
+    t14_ = t1_*qd_0
+    t15_ = t14_ + t1_*qd_0
+    t16_ = t13_ - t15_
     C = numpy.empty(batch + (2, 2))
-    C[..., 0, 0] = qd_1*t0_
-    C[..., 0, 1] = t0_*qd_0
-    C[..., 1, 0] = (1/2)*c_m2*(-2*q_1*qd_0 + 2*c_l2*qd_0)
+    C[..., 0, 0] = -1/2*t5_
+    C[..., 0, 1] = -1/2*t10_
+    C[..., 1, 0] = -1/2*t16_
     C[..., 1, 1] = 0
     return C
 
@@ -147,10 +192,22 @@ def velocity_torques(q, qd, params=None):
     qd_1 = qd[..., 1]
     c_l2 = numpy.asarray(p["l2"], dtype=float)
     c_m2 = numpy.asarray(p["m2"], dtype=float)
-    t0_ = qd_0**2
+    t0_ = 2*qd_1
+    t1_ = t0_*qd_0
+    t2_ = c_l2*c_m2
+    t3_ = t1_*t2_
+    t4_ = c_m2*t1_
+    t5_ = q_1*t4_
+    t6_ = t3_ - t5_
+    t7_ = q_1*qd_0
+    t8_ = t7_*qd_0
+    t9_ = c_m2*t8_
+    t10_ = t2_*qd_0
+    t11_ = t10_*qd_0
+    t12_ = -t11_ + t9_
     phi = numpy.empty(batch + (2,))
-    phi[..., 0] = 2*qd_1*c_m2*qd_0*(q_1 - c_l2)
-    phi[..., 1] = c_m2*(-q_1*t0_ + c_l2*t0_)
+    phi[..., 0] = -t6_
+    phi[..., 1] = -t12_
     return phi
 
 
@@ -166,12 +223,21 @@ def gravity_torques(q, params=None):
     c_m2 = numpy.asarray(p["m2"], dtype=float)
     gravity_0 = numpy.asarray(p["gravity"][0], dtype=float)
     gravity_1 = numpy.asarray(p["gravity"][1], dtype=float)
-    t0_ = numpy.cos(q_0)
-    t1_ = numpy.sin(q_0)
-    t2_ = -gravity_0*t0_ - gravity_1*t1_
+    t0_ = c_l2*c_m2
+    t1_ = numpy.cos(q_0)
+    t2_ = numpy.sin(q_0)
+    t3_ = gravity_0*t1_ + gravity_1*t2_
+    t4_ = t0_*t3_
+    t5_ = c_l1*c_m1
+    t6_ = t3_*t5_
+    t7_ = c_m2*t3_
+    t8_ = q_1*t7_
+    t9_ = -t4_ + t6_ + t8_
+    t10_ = -gravity_0*t2_ + gravity_1*t1_
+    t11_ = c_m2*t10_
     g = numpy.empty(batch + (2,))
-    g[..., 0] = c_l1*c_m1*t2_ + c_m2*t2_*(q_1 - c_l2)
-    g[..., 1] = c_m2*(-gravity_0*t1_ + gravity_1*t0_)
+    g[..., 0] = -t9_
+    g[..., 1] = t11_
     return g
 
 
@@ -183,15 +249,17 @@ def forward_kinematics(q, params=None):
     q_1 = q[..., 1]
     t0_ = numpy.cos(q_0)
     t1_ = numpy.sin(q_0)
+    t2_ = q_1*t1_
+    t3_ = q_1*t0_
     T = numpy.empty(batch + (4, 4))
     T[..., 0, 0] = t0_
     T[..., 0, 1] = 0
     T[..., 0, 2] = t1_
-    T[..., 0, 3] = q_1*t1_
+    T[..., 0, 3] = t2_
     T[..., 1, 0] = t1_
     T[..., 1, 1] = 0
     T[..., 1, 2] = -t0_
-    T[..., 1, 3] = -q_1*t0_
+    T[..., 1, 3] = -t3_
     T[..., 2, 0] = 0
     T[..., 2, 1] = 1
     T[..., 2, 2] = 0
@@ -210,11 +278,13 @@ def jacobian(q, params=None):
     q_0 = q[..., 0]
     q_1 = q[..., 1]
     t0_ = numpy.cos(q_0)
-    t1_ = numpy.sin(q_0)
+    t1_ = q_1*t0_
+    t2_ = numpy.sin(q_0)
+    t3_ = q_1*t2_
     J = numpy.empty(batch + (6, 2))
-    J[..., 0, 0] = q_1*t0_
-    J[..., 0, 1] = t1_
-    J[..., 1, 0] = q_1*t1_
+    J[..., 0, 0] = t1_
+    J[..., 0, 1] = t2_
+    J[..., 1, 0] = t3_
     J[..., 1, 1] = -t0_
     J[..., 2, 0] = 0
     J[..., 2, 1] = 0

@@ -1,0 +1,561 @@
+"""Straight-line dynamics: the recursions recorded as one temporary per link quantity.
+
+The symbolic recursions of :mod:`dhdyn.dynamics.newton_euler` build each link's quantities
+from its parent's. Run on plain sympy expressions, every torque becomes one expression tree
+holding the whole chain: fine for the six joints of a textbook arm, but the trees (and the time
+to simplify, differentiate or CSE them) grow much faster than the joints. Here the same
+recursions run on :class:`RecordingOps`, which names the result of every operation (each
+link's rotation, angular velocity and acceleration, linear acceleration, force, moment) as a
+temporary of a :class:`Program`: each definition is a few operations on earlier temporaries,
+identical definitions are shared (hash-consing), and numbers fold where they are made (a zero
+DH angle drops its terms). The cost of the code is then linear in the joints for tau, g and
+phi, and quadratic for the mass matrix (a composite-rigid-body pass, :func:`mass_matrix_program`)
+and the Coriolis matrix (one forward-mode derivative pass per coordinate).
+
+A :class:`Program` is a DAG; :meth:`Program.expand` rebuilds ordinary sympy expressions from it
+(shared subexpressions stay shared as Python objects), which is what ``robot.symbolic()`` returns.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import sympy as sp
+from sympy.core.parameters import distribute
+
+from dhdyn.errors import DhdynError
+from dhdyn.dynamics.newton_euler import forward_recursion
+from dhdyn.kinematics.dh import joint_axis, row_origin_in_own_frame, row_transform
+from dhdyn.model.inertial import parameters_from_inertial
+from dhdyn.model.parameters import symbolic_base_tool, symbolic_parameters
+from dhdyn.model.robot_model import Convention, JointType, RobotModel
+from dhdyn.ops import Dual, DualSympyOps, DualVector, SympyOps
+
+MAX_TEMPORARIES = 2_000_000
+"""A derivation that would record more temporaries than this stops with a clear error
+(each takes about 1 kB of memory in sympy): see :func:`estimate_temporaries`."""
+
+
+class Program:
+    """Straight-line code under construction: ``assignments`` in order, each a small sympy
+    expression of inputs and earlier temporaries; equal expressions get one temporary."""
+
+    def __init__(self, limit: int = MAX_TEMPORARIES):
+        self.assignments: dict[sp.Symbol, sp.Expr] = {}
+        self._memo: dict[sp.Expr, sp.Symbol] = {}
+        self._names = (sp.Dummy(f"w{k}") for k in itertools.count())
+        self.limit = limit
+
+    def bind(self, expr) -> sp.Expr:
+        """A temporary holding ``expr`` (``expr`` itself when it is a number, a symbol or a
+        negated symbol: naming those saves nothing)."""
+        expr = sp.sympify(expr)
+        if expr.is_Atom or (
+            expr.is_Mul and len(expr.args) == 2 and expr.args[0] == -1 and expr.args[1].is_Atom
+        ):
+            return expr
+        sym = self._memo.get(expr)
+        if sym is None and (expr.is_Add or expr.is_Mul) and expr.could_extract_minus_sign():
+            # -(a + b) and a + b share one temporary: a sign is free where it is used
+            with distribute(True):
+                negated = -expr
+            if not negated.could_extract_minus_sign():
+                return -self.bind(negated)
+        if sym is None:
+            if len(self.assignments) >= self.limit:
+                raise DhdynError(
+                    f"the derivation needs more than {self.limit} temporaries; it would not fit "
+                    "in memory (derive fewer functions, or substitute the constants)"
+                )
+            sym = next(self._names)
+            self._memo[expr] = sym
+            self.assignments[sym] = expr
+        return sym
+
+    def bind_matrix(self, m: sp.MatrixBase) -> sp.Matrix:
+        return sp.Matrix(m.rows, m.cols, [self.bind(e) for e in m])
+
+    def expand(self, exprs: Sequence[sp.Expr]) -> list[sp.Expr]:
+        """``exprs`` with every temporary replaced by its definition, recursively."""
+        needed = set()
+        stack = [s for e in exprs for s in sp.sympify(e).free_symbols if s in self.assignments]
+        while stack:
+            s = stack.pop()
+            if s in needed:
+                continue
+            needed.add(s)
+            stack.extend(t for t in self.assignments[s].free_symbols if t in self.assignments)
+        values: dict[sp.Symbol, sp.Expr] = {}
+        for s, e in self.assignments.items():  # definitions come after what they read
+            if s in needed:
+                values[s] = e.xreplace(values)
+        return [sp.sympify(e).xreplace(values) for e in exprs]
+
+
+class RecordingOps(SympyOps):
+    """The sympy ops table with every operand and result named in ``program``: a sum of
+    vectors made between two operations (omega_p + qd z) is computed once, where it is first
+    used, and reused by every later operation."""
+
+    name = "sympy-recording"
+
+    def __init__(self, program: Program):
+        self.program = program
+
+    def _m(self, m):
+        return self.program.bind_matrix(m)
+
+    def sin(self, x):
+        with distribute(True):  # sympy loops on cos(-(a + b)) with distribution off
+            return self.program.bind(sp.sin(x))
+
+    def cos(self, x):
+        with distribute(True):
+            return self.program.bind(sp.cos(x))
+
+    def vector(self, x, y, z):
+        return self._m(sp.Matrix([x, y, z]))
+
+    def matrix(self, rows):
+        return self._m(sp.Matrix(rows))
+
+    def scale(self, s, v):
+        return self._m(self._m(v) * self.program.bind(s))
+
+    def cross(self, a, b):
+        return self._m(self._m(a).cross(self._m(b)))
+
+    def dot(self, a, b):
+        return self.program.bind((self._m(a).T * self._m(b))[0, 0])
+
+    def rotate(self, R, v):
+        return self._m(R * self._m(v))
+
+    def rotate_back(self, R, v):
+        return self._m(R.T * self._m(v))
+
+    def compose(self, R1, R2):
+        return self._m(R1 * R2)
+
+
+class DualRecordingOps(DualSympyOps):
+    """Forward-mode derivative ops (:class:`~dhdyn.ops.DualSympyOps`) recorded in ``program``."""
+
+    name = "sympy-dual-recording"
+
+    def __init__(self, program: Program):
+        self.program = program
+        self._plain = RecordingOps(program)
+
+    def _v(self, d) -> DualVector:
+        b = self.program.bind_matrix
+        d = DualVector.of(d)
+        return DualVector(b(d.value), b(d.tangent))
+
+    def _s(self, x):
+        if isinstance(x, Dual):
+            return Dual(self.program.bind(x.value), self.program.bind(x.tangent))
+        return self.program.bind(x)
+
+    def sin(self, x):
+        return self._plain.sin(x)
+
+    def cos(self, x):
+        return self._plain.cos(x)
+
+    def matrix(self, rows):
+        return self._plain.matrix(rows)
+
+    def compose(self, R1, R2):
+        return self._plain.compose(R1, R2)
+
+    def vector(self, x, y, z):
+        return self._v(DualSympyOps.vector(x, y, z))
+
+    def scale(self, s, v):
+        return self._v(DualSympyOps.scale(self._s(s), self._v(v)))
+
+    def cross(self, a, b):
+        return self._v(DualSympyOps.cross(self._v(a), self._v(b)))
+
+    def dot(self, a, b):
+        return self._s(DualSympyOps.dot(self._v(a), self._v(b)))
+
+    def rotate(self, R, v):
+        return self._v(DualSympyOps.rotate(R, self._v(v)))
+
+    def rotate_back(self, R, v):
+        return self._v(DualSympyOps.rotate_back(R, self._v(v)))
+
+
+# --- the programs of the generated functions -----------------------------------------------
+@dataclass
+class Setup:
+    """What every program of one model starts from."""
+
+    model: RobotModel
+    substitute: bool
+    gravity: sp.Matrix
+    qd: tuple
+    qdd: tuple
+    timings: dict = field(default_factory=dict)
+    progress: Callable[[str], None] | None = None
+
+
+def _coupling(setup: Setup, program: Program, qd=None):
+    """Joint values, J (joints x dof) and (dJ/dt) qd, their entries named in ``program``."""
+    model = setup.model
+    coupling = model.coupling
+    subs = model.constant_values if setup.substitute else {}
+    values = coupling.values.xreplace(subs) if subs else coupling.values
+    J = coupling.J.xreplace(subs) if subs else coupling.J
+    rates = dict(zip(coupling.qd, setup.qd if qd is None else qd, strict=True))
+    Jdot_qd = coupling.Jdot_qd.xreplace(rates)
+    Jdot_qd = Jdot_qd.xreplace(subs) if subs else Jdot_qd
+    with distribute(True):
+        values = program.bind_matrix(values)
+        J = program.bind_matrix(J)
+    return values, J, program.bind_matrix(Jdot_qd)
+
+
+def _project(program: Program, J: sp.Matrix, tau_joint) -> list[sp.Expr]:
+    """J^T tau_joint, entry by entry (a coupling J of ones and zeros costs nothing)."""
+    out = []
+    for k in range(J.cols):
+        out.append(sp.Add(*(J[i, k] * tau_joint[i] for i in range(J.rows) if J[i, k] != 0)))
+    return out
+
+
+@dataclass(frozen=True)
+class BodyParameters:
+    """The inertia of one row's link about its reference point Q, in its own frame.
+
+    Q is origin i-1 (on the joint axis) for a revolute or fixed row of standard DH, whose
+    vector r_i from origin i-1 to origin i is constant in frame i; else origin i.
+    """
+
+    mass: sp.Expr
+    first_moment: sp.Matrix  # m (COM - Q)
+    inertia: sp.Matrix  # rotational inertia about Q
+    at_parent_origin: bool
+
+
+def _row_axis(row, R, convention, ops):
+    return ops.vector(0, 0, 1) if row.origin is not None else joint_axis(R, convention, ops)
+
+
+def body_parameters(model: RobotModel, program: Program, substitute: bool):
+    """Per row: the row's parameters and its :class:`BodyParameters` (named in ``program``:
+    with symbolic constants these temporaries read only constants), from the standard
+    parameters of :func:`dhdyn.model.inertial.parameters_from_inertial` about Q."""
+    params = symbolic_parameters(model, substitute=substitute)
+    plain = SympyOps()
+    out = []
+    for joint, row in zip(model.joints, params, strict=True):
+        at_parent = model.convention is Convention.STANDARD and joint.type is not (
+            JointType.PRISMATIC
+        )
+        s = row.com
+        if at_parent:  # the centre of mass seen from origin i-1: r_i + c
+            R, p = row_transform(row, sp.Integer(0), model.convention, plain)
+            s = row.com + row_origin_in_own_frame(row, sp.Integer(0), R, p, model.convention, plain)
+        Ic = row.inertia
+        pi = parameters_from_inertial(
+            row.mass, tuple(s), (Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2])
+        )
+        m, hx, hy, hz, xx, yy, zz, xy, xz, yz = (program.bind(v) for v in pi)
+        inertia = sp.Matrix([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+        out.append((row, BodyParameters(m, sp.Matrix([hx, hy, hz]), inertia, at_parent)))
+    return out
+
+
+def rnea(model: RobotModel, bodies, q_joint, qd_joint, qdd_joint, omega0, omegadot0, pdd0, ops):
+    """Joint torques of one recursive Newton-Euler pass in barycentric form.
+
+    The forward recursion is :func:`dhdyn.dynamics.newton_euler.forward_recursion`; the
+    backward one is that of :func:`dhdyn.dynamics.newton_euler.newton_euler` (and checked
+    against it) with each link's inertia about a point Q of its own frame
+    (:class:`BodyParameters`): force f = m a_Q + omegadot x h + omega x (omega x h) and moment
+    about Q n = I_Q omegadot + omega x (I_Q omega) + h x a_Q, plus the children's wrenches
+    carried to Q. With Q on the joint axis, tau_i = z_i . n_i: no centre-of-mass acceleration
+    and no moment arm is computed per call.
+    """
+    n = model.n_joints
+    rows = [row for row, _ in bodies]
+    kin = forward_recursion(
+        model, rows, q_joint, qd_joint, qdd_joint, omega0, omegadot0, pdd0, ops
+    )
+    acc_q = []
+    for i, (joint, (_, body)) in enumerate(zip(model.joints, bodies, strict=True)):
+        if body.at_parent_origin:  # origin i-1, fixed in the parent link
+            a_p = kin.pdd[joint.parent] if joint.parent >= 0 else pdd0
+            acc_q.append(ops.rotate_back(kin.R[i], a_p))
+        else:
+            acc_q.append(kin.pdd[i])
+    f, mu, tau = [None] * n, [None] * n, [None] * n
+    for i in reversed(range(n)):
+        joint = model.joints[i]
+        _, body = bodies[i]
+        w, wd, a_q = kin.omega[i], kin.omegadot[i], acc_q[i]
+        h, inertia = body.first_moment, body.inertia
+        force = ops.scale(body.mass, a_q) + ops.cross(wd, h) + ops.cross(w, ops.cross(w, h))
+        moment = (
+            ops.rotate(inertia, wd) + ops.cross(w, ops.rotate(inertia, w)) + ops.cross(h, a_q)
+        )
+        for k in model.children[i]:
+            fk = ops.rotate(kin.R[k], f[k])
+            force = force + fk
+            moment = moment + ops.rotate(kin.R[k], mu[k])
+            # arm from Q_i to Q_k, in frame i (origin i-1 is at -r_i from origin i)
+            arm = None if bodies[k][1].at_parent_origin else kin.p[k]
+            if body.at_parent_origin:
+                arm = kin.r[i] if arm is None else arm + kin.r[i]
+            if arm is not None:
+                moment = moment + ops.cross(arm, fk)
+        f[i], mu[i] = force, moment
+        if joint.type is JointType.REVOLUTE:
+            tau[i] = ops.dot(kin.axis[i], moment)
+        elif joint.type is JointType.PRISMATIC:
+            tau[i] = ops.dot(kin.axis[i], force)
+        else:
+            tau[i] = 0
+    return tau
+
+
+def inverse_dynamics_program(
+    setup: Setup, qd=None, qdd=None, gravity: bool = True, program: Program | None = None
+) -> tuple[Program, list[sp.Expr]]:
+    """tau = J^T tau_joint of one Newton-Euler pass (qd, qdd default to the rate symbols; a
+    list of zeros drops their terms); returns the program and the dof outputs."""
+    model = setup.model
+    program = program or Program()
+    ops = RecordingOps(program)
+    qd = setup.qd if qd is None else qd
+    qdd = setup.qdd if qdd is None else qdd
+    values, J, Jdot_qd = _coupling(setup, program, qd)
+    qd_joint = program.bind_matrix(J * sp.Matrix(qd))
+    qdd_joint = program.bind_matrix(J * sp.Matrix(qdd) + Jdot_qd)
+    bodies = body_parameters(model, program, setup.substitute)
+    g = setup.gravity if gravity else sp.zeros(3, 1)
+    zero = sp.zeros(3, 1)
+    tau = rnea(model, bodies, list(values), list(qd_joint), list(qdd_joint), zero, zero, -g, ops)
+    return program, _project(program, J, tau)
+
+
+def coriolis_program(setup: Setup) -> tuple[Program, list[sp.Expr]]:
+    """C(q, qd) of the Christoffel symbols, row-major: column j is (1/2) d phi / d qd_j,
+    one forward-mode derivative pass per coordinate (the value parts are shared)."""
+    model = setup.model
+    program = Program()
+    ops = DualRecordingOps(program)
+    values, J, _ = _coupling(setup, program)
+    coupling = model.coupling
+    subs = model.constant_values if setup.substitute else {}
+    rates = dict(zip(coupling.qd, setup.qd, strict=True))
+    bodies = body_parameters(model, program, setup.substitute)
+    qd_joint = program.bind_matrix(J * sp.Matrix(setup.qd))
+    Jdot_qd = coupling.Jdot_qd.xreplace(rates)
+    Jdot_qd = program.bind_matrix(Jdot_qd.xreplace(subs) if subs else Jdot_qd)
+    zero = DualVector(sp.zeros(3, 1))
+    columns = []
+    for j in range(model.dof):
+        dJdot = coupling.Jdot_qd.diff(coupling.qd[j]).xreplace(rates)
+        dJdot = program.bind_matrix(dJdot.xreplace(subs) if subs else dJdot)
+        qdj = [Dual(v, J[i, j]) for i, v in enumerate(qd_joint)]
+        qddj = [Dual(v, dJdot[i]) for i, v in enumerate(Jdot_qd)]
+        tau = rnea(model, bodies, list(values), qdj, qddj, zero, zero, zero, ops)
+        tangent = [t.tangent if isinstance(t, Dual) else 0 for t in tau]
+        columns.append([e / 2 for e in _project(program, J, tangent)])
+        _report(setup, f"C column {j + 1}/{model.dof}", len(program.assignments))
+    dof = model.dof
+    return program, [columns[j][i] for i in range(dof) for j in range(dof)]
+
+
+def mass_matrix_program(setup: Setup) -> tuple[Program, list[sp.Expr]]:
+    """B(q) = J^T B_joint J by the composite-rigid-body algorithm, row-major.
+
+    Every link's inertia is carried as (mass m, first moment h = m c, rotational inertia I)
+    about its frame's origin, in its own frame. Backward pass: the composite inertia of the
+    subtree of row i, the children's rotated into frame i and shifted to origin i (for a body
+    seen from a point B at d from point A: h_B = h_A + m d, I_B = I_A + (2 h_A.d + m d.d) 1
+    - (h_A d^T + d h_A^T) - m d d^T). Then for each moving row j the force and moment its
+    subtree needs for a unit joint acceleration from rest, carried to the base row by row;
+    entry (i, j) is its projection on joint i (Featherstone's CRBA, written in DH frames).
+    """
+    model = setup.model
+    program = Program()
+    ops = RecordingOps(program)
+    bind = program.bind_matrix
+    n = model.n_joints
+    modified = model.convention is Convention.MODIFIED
+    values, J, _ = _coupling(setup, program)
+    params = symbolic_parameters(model, substitute=setup.substitute)
+    R_all, p_all, r_all, z_all = [None] * n, [None] * n, [None] * n, [None] * n
+    for i, row in enumerate(params):
+        R, p = row_transform(row, values[i], model.convention, ops)
+        R_all[i], p_all[i], z_all[i] = R, p, _row_axis(row, R, model.convention, ops)
+        r_all[i] = row_origin_in_own_frame(row, values[i], R, p, model.convention, ops)
+    # composite inertia of each subtree about origin i, in frame i
+    comp: list = [None] * n
+    for i in reversed(range(n)):
+        row = params[i]
+        m = row.mass
+        c = row.com
+        h = bind(c * m)
+        # the link's own inertia about origin i: I_C + m (c.c 1 - c c^T)
+        I_o = bind(row.inertia + m * ((c.T * c)[0, 0] * sp.eye(3) - c * c.T))
+        for k in model.children[i]:
+            mk, hk, Ik = comp[k]
+            R, d = R_all[k], p_all[k]  # origin k in frame i
+            hr = ops.rotate(R, hk)
+            Ir = _rotate_inertia(program, R, Ik)
+            hd = (hr.T * d)[0, 0]
+            I_o = bind(
+                I_o
+                + Ir
+                + (2 * hd + mk * (d.T * d)[0, 0]) * sp.eye(3)
+                - (hr * d.T + d * hr.T)
+                - mk * d * d.T
+            )
+            h = bind(h + hr + d * mk)
+            m = program.bind(m + mk)
+        comp[i] = (m, h, I_o)
+    B = sp.zeros(n, n)
+    for j in range(n):
+        joint = model.joints[j]
+        if joint.type is JointType.FIXED:
+            continue
+        m, h, I_o = comp[j]
+        z = z_all[j]
+        if joint.type is JointType.REVOLUTE:
+            # unit angular acceleration about the axis through point A (origin j for modified
+            # DH, origin j-1 = origin j - r_j for standard): origin j accelerates by z x (o - A)
+            arm = sp.zeros(3, 1) if modified else r_all[j]
+            a = ops.cross(z, arm)
+            f = bind(a * m + z.cross(h))
+            mu = bind(I_o * z + h.cross(a))
+        else:
+            f = bind(z * m)
+            mu = bind(h.cross(z))
+        i = j
+        while i >= 0:
+            # (f, mu): force and moment about origin i, in frame i
+            ji = model.joints[i]
+            if ji.type is JointType.REVOLUTE:
+                axis_point = sp.zeros(3, 1) if modified else -r_all[i]
+                moment = mu - axis_point.cross(f)
+                B[i, j] = program.bind((z_all[i].T * moment)[0, 0])
+            elif ji.type is JointType.PRISMATIC:
+                B[i, j] = program.bind((z_all[i].T * f)[0, 0])
+            parent = ji.parent
+            if parent < 0:
+                break
+            f_up = ops.rotate(R_all[i], f)
+            mu = bind(ops.rotate(R_all[i], mu) + p_all[i].cross(f_up))
+            f = f_up
+            i = parent
+        _report(setup, f"B column {j + 1}/{n}", len(program.assignments))
+    for j in range(n):  # rows i <= j are filled (i on the path from j to the base)
+        for i in range(j):
+            B[j, i] = B[i, j]
+    Bq = J.T * B * J if not _is_identity(J) else B
+    Bq = program.bind_matrix(Bq)
+    for i in range(model.dof):  # exactly symmetric
+        for j in range(i):
+            Bq[j, i] = Bq[i, j]
+    return program, list(Bq)
+
+
+def _rotate_inertia(program: Program, R: sp.Matrix, I: sp.Matrix) -> sp.Matrix:
+    """R I R^T for a symmetric I: R I once, then the six entries of the upper triangle."""
+    M = program.bind_matrix(R * I)
+    out = sp.zeros(3, 3)
+    for i in range(3):
+        for j in range(i, 3):
+            out[i, j] = out[j, i] = program.bind((M[i, :] * R[j, :].T)[0, 0])
+    return out
+
+
+def _is_identity(J: sp.Matrix) -> bool:
+    return J.rows == J.cols and all(
+        J[i, j] == (1 if i == j else 0) for i in range(J.rows) for j in range(J.cols)
+    )
+
+
+def kinematics_program(setup: Setup) -> tuple[Program, list, list]:
+    """Pose (4x4, row-major) and geometric Jacobian (6 x dof, [v; w], row-major) of the tool in
+    the world (the last frame in frame 0 without ``[base]`` and ``[tool]``), with every
+    frame's pose a temporary."""
+    from dhdyn.kinematics.forward import tool_kinematics
+
+    model = setup.model
+    program = Program()
+    ops = RecordingOps(program)
+    values, J, _ = _coupling(setup, program)
+    params = symbolic_parameters(model, substitute=setup.substitute)
+    world = []
+    for i, (joint, row) in enumerate(zip(model.joints, params, strict=True)):
+        R, p = row_transform(row, values[i], model.convention, ops)
+        R, p = program.bind_matrix(R), program.bind_matrix(p)
+        if joint.parent >= 0:
+            Rp, pp = world[joint.parent]
+            R, p = ops.compose(Rp, R), program.bind_matrix(pp + ops.rotate(Rp, p))
+        world.append((R, p))
+    base, tool = symbolic_base_tool(model, substitute=setup.substitute)
+    (R, p), columns = tool_kinematics(model, world, base, tool, ops)
+    T = sp.eye(4)
+    T[:3, :3] = program.bind_matrix(R)
+    T[:3, 3] = program.bind_matrix(p)
+    Jg = sp.zeros(6, model.n_joints)
+    for i, (v, w) in enumerate(columns):
+        Jg[:3, i] = v
+        Jg[3:, i] = w
+    Jq = Jg * J if not _is_identity(J) else Jg
+    return program, list(T), list(Jq)
+
+
+def _report(setup: Setup, what: str, temporaries: int) -> None:
+    if setup.progress is not None:
+        setup.progress(f"{setup.model.name}: {what} ({temporaries} temporaries)")
+
+
+def estimate_temporaries(model: RobotModel, functions: Sequence[str]) -> int:
+    """A rough upper bound on the temporaries the programs of ``functions`` record: about 60
+    per row and pass for tau, g and phi, twice that per coordinate for C, 30 per pair of rows
+    for B (counted on random geometry; zeros and shared definitions only lower it)."""
+    n, dof = model.n_joints, model.dof
+    per = {
+        "inverse_dynamics": 60 * n,
+        "gravity_torques": 60 * n,
+        "velocity_torques": 60 * n,
+        "coriolis_matrix": 120 * n * (dof + 1),
+        "mass_matrix": 30 * n * n + 60 * n,
+        "forward_kinematics": 40 * n,
+        "jacobian": 40 * n,
+    }
+    return sum(per.get(f, 0) for f in functions)
+
+
+def setup_for(
+    model: RobotModel,
+    constants: str = "symbolic",
+    gravity: str = "numeric",
+    progress: Callable[[str], None] | None = None,
+) -> Setup:
+    """The shared inputs of the programs: the rate symbols and gravity (numbers of the model,
+    or the symbols ``gravity_x, gravity_y, gravity_z``)."""
+    from dhdyn.dynamics.symbolic import GRAVITY_SYMBOLS, exact_gravity, rate_symbols
+
+    qd, qdd = rate_symbols(model)
+    g = sp.Matrix(GRAVITY_SYMBOLS) if gravity == "symbolic" else exact_gravity(model)
+    return Setup(model, constants == "numeric", g, qd, qdd, progress=progress)
+
+
+def timed(setup: Setup, key: str, build: Callable[[], tuple]):
+    t0 = time.perf_counter()
+    out = build()
+    setup.timings[key] = time.perf_counter() - t0
+    return out
