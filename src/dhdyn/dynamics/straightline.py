@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 import sympy as sp
 from sympy.core.parameters import distribute
 
-from dhdyn.errors import DhdynError
 from dhdyn.dynamics.newton_euler import forward_recursion
+from dhdyn.errors import DhdynError
 from dhdyn.kinematics.dh import joint_axis, row_origin_in_own_frame, row_transform
 from dhdyn.model.inertial import parameters_from_inertial
 from dhdyn.model.parameters import symbolic_base_tool, symbolic_parameters
@@ -285,9 +285,7 @@ def rnea(model: RobotModel, bodies, q_joint, qd_joint, qdd_joint, omega0, omegad
     """
     n = model.n_joints
     rows = [row for row, _ in bodies]
-    kin = forward_recursion(
-        model, rows, q_joint, qd_joint, qdd_joint, omega0, omegadot0, pdd0, ops
-    )
+    kin = forward_recursion(model, rows, q_joint, qd_joint, qdd_joint, omega0, omegadot0, pdd0, ops)
     acc_q = []
     for i, (joint, (_, body)) in enumerate(zip(model.joints, bodies, strict=True)):
         if body.at_parent_origin:  # origin i-1, fixed in the parent link
@@ -302,9 +300,7 @@ def rnea(model: RobotModel, bodies, q_joint, qd_joint, qdd_joint, omega0, omegad
         w, wd, a_q = kin.omega[i], kin.omegadot[i], acc_q[i]
         h, inertia = body.first_moment, body.inertia
         force = ops.scale(body.mass, a_q) + ops.cross(wd, h) + ops.cross(w, ops.cross(w, h))
-        moment = (
-            ops.rotate(inertia, wd) + ops.cross(w, ops.rotate(inertia, w)) + ops.cross(h, a_q)
-        )
+        moment = ops.rotate(inertia, wd) + ops.cross(w, ops.rotate(inertia, w)) + ops.cross(h, a_q)
         for k in model.children[i]:
             fk = ops.rotate(kin.R[k], f[k])
             force = force + fk
