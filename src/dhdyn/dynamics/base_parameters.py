@@ -264,7 +264,7 @@ def _geometry_constants(model: RobotModel) -> tuple[list[str], list[str]]:
 
 def _trig_monomials(angles, values):
     """Products of degree <= 2 in sin and cos of the angles (cos^2 left out: 1 - sin^2)."""
-    factors = [("1", sp.Integer(1), lambda v: 1.0)]
+    factors = [("1", sp.Integer(1), lambda v: 1.0)]  # v: constant name -> values per sample
     single = []
     for a in angles:
         s = sp.Symbol(a, real=True)
@@ -282,7 +282,7 @@ def _length_monomials(lengths, degree):
     out = []
     for combo in itertools.combinations_with_replacement(lengths, degree):
         expr = sp.Mul(*(sp.Symbol(c, real=True) for c in combo))
-        out.append((expr, lambda v, combo=combo: float(np.prod([v[c] for c in combo]))))
+        out.append((expr, lambda v, combo=combo: np.prod([v[c] for c in combo], axis=0)))
     return out
 
 
@@ -321,6 +321,8 @@ def _readable_coefficients(base: BaseParameters) -> dict[tuple[int, int], sp.Exp
             constants=values,
             exact_constants={**model.exact_constants, **{c: sp.Float(values[c]) for c in values}},
         )
+        # the coupling is in the constants' symbols, the same for every value: derive it once
+        changed.__dict__["coupling"] = model.coupling
         evaluator = NumericRegressor(changed)
         W = stacked_regressor(
             evaluator.regressor,
@@ -335,6 +337,7 @@ def _readable_coefficients(base: BaseParameters) -> dict[tuple[int, int], sp.Exp
         samples.append(values)
         betas.append(beta)
     names = body_parameter_names(model)
+    samples = {c: np.array([v[c] for v in samples]) for c in nominal}
     out: dict[tuple[int, int], sp.Expr] = {}
     trig = _trig_monomials([a for a in angles if a in geometric], None)
     for k, j in entries:
@@ -355,7 +358,8 @@ def _fit(target, samples, lengths, trig, degree):
         for le, lf in _length_monomials(lengths, degree)
         for _, te, tf in trig
     ]
-    A = np.array([[f(v) for _, f in basis] for v in samples])
+    n = len(next(iter(samples.values())))
+    A = np.column_stack([np.broadcast_to(f(samples), (n,)) for _, f in basis])
     weights, *_ = np.linalg.lstsq(A, target, rcond=None)
     scale = max(np.abs(target).max(), 1e-300)
     if np.abs(A @ weights - target).max() > FIT_TOL * scale * 1e3:

@@ -39,7 +39,7 @@ from dhdyn.dynamics.newton_euler import forward_recursion
 from dhdyn.model.inertial import BODY_FIELDS, body_parameters
 from dhdyn.model.parameters import NumericCoupling, numeric_parameters
 from dhdyn.model.robot_model import Convention, JointType, RobotModel
-from dhdyn.ops import NUMPY
+from dhdyn.ops import NUMPY, SympyOps
 
 N_BODY = len(BODY_FIELDS)
 
@@ -208,6 +208,62 @@ class NumericRegressor:
         return Y
 
 
+def _times(a, b):
+    """a * b, with the product skipped when either is a literal 0 (sympy's 0 * x asks whether x
+    is finite, a walk over the whole expression) or 1."""
+    if a.is_Number:
+        return sp.S.Zero if a.is_zero else (b if a == 1 else a * b)
+    if b.is_Number:
+        return sp.S.Zero if b.is_zero else (a if b == 1 else a * b)
+    return a * b
+
+
+def _sum(terms):
+    terms = [t for t in terms if not (t.is_Number and t.is_zero)]
+    return sp.Add(*terms) if terms else sp.S.Zero
+
+
+class SparseSympyOps(SympyOps):
+    """The sympy ops with products by literal zeros and ones skipped.
+
+    The regressor multiplies by unit vectors, unit inertia tensors and rotations with zero
+    entries (alpha = pi/2) many times over; written out entry by entry, that costs nothing,
+    while sympy's matrix products and 0 * x each query the assumptions of large expressions.
+    """
+
+    name = "sympy-sparse"
+
+    @staticmethod
+    def scale(s, v):
+        s = sp.sympify(s)
+        return sp.Matrix([_times(s, x) for x in v])
+
+    @staticmethod
+    def cross(a, b):
+        return sp.Matrix(
+            [
+                _sum([_times(a[1], b[2]), -_times(a[2], b[1])]),
+                _sum([_times(a[2], b[0]), -_times(a[0], b[2])]),
+                _sum([_times(a[0], b[1]), -_times(a[1], b[0])]),
+            ]
+        )
+
+    @staticmethod
+    def dot(a, b):
+        return _sum([_times(a[k], b[k]) for k in range(3)])
+
+    @staticmethod
+    def rotate(R, v):
+        return sp.Matrix([_sum([_times(R[i, k], v[k]) for k in range(3)]) for i in range(3)])
+
+    @staticmethod
+    def rotate_back(R, v):
+        return sp.Matrix([_sum([_times(R[k, i], v[k]) for k in range(3)]) for i in range(3)])
+
+
+SPARSE_SYMPY = SparseSympyOps()
+
+
 def symbolic_regressor(
     model: RobotModel, constants: str = "symbolic", gravity: str = "numeric"
 ) -> tuple[sp.Matrix, sp.Matrix]:
@@ -233,11 +289,21 @@ def symbolic_regressor(
     substitute = constants == "numeric"
     g_in = sp.Matrix(GRAVITY_SYMBOLS) if gravity == "symbolic" else True
     qd, qdd = rate_symbols(model)
-    inputs = symbolic_inputs(model, qd, qdd, gravity=g_in, substitute=substitute)
-    rows = sp.Matrix(regressor_rows(model, *inputs))
+    *inputs, _ = symbolic_inputs(model, qd, qdd, gravity=g_in, substitute=substitute)
+    rows = regressor_rows(model, *inputs, SPARSE_SYMPY)
+    rows = [[sp.sympify(e) for e in row] for row in rows]
     J = model.coupling.J.xreplace(model.constant_values) if substitute else model.coupling.J
-    Y = J.T * rows
+    # Y = J^T Y_rows, entry by entry: J is mostly zeros and ones
+    Y = sp.Matrix(
+        [
+            [
+                _sum([_times(J[i, j], rows[i][c]) for i in range(len(rows))])
+                for c in range(len(rows[0]))
+            ]
+            for j in range(model.dof)
+        ]
+    )
     drive_columns = symbolic_drive_regressor(model, model.q, qd, qdd, substitute)
     if drive_columns is not None:
         Y = Y.row_join(drive_columns)
-    return Y, rows
+    return Y, sp.Matrix(rows)
