@@ -592,6 +592,7 @@ def _programs(model, numeric: bool, functions, progress=None) -> dict:
         "coriolis_matrix": lambda: sl.coriolis_program(setup),
     }
     out = {}
+    drives = _drive_terms(model, numeric, setup)
     # With numeric constants, Number * Add would distribute (2*(x + y) -> 2*x + 2*y), which
     # multiplies the terms of every sum that meets a constant: keep the factored forms.
     with distribute(not numeric):
@@ -604,7 +605,31 @@ def _programs(model, numeric: bool, functions, progress=None) -> dict:
                 out["jacobian"] = (program, J)
             if progress is not None:
                 progress(f"{model.name}: {name} derived")
+    if drives is not None:
+        for name, terms in drives.items():
+            if name in out:
+                program, outputs = out[name]
+                out[name] = (program, [e + t for e, t in zip(outputs, terms, strict=True)])
     return out
+
+
+def _drive_terms(model, numeric: bool, setup) -> dict | None:
+    """What ``[drives]``, ``[transmission]`` and ``[springs]`` add to each function, as in
+    :func:`dhdyn.dynamics.symbolic.symbolic_dynamics`: tau gains rotor inertia, friction and
+    springs, B the reflected rotor inertia, g the springs; phi and C stay rigid-body."""
+    from dhdyn.dynamics.drives import symbolic_drive_terms
+
+    zeros = [sp.Integer(0)] * model.dof
+    full = symbolic_drive_terms(model, model.q, setup.qd, setup.qdd, numeric)
+    if full is None:
+        return None
+    rotor, friction, springs = full
+    B = sp.Matrix(rotor).jacobian(sp.Matrix(setup.qdd))
+    return {
+        "inverse_dynamics": list(rotor + friction + springs),
+        "mass_matrix": list(B),
+        "gravity_torques": list(symbolic_drive_terms(model, model.q, zeros, zeros, numeric)[2]),
+    }
 
 
 def _collect(robot, constants, functions, progress=None) -> CodegenModel:

@@ -1,0 +1,86 @@
+"""The straight-line programs (dhdyn.dynamics.straightline) against the NumPy path.
+
+Every generated function comes from these programs; here they are compiled (the C backend)
+for models that exercise what the shipped golden models do not: trees, modified DH with a
+prismatic row, a nonlinear coupling, fixed rows given by an origin, base and tool, drives.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sympy as sp
+
+import dhdyn
+from dhdyn.codegen.compiled import compile_robot
+from dhdyn.dynamics import straightline as sl
+from dhdyn.errors import DhdynError
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+RTOL = 1e-10
+MODELS = (
+    "puma560-drives",
+    str(DATA / "tree-two-branches.toml"),
+    str(DATA / "spatial-rpr-modified.toml"),
+    str(DATA / "nonlinear-coupling.toml"),
+    str(DATA / "fixed-hub-tree.toml"),
+)
+METHODS = (
+    ("inverse_dynamics", 3),
+    ("mass_matrix", 1),
+    ("coriolis_matrix", 2),
+    ("velocity_torques", 2),
+    ("gravity_torques", 1),
+    ("forward_kinematics", 1),
+    ("jacobian", 1),
+    ("forward_dynamics", 3),
+)
+
+
+@pytest.mark.parametrize("name", MODELS, ids=lambda n: Path(n).stem)
+def test_generated_functions_match_numpy(name, tmp_path):
+    robot = dhdyn.load(name)
+    fast = compile_robot(robot, cache=tmp_path)
+    rng = np.random.default_rng(7)
+    states = rng.uniform(-1.0, 1.0, (3, 4, robot.dof))
+    for method, n_args in METHODS:
+        got = getattr(fast, method)(*states[:n_args])
+        want = getattr(robot, method)(*states[:n_args])
+        scale = max(1.0, float(np.abs(want).max()))
+        np.testing.assert_allclose(got, want, rtol=RTOL, atol=RTOL * scale, err_msg=method)
+
+
+def test_equal_definitions_share_one_temporary_and_signs_are_free():
+    x, y = sp.symbols("x y")
+    program = sl.Program()
+    a = program.bind(x * y + 1)
+    assert program.bind(x * y + 1) is a
+    assert program.bind(-x * y - 1) == -a
+    assert program.bind(x) == x and program.bind(-y) == -y
+    assert len(program.assignments) == 1
+    assert program.expand([a * 2]) == [2 * (x * y + 1)]
+
+
+def test_a_derivation_past_the_limit_says_so():
+    program = sl.Program(limit=3)
+    x = sp.Symbol("x")
+    for k in range(3):
+        program.bind(x + k + 1)
+    with pytest.raises(DhdynError, match="more than 3 temporaries"):
+        program.bind(x + 10)
+
+
+def test_progress_is_reported_per_column():
+    lines = []
+    robot = dhdyn.load("planar-2r")
+    setup = sl.setup_for(robot.model, "numeric", progress=lines.append)
+    sl.mass_matrix_program(setup)
+    sl.coriolis_program(setup)
+    assert [ln.split(": ")[1].split(" (")[0] for ln in lines] == [
+        "B column 1/2",
+        "B column 2/2",
+        "C column 1/2",
+        "C column 2/2",
+    ]
