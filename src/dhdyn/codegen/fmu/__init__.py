@@ -223,6 +223,7 @@ def fmu_source(robot: Robot, sources: Sources, variables, guid: str, max_step: f
     set_params += [f"    m->p.gravity[{k}] = {_c_double(g)};" for k, g in enumerate(robot.gravity)]
     text = TEMPLATE.read_text()
     for marker, value in (
+        ("@SMOOTHING@", coulomb_smoothing_body(robot)),
         ("@PARAM_CASES@", "\n".join(cases)),
         ("@SET_PARAMS@", "\n".join(set_params)),
         ("@N_PARAMS@", str(len(params))),
@@ -234,6 +235,36 @@ def fmu_source(robot: Robot, sources: Sources, variables, guid: str, max_step: f
     ):
         text = text.replace(marker, value)
     return text
+
+
+def coulomb_smoothing_body(robot: Robot) -> str:
+    """C statements adding A^-T Fc (sign(md) - tanh(md / width)) to ``tau`` (constants as
+    struct fields), or ``(void)`` casts for a robot without Coulomb friction."""
+    import sympy as sp
+
+    from dhdyn.codegen.c.printer import CPrinter
+
+    spec = robot.model.drives
+    if spec is None or all(d.coulomb == 0 for d in spec.drives):
+        return "    (void)p;\n    (void)qd;\n    (void)tau;"
+    dof = robot.dof
+    qd = sp.symbols(f"qd0:{dof}", real=True)
+    A = spec.coordinates_from_actuators
+    A_inv = sp.eye(dof) if A == sp.eye(dof) else A.inv()
+    md = A_inv * sp.Matrix(qd)
+    per_actuator = sp.Matrix(
+        [
+            d.coulomb * (sp.sign(md[a]) - sp.tanh(md[a] / d.coulomb_width))
+            for a, d in enumerate(spec.drives)
+        ]
+    )
+    correction = A_inv.T * per_actuator
+    fields = struct_fields(robot)
+    names = {s: f"qd[{k}]" for k, s in enumerate(qd)}
+    names.update({robot.model.constant_symbols[c]: f"p->{f}" for c, f in fields.items()})
+    printer = CPrinter(names)
+    lines = [f"    tau[{k}] += {printer.doprint(e)};" for k, e in enumerate(correction) if e != 0]
+    return "\n".join(["    (void)p;", *lines])
 
 
 def _platform() -> tuple[str, str] | None:

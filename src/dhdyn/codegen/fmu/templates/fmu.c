@@ -63,11 +63,22 @@ static double *real_ptr(Instance *m, fmi2ValueReference vr)
     return param_ptr(m, vr - VR_PARAMS);
 }
 
+/* Coulomb friction smoothed for integration: the generated forward dynamics subtract
+ * A^-T Fc sign(md); adding A^-T Fc (sign(md) - tanh(md / width)), md = A^-1 qd, to tau leaves
+ * tanh in its place (docs/robot-file-drives.md). Empty without drives. */
+static void coulomb_smoothing(const @PREFIX@_params *p, const double *qd, double *tau)
+{
+@SMOOTHING@
+}
+
 /* xdot = f(x, tau); nonzero when the mass matrix is singular */
 static int rhs(Instance *m, const double *x, double *xdot)
 {
+    double tau[DOF > 0 ? DOF : 1];
+    memcpy(tau, m->tau, sizeof tau);
+    coulomb_smoothing(&m->p, x + DOF, tau);
     memcpy(xdot, x + DOF, DOF * sizeof(double));
-    return @PREFIX@_forward_dynamics(&m->p, x, x + DOF, m->tau, xdot + DOF);
+    return @PREFIX@_forward_dynamics(&m->p, x, x + DOF, tau, xdot + DOF);
 }
 
 static int update_derivatives(Instance *m)
