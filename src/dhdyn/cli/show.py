@@ -67,6 +67,8 @@ def run(args) -> int:
             f"\nremote centre of motion: the axis of {names[model.rcm.joint]} "
             f"passes through {model.rcm.point}"
         )
+    if model.drives is not None:
+        _print_drives(model)
     print(f"\nconstants ({len(model.constants)}):")
     print(table(["name", "value"], [(k, f"{v:.6g}") for k, v in model.constants.items()], "lr"))
     print(f"\ngravity: {model.gravity} m/s^2")
@@ -77,3 +79,27 @@ def run(args) -> int:
         plot_arm(robot, q, args.plot)
         print(f"\ndrawing written to {args.plot}")
     return 0
+
+
+def _print_drives(model) -> None:
+    """The transmission, drives and springs (docs/robot-file-drives.md)."""
+    spec = model.drives
+    if spec.has_transmission:
+        A = spec.coordinates_from_actuators
+        print("\ntransmission q = A m (rows: coordinates, columns: actuators):")
+        rows = [
+            (c, *(_text(A[i, j]) for j in range(model.dof)))
+            for i, c in enumerate(model.coordinates)
+        ]
+        print(table(["", *spec.actuators], rows))
+    fields = ("rotor_inertia", "viscous", "coulomb", "offset")
+    rows = [(d.name, *(_text(getattr(d, f)) for f in fields)) for d in spec.drives]
+    print("\ndrives (actuator side; Coulomb times sign(md)):")
+    print(table(["actuator", *fields], rows))
+    if spec.springs:
+        rows = [
+            (model.coordinates[s.coordinate], _text(s.stiffness), _text(s.rest))
+            for s in spec.springs
+        ]
+        print("\nsprings (stiffness * (q - rest)):")
+        print(table(["coordinate", "stiffness", "rest"], rows))

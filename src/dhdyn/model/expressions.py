@@ -33,6 +33,7 @@ FUNCTIONS = {
     "atan2": sp.atan2,
     "sqrt": sp.sqrt,
     "exp": sp.exp,
+    "sign": sp.sign,  # Coulomb friction in derivations written back (model.json)
 }
 _ARITY = {name: 2 if name == "atan2" else 1 for name in FUNCTIONS}
 BUILTIN_NAMES = {"pi": sp.pi}

@@ -172,6 +172,8 @@ def derive(
     # display forms are built from the simplified parts instead of simplifying larger trees.
     matrices["phi"] = (matrices["C"] * dyn.qd).applyfunc(lambda e: display_form(e, budget))
     matrices["tau"] = matrices["B"] * dyn.qdd + matrices["phi"] + matrices["g"]
+    if dyn.friction is not None:  # drives: tau = B qdd + phi + g + friction (sign(md) terms)
+        matrices["tau"] += dyn.friction
     matrices = {k: matrices[k] for k in ("q_joint", "J", "T", *QUANTITIES)}
 
     operations = timed(

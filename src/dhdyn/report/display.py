@@ -244,7 +244,7 @@ class _RobotFilePrinter(StrPrinter):
 
 # the node types of the language (sqrt is a Pow); Abs is written as sqrt(x**2)
 _WRITABLE = (sp.Symbol, sp.Rational, sp.Float, sp.Add, sp.Mul, sp.Pow, sp.Abs, sp.exp, sp.atan2)
-_WRITABLE += (sp.sin, sp.cos, sp.tan, sp.asin, sp.acos, sp.atan)
+_WRITABLE += (sp.sin, sp.cos, sp.tan, sp.asin, sp.acos, sp.atan, sp.sign)
 
 
 def _check_writable(expr: sp.Expr) -> None:

@@ -15,7 +15,7 @@ Layout (``"format": "dhdyn-derivation/1"``)::
     }
 
 Every expression is infix text in the robot-file language (numbers, the listed symbols, earlier
-subexpressions, ``pi``, ``+ - * / **`` and ``sin cos tan asin acos atan atan2 sqrt exp``).
+subexpressions, ``pi``, ``+ - * / **`` and ``sin cos tan asin acos atan atan2 sqrt exp sign``).
 :func:`load_json` reads it with :func:`dhdyn.model.expressions.parse_expression`, which builds
 sympy expressions from a whitelist of syntax nodes: a file from elsewhere can never run code.
 """
