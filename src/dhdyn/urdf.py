@@ -88,12 +88,17 @@ class Urdf:
         The mimic joints, by name.
     notes : tuple of str
         The defaults written where the robot file gives none, one ``"<joint>: <what>"`` each.
+    armature : tuple of float or None
+        The reflected rotor inertia of each coordinate (``robot.coordinates`` order) for
+        Pinocchio's ``model.armature``, which URDF cannot carry; None without drives or with
+        a coupled transmission (see :func:`drive_terms`).
     """
 
     text: str
     coordinate_joints: tuple[str, ...]
     mimics: dict[str, Mimic]
     notes: tuple[str, ...]
+    armature: tuple[float, ...] | None = None
 
     def write(self, path) -> None:
         """Write the document to ``path`` (UTF-8)."""
@@ -183,6 +188,10 @@ def urdf_from_robot(robot) -> Urdf:
     else:
         lines.append('  <link name="base"/>')
     mimics: dict[str, Mimic] = {}
+    drive_info = drive_terms(robot)
+    if drive_info is not None and drive_info["coupled"]:
+        lines.append(f"  {_comment_line(_coupled_text(robot, drive_info))}")
+        notes.append(f"transmission: {_coupled_text(robot, drive_info)}")
     for i, (joint, row, motion) in enumerate(zip(model.joints, params, motions, strict=True)):
         parent = "base" if joint.parent < 0 else f"{model.joints[joint.parent].name}_frame"
         before, after, axis_sign = _split_row(model.convention, row, joint.type, motion, drivers, i)
@@ -212,6 +221,8 @@ def urdf_from_robot(robot) -> Urdf:
                 f"    <mimic joint={quoteattr(mimic.joint)} multiplier={_q(mimic.multiplier)} "
                 f"offset={_q(mimic.offset)}/>"
             )
+        if drive_info is not None and motion is not None and drivers[motion.coordinate] == i:
+            lines += _drive_lines(drive_info, motion.coordinate)
         lines.append("  </joint>")
         lines.append(f'  <joint name="{joint.name}_frame_joint" type="fixed">')
         lines.append(f"    <parent link={quoteattr(link)}/>")
@@ -223,7 +234,10 @@ def urdf_from_robot(robot) -> Urdf:
         lines += _fixed_link(last, "tool", _homogeneous(*tool), "tool_joint")[1:]
     lines.append("</robot>")
     coordinate_joints = tuple(model.joints[d].name for d in drivers)
-    return Urdf("\n".join(lines) + "\n", coordinate_joints, mimics, tuple(notes))
+    armature = None
+    if drive_info is not None and not drive_info["coupled"]:
+        armature = tuple(float(x) for x in drive_info["armature"])
+    return Urdf("\n".join(lines) + "\n", coordinate_joints, mimics, tuple(notes), armature)
 
 
 def _drivers(model: RobotModel, motions) -> list[int]:
@@ -400,3 +414,60 @@ def _vec(values) -> str:
 
 def _comment(text: str) -> str:
     return str(text).replace("--", "- -")
+
+
+# --- drives (docs/robot-file-drives.md, "URDF") -------------------------------------------------
+def drive_terms(robot) -> dict | None:
+    """The drives on the coordinate side, as URDF can say them, or None without drives.
+
+    With a diagonal transmission A (always so without ``[transmission]``), each coordinate k
+    has its own armature Jm/a^2, damping Fv/a^2, Coulomb friction Fc/|a| and offset Fo/a
+    (a = A[k, k]); otherwise ``coupled`` is True and only the matrices exist.
+    """
+    drives = robot._dynamics.drives
+    if drives is None:
+        return None
+    A = drives.A
+    coupled = bool(np.any(np.abs(A - np.diag(np.diag(A))) > 0))
+    a = np.diag(A)
+    return {
+        "coupled": coupled,
+        "armature": drives.rotor_inertia / a**2,
+        "damping": drives.viscous / a**2,
+        "friction": drives.coulomb / np.abs(a),
+        "offset": drives.offset / a,
+        "A": A,
+        "rotor_matrix": drives.rotor_matrix,
+    }
+
+
+def _drive_lines(drive: dict, k: int) -> list[str]:
+    """URDF's <dynamics> (viscous damping, Coulomb friction) and a comment for the rest."""
+    if drive["coupled"]:
+        return []
+    lines = [
+        f"    <dynamics damping={_q(drive['damping'][k])} friction={_q(drive['friction'][k])}/>"
+    ]
+    extra = []
+    if drive["armature"][k]:
+        extra.append(f"armature {_num(drive['armature'][k])} (reflected rotor inertia)")
+    if drive["offset"][k]:
+        extra.append(f"friction offset {_num(drive['offset'][k])}")
+    if extra:
+        text = "dhdyn drive: " + ", ".join(extra) + "; URDF has no tag for these"
+        lines.append(f"    {_comment_line(text)}")
+    return lines
+
+
+def _coupled_text(robot, drive: dict) -> str:
+    rows = "; ".join(" ".join(_num(x) for x in row) for row in drive["A"])
+    rotor = "; ".join(" ".join(_num(x) for x in row) for row in drive["rotor_matrix"])
+    return (
+        f"coupled transmission q = A m, A = [{rows}] (rows {', '.join(robot.coordinates)}): "
+        "URDF cannot write it, so no armature, damping or friction is written; the reflected "
+        f"rotor inertia on the coordinates is [{rotor}]"
+    )
+
+
+def _comment_line(text: str) -> str:
+    return f"<!-- {_comment(text)} -->"
