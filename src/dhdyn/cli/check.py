@@ -144,7 +144,13 @@ def run(args) -> int:
     return 1 if failed else 0
 
 
+# The sweep has per_axis**dof points: fewer per axis for many coordinates (9 for 3, 4 for 7).
+_GRID_MAX = 50_000
+
+
 def _grid(robot, per_axis: int) -> np.ndarray:
+    while per_axis > 1 and per_axis**robot.dof > _GRID_MAX:
+        per_axis -= 1
     lows, highs = [], []
     for name in robot.coordinates:
         lim = robot.model.limits.get(name)
