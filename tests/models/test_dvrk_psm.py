@@ -11,15 +11,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from oracles.lagrange import LagrangeOracle
-from oracles.pinocchio_dh import full_mass_matrix, pinocchio_from_dh
+from model_checks import assert_matches_lagrange, assert_matches_pinocchio, configurations
 
 import dhdyn
 from dhdyn.kinematics.rcm import rcm_error, symbolic_rcm_residual
 
 FK_TOL = 1e-12
 RCM_TOL = 1e-12
-DYN_TOL = 1e-9
 HALF_PI = np.pi / 2
 
 # (alpha, A, theta, D, type, offset) of PSM.json and LARGE_NEEDLE_DRIVER_400006.json
@@ -62,14 +60,6 @@ def dvrk_tool_pose(q):
 @pytest.fixture(scope="module")
 def robot():
     return dhdyn.load("dvrk-psm")
-
-
-def configurations(robot, rng, n, widen=1.0):
-    lim = robot.model.limits
-    low = np.array([lim[c].lower for c in robot.coordinates])
-    high = np.array([lim[c].upper for c in robot.coordinates])
-    mid, half = (low + high) / 2, (high - low) / 2
-    return rng.uniform(mid - widen * half, mid + widen * half, size=(n, robot.dof))
 
 
 def test_tool_pose_is_the_product_of_the_published_rows(robot, rng):
@@ -122,32 +112,9 @@ def test_bars_turn_by_plus_or_minus_pitch(robot, rng):
 
 
 def test_dynamics_equal_the_lagrangian_oracle(robot, rng):
-    oracle = LagrangeOracle(robot.model)
-    for _ in range(3):
-        q = configurations(robot, rng, 1)[0]
-        qd, qdd = rng.uniform(-1.5, 1.5, (2, robot.dof))
-        np.testing.assert_allclose(
-            robot.inverse_dynamics(q, qd, qdd), oracle.inverse_dynamics(q, qd, qdd), atol=DYN_TOL
-        )
-    np.testing.assert_allclose(robot.mass_matrix(q), oracle.mass_matrix(q), atol=DYN_TOL)
+    assert_matches_lagrange(robot, rng)
 
 
 def test_dynamics_equal_pinocchio(robot, rng):
-    pin = pytest.importorskip("pinocchio")
-    pm, moving = pinocchio_from_dh(robot.model)
-    data = pm.createData()
-    for _ in range(5):
-        q = configurations(robot, rng, 1)[0]
-        qd, qdd = rng.uniform(-1.5, 1.5, (2, robot.dof))
-        J = robot.coupling_jacobian(q)[moving]
-        qj = robot.joint_values(q)[moving]
-        tau = pin.rnea(pm, data, qj, J @ qd, J @ qdd)
-        np.testing.assert_allclose(robot.inverse_dynamics(q, qd, qdd), J.T @ tau, atol=DYN_TOL)
-        np.testing.assert_allclose(
-            robot.mass_matrix(q), J.T @ full_mass_matrix(pm, qj) @ J, atol=DYN_TOL
-        )
-        np.testing.assert_allclose(
-            robot.gravity_torques(q),
-            J.T @ pin.computeGeneralizedGravity(pm, data, qj),
-            atol=DYN_TOL,
-        )
+    pytest.importorskip("pinocchio")
+    assert_matches_pinocchio(robot, rng)

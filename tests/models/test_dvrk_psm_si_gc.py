@@ -61,7 +61,9 @@ def static_torques(q7, base_acceleration):
         T = T @ (mdh(alpha, a, theta + qi, d) if kind == "R" else mdh(alpha, a, theta, d + qi))
         frames.append(T)
     weights = [m * np.asarray(base_acceleration) for *_, m, _ in PHYSICAL]
-    centres = [F[:3, :3] @ np.asarray(c) + F[:3, 3] for F, (*_, c) in zip(frames, PHYSICAL)]
+    centres = [
+        F[:3, :3] @ np.asarray(c) + F[:3, 3] for F, (*_, c) in zip(frames, PHYSICAL, strict=True)
+    ]
     tau = np.zeros(7)
     for i, F in enumerate(frames):
         z, o = F[:3, 2], F[:3, 3]
