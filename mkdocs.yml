@@ -10,6 +10,7 @@ theme:
 nav:
   - Home: index.md
   - Robot files: robot-files.md
+  - Drives, friction, springs, payload: robot-file-drives.md
   - Tutorials:
       - The da Vinci Xi derivation: tutorials/davinci.md
       - Your own arm: tutorials/own-arm.md
