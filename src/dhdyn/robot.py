@@ -7,6 +7,7 @@ the numeric methods of the public contract. Every array argument accepts one sta
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
@@ -36,15 +37,15 @@ class BaseMotion:
 def check_states(name: str, value, dof: int) -> tuple[np.ndarray, bool]:
     """An array of states as (N, dof) floats and whether the input was a batch.
 
+    An empty batch, shape (0, dof), is a batch: every method gives an empty result for it.
+
     Raises
     ------
     ValueError
-        For a wrong shape, a non-numeric entry, NaN or inf, naming the argument.
+        For a wrong shape, a non-numeric or complex entry, NaN or inf, or a number too large
+        for a float, naming the argument.
     """
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be an array of numbers, got {value!r}") from None
+    arr = real_array(name, value)
     if arr.ndim == 1 and arr.shape[0] == dof:
         batched = False
         arr = arr[None, :]
@@ -59,6 +60,35 @@ def check_states(name: str, value, dof: int) -> tuple[np.ndarray, bool]:
     return arr, batched
 
 
+def real_array(name: str, value) -> np.ndarray:
+    """``value`` as a float64 array; complex, text or oversized entries are a ValueError.
+
+    ``np.asarray(value, dtype=float)`` alone drops imaginary parts (with a warning), parses
+    strings and raises ``OverflowError`` for a 400-digit integer.
+    """
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{name} must be an array of numbers, got {_shown(value)}") from None
+    if raw.dtype.kind == "c":
+        raise ValueError(f"{name} must be real; it has complex entries")
+    if raw.dtype.kind not in "biufO":
+        raise ValueError(f"{name} must be an array of numbers, got {raw.dtype} entries")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", np.exceptions.ComplexWarning)
+            return np.asarray(raw, dtype=float)
+    except OverflowError:
+        raise ValueError(f"{name} has a number too large for a float") from None
+    except (TypeError, ValueError, np.exceptions.ComplexWarning):
+        raise ValueError(f"{name} must be an array of real numbers, got {_shown(value)}") from None
+
+
+def _shown(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def _check_batch(named: Mapping[str, tuple[np.ndarray, bool]]):
     """Broadcast single states against a batch; mismatched batch sizes are an error."""
     sizes = {k: a.shape[0] for k, (a, b) in named.items() if b}
@@ -71,7 +101,7 @@ def _check_batch(named: Mapping[str, tuple[np.ndarray, bool]]):
 
 
 def _check_vector3(name: str, value, n: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
+    arr = real_array(name, value)
     if arr.shape not in ((3,), (n, 3)):
         raise ValueError(f"{name} must have shape (3,) or ({n}, 3); got {arr.shape}")
     if not np.all(np.isfinite(arr)):

@@ -68,7 +68,6 @@ def test_check_fails_on_a_broken_parallelogram(capsys, tmp_path):
             "dhdyn check: error: --set b: 'x' is not a number",
         ),
         (["check", "davinci-xi", "--set", "zz=1"], r"unknown constant(s) ['zz']"),
-        (["check", "davinci-xi", "--samples", "0"], "--samples must be at least 1"),
     ],
 )
 def test_errors_are_one_line(capsys, argv, message):

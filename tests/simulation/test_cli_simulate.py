@@ -72,7 +72,7 @@ def test_simulate_without_animation_and_defaults_dir(tmp_path, monkeypatch, caps
     [
         (["--q0", "0.1"], "--q0 takes 3 numbers (theta1, theta2, d5), got 1"),
         (["--method", "euler"], "method must be one of"),
-        (["--t-final", "-1"], "--t-final must be positive"),
+        (["--t-final", "1e6", "--dt", "1e-6"], "t_final / dt gives 1e+12 samples"),
     ],
 )
 def test_simulate_errors_are_one_line(tmp_path, capsys, extra, message):

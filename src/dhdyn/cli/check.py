@@ -14,6 +14,7 @@ from dhdyn.cli.common import (
     parse_constants,
     progress,
     table,
+    whole_number,
 )
 from dhdyn.kinematics.rcm import (
     pose_difference,
@@ -26,6 +27,9 @@ from dhdyn.robot import load
 
 # Numeric checks pass below this (metres / rotation-matrix entries): 1000 x machine epsilon x 1 m.
 TOLERANCE = 1e-12
+
+
+MAX_SAMPLES = 1_000_000  # random configurations: 10^6 x dof states fit in memory
 
 
 def register(subparsers):
@@ -52,9 +56,14 @@ def register(subparsers):
         help="model to compare tool poses with (default: the file's equivalent_to)",
     )
     parser.add_argument(
-        "--samples", type=int, default=10000, help="random configurations (default 10000)"
+        "--samples",
+        type=whole_number(1, MAX_SAMPLES),
+        default=10000,
+        help=f"random configurations, 1 to {MAX_SAMPLES} (default 10000)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument(
+        "--seed", type=whole_number(0, 2**63 - 1), default=0, help="random seed (default 0)"
+    )
     parser.add_argument("--no-symbolic", action="store_true", help="skip the symbolic proofs")
     parser.set_defaults(func=run)
 

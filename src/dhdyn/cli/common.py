@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -13,6 +14,46 @@ from dhdyn.tables import text_table
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
     pass
+
+
+def whole_number(low: int, high: int):
+    """An argparse ``type``: a whole number from ``low`` to ``high``, or a one-line error."""
+
+    def convert(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"must be from {low} to {high}, got {value}")
+        return value
+
+    convert.__name__ = "whole number"
+    return convert
+
+
+def real_number(low: float = -math.inf, high: float = math.inf, *, positive: bool = False):
+    """An argparse ``type``: a finite number in [low, high] (above 0 with ``positive``)."""
+
+    def convert(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
+        if positive and not value > 0:
+            raise argparse.ArgumentTypeError(f"must be positive, got {value:g}")
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"must be from {low:g} to {high:g}, got {value:g}")
+        return value
+
+    convert.__name__ = "number"
+    return convert
+
+
+finite_number = real_number()
+"""An argparse ``type``: any finite number (coordinates given on the command line)."""
 
 
 def add_model_argument(parser: argparse.ArgumentParser) -> None:
@@ -29,9 +70,12 @@ def parse_constants(items: Sequence[str] | None) -> dict[str, float]:
         if not sep or not name:
             raise ValueError(f"--set takes NAME=VALUE, got {item!r}")
         try:
-            out[name.strip()] = float(value)
+            number = float(value)
         except ValueError:
             raise ValueError(f"--set {name}: {value!r} is not a number") from None
+        if not math.isfinite(number):
+            raise ValueError(f"--set {name}: {value!r} is not a finite number")
+        out[name.strip()] = number
     return out
 
 

@@ -9,6 +9,7 @@ from dhdyn.cli.common import (
     add_model_argument,
     parse_constants,
     progress,
+    real_number,
     table,
 )
 from dhdyn.robot import load
@@ -26,6 +27,9 @@ for importing it into Simulink or OpenModelica.
 """
 
 
+MAX_STEP = 1.0  # s: the internal Runge-Kutta step of a robot's co-simulation
+
+
 def register(subparsers):
     parser = subparsers.add_parser(
         "export-fmu",
@@ -40,7 +44,7 @@ def register(subparsers):
     add_constants_option(parser)
     parser.add_argument(
         "--max-step",
-        type=float,
+        type=real_number(0, MAX_STEP, positive=True),
         default=None,
         metavar="S",
         help="default internal Runge-Kutta step of co-simulation, s (default: 1e-3)",

@@ -40,8 +40,15 @@ EPILOG = """examples:
 """
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser whose errors (a bad choice, a value out of range) are one line."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="dhdyn",
         description="Kinematics and dynamics of Denavit-Hartenberg robot arms.",
         epilog=EPILOG,

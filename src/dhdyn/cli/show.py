@@ -6,7 +6,13 @@ import argparse
 
 import sympy as sp
 
-from dhdyn.cli.common import add_constants_option, add_model_argument, parse_constants, table
+from dhdyn.cli.common import (
+    add_constants_option,
+    add_model_argument,
+    finite_number,
+    parse_constants,
+    table,
+)
 from dhdyn.model.describe import DH_HEADERS, dh_rows
 from dhdyn.robot import load
 from dhdyn.tables import expression_text
@@ -28,7 +34,11 @@ def register(subparsers):
     add_constants_option(parser)
     parser.add_argument("--plot", metavar="PNG", help="also draw the arm into this PNG file")
     parser.add_argument(
-        "--q", nargs="+", type=float, metavar="Q", help="configuration to draw (default: zeros)"
+        "--q",
+        nargs="+",
+        type=finite_number,
+        metavar="Q",
+        help="configuration to draw (default: zeros)",
     )
     parser.set_defaults(func=run)
 

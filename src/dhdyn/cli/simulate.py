@@ -12,9 +12,12 @@ import numpy as np
 from dhdyn.cli.common import (
     add_constants_option,
     add_model_argument,
+    finite_number,
     parse_constants,
     progress,
+    real_number,
     table,
+    whole_number,
 )
 from dhdyn.robot import load
 
@@ -31,6 +34,12 @@ examples:
 """
 
 CONTROLLER_NAMES = ("free", "gravity", "pd", "computed-torque")
+
+
+# ranges of the options: past them a run is a mistake (or hours and gigabytes)
+MAX_T_FINAL = 1e6
+MAX_DT = 1e3
+MAX_FRAMES = 2000
 
 
 def register(subparsers):
@@ -55,10 +64,17 @@ def register(subparsers):
         help="reference for pd and computed-torque (default: quintic)",
     )
     parser.add_argument(
-        "--t-final", type=float, default=2.0, metavar="T", help="simulated time in s (default: 2)"
+        "--t-final",
+        type=real_number(0, MAX_T_FINAL, positive=True),
+        default=2.0,
+        metavar="T",
+        help="simulated time in s (default: 2)",
     )
     parser.add_argument(
-        "--dt", type=float, default=0.01, help="sampling interval in s (default: 0.01)"
+        "--dt",
+        type=real_number(0, MAX_DT, positive=True),
+        default=0.01,
+        help="sampling interval in s (default: 0.01)",
     )
     parser.add_argument(
         "--method",
@@ -72,7 +88,11 @@ def register(subparsers):
         help="forward dynamics: compiled C when it can be built (auto, default)",
     )
     parser.add_argument(
-        "--q0", nargs="+", type=float, metavar="Q", help="initial configuration (default: zeros)"
+        "--q0",
+        nargs="+",
+        type=finite_number,
+        metavar="Q",
+        help="initial configuration (default: zeros)",
     )
     parser.add_argument(
         "-o", "--output", metavar="DIR", help="output folder (default: ./dhdyn-out/MODEL/sim/)"
@@ -89,7 +109,10 @@ def register(subparsers):
     )
     parser.add_argument("--no-animation", action="store_true", help="skip the GIF animation")
     parser.add_argument(
-        "--frames", type=int, default=40, help="frames of the animation (default: 40)"
+        "--frames",
+        type=whole_number(1, MAX_FRAMES),
+        default=40,
+        help=f"frames of the animation, 1 to {MAX_FRAMES} (default: 40)",
     )
     parser.set_defaults(func=run)
 

@@ -551,7 +551,8 @@ def _fallback(module, name: str, args: tuple[str, ...], dof: int, model: str):
             arrays, batched = _check_batch(checked)
         else:  # single states: nothing to broadcast
             arrays, batched = [a for a, _ in checked.values()], False
-        arrays = [np.ascontiguousarray(a, dtype=float) for a in arrays]
+        # the C side reads aligned, C-contiguous native doubles: copy anything else
+        arrays = [np.require(a, np.float64, ("C_CONTIGUOUS", "ALIGNED")) for a in arrays]
         out = _run_batch(batch, arrays, name == "forward_dynamics")
         if name == "regressor" and batched:  # (N, dof, p) -> (N * dof, p), state by state
             out = out.reshape(-1, out.shape[-1])

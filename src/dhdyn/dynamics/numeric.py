@@ -153,7 +153,10 @@ class NumericDynamics:
         ``"sign"`` (the exact inverse of :meth:`inverse_dynamics`) or ``"smooth"`` (the
         simulation's tanh(md / coulomb_width)).
         """
-        B, bias = self._unit_accelerations(q, qd, coulomb)
+        if q.shape[0] == 0:  # an empty batch (scipy's solve_triangular refuses it)
+            return np.zeros((0, self.model.dof))
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is reported below
+            B, bias = self._unit_accelerations(q, qd, coulomb)
         try:
             L = np.linalg.cholesky(B)
         except np.linalg.LinAlgError:
@@ -162,5 +165,10 @@ class NumericDynamics:
                 "(a coordinate moves no mass?)"
             ) from None
         rhs = (tau - bias)[..., None]
-        y = solve_triangular(L, rhs, lower=True)
-        return solve_triangular(L.transpose(0, 2, 1), y, lower=False)[..., 0]
+        if not np.all(np.isfinite(rhs)):  # finite inputs whose velocity terms overflow
+            raise DhdynError(
+                f"{self.model.name}: the forward dynamics overflow at this state "
+                "(velocities or torques too large for floats)"
+            )
+        y = solve_triangular(L, rhs, lower=True, check_finite=False)
+        return solve_triangular(L.transpose(0, 2, 1), y, lower=False, check_finite=False)[..., 0]

@@ -11,6 +11,7 @@ that a failure at any step keeps every sample computed before it.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -32,6 +33,11 @@ METHODS = (*ADAPTIVE, "rk4")
 BACKENDS = ("numpy", "compiled", "auto")
 SATURATIONS = ("effort", "none")
 JOINT_LIMIT_MODES = ("record", "stop")
+MAX_SAMPLES = 10_000_000
+"""Most samples of one run (t_final / dt + 1): 10^7 samples of a 6-dof state are about 2 GB."""
+MIN_STEPS = 1_000
+"""Default step cap of the adaptive integrators: this, or 10 steps per sample if more (a
+smooth run takes one or two per sample)."""
 
 
 class _StepError(Exception):
@@ -187,6 +193,7 @@ def simulate(
     saturation: str = "effort",
     on_joint_limit: str = "record",
     progress=None,
+    max_steps: int | None = None,
 ) -> SimulationResult:
     """Integrate B(q) qdd + C(q, qd) qd + g(q) = tau with tau from a controller.
 
@@ -221,6 +228,10 @@ def simulate(
         or end the run there with status ``"joint-limit"``.
     progress : callable ``(fraction, t)``, optional
         Called after each integrator step.
+    max_steps : int, optional
+        Most steps of an adaptive integrator (default: :data:`MIN_STEPS`, or 10 per sample if
+        that is more). A run that needs more (a motion that diverges, or a stiff one under an
+        explicit method) stops with :class:`dhdyn.SimulationError` and the partial result.
 
     Returns
     -------
@@ -230,8 +241,9 @@ def simulate(
     ------
     dhdyn.SimulationError
         For a bad initial state or option, or when the controller raises or returns a wrong
-        shape or NaN, or the dynamics fail; the message names the time and integrator step,
-        and ``error.result`` holds the samples computed up to then.
+        shape or NaN, the dynamics fail, the state stops being finite or the integrator needs
+        more than ``max_steps`` steps; the message names the time and integrator step, and
+        ``error.result`` holds the samples computed up to then.
     dhdyn.CompilerError
         For ``backend="compiled"`` when the compiled path cannot be built.
 
@@ -271,6 +283,18 @@ def simulate(
         dt = float(dt)
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt}")
+        samples = math.ceil(t_final / dt - 1e-9) + 1
+        if samples > MAX_SAMPLES:
+            raise ValueError(
+                f"t_final / dt gives {samples:.3g} samples; the limit is {MAX_SAMPLES:.0e} "
+                "(a larger dt, or a shorter run)"
+            )
+        if max_steps is None:
+            max_steps = max(MIN_STEPS, 10 * samples)
+        if isinstance(max_steps, bool) or not isinstance(max_steps, int | np.integer):
+            raise ValueError(f"max_steps must be a whole number, got {max_steps!r}")
+        if max_steps < 1:
+            raise ValueError(f"max_steps must be at least 1, got {max_steps}")
         r_q, r_qd = np.zeros(dof), np.zeros(dof)
         if reference is not None:
             r_q, r_qd, _ = reference.evaluate(0.0)
@@ -305,18 +329,23 @@ def simulate(
 
     def rhs(t, x):
         q, qd = x[:dof], x[dof : 2 * dof]
+        if not np.all(np.isfinite(x[: 2 * dof])):
+            raise _StepError(t, "the state is no longer finite (the motion diverges)")
         tau = torque(t, q, qd)
         correction, friction = _smooth_coulomb(drives, qd)
         try:
-            qdd = fd(q, qd, tau + correction)
+            with np.errstate(over="ignore", invalid="ignore"):  # reported below, not warned
+                qdd = fd(q, qd, tau + correction)
         except (DhdynError, np.linalg.LinAlgError) as exc:
             raise _StepError(t, f"forward dynamics failed: {exc}") from None
+        except (ValueError, FloatingPointError, OverflowError) as exc:  # scipy on inf input
+            raise _StepError(t, f"forward dynamics failed ({type(exc).__name__}: {exc})") from None
         if not np.all(np.isfinite(qdd)):
             raise _StepError(t, f"forward dynamics gave NaN or inf at q = {q}, qd = {qd}")
         return np.concatenate([qd, qdd, [tau @ qd, friction @ qd]])
 
     x0 = np.concatenate([q0, qd0, [0.0, 0.0]])
-    grid = np.linspace(0.0, t_final, int(np.ceil(t_final / dt - 1e-9)) + 1)
+    grid = np.linspace(0.0, t_final, samples)
     samples_t, samples_x = [0.0], [x0]
     failure, status, message, nfev, steps = None, "success", "", 0, 0
     limit_hit = None
@@ -339,6 +368,12 @@ def simulate(
                 break
             nfev += 4
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            if not np.all(np.isfinite(x)):
+                failure, steps = (
+                    _StepError(grid[k], "the state is no longer finite (the motion diverges)"),
+                    k,
+                )
+                break
             samples_t.append(grid[k])
             samples_x.append(x)
             if on_joint_limit == "stop" and outside(x).size:
@@ -354,6 +389,13 @@ def simulate(
             solver = None
         next_sample = 1
         while solver is not None and solver.status == "running":
+            if steps >= max_steps:
+                failure = _StepError(
+                    solver.t,
+                    f"the {method} integrator took {max_steps} steps (max_steps) and is not done: "
+                    "the motion diverges, or is stiff (try method='Radau' or a larger max_steps)",
+                )
+                break
             steps += 1
             t_old = solver.t
             try:
@@ -363,6 +405,11 @@ def simulate(
                 break
             if solver.status == "failed":
                 failure = _StepError(solver.t, f"the integrator failed: {message}")
+                break
+            if not np.all(np.isfinite(solver.y)):
+                failure = _StepError(
+                    solver.t, "the state is no longer finite (the motion diverges)"
+                )
                 break
             dense = solver.dense_output()
             stop = next_sample
@@ -392,24 +439,25 @@ def simulate(
     elif failure is None:
         message = note or message or "integration finished"
 
-    result = _assemble(
-        robot,
-        name,
-        controller,
-        reference,
-        np.array(samples_t),
-        np.array(samples_x),
-        method,
-        fd.name,
-        nfev,
-        started,
-        status,
-        message,
-        lower,
-        upper,
-        effort,
-        torque,
-    )
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged run's last samples
+        result = _assemble(
+            robot,
+            name,
+            controller,
+            reference,
+            np.array(samples_t),
+            np.array(samples_x),
+            method,
+            fd.name,
+            nfev,
+            started,
+            status,
+            message,
+            lower,
+            upper,
+            effort,
+            torque,
+        )
     if failure is not None:
         result.status = "failed"
         result.message = (
