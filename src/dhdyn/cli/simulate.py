@@ -264,7 +264,11 @@ def summary_rows(result, sim_time: float, total: float) -> list[tuple[str, str]]
         rows.append(("max RCM error (m)", f"{np.max(result.rcm_error):.3e}"))
     scale = max(float(np.max(np.abs(result.energy))), float(np.max(np.abs(result.work))), 1e-12)
     drift = float(np.max(np.abs(result.energy_balance_error)))
-    rows.append(("energy balance |E - E0 - W| max (J)", f"{drift:.3e}"))
+    if result.dissipated is not None:
+        rows.append(("work dissipated by friction D (J)", f"{result.dissipated[-1]:.6g}"))
+        rows.append(("energy balance |E - E0 - W + D| max (J)", f"{drift:.3e}"))
+    else:
+        rows.append(("energy balance |E - E0 - W| max (J)", f"{drift:.3e}"))
     rows.append(("  relative to max(|E|, |W|)", f"{drift / scale:.3e}"))
     for t, c, side in result.limit_events:
         rows.append((f"left {side} position limit of {c}", f"t = {t:.3f} s"))

@@ -172,7 +172,8 @@ def plot_rcm_error(result, robot, path) -> Path:
 
 
 def plot_energy(result, robot, path) -> Path:
-    """Kinetic, potential and total energy with the work of tau, and the balance E - E0 - W."""
+    """Kinetic, potential and total energy with the work of tau (less the work against
+    friction, for robots with drives), and the balance E - E0 - W (+ D)."""
     fig, (ax, bx) = plt.subplots(
         2, 1, figsize=(8, 6.2), dpi=DPI, sharex=True, gridspec_kw={"height_ratios": [2, 1]}
     )
@@ -180,12 +181,24 @@ def plot_energy(result, robot, path) -> Path:
     ax.plot(result.t, result.kinetic, lw=1.6, label="kinetic T")
     ax.plot(result.t, result.potential, lw=1.6, label="potential U")
     ax.plot(result.t, result.energy, lw=2.2, color="black", label="total E = T + U")
-    ax.plot(result.t, e0 + result.work, lw=1.6, ls="--", color="C3", label="E(0) + work of tau")
+    if result.dissipated is None:
+        ax.plot(result.t, e0 + result.work, lw=1.6, ls="--", color="C3", label="E(0) + work of tau")
+        balance = "E - E(0) - W (J)"
+    else:  # drives: the work done against friction leaves the system
+        ax.plot(
+            result.t,
+            e0 + result.work - result.dissipated,
+            lw=1.6,
+            ls="--",
+            color="C3",
+            label="E(0) + work of tau - work against friction",
+        )
+        balance = "E - E(0) - W + D (J)"
     ax.set_ylabel("energy (J)")
     ax.legend(loc="best", fontsize=8)
     bx.plot(result.t, result.energy_balance_error, lw=1.6, color="C3")
     bx.axhline(0.0, color="black", lw=0.6)
-    bx.set_ylabel("E - E(0) - W (J)")
+    bx.set_ylabel(balance)
     bx.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
     fig.suptitle(_title(result, "energy balance"))
     return _finish(fig, [ax, bx], path)
