@@ -11,12 +11,14 @@ nav:
   - Home: index.md
   - Robot files: robot-files.md
   - Drives, friction, springs, payload: robot-file-drives.md
+  - Base, tool and origin rows: any-arm.md
   - Tutorials:
       - The da Vinci Xi derivation: tutorials/davinci.md
       - Your own arm: tutorials/own-arm.md
       - Simulation: tutorials/simulation.md
       - Code generation and Simulink: tutorials/codegen.md
   - FMU export: fmu.md
+  - Identification: identification.md
   - Python API: api.md
   - Command line: cli.md
 hooks:

@@ -75,3 +75,18 @@ def test_planar_2r_regroups_as_by_hand():
     m1, mx1, m2 = (sp.Symbol(n, real=True) for n in ("joint1.m", "joint1.mx", "joint2.m"))
     assert sp.expand(by_name["joint1.mxR"] - (mx1 + l1 * m1 + l1 * m2)) == 0
     assert base.count == 6
+
+
+def test_puma560_drives_rotor_inertias_regroup_as_khalils_rules():
+    """With motors: 4 drive parameters per joint. Joint 1's axis is vertical and joint 2's is
+    perpendicular to it, so each rotor inertia only adds to its link's inertia about the axis
+    (ZZR1 = ZZ1 + Ia1, ZZR2 = ZZ2 + Ia2, Khalil and Dombre); the others, and all friction and
+    offset terms, are identifiable: 36 + 24 - 2 = 58."""
+    robot = dhdyn.load("puma560-drives")
+    base = robot.base_parameters()
+    assert base.count == 58
+    by_name = dict(zip(base.names, base.expressions, strict=True))
+    for kept, rotor in (("joint1.IyyR", "q1.rotor_inertia"), ("joint2.IzzR", "q2.rotor_inertia")):
+        assert by_name[kept].coeff(sp.Symbol(rotor, real=True)) == 1
+    for k in range(3, 7):
+        assert f"q{k}.rotor_inertia" in base.names

@@ -34,7 +34,7 @@ import numpy as np
 import scipy.linalg
 import sympy as sp
 
-from dhdyn.dynamics.regressor import NumericRegressor, body_parameter_names
+from dhdyn.dynamics.regressor import NumericRegressor
 from dhdyn.model.inertial import BODY_FIELDS
 from dhdyn.model.robot_model import RobotModel
 
@@ -62,13 +62,12 @@ def stacked_regressor(evaluate, model, n_states, rng) -> np.ndarray:
     return Y.reshape(-1, Y.shape[-1])
 
 
-def _preference_order(n_params: int) -> list[int]:
-    """Columns in the order they are kept: base to tip, per body :data:`_BODY_PREFERENCE`;
-    any columns after the bodies' (drives) come first, as they stand alone."""
-    n_bodies = n_params // len(BODY_FIELDS)
+def _preference_order(n_params: int, n_bodies: int) -> list[int]:
+    """Columns in the order they are kept: base to tip, per body :data:`_BODY_PREFERENCE`, then
+    the drives' (a rotor inertia regroups into its link's inertia about the axis, as in
+    Khalil and Dombre's ZZR1 = ZZ1 + Ia1)."""
     bodies = [10 * b + k for b in range(n_bodies) for k in _BODY_PREFERENCE]
-    extra = list(range(10 * n_bodies, n_params))
-    return extra + bodies
+    return bodies + list(range(10 * n_bodies, n_params))
 
 
 def independent_columns(W: np.ndarray, order=None) -> tuple[list[int], int]:
@@ -202,7 +201,7 @@ def base_parameters(
     n_states = n_states or max(10, -(-4 * p // max(model.dof, 1)))
     rng = np.random.default_rng(seed)
     W = stacked_regressor(evaluate, model, n_states, rng)
-    independent, rank = independent_columns(W, _preference_order(p))
+    independent, rank = independent_columns(W, _preference_order(p, model.n_joints))
     dependent = [k for k in range(p) if k not in independent]
     beta = _solve_dependencies(W, independent, dependent)
     check = stacked_regressor(evaluate, model, n_states, rng)
@@ -238,7 +237,8 @@ def _solve_dependencies(W, independent, dependent) -> np.ndarray:
         return np.zeros((len(independent), 0))
     if not independent:
         return np.zeros((0, len(dependent)))
-    beta, *_ = np.linalg.lstsq(W[:, independent], W[:, dependent], rcond=None)
+    # QR-based least squares (gelsy): W_I has full column rank by construction
+    beta, *_ = scipy.linalg.lstsq(W[:, independent], W[:, dependent], lapack_driver="gelsy")
     return beta
 
 
@@ -286,8 +286,12 @@ def _length_monomials(lengths, degree):
     return out
 
 
-def _degree(name: str) -> int:
-    return _LENGTH_DEGREE.get(name.rsplit(".", 1)[-1], 2)
+def _degree(name: str) -> int | None:
+    """Length dimension of a body parameter (m: 0, m c: 1, inertia: 2); None for a drive's."""
+    field = name.rsplit(".", 1)[-1]
+    if field not in BODY_FIELDS:
+        return None
+    return _LENGTH_DEGREE.get(field, 2)
 
 
 def _readable_coefficients(base: BaseParameters) -> dict[tuple[int, int], sp.Expr]:
@@ -301,7 +305,7 @@ def _readable_coefficients(base: BaseParameters) -> dict[tuple[int, int], sp.Exp
         for j in np.flatnonzero(K[k])
         if int(j) != base.independent[k]
     ]
-    if not entries or len(base.parameter_names) != 10 * model.n_joints:
+    if not entries:
         return {}
     # beta at random geometries near the file's (zero constants stay zero: they are structure)
     rng = np.random.default_rng(1)
@@ -327,7 +331,7 @@ def _readable_coefficients(base: BaseParameters) -> dict[tuple[int, int], sp.Exp
         W = stacked_regressor(
             evaluator.regressor,
             model,
-            max(10, -(-3 * K.shape[1] // max(model.dof, 1))),
+            max(10, -(-2 * K.shape[0] // max(model.dof, 1)) + 2),
             rng,
         )
         beta = _solve_dependencies(W, independent, dependent)
@@ -336,14 +340,20 @@ def _readable_coefficients(base: BaseParameters) -> dict[tuple[int, int], sp.Exp
             return {}  # another structure away from the file's geometry: keep numbers
         samples.append(values)
         betas.append(beta)
-    names = body_parameter_names(model)
+    names = base.parameter_names
     samples = {c: np.array([v[c] for v in samples]) for c in nominal}
     out: dict[tuple[int, int], sp.Expr] = {}
     trig = _trig_monomials([a for a in angles if a in geometric], None)
     for k, j in entries:
-        degree = _degree(names[independent[k]]) - _degree(names[j])
+        d_kept, d_grouped = _degree(names[independent[k]]), _degree(names[j])
+        # a drive's parameter (rotor inertia of a revolute or prismatic axis, friction): try all
+        degrees = [d_kept - d_grouped] if None not in (d_kept, d_grouped) else [0, 1, 2]
         target = np.array([b[k, dependent.index(j)] for b in betas])
-        expr = _fit(target, samples, [c for c in lengths if c in geometric], trig, degree)
+        expr = None
+        for degree in degrees:
+            expr = _fit(target, samples, [c for c in lengths if c in geometric], trig, degree)
+            if expr is not None:
+                break
         if expr is not None:
             out[(k, j)] = expr
     return out
@@ -358,7 +368,9 @@ def _fit(target, samples, lengths, trig, degree):
         for le, lf in _length_monomials(lengths, degree)
         for _, te, tf in trig
     ]
-    n = len(next(iter(samples.values())))
+    n = len(target)
+    if not basis:
+        return None
     A = np.column_stack([np.broadcast_to(f(samples), (n,)) for _, f in basis])
     weights, *_ = np.linalg.lstsq(A, target, rcond=None)
     scale = max(np.abs(target).max(), 1e-300)
