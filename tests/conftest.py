@@ -10,6 +10,11 @@ from hypothesis import HealthCheck, settings
 
 import dhdyn
 
+# The robots' methods take a cached compiled build when there is one (dhdyn.robot._cached_build).
+# The tests compare the NumPy path with the compiled one and with oracles, so they must get the
+# NumPy path unless a test asks otherwise (tests/test_fast_calls.py).
+os.environ["DHDYN_BACKEND"] = "numpy"
+
 # A seeded, bounded profile: CI runs are reproducible and keep to the time budget.
 settings.register_profile(
     "ci",

@@ -30,10 +30,15 @@ __version__ = "0.1.0"
 
 
 def compile(robot: Robot, **kwargs):  # noqa: A001 - the public name of DESIGN.md
-    """Generate, build and cache C for ``robot``: an object with the same numeric methods."""
-    from dhdyn.codegen.compiled import compile_robot
+    """Generate, build and cache C for ``robot``: an object with the same numeric methods.
 
-    return compile_robot(robot, **kwargs)
+    After it, ``robot``'s own dynamics methods use the build too, and so does every robot of the
+    same model in later processes (the cache is on disk).
+    See :func:`dhdyn.codegen.compiled.compile_robot` for the options.
+    """
+    if not isinstance(robot, Robot):
+        raise ValueError(f"dhdyn.compile takes a dhdyn.Robot, got {type(robot).__name__}")
+    return robot.compile(**kwargs)
 
 
 def simulate(robot: Robot, t_final: float, controller=None, **kwargs):

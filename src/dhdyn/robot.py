@@ -7,6 +7,8 @@ the numeric methods of the public contract. Every array argument accepts one sta
 
 from __future__ import annotations
 
+import os
+import sys
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -92,6 +94,8 @@ def _shown(value) -> str:
 def _check_batch(named: Mapping[str, tuple[np.ndarray, bool]]):
     """Broadcast single states against a batch; mismatched batch sizes are an error."""
     sizes = {k: a.shape[0] for k, (a, b) in named.items() if b}
+    if not sizes:  # single states: nothing to broadcast (the common, latency-bound case)
+        return [a for a, _ in named.values()], False
     if len(set(sizes.values())) > 1:
         shown = ", ".join(f"{k}: {n}" for k, n in sizes.items())
         raise ValueError(f"batch sizes differ ({shown})")
@@ -207,6 +211,16 @@ class Robot:
     @property
     def _params(self):
         return self._dynamics.params
+
+    @cached_property
+    def _fast(self):
+        """The compiled build of this robot when the cache holds one (never builds), or None.
+
+        Used by the dynamics methods so that a robot compiled once (``dhdyn.compile``, in any
+        process) is fast in every later process without asking. It is checked against the NumPy
+        path at a random state before first use; ``DHDYN_BACKEND=numpy`` turns it off.
+        """
+        return _cached_build(self)
 
     # --- kinematics ----------------------------------------------------------------------
     def _world(self, q: np.ndarray):
@@ -374,6 +388,8 @@ class Robot:
         -------
         ndarray, shape (dof,) or (N, dof)
         """
+        if base is None and self._fast is not None:  # it checks its arguments as below
+            return self._fast.inverse_dynamics(q, qd, qdd)
         (q, qd, qdd), (w0, wd0, a0), batched = self._with_base(base, dict(q=q, qd=qd, qdd=qdd))
         return self._out(self._dynamics.inverse_dynamics(q, qd, qdd, w0, wd0, a0), batched)
 
@@ -390,6 +406,8 @@ class Robot:
 
     def mass_matrix(self, q):
         """B(q), full and symmetric, shape (dof, dof) or (N, dof, dof)."""
+        if self._fast is not None:  # it checks its arguments as below
+            return self._fast.mass_matrix(q)
         (q,), batched = self._states(q=q)
         return self._out(self._dynamics.mass_matrix(q), batched)
 
@@ -400,21 +418,29 @@ class Robot:
         -------
         ndarray, shape (dof, dof) or (N, dof, dof)
         """
+        if self._fast is not None:  # it checks its arguments as below
+            return self._fast.coriolis_matrix(q, qd)
         (q, qd), batched = self._states(q=q, qd=qd)
         return self._out(self._dynamics.coriolis_matrix(q, qd), batched)
 
     def velocity_torques(self, q, qd):
         """phi(q, qd) = C(q, qd) qd, shape (dof,) or (N, dof)."""
+        if self._fast is not None:  # it checks its arguments as below
+            return self._fast.velocity_torques(q, qd)
         (q, qd), batched = self._states(q=q, qd=qd)
         return self._out(self._dynamics.velocity_torques(q, qd), batched)
 
     def gravity_torques(self, q):
         """g(q), shape (dof,) or (N, dof)."""
+        if self._fast is not None:  # it checks its arguments as below
+            return self._fast.gravity_torques(q)
         (q,), batched = self._states(q=q)
         return self._out(self._dynamics.gravity_torques(q), batched)
 
     def forward_dynamics(self, q, qd, tau):
         """Accelerations qdd = B^-1 (tau - phi - g), shape (dof,) or (N, dof)."""
+        if self._fast is not None:  # it checks its arguments as below
+            return self._fast.forward_dynamics(q, qd, tau)
         (q, qd, tau), batched = self._states(q=q, qd=qd, tau=tau)
         return self._out(self._dynamics.forward_dynamics(q, qd, tau), batched)
 
@@ -591,7 +617,10 @@ class Robot:
         """The compiled fast path (generated C); see :func:`dhdyn.compile`."""
         from dhdyn.codegen.compiled import compile_robot
 
-        return compile_robot(self, **kwargs)
+        fast = compile_robot(self, **kwargs)
+        if fast is not None and not kwargs:  # the default build: the methods use it from now on
+            self.__dict__["_fast"] = fast
+        return fast
 
     def with_constants(self, **values) -> Robot:
         """A new robot with some constants changed (the robot file is read again).
@@ -611,6 +640,47 @@ class Robot:
 
         fresh = load(self.model.path, constants=merged, gravity=self.world_gravity).model
         return Robot(carry_drives(self.model, fresh))
+
+
+BACKENDS = ("auto", "numpy")
+"""``DHDYN_BACKEND``: ``auto`` (a cached compiled build when there is one) or ``numpy``."""
+_FAST_CHECK_TOL = 1e-8
+_ANNOUNCED: set[str] = set()
+
+
+def _cached_build(robot: Robot):
+    """The cached compiled build of ``robot`` if there is one and it agrees with NumPy."""
+    choice = os.environ.get("DHDYN_BACKEND", "auto").strip().lower() or "auto"
+    if choice not in BACKENDS:
+        raise ValueError(f"DHDYN_BACKEND must be one of {', '.join(BACKENDS)}, not {choice!r}")
+    if choice == "numpy":
+        return None
+    from dhdyn.codegen.compiled import compile_robot
+
+    try:
+        fast = compile_robot(robot, build=False)
+    except Exception:  # no compiler, unreadable cache, ...: the NumPy path works regardless
+        return None
+    if fast is None:
+        return None
+    rng = np.random.default_rng(0)
+    q, qd, qdd = (rng.uniform(-1.0, 1.0, (2, robot.dof)) for _ in range(3))
+    pairs = [
+        (fast.inverse_dynamics(q, qd, qdd), robot._dynamics.inverse_dynamics(q, qd, qdd)),
+        (fast.mass_matrix(q), robot._dynamics.mass_matrix(q)),
+        (fast.velocity_torques(q, qd), robot._dynamics.velocity_torques(q, qd)),
+    ]
+    for got, want in pairs:
+        if not np.allclose(got, want, rtol=_FAST_CHECK_TOL, atol=_FAST_CHECK_TOL):
+            return None  # a build of another version of the model: never use it
+    if robot.name not in _ANNOUNCED:
+        _ANNOUNCED.add(robot.name)
+        print(
+            f"dhdyn: {robot.name} runs on its compiled build from the cache "
+            "(DHDYN_BACKEND=numpy for the NumPy path)",
+            file=sys.stderr,
+        )
+    return fast
 
 
 def load(name_or_path, constants: Mapping[str, float] | None = None, gravity=None) -> Robot:

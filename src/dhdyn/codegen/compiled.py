@@ -388,7 +388,8 @@ def compile_robot(
     constants: str = "numeric",
     sources: Sources | Callable[[Robot], Sources] | None = None,
     functions=(),
-) -> CompiledRobot:
+    build: bool = True,
+) -> CompiledRobot | None:
     """Generate, build (or find in the cache) and load the compiled dynamics of ``robot``.
 
     Parameters
@@ -406,10 +407,13 @@ def compile_robot(
     functions : sequence of str, optional
         Optional methods to build besides the standard ones: ``("regressor",)`` adds
         ``regressor(q, qd, qdd)`` (Y, as ``robot.regressor``; a longer derivation).
+    build : bool
+        Build when the cache has no entry (the default), or return None then: a look-up that
+        never runs the generator or the compiler.
 
     Returns
     -------
-    CompiledRobot
+    CompiledRobot, or None when ``build`` is False and nothing is cached
 
     Raises
     ------
@@ -430,7 +434,8 @@ def compile_robot(
     t0 = time.perf_counter()
     cc = find_compiler(compiler)
     root = Path(cache).expanduser() if cache is not None else cache_dir()
-    root.mkdir(parents=True, exist_ok=True)
+    if build:
+        root.mkdir(parents=True, exist_ok=True)
     fingerprint = _model_fingerprint(robot, cc, constants, functions)
     if sources is not None:  # explicit sources: they are part of the fingerprint
         sources = sources(robot) if callable(sources) else sources
@@ -444,6 +449,8 @@ def compile_robot(
         key = ""
     library = _valid_entry(root / key) if key else None
     built = False
+    if library is None and not build:
+        return None
     if library is None:
         if sources is None:
             sources = generate_sources(robot, constants, functions)
