@@ -665,11 +665,18 @@ def _cached_build(robot: Robot):
         return None
     rng = np.random.default_rng(0)
     q, qd, qdd = (rng.uniform(-1.0, 1.0, (2, robot.dof)) for _ in range(3))
-    pairs = [
-        (fast.inverse_dynamics(q, qd, qdd), robot._dynamics.inverse_dynamics(q, qd, qdd)),
-        (fast.mass_matrix(q), robot._dynamics.mass_matrix(q)),
-        (fast.velocity_torques(q, qd), robot._dynamics.velocity_torques(q, qd)),
-    ]
+    numpy_path = robot._dynamics
+    try:
+        tau = numpy_path.inverse_dynamics(q, qd, qdd)
+        pairs = [
+            (fast.inverse_dynamics(q, qd, qdd), tau),
+            (fast.mass_matrix(q), numpy_path.mass_matrix(q)),
+            (fast.coriolis_matrix(q, qd), numpy_path.coriolis_matrix(q, qd)),
+            (fast.gravity_torques(q), numpy_path.gravity_torques(q)),
+            (fast.forward_dynamics(q, qd, tau), numpy_path.forward_dynamics(q, qd, tau)),
+        ]
+    except (ValueError, ArithmeticError):  # e.g. a singular mass matrix at the test state
+        return None
     for got, want in pairs:
         if not np.allclose(got, want, rtol=_FAST_CHECK_TOL, atol=_FAST_CHECK_TOL):
             return None  # a build of another version of the model: never use it
