@@ -320,6 +320,82 @@ class Robot:
         out = Jg @ Jc if Jc.ndim == 2 else np.einsum("nij,njk->nik", Jg, Jc)
         return out if batched else out[0]
 
+    def _pose_jacobian(self, q: np.ndarray):
+        """Tool pose and world Jacobian from one pass: R (N, 3, 3), p (N, 3), J (N, 6, dof)."""
+        from dhdyn.kinematics.forward import tool_kinematics
+
+        world = self._world(q)
+        base, tool = self._base_tool
+        (R, p), cols = tool_kinematics(self.model, world, base, tool, NUMPY)
+        n = q.shape[0]
+        Jg = np.zeros((n, 6, self.model.n_joints))
+        for i, (v, w) in enumerate(cols):
+            Jg[:, :3, i] = v
+            Jg[:, 3:, i] = w
+        Jc = self._dynamics.coupling.jacobian(q)
+        J = Jg @ Jc if Jc.ndim == 2 else np.einsum("nij,njk->nik", Jg, Jc)
+        return np.broadcast_to(R, (n, 3, 3)), np.broadcast_to(p, (n, 3)), J
+
+    def inverse_kinematics(self, T, q0=None, **options):
+        """Coordinates that place the tool at ``T``, and how that went.
+
+        Parameters
+        ----------
+        T : array_like, shape (4, 4) or (N, 4, 4); or a position (3,) or (N, 3)
+            Tool pose(s) in the world (the frame of :meth:`forward_kinematics`).
+        q0 : array_like, shape (dof,) or (N, dof), optional
+            Start of the numeric solver (default: the middle of the limits); for a closed
+            form, the branch nearest to it is returned.
+        position_only : bool, optional
+            Match the position alone (default for positions and for position closed forms).
+        method : {"auto", "numeric", "closed-form"}
+            ``auto`` uses the robot's closed form when it has one (``davinci-xi``,
+            ``dvrk-psm``), else the numeric solver (damped least squares with joint limits).
+        all_solutions : bool
+            With a closed form: every branch, q of shape (branches, dof) or
+            (N, branches, dof), a status per branch.
+        tol, max_iter, restarts, seed
+            Numeric solver: error norm (m and rad) to reach, iterations per start, random
+            restarts inside the limits, their seed.
+        kinematics : object, optional
+            Whose ``forward_kinematics`` and ``jacobian`` the solver calls (e.g.
+            ``dhdyn.compile(robot)``); default this robot's NumPy path.
+
+        Returns
+        -------
+        q : ndarray, shape (dof,) or (N, dof)
+        status : IKStatus, or ndarray of IKStatus of shape (N,)
+            ``converged``, ``limits`` (reached only outside the joint limits) or
+            ``unreachable`` (the best try is returned). Unreachable targets are not errors.
+
+        Raises
+        ------
+        DhdynError
+            For a closed-form arm's target at the remote centre of motion.
+        """
+        from dhdyn.kinematics.ik import inverse_kinematics
+
+        return inverse_kinematics(self, T, q0, **options)
+
+    def manipulability(self, q, axes: str = "all"):
+        """Yoshikawa's manipulability sqrt(det(J J^T)) of the tool Jacobian.
+
+        Parameters
+        ----------
+        q : array_like, shape (dof,) or (N, dof)
+        axes : {"all", "trans", "rot"}
+            All six rows of J, the translational or the rotational ones.
+
+        Returns
+        -------
+        float or ndarray of shape (N,)
+        """
+        from dhdyn.kinematics.ik import manipulability
+
+        q, batched = check_states("q", q, self.dof)
+        out = manipulability(self._pose_jacobian(q)[2], axes)
+        return out if batched else float(out[0])
+
     def _frame_index(self, frame) -> int:
         if frame is None:
             return self.model.n_joints - 1

@@ -1,0 +1,615 @@
+"""Inverse kinematics: a batched numeric solver for any arm, closed forms for the RCM arms.
+
+Numeric solver (:func:`solve_numeric`). Levenberg-Marquardt on the pose error of the tool in the
+world, vectorised over targets: every iteration is one batched forward-kinematics-and-Jacobian
+call for all targets still running. The error is ``e = [p_t - p; log(R_t R^T)]`` (metres and
+radians, world frame), which the world-frame geometric Jacobian ``[v; w]`` maps exactly to
+first order. A step ``dq = (J^T J + lambda I)^-1 J^T e`` is clipped to the joint limits and
+accepted when it lowers ``|e|`` (lambda / 10), else rejected (lambda * 10). Targets still
+running after ``max_iter`` restart from random configurations inside the limits, up to
+``restarts`` times. A target none of whose tries converges is ``unreachable``; if a solve
+without the joint limits reaches it, ``limits`` (reachable, but not inside the limits).
+
+Closed forms (:data:`CLOSED_FORMS`) return every branch:
+
+- ``davinci-xi``: the notes' constrained chain is equivalent to the reduced table DH*
+  (tip p = d (-cos t1 cos t2, -sin t1 cos t2, sin t2) about the RCM at the origin, with the
+  insertion d = d5 of the offset coordinates, ERRATA point 1); a tip position gives four
+  branches, d = +-|p| and t2 or pi - t2.
+- ``dvrk-psm``: the published dVRK PSM modified DH (PSM.json and the Large Needle Driver tool:
+  yaw, pitch, insertion, roll, wrist pitch, wrist yaw, tooltip offset); a tool pose gives up to
+  eight branches (the wrist-pitch axis sign, the shaft sign, the pitch branch).
+
+A closed form is used only for a robot whose own forward kinematics it reproduces (checked at
+random configurations the first time); otherwise the numeric solver runs.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from dhdyn.errors import DhdynError
+
+RCM_TOL = 1e-9
+"""Targets closer than this (m) to the remote centre of motion are refused."""
+
+
+class IKStatus(enum.StrEnum):
+    """Outcome of one inverse-kinematics target."""
+
+    CONVERGED = "converged"
+    """A solution inside the joint limits, to the tolerance."""
+    LIMITS = "limits"
+    """The target is reached only outside the joint limits (the solution returned)."""
+    UNREACHABLE = "unreachable"
+    """No try reached the target (the best try is returned)."""
+
+
+# --- orientation error ---------------------------------------------------------------------------
+def rotation_log(R: np.ndarray) -> np.ndarray:
+    """The rotation vector (axis * angle) of rotations R, shape (N, 3, 3) -> (N, 3)."""
+    v = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1)
+    s = 0.5 * np.linalg.norm(v, axis=1)
+    c = 0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0)
+    angle = np.arctan2(s, c)
+    out = np.empty_like(v)
+    small = s < 1e-9
+    big = ~small
+    out[big] = v[big] * (angle[big] / (2 * s[big]))[:, None]
+    near_zero = small & (c > 0)
+    out[near_zero] = 0.5 * v[near_zero]  # angle ~ s: first order is exact enough
+    flip = small & (c <= 0)  # angle ~ pi: the axis from R + I
+    for k in np.flatnonzero(flip):
+        B = R[k] + np.eye(3)
+        col = B[:, np.argmax(np.linalg.norm(B, axis=0))]
+        axis = col / np.linalg.norm(col)
+        out[k] = axis * angle[k]
+    return out
+
+
+def pose_error(R, p, R_t, p_t, position_only: bool) -> np.ndarray:
+    """[p_t - p; log(R_t R^T)], shape (N, 6) (or (N, 3) for position only)."""
+    ep = p_t - p
+    if position_only:
+        return ep
+    return np.concatenate([ep, rotation_log(R_t @ R.transpose(0, 2, 1))], axis=1)
+
+
+# --- the numeric solver -------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Bounds:
+    """Joint limits per coordinate (inf where none) and the range random restarts draw from."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    sample_lower: np.ndarray
+    sample_upper: np.ndarray
+
+    @classmethod
+    def of(cls, robot) -> Bounds:
+        lo, hi, slo, shi = [], [], [], []
+        revolute = _revolute_coordinates(robot)
+        for k, name in enumerate(robot.coordinates):
+            lim = robot.model.limits.get(name)
+            if lim is not None and lim.lower is not None:
+                lo.append(lim.lower)
+                hi.append(lim.upper)
+                slo.append(lim.lower)
+                shi.append(lim.upper)
+            else:
+                lo.append(-np.inf)
+                hi.append(np.inf)
+                span = math.pi if revolute[k] else 1.0
+                slo.append(-span)
+                shi.append(span)
+        return cls(*(np.array(v, dtype=float) for v in (lo, hi, slo, shi)))
+
+
+def _revolute_coordinates(robot) -> list[bool]:
+    """Whether each coordinate moves a revolute row (else prismatic)."""
+    J = robot.coupling_jacobian()
+    out = []
+    for k in range(robot.dof):
+        rows = [i for i in range(robot.model.n_joints) if J[i, k] != 0]
+        out.append(any(robot.joints[i].type.value == "revolute" for i in rows))
+    return out
+
+
+def solve_numeric(
+    pose_jacobian,
+    dof: int,
+    R_t: np.ndarray | None,
+    p_t: np.ndarray,
+    q0: np.ndarray,
+    bounds: Bounds,
+    *,
+    position_only: bool = False,
+    tol: float = 1e-10,
+    max_iter: int = 100,
+    restarts: int = 20,
+    seed: int = 0,
+    use_limits: bool = True,
+    step_limit: float = 1.0,
+):
+    """Batched damped least squares (Levenberg-Marquardt) from ``q0``, with restarts.
+
+    One loop runs every target: a target whose start has used ``max_iter`` iterations, or whose
+    damping has grown to its cap (no step lowers the error: a local minimum, or stuck on a
+    limit), restarts from a random configuration inside the limits, at most ``restarts`` times.
+    A restarted target's new start is evaluated with the next iteration's batch.
+
+    Parameters
+    ----------
+    pose_jacobian : callable
+        ``q (M, dof) -> (R (M, 3, 3), p (M, 3), J (M, 6, dof))``: the tool pose and its
+        world-frame geometric Jacobian.
+    R_t : ndarray, shape (N, 3, 3), or None for position only
+    p_t : ndarray, shape (N, 3)
+    q0 : ndarray, shape (N, dof)
+    bounds : Bounds
+    tol : float
+        Converged when the error norm (m and rad) is below it.
+    step_limit : float
+        Largest joint step per iteration (rad or m): keeps the first steps from far starts sane.
+
+    Returns
+    -------
+    q : ndarray, shape (N, dof)
+        Each target's best configuration.
+    error : ndarray, shape (N,)
+        Its error norm.
+    """
+    rng = np.random.default_rng(seed)
+    n = p_t.shape[0]
+    lower = bounds.lower if use_limits else np.full(dof, -np.inf)
+    upper = bounds.upper if use_limits else np.full(dof, np.inf)
+    rows = slice(0, 3) if position_only else slice(0, 6)
+    q = np.clip(np.array(q0, dtype=float), lower, upper)
+    R, p, J = pose_jacobian(q)
+    J = np.array(J)
+    e = pose_error(R, p, R_t, p_t, position_only)
+    err = np.linalg.norm(e, axis=1)
+    q_best, err_best = q.copy(), err.copy()
+    lam = np.full(n, 1e-2)
+    age = np.zeros(n, dtype=int)
+    tries = np.zeros(n, dtype=int)
+    fresh = np.zeros(n, dtype=bool)
+    eye = np.eye(dof)
+    active = np.flatnonzero(err >= tol)
+    for _ in range((max_iter + 1) * (restarts + 1)):
+        if active.size == 0:
+            break
+        stepping = active[~fresh[active]]
+        q_try = q[active].copy()
+        if stepping.size:
+            Ja = J[stepping][:, rows, :]
+            JT = Ja.transpose(0, 2, 1)
+            A = JT @ Ja + lam[stepping, None, None] * eye
+            g = np.einsum("nij,nj->ni", JT, e[stepping])
+            dq = np.linalg.solve(A, g[..., None])[..., 0]
+            size = np.abs(dq).max(axis=1)
+            dq *= np.minimum(1.0, step_limit / np.maximum(size, 1e-300))[:, None]
+            q_try[~fresh[active]] = np.clip(q[stepping] + dq, lower, upper)
+        R2, p2, J2 = pose_jacobian(q_try)
+        e2 = pose_error(R2, p2, None if R_t is None else R_t[active], p_t[active], position_only)
+        err2 = np.linalg.norm(e2, axis=1)
+        ok = (err2 < err[active]) | fresh[active]
+        good, bad = active[ok], active[~ok]
+        q[good], e[good], err[good], J[good] = q_try[ok], e2[ok], err2[ok], J2[ok]
+        lam[good] = np.maximum(lam[good] * 0.1, 1e-12)
+        lam[bad] = np.minimum(lam[bad] * 10.0, 1e8)
+        fresh[active] = False
+        age[active] += 1
+        improved = err < err_best
+        q_best[improved], err_best[improved] = q[improved], err[improved]
+        active = active[err[active] >= tol]
+        stalled = active[(age[active] >= max_iter) | (lam[active] >= 1e8)]
+        out = stalled[tries[stalled] >= restarts]
+        active = np.setdiff1d(active, out, assume_unique=True)
+        again = stalled[tries[stalled] < restarts]
+        if again.size:
+            q[again] = rng.uniform(bounds.sample_lower, bounds.sample_upper, (again.size, dof))
+            q[again] = np.clip(q[again], lower, upper)
+            err[again] = np.inf
+            fresh[again] = True
+            lam[again] = 1e-2
+            age[again] = 0
+            tries[again] += 1
+    return q_best, err_best
+
+
+# --- closed forms ---------------------------------------------------------------------------------
+def _wrap(angle):
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+
+
+def davinci_xi_branches(p: np.ndarray) -> np.ndarray:
+    """Every (theta1, theta2, d5) placing the Xi's tip at p (frame 0), shape (N, 4, 3).
+
+    Raises
+    ------
+    DhdynError
+        For a target at the remote centre of motion (the origin): every orientation of the
+        shaft reaches it, so the joint angles are undefined.
+    """
+    r = np.linalg.norm(p, axis=1)
+    _refuse_rcm(r)
+    out = np.empty((p.shape[0], 4, 3))
+    k = 0
+    for d_sign in (1.0, -1.0):
+        d = d_sign * r
+        s2 = np.clip(p[:, 2] / d, -1.0, 1.0)
+        base = np.arcsin(s2)
+        for t2 in (base, np.pi - base):
+            c2 = np.cos(t2)
+            scale = d * c2
+            on_axis = np.abs(scale) < 1e-15
+            safe = np.where(on_axis, 1.0, scale)
+            t1 = np.where(on_axis, 0.0, np.arctan2(-p[:, 1] / safe, -p[:, 0] / safe))
+            out[:, k] = np.stack([_wrap(t1), _wrap(t2), d], axis=1)
+            k += 1
+    return out
+
+
+@dataclass(frozen=True)
+class PsmGeometry:
+    """The dVRK PSM's published lengths (m) and the Large Needle Driver's tooltip offset."""
+
+    l_rcc: float = 0.4318
+    l_tool: float = 0.4162
+    l_p2y: float = 0.0091
+    tooltip: tuple = ((0.0, -1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0102), (-1.0, 0.0, 0.0, 0.0))
+
+    @property
+    def tooltip_matrix(self) -> np.ndarray:
+        return np.vstack([np.array(self.tooltip), [0.0, 0.0, 0.0, 1.0]])
+
+
+def _rx(a):
+    c, s = np.cos(a), np.sin(a)
+    one, zero = np.ones_like(c), np.zeros_like(c)
+    return np.stack(
+        [np.stack([one, zero, zero], -1), np.stack([zero, c, -s], -1), np.stack([zero, s, c], -1)],
+        -2,
+    )
+
+
+def _rz(a):
+    c, s = np.cos(a), np.sin(a)
+    one, zero = np.ones_like(c), np.zeros_like(c)
+    return np.stack(
+        [np.stack([c, -s, zero], -1), np.stack([s, c, zero], -1), np.stack([zero, zero, one], -1)],
+        -2,
+    )
+
+
+def psm_forward(
+    q: np.ndarray, geometry: PsmGeometry = PsmGeometry(), tooltip: bool = True
+) -> np.ndarray:
+    """Tool pose of the dVRK PSM modified DH (six joints), shape (N, 4, 4) for q (N, 6);
+    without ``tooltip``, the pose of the last DH frame.
+
+    Written out here, independent of the robot-file machinery: it is what the closed form is
+    checked against (and what a robot must reproduce for the closed form to be used for it).
+    """
+    rows = [
+        (np.pi / 2, 0.0, q[:, 0] + np.pi / 2, 0.0 * q[:, 0]),
+        (-np.pi / 2, 0.0, q[:, 1] - np.pi / 2, 0.0 * q[:, 0]),
+        (np.pi / 2, 0.0, 0.0 * q[:, 0], q[:, 2] - geometry.l_rcc),
+        (0.0, 0.0, q[:, 3], 0.0 * q[:, 0] + geometry.l_tool),
+        (-np.pi / 2, 0.0, q[:, 4] - np.pi / 2, 0.0 * q[:, 0]),
+        (-np.pi / 2, geometry.l_p2y, q[:, 5] - np.pi / 2, 0.0 * q[:, 0]),
+    ]
+    n = q.shape[0]
+    T = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
+    for alpha, a, theta, d in rows:
+        step = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
+        Rx = _rx(np.full(n, alpha))
+        step[:, :3, :3] = Rx @ _rz(theta)
+        step[:, :3, 3] = np.stack([np.full(n, a), -np.sin(alpha) * d, np.cos(alpha) * d], -1)
+        T = T @ step
+    return T @ geometry.tooltip_matrix if tooltip else T
+
+
+def psm_branches(
+    T: np.ndarray, geometry: PsmGeometry = PsmGeometry(), tooltip: bool = True
+) -> np.ndarray:
+    """Every six-joint solution of the dVRK PSM for tool poses T (frame 0), shape (N, 8, 6);
+    without ``tooltip``, T are poses of the last DH frame.
+
+    Branches that do not exist (a degenerate wrist) are NaN.
+
+    Raises
+    ------
+    DhdynError
+        For a target at the remote centre of motion.
+    """
+    tip = T if tooltip else T @ geometry.tooltip_matrix
+    _refuse_rcm(np.linalg.norm(tip[:, :3, 3], axis=1))
+    T6 = T @ np.linalg.inv(geometry.tooltip_matrix) if tooltip else T
+    R6, p6 = T6[:, :3, :3], T6[:, :3, 3]
+    z6 = R6[:, :, 2]
+    normal = np.cross(z6, p6)
+    size = np.linalg.norm(normal, axis=1, keepdims=True)
+    n = T.shape[0]
+    out = np.full((n, 8, 6), np.nan)
+    k = 0
+    for w_sign in (1.0, -1.0):
+        z5 = w_sign * normal / np.where(size > 0, size, 1.0)
+        x5 = np.cross(z6, z5)
+        o5 = p6 - geometry.l_p2y * x5
+        r5 = np.linalg.norm(o5, axis=1)
+        for s_sign in (1.0, -1.0):
+            u = s_sign * o5 / np.where(r5 > 0, r5, 1.0)[:, None]  # shaft direction z3
+            q3 = s_sign * r5 + geometry.l_rcc - geometry.l_tool
+            base = np.arcsin(np.clip(-u[:, 1], -1.0, 1.0))
+            for q2 in (base, np.pi - base):
+                c2 = np.cos(q2)
+                safe = np.where(np.abs(c2) < 1e-15, 1.0, c2)
+                q1 = np.arctan2(u[:, 0] / safe, -u[:, 2] / safe)
+                R03 = _rx(np.full(n, np.pi / 2)) @ _rz(q1 + np.pi / 2)
+                R03 = R03 @ _rx(np.full(n, -np.pi / 2)) @ _rz(q2 - np.pi / 2)
+                R03 = R03 @ _rx(np.full(n, np.pi / 2))
+                z5_3 = np.einsum("nji,nj->ni", R03, z5)
+                q4 = np.arctan2(-z5_3[:, 0], z5_3[:, 1])
+                M = (R03 @ _rz(q4) @ _rx(np.full(n, -np.pi / 2))).transpose(0, 2, 1) @ R6
+                a = np.arctan2(-M[:, 0, 2], M[:, 1, 2])
+                b = np.arctan2(-M[:, 2, 0], -M[:, 2, 1])
+                sol = np.stack(
+                    [
+                        _wrap(q1),
+                        _wrap(q2),
+                        q3,
+                        _wrap(q4),
+                        _wrap(a + np.pi / 2),
+                        _wrap(b + np.pi / 2),
+                    ],
+                    axis=1,
+                )
+                sol[(size[:, 0] < 1e-12) | (np.abs(c2) < 1e-15)] = np.nan
+                out[:, k] = sol
+                k += 1
+    return out
+
+
+def _refuse_rcm(r: np.ndarray):
+    at = np.flatnonzero(r < RCM_TOL)
+    if at.size:
+        raise DhdynError(
+            f"target {int(at[0])} is at the remote centre of motion (|p| = {r[at[0]]:.3g} m): "
+            "every shaft direction reaches it, the joint angles are undefined"
+        )
+
+
+@dataclass(frozen=True)
+class ClosedForm:
+    """A closed-form solver: ``solve(T (N, 4, 4) in frame 0) -> (N, branches, dof)``."""
+
+    name: str
+    position_only: bool
+    solve: object
+    forward: object  # q (N, dof) -> (N, 4, 4) in frame 0 (tip position only if position_only)
+
+
+CLOSED_FORMS = {
+    "davinci-xi": ClosedForm("davinci-xi", True, lambda T: davinci_xi_branches(T[:, :3, 3]), None),
+    "dvrk-psm": ClosedForm(
+        "dvrk-psm",
+        False,
+        lambda T: psm_branches(T, tooltip=False),
+        lambda q: psm_forward(q, tooltip=False),
+    ),
+}
+
+
+def closed_form_for(robot) -> ClosedForm | None:
+    """The closed form of ``robot`` if it has one and it reproduces the robot's kinematics."""
+    form = CLOSED_FORMS.get(robot.name)
+    if form is None:
+        return None
+    if form.position_only and robot.model.tool is not None:
+        _, pt = robot._base_tool[1]
+        if np.any(pt):
+            return None  # a tool offset moves the tip off the shaft's end
+    rng = np.random.default_rng(7)
+    lo, hi = Bounds.of(robot).sample_lower, Bounds.of(robot).sample_upper
+    q = rng.uniform(lo, hi, (4, robot.dof))
+    T = _frame0_poses(robot, robot.forward_kinematics(q))
+    try:
+        branches = form.solve(T)
+    except DhdynError:
+        return None
+    if branches.shape[-1] != robot.dof:
+        return None
+    for k in range(q.shape[0]):
+        ok = np.isfinite(branches[k]).all(axis=1)
+        if not ok.any():
+            return None
+        reached = robot.forward_kinematics(branches[k][ok])[:, :3]
+        world = robot.forward_kinematics(q[k])[:3]
+        if form.position_only:
+            reached, world = reached[:, :, 3], world[:, 3]
+        if np.abs(reached - world).max() > 1e-9:
+            return None
+    return form
+
+
+def _frame0_poses(robot, T_world: np.ndarray) -> np.ndarray:
+    """World targets as poses of the last frame in frame 0 (base and tool removed)."""
+    base, tool = robot._base_tool
+    T = np.array(T_world, dtype=float)
+    if base is not None:
+        Rb, pb = base
+        T[:, :3, 3] = (T[:, :3, 3] - pb) @ Rb
+        T[:, :3, :3] = Rb.T @ T[:, :3, :3]
+    if tool is not None:
+        Rt, pt = tool
+        inv = np.eye(4)
+        inv[:3, :3] = Rt.T
+        inv[:3, 3] = -Rt.T @ pt
+        T = T @ inv
+    return T
+
+
+# --- the public entry -----------------------------------------------------------------------------
+def inverse_kinematics(
+    robot,
+    T,
+    q0=None,
+    *,
+    position_only: bool | None = None,
+    method: str = "auto",
+    all_solutions: bool = False,
+    tol: float = 1e-10,
+    max_iter: int = 30,
+    restarts: int = 50,
+    seed: int = 0,
+    kinematics=None,
+):
+    """Joint coordinates placing the tool at ``T``; see :meth:`dhdyn.Robot.inverse_kinematics`."""
+    if method not in ("auto", "numeric", "closed-form"):
+        raise ValueError(f"method must be 'auto', 'numeric' or 'closed-form', not {method!r}")
+    targets, batched, positions = _targets(T)
+    form = closed_form_for(robot) if method != "numeric" else None
+    if method == "closed-form" and form is None:
+        raise ValueError(
+            f"{robot.name} has no closed-form inverse kinematics (closed forms: "
+            f"{', '.join(sorted(CLOSED_FORMS))}, for robots that reproduce their kinematics)"
+        )
+    if position_only is None:
+        position_only = positions or (form is not None and form.position_only)
+    if positions and not position_only:
+        raise ValueError("T of shape (3,) or (N, 3) is a position: use position_only=True")
+    if all_solutions and form is None:
+        raise ValueError(f"all_solutions needs a closed form; {robot.name} has none")
+    n = targets.shape[0]
+    bounds = Bounds.of(robot)
+    if form is not None and (all_solutions or not positions or form.position_only):
+        if not form.position_only and position_only:
+            form = None  # a position alone does not fix the PSM's six joints
+    if form is not None:
+        branches = form.solve(_frame0_poses(robot, targets))
+        status = _branch_status(robot, branches, targets, bounds, position_only, tol)
+        if all_solutions:
+            return (branches, status) if batched else (branches[0], status[0])
+        q, st = _pick(branches, status, q0, robot.dof, n)
+        return (q, st) if batched else (q[0], st[0])
+    start = _starts(robot, q0, n)
+    pose_jacobian = _pose_jacobian_of(robot, kinematics)
+    R_t = None if position_only else targets[:, :3, :3]
+    p_t = targets[:, :3, 3]
+    options = dict(
+        position_only=position_only, tol=tol, max_iter=max_iter, restarts=restarts, seed=seed
+    )
+    q, err = solve_numeric(pose_jacobian, robot.dof, R_t, p_t, start, bounds, **options)
+    status = np.where(err < tol, IKStatus.CONVERGED.value, IKStatus.UNREACHABLE.value)
+    failed = np.flatnonzero(err >= tol)
+    if failed.size and np.isfinite(bounds.lower).any():
+        q_free, err_free = solve_numeric(
+            pose_jacobian,
+            robot.dof,
+            None if R_t is None else R_t[failed],
+            p_t[failed],
+            start[failed],
+            bounds,
+            use_limits=False,
+            **{**options, "restarts": min(restarts, 5)},
+        )
+        reached = err_free < tol
+        status[failed[reached]] = IKStatus.LIMITS.value
+        q[failed[reached]] = q_free[reached]
+    status = np.array([IKStatus(s) for s in status], dtype=object)
+    return (q, status) if batched else (q[0], status[0])
+
+
+def _targets(T):
+    arr = np.asarray(T, dtype=float)
+    if arr.shape == (4, 4) or (arr.ndim == 3 and arr.shape[1:] == (4, 4)):
+        batched = arr.ndim == 3
+        poses = arr.reshape(-1, 4, 4)
+        positions = False
+    elif arr.shape == (3,) or (arr.ndim == 2 and arr.shape[1] == 3):
+        batched = arr.ndim == 2
+        p = arr.reshape(-1, 3)
+        poses = np.broadcast_to(np.eye(4), (p.shape[0], 4, 4)).copy()
+        poses[:, :3, 3] = p
+        positions = True
+    else:
+        raise ValueError(
+            f"T must be a pose (4, 4), poses (N, 4, 4), a position (3,) or positions (N, 3); "
+            f"got shape {arr.shape}"
+        )
+    if not np.all(np.isfinite(poses)):
+        raise ValueError("T contains NaN or inf")
+    if not positions:
+        R = poses[:, :3, :3]
+        bad = np.abs(R @ R.transpose(0, 2, 1) - np.eye(3)).max(axis=(1, 2)) > 1e-6
+        if bad.any():
+            raise ValueError(f"T[{int(np.flatnonzero(bad)[0])}] has no rotation in its 3x3 block")
+    return poses, batched, positions
+
+
+def _starts(robot, q0, n):
+    from dhdyn.robot import check_states
+
+    if q0 is None:
+        bounds = Bounds.of(robot)
+        mid = 0.5 * (bounds.sample_lower + bounds.sample_upper)
+        return np.broadcast_to(mid, (n, robot.dof)).copy()
+    q, batched = check_states("q0", q0, robot.dof)
+    if batched and q.shape[0] != n:
+        raise ValueError(f"q0 has {q.shape[0]} states for {n} targets")
+    return np.broadcast_to(q, (n, robot.dof)).copy()
+
+
+def _pose_jacobian_of(robot, kinematics):
+    if kinematics is None:
+        return robot._pose_jacobian
+
+    def evaluate(q):
+        T = np.asarray(kinematics.forward_kinematics(q)).reshape(-1, 4, 4)
+        J = np.asarray(kinematics.jacobian(q)).reshape(q.shape[0], 6, robot.dof)
+        return T[:, :3, :3], T[:, :3, 3], J
+
+    return evaluate
+
+
+def _branch_status(robot, branches, targets, bounds, position_only, tol):
+    n, b, dof = branches.shape
+    status = np.full((n, b), IKStatus.UNREACHABLE, dtype=object)
+    finite = np.isfinite(branches).all(axis=2)
+    flat = np.where(finite[..., None], branches, 0.0).reshape(-1, dof)
+    R, p, _ = robot._pose_jacobian(flat)
+    rep = np.repeat(targets, b, axis=0)
+    err = np.linalg.norm(
+        pose_error(R, p, rep[:, :3, :3], rep[:, :3, 3], position_only), axis=1
+    ).reshape(n, b)
+    inside = np.all((branches >= bounds.lower - 1e-12) & (branches <= bounds.upper + 1e-12), axis=2)
+    reached = finite & (err < max(tol, 1e-9))
+    status[reached & inside] = IKStatus.CONVERGED
+    status[reached & ~inside] = IKStatus.LIMITS
+    return status
+
+
+def _pick(branches, status, q0, dof, n):
+    """Per target, the converged branch nearest q0 (else a limits one, else the first)."""
+    q_ref = np.zeros((n, dof)) if q0 is None else np.broadcast_to(np.asarray(q0, float), (n, dof))
+    rank = np.where(status == IKStatus.CONVERGED, 0, np.where(status == IKStatus.LIMITS, 1, 2))
+    dist = np.nan_to_num(np.linalg.norm(branches - q_ref[:, None, :], axis=2), nan=np.inf)
+    key = rank * 1e6 + np.minimum(dist, 1e5)
+    best = np.argmin(key, axis=1)
+    idx = np.arange(n)
+    return branches[idx, best], status[idx, best]
+
+
+def manipulability(J: np.ndarray, axes: str = "all") -> np.ndarray:
+    """Yoshikawa's measure sqrt(det(J J^T)) of Jacobians (N, 6, dof) -> (N,)."""
+    rows = {"all": slice(0, 6), "trans": slice(0, 3), "rot": slice(3, 6)}
+    if axes not in rows:
+        raise ValueError(f"axes must be 'all', 'trans' or 'rot', not {axes!r}")
+    Js = J[:, rows[axes], :]
+    return np.sqrt(np.maximum(np.linalg.det(Js @ Js.transpose(0, 2, 1)), 0.0))

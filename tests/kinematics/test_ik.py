@@ -1,0 +1,201 @@
+"""Inverse kinematics: closed forms against the robots' own forward kinematics, the numeric
+solver's convergence, statuses, and manipulability against the Robotics Toolbox."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import dhdyn
+from dhdyn.errors import DhdynError
+from dhdyn.kinematics.ik import Bounds, IKStatus, closed_form_for, psm_branches, psm_forward
+
+# The dVRK PSM with the Large Needle Driver as published (sawIntuitiveResearchKit PSM.json and
+# LARGE_NEEDLE_DRIVER_400006.json, modified DH), the tooltip offset as [tool].
+PSM = """
+name = "dvrk-psm"
+convention = "modified"
+coordinates = ["yaw", "pitch", "insertion", "roll", "wrist_pitch", "wrist_yaw"]
+
+[tool]
+matrix = [[0, -1, 0, 0], [0, 0, 1, 0.0102], [-1, 0, 0, 0], [0, 0, 0, 1]]
+
+[limits.yaw]
+position = [-1.588, 1.588]
+[limits.pitch]
+position = [-0.925025, 0.925025]
+[limits.insertion]
+position = [0.0, 0.24]
+[limits.roll]
+position = [-3.1, 3.1]
+[limits.wrist_pitch]
+position = [-1.39626, 1.39626]
+[limits.wrist_yaw]
+position = [-1.39626, 1.39626]
+
+[[joints]]
+type = "revolute"
+alpha = "pi/2"
+a = 0
+theta = "yaw + pi/2"
+d = 0
+[[joints]]
+type = "revolute"
+alpha = "-pi/2"
+a = 0
+theta = "pitch - pi/2"
+d = 0
+[[joints]]
+type = "prismatic"
+alpha = "pi/2"
+a = 0
+theta = 0
+d = "insertion - 0.4318"
+[[joints]]
+type = "revolute"
+alpha = 0
+a = 0
+theta = "roll"
+d = 0.4162
+[[joints]]
+type = "revolute"
+alpha = "-pi/2"
+a = 0
+theta = "wrist_pitch - pi/2"
+d = 0
+[[joints]]
+type = "revolute"
+alpha = "-pi/2"
+a = 0.0091
+theta = "wrist_yaw - pi/2"
+d = 0
+"""
+N_CLOSED = 10_000
+
+
+def _random_q(robot, n, rng):
+    b = Bounds.of(robot)
+    return rng.uniform(b.sample_lower, b.sample_upper, (n, robot.dof))
+
+
+def _angle_close(a, b, tol):
+    d = np.abs(a - b)
+    return np.minimum(d, np.abs(d - 2 * np.pi)) < tol
+
+
+def test_xi_closed_form_every_branch(rng):
+    robot = dhdyn.load("davinci-xi")
+    q = _random_q(robot, N_CLOSED, rng)
+    T = robot.forward_kinematics(q)
+    branches, status = robot.inverse_kinematics(T, all_solutions=True)
+    assert branches.shape == (N_CLOSED, 4, 3)
+    tips = robot.forward_kinematics(branches.reshape(-1, 3))[:, :3, 3].reshape(N_CLOSED, 4, 3)
+    assert np.abs(tips - T[:, None, :3, 3]).max() < 1e-10
+    # the configuration the target came from is one of the branches, and is converged
+    match = np.all(_angle_close(branches, q[:, None, :], 1e-8), axis=2)
+    assert match.any(axis=1).all()
+    assert (status[match] == IKStatus.CONVERGED).all()
+    # one solution: the converged branch nearest q0
+    q1, st = robot.inverse_kinematics(T[0], q0=q[0])
+    assert st == IKStatus.CONVERGED and np.allclose(q1, q[0], atol=1e-8)
+
+
+def test_xi_refuses_the_rcm():
+    robot = dhdyn.load("davinci-xi")
+    with pytest.raises(DhdynError, match="remote centre of motion"):
+        robot.inverse_kinematics(np.zeros(3))
+
+
+def test_psm_closed_form_every_branch(rng, tmp_path):
+    path = tmp_path / "dvrk-psm.toml"
+    path.write_text(PSM, encoding="utf-8")
+    robot = dhdyn.load(path)
+    q = _random_q(robot, N_CLOSED, rng)
+    T = robot.forward_kinematics(q)
+    # the robot file (dhdyn's DH machinery) and the closed form's own product agree
+    assert np.abs(psm_forward(q) - T).max() < 1e-12
+    assert closed_form_for(robot) is not None  # the robot file is the published PSM
+    branches = psm_branches(T)
+    finite = np.isfinite(branches).all(axis=2)
+    assert finite.sum(axis=1).min() >= 4
+    reached = robot.forward_kinematics(branches[finite])
+    target = np.repeat(T[:, None], 8, axis=1)[finite]
+    assert np.abs(reached - target).max() < 1e-10
+    match = np.all(_angle_close(np.nan_to_num(branches), q[:, None, :], 1e-7), axis=2)
+    assert match.any(axis=1).all()
+    q1, st = robot.inverse_kinematics(T[:50], q0=q[0])
+    assert (st == IKStatus.CONVERGED).all()
+    assert np.abs(robot.forward_kinematics(q1) - T[:50]).max() < 1e-10
+    with pytest.raises(DhdynError, match="remote centre"):
+        robot.inverse_kinematics(np.eye(4))
+
+
+@pytest.mark.parametrize("name", ["panda", "puma560"])
+def test_numeric_solver_converges_from_a_neutral_start(name, rng):
+    robot = dhdyn.load(name)
+    q = _random_q(robot, 600, rng)
+    T = robot.forward_kinematics(q)
+    sol, status = robot.inverse_kinematics(T)
+    converged = status == IKStatus.CONVERGED
+    assert converged.mean() >= 0.99
+    assert np.abs(robot.forward_kinematics(sol[converged]) - T[converged]).max() < 1e-9
+    b = Bounds.of(robot)
+    assert np.all((sol[converged] >= b.lower) & (sol[converged] <= b.upper))
+
+
+def test_position_only_and_statuses(rng):
+    robot = dhdyn.load("panda")
+    q = _random_q(robot, 50, rng)
+    p = robot.forward_kinematics(q)[:, :3, 3]
+    sol, status = robot.inverse_kinematics(p)  # positions: position only
+    assert (status == IKStatus.CONVERGED).mean() >= 0.98
+    ok = status == IKStatus.CONVERGED
+    assert np.abs(robot.forward_kinematics(sol[ok])[:, :3, 3] - p[ok]).max() < 1e-9
+    far = np.eye(4)
+    far[:3, 3] = [3.0, 0.0, 0.0]
+    q1, st = robot.inverse_kinematics(far, restarts=2)
+    assert st == IKStatus.UNREACHABLE and q1.shape == (7,)
+    with pytest.raises(ValueError, match="position_only=True"):
+        robot.inverse_kinematics(p[0], position_only=False)
+    with pytest.raises(ValueError, match="shape"):
+        robot.inverse_kinematics(np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="closed form"):
+        robot.inverse_kinematics(far, all_solutions=True)
+
+
+def test_limits_status(tmp_path):
+    """A pose reached only outside the joint limits says so."""
+    robot = dhdyn.load("planar-2r")
+    text = open(robot.model.path, encoding="utf-8").read()
+    assert "position = [-3.0, 3.0]" in text
+    path = tmp_path / "limited.toml"
+    path.write_text(text.replace("position = [-3.0, 3.0]", "position = [-0.1, 0.1]"), "utf-8")
+    limited = dhdyn.load(path)
+    target = limited.forward_kinematics([1.5, 0.3])[:3, 3]
+    q, st = limited.inverse_kinematics(target, restarts=5)
+    assert st == IKStatus.LIMITS
+    assert np.abs(limited.forward_kinematics(q)[:3, 3] - target).max() < 1e-9
+
+
+def test_manipulability_equals_the_toolbox(rng):
+    rtb = pytest.importorskip("roboticstoolbox")
+    ours, theirs = dhdyn.load("panda"), rtb.models.DH.Panda()
+    for q in rng.uniform(-1, 1, (3, 7)):
+        for axes in ("all", "trans", "rot"):
+            assert (
+                abs(ours.manipulability(q, axes=axes) - theirs.manipulability(q, axes=axes)) < 1e-12
+            )
+    assert ours.manipulability(np.zeros((2, 7))).shape == (2,)
+
+
+def test_compiled_kinematics_solve_the_same(rng, tmp_path):
+    robot = dhdyn.load("planar-2r")
+    try:
+        fast = dhdyn.compile(robot, cache=tmp_path)
+    except dhdyn.CompilerError as exc:  # pragma: no cover - no C compiler
+        pytest.skip(str(exc))
+    q = rng.uniform(-2, 2, (20, 2))
+    p = robot.forward_kinematics(q)[:, :3, 3]
+    a, sa = robot.inverse_kinematics(p)
+    b, sb = robot.inverse_kinematics(p, kinematics=fast)
+    assert (sa == sb).all() and np.abs(a - b).max() < 1e-9
