@@ -18,6 +18,7 @@ Writes its section of ``RESULTS.md`` in ``--out`` (between the markers below; ``
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -38,7 +39,9 @@ SYMPYBOTICS_PUMA_REGRESSOR = (996, 530)
 DERIVE_TARGET_S = 10.0
 WPI_DERIVE_S = 12 * 60
 """The WPI dVRK identification package derives its PSM model in about 12 minutes (RA-L 2019)."""
-N_BATCH = 10_000
+N_BATCH = 2000
+"""States per batch: a batch of Y is 6 x 60 doubles per state for the PUMA (2.9 kB); at 10000
+states the 29 MB output makes the timing one of page faults, not of the regressor."""
 
 
 def derive_models() -> list[str]:
@@ -73,10 +76,11 @@ def evaluation(name: str, repeats: int, n_batch: int, target_s: float, rng):
     p = len(robot.parameters)
     rows, notes = {}, []
     t0 = time.perf_counter()
-    fast = dhdyn.compile(robot, functions=("regressor",))
+    with tempfile.TemporaryDirectory() as cache:  # a cold build: derivation, CSE and C compiler
+        fast = dhdyn.compile(robot, functions=("regressor",), cache=cache)
     notes.append(
         f"dhdyn.compile(robot, functions=('regressor',)) took {time.perf_counter() - t0:.1f} s "
-        "(derivation, CSE and C build, or its disk cache)"
+        "(derivation, CSE and C build, empty cache)"
     )
     Q = rng.uniform(-1.5, 1.5, (n_batch, robot.dof))
     QD = rng.uniform(-1.5, 1.5, (n_batch, robot.dof))
@@ -161,6 +165,9 @@ def section(info, derive, counts, evals, bases, repeats, n_batch, quick) -> str:
         "",
         f"- code: {info['source']}",
         f"- machine: {info['cpu']}, {info['cores']} cores; date: {info['date']}",
+        f"- versions: {info['versions']}; OPENBLAS_NUM_THREADS="
+        f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')} (on a shared, loaded machine "
+        "OpenBLAS's threads make small QR and least-squares calls 100x slower: set it to 1)",
         "",
         "### Time to derive the regressor Y(q, qd, qdd)",
         "",
