@@ -13,6 +13,7 @@ from codegen_support import collected
 import dhdyn
 from dhdyn.codegen import backend, collect, count_operations, generate, languages
 from dhdyn.codegen.common import EXPRESSION_FUNCTIONS, field_names, prefix_from_name
+from dhdyn.text import short_hash
 
 x, y, z = sp.symbols("x y z")
 
@@ -90,7 +91,10 @@ def test_collect_rejects_bad_arguments():
 
 def test_names():
     assert prefix_from_name("davinci-xi") == "davinci_xi"
-    assert prefix_from_name("6dof arm") == "_6dof_arm"
+    # a name that is not a plain identifier is cleaned, starts with a letter (MATLAB needs
+    # one) and carries a hash of the original, so two names never share a prefix
+    assert prefix_from_name("6dof arm") == "m_6dof_arm_" + short_hash("6dof arm")
+    assert prefix_from_name("6dof_arm") != prefix_from_name("6dof arm")
     assert field_names(["e", "b", "int", "gravity", "end", "_x"]) == {
         "e": "e",
         "b": "b",

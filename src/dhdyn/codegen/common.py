@@ -23,6 +23,7 @@ import hashlib
 import itertools
 import keyword
 import re
+import threading
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +32,7 @@ import sympy as sp
 from sympy.core.parameters import distribute
 
 from dhdyn.dynamics.symbolic import GRAVITY_SYMBOLS, rate_symbols
+from dhdyn.text import identifier
 
 CONSTANT_MODES = ("symbolic", "numeric")
 
@@ -207,13 +209,24 @@ class CodegenModel:
 
 
 def prefix_from_name(name: str) -> str:
-    """The model name as an identifier: non-identifier characters become ``_``."""
-    prefix = re.sub(r"\W", "_", name, flags=re.ASCII)
-    return f"_{prefix}" if prefix[:1].isdigit() else prefix
+    """The model name as an identifier, the prefix of every generated name and file.
+
+    ``davinci-xi`` gives ``davinci_xi``; a name with other characters, a leading digit or
+    more than 40 characters is cleaned and gets a hash suffix (:func:`dhdyn.text.identifier`),
+    so that a hostile name never reaches a C, Python or MATLAB identifier or a file name.
+    """
+    return identifier(name)
+
+
+FIELD_MAX = 60
+"""Longest field name (MATLAB keeps 63 characters of a struct field)."""
 
 
 def field_names(constants) -> dict[str, str]:
     """Struct-field names of the constants: ASCII identifiers, reserved words get ``_``.
+
+    A name with non-ASCII letters or more than :data:`FIELD_MAX` characters becomes an ASCII
+    identifier with a hash suffix (:func:`dhdyn.text.identifier`).
 
     Raises
     ------
@@ -223,7 +236,10 @@ def field_names(constants) -> dict[str, str]:
     out: dict[str, str] = {}
     taken: dict[str, str] = {}
     for name in constants:
-        safe = re.sub(r"\W", "_", name, flags=re.ASCII)
+        if re.fullmatch(r"\w+", name, flags=re.ASCII) and len(name) <= FIELD_MAX:
+            safe = name
+        else:  # non-ASCII letters (a robot file may say theta in Greek) or a very long name
+            safe = identifier(name, max_length=FIELD_MAX, lead="k")
         if safe[:1].isdigit() or safe[:1] == "_":
             safe = "k" + safe
         if safe in RESERVED_NAMES:
@@ -539,13 +555,14 @@ def collect(
     if unknown:
         raise ValueError(f"unknown function(s) {unknown}; choose from {known}")
     key = _cache_key(robot.model, constants, functions)
-    if key is not None and key in _CACHE:
-        return _CACHE[key]
-    result = _collect(robot, constants, tuple(functions), progress)
-    if key is not None:
-        _CACHE[key] = result
-        while len(_CACHE) > _CACHE_SIZE:
-            _CACHE.pop(next(iter(_CACHE)))
+    with _COLLECT_LOCK:
+        if key is not None and key in _CACHE:
+            return _CACHE[key]
+        result = _collect(robot, constants, tuple(functions), progress)
+        if key is not None:
+            _CACHE[key] = result
+            while len(_CACHE) > _CACHE_SIZE:
+                _CACHE.pop(next(iter(_CACHE)))
     return result
 
 
@@ -554,6 +571,14 @@ def collect(
 # constants, gravity and the functions (a model built without a file is not cached).
 _CACHE: dict[tuple, CodegenModel] = {}
 _CACHE_SIZE = 8
+
+# One derivation at a time per process. sympy's expression cache is global while its
+# ``distribute`` switch is per thread: a thread deriving with distribution off (numeric
+# constants) would hand its undistributed products to a thread deriving with it on, and two
+# threads compiling one model got two different sources. The derivation holds the GIL
+# anyway, so serialising it costs no throughput; the cache check inside the lock also means
+# that threads asking for one model derive it once.
+_COLLECT_LOCK = threading.RLock()
 
 
 def _cache_key(model, constants, functions):

@@ -25,6 +25,7 @@ import hashlib
 import importlib.machinery
 import importlib.util
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -41,6 +42,7 @@ import numpy as np
 
 from dhdyn.errors import CompilerError, DhdynError
 from dhdyn.robot import Robot, _check_batch, check_states
+from dhdyn.text import c_comment, c_string
 
 TEMPLATE = Path(__file__).with_name("compiled_templates") / "module.c.tmpl"
 
@@ -211,9 +213,10 @@ def generate_sources(robot: Robot, constants: str = "numeric", functions=()) -> 
 
 def struct_fields(robot: Robot) -> dict[str, str]:
     """Constant name -> its field in the generated parameter struct."""
+    from dhdyn.codegen.c import struct_fields as c_fields
     from dhdyn.codegen.common import field_names
 
-    return field_names(robot.constants)
+    return c_fields(field_names(robot.constants))
 
 
 def _c_double(value: float) -> str:
@@ -239,29 +242,43 @@ def _extra_methods(robot: Robot, prefix: str, functions) -> tuple[str, str]:
     return "\n".join(code), "\n".join(defs)
 
 
+def fill_markers(text: str, values: dict[str, str]) -> str:
+    """Replace every ``@NAME@`` of a C template in one pass: text from the model (which may
+    itself contain ``@...@``) is never substituted again. An unknown marker is an error."""
+    found = set(re.findall(r"@([A-Z_]+)@", text))
+    if found - set(values):
+        raise KeyError(f"template markers without a value: {sorted(found - set(values))}")
+    return re.sub(r"@([A-Z_]+)@", lambda m: values[m.group(1)], text)
+
+
 def wrapper_source(robot: Robot, sources: Sources, module: str, functions=()) -> str:
-    """The extension module's C text: the template with the model's names and constants."""
+    """The extension module's C text: the template with the model's names and constants.
+
+    The model name reaches the C only through :func:`dhdyn.text.c_comment` and
+    :func:`dhdyn.text.c_string`; identifiers come from the sanitised prefix.
+    """
     constants = robot.constants
     fields = struct_fields(robot)
     set_params = [f"    P.{fields[n]} = {_c_double(v)};" for n, v in constants.items()]
     set_params += [f"    P.gravity[{k}] = {_c_double(v)};" for k, v in enumerate(robot.gravity)]
-    values = "".join(f'"{name}", P.{fields[name]}, ' for name in constants)
-    text = TEMPLATE.read_text()
+    values = "".join(f"{c_string(name)}, P.{fields[name]}, " for name in constants)
     extra_code, extra_defs = _extra_methods(robot, sources.prefix, functions)
-    for marker, value in (
-        ("@N_METHODS@", str(len(METHODS) + len(functions))),
-        ("@EXTRA_FUNCTIONS@", extra_code),
-        ("@EXTRA_DEFS@", extra_defs),
-        ("@SET_PARAMS@", "\n".join(set_params)),
-        ("@PARAM_FORMAT@", "sd" * len(constants)),
-        ("@PARAM_VALUES@", values),
-        ("@HEADER@", sources.header),
-        ("@PREFIX@", sources.prefix),
-        ("@MODULE@", module),
-        ("@MODEL@", robot.name),
-    ):
-        text = text.replace(marker, value)
-    return text
+    return fill_markers(
+        TEMPLATE.read_text(),
+        {
+            "N_METHODS": str(len(METHODS) + len(functions)),
+            "EXTRA_FUNCTIONS": extra_code,
+            "EXTRA_DEFS": extra_defs,
+            "SET_PARAMS": "\n".join(set_params),
+            "PARAM_FORMAT": "sd" * len(constants),
+            "PARAM_VALUES": values,
+            "HEADER": sources.header,
+            "PREFIX": sources.prefix,
+            "MODULE": module,
+            "MODEL_COMMENT": c_comment(robot.name),
+            "MODULE_DOC": c_string(f"Compiled dynamics of model {robot.name} (dhdyn)."),
+        },
+    )
 
 
 def _sha256(path: Path) -> str:

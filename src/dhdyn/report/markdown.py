@@ -13,6 +13,8 @@ from dhdyn.report.equations import (
     dynamics_sections,
     steps_sections,
 )
+from dhdyn.text import markdown_code
+from dhdyn.text import markdown_text as markdown_text_line
 
 HEADER = "<!-- dhdyn derive: generated file, do not edit (rerun `dhdyn derive` instead) -->"
 
@@ -44,8 +46,9 @@ def _table(headers, rows) -> list[str]:
 def markdown_text(derivation: Derivation, summary_rows=None) -> str:
     """The Markdown report; ``summary_rows`` (quantity, size, operations, seconds) adds timings."""
     model = derivation.model
-    out = [HEADER, "", f"# {model.name}: derived kinematics and dynamics", ""]
-    out += [f"{model.description}", ""]
+    # the robot file's free text is inert: no HTML, links or math from a description
+    out = [HEADER, "", f"# {markdown_text_line(model.name)}: derived kinematics and dynamics", ""]
+    out += [markdown_text_line(model.description), ""]
     out += [
         f"- convention: {model.convention.value} Denavit-Hartenberg",
         f"- coordinates $q$: {', '.join(f'`{c}`' for c in model.coordinates)}; rates `<name>_d`, "
@@ -55,7 +58,10 @@ def markdown_text(derivation: Derivation, summary_rows=None) -> str:
         "",
     ]
     out += ["## Denavit-Hartenberg table", ""]
-    rows = [(i, f"`{n}`", t, *(f"${c}$" for c in cells)) for i, n, t, *cells in dh_rows(derivation)]
+    rows = [
+        (i, markdown_code(n), t, *(f"${c}$" for c in cells))
+        for i, n, t, *cells in dh_rows(derivation)
+    ]
     out += _table(["#", "joint", "type", "$d$", r"$\theta$", "$a$", r"$\alpha$"], rows)
     for section in dynamics_sections(derivation) + steps_sections(derivation):
         out += _section(section)

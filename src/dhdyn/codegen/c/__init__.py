@@ -27,8 +27,12 @@ globals.
 
 from __future__ import annotations
 
+import re
+from collections.abc import Mapping
+
 from dhdyn.codegen.c.printer import CPrinter
 from dhdyn.codegen.common import CodegenModel, collect, count_table, fill, template_text
+from dhdyn.text import c_comment
 
 LANGUAGE = "c"
 
@@ -41,13 +45,63 @@ def c_double(value: float) -> str:
     return text if any(ch in text for ch in ".eEn") else text + ".0"
 
 
+# Lower-case object-like macros of compilers and C libraries (gcc -std=gnu99 predefines linux
+# and unix; glibc's errno and stdin are macros; stdbool, complex.h, C11 keywords' headers).
+C_LOWERCASE_MACROS = frozenset(
+    """linux unix i386 i486 i586 i686 errno stdin stdout stderr math_errhandling bool true
+    false complex imaginary static_assert alignas alignof noreturn thread_local environ""".split()
+)
+_MACRO_PREFIXES = ("Py", "_Py", "PY", "npy", "NPY", "fmi2")
+_MACRO_SUFFIXES = ("_DOF", "_N_CONSTANTS")  # the generator's own PREFIX_DOF, ...
+
+
+def macro_like(name: str) -> bool:
+    """Whether a struct field called ``name`` could be an object-like C macro: no lower-case
+    letter (``I``, ``NULL``, ``M_PI``, ``EOF``, ``DOF``), a known lower-case macro
+    (``linux``, ``errno``), a Python/NumPy/FMI prefix, or a name the generator defines."""
+    return (
+        re.search("[a-z]", name) is None
+        or name in C_LOWERCASE_MACROS
+        or name.startswith(_MACRO_PREFIXES)
+        or name.endswith(_MACRO_SUFFIXES)
+    )
+
+
+def struct_fields(field_names: Mapping[str, str]) -> dict[str, str]:
+    """Constant name -> its field in the C parameter struct.
+
+    The fields are the generator's field names (:func:`dhdyn.codegen.common.field_names`),
+    with a trailing ``_`` where the name could be a macro of a header the generated code,
+    the compiled module (``Python.h``) or an FMU (``stdio.h``) includes (:func:`macro_like`):
+    ``p->NULL`` would not compile, ``p->I`` would not under ``complex.h``.
+
+    Raises
+    ------
+    ValueError
+        When two constants would get the same field.
+    """
+    out: dict[str, str] = {}
+    taken: dict[str, str] = {}
+    for const, name in field_names.items():
+        field = name + "_" if macro_like(name) else name
+        if field in taken:
+            raise ValueError(
+                f"constants '{taken[field]}' and '{const}' would both be called '{field}' in "
+                "generated C; rename one of them"
+            )
+        taken[field] = const
+        out[const] = field
+    return out
+
+
 def _names(cmodel: CodegenModel, function) -> dict:
     names = {}
+    fields = struct_fields(cmodel.field_names)
     for arg in function.arguments:
         for i, s in enumerate(arg.symbols):
             names[s] = f"{arg.name}[{i}]"
     for const, sym in cmodel.constant_symbols.items():
-        names[sym] = f"p->{cmodel.field_names[const]}"
+        names[sym] = f"p->{fields[const]}"
     for k, sym in enumerate(cmodel.gravity_symbols):
         names[sym] = f"p->gravity[{k}]"
     return names
@@ -130,19 +184,21 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
         f"int {prefix}_forward_dynamics_batch(const {prefix}_params *p, long n, {fd_args});"
     )
 
+    names = struct_fields(cmodel.field_names)
     fields = [
-        f"    double {cmodel.field_names[name]}; /* default {c_double(value)} */"
+        f"    double {names[name]}; /* {c_comment(name)}, default {c_double(value)} */"
+        if names[name] != name
+        else f"    double {name}; /* default {c_double(value)} */"
         for name, value in cmodel.constants.items()
     ]
     defaults = [
-        f"    p->{cmodel.field_names[name]} = {c_double(value)};"
-        for name, value in cmodel.constants.items()
+        f"    p->{names[name]} = {c_double(value)};" for name, value in cmodel.constants.items()
     ]
     defaults += [f"    p->gravity[{k}] = {c_double(v)};" for k, v in enumerate(cmodel.gravity)]
     common = {
         "prefix": prefix,
-        "name": cmodel.name,
-        "source": cmodel.source,
+        "name": c_comment(cmodel.name),
+        "source": c_comment(cmodel.source),
         "constants_mode": _mode_text(cmodel),
         "count_table": table,
     }
@@ -151,7 +207,7 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
         **common,
         template=header_name,
         last=str(cmodel.dof - 1),
-        coordinates=", ".join(cmodel.coordinates),
+        coordinates=c_comment(", ".join(cmodel.coordinates)),
         guard=f"DHDYN_{prefix.upper()}_H",
         dof=str(cmodel.dof),
         n_constants=str(len(cmodel.constants)),

@@ -32,12 +32,14 @@ from dhdyn import __version__
 from dhdyn.codegen.compiled import (
     Sources,
     _c_double,
+    fill_markers,
     find_compiler,
     generate_sources,
     struct_fields,
 )
 from dhdyn.errors import CompilerError, DhdynError
 from dhdyn.robot import Robot
+from dhdyn.text import c_comment, c_string, xml_comment, xml_text
 
 TEMPLATE = Path(__file__).with_name("templates") / "fmu.c"
 HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
@@ -146,12 +148,17 @@ def model_variables(robot: Robot, max_step: float = DEFAULT_MAX_STEP) -> tuple[V
     return tuple(out)
 
 
+def _attr(text: str) -> str:
+    """An XML attribute value, quotes included: markup escaped, forbidden characters shown."""
+    return quoteattr(xml_text(text))
+
+
 def _xml_variable(v: Variable) -> str:
-    attrs = f'name={quoteattr(v.name)} valueReference="{v.vr}" causality="{v.causality}"'
+    attrs = f'name={_attr(v.name)} valueReference="{v.vr}" causality="{v.causality}"'
     attrs += f' variability="{v.variability}"'
     if v.initial:
         attrs += f' initial="{v.initial}"'
-    attrs += f" description={quoteattr(v.description)}"
+    attrs += f" description={_attr(v.description)}"
     real = []
     if v.start is not None:
         real.append(f'start="{v.start!r}"')
@@ -178,14 +185,14 @@ def model_description(
         return "".join(f'\n      <Unknown index="{k}"/>' for k in indices)
 
     body = "\n".join(_xml_variable(v) for v in variables)
-    comment_name = quoteattr(robot.name).replace("--", "- -")  # "--" may not occur in a comment
+    comment_name = xml_comment(robot.name)
     return f"""<?xml version="1.0" encoding="UTF-8"?>
-<!-- Made by dhdyn {__version__} (dhdyn/codegen/fmu) from model {comment_name}; do not edit. -->
+<!-- Made by dhdyn {__version__} (dhdyn/codegen/fmu) from model "{comment_name}"; do not edit. -->
 <fmiModelDescription
   fmiVersion="2.0"
-  modelName={quoteattr(robot.name)}
+  modelName={_attr(robot.name)}
   guid="{guid}"
-  description={quoteattr(robot.model.description or robot.name)}
+  description={_attr(robot.model.description or robot.name)}
   generationTool="dhdyn {__version__}"
   variableNamingConvention="flat"
   numberOfEventIndicators="0">
@@ -221,20 +228,22 @@ def fmu_source(robot: Robot, sources: Sources, variables, guid: str, max_step: f
         f"    m->p.{fields[name]} = {_c_double(value)};" for name, value in robot.constants.items()
     ]
     set_params += [f"    m->p.gravity[{k}] = {_c_double(g)};" for k, g in enumerate(robot.gravity)]
-    text = TEMPLATE.read_text()
-    for marker, value in (
-        ("@SMOOTHING@", coulomb_smoothing_body(robot)),
-        ("@PARAM_CASES@", "\n".join(cases)),
-        ("@SET_PARAMS@", "\n".join(set_params)),
-        ("@N_PARAMS@", str(len(params))),
-        ("@MAX_STEP@", _c_double(max_step)),
-        ("@GUID@", guid),
-        ("@HEADER@", sources.header),
-        ("@PREFIX@", sources.prefix),
-        ("@MODEL@", robot.name),
-    ):
-        text = text.replace(marker, value)
-    return text
+    names = ",\n    ".join(c_string(v.name) for v in variables)
+    return fill_markers(
+        TEMPLATE.read_text(),
+        {
+            "SMOOTHING": coulomb_smoothing_body(robot),
+            "PARAM_CASES": "\n".join(cases),
+            "SET_PARAMS": "\n".join(set_params),
+            "N_PARAMS": str(len(params)),
+            "VARIABLE_NAMES": names,
+            "MAX_STEP": _c_double(max_step),
+            "GUID": guid,
+            "HEADER": sources.header,
+            "PREFIX": sources.prefix,
+            "MODEL_COMMENT": c_comment(robot.name),
+        },
+    )
 
 
 def coulomb_smoothing_body(robot: Robot) -> str:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dhdyn.codegen.common import CodegenModel, collect, fill, template_text
 from dhdyn.codegen.matlab.printer import MatlabPrinter
+from dhdyn.text import matlab_comment
 
 LANGUAGE = "matlab"
 
@@ -63,8 +64,12 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
     prefix = cmodel.prefix
     files = {}
     function_tmpl, function_name = template_text(__file__, "function.m.tmpl")
-    coordinates = ", ".join(cmodel.coordinates)
-    common = {"prefix": prefix, "model": cmodel.name, "source": cmodel.source}
+    coordinates = matlab_comment(", ".join(cmodel.coordinates))
+    common = {
+        "prefix": prefix,
+        "model": matlab_comment(cmodel.name),
+        "source": matlab_comment(cmodel.source),
+    }
     for function in cmodel.functions.values():
         args = [a.name for a in function.arguments]
         argument_text = (

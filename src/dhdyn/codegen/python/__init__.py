@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dhdyn.codegen.common import CodegenModel, collect, count_table, fill, template_text
 from dhdyn.codegen.python.printer import PythonPrinter
+from dhdyn.text import python_text
 
 LANGUAGE = "python"
 
@@ -96,12 +97,12 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
     )
     text = fill(
         module_tmpl,
-        name=cmodel.name,
-        source=cmodel.source,
+        name=python_text(cmodel.name),
+        source=python_text(cmodel.source),
         template=f"{module_name} and\n{function_name}",
         constants_mode=mode,
         dof=str(cmodel.dof),
-        coordinates=", ".join(cmodel.coordinates),
+        coordinates=python_text(", ".join(cmodel.coordinates)),
         coordinate_tuple=repr(tuple(cmodel.coordinates)),
         count_table=count_table(cmodel, comment="    "),
         defaults="\n".join(defaults),

@@ -1,9 +1,10 @@
-/* FMI 2.0 model exchange and co-simulation of model "@MODEL@" on the generated dynamics.
+/* FMI 2.0 model exchange and co-simulation of model @MODEL_COMMENT@ on the generated dynamics.
  * Made by dhdyn from dhdyn/codegen/fmu/templates/fmu.c -- do not edit.
  *
  * States x = (q, qd); der(q) = qd, der(qd) = forward_dynamics(q, qd, tau). Co-simulation holds the
  * inputs tau constant over a communication step and integrates it with classical fourth-order
- * Runge-Kutta in equal substeps no longer than the parameter max_step. */
+ * Runge-Kutta in equal substeps no longer than the parameter max_step, at most MAX_SUBSTEPS of them
+ * per communication step. Non-finite values (NaN, infinity) are refused where they are set. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -25,6 +26,19 @@
 #define VR_MAX_STEP (5 * DOF)
 #define VR_PARAMS (5 * DOF + 1)
 #define N_PARAMS @N_PARAMS@
+#define N_VARIABLES (VR_PARAMS + N_PARAMS)
+/* A communication step needing more substeps than this is an error, not hours of computing. */
+#define MAX_SUBSTEPS 10000000.0
+
+/* rhs() results */
+#define RHS_OK 0
+#define RHS_SINGULAR 1
+#define RHS_NOT_FINITE 2
+
+/* variable names by value reference, for messages */
+static const char *const VARIABLE_NAMES[N_VARIABLES] = {
+    @VARIABLE_NAMES@
+};
 
 typedef struct {
     fmi2CallbackFunctions cb;
@@ -44,6 +58,13 @@ static void log_error(Instance *m, const char *message)
 {
     if (m && m->cb.logger)
         m->cb.logger(m->cb.componentEnvironment, m->name, fmi2Error, "logStatusError", "%s", message);
+}
+
+static void log_errorf(Instance *m, const char *format, double a, double b, double c)
+{
+    char message[256];
+    snprintf(message, sizeof message, format, a, b, c);
+    log_error(m, message);
 }
 
 static double *param_ptr(Instance *m, fmi2ValueReference k)
@@ -71,23 +92,45 @@ static void coulomb_smoothing(const @PREFIX@_params *p, const double *qd, double
 @SMOOTHING@
 }
 
-/* xdot = f(x, tau); nonzero when the mass matrix is singular */
+static int all_finite(const double *v, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+/* xdot = f(x, tau): RHS_OK, RHS_NOT_FINITE (a NaN or infinite state or input: the forward
+ * dynamics would call that a singular mass matrix) or RHS_SINGULAR */
 static int rhs(Instance *m, const double *x, double *xdot)
 {
     double tau[DOF > 0 ? DOF : 1];
+    if (!all_finite(x, NX) || !all_finite(m->tau, DOF)) return RHS_NOT_FINITE;
     memcpy(tau, m->tau, sizeof tau);
     coulomb_smoothing(&m->p, x + DOF, tau);
     memcpy(xdot, x + DOF, DOF * sizeof(double));
-    return @PREFIX@_forward_dynamics(&m->p, x, x + DOF, tau, xdot + DOF);
+    if (@PREFIX@_forward_dynamics(&m->p, x, x + DOF, tau, xdot + DOF)) return RHS_SINGULAR;
+    return all_finite(xdot + DOF, DOF) ? RHS_OK : RHS_NOT_FINITE;
+}
+
+static void log_rhs_error(Instance *m, int code)
+{
+    if (code == RHS_NOT_FINITE)
+        log_errorf(m, "a state, input or acceleration is NaN or infinite at t = %g s (a NaN input, "
+                      "or a diverging step: use a smaller max_step)", m->time, 0.0, 0.0);
+    else
+        log_error(m, "the mass matrix is singular at this state");
 }
 
 static int update_derivatives(Instance *m)
 {
+    int code;
     if (!m->xdot_valid) {
-        if (rhs(m, m->x, m->xdot)) return 1;
+        code = rhs(m, m->x, m->xdot);
+        if (code != RHS_OK) return code;
         m->xdot_valid = 1;
     }
-    return 0;
+    return RHS_OK;
 }
 
 /* --- common functions ------------------------------------------------------------------- */
@@ -167,9 +210,18 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     Instance *m = (Instance *)c;
-    if (!(m->max_step > 0.0)) {
-        log_error(m, "max_step must be positive");
+    int k;
+    if (!(m->max_step > 0.0) || !isfinite(m->max_step)) {
+        log_errorf(m, "max_step must be a positive finite number of seconds, not %g", m->max_step,
+                   0.0, 0.0);
         return fmi2Error;
+    }
+    for (k = 0; k < N_PARAMS; ++k) {
+        const double *v = param_ptr(m, (fmi2ValueReference)k);
+        if (v && !isfinite(*v)) {
+            log_error(m, "a parameter is NaN or infinite");
+            return fmi2Error;
+        }
     }
     m->xdot_valid = 0;
     return fmi2OK;
@@ -189,8 +241,9 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     size_t i;
     for (i = 0; i < nvr; ++i) {
         double *ptr;
-        if (vr[i] >= VR_DER_Q && vr[i] < VR_TAU && update_derivatives(m)) {
-            log_error(m, "the mass matrix is singular at this state");
+        int code;
+        if (vr[i] >= VR_DER_Q && vr[i] < VR_TAU && (code = update_derivatives(m)) != RHS_OK) {
+            log_rhs_error(m, code);
             return fmi2Error;
         }
         ptr = real_ptr(m, vr[i]);
@@ -211,6 +264,17 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         double *ptr = (vr[i] >= VR_DER_Q && vr[i] < VR_TAU) ? NULL : real_ptr(m, vr[i]);
         if (!ptr) {
             log_error(m, "fmi2SetReal: unknown or read-only value reference");
+            return fmi2Error;
+        }
+        if (!isfinite(value[i])) {
+            char message[200];
+            snprintf(message, sizeof message, "fmi2SetReal: %.120s = %g is not a finite number",
+                     VARIABLE_NAMES[vr[i]], value[i]);
+            log_error(m, message);
+            return fmi2Error;
+        }
+        if (vr[i] == VR_MAX_STEP && !(value[i] > 0.0)) {
+            log_errorf(m, "fmi2SetReal: max_step must be positive, not %g", value[i], 0.0, 0.0);
             return fmi2Error;
         }
         *ptr = value[i];
@@ -290,6 +354,10 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
         log_error(m, "fmi2SetContinuousStates: wrong number of states");
         return fmi2Error;
     }
+    if (!all_finite(x, NX)) {
+        log_error(m, "fmi2SetContinuousStates: a state is NaN or infinite");
+        return fmi2Error;
+    }
     memcpy(m->x, x, NX * sizeof(double));
     m->xdot_valid = 0;
     return fmi2OK;
@@ -313,9 +381,12 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real xdot[], size_t nx)
         log_error(m, "fmi2GetDerivatives: wrong number of states");
         return fmi2Error;
     }
-    if (update_derivatives(m)) {
-        log_error(m, "the mass matrix is singular at this state");
-        return fmi2Error;
+    {
+        int code = update_derivatives(m);
+        if (code != RHS_OK) {
+            log_rhs_error(m, code);
+            return fmi2Error;
+        }
     }
     memcpy(xdot, m->xdot, NX * sizeof(double));
     return fmi2OK;
@@ -355,16 +426,16 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 static int rk4(Instance *m, double h)
 {
     double k1[NX], k2[NX], k3[NX], k4[NX], y[NX];
-    int i;
-    if (rhs(m, m->x, k1)) return 1;
+    int i, code;
+    if ((code = rhs(m, m->x, k1)) != RHS_OK) return code;
     for (i = 0; i < NX; ++i) y[i] = m->x[i] + 0.5 * h * k1[i];
-    if (rhs(m, y, k2)) return 1;
+    if ((code = rhs(m, y, k2)) != RHS_OK) return code;
     for (i = 0; i < NX; ++i) y[i] = m->x[i] + 0.5 * h * k2[i];
-    if (rhs(m, y, k3)) return 1;
+    if ((code = rhs(m, y, k3)) != RHS_OK) return code;
     for (i = 0; i < NX; ++i) y[i] = m->x[i] + h * k3[i];
-    if (rhs(m, y, k4)) return 1;
+    if ((code = rhs(m, y, k4)) != RHS_OK) return code;
     for (i = 0; i < NX; ++i) m->x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-    return 0;
+    return RHS_OK;
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
@@ -372,18 +443,29 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
 {
     Instance *m = (Instance *)c;
     long n, k;
-    double h;
+    double h, steps;
+    int code;
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (communicationStepSize < 0.0) {
-        log_error(m, "fmi2DoStep: negative step size");
+    if (!(communicationStepSize >= 0.0) || !isfinite(communicationStepSize)) {
+        log_errorf(m, "fmi2DoStep: the step size must be a finite number >= 0, not %g",
+                   communicationStepSize, 0.0, 0.0);
         return fmi2Error;
     }
-    n = (long)ceil(communicationStepSize / m->max_step - 1e-9);
-    if (n < 1) n = 1;
+    /* substeps = ceil(step / max_step), counted in double: a huge step must not overflow the
+     * integer (it would become one giant Runge-Kutta step) */
+    steps = ceil(communicationStepSize / m->max_step - 1e-9);
+    if (!(steps <= MAX_SUBSTEPS)) {
+        log_errorf(m, "fmi2DoStep: a step of %g s needs %.3g Runge-Kutta substeps of max_step = %g s, "
+                      "more than 1e7: use a shorter communication step or a larger max_step",
+                   communicationStepSize, steps, m->max_step);
+        return fmi2Error;
+    }
+    n = steps < 1.0 ? 1 : (long)steps;
     h = communicationStepSize / (double)n;
     for (k = 0; k < n; ++k) {
-        if (rk4(m, h)) {
-            log_error(m, "the mass matrix is singular at this state");
+        if ((code = rk4(m, h)) != RHS_OK) {
+            m->time = currentCommunicationPoint + (double)k * h;
+            log_rhs_error(m, code);
             return fmi2Error;
         }
     }
