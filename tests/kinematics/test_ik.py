@@ -199,3 +199,21 @@ def test_compiled_kinematics_solve_the_same(rng, tmp_path):
     a, sa = robot.inverse_kinematics(p)
     b, sb = robot.inverse_kinematics(p, kinematics=fast)
     assert (sa == sb).all() and np.abs(a - b).max() < 1e-9
+
+
+def test_shipped_psm_closed_form_every_branch(rng):
+    """The shipped dvrk-psm (a tree of parallelogram bars, seven coordinates with the jaw):
+    its tool pose is the published DH's, so the closed form fits it; the jaw keeps q0's."""
+    robot = dhdyn.load("dvrk-psm")
+    q = _random_q(robot, N_CLOSED, rng)
+    T = robot.forward_kinematics(q)
+    branches, status = robot.inverse_kinematics(T, q0=q, all_solutions=True)
+    finite = np.isfinite(branches).all(axis=2)
+    assert finite.all()
+    reached = robot.forward_kinematics(branches[finite])
+    assert np.abs(reached - np.repeat(T[:, None], 8, axis=1)[finite]).max() < 1e-10
+    match = np.all(_angle_close(branches, q[:, None, :], 1e-7), axis=2)
+    assert match.any(axis=1).all()
+    assert (status[match] == IKStatus.CONVERGED).all()
+    with pytest.raises(DhdynError, match="remote centre"):
+        robot.inverse_kinematics(np.eye(4))

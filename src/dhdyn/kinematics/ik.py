@@ -406,24 +406,61 @@ CLOSED_FORMS = {
 }
 
 
-def closed_form_for(robot) -> ClosedForm | None:
-    """The closed form of ``robot`` if it has one and it reproduces the robot's kinematics."""
+@dataclass(frozen=True, eq=False)
+class BoundClosedForm:
+    """A closed form fitted to one robot: its first ``core`` coordinates are the form's, the
+    others do not move the tool (the PSM's jaw) and keep their start values; ``X`` is the
+    constant transform from the form's last frame to the robot's (identity for positions)."""
+
+    form: ClosedForm
+    core: int
+    X_inv: np.ndarray
+    dof: int
+
+    @property
+    def position_only(self) -> bool:
+        return self.form.position_only
+
+    def solve(self, T0: np.ndarray, rest: np.ndarray) -> np.ndarray:
+        """Branches (N, B, dof) for poses of the robot's last frame in frame 0; ``rest`` (N,
+        dof) gives the coordinates the form does not solve."""
+        branches = self.form.solve(T0 @ self.X_inv)
+        if self.core == self.dof:
+            return branches
+        out = np.repeat(rest[:, None, :], branches.shape[1], axis=1)
+        out[..., : self.core] = branches
+        return out
+
+
+_FORM_CORE = {"davinci-xi": 3, "dvrk-psm": 6}
+
+
+def closed_form_for(robot) -> BoundClosedForm | None:
+    """The closed form of ``robot`` if it has one and it reproduces the robot's kinematics
+    (checked at random configurations; the PSM's tool tail is fitted as a constant
+    transform, coordinates after the form's must not move the tool)."""
     form = CLOSED_FORMS.get(robot.name)
-    if form is None:
+    if form is None or robot.dof < _FORM_CORE[robot.name]:
         return None
+    core = _FORM_CORE[robot.name]
     if form.position_only and robot.model.tool is not None:
         _, pt = robot._base_tool[1]
         if np.any(pt):
             return None  # a tool offset moves the tip off the shaft's end
     rng = np.random.default_rng(7)
-    lo, hi = Bounds.of(robot).sample_lower, Bounds.of(robot).sample_upper
-    q = rng.uniform(lo, hi, (4, robot.dof))
+    bounds = Bounds.of(robot)
+    q = rng.uniform(bounds.sample_lower, bounds.sample_upper, (4, robot.dof))
     T = _frame0_poses(robot, robot.forward_kinematics(q))
-    try:
-        branches = form.solve(T)
-    except DhdynError:
+    if core < robot.dof and np.abs(robot.jacobian(q)[:, :, core:]).max() > 1e-12:
         return None
-    if branches.shape[-1] != robot.dof:
+    X_inv = np.eye(4)
+    if not form.position_only:
+        X = np.linalg.inv(form.forward(q[:1, :core])[0]) @ T[0]
+        X_inv = np.linalg.inv(X)
+    bound = BoundClosedForm(form, core, X_inv, robot.dof)
+    try:
+        branches = bound.solve(T, q)
+    except DhdynError:
         return None
     for k in range(q.shape[0]):
         ok = np.isfinite(branches[k]).all(axis=1)
@@ -435,12 +472,13 @@ def closed_form_for(robot) -> ClosedForm | None:
             reached, world = reached[:, :, 3], world[:, 3]
         if np.abs(reached - world).max() > 1e-9:
             return None
-    return form
+    return bound
 
 
-def _frame0_poses(robot, T_world: np.ndarray) -> np.ndarray:
-    """World targets as poses of the last frame in frame 0 (base and tool removed)."""
-    base, tool = robot._base_tool
+def _frame0_poses(robot, T_world: np.ndarray, tool: bool = True) -> np.ndarray:
+    """World targets as poses of the last frame in frame 0 (base and tool removed; with
+    ``tool=False`` the tool point's pose in frame 0)."""
+    base, tool = robot._base_tool if tool else (robot._base_tool[0], None)
     T = np.array(T_world, dtype=float)
     if base is not None:
         Rb, pb = base
@@ -492,7 +530,12 @@ def inverse_kinematics(
         if not form.position_only and position_only:
             form = None  # a position alone does not fix the PSM's six joints
     if form is not None:
-        branches = form.solve(_frame0_poses(robot, targets))
+        T0 = _frame0_poses(robot, targets)
+        rcm = np.asarray(robot.model.rcm.point) if robot.model.rcm else np.zeros(3)
+        _refuse_rcm(
+            np.linalg.norm(_frame0_poses(robot, targets, tool=False)[:, :3, 3] - rcm, axis=1)
+        )
+        branches = form.solve(T0, _starts(robot, q0, n))
         status = _branch_status(robot, branches, targets, bounds, position_only, tol)
         if all_solutions:
             return (branches, status) if batched else (branches[0], status[0])
