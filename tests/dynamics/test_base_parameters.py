@@ -90,3 +90,33 @@ def test_puma560_drives_rotor_inertias_regroup_as_khalils_rules():
         assert by_name[kept].coeff(sp.Symbol(rotor, real=True)) == 1
     for k in range(3, 7):
         assert f"q{k}.rotor_inertia" in base.names
+
+
+def test_dvrk_psm_count_explained():
+    """dvrk-psm (the Classic PSM as WPI's tree of parallelogram bars, no drives): 51.
+
+    - yaw turns about a fixed horizontal axis (alpha_1 = pi/2, gravity along -z_0): Izz about it
+      and the two first moments gravity acts on (3);
+    - the bars turning with the pitch (back, top, bottom) regroup into the back bar's 7 (a link
+      behind a perpendicular revolute axis keeps 7: XX - YY, XY, XZ, YZ, ZZ, MX, MY); the front
+      bar keeps its orientation (angle -pitch on the back bar), so its inertia joins yaw's and
+      its mass acts through one first moment (1); the insertion stage on the back bar and the
+      tool carriage translate: 4 (m and m c of the stage with what it carries) and 1 (the
+      carriage's total mass);
+    - the five tool links (roll, wrist pitch and yaw, two jaws) keep 7 each (35).
+    3 + 7 + 1 + 4 + 1 + 35 = 51.
+    """
+    import collections
+
+    robot = dhdyn.load("dvrk-psm")
+    base = robot.base_parameters()
+    per_body = collections.Counter(name.split(".")[0] for name in base.names)
+    assert per_body == {
+        "yaw": 3,
+        "pitch_back": 7,
+        "pitch_front": 1,
+        "main_insertion": 4,
+        "pitch_end": 1,
+        **{link: 7 for link in ("roll", "wrist_pitch", "wrist_yaw", "jaw_1", "jaw_2")},
+    }
+    assert base.count == 51
