@@ -29,8 +29,9 @@ def _load_module(path):
     return module
 
 
-@pytest.mark.parametrize("name", ["polar", "davinci-xi"])
+@pytest.mark.parametrize("name", ["polar", "davinci-xi", "puma560-drives"])
 def test_python_regressor(name, tmp_path):
+    """Rigid, coupled, and with drives (friction's sign(md) printed for NumPy)."""
     robot = dhdyn.load(name)
     files = generate(robot, "python", functions=("regressor",))
     assert len(files) == 1

@@ -147,3 +147,26 @@ def test_symbolic_y_of_the_coupled_davinci(constants, rng):
     q, qd, qdd = rng.normal(size=(3, robot.dof))
     got = _evaluate(Y, robot, q, qd, qdd, substitute_constants=constants == "symbolic")
     np.testing.assert_allclose(got, robot.regressor(q, qd, qdd), atol=TOL)
+
+
+@pytest.mark.parametrize("name", ["davinci-xi", "tree-two-branches.toml"])
+def test_coupled_chain_with_transmission_drives_springs_payload(name, rng):
+    """Couplings, a random transmission q = A m, drives, springs and a payload together: Y pi
+    and the base regressor Y_b (K pi) give inverse_dynamics, single and batched."""
+    from oracles.models import with_random_drives
+
+    data = with_random_drives(with_random_inertials(robot_file(name), rng), rng, True)
+    data["payload"] = {
+        "mass": 0.3,
+        "com": [0.01, -0.02, 0.05],
+        "inertia": [2e-3, 3e-3, 1e-3, 0, 0, 0],
+    }
+    robot = robot_from_dict(data)
+    assert robot.model.drives is not None
+    pi = robot.parameter_vector()
+    q, qd, qdd = states(rng, robot.dof)
+    tau = robot.inverse_dynamics(q, qd, qdd)
+    np.testing.assert_allclose((robot.regressor(q, qd, qdd) @ pi).reshape(tau.shape), tau, atol=TOL)
+    base = robot.base_parameters()
+    Yb = base.regressor(q, qd, qdd)
+    np.testing.assert_allclose((Yb @ base.values()).reshape(tau.shape), tau, atol=1e-9)
