@@ -1,0 +1,255 @@
+"""Identification from datasets larger than memory: Dask arrays, a local or remote cluster.
+
+The samples are Dask arrays q, qd, qdd, tau of shape (N, dof), chunked along the samples (one
+chunk must fit a worker's memory; the whole need not fit anywhere). Each chunk's base regressor
+is evaluated where the chunk lives (``map_blocks``), giving per coordinate j the tall, skinny
+array [W_j | tau_j] of shape (N, b + 1); its R factor comes from Dask's tall-skinny QR
+(``dask.array.linalg.tsqr``, Benson, Gleich and Demmel 2013): QR per chunk, then QR of the
+stacked small factors. Only those (b + 1) x (b + 1) factors come back to the client, and the
+fit itself (OLS, WLS or consistent) is :func:`dhdyn.identification.fit.fit_from_statistics`,
+the same code as in memory.
+
+Without a scheduler address a local cluster is started for the call (threads in this process,
+``LocalCluster(processes=False)``) and closed afterwards; with one
+(``"tcp://host:8786"``) the work goes to that ``dask.distributed`` scheduler, whose workers
+must have dhdyn installed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dhdyn.identification.data import DEFAULT_MIN_VELOCITY
+from dhdyn.identification.fit import METHODS, Statistics, fit_from_statistics, resolve_prior
+
+DEFAULT_CHUNK = 20_000  # samples per chunk when the arrays are given as NumPy
+
+
+def _blocks(q, qd, qdd, tau, *, robot_file, constants, gravity, min_velocity):
+    """One chunk's [W_j | tau_j] for every coordinate, shape (n, dof * (b + 1))."""
+    robot, base = _robot_cache(robot_file, constants, gravity)
+    keep = np.abs(qd) >= min_velocity
+    n, dof = q.shape
+    W = base.regressor(q, qd, qdd).reshape(n, dof, -1)
+    Z = np.concatenate([W, tau[:, :, None]], axis=2) * keep[:, :, None]
+    return Z.reshape(n, -1)
+
+
+_CACHE: dict = {}
+
+
+def _robot_cache(robot_file, constants, gravity):
+    """One Robot per worker and model (its base parameters are computed once)."""
+    import dhdyn
+
+    key = (robot_file, tuple(sorted(constants.items())), tuple(gravity))
+    if key not in _CACHE:
+        _CACHE.clear()
+        robot = dhdyn.load(robot_file, constants=constants, gravity=gravity)
+        _CACHE[key] = (robot, robot.base_parameters())
+    return _CACHE[key]
+
+
+@contextlib.contextmanager
+def client_for(address: str | None = None, workers: int = 1, threads: int = 2):
+    """A ``dask.distributed`` client: of the scheduler at ``address``, or of a local cluster."""
+    from dask.distributed import Client, LocalCluster
+
+    if address:
+        with Client(address) as client:
+            yield client
+        return
+    with (
+        LocalCluster(
+            n_workers=workers,
+            threads_per_worker=threads,
+            processes=False,
+            dashboard_address=None,
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        yield client
+
+
+def _as_dask(name, value, dof, chunk):
+    import dask.array as da
+
+    arr = (
+        value
+        if isinstance(value, da.Array)
+        else da.from_array(np.asarray(value), chunks=(chunk, dof))
+    )
+    if arr.ndim != 2 or arr.shape[1] != dof:
+        raise ValueError(f"{name} must have shape (N, {dof}); got {arr.shape}")
+    return arr.rechunk({1: dof})
+
+
+def dask_statistics(
+    robot, q, qd, qdd, tau, *, min_velocity=DEFAULT_MIN_VELOCITY, chunk=DEFAULT_CHUNK
+):
+    """The per-coordinate R factors of [W_j | tau_j] as a lazy Dask computation.
+
+    Returns
+    -------
+    list of dask arrays, shape (b + 1, b + 1) each, and the count of kept equations per
+    coordinate (a dask array of shape (dof,))
+    """
+    import dask.array as da
+
+    if not robot.model.path:
+        raise ValueError(f"{robot.name} was not read from a file: Dask workers load it by path")
+    dof = robot.dof
+    q, qd, qdd, tau = (
+        _as_dask(n, v, dof, chunk) for n, v in (("q", q), ("qd", qd), ("qdd", qdd), ("tau", tau))
+    )
+    if len({a.shape[0] for a in (q, qd, qdd, tau)}) != 1:
+        raise ValueError("q, qd, qdd and tau must have the same number of samples")
+    qd, qdd, tau = (a.rechunk(q.chunks) for a in (qd, qdd, tau))
+    width = len(robot.base_parameters().names) + 1
+    Z = da.map_blocks(
+        _blocks,
+        q,
+        qd,
+        qdd,
+        tau,
+        robot_file=str(robot.model.path),
+        constants=dict(robot.constants),
+        gravity=tuple(robot.gravity),
+        min_velocity=float(min_velocity),
+        chunks=(q.chunks[0], (dof * width,)),
+        dtype=float,
+        meta=np.empty((0, 0)),
+    )
+    factors = []
+    for j in range(dof):
+        Zj = Z[:, j * width : (j + 1) * width]
+        factors.append(da.linalg.tsqr(Zj)[1])
+    counts = (da.absolute(qd) >= min_velocity).sum(axis=0)
+    return factors, counts
+
+
+def identify_dask(
+    robot,
+    q,
+    qd,
+    qdd,
+    tau,
+    method: str = "ols",
+    prior=None,
+    *,
+    address: str | None = None,
+    min_velocity: float = DEFAULT_MIN_VELOCITY,
+    chunk: int = DEFAULT_CHUNK,
+    prior_weight: float | None = None,
+    client=None,
+):
+    """:func:`dhdyn.identify` on Dask arrays, on a local cluster or a scheduler's.
+
+    Parameters
+    ----------
+    robot : dhdyn.Robot
+        Read from a file (workers load it by path: shipped models work everywhere).
+    q, qd, qdd, tau : dask.array.Array or ndarray, shape (N, dof)
+        Chunked along the samples (NumPy input is split into ``chunk`` samples).
+    method, prior : see :func:`dhdyn.identify`
+    address : str, optional
+        A ``dask.distributed`` scheduler ("tcp://host:8786"); default: a local cluster for
+        this call.
+    client : dask.distributed.Client, optional
+        Use this client instead (``address`` is then ignored).
+
+    Returns
+    -------
+    Fit
+    """
+    import dask
+
+    from dhdyn.identification.fit import DEFAULT_PRIOR_WEIGHT
+
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+    started = time.perf_counter()
+    factors, counts = dask_statistics(
+        robot, q, qd, qdd, tau, min_velocity=min_velocity, chunk=chunk
+    )
+    n = int(np.shape(q)[0])
+    ctx = contextlib.nullcontext(client) if client is not None else client_for(address)
+    with ctx as c:
+        computed = (
+            c.compute([*factors, counts], sync=True)
+            if c is not None
+            else dask.compute(*factors, counts)
+        )
+    *Rs, counts_np = computed
+    width = Rs[0].shape[1]
+    R = np.zeros((len(Rs), width, width))
+    for j, Rj in enumerate(Rs):
+        R[j, : Rj.shape[0]] = Rj[:width]
+    stats = Statistics(R, np.asarray(counts_np))
+    t_stats = time.perf_counter() - started
+    return fit_from_statistics(
+        robot,
+        robot.base_parameters(),
+        stats,
+        method,
+        resolve_prior(robot, prior),
+        DEFAULT_PRIOR_WEIGHT if prior_weight is None else prior_weight,
+        n,
+        ("dask",),
+        t_stats,
+    )
+
+
+def runs_as_dask(paths, coordinates, chunk: int = DEFAULT_CHUNK):
+    """Lazy Dask arrays q, qd, qdd, tau from NPZ runs that hold qd and qdd.
+
+    Each file is read only when a worker needs it; its shape comes from the NPZ headers.
+
+    Returns
+    -------
+    tuple of 4 dask.array.Array, shape (N, dof)
+    """
+    import zipfile
+
+    import dask
+    import dask.array as da
+
+    dof = len(coordinates)
+    parts = {k: [] for k in ("q", "qd", "qdd", "tau")}
+    for path in paths:
+        path = Path(path)
+        if path.suffix.lower() != ".npz":
+            raise ValueError(f"{path}: the Dask path reads .npz runs (with qd and qdd)")
+        with zipfile.ZipFile(path) as zf:
+            shapes = {}
+            for key in parts:
+                try:
+                    with zf.open(f"{key}.npy") as fh:
+                        version = np.lib.format.read_magic(fh)
+                        read = (
+                            np.lib.format.read_array_header_1_0
+                            if version == (1, 0)
+                            else np.lib.format.read_array_header_2_0
+                        )
+                        shape, _, _ = read(fh)
+                except KeyError:
+                    raise ValueError(
+                        f"{path}: no array {key} (the Dask path needs qd and qdd)"
+                    ) from None
+                if len(shape) != 2 or shape[1] != dof:
+                    raise ValueError(f"{path}: {key} has shape {shape}, expected (N, {dof})")
+                shapes[key] = shape
+        for key in parts:
+            arr = da.from_delayed(dask.delayed(_load_key)(str(path), key), shapes[key], dtype=float)
+            parts[key].append(arr)
+    out = [da.concatenate(parts[k]).rechunk((chunk, dof)) for k in ("q", "qd", "qdd", "tau")]
+    return tuple(out)
+
+
+def _load_key(path: str, key: str) -> np.ndarray:
+    with np.load(path, allow_pickle=False) as data:
+        return np.asarray(data[key], dtype=float)

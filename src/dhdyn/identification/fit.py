@@ -1,0 +1,572 @@
+"""Least-squares and physically consistent fits of the base parameters to measured torques.
+
+The data enter through sufficient statistics: per coordinate j, the triangular factor R_j of
+the QR decomposition of [W_j | tau_j], W_j the base regressor's rows of coordinate j over all
+kept samples. They are built chunk by chunk (R = qr([R; chunk])), so memory does not grow with
+the run, and the Dask path (:mod:`dhdyn.identification.distributed`) computes the same factors
+by tall-skinny QR. From them:
+
+- ``ols``: beta = argmin ||W beta - tau||^2; sigma^2 = ||r||^2 / (n - b) and
+  cov(beta) = sigma^2 (W^T W)^-1.
+- ``wls``: each coordinate's equations weighted by 1 / sigma_j, sigma_j^2 = ||r_j||^2 /
+  (n_j - b n_j / n) from the OLS residuals (Gautier and Poignet 2001); cov(beta) =
+  (W^T Sigma^-1 W)^-1.
+- ``consistent``: the standard parameters pi themselves, minimising the weighted residual
+  ||Sigma^-1/2 (W K pi - tau)||^2 (beta = K pi) plus, with a prior pi_0, the regularisation
+  lambda ||pi - pi_0||^2, subject to every body's pseudo-inertia matrix being positive
+  semidefinite (Wensing, Kim and Slotine, "Linear matrix inequalities for physically
+  consistent inertial parameter identification", IEEE RA-L 3(1), 2018) and friction, rotor
+  inertia and spring stiffness non-negative. A convex semidefinite program, solved by cvxpy
+  with Clarabel. lambda is ``prior_weight`` times the smallest eigenvalue of the weighted
+  W^T W, so the identifiable combinations move by a small part of their uncertainty while the
+  unidentifiable ones follow the prior.
+
+The reported standard deviations of a consistent fit are those of the WLS problem (exact
+where no constraint is active).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg
+
+from dhdyn.identification.data import DEFAULT_MIN_VELOCITY, Run, Samples, load_run, prepare
+from dhdyn.identification.data import stack_runs as _stack
+from dhdyn.model.inertial import BODY_FIELDS, inertial_from_parameters, pseudo_inertia
+
+METHODS = ("ols", "wls", "consistent")
+CHUNK_SAMPLES = 4096
+# The data must excite every base parameter: beyond this cond(W) the fit is refused.
+MAX_CONDITION = 1e10
+DEFAULT_PRIOR_WEIGHT = 1e-3
+# Drive parameters (by name suffix) that physics keeps non-negative; offsets are free.
+NONNEGATIVE_SUFFIXES = (".rotor_inertia", ".viscous", ".coulomb", ".stiffness")
+# A pseudo-inertia eigenvalue counts as non-negative down to -tol * (its largest + 1e-9).
+CHECK_TOL = 1e-6
+
+
+# --- the parameter structure --------------------------------------------------------------
+@dataclass(frozen=True)
+class ParameterStructure:
+    """Where each body's 10 parameters and each sign-constrained drive parameter sit in pi."""
+
+    bodies: tuple  # ((body name, index of its first parameter), ...)
+    nonnegative: tuple  # indices of drive parameters that must be >= 0
+    names: tuple
+
+
+def parameter_structure(robot) -> ParameterStructure:
+    names = tuple(robot.parameters)
+    bodies, nonneg = [], []
+    k = 0
+    while k < len(names):
+        head = names[k].rsplit(".", 1)
+        block = names[k : k + len(BODY_FIELDS)]
+        if len(head) == 2 and head[1] == BODY_FIELDS[0] and len(block) == len(BODY_FIELDS):
+            prefix = head[0]
+            if all(b == f"{prefix}.{f}" for b, f in zip(block, BODY_FIELDS, strict=True)):
+                bodies.append((prefix, k))
+                k += len(BODY_FIELDS)
+                continue
+        if names[k].endswith(NONNEGATIVE_SUFFIXES):
+            nonneg.append(k)
+        k += 1
+    return ParameterStructure(tuple(bodies), tuple(nonneg), names)
+
+
+def base_map(robot, base, n_states: int = 40, seed: int = 7) -> np.ndarray:
+    """K with beta = K pi, shape (b, p): least squares of W_b K = Y over random states."""
+    rng = np.random.default_rng(seed)
+    dof = robot.dof
+    q = rng.uniform(-math.pi, math.pi, (n_states, dof))
+    qd = rng.normal(size=(n_states, dof))
+    qdd = rng.normal(size=(n_states, dof))
+    Y = robot.regressor(q, qd, qdd)
+    Wb = base.regressor(q, qd, qdd)
+    K, *_ = np.linalg.lstsq(Wb, Y, rcond=None)
+    K[np.abs(K) < 1e-10 * max(1.0, np.abs(K).max())] = 0.0
+    return K
+
+
+# --- sufficient statistics ----------------------------------------------------------------
+@dataclass
+class Statistics:
+    """Per coordinate, the R factor of [W_j | tau_j] and the number of equations n_j."""
+
+    R: np.ndarray  # (dof, b + 1, b + 1)
+    counts: np.ndarray  # (dof,)
+
+    @property
+    def n_params(self) -> int:
+        return self.R.shape[1] - 1
+
+
+def _triangular(stack: np.ndarray, width: int) -> np.ndarray:
+    """The (width, width) R factor of a stack of rows (zero-padded when there are few)."""
+    R = scipy.linalg.qr(stack, mode="r", check_finite=False)[0]
+    out = np.zeros((width, width))
+    out[: R.shape[0]] = R[:width]
+    return out
+
+
+def chunk_rows(base_regressor, q, qd, qdd, tau, keep) -> np.ndarray:
+    """[W_j | tau_j] for one chunk, shape (dof, n, b + 1); left-out equations are zero rows."""
+    n, dof = q.shape
+    W = base_regressor(q, qd, qdd).reshape(n, dof, -1)
+    Z = np.concatenate([W, tau[:, :, None]], axis=2) * keep[:, :, None]
+    return Z.transpose(1, 0, 2)
+
+
+def statistics(base, samples: Samples, chunk: int = CHUNK_SAMPLES) -> Statistics:
+    """Accumulate the per-coordinate R factors over ``samples``, ``chunk`` samples at a time."""
+    n, dof = samples.q.shape
+    R = None
+    for start in range(0, n, chunk):
+        sl = slice(start, start + chunk)
+        Z = chunk_rows(
+            base.regressor,
+            samples.q[sl],
+            samples.qd[sl],
+            samples.qdd[sl],
+            samples.tau[sl],
+            samples.keep[sl],
+        )
+        width = Z.shape[2]
+        if R is None:
+            R = np.zeros((dof, width, width))
+        for j in range(dof):
+            R[j] = _triangular(np.vstack([R[j], Z[j]]), width)
+    return Statistics(R, samples.keep.sum(axis=0))
+
+
+# --- the estimates ------------------------------------------------------------------------
+@dataclass
+class Estimate:
+    values: np.ndarray
+    covariance: np.ndarray
+    sigma: np.ndarray  # (dof,) noise estimate per coordinate
+    condition_number: float
+    weights: np.ndarray  # (dof,) the weights 1 / sigma_j the estimate used (1 for ols)
+
+
+def _solve(Rs: np.ndarray, weights: np.ndarray):
+    """Least squares from per-coordinate factors with row weights: beta, R11, r12, rss."""
+    b = Rs.shape[1] - 1
+    R = _triangular(np.vstack([w * Rj for w, Rj in zip(weights, Rs, strict=True)]), b + 1)
+    R11, r12 = R[:b, :b], R[:b, b]
+    d = np.abs(np.diag(R11))
+    if d.min() <= 0:
+        cond = math.inf
+    else:
+        s = np.linalg.svd(R11, compute_uv=False)
+        cond = s[0] / s[-1]
+    if not cond < MAX_CONDITION:
+        raise ValueError(
+            f"the runs do not excite every base parameter (condition number {cond:.3g}); "
+            "use an excitation trajectory (dhdyn excite) or more runs"
+        )
+    beta = scipy.linalg.solve_triangular(R11, r12)
+    return beta, R11, cond
+
+
+def _residual_sq(Rj: np.ndarray, beta: np.ndarray) -> float:
+    """||W_j beta - tau_j||^2 from the factor of [W_j | tau_j]."""
+    return float(np.sum((Rj @ np.append(beta, -1.0)) ** 2))
+
+
+def least_squares(stats: Statistics, method: str = "ols") -> Estimate:
+    """OLS or WLS base parameters with their covariance."""
+    dof = stats.R.shape[0]
+    b = stats.n_params
+    n = int(stats.counts.sum())
+    if n <= b:
+        raise ValueError(f"{n} equations for {b} base parameters: more samples are needed")
+    ones = np.ones(dof)
+    beta, R11, cond = _solve(stats.R, ones)
+    rss = np.array([_residual_sq(Rj, beta) for Rj in stats.R])
+    inv_R = scipy.linalg.solve_triangular(R11, np.eye(b))
+    # per coordinate, the equations' share of the b degrees of freedom (Gautier)
+    dof_j = np.maximum(stats.counts - b * stats.counts / n, 1.0)
+    sigma_j = np.sqrt(rss / dof_j)
+    if method == "ols":
+        sigma2 = rss.sum() / (n - b)
+        cov = sigma2 * inv_R @ inv_R.T
+        return Estimate(beta, cov, np.sqrt(np.full(dof, sigma2)), cond, ones)
+    if np.any(sigma_j <= 0):
+        raise ValueError("a coordinate's residual is exactly zero: WLS weights are undefined")
+    weights = 1.0 / sigma_j
+    beta_w, R11w, _ = _solve(stats.R, weights)
+    inv_Rw = scipy.linalg.solve_triangular(R11w, np.eye(b))
+    return Estimate(beta_w, inv_Rw @ inv_Rw.T, sigma_j, cond, weights)
+
+
+def consistent_parameters(
+    stats: Statistics,
+    weights: np.ndarray,
+    K: np.ndarray,
+    structure: ParameterStructure,
+    prior: np.ndarray | None,
+    prior_weight: float = DEFAULT_PRIOR_WEIGHT,
+) -> tuple[np.ndarray, dict]:
+    """The physically consistent standard parameters, a semidefinite program (cvxpy, Clarabel).
+
+    Returns
+    -------
+    pi : ndarray, shape (p,)
+    info : dict
+        ``status``, ``solve_time`` (s), ``objective``, ``lambda``.
+    """
+    import cvxpy as cp
+
+    b = stats.n_params
+    p = K.shape[1]
+    R = _triangular(np.vstack([w * Rj for w, Rj in zip(weights, stats.R, strict=True)]), b + 1)
+    R11, r12 = R[:b, :b], R[:b, b]
+    A = R11 @ K
+    # scale the data term to order one: the solver's tolerances are absolute
+    scale = float(np.linalg.norm(R11, 2)) or 1.0
+    A_s, c_s = A / scale, r12 / scale
+    eig_min = float(np.linalg.svd(R11 / scale, compute_uv=False)[-1] ** 2)
+    lam = prior_weight * eig_min
+    x = cp.Variable(p)
+    objective = cp.sum_squares(A_s @ x - c_s)
+    if prior is not None:
+        objective = objective + lam * cp.sum_squares(x - prior)
+    else:  # a tiny pull towards zero only makes the null-space directions unique
+        objective = objective + 1e-6 * lam * cp.sum_squares(x)
+    constraints = []
+    for _, k in structure.bodies:
+        m, hx, hy, hz, xx, yy, zz, xy, xz, yz = (x[k + i] for i in range(10))
+        half = (xx + yy + zz) / 2
+        J = cp.bmat(
+            [
+                [half - xx, -xy, -xz, hx],
+                [-xy, half - yy, -yz, hy],
+                [-xz, -yz, half - zz, hz],
+                [hx, hy, hz, m],
+            ]
+        )
+        constraints.append(J >> 0)
+    if structure.nonnegative:
+        constraints.append(x[list(structure.nonnegative)] >= 0)
+    problem = cp.Problem(cp.Minimize(objective), constraints)
+    started = time.perf_counter()
+    try:
+        problem.solve(solver=cp.CLARABEL)
+    except cp.error.SolverError as exc:
+        raise RuntimeError(f"the consistent fit failed in the solver: {exc}") from None
+    solve_time = time.perf_counter() - started
+    if problem.status not in ("optimal", "optimal_inaccurate") or x.value is None:
+        raise RuntimeError(f"the consistent fit did not converge (solver status {problem.status})")
+    return np.asarray(x.value, dtype=float), {
+        "status": problem.status,
+        "solve_time": solve_time,
+        "objective": float(problem.value) * scale**2,
+        "lambda": lam * scale**2,
+    }
+
+
+# --- physical checks ----------------------------------------------------------------------
+@dataclass(frozen=True)
+class Check:
+    """One physical check of a parameter set: ``ok`` and the number it rests on."""
+
+    what: str
+    ok: bool
+    value: float
+    detail: str
+
+
+def physical_checks(pi: np.ndarray, structure: ParameterStructure) -> list[Check]:
+    """Mass >= 0 and pseudo-inertia positive semidefinite per body; drive signs.
+
+    Returns
+    -------
+    list of Check
+    """
+    out = []
+    for name, k in structure.bodies:
+        body = pi[k : k + 10]
+        eig = np.linalg.eigvalsh(pseudo_inertia(body))
+        tol = CHECK_TOL * (abs(eig).max() + 1e-9)
+        out.append(Check(f"{name}: mass >= 0", body[0] >= -tol, float(body[0]), "kg"))
+        out.append(
+            Check(
+                f"{name}: pseudo-inertia PSD",
+                bool(eig.min() >= -tol),
+                float(eig.min()),
+                "smallest eigenvalue, kg m^2",
+            )
+        )
+    for k in structure.nonnegative:
+        out.append(Check(f"{structure.names[k]} >= 0", pi[k] >= -1e-9, float(pi[k]), ""))
+    return out
+
+
+# --- the result ---------------------------------------------------------------------------
+@dataclass
+class Fit:
+    """An identification result.
+
+    Attributes
+    ----------
+    method : str
+        ``"ols"``, ``"wls"`` or ``"consistent"``.
+    names : tuple of str
+        The base parameters (``robot.base_parameters().names``).
+    values, std : ndarray, shape (b,)
+        Base-parameter estimates and their standard deviations.
+    covariance : ndarray, shape (b, b)
+    parameters : ndarray, shape (p,)
+        Standard parameters pi (``source.parameters`` names): the consistent fit's own, or for
+        least squares the prior (the file's values when none is given) moved along the base
+        combinations only, pi_0 + K^+ (beta - K pi_0).
+    K : ndarray, shape (b, p)
+        beta = K pi.
+    sigma : ndarray, shape (dof,)
+        Noise estimate per coordinate (residual standard deviation), N m or N.
+    condition_number : float
+        cond(W) of the stacked base regressor of the fit's data.
+    equations, samples : int
+        Equations (sample, coordinate) used, and samples.
+    checks : list of Check
+    source : dhdyn.Robot
+        The robot identified.
+    info : dict
+        Solver details, timings.
+    """
+
+    method: str
+    names: tuple
+    values: np.ndarray
+    std: np.ndarray
+    covariance: np.ndarray
+    parameters: np.ndarray
+    K: np.ndarray
+    sigma: np.ndarray
+    condition_number: float
+    equations: int
+    samples: int
+    checks: list
+    source: object
+    runs: tuple = ()
+    info: dict = field(default_factory=dict)
+
+    @property
+    def consistent(self) -> bool:
+        """Whether every physical check passes."""
+        return all(c.ok for c in self.checks)
+
+    def predict(self, run) -> np.ndarray:
+        """Torques the identified base parameters give on a run.
+
+        Parameters
+        ----------
+        run : Run, SimulationResult, path, or tuple (q, qd, qdd) of arrays of shape (T, dof)
+
+        Returns
+        -------
+        ndarray, shape (T, dof)
+        """
+        if isinstance(run, tuple):
+            q, qd, qdd = (np.atleast_2d(np.asarray(a, dtype=float)) for a in run)
+        else:
+            r = as_run(run, self.source)
+            q, qd, qdd = r.q, r.qd, r.qdd
+        base = self.source.base_parameters()
+        out = np.empty_like(q)
+        for start in range(0, q.shape[0], CHUNK_SAMPLES):
+            sl = slice(start, start + CHUNK_SAMPLES)
+            W = base.regressor(q[sl], qd[sl], qdd[sl])
+            out[sl] = (W @ self.values).reshape(-1, q.shape[1])
+        return out
+
+    def robot_data(self) -> dict:
+        """The identified robot file as TOML tables (see :func:`write_robot_file`)."""
+        from dhdyn.identification.robot_file import identified_robot_data
+
+        return identified_robot_data(self)
+
+    def write_robot(self, path) -> Path:
+        """Write the identified robot file (TOML; ``dhdyn.load(path)`` reads it)."""
+        from dhdyn.identification.robot_file import write_toml
+
+        return write_toml(self.robot_data(), path)
+
+    @property
+    def robot(self):
+        """The identified robot (from :meth:`robot_data`).
+
+        Raises
+        ------
+        ValueError
+            Where the parameters are not a physical body (negative mass or inertia): a
+            least-squares fit on poor data; ``method="consistent"`` always gives one.
+        """
+        from dhdyn.model.loader import model_from_dict
+        from dhdyn.robot import Robot
+
+        return Robot(model_from_dict(self.robot_data(), source=f"{self.source.name} identified"))
+
+    def report(self, out_dir, validate=None) -> Path:
+        """Write the identification report (Markdown and plots) into ``out_dir``.
+
+        Parameters
+        ----------
+        out_dir : str or Path
+        validate : Run, path or SimulationResult, optional
+            A run not used in the fit: measured against predicted torques.
+
+        Returns
+        -------
+        pathlib.Path
+            The report, ``out_dir/identification.md``.
+        """
+        from dhdyn.identification.report import write_report
+
+        return write_report(self, out_dir, validate=validate)
+
+
+def as_run(run, robot, cutoff=None) -> Run:
+    """A prepared :class:`Run` from a Run, a SimulationResult or a file path."""
+    if isinstance(run, (str, Path)):
+        run = load_run(run, robot.coordinates)
+    elif not isinstance(run, Run) and hasattr(run, "tau") and hasattr(run, "q"):
+        run = Run(
+            t=run.t, q=run.q, tau=run.tau, qd=run.qd, qdd=run.qdd, name=getattr(run, "model", "run")
+        )
+    elif not isinstance(run, Run):
+        raise ValueError(
+            f"a run is a Run, a SimulationResult or a file path, not {type(run).__name__}"
+        )
+    if run.dof != robot.dof:
+        raise ValueError(f"{run.name}: {run.dof} coordinates, but {robot.name} has {robot.dof}")
+    if cutoff is not None or run.qd is None or run.qdd is None:
+        run = prepare(run, cutoff)
+    return run
+
+
+def resolve_prior(robot, prior):
+    """The prior as a vector of standard parameters, or None."""
+    if prior is None:
+        return None
+    if isinstance(prior, str):
+        if prior != "file":
+            raise ValueError(f"prior must be None, 'file', a robot or a vector; got {prior!r}")
+        return robot.parameter_vector()
+    if hasattr(prior, "parameter_vector"):
+        if tuple(prior.parameters) != tuple(robot.parameters):
+            raise ValueError("the prior robot has other parameters than the robot identified")
+        return prior.parameter_vector()
+    vec = np.asarray(prior, dtype=float).reshape(-1)
+    p = len(robot.parameters)
+    if vec.shape != (p,) or not np.all(np.isfinite(vec)):
+        raise ValueError(f"a prior vector must have {p} finite entries (robot.parameters)")
+    return vec
+
+
+def identify(
+    robot,
+    runs,
+    method: str = "ols",
+    prior=None,
+    *,
+    cutoff: float | None = None,
+    min_velocity: float = DEFAULT_MIN_VELOCITY,
+    trim: int = 0,
+    prior_weight: float = DEFAULT_PRIOR_WEIGHT,
+    statistics_=None,
+) -> Fit:
+    """Identify a robot's base parameters from measured runs.
+
+    Parameters
+    ----------
+    robot : dhdyn.Robot
+    runs : sequence of Run, SimulationResult or paths (.npz / .csv), or one of them
+        Each with t, q, tau (T, dof); qd and qdd are differentiated from q where absent.
+    method : {"ols", "wls", "consistent"}
+        Ordinary or weighted least squares, or the physically consistent fit (see the module).
+    prior : None, "file", dhdyn.Robot or array_like of shape (p,), optional
+        Standard parameters the consistent fit is pulled towards in the directions the data
+        cannot see ("file": the robot file's values); for least squares, where the standard
+        parameters are placed along those directions (default: the file's values).
+    cutoff : float, optional
+        Low-pass cutoff (Hz) of q and tau before differentiating; None: no filter.
+    min_velocity : float, optional
+        Equations with |qd_j| below this are left out (Coulomb friction's sign).
+    trim : int, optional
+        Samples dropped at both ends of every run.
+    prior_weight : float, optional
+        Weight of the prior, relative to the smallest eigenvalue of the weighted W^T W.
+
+    Returns
+    -------
+    Fit
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+    if not (np.isfinite(prior_weight) and prior_weight >= 0):
+        raise ValueError(f"prior_weight must be a non-negative number, got {prior_weight}")
+    started = time.perf_counter()
+    base = robot.base_parameters()
+    prior_vec = resolve_prior(robot, prior)
+    if statistics_ is None:
+        if isinstance(runs, (str, Path, Run)) or hasattr(runs, "tau"):
+            runs = [runs]
+        prepared = [as_run(r, robot, cutoff) for r in runs]
+        samples = _stack(prepared, min_velocity=min_velocity, trim=trim)
+        stats = statistics(base, samples)
+        n_samples, names = samples.q.shape[0], samples.runs
+    else:
+        stats, n_samples, names = statistics_
+    t_stats = time.perf_counter() - started
+    return fit_from_statistics(
+        robot, base, stats, method, prior_vec, prior_weight, n_samples, names, t_stats
+    )
+
+
+def fit_from_statistics(
+    robot, base, stats, method, prior_vec, prior_weight, n_samples, run_names, t_stats=0.0
+) -> Fit:
+    """Shared by the in-memory and the Dask paths: estimates from the R factors."""
+    started = time.perf_counter()
+    structure = parameter_structure(robot)
+    K = base_map(robot, base)
+    est = least_squares(stats, "ols" if method == "ols" else "wls")
+    info = {"statistics_time": t_stats}
+    if method == "consistent":
+        pi, solver = consistent_parameters(
+            stats, est.weights, K, structure, prior_vec, prior_weight
+        )
+        info.update(solver)
+        values = K @ pi
+    else:
+        ref = prior_vec if prior_vec is not None else robot.parameter_vector()
+        pi = ref + np.linalg.pinv(K) @ (est.values - K @ ref)
+        values = est.values
+    info["fit_time"] = time.perf_counter() - started
+    return Fit(
+        method=method,
+        names=tuple(base.names),
+        values=values,
+        std=np.sqrt(np.diag(est.covariance)),
+        covariance=est.covariance,
+        parameters=pi,
+        K=K,
+        sigma=est.sigma,
+        condition_number=est.condition_number,
+        equations=int(stats.counts.sum()),
+        samples=int(n_samples),
+        checks=physical_checks(pi, structure),
+        source=robot,
+        runs=tuple(run_names),
+        info=info,
+    )
+
+
+__all__ = ["Fit", "identify", "physical_checks", "parameter_structure", "inertial_from_parameters"]
