@@ -48,6 +48,20 @@ def simulate(robot: Robot, t_final: float, controller=None, **kwargs):
     return _simulate(robot, t_final, controller=controller, **kwargs)
 
 
+def identify(robot: Robot, runs, method: str = "ols", prior=None, **kwargs):
+    """Fit the base parameters to measured runs; see :func:`dhdyn.identification.identify`."""
+    from dhdyn.identification import identify as _identify
+
+    return _identify(robot, runs, method=method, prior=prior, **kwargs)
+
+
+def excitation(robot: Robot, **kwargs):
+    """An optimised excitation trajectory; see :func:`dhdyn.identification.excitation`."""
+    from dhdyn.identification import excitation as _excitation
+
+    return _excitation(robot, **kwargs)
+
+
 __all__ = [
     "BaseMotion",
     "CompilerError",
@@ -57,6 +71,8 @@ __all__ = [
     "RobotFileWarning",
     "SimulationError",
     "compile",
+    "excitation",
+    "identify",
     "load",
     "shipped_models",
     "simulate",

@@ -23,6 +23,8 @@ COMMANDS = [
     "dhdyn.cli.derive",
     "dhdyn.cli.codegen",
     "dhdyn.cli.simulate",
+    "dhdyn.cli.excite",
+    "dhdyn.cli.identify",
     "dhdyn.cli.export_urdf",
     "dhdyn.cli.export_fmu",
 ]
@@ -36,6 +38,8 @@ EPILOG = """examples:
   dhdyn codegen puma560 --lang c -o gen/
   dhdyn export-fmu davinci-xi -o davinci-xi.fmu
   dhdyn simulate davinci-xi --controller computed-torque
+  dhdyn excite puma560              an excitation trajectory for identification
+  dhdyn identify puma560 run.npz --validate run2.npz
   dhdyn export-urdf puma560 -o puma560.urdf
 """
 

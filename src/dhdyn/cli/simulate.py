@@ -31,6 +31,8 @@ examples:
   dhdyn simulate davinci-xi
   dhdyn simulate davinci-xi --controller pd --reference sine --t-final 4
   dhdyn simulate puma560 --controller gravity --no-animation -o /tmp/puma
+  dhdyn simulate puma560 --reference dhdyn-out/puma560/excite/excitation.toml \
+      --t-final 10 --torque-noise 0.05 --no-animation     a run to identify from
 """
 
 CONTROLLER_NAMES = ("free", "gravity", "pd", "computed-torque")
@@ -59,10 +61,20 @@ def register(subparsers):
     )
     parser.add_argument(
         "--reference",
-        choices=("quintic", "sine"),
         default="quintic",
-        help="reference for pd and computed-torque (default: quintic)",
+        metavar="REF",
+        help="reference for pd and computed-torque: quintic (default), sine, or an excitation "
+        "trajectory written by `dhdyn excite` (its .toml; the run starts on it)",
     )
+    parser.add_argument(
+        "--torque-noise",
+        type=real_number(0, 1e6),
+        default=0.0,
+        metavar="STD",
+        help="add Gaussian noise of this standard deviation (N m, N) to the torques written, "
+        "as a torque sensor measures them (default: 0)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the torque noise (default: 0)")
     parser.add_argument(
         "--t-final",
         type=real_number(0, MAX_T_FINAL, positive=True),
@@ -135,6 +147,8 @@ def default_goal(robot, q0: np.ndarray) -> np.ndarray:
 def make_reference(kind: str, robot, q0: np.ndarray, t_final: float):
     from dhdyn.simulation import Quintic, Sinusoid
 
+    if kind not in ("quintic", "sine"):
+        return load_reference_file(kind, robot)
     goal = default_goal(robot, q0)
     if kind == "quintic":
         return Quintic(q0, goal, duration=0.75 * t_final)
@@ -155,6 +169,21 @@ def _controller_dynamics(robot, backend: str):
         if backend == "compiled":
             raise
         return robot
+
+
+def load_reference_file(path: str, robot):
+    """An excitation trajectory (``dhdyn excite``'s .toml) as the reference."""
+    from dhdyn.identification.excitation import FourierTrajectory
+
+    if not Path(path).is_file():
+        raise ValueError(f"--reference: {path} is neither quintic, sine nor a trajectory file")
+    traj = FourierTrajectory.load(path)
+    if traj.dof != robot.dof or (traj.coordinates and traj.coordinates != robot.coordinates):
+        raise ValueError(
+            f"--reference: {path} is a trajectory of {traj.coordinates or traj.dof} coordinates, "
+            f"not of {robot.name}'s {robot.coordinates}"
+        )
+    return traj
 
 
 class _Bar:
@@ -193,6 +222,10 @@ def run(args) -> int:
     reference = None
     if args.controller in ("pd", "computed-torque"):
         reference = make_reference(args.reference, robot, q0, args.t_final)
+        if args.q0 is None and args.reference not in ("quintic", "sine"):
+            q0 = reference.evaluate(0.0)[0]
+    if not (np.isfinite(args.torque_noise) and args.torque_noise >= 0):
+        raise ValueError(f"--torque-noise must be a non-negative number, got {args.torque_noise}")
     controller = make_controller(
         args.controller, _controller_dynamics(robot, args.backend), reference=reference
     )
@@ -224,6 +257,12 @@ def run(args) -> int:
         raise
     bar.close()
     sim_time = time.perf_counter() - started
+    if args.torque_noise > 0:
+        rng = np.random.default_rng(args.seed)
+        result.tau = result.tau + rng.normal(0.0, args.torque_noise, result.tau.shape)
+        result.message = (result.message + " " if result.message else "") + (
+            f"torques with Gaussian noise of std {args.torque_noise:g} added"
+        )
     with progress("writing run data"):
         result.save(out / "run.npz")
         result.save(out / "run.csv")

@@ -6,8 +6,9 @@ CSV whose header names the columns ``t``, ``q_<coordinate>``, ``tau_<coordinate>
 ``qd_<coordinate>``, ``qdd_<coordinate>``), in any order, other columns ignored. The header
 may be a ``# `` comment line, as dhdyn writes it, or a plain first line.
 
-Filtering is a Butterworth low-pass run forwards and backwards (``scipy.signal.filtfilt``: zero
-phase, so torques and positions stay aligned in time); velocities and accelerations are central
+Filtering is a Butterworth low-pass run forwards and backwards (``scipy.signal.sosfiltfilt``,
+the second-order-sections form of ``filtfilt``: zero phase, so torques and positions stay
+aligned in time); velocities and accelerations are central
 differences of the filtered positions (``numpy.gradient``, second order) where the run has none.
 """
 
@@ -85,19 +86,15 @@ class Run:
         """Mean sample rate, Hz."""
         return (len(self.t) - 1) / (self.t[-1] - self.t[0])
 
-    def save(self, path) -> Path:
-        """Write the run as NPZ or CSV (columns t, q_k, qd_k, qdd_k, tau_k; k = 1..dof)."""
-        path = Path(path)
-        names = [f"{k + 1}" for k in range(self.dof)]
-        return save_run(path, self, names)
+    def save(self, path, coordinates) -> Path:
+        """Write the run as NPZ or CSV (columns t, q_c, qd_c, qdd_c, tau_c per coordinate c)."""
+        return save_run(path, self, coordinates)
 
 
-def save_run(path, run: Run, coordinates) -> Path:
+def save_run(path, run: Run, coordinates, fields=("q", "qd", "qdd", "tau")) -> Path:
     """Write ``run`` as ``.npz`` or ``.csv``, naming the columns after ``coordinates``."""
     path = Path(path)
-    fields = [
-        (k, getattr(run, k)) for k in ("q", "qd", "qdd", "tau") if getattr(run, k) is not None
-    ]
+    fields = [(k, getattr(run, k)) for k in fields if getattr(run, k) is not None]
     if path.suffix.lower() == ".npz":
         np.savez(path, t=run.t, **dict(fields))
     elif path.suffix.lower() == ".csv":
@@ -174,7 +171,7 @@ def _read_csv(path: Path, coordinates) -> dict:
     with path.open() as fh:
         for skip, line in enumerate(fh, start=1):
             text = line.lstrip("#").strip()
-            if text.startswith("t,") or text == "t":
+            if "t" in [n.strip() for n in text.split(",")]:
                 header = text
                 break
             if not line.startswith("#") or skip > 100:
@@ -218,15 +215,18 @@ def lowpass(x, rate: float, cutoff: float, order: int = 4):
     -------
     ndarray, the shape of ``x``
     """
-    from scipy.signal import butter, filtfilt
+    from scipy.signal import butter, sosfiltfilt
 
     if not 0 < cutoff < rate / 2:
         raise ValueError(
             f"cutoff {cutoff} Hz must lie between 0 and half the sample rate {rate / 2:g} Hz"
         )
-    b, a = butter(order, cutoff / (rate / 2))
-    padlen = min(3 * max(len(a), len(b)), x.shape[0] - 1)
-    return filtfilt(b, a, x, axis=0, padlen=padlen)
+    if x.shape[0] < 3 * (order + 1):
+        raise ValueError(f"{x.shape[0]} samples are too few to filter with order {order}")
+    sos = butter(order, cutoff / (rate / 2), output="sos")
+    # odd extension over ten cutoff periods: the filter's transient dies out before the data
+    padlen = min(x.shape[0] - 1, int(10 * rate / cutoff))
+    return sosfiltfilt(sos, x, axis=0, padlen=padlen)
 
 
 def prepare(

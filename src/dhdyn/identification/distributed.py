@@ -24,7 +24,13 @@ from pathlib import Path
 import numpy as np
 
 from dhdyn.identification.data import DEFAULT_MIN_VELOCITY
-from dhdyn.identification.fit import METHODS, Statistics, fit_from_statistics, resolve_prior
+from dhdyn.identification.fit import (
+    METHODS,
+    Statistics,
+    base_of,
+    fit_from_statistics,
+    resolve_prior,
+)
 
 DEFAULT_CHUNK = 20_000  # samples per chunk when the arrays are given as NumPy
 
@@ -50,7 +56,7 @@ def _robot_cache(robot_file, constants, gravity):
     if key not in _CACHE:
         _CACHE.clear()
         robot = dhdyn.load(robot_file, constants=constants, gravity=gravity)
-        _CACHE[key] = (robot, robot.base_parameters())
+        _CACHE[key] = (robot, base_of(robot))
     return _CACHE[key]
 
 
@@ -68,7 +74,7 @@ def client_for(address: str | None = None, workers: int = 1, threads: int = 2):
             n_workers=workers,
             threads_per_worker=threads,
             processes=False,
-            dashboard_address=None,
+            dashboard_address=":0",
         ) as cluster,
         Client(cluster) as client,
     ):
@@ -109,7 +115,7 @@ def dask_statistics(
     if len({a.shape[0] for a in (q, qd, qdd, tau)}) != 1:
         raise ValueError("q, qd, qdd and tau must have the same number of samples")
     qd, qdd, tau = (a.rechunk(q.chunks) for a in (qd, qdd, tau))
-    width = len(robot.base_parameters().names) + 1
+    width = len(base_of(robot).names) + 1
     Z = da.map_blocks(
         _blocks,
         q,
@@ -193,7 +199,7 @@ def identify_dask(
     t_stats = time.perf_counter() - started
     return fit_from_statistics(
         robot,
-        robot.base_parameters(),
+        base_of(robot),
         stats,
         method,
         resolve_prior(robot, prior),

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
+from dhdyn.identification.fit import base_of
 from dhdyn.simulation.trajectories import Reference
 
 # Limits used where the robot file gives none (per coordinate kind), and the share of each
@@ -317,7 +318,7 @@ def excitation(
     lims = excitation_limits(robot, limits)
     dof, L = robot.dof, harmonics
     nx = 1 + 2 * L
-    base = robot.base_parameters()
+    base = base_of(robot)
     t_cost = np.arange(samples) * period / samples
     Cq, Cv, Ca = basis(t_cost, period, L)
     # constraint grid: enough points per period of the highest harmonic
@@ -331,21 +332,23 @@ def excitation(
         X = x.reshape(dof, nx)
         return Cq @ X.T, Cv @ X.T, Ca @ X.T
 
-    def cost(x):
-        return log_cond(base.regressor(*states(x)))
-
     def log_cond(W):
-        s = np.linalg.svd(W, compute_uv=False)
-        return 35.0 if s[-1] <= s[0] * 1e-15 else float(np.log(s[0] / s[-1]))
+        """log cond(W) for W of shape (..., rows, b), from the eigenvalues of W^T W."""
+        G = np.swapaxes(W, -1, -2) @ W
+        eig = np.linalg.eigvalsh(G)
+        lo = np.maximum(eig[..., 0], eig[..., -1] * 1e-30)
+        return 0.5 * np.log(eig[..., -1] / lo)
+
+    def cost(x):
+        return float(log_cond(base.regressor(*states(x))))
 
     def gradient(x):
         # forward differences, every perturbed trajectory in one batched regressor call
         h = 1e-6 * max(1.0, float(np.abs(x).max()))
-        X = x[None, :] + h * np.eye(x.size)
-        X = np.vstack([x[None, :], X])
+        X = np.vstack([x[None, :], x[None, :] + h * np.eye(x.size)])
         qs = [np.concatenate([states(xk)[j] for xk in X]) for j in range(3)]
         W = base.regressor(*qs).reshape(X.shape[0], samples * dof, -1)
-        costs = np.array([log_cond(Wk) for Wk in W])
+        costs = log_cond(W)
         return (costs[1:] - costs[0]) / h
 
     rng = np.random.default_rng(seed)

@@ -9,8 +9,9 @@ by tall-skinny QR. From them:
 - ``ols``: beta = argmin ||W beta - tau||^2; sigma^2 = ||r||^2 / (n - b) and
   cov(beta) = sigma^2 (W^T W)^-1.
 - ``wls``: each coordinate's equations weighted by 1 / sigma_j, sigma_j^2 = ||r_j||^2 /
-  (n_j - b n_j / n) from the OLS residuals (Gautier and Poignet 2001); cov(beta) =
-  (W^T Sigma^-1 W)^-1.
+  (n_j - b n_j / n) from the OLS residuals (Gautier and Poignet 2001), then twice more from the
+  weighted fit's residuals (a quiet coordinate's residual is otherwise swamped by the errors
+  the noisy ones leave in the shared parameters); cov(beta) = (W^T Sigma^-1 W)^-1.
 - ``consistent``: the standard parameters pi themselves, minimising the weighted residual
   ||Sigma^-1/2 (W K pi - tau)||^2 (beta = K pi) plus, with a prior pi_0, the regularisation
   lambda ||pi - pi_0||^2, subject to every body's pseudo-inertia matrix being positive
@@ -29,6 +30,7 @@ from __future__ import annotations
 
 import math
 import time
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -44,10 +46,28 @@ CHUNK_SAMPLES = 4096
 # The data must excite every base parameter: beyond this cond(W) the fit is refused.
 MAX_CONDITION = 1e10
 DEFAULT_PRIOR_WEIGHT = 1e-3
+# WLS: the noise per coordinate from the OLS residual, then re-estimated from the weighted one
+WLS_ITERATIONS = 3
 # Drive parameters (by name suffix) that physics keeps non-negative; offsets are free.
 NONNEGATIVE_SUFFIXES = (".rotor_inertia", ".viscous", ".coulomb", ".stiffness")
 # A pseudo-inertia eigenvalue counts as non-negative down to -tol * (its largest + 1e-9).
 CHECK_TOL = 1e-6
+
+
+_BASES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def base_of(robot):
+    """``robot.base_parameters()``, computed once per robot object."""
+    try:
+        return _BASES[robot]
+    except (KeyError, TypeError):
+        base = robot.base_parameters()
+        try:
+            _BASES[robot] = base
+        except TypeError:
+            pass
+        return base
 
 
 # --- the parameter structure --------------------------------------------------------------
@@ -197,10 +217,14 @@ def least_squares(stats: Statistics, method: str = "ols") -> Estimate:
         sigma2 = rss.sum() / (n - b)
         cov = sigma2 * inv_R @ inv_R.T
         return Estimate(beta, cov, np.sqrt(np.full(dof, sigma2)), cond, ones)
-    if np.any(sigma_j <= 0):
-        raise ValueError("a coordinate's residual is exactly zero: WLS weights are undefined")
-    weights = 1.0 / sigma_j
-    beta_w, R11w, _ = _solve(stats.R, weights)
+    beta_w = beta
+    for _ in range(WLS_ITERATIONS):  # re-estimate each coordinate's noise from the WLS residual
+        rss = np.array([_residual_sq(Rj, beta_w) for Rj in stats.R])
+        sigma_j = np.sqrt(rss / dof_j)
+        if np.any(sigma_j <= 0):
+            raise ValueError("a coordinate's residual is exactly zero: WLS weights are undefined")
+        weights = 1.0 / sigma_j
+        beta_w, R11w, _ = _solve(stats.R, weights)
     inv_Rw = scipy.linalg.solve_triangular(R11w, np.eye(b))
     return Estimate(beta_w, inv_Rw @ inv_Rw.T, sigma_j, cond, weights)
 
@@ -378,7 +402,7 @@ class Fit:
         else:
             r = as_run(run, self.source)
             q, qd, qdd = r.q, r.qd, r.qdd
-        base = self.source.base_parameters()
+        base = base_of(self.source)
         out = np.empty_like(q)
         for start in range(0, q.shape[0], CHUNK_SAMPLES):
             sl = slice(start, start + CHUNK_SAMPLES)
@@ -513,7 +537,7 @@ def identify(
     if not (np.isfinite(prior_weight) and prior_weight >= 0):
         raise ValueError(f"prior_weight must be a non-negative number, got {prior_weight}")
     started = time.perf_counter()
-    base = robot.base_parameters()
+    base = base_of(robot)
     prior_vec = resolve_prior(robot, prior)
     if statistics_ is None:
         if isinstance(runs, (str, Path, Run)) or hasattr(runs, "tau"):
@@ -536,7 +560,8 @@ def fit_from_statistics(
     """Shared by the in-memory and the Dask paths: estimates from the R factors."""
     started = time.perf_counter()
     structure = parameter_structure(robot)
-    K = base_map(robot, base)
+    K = getattr(base, "combination", None)
+    K = base_map(robot, base) if K is None else np.asarray(K, dtype=float)
     est = least_squares(stats, "ols" if method == "ols" else "wls")
     info = {"statistics_time": t_stats}
     if method == "consistent":

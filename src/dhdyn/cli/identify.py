@@ -1,0 +1,158 @@
+"""``dhdyn identify MODEL RUN...``: fit the base parameters to measured runs; write the report."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from dhdyn.cli.common import (
+    add_constants_option,
+    add_model_argument,
+    parse_constants,
+    progress,
+    table,
+)
+from dhdyn.robot import load
+
+DESCRIPTION = """\
+Identify a model's base parameters from measured runs (NPZ or CSV with t, q, tau and
+optionally qd, qdd: what `dhdyn simulate` writes, or the same columns from a logger).
+Writes into DIR (default ./dhdyn-out/MODEL/identify/):
+  identification.md  condition number, base parameters with standard deviations, noise per
+                     coordinate, physical checks and, with --validate, torque errors
+  validation.png     measured vs predicted torque per coordinate on the validation run
+  parameters.png     the base parameters with 2-sigma bars beside the file's values
+  identified.toml    the identified robot file (dhdyn.load reads it), where the fit is a
+                     physical body (always for --method consistent)
+Methods: ols, wls (weighted per coordinate by its noise), consistent (every body's
+pseudo-inertia positive semidefinite; --prior file pulls the directions the data cannot
+see towards the robot file's values).
+
+examples:
+  dhdyn identify puma560 run1/run.npz --validate run2/run.npz
+  dhdyn identify puma560 a.csv b.csv --method consistent --prior file --cutoff 20
+  dhdyn identify puma560 big/*.npz --dask                 tall-skinny QR on a local Dask cluster
+  dhdyn identify puma560 big/*.npz --dask tcp://10.0.0.5:8786
+"""
+
+
+def register(subparsers):
+    parser = subparsers.add_parser(
+        "identify",
+        help="identify the base parameters from measured runs and write a report",
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_model_argument(parser)
+    parser.add_argument("runs", nargs="+", metavar="RUN", help="measured runs (.npz or .csv)")
+    parser.add_argument("--validate", metavar="RUN", help="a run kept out of the fit, to compare")
+    parser.add_argument(
+        "--method", choices=("ols", "wls", "consistent"), default="wls", help="default: wls"
+    )
+    parser.add_argument(
+        "--prior",
+        choices=("none", "file"),
+        default="none",
+        help="for consistent: pull unidentifiable directions towards the file's values",
+    )
+    parser.add_argument(
+        "--cutoff", type=float, metavar="HZ", help="low-pass q and tau (zero phase) before use"
+    )
+    parser.add_argument(
+        "--min-velocity",
+        type=float,
+        default=1e-3,
+        help="leave out equations with |qd| below this (default 1e-3)",
+    )
+    parser.add_argument(
+        "--trim", type=int, default=0, help="samples dropped at both ends of every run"
+    )
+    parser.add_argument(
+        "--dask",
+        nargs="?",
+        const="local",
+        metavar="ADDRESS",
+        help="tall-skinny QR with Dask: a local cluster, or a scheduler's address",
+    )
+    parser.add_argument("-o", "--output", metavar="DIR", help="output folder")
+    add_constants_option(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from dhdyn.identification import identify
+    from dhdyn.identification.fit import base_of
+
+    robot = load(args.model, constants=parse_constants(args.set))
+    out = Path(args.output) if args.output else Path("dhdyn-out") / robot.name / "identify"
+    prior = "file" if args.prior == "file" else None
+    if args.min_velocity < 0 or not np.isfinite(args.min_velocity):
+        raise ValueError(f"--min-velocity must be a non-negative number, got {args.min_velocity}")
+    if args.trim < 0:
+        raise ValueError(f"--trim must be non-negative, got {args.trim}")
+    for path in [*args.runs, *([args.validate] if args.validate else [])]:
+        if not Path(path).is_file():
+            raise ValueError(f"{path}: no such run file")
+    print(f"{robot.name}: {args.method} fit from {len(args.runs)} run(s)")
+    with progress("base parameters"):
+        base = base_of(robot)
+    if args.dask:
+        from dhdyn.identification.distributed import identify_dask, runs_as_dask
+
+        if args.cutoff is not None:
+            raise ValueError("--cutoff is not applied on the Dask path: filter the runs first")
+        address = None if args.dask == "local" else args.dask
+        where = "a local Dask cluster" if address is None else address
+        with progress(f"regressor and tall-skinny QR on {where}"):
+            arrays = runs_as_dask(args.runs, robot.coordinates)
+            fit = identify_dask(
+                robot, *arrays, args.method, prior, address=address, min_velocity=args.min_velocity
+            )
+    else:
+        with progress(f"reading {len(args.runs)} run(s), regressor, {args.method} fit"):
+            fit = identify(
+                robot,
+                args.runs,
+                method=args.method,
+                prior=prior,
+                cutoff=args.cutoff,
+                min_velocity=args.min_velocity,
+                trim=args.trim,
+            )
+    with progress("writing the report"):
+        report = fit.report(out, validate=args.validate)
+    written = [report.name, "parameters.png"] + (["validation.png"] if args.validate else [])
+    try:
+        fit.write_robot(out / "identified.toml")
+        written.append("identified.toml")
+        robot_note = ""
+    except ValueError as exc:
+        robot_note = f"no identified.toml: {exc}"
+    print()
+    rows = [
+        ("samples / equations", f"{fit.samples} / {fit.equations}"),
+        ("condition number cond(W)", f"{fit.condition_number:.4g}"),
+        ("base parameters", f"{len(base.names)}"),
+        ("noise estimate per coordinate", " ".join(f"{s:.3g}" for s in fit.sigma)),
+        (
+            "physical checks",
+            "all pass"
+            if fit.consistent
+            else f"{sum(not c.ok for c in fit.checks)} of {len(fit.checks)} fail",
+        ),
+    ]
+    if args.validate:
+        from dhdyn.identification.report import validation_errors
+
+        errors = validation_errors(fit, args.validate)
+        rows.append(("validation RMS error", " ".join(f"{e:.3g}" for e in errors["rms"])))
+        rows.append(
+            ("validation relative error", " ".join(f"{100 * e:.2f}%" for e in errors["relative"]))
+        )
+    print(table(["quantity", "value"], rows, "lr"))
+    if robot_note:
+        print(f"\n{robot_note}")
+    print(f"\nwritten to {out}/: " + ", ".join(written))
+    return 0

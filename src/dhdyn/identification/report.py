@@ -1,0 +1,212 @@
+"""The identification report: Markdown with tables, and PNG plots of the torques.
+
+``identification.md`` holds the data used, the condition number, the base parameters with
+their standard deviations (and the file's values, for comparison), the noise estimate per
+coordinate, the physical checks and, with a validation run, the torque errors per coordinate;
+``validation.png`` draws measured against predicted torque per coordinate, ``parameters.png``
+the relative standard deviations. Names from the robot file are escaped for Markdown.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+DPI = 110
+_MD_SPECIAL = str.maketrans({c: f"\\{c}" for c in "\\`*_{}[]<>()#+-.!|~"})
+
+
+def md(text) -> str:
+    """Text safe inside a Markdown table cell: special characters escaped, one line."""
+    return " ".join(str(text).split()).translate(_MD_SPECIAL)
+
+
+def validation_errors(fit, run) -> dict:
+    """Measured vs predicted torque on a run: per coordinate RMS error, relative error, noise.
+
+    Returns
+    -------
+    dict with ``t``, ``measured``, ``predicted`` (T, dof), ``rms`` (dof,) (N m or N),
+    ``relative`` (dof,) = RMS error / RMS measured, and ``sigma`` (dof,), the fit's noise.
+    """
+    from dhdyn.identification.fit import as_run
+
+    r = as_run(run, fit.source)
+    predicted = fit.predict(r)
+    err = predicted - r.tau
+    rms = np.sqrt(np.mean(err**2, axis=0))
+    scale = np.sqrt(np.mean(r.tau**2, axis=0))
+    return {
+        "name": r.name,
+        "t": r.t,
+        "measured": r.tau,
+        "predicted": predicted,
+        "rms": rms,
+        "relative": rms / np.where(scale > 0, scale, 1.0),
+        "sigma": fit.sigma,
+    }
+
+
+def plot_validation(fit, errors, path) -> Path:
+    robot = fit.source
+    from dhdyn.viz.plots import coordinate_kinds
+
+    n = robot.dof
+    fig, axes = plt.subplots(n, 1, figsize=(8, 1.2 + 1.8 * n), dpi=DPI, sharex=True, squeeze=False)
+    for k, (ax, c, kind) in enumerate(
+        zip(axes[:, 0], robot.coordinates, coordinate_kinds(robot), strict=True)
+    ):
+        unit = "N" if kind == "prismatic" else "N m"
+        ax.plot(errors["t"], errors["measured"][:, k], color="#9e9e9e", lw=0.8, label="measured")
+        ax.plot(errors["t"], errors["predicted"][:, k], color="C0", lw=1.2, label="predicted")
+        ax.set_ylabel(f"{c} ({unit})")
+        ax.set_title(
+            f"RMS error {errors['rms'][k]:.3g} {unit} ({100 * errors['relative'][k]:.2f} %), "
+            f"noise estimate {errors['sigma'][k]:.3g}",
+            fontsize=8,
+            loc="left",
+        )
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("time t (s)")
+    fig.suptitle(f"{robot.name}: measured vs predicted torque on {errors['name']} ({fit.method})")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_parameters(fit, path) -> Path:
+    """Per base parameter: its distance from the file's value in standard deviations, and
+    its relative standard deviation."""
+    file_values = fit.K @ fit.source.parameter_vector()
+    b = len(fit.names)
+    x = np.arange(b)
+    std = np.where(fit.std > 0, fit.std, np.nan)
+    z = (fit.values - file_values) / std
+    rel = 100 * fit.std / np.maximum(np.abs(fit.values), 1e-300)
+    fig, (ax1, ax2) = plt.subplots(
+        2, 1, figsize=(max(8, 0.28 * b), 6.0), dpi=DPI, sharex=True, height_ratios=(1, 1)
+    )
+    ax1.axhspan(-2, 2, color="#e0e0e0", label="within 2 std")
+    ax1.plot(x, np.clip(z, -10, 10), "o", ms=4, color="C0")
+    ax1.set_ylabel("(identified - file) / std")
+    ax1.set_ylim(-10.5, 10.5)
+    ax1.legend(fontsize=8, loc="upper right")
+    ax1.set_title(
+        f"{fit.source.name}: {b} base parameters ({fit.method}), cond(W) = "
+        f"{fit.condition_number:.3g}; clipped at +-10"
+    )
+    ax2.semilogy(x, rel, "s", ms=4, color="C1")
+    ax2.set_ylabel("std / |identified| (%)")
+    ax2.set_xticks(x)
+    ax2.set_xticklabels(fit.names, rotation=90, fontsize=7)
+    for ax in (ax1, ax2):
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
+
+
+def _table(headers, rows, align=None) -> list[str]:
+    align = align or ["l"] * len(headers)
+    rule = ["---:" if a == "r" else "---" for a in align]
+    out = ["| " + " | ".join(headers) + " |", "| " + " | ".join(rule) + " |"]
+    out += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return out
+
+
+def write_report(fit, out_dir, validate=None) -> Path:
+    """``identification.md`` and plots in ``out_dir``; returns the Markdown's path."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    robot = fit.source
+    file_values = fit.K @ robot.parameter_vector()
+    lines = [
+        f"# Identification of {md(robot.name)}",
+        "",
+        f"Method **{fit.method}**, from {len(fit.runs)} run(s) "
+        f"({', '.join(md(r) for r in fit.runs)}): {fit.samples} samples, {fit.equations} "
+        "equations (near-zero-velocity ones left out).",
+        "",
+        "- condition number of the stacked base regressor cond(W) = "
+        f"**{fit.condition_number:.4g}**",
+        f"- base parameters: {len(fit.names)} of {len(robot.parameters)} standard parameters",
+        "- noise estimate (residual standard deviation) per coordinate: "
+        + ", ".join(f"{md(c)} {s:.3g}" for c, s in zip(robot.coordinates, fit.sigma, strict=True)),
+        f"- physically consistent: **{'yes' if fit.consistent else 'no'}** (checks below)",
+    ]
+    if "solve_time" in fit.info:
+        lines.append(
+            f"- consistent fit: solver status {fit.info['status']}, {fit.info['solve_time']:.2f} s"
+        )
+    written = []
+    if validate is not None:
+        errors = validation_errors(fit, validate)
+        written.append(plot_validation(fit, errors, out / "validation.png"))
+        lines += [
+            "",
+            f"## Validation on {md(errors['name'])}",
+            "",
+            "Torques predicted by the identified base parameters against the measured ones, on a "
+            "run not used in the fit. At the noise floor the RMS error equals the noise estimate.",
+            "",
+            "![measured vs predicted torque](validation.png)",
+            "",
+        ]
+        rows = [
+            (md(c), f"{e:.4g}", f"{100 * r:.3f} %", f"{s:.4g}", f"{e / s:.3f}" if s > 0 else "-")
+            for c, e, r, s in zip(
+                robot.coordinates, errors["rms"], errors["relative"], errors["sigma"], strict=True
+            )
+        ]
+        lines += _table(
+            ["coordinate", "RMS error", "relative error", "noise estimate", "RMS / noise"],
+            rows,
+            "lrrrr",
+        )
+    written.append(plot_parameters(fit, out / "parameters.png"))
+    lines += [
+        "",
+        "## Base parameters",
+        "",
+        "![base parameters: distance from the file in std, relative std](parameters.png)",
+        "",
+        "Each base parameter is a combination of the standard ones (`robot.base_parameters()`); "
+        "std is its standard deviation from the fit's covariance.",
+        "",
+    ]
+    rows = []
+    for name, v, s, f in zip(fit.names, fit.values, fit.std, file_values, strict=True):
+        rel = f"{100 * s / abs(v):.2f} %" if v != 0 else "-"
+        rows.append((md(name), f"{v:.6g}", f"{s:.3g}", rel, f"{f:.6g}"))
+    lines += _table(
+        ["base parameter", "identified", "std", "std / value", "robot file"], rows, "lrrrr"
+    )
+    lines += ["", "## Physical checks", ""]
+    lines.append(
+        "Every body's pseudo-inertia matrix must be positive semidefinite (Wensing et al.), which "
+        "implies a non-negative mass and a centre of mass and inertia a real body can have; "
+        "friction, rotor inertias and spring stiffnesses non-negative. Checked on the standard "
+        "parameters of the fit."
+    )
+    lines.append("")
+    lines += _table(
+        ["check", "passes", "value", "of"],
+        [
+            (md(c.what), "yes" if c.ok else "**no**", f"{c.value:.4g}", md(c.detail))
+            for c in fit.checks
+        ],
+        "llrl",
+    )
+    lines.append("")
+    path = out / "identification.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

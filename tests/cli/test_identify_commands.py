@@ -1,0 +1,99 @@
+"""dhdyn excite / simulate --reference / identify, end to end on a small arm."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import dhdyn
+from dhdyn.cli.main import main
+from dhdyn.identification import FourierTrajectory, load_run
+
+MODEL = "planar-2r"
+NOISE = 0.01
+
+
+@pytest.fixture(scope="module")
+def workflow(tmp_path_factory):
+    out = tmp_path_factory.mktemp("identify")
+    for name, seed in (("exc1", 0), ("exc2", 1)):
+        args = ["excite", MODEL, "--period", "4", "--harmonics", "3", "--samples", "30"]
+        args += ["--iterations", "2", "--starts", "2", "--seed", str(seed), "--rate", "50"]
+        assert main([*args, "-o", str(out / name)]) == 0
+    for name, seed in (("run1", 0), ("run2", 1)):
+        args = ["simulate", MODEL, "--reference", str(out / f"exc{seed + 1}" / "excitation.toml")]
+        args += [
+            "--t-final",
+            "4",
+            "--dt",
+            "0.01",
+            "--torque-noise",
+            str(NOISE),
+            "--seed",
+            str(seed),
+        ]
+        assert main([*args, "--no-animation", "-o", str(out / name)]) == 0
+    return out
+
+
+def test_excite_writes_a_trajectory_a_controller_can_play(workflow):
+    robot = dhdyn.load(MODEL)
+    exc = workflow / "exc1"
+    assert {p.name for p in exc.iterdir()} >= {
+        "excitation.csv",
+        "excitation.toml",
+        "excitation.png",
+    }
+    traj = FourierTrajectory.load(exc / "excitation.toml")
+    csv = np.genfromtxt(exc / "excitation.csv", delimiter=",", names=True)
+    assert len(csv) == 200
+    q, qd, qdd = traj.evaluate(csv["t"])
+    for k, c in enumerate(robot.coordinates):
+        np.testing.assert_allclose(csv[f"q_{c}"], q[:, k], atol=1e-12)
+        np.testing.assert_allclose(csv[f"qd_{c}"], qd[:, k], atol=1e-12)
+        np.testing.assert_allclose(csv[f"qdd_{c}"], qdd[:, k], atol=1e-12)
+
+
+def test_simulated_run_follows_the_excitation_with_noisy_torques(workflow):
+    robot = dhdyn.load(MODEL)
+    run = load_run(workflow / "run1" / "run.npz", robot.coordinates)
+    traj = FourierTrajectory.load(workflow / "exc1" / "excitation.toml")
+    np.testing.assert_allclose(run.q, traj.evaluate(run.t)[0], atol=1e-6)
+    clean = robot.inverse_dynamics(run.q, run.qd, run.qdd)
+    assert 0.8 * NOISE < np.std(run.tau - clean) < 1.2 * NOISE
+
+
+@pytest.mark.parametrize("method", ["wls", "consistent"])
+def test_identify_writes_the_report(workflow, method, capsys):
+    out = workflow / f"ident-{method}"
+    args = ["identify", MODEL, str(workflow / "run1" / "run.npz"), "--validate"]
+    args += [str(workflow / "run2" / "run.csv"), "--method", method, "-o", str(out)]
+    assert main(args) == 0
+    text = (out / "identification.md").read_text()
+    for what in ("condition number", "Base parameters", "Validation on", "Physical checks"):
+        assert what in text
+    assert (out / "validation.png").stat().st_size > 10_000
+    assert (out / "parameters.png").is_file()
+    printed = capsys.readouterr().out
+    assert "validation RMS error" in printed
+    if method == "consistent":
+        assert "all pass" in printed
+        robot = dhdyn.load(out / "identified.toml")
+        assert robot.name == f"{MODEL}-identified"
+
+
+def test_identify_errors_are_one_line(workflow, capsys, tmp_path):
+    assert main(["identify", MODEL, str(tmp_path / "missing.npz")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"dhdyn identify: error: {tmp_path / 'missing.npz'}: no such run file"]
+    assert main(["simulate", MODEL, "--reference", "spline"]) == 1
+    assert "neither quintic, sine nor a trajectory file" in capsys.readouterr().err
+    assert main(["excite", MODEL, "--limit", "q1:speed=2"]) == 1
+    assert "KEY is velocity" in capsys.readouterr().err
+
+
+def test_help_has_examples(capsys):
+    for command in ("excite", "identify"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        assert f"dhdyn {command} " in capsys.readouterr().out

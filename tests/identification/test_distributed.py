@@ -1,0 +1,72 @@
+"""The Dask path: the same parameters as in memory, on a dataset split into many chunks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from identification_support import simulated_run, trajectory
+
+import dhdyn
+from dhdyn.identification import identify
+from dhdyn.identification.distributed import client_for, identify_dask, runs_as_dask
+
+pytest.importorskip("dask.distributed")
+SAME = 1e-9  # relative agreement of the parameters
+
+
+@pytest.fixture(scope="module")
+def data():
+    robot = dhdyn.load("puma560")
+    runs = [simulated_run(robot, trajectory(robot, seed=s), 250, seed=s)[0] for s in (11, 12)]
+    return robot, runs
+
+
+@pytest.fixture(scope="module")
+def client():
+    with client_for() as c:  # a local cluster, threads in this process
+        yield c
+
+
+@pytest.mark.parametrize("method", ["ols", "wls", "consistent"])
+def test_dask_gives_the_in_memory_parameters(data, client, method):
+    robot, runs = data
+    q, qd, qdd, tau = (
+        np.concatenate([getattr(r, k) for r in runs]) for k in ("q", "qd", "qdd", "tau")
+    )
+    prior = "file" if method == "consistent" else None
+    memory = identify(robot, runs, method=method, prior=prior)
+    dask_fit = identify_dask(robot, q, qd, qdd, tau, method, prior, chunk=37, client=client)
+    assert len(q) / 37 > 12  # many chunks
+    scale = np.abs(memory.values).max()
+    np.testing.assert_allclose(dask_fit.values, memory.values, rtol=0, atol=SAME * scale)
+    np.testing.assert_allclose(dask_fit.std, memory.std, rtol=1e-7)
+    assert dask_fit.equations == memory.equations
+
+
+def test_npz_runs_are_read_lazily(data, tmp_path, client):
+    robot, runs = data
+    paths = [r.save(tmp_path / f"r{k}.npz", robot.coordinates) for k, r in enumerate(runs)]
+    arrays = runs_as_dask(paths, robot.coordinates, chunk=64)
+    assert arrays[0].shape == (500, 6) and arrays[0].numblocks[0] == 8
+    fit = identify_dask(robot, *arrays, "ols", client=client)
+    memory = identify(robot, paths, method="ols")
+    np.testing.assert_allclose(
+        fit.values, memory.values, rtol=0, atol=SAME * np.abs(memory.values).max()
+    )
+
+
+def test_a_local_cluster_is_started_when_no_client_is_given(data):
+    robot, runs = data
+    r = runs[0]
+    fit = identify_dask(robot, r.q, r.qd, r.qdd, r.tau, "ols", chunk=100)
+    np.testing.assert_allclose(fit.values, identify(robot, r).values, rtol=1e-9, atol=1e-12)
+
+
+def test_errors(data, tmp_path):
+    robot, runs = data
+    r = runs[0]
+    with pytest.raises(ValueError, match="same number of samples"):
+        identify_dask(robot, r.q, r.qd, r.qdd, r.tau[:-1], "ols")
+    np.savez(tmp_path / "x.npz", t=r.t, q=r.q, tau=r.tau)
+    with pytest.raises(ValueError, match="needs qd and qdd"):
+        runs_as_dask([tmp_path / "x.npz"], robot.coordinates)

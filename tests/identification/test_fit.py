@@ -1,0 +1,158 @@
+"""Fits on simulated data with the true parameters known.
+
+The truth is the robot file's parameters; the measured torques are its inverse dynamics on an
+analytic trajectory plus a torque sensor's noise (identification_support.TORQUE_NOISE). Checks:
+the estimates lie within their reported uncertainty (a chi-square test on the whole vector and
+per parameter), the validation-run error is the noise, the consistent fit passes its checks
+where plain least squares on poor data does not, and the identified file reloads.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from identification_support import TORQUE_NOISE, simulated_run, trajectory
+from scipy.stats import chi2
+
+import dhdyn
+from dhdyn.identification import excitation, identify, physical_checks
+from dhdyn.identification.fit import parameter_structure
+
+SAMPLES = 300
+CHI2_LEVEL = 0.999  # the chi-square test fails by chance once in 1000 seeds
+NOISE_FLOOR = (0.85, 1.15)  # validation RMS error / true noise
+
+
+@pytest.fixture(scope="module")
+def puma():
+    # The file's link 1 is only the inertia about joint 1 (Iyy), not a physical tensor, and its
+    # link 3 breaks the triangle inequality (Ixx + Izz = 0.0785 < Iyy = 0.086 kg m^2): give
+    # link 1 Ixx = Izz = Iyy and link 3 Izz = 0.025 so that the truth is a physical arm.
+    return dhdyn.load("puma560").with_constants(I1xx=0.35, I1zz=0.35, I3zz=0.025)
+
+
+@pytest.fixture(scope="module")
+def excited(puma):
+    """An optimised excitation (a few iterations: the data of a real identification)."""
+    exc = excitation(puma, period=6.0, harmonics=4, samples=30, starts=3, max_iterations=4)
+    return exc.trajectory
+
+
+@pytest.fixture(scope="module")
+def runs(puma, excited):
+    fit_run, _ = simulated_run(puma, excited, SAMPLES, seed=1, name="fit")
+    val_run, val_clean = simulated_run(puma, trajectory(puma, seed=4), SAMPLES, seed=2, name="val")
+    return fit_run, val_run, val_clean
+
+
+def _chi2(fit, truth):
+    d = fit.values - truth
+    return float(d @ np.linalg.solve(fit.covariance, d))
+
+
+@pytest.mark.parametrize("method", ["ols", "wls", "consistent"])
+def test_recovers_the_base_parameters_within_their_uncertainty(puma, runs, method):
+    fit_run, val_run, val_clean = runs
+    fit = identify(puma, [fit_run], method=method, prior="file" if method == "consistent" else None)
+    truth = puma.base_parameters().values()
+    b = len(truth)
+    assert len(fit.names) == b == 36
+    assert _chi2(fit, truth) < chi2.ppf(CHI2_LEVEL, b)
+    assert np.all(np.abs(fit.values - truth) < 4.5 * fit.std)
+    # the noise estimate is the sensor's
+    np.testing.assert_allclose(fit.sigma, TORQUE_NOISE, rtol=0.15)
+    # validation: the error on another run is the noise, and the prediction is the truth
+    err = fit.predict(val_run) - val_run.tau
+    ratio = np.sqrt(np.mean(err**2, axis=0)) / TORQUE_NOISE
+    assert np.all((NOISE_FLOOR[0] < ratio) & (ratio < NOISE_FLOOR[1])), ratio
+    model_error = fit.predict(val_run) - val_clean
+    assert np.sqrt(np.mean(model_error**2)) < 0.3 * TORQUE_NOISE
+
+
+def test_std_matches_the_scatter_over_noise_draws(puma):
+    """The reported std is the spread of the estimates over independent noise draws."""
+    traj = trajectory(puma, seed=3)
+    estimates, stds = [], []
+    for seed in range(12):
+        run, _ = simulated_run(puma, traj, 200, seed=100 + seed)
+        fit = identify(puma, run, method="ols")
+        estimates.append(fit.values)
+        stds.append(fit.std)
+    spread = np.std(estimates, axis=0, ddof=1)
+    ratio = spread / np.mean(stds, axis=0)
+    # 12 draws: the sample std of each parameter is within ~+-50 % of the truth
+    assert 0.8 < np.median(ratio) < 1.25 and np.all((0.35 < ratio) & (ratio < 1.9)), ratio
+
+
+def test_consistent_fit_passes_its_checks_where_least_squares_does_not(puma, tmp_path):
+    """Poor data: a short, small motion with a noisy sensor."""
+    run, _ = simulated_run(puma, trajectory(puma, seed=5, shrink=0.3), 120, noise=0.2, seed=9)
+    ols = identify(puma, run, method="ols")
+    consistent = identify(puma, run, method="consistent", prior="file")
+    structure = parameter_structure(puma)
+    assert all(c.ok for c in physical_checks(puma.parameter_vector(), structure))  # the truth
+    assert not ols.consistent
+    assert sum(not c.ok for c in ols.checks) >= 2
+    assert consistent.consistent
+    # independent of the fit's own checks: every pseudo-inertia's eigenvalues
+    from dhdyn.model.inertial import pseudo_inertia
+
+    for _, k in structure.bodies:
+        eig = np.linalg.eigvalsh(pseudo_inertia(consistent.parameters[k : k + 10]))
+        assert eig.min() > -1e-7 * max(eig.max(), 1e-9)
+    # its standard parameters are the base ones it reports
+    np.testing.assert_allclose(consistent.K @ consistent.parameters, consistent.values, atol=1e-12)
+    # least squares cannot be written as a robot; the consistent fit can, and reloads
+    with pytest.raises(ValueError, match="not physical|zero or negative mass"):
+        ols.robot  # noqa: B018
+    path = consistent.write_robot(tmp_path / "identified.toml")
+    robot = dhdyn.load(path)
+    assert robot.name == "puma560-identified"
+    rng = np.random.default_rng(0)
+    q, qd, qdd = rng.normal(size=(3, 20, 6))
+    np.testing.assert_allclose(
+        robot.inverse_dynamics(q, qd, qdd), consistent.predict((q, qd, qdd)), atol=1e-6
+    )
+
+
+def test_weighted_fit_finds_each_coordinates_noise(puma, runs):
+    noise = np.array([0.2, 0.2, 0.05, 0.01, 0.01, 0.01])
+    run, _ = simulated_run(puma, trajectory(puma, seed=3), SAMPLES, noise=noise, seed=4)
+    wls = identify(puma, run, method="wls")
+    ols = identify(puma, run, method="ols")
+    np.testing.assert_allclose(wls.sigma, noise, rtol=0.15)
+    truth = puma.base_parameters().values()
+    assert _chi2(wls, truth) < chi2.ppf(CHI2_LEVEL, len(truth))
+    # weighting helps the wrist, whose torques are small and its sensors quiet
+    assert np.median(wls.std / ols.std) < 0.8
+
+
+def test_stacked_runs_and_files(puma, runs, tmp_path):
+    fit_run, val_run, _ = runs
+    fit_run.save(tmp_path / "a.npz", puma.coordinates)
+    val_run.save(tmp_path / "b.csv", puma.coordinates)
+    from_files = identify(puma, [tmp_path / "a.npz", str(tmp_path / "b.csv")])
+    in_memory = identify(puma, [fit_run, val_run])
+    np.testing.assert_allclose(from_files.values, in_memory.values, rtol=1e-9, atol=1e-12)
+    assert from_files.samples == 2 * SAMPLES
+
+
+def test_near_zero_velocity_equations_are_left_out(puma, runs):
+    fit_run = runs[0]
+    fit = identify(puma, fit_run, min_velocity=0.2)
+    assert fit.equations == int(np.sum(np.abs(fit_run.qd) >= 0.2)) < fit_run.q.size
+
+
+def test_errors(puma, runs):
+    fit_run = runs[0]
+    with pytest.raises(ValueError, match="method must be one of"):
+        identify(puma, fit_run, method="mle")
+    still = dhdyn.identification.Run(
+        t=fit_run.t, q=np.zeros_like(fit_run.q), tau=fit_run.tau, qd=fit_run.qd, qdd=fit_run.qdd * 0
+    )
+    with pytest.raises(ValueError, match="do not excite every base parameter"):
+        identify(puma, still)
+    with pytest.raises(ValueError, match="prior vector must have 60"):
+        identify(puma, fit_run, method="consistent", prior=np.ones(3))
+    with pytest.raises(ValueError, match="2 coordinates, but puma560 has 6"):
+        identify(puma, dhdyn.identification.Run(t=[0, 1], q=np.zeros((2, 2)), tau=np.zeros((2, 2))))
