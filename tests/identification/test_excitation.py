@@ -14,6 +14,7 @@ from dhdyn.identification.excitation import (
     excitation,
     excitation_limits,
 )
+from dhdyn.identification.fit import base_of
 
 DERIVATIVE_TOL = 1e-6
 
@@ -64,7 +65,7 @@ def test_optimised_trajectory_keeps_the_limits_and_lowers_the_condition_number()
     assert np.isfinite(exc.condition_number) and exc.condition_number > 1
     # independent check of the condition number on the same states
     t = np.arange(30) * 6.0 / 30
-    W = robot.base_parameters().regressor(*exc.trajectory.evaluate(t))
+    W = base_of(robot).regressor(*exc.trajectory.evaluate(t))
     np.testing.assert_allclose(np.linalg.cond(W), exc.condition_number, rtol=1e-6)
     # limits on a grid much finer than the optimiser's, and at rest at t = 0
     q, qd, qdd = exc.trajectory.evaluate(np.linspace(0, 6.0, 3001))

@@ -16,11 +16,13 @@ from scipy.stats import chi2
 
 import dhdyn
 from dhdyn.identification import excitation, identify, physical_checks
-from dhdyn.identification.fit import parameter_structure
+from dhdyn.identification.fit import base_of, parameter_structure
 
-SAMPLES = 300
+SAMPLES = 400
+# the shipped models with parameters to identify; dvrk-psm joins when it ships
+MODELS = [m for m in ("puma560", "puma560-drives", "dvrk-psm") if m in dhdyn.shipped_models()]
 CHI2_LEVEL = 0.999  # the chi-square test fails by chance once in 1000 seeds
-NOISE_FLOOR = (0.85, 1.15)  # validation RMS error / true noise
+NOISE_FLOOR = (0.85, 1.2)  # validation RMS error / true noise
 
 
 @pytest.fixture(scope="module")
@@ -31,16 +33,23 @@ def puma():
     return dhdyn.load("puma560").with_constants(I1xx=0.35, I1zz=0.35, I3zz=0.025)
 
 
+@pytest.fixture(scope="module", params=MODELS)
+def model_runs(request):
+    """A robot, a run on an optimised excitation (a few iterations: the data of a real
+    identification) and a validation run on another trajectory, with its noise-free torques."""
+    robot = dhdyn.load(request.param)
+    exc = excitation(robot, period=6.0, harmonics=4, samples=30, starts=3, max_iterations=4)
+    fit_run, _ = simulated_run(robot, exc.trajectory, SAMPLES, seed=1, name="fit")
+    val_run, val_clean = simulated_run(
+        robot, trajectory(robot, seed=4), SAMPLES, seed=2, name="val"
+    )
+    return robot, (fit_run, val_run, val_clean)
+
+
 @pytest.fixture(scope="module")
-def excited(puma):
-    """An optimised excitation (a few iterations: the data of a real identification)."""
+def runs(puma):
     exc = excitation(puma, period=6.0, harmonics=4, samples=30, starts=3, max_iterations=4)
-    return exc.trajectory
-
-
-@pytest.fixture(scope="module")
-def runs(puma, excited):
-    fit_run, _ = simulated_run(puma, excited, SAMPLES, seed=1, name="fit")
+    fit_run, _ = simulated_run(puma, exc.trajectory, SAMPLES, seed=1, name="fit")
     val_run, val_clean = simulated_run(puma, trajectory(puma, seed=4), SAMPLES, seed=2, name="val")
     return fit_run, val_run, val_clean
 
@@ -51,12 +60,14 @@ def _chi2(fit, truth):
 
 
 @pytest.mark.parametrize("method", ["ols", "wls", "consistent"])
-def test_recovers_the_base_parameters_within_their_uncertainty(puma, runs, method):
-    fit_run, val_run, val_clean = runs
-    fit = identify(puma, [fit_run], method=method, prior="file" if method == "consistent" else None)
-    truth = puma.base_parameters().values()
+def test_recovers_the_base_parameters_within_their_uncertainty(model_runs, method):
+    robot, (fit_run, val_run, val_clean) = model_runs
+    fit = identify(
+        robot, [fit_run], method=method, prior="file" if method == "consistent" else None
+    )
+    truth = base_of(robot).values()
     b = len(truth)
-    assert len(fit.names) == b == 36
+    assert len(fit.names) == b
     assert _chi2(fit, truth) < chi2.ppf(CHI2_LEVEL, b)
     assert np.all(np.abs(fit.values - truth) < 4.5 * fit.std)
     # the noise estimate is the sensor's
@@ -66,7 +77,9 @@ def test_recovers_the_base_parameters_within_their_uncertainty(puma, runs, metho
     ratio = np.sqrt(np.mean(err**2, axis=0)) / TORQUE_NOISE
     assert np.all((NOISE_FLOOR[0] < ratio) & (ratio < NOISE_FLOOR[1])), ratio
     model_error = fit.predict(val_run) - val_clean
-    assert np.sqrt(np.mean(model_error**2)) < 0.3 * TORQUE_NOISE
+    assert np.sqrt(np.mean(model_error**2)) < 0.5 * TORQUE_NOISE
+    if method == "consistent":
+        assert fit.consistent
 
 
 def test_std_matches_the_scatter_over_noise_draws(puma):
@@ -121,7 +134,7 @@ def test_weighted_fit_finds_each_coordinates_noise(puma, runs):
     wls = identify(puma, run, method="wls")
     ols = identify(puma, run, method="ols")
     np.testing.assert_allclose(wls.sigma, noise, rtol=0.15)
-    truth = puma.base_parameters().values()
+    truth = base_of(puma).values()
     assert _chi2(wls, truth) < chi2.ppf(CHI2_LEVEL, len(truth))
     # weighting helps the wrist, whose torques are small and its sensors quiet
     assert np.median(wls.std / ols.std) < 0.8

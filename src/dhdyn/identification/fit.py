@@ -572,7 +572,8 @@ def fit_from_statistics(
         values = K @ pi
     else:
         ref = prior_vec if prior_vec is not None else robot.parameter_vector()
-        pi = ref + np.linalg.pinv(K) @ (est.values - K @ ref)
+        # the smallest change of the reference that gives beta: K^+ = K^T (K K^T)^-1
+        pi = ref + K.T @ scipy.linalg.solve(K @ K.T, est.values - K @ ref, assume_a="pos")
         values = est.values
     info["fit_time"] = time.perf_counter() - started
     return Fit(

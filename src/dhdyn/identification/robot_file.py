@@ -65,7 +65,35 @@ def identified_robot_data(fit) -> dict:
         row["mass"] = _clean(mass)
         row["com"] = [_clean(c) for c in com]
         row["inertia"] = [_clean(v) for v in inertia]
+    in_bodies = {k + i for _, k in structure.bodies for i in range(10)}
+    springs = {}
+    for k, name in enumerate(structure.names):
+        if k in in_bodies:
+            continue
+        owner, _, key = name.rpartition(".")
+        value = _clean(fit.parameters[k])
+        if key in DRIVE_KEYS:
+            data.setdefault("drives", {}).setdefault(owner, {})[key] = value
+        elif key in ("stiffness", "stiffness_rest"):
+            springs.setdefault(owner, {})[key] = value
+        else:
+            raise ValueError(f"no robot-file key for the identified parameter {name}")
+    for owner, values in springs.items():
+        table = data.setdefault("springs", {}).setdefault(owner, {})
+        stiffness = values.get("stiffness", 0.0)
+        table["stiffness"] = stiffness
+        moment = values.get("stiffness_rest", 0.0)
+        if stiffness > 0:
+            table["rest"] = _clean(moment / stiffness)
+        elif moment != 0:
+            raise ValueError(
+                f"identified spring of {owner}: stiffness {stiffness:.4g} with a nonzero "
+                f"stiffness * rest {moment:.4g} has no rest position"
+            )
     return data
+
+
+DRIVE_KEYS = ("rotor_inertia", "viscous", "coulomb", "offset")
 
 
 def _tensor(i6):
@@ -144,10 +172,13 @@ def dumps(data: dict) -> str:
 
 
 def write_toml(data: dict, path) -> Path:
-    """Write ``data`` as TOML and read it back to be sure it parses to the same tables."""
+    """Write ``data`` as TOML, once it reads back to the same tables and loads as a robot."""
+    from dhdyn.model.loader import model_from_dict
+
     path = Path(path)
     text = "# written by dhdyn identify\n" + dumps(data)
     if tomllib.loads(text) != data:
         raise RuntimeError("the identified robot file does not read back to the same tables")
+    model_from_dict(tomllib.loads(text), source=str(path))
     path.write_text(text)
     return path
