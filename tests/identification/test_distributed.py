@@ -11,7 +11,10 @@ from dhdyn.identification import identify
 from dhdyn.identification.distributed import client_for, identify_dask, runs_as_dask
 
 pytest.importorskip("dask.distributed")
-SAME = 1e-9  # relative agreement of the parameters
+SAME = 1e-9  # relative agreement of the least-squares parameters
+# The consistent fit is an interior-point solve on the same factors: equal to the solver's
+# tolerance (rounding differences of the QR move its iterates), not to rounding.
+SAME_CONSISTENT = 1e-6
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +41,8 @@ def test_dask_gives_the_in_memory_parameters(data, client, method):
     dask_fit = identify_dask(robot, q, qd, qdd, tau, method, prior, chunk=37, client=client)
     assert len(q) / 37 > 12  # many chunks
     scale = np.abs(memory.values).max()
-    np.testing.assert_allclose(dask_fit.values, memory.values, rtol=0, atol=SAME * scale)
+    tol = SAME_CONSISTENT if method == "consistent" else SAME
+    np.testing.assert_allclose(dask_fit.values, memory.values, rtol=0, atol=tol * scale)
     np.testing.assert_allclose(dask_fit.std, memory.std, rtol=1e-7)
     assert dask_fit.equations == memory.equations
 
