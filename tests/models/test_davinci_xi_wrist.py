@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from model_checks import assert_matches_lagrange, assert_matches_pinocchio, configurations
+from model_checks import (
+    assert_matches_lagrange,
+    assert_matches_pinocchio,
+    assert_urdf_matches_pinocchio,
+    configurations,
+)
 
 import dhdyn
 from dhdyn.kinematics.rcm import rcm_error
@@ -59,3 +64,9 @@ def test_dynamics_equal_the_lagrangian_oracle(robot, rng):
 def test_dynamics_equal_pinocchio(robot, rng):
     pytest.importorskip("pinocchio")
     assert_matches_pinocchio(robot, rng)
+
+
+def test_urdf_export_loads_in_pinocchio(robot, rng, tmp_path):
+    pytest.importorskip("pinocchio")
+    doc = assert_urdf_matches_pinocchio(robot, rng, tmp_path / "davinci-xi-wrist.urdf")
+    assert doc.coordinate_joints[3:] == ("roll", "wrist_pitch", "wrist_yaw", "jaw_angle")

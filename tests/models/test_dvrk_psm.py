@@ -11,7 +11,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from model_checks import assert_matches_lagrange, assert_matches_pinocchio, configurations
+from model_checks import (
+    assert_matches_lagrange,
+    assert_matches_pinocchio,
+    assert_urdf_matches_pinocchio,
+    configurations,
+    states,
+)
 
 import dhdyn
 from dhdyn.kinematics.rcm import rcm_error, symbolic_rcm_residual
@@ -29,6 +35,15 @@ PUBLISHED = [
     (-HALF_PI, 0.0, 0.0, 0.0, "R", -HALF_PI),  # wrist pitch
     (-HALF_PI, 0.0091, 0.0, 0.0, "R", -HALF_PI),  # wrist yaw
 ]
+# the tool file's coupling, q = A m on (roll, wrist pitch, wrist yaw, jaw)
+LARGE_NEEDLE_DRIVER = np.array(
+    [
+        [-1.5632, 0.0, 0.0, 0.0],
+        [0.0, 1.0186, 0.0, 0.0],
+        [0.0, -0.8306, 0.6089, 0.6089],
+        [0.0, 0.0, -1.2177, 1.2177],
+    ]
+)
 TOOLTIP_OFFSET = np.array(
     [[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
 )
@@ -118,3 +133,74 @@ def test_dynamics_equal_the_lagrangian_oracle(robot, rng):
 def test_dynamics_equal_pinocchio(robot, rng):
     pytest.importorskip("pinocchio")
     assert_matches_pinocchio(robot, rng)
+
+
+def dvrk_coupling(actuator_to_joint_position):
+    """The four maps as sawIntuitiveResearchKit's prmActuatorJointCouplingCheck completes them
+    from ActuatorToJointPosition alone: JointToActuatorPosition its inverse,
+    ActuatorToJointEffort the transpose of that, JointToActuatorEffort the inverse of that."""
+    joint_to_actuator_position = np.linalg.inv(actuator_to_joint_position)
+    actuator_to_joint_effort = joint_to_actuator_position.T
+    joint_to_actuator_effort = np.linalg.inv(actuator_to_joint_effort)
+    return joint_to_actuator_position, actuator_to_joint_effort, joint_to_actuator_effort
+
+
+def test_transmission_is_the_large_needle_driver_coupling(robot):
+    expected = np.eye(7)
+    expected[3:, 3:] = LARGE_NEEDLE_DRIVER  # the PSM's 7 x 7 coupling: identity on the arm
+    np.testing.assert_array_equal(robot.coordinates_from_actuators, expected)
+
+
+def test_effort_maps_are_the_dvrks(robot, rng):
+    """The dVRK turns the actuator efforts into joint efforts with (A^-1)^T: applied to
+    dhdyn's actuator_torques that gives back inverse_dynamics, and the other way round."""
+    full = np.eye(7)
+    full[3:, 3:] = LARGE_NEEDLE_DRIVER
+    to_actuator_position, to_joint_effort, to_actuator_effort = dvrk_coupling(full)
+    for q, qd, qdd in states(robot, rng, 5):
+        tau = robot.inverse_dynamics(q, qd, qdd)
+        tau_m = robot.actuator_torques(q, qd, qdd)
+        np.testing.assert_allclose(to_joint_effort @ tau_m, tau, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(to_actuator_effort @ tau, tau_m, rtol=0, atol=1e-12)
+        md = to_actuator_position @ qd  # the same power on both sides
+        np.testing.assert_allclose(tau_m @ md, tau @ qd, rtol=1e-12)
+    assert np.abs(tau_m[3:] - tau[3:]).max() > 1e-4  # the coupling does change the efforts
+
+
+def test_drives_are_part_of_the_dynamics(robot, rng):
+    """Rotor inertia reflected as A^-T diag(Jm) A^-1; friction A^-T f(A^-1 qd); roll spring."""
+    rigid = robot.rigid_body()
+    c = robot.model.constants
+    A_inv = np.linalg.inv(robot.coordinates_from_actuators)
+    Jm = np.array([c[f"Jm{k}"] for k in range(1, 8)])
+    Fv = np.array([c[f"Fv{k}"] for k in range(1, 8)])
+    Fc = np.array([c[f"Fc{k}"] for k in range(1, 8)])
+    Fo = np.array([c.get(f"Fo{k}", 0.0) for k in range(1, 8)])
+    for q, qd, qdd in states(robot, rng, 3):
+        md, mdd = A_inv @ qd, A_inv @ qdd
+        drive = A_inv.T @ (Jm * mdd + Fv * md + Fc * np.sign(md) + Fo)
+        spring = np.zeros(7)
+        spring[3] = c["K_roll"] * q[3]
+        np.testing.assert_allclose(
+            robot.inverse_dynamics(q, qd, qdd) - rigid.inverse_dynamics(q, qd, qdd),
+            drive + spring,
+            rtol=0,
+            atol=1e-12,
+        )
+        np.testing.assert_allclose(
+            robot.mass_matrix(q) - rigid.mass_matrix(q), A_inv.T @ np.diag(Jm) @ A_inv, atol=1e-14
+        )
+
+
+def test_urdf_export_has_the_bars_as_mimic_joints(robot, rng, tmp_path):
+    pytest.importorskip("pinocchio")
+    doc = assert_urdf_matches_pinocchio(robot, rng, tmp_path / "dvrk-psm.urdf")
+    follows = {name: (m.joint, m.multiplier) for name, m in doc.mimics.items()}
+    assert follows == {
+        "pitch_front": ("pitch_back", -1.0),
+        "pitch_bottom": ("pitch_back", 1.0),
+        "pitch_top": ("pitch_back", 1.0),
+        "pitch_end": ("main_insertion", 1.0),
+        "jaw_blade1": ("jaw_angle", -0.5),
+        "jaw_blade2": ("jaw_angle", -0.5),
+    }
