@@ -11,6 +11,7 @@ nav:
   - Home: index.md
   - Robot files: robot-files.md
   - Drives, friction, springs, payload: robot-file-drives.md
+  - Real arms (dVRK, da Vinci Xi wrist): real-arms.md
   - Base, tool and origin rows: any-arm.md
   - Tutorials:
       - The da Vinci Xi derivation: tutorials/davinci.md
