@@ -74,3 +74,21 @@ def test_fmu_smooths_coulomb_as_the_simulator_does(tmp_path):
     # observed 4e-8; the FMU with the exact sign instead differs by 1.3e-3
     np.testing.assert_allclose(got, expected, atol=1e-6)
     assert res.dissipated[-1] > 1.0
+
+
+@needs_gcc
+def test_rigid_body_and_payload_variants_compile_to_their_own_code(tmp_path, monkeypatch):
+    """The same file's robot, its rigid_body() and a with_payload() copy must not share a
+    cached derivation or build."""
+    monkeypatch.setenv("DHDYN_CACHE_DIR", str(tmp_path))
+    robot = dhdyn.load("puma560-drives")
+    variants = (robot, robot.rigid_body(), robot.with_payload(mass=2.0, com=[0, 0, 0.1]))
+    q, qd, qdd, _ = random_states(robot, seed=33)
+    for variant in variants:
+        fast = dhdyn.compile(variant)
+        np.testing.assert_allclose(
+            fast.inverse_dynamics(q, qd, qdd),
+            variant.inverse_dynamics(q, qd, qdd),
+            rtol=RTOL,
+            atol=ATOL,
+        )

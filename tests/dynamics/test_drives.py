@@ -237,3 +237,11 @@ def test_regressor_carries_the_drive_parameters(rng):
     f = sp.lambdify((*sym.q, *sym.qd, *sym.qdd), sym.Y, modules="numpy")
     Y = np.asarray(f(*q[0], *qd[0], *qdd[0]), dtype=float)
     np.testing.assert_allclose(Y @ pi, tau[0], atol=TOL)
+
+
+def test_with_constants_keeps_rigid_body_and_payload():
+    robot = dhdyn.load("puma560-drives")
+    assert robot.rigid_body().with_constants(m2=18.0).model.drives is None
+    loaded = robot.with_payload(mass=2.0).with_constants(Jm1=3e-4)
+    assert loaded.model.drives is not None and float(loaded.model.joints[-1].mass) == 2.0
+    assert loaded._dynamics.drives.rotor_inertia[0] == pytest.approx(62.6111**2 * 3e-4)

@@ -584,10 +584,13 @@ _COLLECT_LOCK = threading.RLock()
 def _cache_key(model, constants, functions):
     if not model.path or not Path(model.path).is_file():
         return None
+    from dhdyn.model.drives import drives_key
+
     text = Path(model.path).read_bytes()
     return (
         str(Path(model.path).resolve()),
         hashlib.sha256(text).hexdigest(),
+        drives_key(model),  # rigid_body() and with_payload() keep the file's path
         tuple(sorted(model.constants.items())),
         tuple(model.gravity),
         constants,

@@ -160,6 +160,8 @@ def _platform_identity() -> str:
 
 
 def _model_fingerprint(robot: Robot, compiler: str, constants: str, functions=()) -> str:
+    from dhdyn.model.drives import drives_key
+
     model = robot.model
     parts = [
         constants,
@@ -170,6 +172,7 @@ def _model_fingerprint(robot: Robot, compiler: str, constants: str, functions=()
         repr(sorted(model.constants.items())),
         repr(model.gravity),
         *(t.key() if t is not None else "-" for t in (model.base, model.tool)),
+        drives_key(model),
     ]
     for joint in model.joints:
         fields = (

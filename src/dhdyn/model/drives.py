@@ -408,3 +408,16 @@ def carry_drives(old, new):
         j = rows[0]
         new = with_payload_row(new, {"mass": j.mass, "com": j.com, "inertia": j.inertia})
     return new
+
+
+def drives_key(model) -> str:
+    """Text that changes with everything :mod:`dhdyn.model.drives` can change on a model read
+    from the same file (``rigid_body``, ``with_payload``): for cache keys."""
+    spec = model.drives
+    parts = ["-"] if spec is None else [repr(spec.actuators), str(spec.coordinates_from_actuators)]
+    if spec is not None:
+        parts += [repr(d) for d in spec.drives] + [repr(s) for s in spec.springs]
+    for joint in model.joints:
+        if joint.name == PAYLOAD_ROW:
+            parts.append(repr((joint.parent, joint.mass, joint.com, joint.inertia)))
+    return "|".join(parts)
