@@ -79,6 +79,10 @@ class NumpyOps:
         return R[..., :, k]
 
     @staticmethod
+    def component(v, k):
+        return v[..., k]
+
+    @staticmethod
     def row(R, k):
         return R[..., k, :]
 
@@ -129,6 +133,10 @@ class SympyOps:
     @staticmethod
     def column(R, k):
         return R[:, k]
+
+    @staticmethod
+    def component(v, k):
+        return v[k]
 
     @staticmethod
     def row(R, k):

@@ -10,13 +10,15 @@ wrench a body needs about origin i, in frame i, is linear in pi_i (Atkeson, An a
     f_i = m a_i + omegadot_i x (m c) + omega_i x (omega_i x (m c))
     n_i = I_O omegadot_i + omega_i x (I_O omega_i) + (m c) x a_i
 
-(a_i the acceleration of origin i with -gravity, I_O the inertia about origin i). Column by
-column of pi_i, that wrench is carried down to every ancestor row, which is linear too:
+(a_i the acceleration of origin i with -gravity, I_O the inertia about origin i).
 
-    f_p = R_i f,    n_p = R_i n + p_i x (R_i f)      (about origin p, in frame p)
-
-and projected on each row's joint axis as Newton-Euler does (eq. 7.114): for standard DH about
-origin i-1, z . (n + r_i x f); for modified DH about origin i, z . n; a prismatic row z . f.
+Row i's torque is the projection of the wrench of every body k it moves, carried to the
+row's joint (f_p = R_k f, n_p = R_k n + p_k x R_k f, about origin p in frame p) and projected
+on the axis as Newton-Euler does (eq. 7.114: standard DH about origin i-1, z . (n + r_i x f);
+modified DH about origin i, z . n; prismatic z . f). Written as a screw (v, w) with
+tau = v . f + w . n, the projection is carried the other way, from the joint up to each body
+(v_c = R^T (v + w x p), w_c = R^T w): one transfer per (row, body) pair instead of one per
+column, and each of the body's 10 columns is then a few products (:func:`body_columns`).
 That gives Y_rows (joints x p); the generalized forces are Y = J^T Y_rows, J the coupling
 Jacobian dq_joint/dq.
 
@@ -43,16 +45,6 @@ from dhdyn.ops import NUMPY, SympyOps
 
 N_BODY = len(BODY_FIELDS)
 
-# Unit inertia tensors of Ixx, Iyy, Izz, Ixy, Ixz, Iyz (tensor entries, symmetric).
-_UNIT_INERTIA = (
-    ((1, 0, 0), (0, 0, 0), (0, 0, 0)),
-    ((0, 0, 0), (0, 1, 0), (0, 0, 0)),
-    ((0, 0, 0), (0, 0, 0), (0, 0, 1)),
-    ((0, 1, 0), (1, 0, 0), (0, 0, 0)),
-    ((0, 0, 1), (0, 0, 0), (1, 0, 0)),
-    ((0, 0, 0), (0, 0, 1), (0, 1, 0)),
-)
-
 
 def body_parameter_names(model: RobotModel) -> tuple[str, ...]:
     """``<row>.<field>`` for the 10 standard parameters of every row, in row order."""
@@ -77,30 +69,71 @@ def parameter_values(model: RobotModel) -> np.ndarray:
     return np.array([float(e.xreplace(subs)) for e in exprs])
 
 
-def body_wrench_columns(omega, omegadot, acc, ops):
-    """The wrench (f, n) about a body's origin, in its frame, per standard parameter.
+def _joint_screw(model: RobotModel, kin, i: int, ops):
+    """Row i's joint as a screw (v, w) in frame i about origin i: tau_i = v . f + w . n for a
+    wrench (f, n) about origin i in frame i (eq. 7.114 with the moment taken on the axis)."""
+    joint = model.joints[i]
+    z = kin.axis[i]
+    if joint.type is JointType.PRISMATIC:
+        return z, None
+    if model.convention is Convention.STANDARD:
+        # about origin i-1, on the axis: z . (n + r_i x f) = (z x r_i) . f + z . n
+        return ops.cross(z, kin.r[i]), z
+    return None, z
 
-    Parameters
-    ----------
-    omega, omegadot, acc : vector
-        Angular velocity and acceleration of the frame and the acceleration of its origin
-        (gravity included), in that frame.
-    ops : NumpyOps or SympyOps
 
-    Returns
-    -------
-    list of 10 (f, n)
-        Column k is the wrench of pi = e_k; ``None`` marks a part that is zero.
+def _screw_in_child(kin, c: int, v, w, ops):
+    """A screw (v, w) of frame p (about origin p) in child frame c (about origin c): from
+    f_p = R f_c, n_p = R n_c + p x R f_c, v_c = R^T (v + w x p), w_c = R^T w."""
+    R, p = kin.R[c], kin.p[c]
+    if w is not None:
+        v = ops.cross(w, p) if v is None else v + ops.cross(w, p)
+        w = ops.rotate_back(R, w)
+    v = None if v is None else ops.rotate_back(R, v)
+    return v, w
+
+
+def body_columns(v, w, omega, omegadot, acc, ops):
+    """v . f + w . n of a joint screw (v, w) and the body wrench of each standard parameter.
+
+    With the wrench of pi = e_k (module text), per parameter:
+    m: v . a; m c: the components of v x omegadot + (v x omega) x omega + a x w;
+    an inertia entry E: w . E omegadot + (E omega) . u with u = w x omega.
+    Returns 10 scalars (or 0 where structurally zero).
     """
-    columns = [(acc, None)]
-    for k in range(3):
-        e = ops.vector(*(1 if j == k else 0 for j in range(3)))
-        f = ops.cross(omegadot, e) + ops.cross(omega, ops.cross(omega, e))
-        columns.append((f, ops.cross(e, acc)))
-    for unit in _UNIT_INERTIA:
-        E = ops.matrix(unit)
-        columns.append((None, ops.rotate(E, omegadot) + ops.cross(omega, ops.rotate(E, omega))))
-    return columns
+    c = ops.component
+    times = getattr(ops, "times", _plain_times)
+    add = getattr(ops, "add", _plain_add)
+    out = [0] * N_BODY
+    g = None
+    if v is not None:
+        out[0] = ops.dot(v, acc)
+        g = ops.cross(v, omegadot) + ops.cross(ops.cross(v, omega), omega)
+    if w is not None:
+        h = ops.cross(acc, w)
+        g = h if g is None else g + h
+        u = ops.cross(w, omega)
+        wx, wy, wz = c(w, 0), c(w, 1), c(w, 2)
+        ux, uy, uz = c(u, 0), c(u, 1), c(u, 2)
+        ax, ay, az = c(omegadot, 0), c(omegadot, 1), c(omegadot, 2)
+        ox, oy, oz = c(omega, 0), c(omega, 1), c(omega, 2)
+        out[4] = add([times(wx, ax), times(ux, ox)])
+        out[5] = add([times(wy, ay), times(uy, oy)])
+        out[6] = add([times(wz, az), times(uz, oz)])
+        out[7] = add([times(wx, ay), times(wy, ax), times(ux, oy), times(uy, ox)])
+        out[8] = add([times(wx, az), times(wz, ax), times(ux, oz), times(uz, ox)])
+        out[9] = add([times(wy, az), times(wz, ay), times(uy, oz), times(uz, oy)])
+    if g is not None:
+        out[1], out[2], out[3] = c(g, 0), c(g, 1), c(g, 2)
+    return out
+
+
+def _plain_times(a, b):
+    return a * b
+
+
+def _plain_add(terms):
+    return sum(terms[1:], terms[0])
 
 
 def regressor_rows(
@@ -109,7 +142,10 @@ def regressor_rows(
     """Y_rows: the torque of every DH row per standard parameter of every body.
 
     Arguments as for :func:`~dhdyn.dynamics.newton_euler.newton_euler` (the inertial entries of
-    ``params`` are not read).
+    ``params`` are not read). Each row's joint screw is carried up to every body it moves
+    (:func:`_screw_in_child`), where it meets the body's wrench columns (:func:`body_columns`):
+    the same projection as carrying each of the 10 wrench columns down to the joint, with one
+    transfer per (joint, body) pair instead of ten.
 
     Returns
     -------
@@ -122,37 +158,22 @@ def regressor_rows(
         model, params, q_joint, qd_joint, qdd_joint, omega0, omegadot0, pdd0, ops
     )
     n = model.n_joints
-    standard = model.convention is Convention.STANDARD
     Y = [[0] * (N_BODY * n) for _ in range(n)]
-
-    def project(i, f, moment):
-        joint = model.joints[i]
-        if joint.type is JointType.PRISMATIC:
-            return 0 if f is None else ops.dot(kin.axis[i], f)
+    for i, joint in enumerate(model.joints):
         if joint.type is JointType.FIXED:
-            return 0
-        if standard and f is not None:  # moment about origin i-1, on the joint axis
-            arm = ops.cross(kin.r[i], f)
-            moment = arm if moment is None else moment + arm
-        return 0 if moment is None else ops.dot(kin.axis[i], moment)
-
-    for k in range(n):
-        columns = body_wrench_columns(kin.omega[k], kin.omegadot[k], kin.pdd[k], ops)
-        for j, (f, moment) in enumerate(columns):
-            i = k
-            while True:
-                Y[i][N_BODY * k + j] = project(i, f, moment)
-                parent = model.joints[i].parent
-                if parent < 0:
-                    break
-                # about origin i in frame i -> about origin p in frame p
-                R, p = kin.R[i], kin.p[i]
-                f = None if f is None else ops.rotate(R, f)
-                moment = None if moment is None else ops.rotate(R, moment)
-                if f is not None:
-                    arm = ops.cross(p, f)
-                    moment = arm if moment is None else moment + arm
-                i = parent
+            continue
+        # body i itself, then its descendants (rows after i whose ancestors include i)
+        screws = {i: _joint_screw(model, kin, i, ops)}
+        for k in range(i, n):
+            if k != i:
+                parent = model.joints[k].parent
+                if parent not in screws:
+                    continue
+                screws[k] = _screw_in_child(kin, k, *screws[parent], ops)
+            v, w = screws[k]
+            Y[i][N_BODY * k : N_BODY * (k + 1)] = body_columns(
+                v, w, kin.omega[k], kin.omegadot[k], kin.pdd[k], ops
+            )
     return Y
 
 
@@ -223,6 +244,10 @@ def _sum(terms):
     return sp.Add(*terms) if terms else sp.S.Zero
 
 
+def _sum_of(terms):
+    return _sum([sp.sympify(t) for t in terms])
+
+
 class SparseSympyOps(SympyOps):
     """The sympy ops with products by literal zeros and ones skipped.
 
@@ -232,6 +257,8 @@ class SparseSympyOps(SympyOps):
     """
 
     name = "sympy-sparse"
+    times = staticmethod(lambda a, b: _times(sp.sympify(a), sp.sympify(b)))
+    add = staticmethod(_sum_of)
 
     @staticmethod
     def scale(s, v):
