@@ -93,7 +93,9 @@ def test_puma560_drives_rotor_inertias_regroup_as_khalils_rules():
 
 
 def test_dvrk_psm_count_explained():
-    """dvrk-psm (the Classic PSM as WPI's tree of parallelogram bars, no drives): 51.
+    """dvrk-psm (the Classic PSM as WPI's tree of parallelogram bars): 57 rigid, 84 with drives.
+
+    Rigid body (``robot.rigid_body()``, 160 standard parameters):
 
     - yaw turns about a fixed horizontal axis (alpha_1 = pi/2, gravity along -z_0): Izz about it
       and the two first moments gravity acts on (3);
@@ -103,20 +105,34 @@ def test_dvrk_psm_count_explained():
       its mass acts through one first moment (1); the insertion stage on the back bar and the
       tool carriage translate: 4 (m and m c of the stage with what it carries) and 1 (the
       carriage's total mass);
-    - the five tool links (roll, wrist pitch and yaw, two jaws) keep 7 each (35).
-    3 + 7 + 1 + 4 + 1 + 35 = 51.
+    - roll, wrist pitch, wrist yaw keep 7 each; the jaw's three bodies turn about the wrist yaw
+      axis at rates wy + jd, wy + jd/2 and wy - jd/2 (jaw_angle, jaw_blade2, jaw_blade1): their
+      four Izz (with the wrist yaw link's) act through sum I_k, sum c_k I_k and sum c_k^2 I_k
+      only, so blade 1's Izz regroups (+1, -3, +3): 7 + 7 + 6.
+      3 + 7 + 1 + 4 + 1 + 21 + 20 = 57.
+
+    With the drives (7 actuators through the cable transmission, 4 parameters each, and the roll
+    spring's 2): the rotor inertias of yaw and pitch join their links' inertia about the axis
+    (ZZR = ZZ + Ia, as on the PUMA), the spring's K * rest is a constant torque like the roll
+    actuator's offset: 57 + 28 - 2 + 2 - 1 = 84.
     """
     import collections
 
     robot = dhdyn.load("dvrk-psm")
-    base = robot.base_parameters()
-    per_body = collections.Counter(name.split(".")[0] for name in base.names)
+    rigid = robot.rigid_body().base_parameters()
+    per_body = collections.Counter(name.split(".")[0] for name in rigid.names)
     assert per_body == {
         "yaw": 3,
         "pitch_back": 7,
         "pitch_front": 1,
         "main_insertion": 4,
         "pitch_end": 1,
-        **{link: 7 for link in ("roll", "wrist_pitch", "wrist_yaw", "jaw_1", "jaw_2")},
+        **{link: 7 for link in ("roll", "wrist_pitch", "wrist_yaw", "jaw_angle", "jaw_blade2")},
+        "jaw_blade1": 6,
     }
-    assert base.count == 51
+    assert rigid.count == 57
+    base = robot.base_parameters()
+    assert base.count == 84
+    kept = set(base.names)
+    assert {"m1.rotor_inertia", "m2.rotor_inertia", "roll.stiffness_rest"}.isdisjoint(kept)
+    assert {"roll.stiffness", "m3.rotor_inertia", "m7.offset"} <= kept
