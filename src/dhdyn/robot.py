@@ -772,7 +772,8 @@ def load(name_or_path, constants: Mapping[str, float] | None = None, gravity=Non
     Parameters
     ----------
     name_or_path : str or path
-        ``"davinci-xi"``, ``"puma560"``, ... (see ``dhdyn models``) or a ``.toml`` file.
+        ``"davinci-xi"``, ``"puma560"``, ... (see ``dhdyn models``), a ``.toml`` file, or a
+        ``.urdf`` file (imported, see :mod:`dhdyn.urdf_import`).
     constants : mapping of str to float, optional
         Overrides of the file's constants; unknown names are an error.
     gravity : sequence of 3 float, optional

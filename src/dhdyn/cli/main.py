@@ -26,6 +26,7 @@ COMMANDS = [
     "dhdyn.cli.excite",
     "dhdyn.cli.identify",
     "dhdyn.cli.export_urdf",
+    "dhdyn.cli.import_urdf",
     "dhdyn.cli.export_fmu",
 ]
 
@@ -41,6 +42,7 @@ EPILOG = """examples:
   dhdyn excite puma560              an excitation trajectory for identification
   dhdyn identify puma560 run.npz --validate run2.npz
   dhdyn export-urdf puma560 -o puma560.urdf
+  dhdyn import-urdf panda.urdf -o panda.toml
 """
 
 

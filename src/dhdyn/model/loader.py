@@ -115,6 +115,10 @@ def load_model(
     """
     path = resolve_model_path(name_or_path)
     source = path.name
+    if path.suffix.lower() == ".urdf":
+        from dhdyn.urdf_import import load_urdf
+
+        return load_urdf(path, constants=constants, gravity=gravity)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
