@@ -451,7 +451,9 @@ class Robot:
         return arr if batched else arr[0]
 
     def inverse_dynamics(self, q, qd, qdd, base: BaseMotion | None = None):
-        """Generalized forces tau-bar = J^T tau on the coordinates.
+        """Generalized forces tau-bar = J^T tau on the coordinates, plus what the file's
+        drives add (rotor inertia, friction with sign Coulomb terms, springs;
+        docs/robot-file-drives.md).
 
         Parameters
         ----------
@@ -481,7 +483,8 @@ class Robot:
         return self._out(self._dynamics.joint_torques(q, qd, qdd, w0, wd0, a0), batched)
 
     def mass_matrix(self, q):
-        """B(q), full and symmetric, shape (dof, dof) or (N, dof, dof)."""
+        """B(q), full and symmetric, shape (dof, dof) or (N, dof, dof); with drives it
+        includes the reflected rotor inertia A^-T diag(rotor_inertia) A^-1."""
         if self._fast is not None:  # it checks its arguments as below
             return self._fast.mass_matrix(q)
         (q,), batched = self._states(q=q)
@@ -507,14 +510,17 @@ class Robot:
         return self._out(self._dynamics.velocity_torques(q, qd), batched)
 
     def gravity_torques(self, q):
-        """g(q), shape (dof,) or (N, dof)."""
+        """g(q), shape (dof,) or (N, dof): gravity, and the springs' stiffness * (q - rest)."""
         if self._fast is not None:  # it checks its arguments as below
             return self._fast.gravity_torques(q)
         (q,), batched = self._states(q=q)
         return self._out(self._dynamics.gravity_torques(q), batched)
 
     def forward_dynamics(self, q, qd, tau):
-        """Accelerations qdd = B^-1 (tau - phi - g), shape (dof,) or (N, dof)."""
+        """Accelerations qdd = B^-1 (tau - phi - g - friction), shape (dof,) or (N, dof).
+
+        The exact inverse of ``inverse_dynamics`` (Coulomb friction with ``sign``; the
+        simulation smooths it, see docs/robot-file-drives.md)."""
         if self._fast is not None:  # it checks its arguments as below
             return self._fast.forward_dynamics(q, qd, tau)
         (q, qd, tau), batched = self._states(q=q, qd=qd, tau=tau)
