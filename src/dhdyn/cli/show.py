@@ -13,7 +13,7 @@ from dhdyn.cli.common import (
     parse_constants,
     table,
 )
-from dhdyn.model.describe import DH_HEADERS, dh_rows
+from dhdyn.model.describe import DH_HEADERS, dh_rows, placement_lines
 from dhdyn.robot import load
 from dhdyn.tables import expression_text
 
@@ -57,6 +57,10 @@ def run(args) -> int:
     print()
     names = model.joint_names
     print(table(DH_HEADERS, dh_rows(model), "rlllllll"))
+    for line in placement_lines(model):
+        print(line)
+    if model.poses:
+        print("poses: " + ", ".join(sorted(model.poses)))
     print()
     coords = []
     for name in model.coordinates:

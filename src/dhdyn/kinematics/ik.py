@@ -439,6 +439,14 @@ def closed_form_for(robot) -> BoundClosedForm | None:
     """The closed form of ``robot`` if it has one and it reproduces the robot's kinematics
     (checked at random configurations; the PSM's tool tail is fitted as a constant
     transform, coordinates after the form's must not move the tool)."""
+    cached = robot.__dict__.get("_ik_closed_form", False)
+    if cached is not False:
+        return cached
+    robot.__dict__["_ik_closed_form"] = found = _fit_closed_form(robot)
+    return found
+
+
+def _fit_closed_form(robot) -> BoundClosedForm | None:
     form = CLOSED_FORMS.get(robot.name)
     if form is None or robot.dof < _FORM_CORE[robot.name]:
         return None

@@ -23,9 +23,36 @@ def dh_rows(model: RobotModel) -> list[tuple]:
     rows = []
     for i, j in enumerate(model.joints):
         parent = "base" if j.parent < 0 else names[j.parent]
+        if j.origin is not None:
+            xyz, rpy = origin_text(j.origin)
+            rows.append((i + 1, j.name, "fixed", parent, f"origin xyz {xyz}", f"rpy {rpy}", "", ""))
+            continue
         entries = (expression_text(e) for e in (j.d, j.theta, j.a, j.alpha))
         rows.append((i + 1, j.name, j.type.value, parent, *entries))
     return rows
+
+
+def origin_text(transform) -> tuple[str, str]:
+    """(xyz, rpy) of a transform as text, the rotation as URDF roll, pitch, yaw (floats)."""
+    import numpy as np
+
+    from dhdyn.urdf import rpy_from_matrix
+
+    R = np.array(transform.R.evalf(), dtype=float) if not transform.R.free_symbols else None
+    xyz = "(" + ", ".join(expression_text(e) for e in transform.p) + ")"
+    if R is None:
+        return xyz, "(symbolic)"
+    return xyz, "(" + ", ".join(f"{v:.6g}" for v in rpy_from_matrix(R)) + ")"
+
+
+def placement_lines(model: RobotModel) -> list[str]:
+    """``base: ...`` and ``tool: ...`` lines (none without [base] / [tool])."""
+    out = []
+    for key, transform in (("base", model.base), ("tool", model.tool)):
+        if transform is not None:
+            xyz, rpy = origin_text(transform)
+            out.append(f"{key}: xyz {xyz}, rpy {rpy}")
+    return out
 
 
 def _heading(model: RobotModel) -> str:
@@ -42,6 +69,7 @@ def text(model: RobotModel) -> str:
     if model.description:
         lines.append(model.description)
     lines += ["", text_table(DH_HEADERS, dh_rows(model), "rlllllll")]
+    lines += placement_lines(model)
     return "\n".join(lines)
 
 

@@ -200,7 +200,13 @@ def dh_rows(derivation: Derivation) -> list[tuple[str, ...]]:
     names = latex_symbol_names(model.coordinates, model.constants)
     rows = []
     for i, j in enumerate(model.joints):
-        cells = [to_latex(getattr(j, f), names) for f in ("d", "theta", "a", "alpha")]
+        if j.origin is not None:
+            from dhdyn.model.describe import origin_text
+
+            xyz, rpy = origin_text(j.origin)
+            cells = [rf"\text{{origin {xyz}}}", rf"\text{{rpy {rpy}}}", "", ""]
+        else:
+            cells = [to_latex(getattr(j, f), names) for f in ("d", "theta", "a", "alpha")]
         rows.append((str(i + 1), j.name, j.type.value, *cells))
     return rows
 
