@@ -41,8 +41,74 @@ URDFS = {
 needs_data = pytest.mark.skipif(DATA is None, reason="example-robot-data is not installed")
 
 
-@pytest.fixture(params=sorted(URDFS))
-def urdf(request):
+# Every kind of joint the import takes, in a tree: continuous and prismatic joints on odd axes,
+# two moving branches from one link, fixed links carrying mass (one between two moving joints),
+# an inertial with its own rpy, and a mimic with multiplier and offset.
+SYNTHETIC = """<?xml version="1.0"?>
+<robot name="synthetic">
+  <link name="root"/>
+  <link name="l1">
+    <inertial><origin xyz="0.01 0.02 0.1" rpy="0.3 -0.2 0.5"/><mass value="1.5"/>
+      <inertia ixx="0.02" ixy="0.001" ixz="-0.002" iyy="0.03" iyz="0.0015" izz="0.025"/></inertial>
+  </link>
+  <link name="l2">
+    <inertial><origin xyz="0.1 0 0.02" rpy="0 0 0"/><mass value="0.9"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.012" iyz="0" izz="0.008"/></inertial>
+  </link>
+  <link name="bracket">
+    <inertial><origin xyz="0 0.03 0" rpy="0.1 0 0"/><mass value="0.2"/>
+      <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.0015"/></inertial>
+  </link>
+  <link name="l3">
+    <inertial><origin xyz="0 0 0.05" rpy="0 0 0"/><mass value="0.5"/>
+      <inertia ixx="0.004" ixy="0" ixz="0" iyy="0.004" iyz="0" izz="0.001"/></inertial>
+  </link>
+  <link name="l4">
+    <inertial><origin xyz="0.02 0.01 0" rpy="0 0.4 0"/><mass value="0.3"/>
+      <inertia ixx="0.002" ixy="0.0001" ixz="0" iyy="0.003" iyz="0" izz="0.0025"/></inertial>
+  </link>
+  <link name="l5">
+    <inertial><origin xyz="0 0 0.01" rpy="0 0 0"/><mass value="0.1"/>
+      <inertia ixx="0.0005" ixy="0" ixz="0" iyy="0.0005" iyz="0" izz="0.0002"/></inertial>
+  </link>
+  <joint name="a" type="continuous">
+    <parent link="root"/><child link="l1"/>
+    <origin xyz="0.1 -0.05 0.3" rpy="0.2 0.1 -0.4"/><axis xyz="0 0.6 0.8"/>
+  </joint>
+  <joint name="b" type="revolute">
+    <parent link="l1"/><child link="l2"/>
+    <origin xyz="0.05 0.02 0.25" rpy="-0.5 0.3 0.2"/><axis xyz="1 0 0"/>
+    <limit lower="-2" upper="2" effort="20" velocity="3"/>
+  </joint>
+  <joint name="fix" type="fixed">
+    <parent link="l2"/><child link="bracket"/><origin xyz="0.3 0.01 0" rpy="0 0.7 0"/>
+  </joint>
+  <joint name="c" type="prismatic">
+    <parent link="bracket"/><child link="l3"/>
+    <origin xyz="0.02 0 0.05" rpy="0.1 0.2 0.3"/><axis xyz="0 0 1"/>
+    <limit lower="-0.1" upper="0.2" effort="50" velocity="0.5"/>
+  </joint>
+  <joint name="d" type="revolute">
+    <parent link="l2"/><child link="l4"/>
+    <origin xyz="0.1 0.2 -0.05" rpy="1.0 0 0.3"/><axis xyz="0 1 0"/>
+    <limit lower="-1" upper="1" effort="5" velocity="2"/>
+  </joint>
+  <joint name="e" type="revolute">
+    <parent link="l4"/><child link="l5"/>
+    <origin xyz="0.05 0 0.02" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="5" velocity="2"/>
+    <mimic joint="d" multiplier="2.0" offset="0.3"/>
+  </joint>
+</robot>
+"""
+
+
+@pytest.fixture(params=sorted(URDFS) + ["synthetic"])
+def urdf(request, tmp_path):
+    if request.param == "synthetic":
+        path = tmp_path / "synthetic.urdf"
+        path.write_text(SYNTHETIC, encoding="utf-8")
+        return path
     if DATA is None:
         pytest.skip("example-robot-data is not installed")
     return DATA / URDFS[request.param]
@@ -112,12 +178,15 @@ def test_frames_and_dynamics_equal_pinocchio(urdf, rng):
         pin.forwardKinematics(model, data, qp)
         pin.updateFramePlacements(model, data)
         frames = robot.frames(q)
+        compared = 0
         for link, (row, T) in imported.link_frames.items():
             if not model.existFrame(link):
                 continue
             ours = frames[0 if row == "base" else index[row] + 1] @ T
             theirs = data.oMf[model.getFrameId(link)].homogeneous
             assert np.abs(ours - theirs).max() < 1e-12, link
+            compared += 1
+        assert compared == len(imported.link_frames)  # every URDF link
         tau = pin.rnea(model, data, qp, U @ qd, U @ qdd)
         assert np.abs(U.T @ tau - robot.inverse_dynamics(q, qd, qdd)).max() < TOL
         M = pin.crba(model, data, qp)
