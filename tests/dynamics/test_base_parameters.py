@@ -136,3 +136,16 @@ def test_dvrk_psm_count_explained():
     kept = set(base.names)
     assert {"m1.rotor_inertia", "m2.rotor_inertia", "roll.stiffness_rest"}.isdisjoint(kept)
     assert {"roll.stiffness", "m3.rotor_inertia", "m7.offset"} <= kept
+
+
+def test_independent_columns_follow_the_preferred_order(rng):
+    """Exact dependencies are found whatever the column scales, and among equivalent choices
+    the columns earlier in the preferred order are kept."""
+    from dhdyn.dynamics.base_parameters import independent_columns
+
+    W = rng.normal(size=(40, 5))
+    W[:, 3] = 1e3 * (W[:, 0] + 2 * W[:, 1])  # a large column in the span of 0 and 1
+    W[:, 4] = 0.0  # acts on nothing
+    W[:, 2] *= 1e-4  # a small but independent one
+    assert independent_columns(W) == ([0, 1, 2], 3)
+    assert independent_columns(W, order=[3, 1, 0, 2, 4]) == ([1, 2, 3], 3)
