@@ -32,7 +32,7 @@ def test_simulate_writes_plots_animation_and_data(tmp_path, capsys):
     captured = capsys.readouterr()
     assert "max RCM error (m)" in captured.out and "final tracking error" in captured.out
     assert "energy balance" in captured.out and "simulation wall time (s)" in captured.out
-    assert "integrating [" in captured.err
+    assert "integrating: 100%" in captured.err
     names = {p.name for p in out.iterdir()}
     assert {
         "positions.png",

@@ -107,3 +107,41 @@ def progress(message: str, stream=None):
         print(" failed", file=stream, flush=True)
         raise
     print(f" done ({time.perf_counter() - t0:.1f} s)", file=stream, flush=True)
+
+
+class ProgressBar:
+    """Progress of a long step on stderr: a bar redrawn with ``\\r`` on a terminal, and a
+    plain line at each quarter otherwise (logs and CI get no carriage returns).
+
+    Call it with the fraction done (0 to 1) and a short status text.
+    """
+
+    QUARTERS = 4
+
+    def __init__(self, label: str, stream=None, width: int = 30):
+        self.label = label
+        self.stream = stream or sys.stderr
+        self.width = width
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.last = -1
+
+    def __call__(self, fraction: float, status: str = "") -> None:
+        fraction = min(max(float(fraction), 0.0), 1.0)
+        if self.tty:
+            filled = int(round(self.width * fraction))
+            if filled == self.last:
+                return
+            self.last = filled
+            bar = "#" * filled + "." * (self.width - filled)
+            print(f"\r  {self.label} [{bar}] {status}", end="", file=self.stream, flush=True)
+            return
+        quarter = int(fraction * self.QUARTERS)
+        if quarter == self.last:
+            return
+        self.last = quarter
+        print(f"  {self.label}: {100 * quarter // self.QUARTERS}% {status}".rstrip(),
+              file=self.stream, flush=True)  # fmt: skip
+
+    def close(self) -> None:
+        if self.tty:
+            print("", file=self.stream, flush=True)

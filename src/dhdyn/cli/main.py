@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
 
 from dhdyn import __version__
@@ -28,6 +29,7 @@ COMMANDS = [
     "dhdyn.cli.export_urdf",
     "dhdyn.cli.import_urdf",
     "dhdyn.cli.export_fmu",
+    "dhdyn.cli.completion",
 ]
 
 EPILOG = """examples:
@@ -43,6 +45,7 @@ EPILOG = """examples:
   dhdyn identify puma560 run.npz --validate run2.npz
   dhdyn export-urdf puma560 -o puma560.urdf
   dhdyn import-urdf panda.urdf -o panda.toml
+  dhdyn completion bash > ~/.local/share/bash-completion/completions/dhdyn
 """
 
 
@@ -67,6 +70,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_REPEATED_PREFIX = re.compile(r"^(?P<p>[^\s:]+: )(?P=p)+")
+
+
+def _one_prefix(message: str) -> str:
+    """``"stanford: stanford: x"`` -> ``"stanford: x"`` (errors wrapped on their way up)."""
+    return _REPEATED_PREFIX.sub(lambda m: m.group("p"), message)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -85,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
         if os.environ.get("DHDYN_DEBUG"):
             raise
         message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        message = _one_prefix(message)
         print(f"dhdyn {args.command}: error: {message}", file=sys.stderr)
         return 1
     except Exception as exc:  # a bug of ours: still one line, and how to see more

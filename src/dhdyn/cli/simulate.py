@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from dhdyn.cli.common import (
+    ProgressBar,
     add_constants_option,
     add_model_argument,
     finite_number,
@@ -33,6 +34,7 @@ examples:
   dhdyn simulate puma560 --controller gravity --no-animation -o /tmp/puma
   dhdyn simulate puma560 --reference dhdyn-out/puma560/excite/excitation.toml \
       --t-final 10 --torque-noise 0.05 --no-animation     a run to identify from
+  dhdyn simulate puma560 --controller pd --kp 400 --kd 40 --method Radau
 """
 
 CONTROLLER_NAMES = ("free", "gravity", "pd", "computed-torque")
@@ -90,8 +92,25 @@ def register(subparsers):
     )
     parser.add_argument(
         "--method",
-        default="RK45",
-        help="RK45 (default), RK23, DOP853, Radau, BDF, LSODA or rk4 (fixed step dt)",
+        default="auto",
+        help="auto (default: RK45, handing over to LSODA if the dynamics turn out stiff), "
+        "RK45, RK23, DOP853, Radau, BDF, LSODA or rk4 (fixed step dt)",
+    )
+    parser.add_argument(
+        "--kp",
+        nargs="+",
+        type=finite_number,
+        metavar="KP",
+        help="proportional gain, one value or one per coordinate (pd: N m/rad or N/m, default "
+        "wn^2 B_ii with wn = 10 rad/s; computed-torque: 1/s^2, default 100)",
+    )
+    parser.add_argument(
+        "--kd",
+        nargs="+",
+        type=finite_number,
+        metavar="KD",
+        help="derivative gain, one value or one per coordinate (pd default 2 wn B_ii; "
+        "computed-torque: 1/s, default 20)",
     )
     parser.add_argument(
         "--backend",
@@ -165,9 +184,11 @@ def _controller_dynamics(robot, backend: str):
     try:
         with progress("building the compiled dynamics (cached after the first run)"):
             return robot.compile()
-    except (CompilerError, ImportError):
+    except (CompilerError, ImportError) as exc:
         if backend == "compiled":
             raise
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"  falling back to NumPy (the compiled path failed: {reason})", file=sys.stderr)
         return robot
 
 
@@ -186,24 +207,14 @@ def load_reference_file(path: str, robot):
     return traj
 
 
-class _Bar:
-    """A one-line progress display on stderr."""
+class _Bar(ProgressBar):
+    """The integration's progress: fraction of the simulated time, and t."""
 
-    def __init__(self, stream=None, width: int = 30):
-        self.stream = stream or sys.stderr
-        self.width = width
-        self.last = -1
+    def __init__(self, stream=None):
+        super().__init__("integrating", stream)
 
     def __call__(self, fraction: float, t: float) -> None:
-        filled = int(round(self.width * min(max(fraction, 0.0), 1.0)))
-        if filled == self.last:
-            return
-        self.last = filled
-        bar = "#" * filled + "." * (self.width - filled)
-        print(f"\r  integrating [{bar}] t = {t:6.3f} s", end="", file=self.stream, flush=True)
-
-    def close(self) -> None:
-        print("", file=self.stream, flush=True)
+        super().__call__(fraction, f"t = {t:6.3f} s")
 
 
 def run(args) -> int:
@@ -226,8 +237,21 @@ def run(args) -> int:
             q0 = reference.evaluate(0.0)[0]
     if not (np.isfinite(args.torque_noise) and args.torque_noise >= 0):
         raise ValueError(f"--torque-noise must be a non-negative number, got {args.torque_noise}")
+    gains = {}
+    for key in ("kp", "kd"):
+        value = getattr(args, key)
+        if value is None:
+            continue
+        if args.controller not in ("pd", "computed-torque"):
+            raise ValueError(f"--{key} is for the pd and computed-torque controllers")
+        if len(value) not in (1, robot.dof):
+            raise ValueError(
+                f"--{key} takes one value or {robot.dof} ({', '.join(robot.coordinates)}), "
+                f"got {len(value)}"
+            )
+        gains[key] = value[0] if len(value) == 1 else np.asarray(value)
     controller = make_controller(
-        args.controller, _controller_dynamics(robot, args.backend), reference=reference
+        args.controller, _controller_dynamics(robot, args.backend), reference=reference, **gains
     )
     out = Path(args.output) if args.output else Path("dhdyn-out") / robot.name / "sim"
     out.mkdir(parents=True, exist_ok=True)
@@ -284,6 +308,8 @@ def run(args) -> int:
     print(table(["quantity", "value"], summary_rows(result, sim_time, total), "lr"))
     if result.status != "success":
         print(f"\n{result.status}: {result.message}")
+    elif result.message and result.message != "integration finished":
+        print(f"\n{result.message}")
     print(f"\nwritten to {out}/: " + ", ".join(p.name for p in written) + ", run.npz, run.csv")
     return 0
 
@@ -292,6 +318,7 @@ def summary_rows(result, sim_time: float, total: float) -> list[tuple[str, str]]
     rows = [
         ("status", result.status),
         ("samples", str(len(result.t))),
+        ("integrator", result.method),
         ("backend", result.backend),
         ("dynamics evaluations", str(result.nfev)),
     ]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 import warnings
@@ -84,8 +85,17 @@ def resolve_model_path(name_or_path: str | Path) -> Path:
     if path.is_file():
         return path
     raise RobotFileError(
-        f"no shipped model or file named '{text}'; shipped models: {', '.join(shipped_models())}"
+        f"no shipped model or file named '{text}'{did_you_mean(text, shipped_models())}; "
+        f"shipped models: {', '.join(shipped_models())}"
     )
+
+
+def did_you_mean(name: str, choices) -> str:
+    """``"; did you mean 'puma560'?"`` for a near miss among ``choices``, else ``""``."""
+    close = difflib.get_close_matches(str(name), list(choices), n=3, cutoff=0.6)
+    if not close:
+        return ""
+    return "; did you mean " + " or ".join(f"'{c}'" for c in close) + "?"
 
 
 def load_model(
@@ -315,8 +325,9 @@ class _Reader:
             csyms[key] = sp.Symbol(key, real=True)
         unknown = set(overrides) - set(raw)
         if unknown:
+            hints = "".join(did_you_mean(k, raw) for k in sorted(unknown))
             raise RobotFileError(
-                f"unknown constant(s) {sorted(unknown)} in the override; "
+                f"unknown constant(s) {sorted(unknown)} in the override{hints}; "
                 f"the model's constants are {sorted(raw)}",
                 source=self.source,
             )

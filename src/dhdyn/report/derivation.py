@@ -163,11 +163,14 @@ def derive(
         raw[name] = getattr(dyn, name)
 
     budget = NodeBudget(SIMPLIFY_BUDGET)
-    matrices = timed(
-        "simplification",
-        "simplifying for display",
-        lambda: {k: display_matrix(v, budget) for k, v in raw.items()},
-    )
+    matrices = {}
+    for k, v in raw.items():  # one progress line per matrix: the long phase is not silent
+        matrices[k] = timed(
+            f"simplification {k}",
+            f"simplifying {k} ({v.rows}x{v.cols}) for display",
+            lambda v=v: display_matrix(v, budget),
+        )
+    timings["simplification"] = sum(timings.pop(f"simplification {k}") for k in raw)
     # phi = C qd and tau = B qdd + phi + g hold exactly (the partition of the notes), so their
     # display forms are built from the simplified parts instead of simplifying larger trees.
     matrices["phi"] = (matrices["C"] * dyn.qd).applyfunc(lambda e: display_form(e, budget))

@@ -92,12 +92,31 @@ class PDGravity(_Tracking):
     robot : Robot
     reference : Reference, optional
         Default: hold ``q_desired`` (zeros if that is not given either).
-    kp, kd : float or array_like, shape (dof,)
-        N m/rad (N/m) and N m s/rad (N s/m).
+    kp, kd : float or array_like, shape (dof,), optional
+        N m/rad (N/m) and N m s/rad (N s/m). Default: scaled to the arm, Kp_i = wn^2 B_ii and
+        Kd_i = 2 wn B_ii with B the mass matrix at the reference's start, so that each
+        coordinate alone is critically damped at ``natural_frequency``. Gains of one size for
+        all coordinates make a light wrist's loop a thousand times faster than the arm's, and
+        the equations stiff.
     q_desired : array_like, shape (dof,), optional
+    natural_frequency : float
+        wn of the default gains, rad/s.
     """
 
     name = "pd"
+
+    def __init__(
+        self, robot, reference=None, kp=None, kd=None, q_desired=None, natural_frequency=10.0
+    ):
+        if kp is None or kd is None:
+            wn = float(natural_frequency)
+            if not (np.isfinite(wn) and wn > 0):
+                raise ValueError(f"natural_frequency must be positive, got {natural_frequency!r}")
+            ref = _reference(reference, q_desired, robot.dof)
+            inertia = np.diagonal(robot.mass_matrix(ref.evaluate(0.0)[0])).copy()
+            kp = wn**2 * inertia if kp is None else kp
+            kd = 2.0 * wn * inertia if kd is None else kd
+        super().__init__(robot, reference, kp, kd, q_desired)
 
     def batch(self, t, q, qd):
         q_r, qd_r, _ = self.reference.evaluate(np.asarray(t, dtype=float))
@@ -138,7 +157,12 @@ CONTROLLERS = {
 
 
 def make_controller(name: str, robot, reference=None, **gains) -> Controller:
-    """A built-in controller by name: ``free``, ``gravity``, ``pd``, ``computed-torque``."""
+    """A built-in controller by name: ``free``, ``gravity``, ``pd``, ``computed-torque``.
+
+    ``gains`` are the controller's keywords (``kp``, ``kd``, ``q_desired``, and
+    ``natural_frequency`` for ``pd``). :func:`dhdyn.simulate` also takes these names as its
+    ``controller`` argument.
+    """
     if name not in CONTROLLERS:
         raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
     cls = CONTROLLERS[name]

@@ -29,7 +29,12 @@ ADAPTIVE = {
     "BDF": _ivp.BDF,
     "LSODA": _ivp.LSODA,
 }
-METHODS = (*ADAPTIVE, "rk4")
+METHODS = ("auto", *ADAPTIVE, "rk4")
+STIFF_STEPS_PER_SAMPLE = 8
+"""``method="auto"``: RK45 hands over to LSODA when its last :data:`STIFF_WINDOW` steps cover
+fewer than ``STIFF_WINDOW / STIFF_STEPS_PER_SAMPLE`` sampling intervals: an explicit method
+held to tiny steps by stability, not accuracy (a smooth run takes one or two steps a sample)."""
+STIFF_WINDOW = 200
 BACKENDS = ("numpy", "compiled", "auto")
 SATURATIONS = ("effort", "none")
 JOINT_LIMIT_MODES = ("record", "stop")
@@ -202,15 +207,20 @@ def simulate(
     robot : Robot
     t_final : float
         End time, s (the run starts at t = 0).
-    controller : callable ``(t, q, qd) -> tau``, optional
+    controller : callable ``(t, q, qd) -> tau``, or str, optional
         ``tau`` of shape (dof,). Default: zero torque (free motion). Built-in controllers are in
-        :mod:`dhdyn.simulation.control`.
+        :mod:`dhdyn.simulation.control`; their names (``"free"``, ``"gravity"``, ``"pd"``,
+        ``"computed-torque"``) make one with its default gains, tracking ``reference``.
     q0, qd0 : array_like, shape (dof,), optional
         Initial state; default ``q0`` is the reference at t = 0 if there is one, else zeros;
         default ``qd0`` likewise, else zeros.
-    method : {"RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA", "rk4"}
+    method : {"RK45", "auto", "RK23", "DOP853", "Radau", "BDF", "LSODA", "rk4"}
         scipy's adaptive integrators, or the classical fixed-step Runge-Kutta of order 4 with
-        step ``dt`` (as a real-time controller's loop would run).
+        step ``dt`` (as a real-time controller's loop would run). ``"auto"`` starts with RK45
+        and hands over to LSODA (which handles stiff equations) when RK45's steps shrink far
+        below the sampling interval (:data:`STIFF_STEPS_PER_SAMPLE`); the result's ``method``
+        and ``message`` say which ran and why. High gains on light links make the equations
+        stiff.
     dt : float
         Sampling interval of the result, s; for ``"rk4"`` also the integration step (the last
         step is shortened to end at ``t_final``).
@@ -257,6 +267,10 @@ def simulate(
     ((11, 2), True)
     """
     started = time.perf_counter()
+    if isinstance(controller, str):  # a built-in controller by name, as on the command line
+        from dhdyn.simulation.control import make_controller
+
+        controller = make_controller(controller, robot, reference=reference)
     name = getattr(controller, "name", None) or getattr(controller, "__name__", "custom")
     if controller is None:
         controller, name = FreeMotion(robot), "free"
@@ -348,7 +362,7 @@ def simulate(
     grid = np.linspace(0.0, t_final, samples)
     samples_t, samples_x = [0.0], [x0]
     failure, status, message, nfev, steps = None, "success", "", 0, 0
-    limit_hit = None
+    limit_hit, integrator_note = None, ""
 
     def outside(x):
         q = x[:dof]
@@ -382,13 +396,30 @@ def simulate(
             if progress is not None:
                 progress(grid[k] / t_final, grid[k])
     else:
+        current = "RK45" if method == "auto" else method
         try:
-            solver = ADAPTIVE[method](rhs, 0.0, x0, t_final, rtol=rtol, atol=atol)
+            solver = ADAPTIVE[current](rhs, 0.0, x0, t_final, rtol=rtol, atol=atol)
         except _StepError as exc:
             failure = exc
             solver = None
         next_sample = 1
+        window = [0.0]  # times of the last STIFF_WINDOW steps, for method="auto"
+        nfev_before = 0
         while solver is not None and solver.status == "running":
+            if method == "auto" and current == "RK45" and len(window) > STIFF_WINDOW:
+                covered = (window[-1] - window[0]) / dt
+                if covered < STIFF_WINDOW / STIFF_STEPS_PER_SAMPLE:
+                    integrator_note = (
+                        f"auto: RK45 until t = {solver.t:.4g} s, then LSODA (RK45's last "
+                        f"{STIFF_WINDOW} steps covered {covered:.3g} sampling intervals: the "
+                        "dynamics are stiff)"
+                    )
+                    nfev_before += solver.nfev
+                    current = "LSODA"
+                    solver = ADAPTIVE[current](
+                        rhs, solver.t, solver.y, t_final, rtol=rtol, atol=atol
+                    )
+                window = window[-STIFF_WINDOW:]
             if steps >= max_steps:
                 failure = _StepError(
                     solver.t,
@@ -427,9 +458,14 @@ def simulate(
                 samples_t.append(limit_hit[0])
                 samples_x.append(dense(limit_hit[0]))
                 break
+            window.append(solver.t)
             if progress is not None:
                 progress(solver.t / t_final, solver.t)
-        nfev = solver.nfev if solver is not None else 0
+        nfev = nfev_before + (solver.nfev if solver is not None else 0)
+        if method == "auto":
+            method = "RK45" if current == "RK45" else "RK45+LSODA"
+            if current == "RK45":
+                integrator_note = "auto: RK45 throughout (the dynamics are not stiff)"
 
     if limit_hit is not None:
         status = "joint-limit"
@@ -437,7 +473,8 @@ def simulate(
         names = ", ".join(robot.coordinates[k] for k in which)
         message = f"stopped at t = {t_hit:.6g} s: {names} reached its position limit"
     elif failure is None:
-        message = note or message or "integration finished"
+        message = "; ".join(m for m in (note, integrator_note) if m) or message
+        message = message or "integration finished"
 
     with np.errstate(over="ignore", invalid="ignore"):  # a diverged run's last samples
         result = _assemble(
