@@ -149,3 +149,22 @@ def test_independent_columns_follow_the_preferred_order(rng):
     W[:, 2] *= 1e-4  # a small but independent one
     assert independent_columns(W) == ([0, 1, 2], 3)
     assert independent_columns(W, order=[3, 1, 0, 2, 4]) == ([1, 2, 3], 3)
+
+
+@pytest.mark.parametrize("name", ["puma560", "davinci-xi"])
+def test_count_does_not_depend_on_the_frames(name, tmp_path):
+    """The same arm through the URDF export and import (other frames: modified DH by common
+    normals, fixed links as origin rows, the parallelogram as mimic joints) has as many base
+    parameters: they are a property of the mechanism."""
+    import warnings
+
+    from dhdyn.urdf import urdf_from_robot
+
+    robot = dhdyn.load(name)
+    path = tmp_path / f"{name}.urdf"
+    urdf_from_robot(robot).write(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the PUMA's published inertias warn on reload
+        again = dhdyn.load(str(path))
+    assert again.model.n_joints > robot.model.n_joints  # other rows, other frames
+    assert again.base_parameters().count == robot.base_parameters().count
