@@ -21,6 +21,7 @@ from dhdyn.dynamics.regressor import symbolic_regressor
 SHIPPED = dhdyn.shipped_models()
 TOL = 1e-10  # Y pi and Newton-Euler are the same sums in another order: ~1e-14 observed
 PIN_TOL = 1e-9
+RIGID_BODY_ONLY = ("drives", "transmission", "springs", "payload")
 TEST_ROBOTS = ("tree-two-branches.toml", "fixed-hub-tree.toml", "spatial-rpr-modified.toml")
 # dhdyn's (Ixx, Iyy, Izz, Ixy, Ixz, Iyz) in Pinocchio's order (xx, xy, yy, xz, yz, zz)
 PIN_ORDER = [0, 1, 2, 3, 4, 7, 5, 8, 9, 6]
@@ -88,12 +89,14 @@ def _pin_body_map(pin, placement, rng) -> np.ndarray:
     return T.T
 
 
-@pytest.mark.parametrize("name", ["puma560", "polar", "planar-2r", "davinci-xi", *TEST_ROBOTS])
+@pytest.mark.parametrize("name", SHIPPED + list(TEST_ROBOTS))
 def test_matches_pinocchio_joint_torque_regressor(name, rng):
     pin = pytest.importorskip("pinocchio")
     from oracles.pinocchio_dh import pinocchio_with_frames
 
-    robot = robot_from_dict(with_random_inertials(robot_file(name), rng))
+    # the rigid bodies (Pinocchio has no drives); affine couplings through J^T
+    data = {k: v for k, v in robot_file(name).items() if k not in RIGID_BODY_ONLY}
+    robot = robot_from_dict(with_random_inertials(data, rng))
     model = robot.model
     pm, moving, frames = pinocchio_with_frames(model)
     # A fixed row's link joins its parent's Pinocchio body: its parameters add to that body's.
