@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import multiprocessing
 import os
 import subprocess
@@ -199,16 +200,14 @@ def compile_polar(cache: str):
 
 
 def run_child(cache: Path) -> dict:
-    import json
-
     code = CHILD.format(tests=str(Path(__file__).parent), cache=str(cache))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def _entry_library(cache: Path) -> Path:
-    (entry,) = [p for p in cache.iterdir() if p.is_dir() and (p / "sha256").exists()]
-    return entry / (entry / "module").read_text().strip()
+    (entry,) = [p for p in cache.iterdir() if p.is_dir() and (p / "manifest.json").exists()]
+    return entry / json.loads((entry / "manifest.json").read_text())["library"]
 
 
 def test_truncated_entry_is_detected_and_rebuilt(tmp_path):

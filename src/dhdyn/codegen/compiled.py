@@ -11,11 +11,17 @@ The build is cached on disk, in ``$DHDYN_CACHE_DIR`` or ``~/.cache/dhdyn/``:
   source depends on (the model's description, its constants and gravity, the source of dhdyn
   itself), the compiler and the Python and NumPy versions, so that a warm start skips the symbolic
   derivation.
-- ``<key>/`` is the entry: the extension, its SHA-256 and the sources it was built from. ``key``
-  hashes the generated and wrapper sources, the constants, the compiler and the Python version.
+- ``<key>/`` is the entry: the extension, ``manifest.json`` and the sources it was built from.
+  ``key`` hashes the generated and wrapper sources, the constants, the compiler and the Python
+  version.
+- The manifest (size and SHA-256 of the extension, written by dhdyn after the build, also kept
+  in the index file) is checked before every load, and on ELF platforms the file's headers and
+  segments must lie inside it: a truncated or swapped extension is rebuilt, never loaded (a
+  truncated shared object kills the process with SIGBUS when loaded). A cache folder owned by
+  another user or writable by everyone is refused; one that cannot be written is a
+  :class:`~dhdyn.CompilerError` (``simulate(backend="auto")`` then uses NumPy and says so).
 - Builds happen in a temporary folder under a lock file and are moved in with ``os.replace``, so
-  processes compiling at once do not corrupt an entry; an extension whose SHA-256 does not match
-  the stored one (a truncated file) is rebuilt, never loaded.
+  processes compiling at once do not corrupt an entry.
 """
 
 from __future__ import annotations
@@ -24,13 +30,17 @@ import concurrent.futures
 import hashlib
 import importlib.machinery
 import importlib.util
+import json
 import os
 import re
 import shutil
+import stat
+import struct
 import subprocess
 import sys
 import sysconfig
 import tempfile
+import threading
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -288,16 +298,134 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _valid_entry(entry: Path) -> Path | None:
-    """The extension of a cache entry whose SHA-256 matches the stored one, else None."""
-    try:
-        module = (entry / "module").read_text().strip()
-        library = entry / module
-        if library.is_file() and (entry / "sha256").read_text().strip() == _sha256(library):
-            return library
-    except OSError:
-        pass
+@dataclass(frozen=True)
+class Manifest:
+    """What dhdyn recorded about a library it built: checked before every load.
+
+    Written by dhdyn into ``index/<fingerprint>`` and ``<key>/manifest.json`` (never by the
+    library's build), so a truncated or replaced library whose neighbouring files were made to
+    match is still refused unless its bytes, size and object-file structure agree.
+    """
+
+    key: str
+    library: str
+    size: int
+    sha256: str
+
+    def text(self) -> str:
+        return json.dumps(self.__dict__, sort_keys=True) + "\n"
+
+    @classmethod
+    def read(cls, path: Path) -> Manifest | None:
+        try:
+            data = json.loads(path.read_text())
+            manifest = cls(str(data["key"]), str(data["library"]), int(data["size"]),
+                           str(data["sha256"]))  # fmt: skip
+        except (OSError, ValueError, KeyError, TypeError):
+            return None
+        # a library name from the manifest is one file name inside the entry, nothing else
+        if Path(manifest.library).name != manifest.library or manifest.library in ("", ".", ".."):
+            return None
+        if not re.fullmatch("[0-9a-f]{64}", manifest.key):  # the entry folder: a plain hash
+            return None
+        return manifest
+
+
+def _elf_problem(data: bytes) -> str | None:
+    """Why ``data`` is not a whole ELF shared object (None when it is): every program and
+    section header and every loaded segment must lie inside the file, or loading it maps
+    pages past its end and the process dies of SIGBUS."""
+    if len(data) < 64 or data[:4] != b"\x7fELF":
+        return "no ELF header"
+    bits, order = data[4], data[5]
+    if bits not in (1, 2) or order not in (1, 2):
+        return "a malformed ELF header"
+    end = "<" if order == 1 else ">"
+    if bits == 2:
+        fmt, ph_fmt, sh_fmt = end + "HHIQQQIHHHHHH", end + "IIQQQQQQ", end + "IIQQQQIIQQ"
+    else:
+        fmt, ph_fmt, sh_fmt = end + "HHIIIIIHHHHHH", end + "IIIIIIII", end + "IIIIIIIIII"
+    header = struct.unpack_from(fmt, data, 16)
+    e_type, phoff, shoff = header[0], header[4], header[5]
+    phentsize, phnum, shentsize, shnum = header[8], header[9], header[10], header[11]
+    if e_type != 3:  # ET_DYN
+        return "not a shared object"
+    size = len(data)
+    if phoff + phnum * phentsize > size or (shoff and shoff + shnum * shentsize > size):
+        return "truncated (its headers end past the file)"
+    if phentsize < struct.calcsize(ph_fmt) or (shnum and shentsize < struct.calcsize(sh_fmt)):
+        return "a malformed ELF header"
+    for k in range(phnum):
+        entry = struct.unpack_from(ph_fmt, data, phoff + k * phentsize)
+        if bits == 2:
+            p_type, offset, filesz = entry[0], entry[2], entry[5]
+        else:
+            p_type, offset, filesz = entry[0], entry[1], entry[4]
+        if p_type == 1 and offset + filesz > size:  # PT_LOAD
+            return "truncated (a loaded segment ends past the file)"
+    for k in range(shnum):
+        entry = struct.unpack_from(sh_fmt, data, shoff + k * shentsize)
+        sh_type = entry[1]
+        offset, length = (entry[5], entry[6]) if bits == 2 else (entry[4], entry[5])
+        if sh_type != 8 and offset + length > size:  # not SHT_NOBITS
+            return "truncated (a section ends past the file)"
     return None
+
+
+def library_problem(path: Path, manifest: Manifest) -> str | None:
+    """Why the library at ``path`` must not be loaded, or None: its size and SHA-256 must be
+    the manifest's and (on ELF platforms) its structure whole."""
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        return f"unreadable ({exc.strerror})"
+    if len(data) != manifest.size:
+        return f"{len(data)} bytes where {manifest.size} were built"
+    if hashlib.sha256(data).hexdigest() != manifest.sha256:
+        return "its SHA-256 differs from the one recorded when it was built"
+    if data[:4] == b"\x7fELF" or sys.platform.startswith("linux"):
+        return _elf_problem(data)
+    if sys.platform == "win32" and data[:2] != b"MZ":
+        return "not a Windows DLL"
+    return None
+
+
+def _valid_entry(entry: Path, manifest: Manifest | None = None) -> Path | None:
+    """The extension of a cache entry that passes :func:`library_problem`, else None.
+
+    ``manifest`` is the index's record; without one, the entry's own ``manifest.json``.
+    """
+    manifest = manifest or Manifest.read(entry / "manifest.json")
+    if manifest is None or manifest.key != entry.name:
+        return None
+    library = entry / manifest.library
+    if library_problem(library, manifest) is not None:
+        return None
+    return library
+
+
+def _check_cache_folder(root: Path) -> None:
+    """Refuse a cache folder another user could write code into (POSIX)."""
+    if os.name != "posix" or not root.is_dir():
+        return
+    st = root.stat()
+    if st.st_uid != os.getuid():
+        raise CompilerError(
+            f"the compiled cache {root} belongs to another user; dhdyn loads no code from it "
+            "(set DHDYN_CACHE_DIR to a folder of your own)"
+        )
+    if st.st_mode & stat.S_IWOTH and not st.st_mode & stat.S_ISVTX:
+        raise CompilerError(
+            f"the compiled cache {root} is writable by every user; dhdyn loads no code from it "
+            f"(chmod o-w {root}, or set DHDYN_CACHE_DIR)"
+        )
+
+
+def _unwritable(root: Path, exc: OSError) -> CompilerError:
+    return CompilerError(
+        f"the compiled cache {root} cannot be written ({exc.strerror or exc}): set "
+        "DHDYN_CACHE_DIR to a writable folder; the NumPy methods work without it"
+    )
 
 
 @contextmanager
@@ -330,8 +458,8 @@ def build_extension(
     module: str,
     key: str,
     functions=(),
-) -> Path:
-    """Compile ``sources`` and the wrapper into ``root/key/``; returns the extension's path."""
+) -> Manifest:
+    """Compile ``sources`` and the wrapper into ``root/key/``; returns what was built."""
     entry = root / key
     entry.mkdir(parents=True, exist_ok=True)
     library_name = module + (sysconfig.get_config_var("EXT_SUFFIX") or ".so")
@@ -364,17 +492,20 @@ def build_extension(
             lines = (run.stderr or run.stdout).strip().splitlines()
             detail = "; ".join(lines[:3]) if lines else f"exit code {run.returncode}"
             raise CompilerError(f"building the compiled module of '{robot.name}' failed: {detail}")
-        (tmp / "sha256").write_text(_sha256(out) + "\n")
-        (tmp / "module").write_text(library_name + "\n")
-        # sources first (for inspection), then the library, then the files that validate it
+        problem = _elf_problem(out.read_bytes()) if sys.platform.startswith("linux") else None
+        if problem:
+            raise CompilerError(f"the compiler's output for '{robot.name}' is {problem}")
+        data = out.read_bytes()
+        manifest = Manifest(key, library_name, len(data), hashlib.sha256(data).hexdigest())
+        (tmp / "manifest.json").write_text(manifest.text())
+        # sources first (for inspection), then the library, then the file that validates it
         dest_src = entry / "sources"
         dest_src.mkdir(exist_ok=True)
         for path in src.iterdir():
             os.replace(path, dest_src / path.name)
         os.replace(out, entry / library_name)
-        os.replace(tmp / "module", entry / "module")
-        os.replace(tmp / "sha256", entry / "sha256")
-    return entry / library_name
+        os.replace(tmp / "manifest.json", entry / "manifest.json")
+    return manifest
 
 
 def _write_atomic(path: Path, text: str) -> None:
@@ -386,18 +517,27 @@ def _write_atomic(path: Path, text: str) -> None:
 
 
 _LOADED: dict[str, object] = {}
+_LOAD_LOCK = threading.Lock()
 
 
-def _load(library: Path, key: str):
-    if key in _LOADED:
-        return _LOADED[key]
-    name = library.name.split(".")[0]
-    loader = importlib.machinery.ExtensionFileLoader(name, str(library))
-    spec = importlib.util.spec_from_file_location(name, str(library), loader=loader)
-    module = importlib.util.module_from_spec(spec)
-    loader.exec_module(module)
-    _LOADED[key] = module
-    return module
+def _load(library: Path, manifest: Manifest):
+    """Import the extension ``library`` after checking it against ``manifest`` once more."""
+    with _LOAD_LOCK:
+        if manifest.key in _LOADED:
+            return _LOADED[manifest.key]
+        problem = library_problem(library, manifest)
+        if problem is not None:
+            raise CompilerError(f"the compiled module {library} is {problem}; not loading it")
+        name = library.name.split(".")[0]
+        loader = importlib.machinery.ExtensionFileLoader(name, str(library))
+        spec = importlib.util.spec_from_file_location(name, str(library), loader=loader)
+        module = importlib.util.module_from_spec(spec)
+        try:
+            loader.exec_module(module)
+        except ImportError as exc:
+            raise CompilerError(f"the compiled module {library} cannot be loaded: {exc}") from None
+        _LOADED[manifest.key] = module
+        return module
 
 
 def compile_robot(
@@ -455,7 +595,11 @@ def compile_robot(
     cc = find_compiler(compiler)
     root = Path(cache).expanduser() if cache is not None else cache_dir()
     if build:
-        root.mkdir(parents=True, exist_ok=True)
+        try:
+            root.mkdir(mode=0o700, parents=True, exist_ok=True)
+        except OSError as exc:
+            raise _unwritable(root, exc) from None
+    _check_cache_folder(root)
     fingerprint = _model_fingerprint(robot, cc, constants, functions)
     if sources is not None:  # explicit sources: they are part of the fingerprint
         sources = sources(robot) if callable(sources) else sources
@@ -463,11 +607,8 @@ def compile_robot(
             (fingerprint + repr(sorted(sources.files.items()))).encode()
         ).hexdigest()
     index = root / "index" / fingerprint
-    try:
-        key = index.read_text().strip()
-    except OSError:
-        key = ""
-    library = _valid_entry(root / key) if key else None
+    recorded = manifest = Manifest.read(index)
+    library = _valid_entry(root / manifest.key, manifest) if manifest else None
     built = False
     if library is None and not build:
         return None
@@ -488,16 +629,28 @@ def compile_robot(
             digest.update(part.encode())
             digest.update(b"\0")
         key = digest.hexdigest()
-        # one module name per key: two entries never clash in one process
+        # one module name per key: two entries never clash in one process (the prefix is
+        # at most 40 characters, so the name and its file stay short)
         module = f"_dhdyn_{sources.prefix}_{key[:16]}"
-        with _locked(root / f"{key}.lock"):
-            library = _valid_entry(root / key)
-            if library is None:
-                library = build_extension(robot, sources, cc, root, module, key, functions)
-                built = True
-        _write_atomic(index, key + "\n")
-    module = _load(library, key)
-    info = BuildInfo(path=library.parent, key=key, built=built, seconds=time.perf_counter() - t0)
+        try:
+            with _locked(root / f"{key}.lock"):
+                # the index's record of this entry, when there is one, outranks the entry's own
+                known = recorded if recorded is not None and recorded.key == key else None
+                library = _valid_entry(root / key, known)
+                manifest = (
+                    (known or Manifest.read(root / key / "manifest.json")) if library else None
+                )
+                if library is None:
+                    manifest = build_extension(robot, sources, cc, root, module, key, functions)
+                    library = root / key / manifest.library
+                    built = True
+            _write_atomic(index, manifest.text())
+        except OSError as exc:
+            raise _unwritable(root, exc) from None
+    module = _load(library, manifest)
+    info = BuildInfo(
+        path=library.parent, key=manifest.key, built=built, seconds=time.perf_counter() - t0
+    )
     return CompiledRobot(robot, module, info, functions)
 
 
