@@ -23,6 +23,7 @@ from dhdyn.kinematics.rcm import (
     symbolic_pose_difference,
     symbolic_rcm_residual,
 )
+from dhdyn.model.loader import resolve_equivalent
 from dhdyn.robot import load
 
 # Numeric checks pass below this (metres / rotation-matrix entries): 1000 x machine epsilon x 1 m.
@@ -75,7 +76,14 @@ def run(args) -> int:
     model = robot.model
     rng = np.random.default_rng(args.seed)
     rows, failed = [], False
-    other_name = args.against or model.equivalent_to
+    # --against is the user's own choice; the file's equivalent_to is confined (shipped models
+    # or files beside the robot file), so that a file cannot make check open any path
+    if args.against:
+        other_name = args.against
+    elif model.equivalent_to is not None:
+        other_name = resolve_equivalent(model)
+    else:
+        other_name = None
     print(f"checks of {model.name} (tolerance {TOLERANCE:g})", file=sys.stderr)
 
     if model.rcm is not None:

@@ -9,6 +9,7 @@ from pathlib import Path
 from dhdyn.cli.common import (
     add_constants_option,
     add_model_argument,
+    note_replacing,
     parse_constants,
     progress,
     table,
@@ -68,6 +69,7 @@ def run(args) -> int:
         cmodel = collect(robot, constants=args.constants, functions=functions)
     files = generate(robot, args.lang, model=cmodel)
     counts = cmodel.operation_counts()
+    note_replacing(*(out / name for name in [*files, "opcounts.json"]))
     out.mkdir(parents=True, exist_ok=True)
     for name, text in files.items():
         (out / name).write_text(text, encoding="utf-8")

@@ -8,8 +8,13 @@ import sys
 import time
 from collections.abc import Sequence
 from contextlib import contextmanager
+from pathlib import Path
 
 from dhdyn.tables import text_table
+from dhdyn.text import escape_unicode, file_component
+
+OUTPUT_ROOT = Path("dhdyn-out")
+"""Where commands write when no ``-o`` is given: ``./dhdyn-out/<model>/...``."""
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -145,3 +150,34 @@ class ProgressBar:
     def close(self) -> None:
         if self.tty:
             print("", file=self.stream, flush=True)
+
+
+def default_output(model_name: str, *parts: str) -> Path:
+    """``./dhdyn-out/<model>/<parts>``, the model name made one safe path component.
+
+    A robot file's name is untrusted: ``../x``, ``/etc`` or ``a/../../b`` become a single
+    folder name inside ``./dhdyn-out`` (:func:`dhdyn.text.file_component`), so that a file
+    cannot make a command write anywhere else.
+    """
+    return OUTPUT_ROOT.joinpath(file_component(model_name), *parts)
+
+
+def default_file(model_name: str, suffix: str) -> Path:
+    """``./<model><suffix>`` (``polar.fmu``), the model name made one safe path component."""
+    return Path(file_component(model_name) + suffix)
+
+
+def note_replacing(*paths: Path, stream=None) -> None:
+    """One line on stderr naming the outputs that exist already and are about to be replaced
+    (a folder counts when it holds files)."""
+    stream = stream or sys.stderr
+    found = []
+    for path in map(Path, paths):
+        if path.is_dir():
+            if any(path.iterdir()):
+                found.append(f"the files in {path}/")
+        elif path.exists():
+            found.append(str(path))
+    if found:
+        text = escape_unicode(", ".join(found), ascii_only=False)
+        print(f"dhdyn: replacing {text}", file=stream, flush=True)

@@ -10,6 +10,8 @@ import sympy as sp
 from dhdyn.cli.common import (
     add_constants_option,
     add_model_argument,
+    default_output,
+    note_replacing,
     parse_constants,
     progress,
     table,
@@ -114,7 +116,7 @@ def _summary_rows(derivation) -> list[tuple]:
 def run(args) -> int:
     robot = load(args.model, constants=parse_constants(args.set))
     model = robot.model
-    out_dir = Path(args.output) if args.output else Path("dhdyn-out") / model.name
+    out_dir = Path(args.output) if args.output else default_output(model.name)
     print(
         f"deriving {model.name} ({model.dof} coordinates, {model.n_joints} DH rows, "
         f"{len(model.constants)} constants {args.constants})"
@@ -122,6 +124,7 @@ def run(args) -> int:
     derivation = derive(model, constants=args.constants, steps=args.steps, progress=progress)
     rows = _summary_rows(derivation)
     with progress("writing model.md, model.tex, model.json"):
+        note_replacing(*(out_dir / n for n in ("model.md", "model.tex", "model.json")))
         out_dir.mkdir(parents=True, exist_ok=True)
         paths = [
             write_markdown(derivation, out_dir / "model.md", summary_rows=rows),

@@ -11,6 +11,7 @@ import numpy as np
 from dhdyn.cli.common import (
     add_constants_option,
     add_model_argument,
+    default_output,
     parse_constants,
     progress,
     table,
@@ -156,7 +157,7 @@ def run(args) -> int:
     if args.iterations < 0:
         raise ValueError(f"--iterations must be non-negative, got {args.iterations}")
     limits = parse_limits(args.limit, robot)
-    out = Path(args.output) if args.output else Path("dhdyn-out") / robot.name / "excite"
+    out = Path(args.output) if args.output else default_output(robot.name, "excite")
     print(
         f"{robot.name}: excitation with {args.harmonics} harmonics over {args.period:g} s, "
         f"{args.samples} states per period, up to {args.iterations} iterations"

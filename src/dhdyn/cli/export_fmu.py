@@ -7,6 +7,8 @@ import argparse
 from dhdyn.cli.common import (
     add_constants_option,
     add_model_argument,
+    default_file,
+    note_replacing,
     parse_constants,
     progress,
     real_number,
@@ -62,7 +64,8 @@ def run(args) -> int:
     from dhdyn.codegen.fmu import DEFAULT_MAX_STEP, export_fmu
 
     robot = load(args.model, constants=parse_constants(args.set))
-    output = args.output or f"{robot.name}.fmu"
+    output = args.output or default_file(robot.name, ".fmu")
+    note_replacing(output)
     max_step = DEFAULT_MAX_STEP if args.max_step is None else args.max_step
     with progress(f"generating and building the FMU of {robot.name}"):
         fmu = export_fmu(robot, output, max_step=max_step, binary=args.binary)

@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import argparse
 
-from dhdyn.cli.common import add_constants_option, add_model_argument, parse_constants, table
+from dhdyn.cli.common import (
+    add_constants_option,
+    add_model_argument,
+    default_file,
+    note_replacing,
+    parse_constants,
+    table,
+)
 from dhdyn.robot import load
 from dhdyn.urdf import DEFAULT_EFFORT, DEFAULT_VELOCITY, urdf_from_robot
 
@@ -37,7 +44,8 @@ def register(subparsers):
 def run(args) -> int:
     robot = load(args.model, constants=parse_constants(args.set))
     doc = urdf_from_robot(robot)
-    path = args.output or f"{robot.name}.urdf"
+    path = args.output or default_file(robot.name, ".urdf")
+    note_replacing(path)
     doc.write(path)
     print(f"{robot.name}: URDF written to {path}")
     rows = list(zip(robot.coordinates, doc.coordinate_joints, strict=True))

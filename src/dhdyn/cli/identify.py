@@ -10,6 +10,7 @@ import numpy as np
 from dhdyn.cli.common import (
     add_constants_option,
     add_model_argument,
+    default_output,
     parse_constants,
     progress,
     table,
@@ -86,7 +87,7 @@ def run(args) -> int:
     from dhdyn.identification.fit import base_of
 
     robot = load(args.model, constants=parse_constants(args.set))
-    out = Path(args.output) if args.output else Path("dhdyn-out") / robot.name / "identify"
+    out = Path(args.output) if args.output else default_output(robot.name, "identify")
     prior = "file" if args.prior == "file" else None
     if args.min_velocity < 0 or not np.isfinite(args.min_velocity):
         raise ValueError(f"--min-velocity must be a non-negative number, got {args.min_velocity}")

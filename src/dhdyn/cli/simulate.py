@@ -13,7 +13,9 @@ from dhdyn.cli.common import (
     ProgressBar,
     add_constants_option,
     add_model_argument,
+    default_output,
     finite_number,
+    note_replacing,
     parse_constants,
     progress,
     real_number,
@@ -253,7 +255,8 @@ def run(args) -> int:
     controller = make_controller(
         args.controller, _controller_dynamics(robot, args.backend), reference=reference, **gains
     )
-    out = Path(args.output) if args.output else Path("dhdyn-out") / robot.name / "sim"
+    out = Path(args.output) if args.output else default_output(robot.name, "sim")
+    note_replacing(out)
     out.mkdir(parents=True, exist_ok=True)
 
     print(

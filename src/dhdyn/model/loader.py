@@ -707,3 +707,46 @@ def _replace(model: RobotModel, **changes) -> RobotModel:
     import dataclasses
 
     return dataclasses.replace(model, **changes)
+
+
+def resolve_equivalent(model: RobotModel) -> Path:
+    """The robot file a model's ``equivalent_to`` names, confined so that a file cannot make
+    dhdyn open an arbitrary path.
+
+    Allowed: a shipped model name (``davinci-xi-reduced``), or a relative path to a ``.toml``
+    file inside the robot file's own folder (``reduced.toml``, ``variants/reduced.toml``).
+    Refused: absolute paths, paths that leave that folder (``..``, a symbolic link out of it),
+    other suffixes; a model without a file may only name shipped models.
+
+    Raises
+    ------
+    RobotFileError
+        Naming the file and the field, for any other value.
+    """
+    raw = model.equivalent_to
+    source = model.source
+
+    def refuse(why: str) -> RobotFileError:
+        return RobotFileError(
+            f"{why}; equivalent_to names a shipped model ({', '.join(shipped_models())}) or a "
+            ".toml file in the robot file's own folder",
+            source=source,
+            field="equivalent_to",
+        )
+
+    if not isinstance(raw, str) or not raw:
+        raise refuse(f"{raw!r} is not a model name")
+    if raw in shipped_models():
+        return MODELS_DIR / f"{raw}.toml"
+    if not model.path:
+        raise refuse(f"'{raw}' is not a shipped model")
+    relative = Path(raw)
+    if relative.is_absolute() or relative.drive or relative.suffix != ".toml":
+        raise refuse(f"'{raw}' is not a shipped model or a relative .toml path")
+    folder = Path(model.path).resolve().parent
+    target = (folder / relative).resolve()
+    if not target.is_relative_to(folder):
+        raise refuse(f"'{raw}' leads outside the folder {folder}")
+    if not target.is_file():
+        raise refuse(f"'{raw}' is no file in {folder}")
+    return target
