@@ -204,3 +204,18 @@ def test_urdf_export_has_the_bars_as_mimic_joints(robot, rng, tmp_path):
         "jaw_blade1": ("jaw_angle", -0.5),
         "jaw_blade2": ("jaw_angle", -0.5),
     }
+
+
+@pytest.mark.slow
+def test_energy_balance_with_friction(robot, tmp_path, monkeypatch):
+    """Free motion under gravity, friction on all seven actuators and the roll spring: the
+    energy change is the work against friction. The light instrument disks make the smoothed
+    Coulomb terms stiff (~6000 evaluations for 0.3 s), so this runs on the compiled path
+    (about 20 s with the build; NumPy: 80 s)."""
+    monkeypatch.setenv("DHDYN_CACHE_DIR", str(tmp_path))
+    q0 = [0.3, -0.4, 0.1, 0.5, 0.3, -0.2, 0.4]
+    qd0 = [1.0, -1.0, 0.2, 3.0, -2.0, 2.0, 1.0]
+    res = dhdyn.simulate(robot, 0.3, q0=q0, qd0=qd0, backend="compiled")
+    assert res.status == "success"
+    assert res.dissipated[-1] > 0.5
+    assert np.abs(res.energy_balance_error).max() < 1e-6

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from model_checks import assert_matches_lagrange, assert_matches_pinocchio
 
 import dhdyn
 
@@ -124,3 +125,11 @@ def test_projection_is_the_coupling_transpose(rng):
         rows = robot.joint_torques(x, np.zeros(3), np.zeros(3))
         np.testing.assert_allclose(J.T @ rows, project(rows), atol=GC_TOL)
         np.testing.assert_allclose(rows[5], rows[6], atol=GC_TOL)
+
+
+def test_dynamics_equal_the_lagrangian_oracle_and_pinocchio(rng):
+    """Point masses, but a full dynamic model all the same: every path agrees."""
+    robot = dhdyn.load("dvrk-psm-si-gc")
+    assert_matches_lagrange(robot, rng)
+    pytest.importorskip("pinocchio")
+    assert_matches_pinocchio(robot, rng)
