@@ -22,6 +22,7 @@ nav:
   - Identification: identification.md
   - Python API: api.md
   - Command line: cli.md
+  - Security: security.md
 hooks:
   - docs/hooks.py
 plugins:

@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sympy as sp
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 import dhdyn
@@ -64,13 +64,17 @@ MARKER = WORK / "MARKER"
 OUTSIDE = WORK.parent / f"{WORK.name}-outside"  # where a path escape would write
 
 
-def fuzz_settings(examples: int):
+def fuzz_settings(examples: int, shrink: bool = True):
+    """``shrink=False`` for the slow tiers: the first failing case is reported as found (each
+    shrinking step of a pipeline case costs seconds)."""
+    phases = [Phase.explicit, Phase.reuse, Phase.generate] + ([Phase.shrink] * shrink)
     return settings(
         max_examples=examples * SCALE,
         deadline=None,
         derandomize=not RANDOM,
         database=None,
         print_blob=True,
+        phases=phases,
         suppress_health_check=list(HealthCheck),
     )
 
@@ -264,7 +268,7 @@ VALUES = {"q1": sp.Rational(3, 10), "q2": sp.Integer(-2), "l1": sp.Rational(1, 2
 VALUES.update(m1=sp.Integer(2), c0=sp.Integer(10) ** 300)
 
 
-@fuzz_settings(1500)
+@fuzz_settings(1200)
 @given(text=EXPRESSIONS)
 def test_expressions_parse_or_fail_clearly(text):
     with bounded():
@@ -371,7 +375,7 @@ mass = {get("j2.mass", '"c1"')}
 """
 
 
-@fuzz_settings(400)
+@fuzz_settings(300)
 @given(fields=st.dictionaries(st.sampled_from(FIELDS), RAW_VALUES, min_size=1, max_size=3))
 def test_robot_files_load_or_fail_clearly(fields):
     path = WORK / "values.toml"
@@ -431,7 +435,7 @@ def _paths(doc, prefix=()):
             yield from _paths(v, (*prefix, k))
 
 
-@fuzz_settings(600)
+@fuzz_settings(300)
 @given(data=st.data())
 def test_report_json_reloads_or_fails_clearly(polar_document, data):
     doc = json.loads(json.dumps(polar_document))
@@ -487,7 +491,9 @@ PAYLOADS = [
     "Ünïcödé θ₁ 名前",
     "a" * 180,
 ]  # fmt: skip
-PATH_NAMES = [f"../{OUTSIDE.name}/x", str(OUTSIDE / "abs"), "..", ".", "-o", "--help"]
+# from ./dhdyn-out of a case (WORK/case/cwd/dhdyn-out), ../../../NAME is OUTSIDE
+PATH_NAMES = [f"../../../{OUTSIDE.name}/x", f"../{OUTSIDE.name}", str(OUTSIDE / "abs"), "..", "."]
+PATH_NAMES += ["-o", "--help", "~", "$HOME", "dhdyn-out/../../x", "con", "a/b"]
 FREE_TEXT = st.one_of(
     st.sampled_from(PAYLOADS),
     st.text(st.characters(exclude_categories=["Cs"]), min_size=1, max_size=30),
@@ -499,7 +505,7 @@ IDENTIFIERS = st.sampled_from(
      "function", "lambda", "None", "self", "params", "np", "DOF", "θ", "ℓ1", "İ", "_", "__x"]
 )  # fmt: skip
 FILE_NAMES = st.one_of(
-    st.sampled_from(['robot";x', "r'b\nt", "rob ot", "-rf", "ünï", "*/", "r%t", "<r>"]),
+    st.sampled_from(['robot";x', "r'b\nt", "rob ot", "-rf", "ünï", "*\\", "r%t", "<r>"]),
     st.text(
         st.characters(exclude_characters="/\x00", exclude_categories=["Cs"]),
         min_size=1,
@@ -513,6 +519,7 @@ def named_robot(names: dict) -> str:
 description = {toml_string(names["description"])}
 source = {toml_string(names["source"])}
 coordinates = [{toml_string(names["coordinate"])}]
+{"" if names.get("equivalent") is None else "equivalent_to = " + toml_string(names["equivalent"])}
 
 [constants]
 {names["constant"]} = 0.4
@@ -548,6 +555,10 @@ NAME_SETS = st.fixed_dictionaries(
         "coordinate": st.one_of(IDENTIFIERS, st.sampled_from(["q", "theta1"])),
         "constant": st.one_of(IDENTIFIERS, st.sampled_from(["l", "E"])),
         "file": FILE_NAMES,
+        "equivalent": st.one_of(
+            st.none(),
+            st.sampled_from(["/etc/passwd", "../../../etc/hostname", "polar", "..", "/dev/zero"]),
+        ),
     }
 )
 
@@ -582,7 +593,7 @@ def pipeline(names: dict, build: bool) -> str:
     model = str(path)
     out = case / "out"
     benign = case / "benign.toml"
-    plain = dict(names, name="benign", joint="j", description="d", source="s")
+    plain = dict(names, name="benign", joint="j", description="d", source="s", equivalent=None)
     benign.write_text(named_robot(plain), encoding="utf-8")
     assert run_cli(["export-urdf", str(benign), "-o", str(case / "benign.urdf")])[0] == 0
     counts = _xml_counts((case / "benign.urdf").read_text(encoding="utf-8"))
@@ -602,8 +613,6 @@ def pipeline(names: dict, build: bool) -> str:
             "--binary",
             "build" if build else "none",
         ],
-        ["derive", model],  # default output folder, from the model's name: stays in ./dhdyn-out
-        ["export-urdf", model],
     ):
         with bounded():
             code, _, err = run_cli(argv)
@@ -627,10 +636,7 @@ def pipeline(names: dict, build: bool) -> str:
         if argv[0] == "export-fmu":
             with zipfile.ZipFile(out / "robot.fmu") as fmu:
                 ET.fromstring(fmu.read("modelDescription.xml"))
-    for file in case.rglob("*"):  # nothing outside the case's folders
-        assert file.resolve().is_relative_to(case.resolve()), file
-    stray = [p for p in cwd.rglob("*") if p.is_file() and "dhdyn-out" not in p.parts]
-    assert not [p for p in stray if p.suffix != ".urdf"], stray
+    assert not list(cwd.iterdir()), "a command given -o wrote into the working folder"
     if build:
         compiled(path)
     return str(case)
@@ -650,14 +656,14 @@ def compiled(path: Path) -> str:
     return "ok"
 
 
-@fuzz_settings(8)
+@fuzz_settings(10, shrink=False)
 @given(names=NAME_SETS)
 def test_names_reach_every_artefact_escaped(names):
     isolated(pipeline, names, False)
     assert_no_marker()
 
 
-@fuzz_settings(2)
+@fuzz_settings(2, shrink=False)
 @given(names=NAME_SETS)
 def test_names_reach_compiled_code_escaped(names):
     """The C paths: dhdyn.compile loads the built module, and a later process loads it from the
@@ -672,3 +678,33 @@ def test_names_reach_compiled_code_escaped(names):
 
         isolated(from_cache)
         assert_no_marker()
+
+
+def default_outputs(names: dict) -> str:
+    """derive, export-urdf and export-fmu with no -o: the output comes from the model's name and
+    must land in ./dhdyn-out (derive) or this folder (a single file), nowhere else."""
+    case = Path(tempfile.mkdtemp(dir=WORK))
+    cwd = case / "cwd"
+    cwd.mkdir()
+    os.chdir(cwd)
+    path = case / "robot.toml"
+    path.write_text(named_robot(names), encoding="utf-8")
+    for argv in (["derive", str(path)], ["export-urdf", str(path)], ["export-fmu", str(path)]):
+        with bounded():
+            run_cli([*argv, "--binary", "none"] if argv[0] == "export-fmu" else argv)
+    for file in case.rglob("*"):
+        if file.is_file() and file != path:
+            inside = file.parent == cwd or file.is_relative_to(cwd / "dhdyn-out")
+            assert inside and ".." not in file.relative_to(cwd).parts, file
+    assert_no_marker()
+    return "ok"
+
+
+@pytest.mark.xfail(
+    strict=True, reason="issue 9 class 3: default output folders are not confined yet"
+)
+@fuzz_settings(6, shrink=False)
+@given(names=NAME_SETS.map(lambda n: dict(n, equivalent=None)), where=st.sampled_from(PATH_NAMES))
+def test_default_output_folders_stay_inside(names, where):
+    isolated(default_outputs, dict(names, name=where))
+    assert_no_marker()

@@ -30,7 +30,15 @@ class RobotFileError(DhdynError):
         prefix = f"{source}: " if source else ""
         if where:
             prefix += ", ".join(where) + ": "
-        super().__init__(prefix + message)
+        super().__init__(one_line(prefix + message))
+
+
+def one_line(text: str) -> str:
+    """``text`` with line breaks and other unprintable characters escaped (``\\n``): a file
+    name or joint name from a robot file cannot make an error message span lines."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 class RobotFileWarning(UserWarning):
