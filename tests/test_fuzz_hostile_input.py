@@ -700,9 +700,6 @@ def default_outputs(names: dict) -> str:
     return "ok"
 
 
-@pytest.mark.xfail(
-    strict=True, reason="issue 9 class 3: default output folders are not confined yet"
-)
 @fuzz_settings(6, shrink=False)
 @given(names=NAME_SETS.map(lambda n: dict(n, equivalent=None)), where=st.sampled_from(PATH_NAMES))
 def test_default_output_folders_stay_inside(names, where):
