@@ -101,29 +101,28 @@ def test_remote_centre_holds_for_any_bar_lengths(robot):
 
 
 def test_bars_turn_by_plus_or_minus_pitch(robot, rng):
-    """Back, bottom, top and carriage turn with pitch (parallel bars); the front bar keeps its
-    orientation in the yaw frame."""
+    """Changing pitch by 0.3 rad turns the back bar by 0.3 rad about the pitch axis; bottom,
+    top, carriage and main insertion stage turn with it (parallel bars), the front bar keeps
+    its orientation in the yaw frame."""
     names = robot.model.joint_names
     q = configurations(robot, rng, 1)[0]
     moved = q.copy()
     moved[1] += 0.3
     F0, F1 = robot.frames(q), robot.frames(moved)
-    yaw = F0[names.index("yaw") + 1, :3, :3]
-    assert np.allclose(F0[names.index("yaw") + 1], F1[names.index("yaw") + 1], atol=FK_TOL)
 
-    def relative(F, row):  # a bar's orientation in the yaw frame
-        return yaw.T @ F[names.index(row) + 1, :3, :3]
+    def orientation(F, row):
+        return F[names.index(row) + 1, :3, :3]
 
-    np.testing.assert_allclose(relative(F0, "pitch_front"), relative(F1, "pitch_front"), atol=1e-12)
-    axis = yaw.T @ F0[names.index("pitch_back") + 1, :3, 2]  # the pitch axis, in the yaw frame
+    def turn(row):  # the rotation taking the bar from q to moved, in frame 0
+        return orientation(F1, row) @ orientation(F0, row).T
+
+    axis = orientation(F0, "pitch_back")[:, 2]  # the pitch axis (a unit vector)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    by_pitch = np.eye(3) + np.sin(0.3) * K + (1 - np.cos(0.3)) * K @ K
+    np.testing.assert_allclose(turn("yaw"), np.eye(3), atol=FK_TOL)
+    np.testing.assert_allclose(turn("pitch_front"), np.eye(3), atol=FK_TOL)
     for row in ("pitch_back", "pitch_bottom", "pitch_top", "pitch_end", "main_insertion"):
-        turn = relative(F1, row) @ relative(F0, row).T
-        c, s = np.cos(0.3), np.sin(0.3)
-        K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-        sign = 1.0 if np.allclose(turn, np.eye(3) + s * K + (1 - c) * K @ K, atol=1e-12) else -1.0
-        np.testing.assert_allclose(
-            turn, np.eye(3) + sign * s * K + (1 - c) * K @ K, atol=1e-12, err_msg=row
-        )
+        np.testing.assert_allclose(turn(row), by_pitch, atol=FK_TOL, err_msg=row)
 
 
 def test_dynamics_equal_the_lagrangian_oracle(robot, rng):
