@@ -190,11 +190,15 @@ def test_puma560_drives_matches_the_robotics_toolbox(rng):
 
 
 # --- the symbolic path -------------------------------------------------------------------------
-@pytest.mark.parametrize("constants", ["symbolic", "numeric"])
-def test_symbolic_tau_B_g_friction_match_numeric(constants, rng):
+@pytest.mark.parametrize(
+    ("name", "constants"),
+    [("polar", "symbolic"), ("polar", "numeric"), ("tree-two-branches.toml", "symbolic")],
+)
+def test_symbolic_tau_B_g_friction_match_numeric(name, constants, rng):
+    """2x2 A inverted in its constants; a dense 4x4 one in their values (bounded work)."""
     import sympy as sp
 
-    robot = random_drive_robot("polar", rng)
+    robot = random_drive_robot(name, rng)
     sym = robot.symbolic(constants=constants)
     subs = robot.model.constant_values if constants == "symbolic" else {}
     args = (*sym.q, *sym.qd, *sym.qdd)

@@ -99,6 +99,29 @@ class NumericDrives:
         return self.rotor(qdd) + self.friction(qd, coulomb) + self.springs(q)
 
 
+# Inverting a dense matrix of symbols grows exponentially (6x6: a minute, 40,000 operations an
+# entry): A stays symbolic only where its inverse is small.
+_SYMBOLIC_INVERSE_MAX = 3
+
+
+def inverse_transmission(model, substitute: bool) -> sp.Matrix:
+    """A^-1 as a sympy matrix, A = ``coordinates_from_actuators``.
+
+    Exact; in the constants when A is diagonal or at most 3x3, and otherwise (or with
+    ``substitute``) in their values, so that a robot file cannot make the inversion explode.
+    """
+    dof = model.dof
+    A = model.drives.coordinates_from_actuators
+    if A == sp.eye(dof):
+        return sp.eye(dof)
+    symbolic = not A.free_symbols.isdisjoint(model.constant_symbols.values())
+    if substitute or (symbolic and not A.is_diagonal() and dof > _SYMBOLIC_INVERSE_MAX):
+        A = A.xreplace(model.constant_values)
+    if A.is_diagonal():
+        return sp.diag(*[1 / A[i, i] for i in range(dof)])
+    return A.inv(method="LU")
+
+
 def symbolic_drive_terms(model, q, qd, qdd, substitute: bool):
     """The drive terms as sympy column matrices (rotor, friction, springs), shape (dof, 1).
 
@@ -115,9 +138,7 @@ def symbolic_drive_terms(model, q, qd, qdd, substitute: bool):
         return expr.xreplace(subs) if subs else expr
 
     dof = model.dof
-    A = spec.coordinates_from_actuators
-    A = A.xreplace(subs) if subs else A
-    A_inv = sp.eye(dof) if A == sp.eye(dof) else A.inv()
+    A_inv = inverse_transmission(model, substitute)
     md = A_inv * sp.Matrix(qd)
     mdd = A_inv * sp.Matrix(qdd)
     rotor_m = sp.Matrix([ex(d.rotor_inertia) * mdd[i] for i, d in enumerate(spec.drives)])
@@ -183,11 +204,8 @@ def symbolic_drive_regressor(model, q, qd, qdd, substitute: bool) -> sp.Matrix |
     spec = model.drives
     if spec is None:
         return None
-    subs = model.constant_values if substitute else {}
     dof = model.dof
-    A = spec.coordinates_from_actuators
-    A = A.xreplace(subs) if subs else A
-    A_inv = sp.eye(dof) if A == sp.eye(dof) else A.inv()
+    A_inv = inverse_transmission(model, substitute)
     md, mdd = A_inv * sp.Matrix(qd), A_inv * sp.Matrix(qdd)
     cols = []
     for a in range(dof):

@@ -93,11 +93,6 @@ class DriveModel:
     drives: tuple[Drive, ...]
     springs: tuple[Spring, ...] = ()
 
-    @property
-    def has_drive_terms(self) -> bool:
-        fields = ("rotor_inertia", "viscous", "coulomb", "offset")
-        return any(getattr(d, f) != 0 for d in self.drives for f in fields)
-
 
 def _error(source: str, field: str, message: str) -> RobotFileError:
     return RobotFileError(message, source=source, field=field)

@@ -252,14 +252,14 @@ def coulomb_smoothing_body(robot: Robot) -> str:
     import sympy as sp
 
     from dhdyn.codegen.c.printer import CPrinter
+    from dhdyn.dynamics.drives import inverse_transmission
 
     spec = robot.model.drives
     if spec is None or all(d.coulomb == 0 for d in spec.drives):
         return "    (void)p;\n    (void)qd;\n    (void)tau;"
     dof = robot.dof
     qd = sp.symbols(f"qd0:{dof}", real=True)
-    A = spec.coordinates_from_actuators
-    A_inv = sp.eye(dof) if A == sp.eye(dof) else A.inv()
+    A_inv = inverse_transmission(robot.model, substitute=False)
     md = A_inv * sp.Matrix(qd)
     per_actuator = sp.Matrix(
         [
