@@ -15,7 +15,8 @@ def random_chain_toml(n: int, seed: int = 0) -> str:
     """Robot-file text of an ``n``-joint revolute chain with random geometry and inertia.
 
     Each link: a, d in [0.05, 0.4] m, alpha in [-pi, pi], mass in [0.5, 5] kg, centre of mass
-    within 0.1 m of the origin, inertia about it a random positive definite tensor.
+    within 0.1 m of the origin, inertia about it that of a physical body (principal moments
+    in [0.01, 0.015] kg m^2, random axes).
     """
     rng = np.random.default_rng(seed)
     coords = [f"q{i + 1}" for i in range(n)]
@@ -32,8 +33,9 @@ def random_chain_toml(n: int, seed: int = 0) -> str:
         alpha = rng.uniform(-np.pi, np.pi)
         mass = rng.uniform(0.5, 5.0)
         com = rng.uniform(-0.1, 0.1, 3)
-        A = rng.uniform(-1.0, 1.0, (3, 3))
-        inertia = 0.01 * (A @ A.T + 0.5 * np.eye(3))
+        # principal moments within a factor 1.5 satisfy the triangle inequality
+        Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        inertia = 0.01 * Q @ np.diag(rng.uniform(1.0, 1.5, 3)) @ Q.T
         ixx, iyy, izz = inertia[0, 0], inertia[1, 1], inertia[2, 2]
         ixy, ixz, iyz = inertia[0, 1], inertia[0, 2], inertia[1, 2]
         values = ", ".join(f'"{float(v)!r}"' for v in (ixx, iyy, izz, ixy, ixz, iyz))

@@ -598,68 +598,6 @@ def _cache_key(model, constants, functions):
     )
 
 
-def _programs(model, numeric: bool, functions, progress=None) -> dict:
-    """Function name -> (program, outputs) of the straight-line recursions."""
-    from dhdyn.dynamics import straightline as sl
-
-    setup = sl.setup_for(
-        model, "numeric" if numeric else "symbolic", gravity="symbolic", progress=progress
-    )
-    estimate = sl.estimate_temporaries(model, functions)
-    if estimate > sl.MAX_TEMPORARIES:
-        raise ValueError(
-            f"{model.name}: generating {', '.join(functions)} would take about {estimate} "
-            f"temporaries (limit {sl.MAX_TEMPORARIES}); generate fewer functions at once"
-        )
-    zeros = [sp.Integer(0)] * model.dof
-    builders = {
-        "inverse_dynamics": lambda: sl.inverse_dynamics_program(setup),
-        "gravity_torques": lambda: sl.inverse_dynamics_program(setup, zeros, zeros),
-        "velocity_torques": lambda: sl.inverse_dynamics_program(setup, qdd=zeros, gravity=False),
-        "mass_matrix": lambda: sl.mass_matrix_program(setup),
-        "coriolis_matrix": lambda: sl.coriolis_program(setup),
-    }
-    out = {}
-    drives = _drive_terms(model, numeric, setup)
-    # With numeric constants, Number * Add would distribute (2*(x + y) -> 2*x + 2*y), which
-    # multiplies the terms of every sum that meets a constant: keep the factored forms.
-    with distribute(not numeric):
-        for name in functions:
-            if name in builders:
-                out[name] = sl.timed(setup, name, builders[name])
-            elif name not in out:  # the pose and the Jacobian share one program
-                program, T, J = sl.timed(setup, name, lambda: sl.kinematics_program(setup))
-                out["forward_kinematics"] = (program, T)
-                out["jacobian"] = (program, J)
-            if progress is not None:
-                progress(f"{model.name}: {name} derived")
-    if drives is not None:
-        for name, terms in drives.items():
-            if name in out:
-                program, outputs = out[name]
-                out[name] = (program, [e + t for e, t in zip(outputs, terms, strict=True)])
-    return out
-
-
-def _drive_terms(model, numeric: bool, setup) -> dict | None:
-    """What ``[drives]``, ``[transmission]`` and ``[springs]`` add to each function, as in
-    :func:`dhdyn.dynamics.symbolic.symbolic_dynamics`: tau gains rotor inertia, friction and
-    springs, B the reflected rotor inertia, g the springs; phi and C stay rigid-body."""
-    from dhdyn.dynamics.drives import symbolic_drive_terms
-
-    zeros = [sp.Integer(0)] * model.dof
-    full = symbolic_drive_terms(model, model.q, setup.qd, setup.qdd, numeric)
-    if full is None:
-        return None
-    rotor, friction, springs = full
-    B = sp.Matrix(rotor).jacobian(sp.Matrix(setup.qdd))
-    return {
-        "inverse_dynamics": list(rotor + friction + springs),
-        "mass_matrix": list(B),
-        "gravity_torques": list(symbolic_drive_terms(model, model.q, zeros, zeros, numeric)[2]),
-    }
-
-
 def _collect(robot, constants, functions, progress=None) -> CodegenModel:
     model = robot.model
     numeric = constants == "numeric"
@@ -694,7 +632,10 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
             (6, dof),
         ),
     }
-    programs = _programs(model, numeric, [f for f in functions if f in plan], progress)
+    from dhdyn.dynamics.straightline import programs as straight_line_programs
+
+    wanted = [f for f in functions if f in plan]
+    programs = straight_line_programs(model, constants, "symbolic", wanted, progress)
     generated = {}
     for name in EXPRESSION_FUNCTIONS + OPTIONAL_FUNCTIONS:
         if name == "regressor" and name in functions:

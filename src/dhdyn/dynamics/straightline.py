@@ -32,11 +32,35 @@ from dhdyn.kinematics.dh import joint_axis, row_origin_in_own_frame, row_transfo
 from dhdyn.model.inertial import parameters_from_inertial
 from dhdyn.model.parameters import symbolic_base_tool, symbolic_parameters
 from dhdyn.model.robot_model import Convention, JointType, RobotModel
-from dhdyn.ops import Dual, DualSympyOps, DualVector, SympyOps
+from dhdyn.ops import Dual, DualVector, SympyOps
+
+FUNCTIONS = (
+    "inverse_dynamics",
+    "mass_matrix",
+    "coriolis_matrix",
+    "velocity_torques",
+    "gravity_torques",
+    "forward_kinematics",
+    "jacobian",
+)
+"""The functions :func:`programs` derives."""
 
 MAX_TEMPORARIES = 2_000_000
 """A derivation that would record more temporaries than this stops with a clear error
 (each takes about 1 kB of memory in sympy): see :func:`estimate_temporaries`."""
+
+
+def _leads_negative(expr) -> bool:
+    """Whether a product, or the first term of a sum, has a negative number as coefficient
+    (cheaper than sympy's ``could_extract_minus_sign``; not always one of e and -e)."""
+    if expr.is_Add:
+        expr = expr.args[0]
+        if expr.is_Number:
+            return expr.is_negative
+    if expr.is_Mul:
+        first = expr.args[0]
+        return first.is_Number and first.is_negative
+    return False
 
 
 class Program:
@@ -48,22 +72,29 @@ class Program:
         self._memo: dict[sp.Expr, sp.Symbol] = {}
         self._names = (sp.Dummy(f"w{k}") for k in itertools.count())
         self.limit = limit
+        self.trig: dict = {}
+        self.tau_joint: list = []  # the rows' torques of an inverse-dynamics program
+        self.seconds = 0.0  # time it took to record
 
     def bind(self, expr) -> sp.Expr:
         """A temporary holding ``expr`` (``expr`` itself when it is a number, a symbol or a
         negated symbol: naming those saves nothing)."""
-        expr = sp.sympify(expr)
+        if not isinstance(expr, sp.Basic):
+            expr = sp.sympify(expr)
         if expr.is_Atom or (
             expr.is_Mul and len(expr.args) == 2 and expr.args[0] == -1 and expr.args[1].is_Atom
         ):
             return expr
         sym = self._memo.get(expr)
-        if sym is None and (expr.is_Add or expr.is_Mul) and expr.could_extract_minus_sign():
+        if sym is None and _leads_negative(expr):
             # -(a + b) and a + b share one temporary: a sign is free where it is used
-            with distribute(True):
-                negated = -expr
-            if not negated.could_extract_minus_sign():
-                return -self.bind(negated)
+            negated = sp.Add(*(-a for a in expr.args)) if expr.is_Add else -expr
+            if not _leads_negative(negated):
+                return -self._bind(negated)
+        return sym if sym is not None else self._bind(expr)
+
+    def _bind(self, expr):
+        sym = self._memo.get(expr)
         if sym is None:
             if len(self.assignments) >= self.limit:
                 raise DhdynError(
@@ -95,100 +126,191 @@ class Program:
         return [sp.sympify(e).xreplace(values) for e in exprs]
 
 
+class Vec(tuple):
+    """A 3-vector of sympy scalars: a tuple with + and - (sympy's Matrix arithmetic costs
+    three times more than the scalar operations it performs)."""
+
+    __slots__ = ()
+
+    def __add__(self, other):
+        return Vec(sp.Add(a, b) for a, b in zip(self, other, strict=True))
+
+    __radd__ = __add__
+
+    def __sub__(self, other):
+        return Vec(sp.Add(a, -b) for a, b in zip(self, other, strict=True))
+
+    def __rsub__(self, other):
+        return Vec(sp.Add(b, -a) for a, b in zip(self, other, strict=True))
+
+    def __neg__(self):
+        return Vec(-a for a in self)
+
+
+class Mat:
+    """A 3x3 matrix of sympy scalars, indexed ``M[i, j]`` like a sympy Matrix."""
+
+    __slots__ = ("entries",)
+
+    def __init__(self, entries):
+        self.entries = tuple(entries)
+
+    def __getitem__(self, index):
+        i, j = index
+        return self.entries[3 * i + j]
+
+
+ZERO = Vec((sp.Integer(0),) * 3)
+
+
+def _is_zero(v) -> bool:
+    return all(e == 0 for e in v)
+
+
 class RecordingOps(SympyOps):
     """The sympy ops table with every operand and result named in ``program``: a sum of
     vectors made between two operations (omega_p + qd z) is computed once, where it is first
-    used, and reused by every later operation."""
+    used, and reused by every later operation. Vectors are :class:`Vec`, rotations
+    :class:`Mat` (sympy matrices are read too)."""
 
     name = "sympy-recording"
 
     def __init__(self, program: Program):
         self.program = program
 
-    def _m(self, m):
-        return self.program.bind_matrix(m)
+    def _vec(self, v) -> Vec:
+        bind = self.program.bind
+        return Vec(bind(e) for e in v)
+
+    def _trig(self, f, x):
+        key = (f, x)
+        out = self.program.trig.get(key)
+        if out is None:
+            # sympy loops on cos(-(a + b)) with distribution off; switching it clears
+            # sympy's cache, so once per angle
+            with distribute(True):
+                out = self.program.trig[key] = self.program.bind(f(x))
+        return out
 
     def sin(self, x):
-        with distribute(True):  # sympy loops on cos(-(a + b)) with distribution off
-            return self.program.bind(sp.sin(x))
+        return self._trig(sp.sin, x)
 
     def cos(self, x):
-        with distribute(True):
-            return self.program.bind(sp.cos(x))
+        return self._trig(sp.cos, x)
 
     def vector(self, x, y, z):
-        return self._m(sp.Matrix([x, y, z]))
+        return self._vec((x, y, z))
 
     def matrix(self, rows):
-        return self._m(sp.Matrix(rows))
+        bind = self.program.bind
+        return Mat(bind(e) for row in rows for e in row)
+
+    def zeros(self):
+        return ZERO
 
     def scale(self, s, v):
-        return self._m(self._m(v) * self.program.bind(s))
+        s = self.program.bind(s)
+        return self._vec(sp.Mul(s, e) for e in self._vec(v))
 
     def cross(self, a, b):
-        return self._m(self._m(a).cross(self._m(b)))
+        a0, a1, a2 = self._vec(a)
+        b0, b1, b2 = self._vec(b)
+        M, A = sp.Mul, sp.Add
+        return self._vec(
+            (
+                A(M(a1, b2), -M(a2, b1)),
+                A(M(a2, b0), -M(a0, b2)),
+                A(M(a0, b1), -M(a1, b0)),
+            )
+        )
 
     def dot(self, a, b):
-        return self.program.bind((self._m(a).T * self._m(b))[0, 0])
+        a, b = self._vec(a), self._vec(b)
+        return self.program.bind(sp.Add(*(sp.Mul(x, y) for x, y in zip(a, b, strict=True))))
 
     def rotate(self, R, v):
-        return self._m(R * self._m(v))
+        v0, v1, v2 = self._vec(v)
+        M, A = sp.Mul, sp.Add
+        return self._vec(A(M(R[i, 0], v0), M(R[i, 1], v1), M(R[i, 2], v2)) for i in range(3))
 
     def rotate_back(self, R, v):
-        return self._m(R.T * self._m(v))
+        v0, v1, v2 = self._vec(v)
+        M, A = sp.Mul, sp.Add
+        return self._vec(A(M(R[0, i], v0), M(R[1, i], v1), M(R[2, i], v2)) for i in range(3))
 
     def compose(self, R1, R2):
-        return self._m(R1 * R2)
+        M, A, bind = sp.Mul, sp.Add, self.program.bind
+        return Mat(
+            bind(A(*(M(R1[i, k], R2[k, j]) for k in range(3)))) for i in range(3) for j in range(3)
+        )
+
+    def column(self, R, k):
+        return Vec((R[0, k], R[1, k], R[2, k]))
+
+    def row(self, R, k):
+        return Vec((R[k, 0], R[k, 1], R[k, 2]))
 
 
-class DualRecordingOps(DualSympyOps):
-    """Forward-mode derivative ops (:class:`~dhdyn.ops.DualSympyOps`) recorded in ``program``."""
+class DualRecordingOps(RecordingOps):
+    """Forward-mode derivative ops (as :class:`~dhdyn.ops.DualSympyOps`) recorded in
+    ``program``: vectors are :class:`~dhdyn.ops.DualVector` of :class:`Vec`, scalars
+    :class:`~dhdyn.ops.Dual`; rotations and inertias never depend on rates and stay plain."""
 
     name = "sympy-dual-recording"
 
-    def __init__(self, program: Program):
-        self.program = program
-        self._plain = RecordingOps(program)
+    def _d(self, v) -> DualVector:
+        if isinstance(v, DualVector):
+            return DualVector(self._vec(v.value), self._vec(v.tangent))
+        return DualVector(self._vec(v), ZERO)
 
-    def _v(self, d) -> DualVector:
-        b = self.program.bind_matrix
-        d = DualVector.of(d)
-        return DualVector(b(d.value), b(d.tangent))
-
-    def _s(self, x):
+    def _s(self, x) -> Dual:
         if isinstance(x, Dual):
             return Dual(self.program.bind(x.value), self.program.bind(x.tangent))
-        return self.program.bind(x)
-
-    def sin(self, x):
-        return self._plain.sin(x)
-
-    def cos(self, x):
-        return self._plain.cos(x)
-
-    def matrix(self, rows):
-        return self._plain.matrix(rows)
-
-    def compose(self, R1, R2):
-        return self._plain.compose(R1, R2)
+        return Dual(self.program.bind(x), sp.Integer(0))
 
     def vector(self, x, y, z):
-        return self._v(DualSympyOps.vector(x, y, z))
+        return DualVector(super().vector(x, y, z), ZERO)
+
+    def zeros(self):
+        return DualVector(ZERO, ZERO)
 
     def scale(self, s, v):
-        return self._v(DualSympyOps.scale(self._s(s), self._v(v)))
+        s, v = self._s(s), self._d(v)
+        plain = RecordingOps.scale
+        tangent = plain(self, s.value, v.tangent) if not _is_zero(v.tangent) else ZERO
+        if s.tangent != 0:
+            tangent = tangent + plain(self, s.tangent, v.value)
+        return DualVector(plain(self, s.value, v.value), tangent)
 
     def cross(self, a, b):
-        return self._v(DualSympyOps.cross(self._v(a), self._v(b)))
+        a, b = self._d(a), self._d(b)
+        plain = RecordingOps.cross
+        tangent = ZERO
+        if not _is_zero(a.tangent):
+            tangent = tangent + plain(self, a.tangent, b.value)
+        if not _is_zero(b.tangent):
+            tangent = tangent + plain(self, a.value, b.tangent)
+        return DualVector(plain(self, a.value, b.value), tangent)
 
     def dot(self, a, b):
-        return self._s(DualSympyOps.dot(self._v(a), self._v(b)))
+        a, b = self._d(a), self._d(b)
+        plain = RecordingOps.dot
+        tangent = sp.Integer(0)
+        if not _is_zero(a.tangent):
+            tangent += plain(self, a.tangent, b.value)
+        if not _is_zero(b.tangent):
+            tangent += plain(self, a.value, b.tangent)
+        return Dual(plain(self, a.value, b.value), self.program.bind(tangent))
 
     def rotate(self, R, v):
-        return self._v(DualSympyOps.rotate(R, self._v(v)))
+        v = self._d(v)
+        plain = RecordingOps.rotate
+        return DualVector(plain(self, R, v.value), plain(self, R, v.tangent))
 
     def rotate_back(self, R, v):
-        return self._v(DualSympyOps.rotate_back(R, self._v(v)))
+        v = self._d(v)
+        plain = RecordingOps.rotate_back
+        return DualVector(plain(self, R, v.value), plain(self, R, v.tangent))
 
 
 # --- the programs of the generated functions -----------------------------------------------
@@ -238,8 +360,8 @@ class BodyParameters:
     """
 
     mass: sp.Expr
-    first_moment: sp.Matrix  # m (COM - Q)
-    inertia: sp.Matrix  # rotational inertia about Q
+    first_moment: Vec  # m (COM - Q)
+    inertia: Mat  # rotational inertia about Q
     at_parent_origin: bool
 
 
@@ -267,8 +389,8 @@ def body_parameters(model: RobotModel, program: Program, substitute: bool):
             row.mass, tuple(s), (Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2])
         )
         m, hx, hy, hz, xx, yy, zz, xy, xz, yz = (program.bind(v) for v in pi)
-        inertia = sp.Matrix([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
-        out.append((row, BodyParameters(m, sp.Matrix([hx, hy, hz]), inertia, at_parent)))
+        inertia = _inertia_matrix((xx, yy, zz, xy, xz, yz))
+        out.append((row, BodyParameters(m, Vec((hx, hy, hz)), inertia, at_parent)))
     return out
 
 
@@ -335,9 +457,9 @@ def inverse_dynamics_program(
     qd_joint = program.bind_matrix(J * sp.Matrix(qd))
     qdd_joint = program.bind_matrix(J * sp.Matrix(qdd) + Jdot_qd)
     bodies = body_parameters(model, program, setup.substitute)
-    g = setup.gravity if gravity else sp.zeros(3, 1)
-    zero = sp.zeros(3, 1)
-    tau = rnea(model, bodies, list(values), list(qd_joint), list(qdd_joint), zero, zero, -g, ops)
+    g = -Vec(setup.gravity) if gravity else ZERO
+    tau = rnea(model, bodies, list(values), list(qd_joint), list(qdd_joint), ZERO, ZERO, g, ops)
+    program.tau_joint = [sp.Integer(0) if t == 0 else t for t in tau]
     return program, _project(program, J, tau)
 
 
@@ -355,7 +477,7 @@ def coriolis_program(setup: Setup) -> tuple[Program, list[sp.Expr]]:
     qd_joint = program.bind_matrix(J * sp.Matrix(setup.qd))
     Jdot_qd = coupling.Jdot_qd.xreplace(rates)
     Jdot_qd = program.bind_matrix(Jdot_qd.xreplace(subs) if subs else Jdot_qd)
-    zero = DualVector(sp.zeros(3, 1))
+    zero = DualVector(ZERO, ZERO)
     columns = []
     for j in range(model.dof):
         dJdot = coupling.Jdot_qd.diff(coupling.qd[j]).xreplace(rates)
@@ -396,28 +518,28 @@ def mass_matrix_program(setup: Setup) -> tuple[Program, list[sp.Expr]]:
         r_all[i] = row_origin_in_own_frame(row, values[i], R, p, model.convention, ops)
     # composite inertia of each subtree about origin i, in frame i
     comp: list = [None] * n
+    bind = program.bind
     for i in reversed(range(n)):
         row = params[i]
-        m = row.mass
-        c = row.com
-        h = bind(c * m)
-        # the link's own inertia about origin i: I_C + m (c.c 1 - c c^T)
-        I_o = bind(row.inertia + m * ((c.T * c)[0, 0] * sp.eye(3) - c * c.T))
+        pi = parameters_from_inertial(row.mass, tuple(row.com), _inertia_entries(row.inertia))
+        m = bind(pi[0])
+        h = ops.vector(*pi[1:4])
+        I_o = [bind(v) for v in pi[4:]]  # xx, yy, zz, xy, xz, yz
         for k in model.children[i]:
             mk, hk, Ik = comp[k]
-            R, d = R_all[k], p_all[k]  # origin k in frame i
+            R, d = R_all[k], Vec(p_all[k])  # origin k in frame i
             hr = ops.rotate(R, hk)
             Ir = _rotate_inertia(program, R, Ik)
-            hd = (hr.T * d)[0, 0]
-            I_o = bind(
-                I_o
-                + Ir
-                + (2 * hd + mk * (d.T * d)[0, 0]) * sp.eye(3)
-                - (hr * d.T + d * hr.T)
-                - mk * d * d.T
-            )
-            h = bind(h + hr + d * mk)
-            m = program.bind(m + mk)
+            diagonal = 2 * ops.dot(hr, d) + mk * ops.dot(d, d)
+            shifted = []
+            for e, (a, b) in enumerate(_PAIRS):
+                extra = -(hr[a] * d[b] + d[a] * hr[b]) - mk * d[a] * d[b]
+                if a == b:
+                    extra += diagonal
+                shifted.append(bind(I_o[e] + Ir[e] + extra))
+            I_o = shifted
+            h = ops._vec(h + hr + Vec(mk * e for e in d))
+            m = bind(m + mk)
         comp[i] = (m, h, I_o)
     B = sp.zeros(n, n)
     for j in range(n):
@@ -426,31 +548,32 @@ def mass_matrix_program(setup: Setup) -> tuple[Program, list[sp.Expr]]:
             continue
         m, h, I_o = comp[j]
         z = z_all[j]
+        Im = _inertia_matrix(I_o)
         if joint.type is JointType.REVOLUTE:
             # unit angular acceleration about the axis through point A (origin j for modified
             # DH, origin j-1 = origin j - r_j for standard): origin j accelerates by z x (o - A)
-            arm = sp.zeros(3, 1) if modified else r_all[j]
-            a = ops.cross(z, arm)
-            f = bind(a * m + z.cross(h))
-            mu = bind(I_o * z + h.cross(a))
+            if modified:
+                f, mu = ops.cross(z, h), ops.rotate(Im, z)
+            else:
+                a = ops.cross(z, r_all[j])
+                f = ops.scale(m, a) + ops.cross(z, h)
+                mu = ops.rotate(Im, z) + ops.cross(h, a)
         else:
-            f = bind(z * m)
-            mu = bind(h.cross(z))
+            f, mu = ops.scale(m, z), ops.cross(h, z)
         i = j
         while i >= 0:
             # (f, mu): force and moment about origin i, in frame i
             ji = model.joints[i]
             if ji.type is JointType.REVOLUTE:
-                axis_point = sp.zeros(3, 1) if modified else -r_all[i]
-                moment = mu - axis_point.cross(f)
-                B[i, j] = program.bind((z_all[i].T * moment)[0, 0])
+                moment = mu if modified else mu + ops.cross(r_all[i], f)
+                B[i, j] = ops.dot(z_all[i], moment)
             elif ji.type is JointType.PRISMATIC:
-                B[i, j] = program.bind((z_all[i].T * f)[0, 0])
+                B[i, j] = ops.dot(z_all[i], f)
             parent = ji.parent
             if parent < 0:
                 break
             f_up = ops.rotate(R_all[i], f)
-            mu = bind(ops.rotate(R_all[i], mu) + p_all[i].cross(f_up))
+            mu = ops.rotate(R_all[i], mu) + ops.cross(p_all[i], f_up)
             f = f_up
             i = parent
         _report(setup, f"B column {j + 1}/{n}", len(program.assignments))
@@ -465,14 +588,30 @@ def mass_matrix_program(setup: Setup) -> tuple[Program, list[sp.Expr]]:
     return program, list(Bq)
 
 
-def _rotate_inertia(program: Program, R: sp.Matrix, I: sp.Matrix) -> sp.Matrix:
-    """R I R^T for a symmetric I: R I once, then the six entries of the upper triangle."""
-    M = program.bind_matrix(R * I)
-    out = sp.zeros(3, 3)
-    for i in range(3):
-        for j in range(i, 3):
-            out[i, j] = out[j, i] = program.bind((M[i, :] * R[j, :].T)[0, 0])
-    return out
+_PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+
+
+def _inertia_entries(I) -> tuple:
+    return (I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2])
+
+
+def _inertia_matrix(entries) -> Mat:
+    xx, yy, zz, xy, xz, yz = entries
+    return Mat((xx, xy, xz, xy, yy, yz, xz, yz, zz))
+
+
+def _rotate_inertia(program: Program, R, I) -> list:
+    """The six entries (xx, yy, zz, xy, xz, yz) of R I R^T for I given by its six entries:
+    R I once, then the upper triangle."""
+    Im = _inertia_matrix(I)
+    M = [
+        program.bind(sp.Add(*(sp.Mul(R[i, k], Im[k, j]) for k in range(3))))
+        for i in range(3)
+        for j in range(3)
+    ]
+    return [
+        program.bind(sp.Add(*(sp.Mul(M[3 * a + k], R[b, k]) for k in range(3)))) for a, b in _PAIRS
+    ]
 
 
 def _is_identity(J: sp.Matrix) -> bool:
@@ -495,20 +634,23 @@ def kinematics_program(setup: Setup) -> tuple[Program, list, list]:
     world = []
     for i, (joint, row) in enumerate(zip(model.joints, params, strict=True)):
         R, p = row_transform(row, values[i], model.convention, ops)
-        R, p = program.bind_matrix(R), program.bind_matrix(p)
         if joint.parent >= 0:
             Rp, pp = world[joint.parent]
-            R, p = ops.compose(Rp, R), program.bind_matrix(pp + ops.rotate(Rp, p))
+            R, p = ops.compose(Rp, R), ops._vec(pp + ops.rotate(Rp, p))
         world.append((R, p))
     base, tool = symbolic_base_tool(model, substitute=setup.substitute)
     (R, p), columns = tool_kinematics(model, world, base, tool, ops)
+    p = ops._vec(p)
     T = sp.eye(4)
-    T[:3, :3] = program.bind_matrix(R)
-    T[:3, 3] = program.bind_matrix(p)
+    for a in range(3):
+        T[a, 3] = p[a]
+        for b in range(3):
+            T[a, b] = program.bind(R[a, b])
     Jg = sp.zeros(6, model.n_joints)
     for i, (v, w) in enumerate(columns):
-        Jg[:3, i] = v
-        Jg[3:, i] = w
+        for a in range(3):
+            Jg[a, i] = program.bind(v[a])
+            Jg[3 + a, i] = program.bind(w[a])
     Jq = Jg * J if not _is_identity(J) else Jg
     return program, list(T), list(Jq)
 
@@ -535,6 +677,93 @@ def estimate_temporaries(model: RobotModel, functions: Sequence[str]) -> int:
     return sum(per.get(f, 0) for f in functions)
 
 
+def programs(
+    model: RobotModel,
+    constants: str = "symbolic",
+    gravity: str = "numeric",
+    functions: Sequence[str] = FUNCTIONS,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, tuple[Program, list]]:
+    """The straight-line program and outputs of each of ``functions`` (:data:`FUNCTIONS`).
+
+    Parameters
+    ----------
+    model : RobotModel
+    constants : {"symbolic", "numeric"}
+        Constants as symbols, or their values substituted (zeros and ones fold).
+    gravity : {"numeric", "symbolic"}
+        The model's gravity in frame 0, or the symbols ``gravity_x, gravity_y, gravity_z``.
+    functions : sequence of str
+    progress : callable, optional
+        Called with a line of text per function and per column of B and C.
+
+    Returns
+    -------
+    dict of str to (Program, list of sympy.Expr)
+        Outputs row-major: tau, phi, g (dof); B, C (dof * dof); T (16); J (6 * dof).
+
+    Raises
+    ------
+    ValueError
+        When the estimated size exceeds :data:`MAX_TEMPORARIES`.
+    """
+    numeric = constants == "numeric"
+    setup = setup_for(model, constants, gravity=gravity, progress=progress)
+    estimate = estimate_temporaries(model, functions)
+    if estimate > MAX_TEMPORARIES:
+        raise ValueError(
+            f"{model.name}: generating {', '.join(functions)} would take about {estimate} "
+            f"temporaries (limit {MAX_TEMPORARIES}); generate fewer functions at once"
+        )
+    zeros = [sp.Integer(0)] * model.dof
+    builders = {
+        "inverse_dynamics": lambda: inverse_dynamics_program(setup),
+        "gravity_torques": lambda: inverse_dynamics_program(setup, zeros, zeros),
+        "velocity_torques": lambda: inverse_dynamics_program(setup, qdd=zeros, gravity=False),
+        "mass_matrix": lambda: mass_matrix_program(setup),
+        "coriolis_matrix": lambda: coriolis_program(setup),
+    }
+    out = {}
+    drives = _drive_terms(model, numeric, setup)
+    # With numeric constants, Number * Add would distribute (2*(x + y) -> 2*x + 2*y), which
+    # multiplies the terms of every sum that meets a constant: keep the factored forms.
+    with distribute(not numeric):
+        for name in functions:
+            if name in builders:
+                out[name] = timed(setup, name, builders[name])
+            elif name not in out:  # the pose and the Jacobian share one program
+                program, T, J = timed(setup, name, lambda: kinematics_program(setup))
+                out["forward_kinematics"] = (program, T)
+                out["jacobian"] = (program, J)
+            if progress is not None:
+                progress(f"{model.name}: {name} derived")
+    if drives is not None:
+        for name, terms in drives.items():
+            if name in out:
+                program, outputs = out[name]
+                out[name] = (program, [e + t for e, t in zip(outputs, terms, strict=True)])
+    return out
+
+
+def _drive_terms(model, numeric: bool, setup) -> dict | None:
+    """What ``[drives]``, ``[transmission]`` and ``[springs]`` add to each function, as in
+    :func:`dhdyn.dynamics.symbolic.symbolic_dynamics`: tau gains rotor inertia, friction and
+    springs, B the reflected rotor inertia, g the springs; phi and C stay rigid-body."""
+    from dhdyn.dynamics.drives import symbolic_drive_terms
+
+    zeros = [sp.Integer(0)] * model.dof
+    full = symbolic_drive_terms(model, model.q, setup.qd, setup.qdd, numeric)
+    if full is None:
+        return None
+    rotor, friction, springs = full
+    B = sp.Matrix(rotor).jacobian(sp.Matrix(setup.qdd))
+    return {
+        "inverse_dynamics": list(rotor + friction + springs),
+        "mass_matrix": list(B),
+        "gravity_torques": list(symbolic_drive_terms(model, model.q, zeros, zeros, numeric)[2]),
+    }
+
+
 def setup_for(
     model: RobotModel,
     constants: str = "symbolic",
@@ -551,7 +780,8 @@ def setup_for(
 
 
 def timed(setup: Setup, key: str, build: Callable[[], tuple]):
+    """``build()``, its seconds in ``setup.timings[key]`` and in the program's ``seconds``."""
     t0 = time.perf_counter()
     out = build()
-    setup.timings[key] = time.perf_counter() - t0
+    setup.timings[key] = out[0].seconds = time.perf_counter() - t0
     return out

@@ -239,63 +239,49 @@ def symbolic_dynamics(
         raise ValueError(f"constants must be one of {CONSTANT_MODES}, not {constants!r}")
     if gravity not in ("numeric", "symbolic"):
         raise ValueError(f"gravity must be 'numeric' or 'symbolic', not {gravity!r}")
+    from sympy.core.parameters import distribute
+
+    from dhdyn.dynamics.straightline import programs
+
     substitute = constants == "numeric"
-    g_in = sp.Matrix(GRAVITY_SYMBOLS) if gravity == "symbolic" else True
     qd, qdd = rate_symbols(model)
     dof = model.dof
-    zeros = [sp.Integer(0)] * dof
-    coupling = model.coupling
-    J = coupling.J.xreplace(model.constant_values) if substitute else coupling.J
+    # One straight-line program per quantity (dhdyn.dynamics.straightline: the same ones the
+    # code generators print), expanded into expression trees that share their subexpressions.
+    derived = programs(
+        model,
+        constants,
+        gravity,
+        (
+            "inverse_dynamics",
+            "mass_matrix",
+            "coriolis_matrix",
+            "velocity_torques",
+            "gravity_torques",
+        ),
+    )
     timings = {}
-
-    t0 = time.perf_counter()
-    tau, tau_joint = symbolic_inverse_dynamics(model, constants, gravity)
-    timings["tau"] = time.perf_counter() - t0
-
-    # tau_0 is linear in qdd, so d tau_0 / d qdd_j is tau_0 at qdd = e_j, exactly.
-    t0 = time.perf_counter()
-    columns = []
-    for j in range(dof):
-        unit = [sp.Integer(1) if k == j else sp.Integer(0) for k in range(dof)]
-        trace = symbolic_trace(model, zeros, unit, gravity=False, substitute=substitute)
-        columns.append(J.T * sp.Matrix(trace.tau))
-    B = sp.Matrix.hstack(*columns)
-    for i in range(dof):  # B is symmetric: keep one expression per pair
-        for j in range(i):
-            B[j, i] = B[i, j]
-    timings["B"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    phi = J.T * sp.Matrix(
-        symbolic_trace(model, qd, zeros, gravity=False, substitute=substitute).tau
-    )
-    timings["phi"] = time.perf_counter() - t0
-
-    # C e_j = (1/2) d phi / d qd_j (phi is quadratic in qd, Gamma symmetric in its last indices).
-    t0 = time.perf_counter()
-    columns = []
-    for j in range(dof):
-        trace = symbolic_trace(model, qd, zeros, gravity=False, substitute=substitute, direction=j)
-        columns.append(
-            J.T * sp.Matrix([t.tangent if isinstance(t, Dual) else 0 for t in trace.tau]) / 2
-        )
-    C = sp.Matrix.hstack(*columns)
-    timings["C"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    g = J.T * sp.Matrix(
-        symbolic_trace(model, zeros, zeros, gravity=g_in, substitute=substitute).tau
-    )
-    timings["g"] = time.perf_counter() - t0
-
-    # Drives (an extra step after the rigid bodies): B gains A^-T diag(Jm) A^-1, g the
-    # springs; friction is its own term, so that phi stays C qd.
+    out = {}
+    for key, name in (
+        ("tau", "inverse_dynamics"),
+        ("B", "mass_matrix"),
+        ("C", "coriolis_matrix"),
+        ("phi", "velocity_torques"),
+        ("g", "gravity_torques"),
+    ):
+        t0 = time.perf_counter()
+        program, outputs = derived[name]
+        with distribute(not substitute):
+            entries = program.expand(outputs)
+            if key == "tau":
+                tau_joint = sp.Matrix(program.expand(program.tau_joint))
+        out[key] = sp.Matrix(dof, dof, entries) if key in ("B", "C") else sp.Matrix(entries)
+        timings[key] = program.seconds + time.perf_counter() - t0
+    tau, B, C, phi, g = out["tau"], out["B"], out["C"], out["phi"], out["g"]
     friction = sp.zeros(dof, 1)
     drives = symbolic_drive_terms(model, model.q, qd, qdd, substitute)
-    if drives is not None:
-        rotor, friction, springs = drives
-        B = B + sp.Matrix(rotor).jacobian(sp.Matrix(qdd))
-        g = g + springs
+    if drives is not None:  # friction is its own term (in tau, not in phi = C qd)
+        friction = drives[1]
 
     consts = () if substitute else tuple(model.constant_symbols[k] for k in model.constants)
     return SymbolicDynamics(

@@ -32,9 +32,10 @@ from dhdyn.simplify import (  # noqa: F401 - re-exported for the report modules
     tree_size,
 )
 
-SIMPLIFY_BUDGET = 40000
-"""Nodes one derivation may simplify in all (about 30 s on a busy 2-core machine): entries
-beyond it stay as derived (puma560 with 64 symbolic constants)."""
+SIMPLIFY_BUDGET = 12000
+"""Nodes one derivation may simplify in all (about 1 ms each on a busy 2-core machine, so
+some 10 s): entries beyond it stay as derived (most of C of puma560 with 64 symbolic
+constants; every entry of the small models is simplified)."""
 
 INLINE_NODES = 400
 """Entries up to this many nodes are written out in full; larger ones go through ``cse``."""

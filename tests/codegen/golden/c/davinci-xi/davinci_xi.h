@@ -12,8 +12,8 @@
  * Operation counts (adds, mults, divs, trig calls of the generated code):
  *   function            adds  mults  divs  trig  other  total
  *   inverse_dynamics     279    367     0    18      0    664
- *   mass_matrix          214    295     0    11      0    520
- *   coriolis_matrix      411    565     0    14      0    990
+ *   mass_matrix          225    298     0    11      0    534
+ *   coriolis_matrix      419    577     0    14      0   1010
  *   velocity_torques     242    329     0    14      0    585
  *   gravity_torques       69     97     0    13      0    179
  *   forward_kinematics    38     60     0    14      0    112

@@ -10,7 +10,7 @@
  *   function            adds  mults  divs  trig  other  total
  *   inverse_dynamics      14     25     0     2      0     41
  *   mass_matrix            5      9     0     0      0     14
- *   coriolis_matrix        5     17     0     0      0     22
+ *   coriolis_matrix        3     17     0     0      0     20
  *   velocity_torques       2     11     0     0      0     13
  *   gravity_torques        4     11     0     2      0     17
  *   forward_kinematics     0      2     0     2      0      4
@@ -84,11 +84,13 @@ void polar_inverse_dynamics_batch(const polar_params *p, long n, const double *q
 /* mass matrix B(q), full and symmetric; B: 2x2, row-major. */
 void polar_mass_matrix(const polar_params *p, const double *q, double *B)
 {
-    const double t0_ = p->l2*p->m2;
-    const double t1_ = p->I2yy + (p->l2*p->l2)*p->m2;
-    const double t2_ = p->I1yy + (p->l1*p->l1)*p->m1;
-    const double t3_ = (q[1]*q[1])*p->m2 - 2*q[1]*t0_ + t1_ + t2_;
-    B[0] = t3_;
+    const double t0_ = p->I2yy + (p->l2*p->l2)*p->m2;
+    const double t1_ = p->I1yy + (p->l1*p->l1)*p->m1;
+    const double t2_ = p->l2*p->m2;
+    const double t3_ = q[1]*t2_;
+    const double t4_ = (q[1]*q[1]);
+    const double t5_ = p->m2*t4_ + t0_ + t1_ - 2*t3_;
+    B[0] = t5_;
     B[1] = 0;
     B[2] = 0;
     B[3] = p->m2;
@@ -110,21 +112,20 @@ void polar_coriolis_matrix(const polar_params *p, const double *q, const double 
     const double t2_ = t0_*t1_;
     const double t3_ = p->m2*t0_;
     const double t4_ = q[1]*t3_;
-    const double t5_ = t2_ - t4_;
+    const double t5_ = -t2_ + t4_;
     const double t6_ = 2*qd[0];
     const double t7_ = t1_*t6_;
     const double t8_ = p->m2*t6_;
     const double t9_ = q[1]*t8_;
-    const double t10_ = t7_ - t9_;
+    const double t10_ = -t7_ + t9_;
     const double t11_ = q[1]*qd[0];
-    const double t12_ = q[1]*qd[0] + t11_;
+    const double t12_ = 2*t11_;
     const double t13_ = p->m2*t12_;
     const double t14_ = t1_*qd[0];
-    const double t15_ = t14_ + t1_*qd[0];
-    const double t16_ = t13_ - t15_;
-    C[0] = -1.0/2.0*t5_;
-    C[1] = -1.0/2.0*t10_;
-    C[2] = -1.0/2.0*t16_;
+    const double t15_ = -t13_ + 2*t14_;
+    C[0] = (1.0/2.0)*t5_;
+    C[1] = (1.0/2.0)*t10_;
+    C[2] = (1.0/2.0)*t15_;
     C[3] = 0;
 }
 
@@ -145,15 +146,15 @@ void polar_velocity_torques(const polar_params *p, const double *q, const double
     const double t3_ = t1_*t2_;
     const double t4_ = p->m2*t1_;
     const double t5_ = q[1]*t4_;
-    const double t6_ = t3_ - t5_;
+    const double t6_ = -t3_ + t5_;
     const double t7_ = q[1]*qd[0];
     const double t8_ = t7_*qd[0];
     const double t9_ = p->m2*t8_;
     const double t10_ = t2_*qd[0];
     const double t11_ = t10_*qd[0];
-    const double t12_ = -t11_ + t9_;
-    phi[0] = -t6_;
-    phi[1] = -t12_;
+    const double t12_ = t11_ - t9_;
+    phi[0] = t6_;
+    phi[1] = t12_;
 }
 
 void polar_velocity_torques_batch(const polar_params *p, long n, const double *q, const double *qd, double *phi)
@@ -176,10 +177,10 @@ void polar_gravity_torques(const polar_params *p, const double *q, double *g)
     const double t6_ = t3_*t5_;
     const double t7_ = p->m2*t3_;
     const double t8_ = q[1]*t7_;
-    const double t9_ = -t4_ + t6_ + t8_;
+    const double t9_ = t4_ - t6_ - t8_;
     const double t10_ = -p->gravity[0]*t2_ + p->gravity[1]*t1_;
     const double t11_ = p->m2*t10_;
-    g[0] = -t9_;
+    g[0] = t9_;
     g[1] = t11_;
 }
 

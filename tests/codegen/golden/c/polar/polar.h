@@ -13,7 +13,7 @@
  *   function            adds  mults  divs  trig  other  total
  *   inverse_dynamics      14     25     0     2      0     41
  *   mass_matrix            5      9     0     0      0     14
- *   coriolis_matrix        5     17     0     0      0     22
+ *   coriolis_matrix        3     17     0     0      0     20
  *   velocity_torques       2     11     0     0      0     13
  *   gravity_torques        4     11     0     2      0     17
  *   forward_kinematics     0      2     0     2      0      4

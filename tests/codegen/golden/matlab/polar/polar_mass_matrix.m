@@ -13,12 +13,14 @@ function B = polar_mass_matrix(q, p)
 if nargin < 2
     p = polar_default_params();
 end
-t0_ = p.l2.*p.m2;
-t1_ = p.I2yy + p.l2.^2.*p.m2;
-t2_ = p.I1yy + p.l1.^2.*p.m1;
-t3_ = q(2).^2.*p.m2 - 2*q(2).*t0_ + t1_ + t2_;
+t0_ = p.I2yy + p.l2.^2.*p.m2;
+t1_ = p.I1yy + p.l1.^2.*p.m1;
+t2_ = p.l2.*p.m2;
+t3_ = q(2).*t2_;
+t4_ = q(2).^2;
+t5_ = p.m2.*t4_ + t0_ + t1_ - 2*t3_;
 B = zeros(2, 2);
-B(1, 1) = t3_;
+B(1, 1) = t5_;
 B(1, 2) = 0;
 B(2, 1) = 0;
 B(2, 2) = p.m2;

@@ -14,7 +14,7 @@ Operation counts (adds, mults, divs, trig calls of the generated code):
     function            adds  mults  divs  trig  other  total
     inverse_dynamics      14     25     0     2      0     41
     mass_matrix            5      9     0     0      0     14
-    coriolis_matrix        5     17     0     0      0     22
+    coriolis_matrix        3     17     0     0      0     20
     velocity_torques       2     11     0     0      0     13
     gravity_torques        4     11     0     2      0     17
     forward_kinematics     0      2     0     2      0      4
@@ -41,7 +41,7 @@ DEFAULT_PARAMS = {
 OPERATION_COUNTS = {
     "inverse_dynamics": {'adds': 14, 'mults': 25, 'divs': 0, 'trig': 2, 'other': 0, 'total': 41},
     "mass_matrix": {'adds': 5, 'mults': 9, 'divs': 0, 'trig': 0, 'other': 0, 'total': 14},
-    "coriolis_matrix": {'adds': 5, 'mults': 17, 'divs': 0, 'trig': 0, 'other': 0, 'total': 22},
+    "coriolis_matrix": {'adds': 3, 'mults': 17, 'divs': 0, 'trig': 0, 'other': 0, 'total': 20},
     "velocity_torques": {'adds': 2, 'mults': 11, 'divs': 0, 'trig': 0, 'other': 0, 'total': 13},
     "gravity_torques": {'adds': 4, 'mults': 11, 'divs': 0, 'trig': 2, 'other': 0, 'total': 17},
     "forward_kinematics": {'adds': 0, 'mults': 2, 'divs': 0, 'trig': 2, 'other': 0, 'total': 4},
@@ -137,12 +137,14 @@ def mass_matrix(q, params=None):
     c_m2 = numpy.asarray(p["m2"], dtype=float)
     c_I1yy = numpy.asarray(p["I1yy"], dtype=float)
     c_I2yy = numpy.asarray(p["I2yy"], dtype=float)
-    t0_ = c_l2*c_m2
-    t1_ = c_I2yy + c_l2**2*c_m2
-    t2_ = c_I1yy + c_l1**2*c_m1
-    t3_ = q_1**2*c_m2 - 2*q_1*t0_ + t1_ + t2_
+    t0_ = c_I2yy + c_l2**2*c_m2
+    t1_ = c_I1yy + c_l1**2*c_m1
+    t2_ = c_l2*c_m2
+    t3_ = q_1*t2_
+    t4_ = q_1**2
+    t5_ = c_m2*t4_ + t0_ + t1_ - 2*t3_
     B = numpy.empty(batch + (2, 2))
-    B[..., 0, 0] = t3_
+    B[..., 0, 0] = t5_
     B[..., 0, 1] = 0
     B[..., 1, 0] = 0
     B[..., 1, 1] = c_m2
@@ -163,22 +165,21 @@ def coriolis_matrix(q, qd, params=None):
     t2_ = t0_*t1_
     t3_ = c_m2*t0_
     t4_ = q_1*t3_
-    t5_ = t2_ - t4_
+    t5_ = -t2_ + t4_
     t6_ = 2*qd_0
     t7_ = t1_*t6_
     t8_ = c_m2*t6_
     t9_ = q_1*t8_
-    t10_ = t7_ - t9_
+    t10_ = -t7_ + t9_
     t11_ = q_1*qd_0
-    t12_ = q_1*qd_0 + t11_
+    t12_ = 2*t11_
     t13_ = c_m2*t12_
     t14_ = t1_*qd_0
-    t15_ = t14_ + t1_*qd_0
-    t16_ = t13_ - t15_
+    t15_ = -t13_ + 2*t14_
     C = numpy.empty(batch + (2, 2))
-    C[..., 0, 0] = -1/2*t5_
-    C[..., 0, 1] = -1/2*t10_
-    C[..., 1, 0] = -1/2*t16_
+    C[..., 0, 0] = (1/2)*t5_
+    C[..., 0, 1] = (1/2)*t10_
+    C[..., 1, 0] = (1/2)*t15_
     C[..., 1, 1] = 0
     return C
 
@@ -198,16 +199,16 @@ def velocity_torques(q, qd, params=None):
     t3_ = t1_*t2_
     t4_ = c_m2*t1_
     t5_ = q_1*t4_
-    t6_ = t3_ - t5_
+    t6_ = -t3_ + t5_
     t7_ = q_1*qd_0
     t8_ = t7_*qd_0
     t9_ = c_m2*t8_
     t10_ = t2_*qd_0
     t11_ = t10_*qd_0
-    t12_ = -t11_ + t9_
+    t12_ = t11_ - t9_
     phi = numpy.empty(batch + (2,))
-    phi[..., 0] = -t6_
-    phi[..., 1] = -t12_
+    phi[..., 0] = t6_
+    phi[..., 1] = t12_
     return phi
 
 
@@ -232,11 +233,11 @@ def gravity_torques(q, params=None):
     t6_ = t3_*t5_
     t7_ = c_m2*t3_
     t8_ = q_1*t7_
-    t9_ = -t4_ + t6_ + t8_
+    t9_ = t4_ - t6_ - t8_
     t10_ = -gravity_0*t2_ + gravity_1*t1_
     t11_ = c_m2*t10_
     g = numpy.empty(batch + (2,))
-    g[..., 0] = -t9_
+    g[..., 0] = t9_
     g[..., 1] = t11_
     return g
 
