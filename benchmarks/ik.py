@@ -4,7 +4,8 @@
 
 Targets are the tool poses of random configurations inside the joint limits (reachable), the
 same for both solvers; each starts from the middle of the limits (a neutral start) with joint
-limits enforced. dhdyn solves all N targets in one batched call; the toolbox (its own
+limits enforced. dhdyn solves all N targets in one batched call (NumPy kinematics; for ``--compiled`` arms
+also the compiled path's, ``kinematics=dhdyn.compile(robot)``); the toolbox (its own
 ``models.DH`` model of the same arm, whose kinematics equal dhdyn's, see
 tests/test_common_arms.py) solves the first M one by one. Per-solve time is total time over the
 number of targets; success is "converged inside the limits to the tolerance". The closed forms
@@ -33,9 +34,9 @@ def targets(robot, n, rng):
     return q, robot.forward_kinematics(q), 0.5 * (b.sample_lower + b.sample_upper)
 
 
-def dhdyn_row(robot, T):
+def dhdyn_row(robot, T, kinematics=None):
     t = time.perf_counter()
-    q, status = robot.inverse_kinematics(T)
+    q, status = robot.inverse_kinematics(T, kinematics=kinematics)
     dt = time.perf_counter() - t
     ok = status == IKStatus.CONVERGED
     err = np.abs(robot.forward_kinematics(q[ok]) - T[ok]).max()
@@ -57,6 +58,12 @@ def main(argv=None):
     parser.add_argument("--targets", type=int, default=10_000)
     parser.add_argument("--toolbox-targets", type=int, default=100)
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent)
+    parser.add_argument(
+        "--compiled",
+        nargs="*",
+        default=["puma560"],
+        help="arms also solved through dhdyn.compile's kinematics (default: puma560)",
+    )
     args = parser.parse_args(argv)
     rng = np.random.default_rng(2024)
     lines = [
@@ -80,6 +87,14 @@ def main(argv=None):
             f"{tb_ok:.0%} (first {args.toolbox_targets}) | {tb_per / per:.1f}x |"
         )
         print(lines[-1])
+        if name in args.compiled:
+            fast = dhdyn.compile(robot)  # built (or found in the cache) before timing
+            per, ok, err = dhdyn_row(robot, T, kinematics=fast)
+            lines.append(
+                f"| {name}, compiled kinematics | {per * 1e6:.0f} us | {ok:.2%} | {err:.1e} | "
+                f"{tb_per * 1e6:.0f} us | | {tb_per / per:.1f}x |"
+            )
+            print(lines[-1])
     xi = dhdyn.load("davinci-xi")
     _, T, _ = targets(xi, args.targets, rng)
     t = time.perf_counter()

@@ -217,3 +217,34 @@ def test_shipped_psm_closed_form_every_branch(rng):
     assert (status[match] == IKStatus.CONVERGED).all()
     with pytest.raises(DhdynError, match="remote centre"):
         robot.inverse_kinematics(np.eye(4))
+
+
+@pytest.mark.parametrize("name", ["panda", "puma560", "stanford", "dvrk-psm", "davinci-xi"])
+def test_solver_kinematics_equal_the_robots(name, rng):
+    """The solver's own fast kinematics (ChainKinematics) against the robot's methods."""
+    from dhdyn.kinematics.ik import ChainKinematics
+
+    robot = dhdyn.load(name)
+    q = rng.uniform(-1, 1, (6, robot.dof))
+    R, p, J = ChainKinematics(robot)(q)
+    T = robot.forward_kinematics(q)
+    assert np.abs(R - T[:, :3, :3]).max() < 1e-14
+    assert np.abs(p - T[:, :3, 3]).max() < 1e-14
+    assert np.abs(J - robot.jacobian(q)).max() < 1e-14
+
+
+def test_solver_kinematics_with_base_tool_and_origin_rows(rng, tmp_path):
+    from test_base_tool import ARM
+
+    from dhdyn.kinematics.ik import ChainKinematics
+
+    for convention in ("standard", "modified"):
+        path = tmp_path / f"arm-{convention}.toml"
+        path.write_text(ARM.format(convention=convention), encoding="utf-8")
+        robot = dhdyn.load(path)
+        q = rng.uniform(-1, 1, (6, robot.dof))
+        R, p, J = ChainKinematics(robot)(q)
+        T = robot.forward_kinematics(q)
+        assert np.abs(R - T[:, :3, :3]).max() < 1e-14
+        assert np.abs(p - T[:, :3, 3]).max() < 1e-14
+        assert np.abs(J - robot.jacobian(q)).max() < 1e-14

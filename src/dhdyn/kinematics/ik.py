@@ -204,7 +204,7 @@ def solve_numeric(
         lam[bad] = np.minimum(lam[bad] * 10.0, 1e8)
         fresh[active] = False
         age[active] += 1
-        improved = err < err_best
+        improved = active[err[active] < err_best[active]]
         q_best[improved], err_best[improved] = q[improved], err[improved]
         active = active[err[active] >= tol]
         stalled = active[(age[active] >= max_iter) | (lam[active] >= 1e8)]
@@ -220,6 +220,89 @@ def solve_numeric(
             age[again] = 0
             tries[again] += 1
     return q_best, err_best
+
+
+class ChainKinematics:
+    """Tool pose and world Jacobian for the solver, written for speed on small batches.
+
+    The same kinematics as :meth:`dhdyn.Robot.forward_kinematics` and ``jacobian`` (checked
+    against them in the tests), with each row split into a constant 4x4 factor and its motion
+    about z, so an iteration costs a few stacked matrix products instead of the general
+    recursion's many small operations. Only for affine couplings (every shipped model).
+    """
+
+    def __init__(self, robot):
+        from dhdyn.model.robot_model import Convention, JointType
+
+        model = robot.model
+        self.modified = model.convention is Convention.MODIFIED
+        self.coupling = robot._dynamics.coupling
+        self.Jc = np.asarray(self.coupling.J, dtype=float)
+        self.params = robot._params
+        self.parents = [j.parent for j in model.joints]
+        self.kinds = [j.type for j in model.joints]
+        self.path = model.ancestors(model.n_joints - 1)
+        self.REVOLUTE, self.PRISMATIC = JointType.REVOLUTE, JointType.PRISMATIC
+        base, tool = robot._base_tool
+        self.base = np.eye(4) if base is None else _hom(*base)
+        self.tool = np.eye(4) if tool is None else _hom(*tool)
+        self.pre, self.post = [], []
+        for row in self.params:
+            if row.origin is not None:
+                self.pre.append(_hom(*row.origin))
+                self.post.append(None)
+                continue
+            d, theta, a, alpha = (0.0 if v is None else float(v) for v in row.entries(0.0))
+            # modified: Rx(alpha) Tx(a) [Rz Tz]; standard: [Rz Tz] Tx(a) Rx(alpha)
+            self.pre.append(_hom(_rx(np.array(alpha)), np.array([a, 0.0, 0.0])))
+            self.post.append((row.variable, theta, d))
+
+    def __call__(self, q: np.ndarray):
+        n = q.shape[0]
+        qj = self.coupling.values(q)
+        frames = []
+        for i, (pre, post) in enumerate(zip(self.pre, self.post, strict=True)):
+            if post is None:
+                local = np.broadcast_to(pre, (n, 4, 4))
+            else:
+                var, theta, d = post
+                th = qj[:, i] + theta if var == "theta" else np.full(n, theta)
+                dd = qj[:, i] + d if var == "d" else np.full(n, d)
+                M = np.zeros((n, 4, 4))
+                c, s_ = np.cos(th), np.sin(th)
+                M[:, 0, 0], M[:, 0, 1], M[:, 1, 0], M[:, 1, 1] = c, -s_, s_, c
+                M[:, 2, 2] = M[:, 3, 3] = 1.0
+                M[:, 2, 3] = dd
+                local = pre @ M if self.modified else M @ pre
+            parent = self.parents[i]
+            frames.append(self.base @ local if parent < 0 else frames[parent] @ local)
+        T = frames[-1] @ self.tool
+        p_tool = T[:, :3, 3]
+        Jg = np.zeros((n, 6, len(frames)))
+        for i in self.path:
+            kind = self.kinds[i]
+            if kind is not self.REVOLUTE and kind is not self.PRISMATIC:
+                continue
+            if self.modified:
+                F = frames[i]
+            elif self.parents[i] >= 0:
+                F = frames[self.parents[i]]
+            else:
+                F = np.broadcast_to(self.base, (n, 4, 4))
+            z, o = F[:, :3, 2], F[:, :3, 3]
+            if kind is self.REVOLUTE:
+                Jg[:, :3, i] = np.cross(z, p_tool - o)
+                Jg[:, 3:, i] = z
+            else:
+                Jg[:, :3, i] = z
+        return T[:, :3, :3], p_tool, Jg @ self.Jc
+
+
+def _hom(R, p) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = p
+    return T
 
 
 # --- closed forms ---------------------------------------------------------------------------------
@@ -619,7 +702,12 @@ def _starts(robot, q0, n):
 
 def _pose_jacobian_of(robot, kinematics):
     if kinematics is None:
-        return robot._pose_jacobian
+        if not robot._dynamics.coupling.is_affine:
+            return robot._pose_jacobian
+        cached = robot.__dict__.get("_ik_chain")
+        if cached is None:
+            cached = robot.__dict__["_ik_chain"] = ChainKinematics(robot)
+        return cached
 
     def evaluate(q):
         T = np.asarray(kinematics.forward_kinematics(q)).reshape(-1, 4, 4)
