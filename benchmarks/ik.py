@@ -4,8 +4,9 @@
 
 Targets are the tool poses of random configurations inside the joint limits (reachable), the
 same for both solvers; each starts from the middle of the limits (a neutral start) with joint
-limits enforced. dhdyn solves all N targets in one batched call (NumPy kinematics; for ``--compiled`` arms
-also the compiled path's, ``kinematics=dhdyn.compile(robot)``); the toolbox (its own
+limits enforced. dhdyn solves all N targets in one batched call (NumPy kinematics; for the
+``--compiled`` arms also the compiled path's, ``kinematics=dhdyn.compile(robot)``); the
+toolbox (its own
 ``models.DH`` model of the same arm, whose kinematics equal dhdyn's, see
 tests/test_common_arms.py) solves the first M one by one. Per-solve time is total time over the
 number of targets; success is "converged inside the limits to the tolerance". The closed forms
