@@ -1,6 +1,7 @@
 """Benchmarks of the identification fits (issue: dynamic parameter identification).
 
-    python benchmarks/identification.py [--quick] [--repeats N] [--samples N] [--out benchmarks/]
+    OPENBLAS_NUM_THREADS=1 python benchmarks/identification.py [--quick] [--repeats N]
+        [--samples N] [--no-dask] [--out benchmarks/]
 
 The consistent fit (every body's pseudo-inertia positive semidefinite, friction and rotor
 inertia non-negative, the file's values as prior) on 40,000 samples of a simulated run with a
@@ -17,6 +18,7 @@ Writes its section of ``RESULTS.md`` in ``--out`` (between the markers below).
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -30,7 +32,7 @@ import run as bench  # noqa: E402 - the shared machine description of benchmarks
 import dhdyn  # noqa: E402
 from dhdyn.identification import FourierTrajectory, Run, identify  # noqa: E402
 from dhdyn.identification.excitation import _random_start, basis, excitation_limits  # noqa: E402
-from dhdyn.identification.fit import base_of  # noqa: E402
+from dhdyn.identification.fit import base_of, base_regressor_for  # noqa: E402
 
 BEGIN, END = "<!-- section:identification -->", "<!-- /section:identification -->"
 TARGET_S = 30.0
@@ -73,27 +75,34 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=None, help="repeats (default 3, quick 1)")
     parser.add_argument("--samples", type=int, default=None, help=f"default {N_SAMPLES}")
     parser.add_argument("--no-dask", action="store_true", help="skip the Dask path")
+    parser.add_argument("--model", default=None, help="default: dvrk-psm (else puma560-drives)")
     parser.add_argument("--out", default=str(Path(__file__).parent), help="folder of RESULTS.md")
     args = parser.parse_args(argv)
     repeats = args.repeats or (1 if args.quick else 3)
     n = args.samples or (500 if args.quick else N_SAMPLES)
-    name = model_name()
+    name = args.model or model_name()
     robot = dhdyn.load(name)
     t0 = time.perf_counter()
     base = base_of(robot)
     t_base = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    base_regressor_for(robot, "compiled")  # generated C, cached: once per machine
+    t_build = time.perf_counter() - t0
     run = simulated(robot, n)
     truth = base.values()
     rows = []
-    for method in ("ols", "wls", "consistent"):
+    cases = [(m, "compiled") for m in ("ols", "wls", "consistent")] + [("consistent", "numpy")]
+    for method, backend in cases:
         prior = "file" if method == "consistent" else None
-        med, times, fit = timed(lambda m=method, p=prior: identify(robot, run, m, p), repeats)
+        med, times, fit = timed(
+            lambda m=method, p=prior, b=backend: identify(robot, run, m, p, backend=b), repeats
+        )
         z = np.abs(fit.values - truth) / fit.std
         solve = fit.info.get("solve_time")
-        rows.append((method, med, times, solve, fit.consistent, float(z.max()), fit))
-        print(
-            f"{method}: median {med:.2f} s over {repeats} ({', '.join(f'{t:.2f}' for t in times)})"
-        )
+        label = f"{method} ({backend} regressor)"
+        rows.append((label, med, times, solve, fit.consistent, float(z.max()), fit))
+        runs_s = ", ".join(f"{t:.2f}" for t in times)
+        print(f"{label}: median {med:.2f} s over {repeats} ({runs_s})")
     dask_row = None
     if not args.no_dask:
         from dhdyn.identification.distributed import client_for, identify_dask
@@ -120,14 +129,24 @@ def main(argv=None) -> int:
         dask_row = (med, times, diff, chunk)
         print(f"dask consistent: median {med:.2f} s, relative difference {diff:.1e}")
     text = section(
-        bench.machine(), name, robot, base, n, t_base, rows, dask_row, repeats, args.quick
+        bench.machine(),
+        name,
+        robot,
+        base,
+        n,
+        (t_base, t_build),
+        rows,
+        dask_row,
+        repeats,
+        args.quick,
     )
     write_section(Path(args.out), text)
     print(f"wrote the identification section of {Path(args.out) / 'RESULTS.md'}")
     return 0
 
 
-def section(info, name, robot, base, n, t_base, rows, dask_row, repeats, quick) -> str:
+def section(info, name, robot, base, n, setup, rows, dask_row, repeats, quick) -> str:
+    t_base, t_build = setup
     consistent = rows[2]
     lines = [
         BEGIN,
@@ -137,8 +156,11 @@ def section(info, name, robot, base, n, t_base, rows, dask_row, repeats, quick) 
         f"`{name}`: {len(base.names)} base parameters of {len(robot.parameters)}, {n} samples "
         f"({n * robot.dof} equations) of a simulated 1 kHz run with torque noise "
         f"{TORQUE_NOISE} N m; median of {repeats} end-to-end fits (regressor of every sample, "
-        f"QR factors, solve); base parameters computed once before ({t_base:.1f} s). "
-        f"Machine: {info.get('cpu', '?')}, {info.get('threads', '?')}.",
+        f"QR factors, solve); base parameters computed once before ({t_base:.1f} s), the "
+        f"compiled regressor built once and cached ({t_build:.1f} s; later processes find it). "
+        f"Machine: {info.get('cpu', '?')}, {info.get('cores', '?')} cores, shared; "
+        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')} (on a loaded "
+        "machine OpenBLAS's spinning threads can turn a 2 ms QR into 0.5 s: run with 1).",
         "",
         "| fit | median (s) | runs (s) | of which solver (s) | physical checks "
         "| max abs(error) / std |",
@@ -153,14 +175,15 @@ def section(info, name, robot, base, n, t_base, rows, dask_row, repeats, quick) 
     if dask_row is not None:
         med, times, diff, chunk = dask_row
         lines.append(
-            f"| consistent, Dask (local cluster, {chunk}-sample chunks) | {med:.2f} | "
+            f"| consistent, Dask (local cluster, {chunk}-sample chunks, compiled) | {med:.2f} | "
             f"{', '.join(f'{t:.2f}' for t in times)} | - | - "
             f"| parameters differ by {diff:.1e} (relative) |"
         )
     verdict = "met" if consistent[1] < TARGET_S else "missed"
     lines += [
         "",
-        f"Target: the consistent fit on {N_SAMPLES} samples in < {TARGET_S:g} s: **{verdict}** "
+        f"Target: the consistent fit on {N_SAMPLES} samples in < {TARGET_S:g} s (compiled "
+        f"regressor): **{verdict}** "
         f"({consistent[1]:.2f} s{'' if n == N_SAMPLES else f' on {n} samples'}; the WPI dVRK "
         f"package: {WPI_CONSISTENT_S:g} s, stopped at its iteration cap, a ratio of "
         f"{WPI_CONSISTENT_S / consistent[1]:.0f}x). The semidefinite program has the size of the "

@@ -169,3 +169,23 @@ def test_errors(puma, runs):
         identify(puma, fit_run, method="consistent", prior=np.ones(3))
     with pytest.raises(ValueError, match="2 coordinates, but puma560 has 6"):
         identify(puma, dhdyn.identification.Run(t=[0, 1], q=np.zeros((2, 2)), tau=np.zeros((2, 2))))
+
+
+def test_compiled_regressor_gives_the_numpy_fit(tmp_path, monkeypatch):
+    """backend="compiled" builds the generated-C regressor (cached) and fits the same."""
+    monkeypatch.setenv("DHDYN_CACHE_DIR", str(tmp_path))
+    robot = dhdyn.load("planar-2r")
+    run, _ = simulated_run(robot, trajectory(robot, seed=1), 200, seed=3)
+    numpy_fit = identify(robot, run, method="wls", backend="numpy")
+    from dhdyn.identification.fit import CompiledBase, base_regressor_for
+
+    try:
+        compiled = base_regressor_for(robot, "compiled")
+    except dhdyn.CompilerError:
+        pytest.skip("no C compiler")
+    assert isinstance(compiled, CompiledBase)
+    assert isinstance(base_regressor_for(robot, "auto"), CompiledBase)  # now in the cache
+    fit = identify(robot, run, method="wls", backend="compiled")
+    np.testing.assert_allclose(fit.values, numpy_fit.values, rtol=1e-10, atol=1e-12)
+    with pytest.raises(ValueError, match="backend must be one of"):
+        identify(robot, run, backend="gpu")

@@ -77,6 +77,13 @@ def register(subparsers):
         metavar="ADDRESS",
         help="tall-skinny QR with Dask: a local cluster, or a scheduler's address",
     )
+    parser.add_argument(
+        "--backend",
+        choices=("auto", "numpy", "compiled"),
+        default="auto",
+        help="regressor: a cached compiled build when there is one (auto, default), NumPy, "
+        "or compiled (built once if needed, ~10x faster on long runs)",
+    )
     parser.add_argument("-o", "--output", metavar="DIR", help="output folder")
     add_constants_option(parser)
     parser.set_defaults(func=run)
@@ -109,7 +116,13 @@ def run(args) -> int:
         with progress(f"regressor and tall-skinny QR on {where}"):
             arrays = runs_as_dask(args.runs, robot.coordinates)
             fit = identify_dask(
-                robot, *arrays, args.method, prior, address=address, min_velocity=args.min_velocity
+                robot,
+                *arrays,
+                args.method,
+                prior,
+                address=address,
+                min_velocity=args.min_velocity,
+                backend=args.backend,
             )
     else:
         with progress(f"reading {len(args.runs)} run(s), regressor, {args.method} fit"):
@@ -121,6 +134,7 @@ def run(args) -> int:
                 cutoff=args.cutoff,
                 min_velocity=args.min_velocity,
                 trim=args.trim,
+                backend=args.backend,
             )
     with progress("writing the report"):
         report = fit.report(out, validate=args.validate)

@@ -18,6 +18,7 @@ must have dhdyn installed.
 from __future__ import annotations
 
 import contextlib
+import threading
 import time
 from pathlib import Path
 
@@ -28,6 +29,7 @@ from dhdyn.identification.fit import (
     METHODS,
     Statistics,
     base_of,
+    base_regressor_for,
     fit_from_statistics,
     resolve_prior,
 )
@@ -35,9 +37,9 @@ from dhdyn.identification.fit import (
 DEFAULT_CHUNK = 20_000  # samples per chunk when the arrays are given as NumPy
 
 
-def _blocks(q, qd, qdd, tau, *, robot_file, constants, gravity, min_velocity):
+def _blocks(q, qd, qdd, tau, *, robot_file, constants, gravity, min_velocity, backend):
     """One chunk's [W_j | tau_j] for every coordinate, shape (n, dof * (b + 1))."""
-    robot, base = _robot_cache(robot_file, constants, gravity)
+    robot, base = _robot_cache(robot_file, constants, gravity, backend)
     keep = np.abs(qd) >= min_velocity
     n, dof = q.shape
     W = base.regressor(q, qd, qdd).reshape(n, dof, -1)
@@ -46,18 +48,20 @@ def _blocks(q, qd, qdd, tau, *, robot_file, constants, gravity, min_velocity):
 
 
 _CACHE: dict = {}
+_LOCK = threading.Lock()  # the threads of a worker share the cache: compute it once
 
 
-def _robot_cache(robot_file, constants, gravity):
+def _robot_cache(robot_file, constants, gravity, backend):
     """One Robot per worker and model (its base parameters are computed once)."""
     import dhdyn
 
-    key = (robot_file, tuple(sorted(constants.items())), tuple(gravity))
-    if key not in _CACHE:
-        _CACHE.clear()
-        robot = dhdyn.load(robot_file, constants=constants, gravity=gravity)
-        _CACHE[key] = (robot, base_of(robot))
-    return _CACHE[key]
+    key = (robot_file, tuple(sorted(constants.items())), tuple(gravity), backend)
+    with _LOCK:
+        if key not in _CACHE:
+            _CACHE.clear()
+            robot = dhdyn.load(robot_file, constants=constants, gravity=gravity)
+            _CACHE[key] = (robot, base_regressor_for(robot, backend))
+        return _CACHE[key]
 
 
 @contextlib.contextmanager
@@ -95,7 +99,15 @@ def _as_dask(name, value, dof, chunk):
 
 
 def dask_statistics(
-    robot, q, qd, qdd, tau, *, min_velocity=DEFAULT_MIN_VELOCITY, chunk=DEFAULT_CHUNK
+    robot,
+    q,
+    qd,
+    qdd,
+    tau,
+    *,
+    min_velocity=DEFAULT_MIN_VELOCITY,
+    chunk=DEFAULT_CHUNK,
+    backend="auto",
 ):
     """The per-coordinate R factors of [W_j | tau_j] as a lazy Dask computation.
 
@@ -126,6 +138,7 @@ def dask_statistics(
         constants=dict(robot.constants),
         gravity=tuple(robot.gravity),
         min_velocity=float(min_velocity),
+        backend=backend,
         chunks=(q.chunks[0], (dof * width,)),
         dtype=float,
         meta=np.empty((0, 0)),
@@ -151,6 +164,7 @@ def identify_dask(
     min_velocity: float = DEFAULT_MIN_VELOCITY,
     chunk: int = DEFAULT_CHUNK,
     prior_weight: float | None = None,
+    backend: str = "auto",
     client=None,
 ):
     """:func:`dhdyn.identify` on Dask arrays, on a local cluster or a scheduler's.
@@ -167,6 +181,9 @@ def identify_dask(
         this call.
     client : dask.distributed.Client, optional
         Use this client instead (``address`` is then ignored).
+    backend : {"auto", "numpy", "compiled"}, optional
+        The workers' regressor (see :func:`dhdyn.identify`; a compiled build is per machine,
+        in its cache).
 
     Returns
     -------
@@ -180,7 +197,7 @@ def identify_dask(
         raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
     started = time.perf_counter()
     factors, counts = dask_statistics(
-        robot, q, qd, qdd, tau, min_velocity=min_velocity, chunk=chunk
+        robot, q, qd, qdd, tau, min_velocity=min_velocity, chunk=chunk, backend=backend
     )
     n = int(np.shape(q)[0])
     ctx = contextlib.nullcontext(client) if client is not None else client_for(address)

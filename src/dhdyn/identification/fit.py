@@ -70,6 +70,64 @@ def base_of(robot):
         return base
 
 
+BACKENDS = ("auto", "numpy", "compiled")
+_FAST_CHECK_TOL = 1e-8
+
+
+class CompiledBase:
+    """Y_b from the compiled regressor (generated C): ``Y[:, base.independent]``."""
+
+    def __init__(self, base, fast):
+        self._base = base
+        self._fast = fast
+        self.names = base.names
+        self.combination = base.combination
+        self.independent = list(base.independent)
+
+    def regressor(self, q, qd, qdd):
+        return self._fast.regressor(q, qd, qdd)[:, self.independent]
+
+    def values(self, pi=None):
+        return self._base.values(pi)
+
+
+def base_regressor_for(robot, backend: str = "auto"):
+    """The base parameters with the fastest regressor the backend allows.
+
+    ``"auto"``: the compiled regressor when the cache holds a build of it (never builds);
+    ``"compiled"``: build it if needed (generated C, cached; a minute for a large arm, once);
+    ``"numpy"``: the NumPy path. A compiled regressor is checked against NumPy first.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
+    base = base_of(robot)
+    if backend == "numpy" or not hasattr(base, "independent"):
+        return base
+    from dhdyn.codegen.compiled import compile_robot
+    from dhdyn.errors import CompilerError
+
+    try:
+        fast = compile_robot(robot, functions=("regressor",), build=backend == "compiled")
+    except (CompilerError, OSError):
+        if backend == "compiled":
+            raise
+        return base
+    if fast is None:
+        return base
+    rng = np.random.default_rng(0)
+    q, qd, qdd = (rng.uniform(-1.0, 1.0, (3, robot.dof)) for _ in range(3))
+    if not np.allclose(
+        fast.regressor(q, qd, qdd),
+        robot.regressor(q, qd, qdd),
+        rtol=_FAST_CHECK_TOL,
+        atol=_FAST_CHECK_TOL,
+    ):
+        if backend == "compiled":
+            raise RuntimeError(f"{robot.name}: the compiled regressor disagrees with NumPy")
+        return base
+    return CompiledBase(base, fast)
+
+
 # --- the parameter structure --------------------------------------------------------------
 @dataclass(frozen=True)
 class ParameterStructure:
@@ -504,6 +562,7 @@ def identify(
     min_velocity: float = DEFAULT_MIN_VELOCITY,
     trim: int = 0,
     prior_weight: float = DEFAULT_PRIOR_WEIGHT,
+    backend: str = "auto",
     statistics_=None,
 ) -> Fit:
     """Identify a robot's base parameters from measured runs.
@@ -527,6 +586,9 @@ def identify(
         Samples dropped at both ends of every run.
     prior_weight : float, optional
         Weight of the prior, relative to the smallest eigenvalue of the weighted W^T W.
+    backend : {"auto", "numpy", "compiled"}, optional
+        The regressor's: a cached compiled build when there is one (auto), the NumPy path, or
+        the compiled one, built if needed (about 10x faster on long runs).
 
     Returns
     -------
@@ -537,7 +599,7 @@ def identify(
     if not (np.isfinite(prior_weight) and prior_weight >= 0):
         raise ValueError(f"prior_weight must be a non-negative number, got {prior_weight}")
     started = time.perf_counter()
-    base = base_of(robot)
+    base = base_regressor_for(robot, backend)
     prior_vec = resolve_prior(robot, prior)
     if statistics_ is None:
         if isinstance(runs, (str, Path, Run)) or hasattr(runs, "tau"):
