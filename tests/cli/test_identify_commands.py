@@ -7,7 +7,7 @@ import pytest
 
 import dhdyn
 from dhdyn.cli.main import main
-from dhdyn.identification import FourierTrajectory, load_run
+from dhdyn.identification import FourierTrajectory, Run, load_run
 
 MODEL = "planar-2r"
 NOISE = 0.01
@@ -97,3 +97,27 @@ def test_help_has_examples(capsys):
         with pytest.raises(SystemExit):
             main([command, "--help"])
         assert f"dhdyn {command} " in capsys.readouterr().out
+
+
+def test_hostile_robot_name_stays_inert(tmp_path, capsys):
+    """A robot name with Markdown, HTML and matplotlib math reaches the report escaped."""
+    source = dhdyn.load(MODEL).model.path
+    text = open(source).read().replace(f'name = "{MODEL}"', 'name = "ev$\\\\frac{il$ <b>|x"', 1)
+    path = tmp_path / "evil.toml"
+    path.write_text(text)
+    robot = dhdyn.load(path)
+    traj = FourierTrajectory(
+        4.0, [0.0, 0.0], [[0.5, -0.5], [0.3, -0.3]], [[0.2, -0.1], [0.4, -0.2]]
+    )
+    t = np.arange(100) * 0.04
+    q, qd, qdd = traj.evaluate(t)
+    tau = robot.inverse_dynamics(q, qd, qdd) + np.random.default_rng(0).normal(0, NOISE, q.shape)
+    Run(t=t, q=q, tau=tau, qd=qd, qdd=qdd).save(tmp_path / "run.npz", robot.coordinates)
+    args = ["excite", str(path), "--iterations", "1", "--starts", "1", "--samples", "20"]
+    assert main([*args, "--harmonics", "2", "-o", str(tmp_path / "exc")]) == 0
+    out = tmp_path / "ident"
+    args = ["identify", str(path), str(tmp_path / "run.npz"), "--validate"]
+    assert main([*args, str(tmp_path / "run.npz"), "-o", str(out)]) == 0
+    report = (out / "identification.md").read_text()
+    assert "<b>" not in report and "&lt;b" in report
+    assert "\\$" in report and (out / "validation.png").is_file()

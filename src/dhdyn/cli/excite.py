@@ -132,8 +132,10 @@ def plot_excitation(exc, robot, path) -> Path:
     for col, name in enumerate(("position q", "velocity qd", "acceleration qdd")):
         axes[0, col].set_title(f"{name} (dotted: limits)", fontsize=9)
         axes[-1, col].set_xlabel("time t (s)")
+    from dhdyn.identification.report import plain
+
     fig.suptitle(
-        f"{robot.name}: excitation, {traj.harmonics} harmonics, period {traj.period:g} s, "
+        f"{plain(robot.name)}: excitation, {traj.harmonics} harmonics, period {traj.period:g} s, "
         f"cond(W) = {exc.condition_number:.3g}"
     )
     fig.tight_layout()

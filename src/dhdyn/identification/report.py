@@ -18,13 +18,19 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from dhdyn.text import markdown_text  # noqa: E402
+
 DPI = 110
-_MD_SPECIAL = str.maketrans({c: f"\\{c}" for c in "\\`*_{}[]<>()#+-.!|~"})
 
 
 def md(text) -> str:
-    """Text safe inside a Markdown table cell: special characters escaped, one line."""
-    return " ".join(str(text).split()).translate(_MD_SPECIAL)
+    """Free text of the robot file as inert Markdown, one line (table cells included)."""
+    return markdown_text(text)
+
+
+def plain(text) -> str:
+    """Free text for a plot label: matplotlib reads ``$...$`` as math, so ``$`` is escaped."""
+    return str(text).replace("$", r"\$")
 
 
 def validation_errors(fit, run) -> dict:
@@ -65,7 +71,7 @@ def plot_validation(fit, errors, path) -> Path:
         unit = "N" if kind == "prismatic" else "N m"
         ax.plot(errors["t"], errors["measured"][:, k], color="#9e9e9e", lw=0.8, label="measured")
         ax.plot(errors["t"], errors["predicted"][:, k], color="C0", lw=1.2, label="predicted")
-        ax.set_ylabel(f"{c} ({unit})")
+        ax.set_ylabel(f"{plain(c)} ({unit})")
         ax.set_title(
             f"RMS error {errors['rms'][k]:.3g} {unit} ({100 * errors['relative'][k]:.2f} %), "
             f"noise estimate {errors['sigma'][k]:.3g}",
@@ -75,7 +81,9 @@ def plot_validation(fit, errors, path) -> Path:
         ax.grid(True, alpha=0.3)
     axes[0, 0].legend(loc="upper right", fontsize=8)
     axes[-1, 0].set_xlabel("time t (s)")
-    fig.suptitle(f"{robot.name}: measured vs predicted torque on {errors['name']} ({fit.method})")
+    fig.suptitle(
+        plain(f"{robot.name}: measured vs predicted torque on {errors['name']} ({fit.method})")
+    )
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -100,13 +108,13 @@ def plot_parameters(fit, path) -> Path:
     ax1.set_ylim(-10.5, 10.5)
     ax1.legend(fontsize=8, loc="upper right")
     ax1.set_title(
-        f"{fit.source.name}: {b} base parameters ({fit.method}), cond(W) = "
+        f"{plain(fit.source.name)}: {b} base parameters ({fit.method}), cond(W) = "
         f"{fit.condition_number:.3g}; clipped at +-10"
     )
     ax2.semilogy(x, rel, "s", ms=4, color="C1")
     ax2.set_ylabel("std / |identified| (%)")
     ax2.set_xticks(x)
-    ax2.set_xticklabels(fit.names, rotation=90, fontsize=7)
+    ax2.set_xticklabels([plain(n) for n in fit.names], rotation=90, fontsize=7)
     for ax in (ax1, ax2):
         ax.grid(True, alpha=0.3)
     fig.tight_layout()
