@@ -18,6 +18,7 @@ from model_checks import (
     configurations,
     states,
 )
+from oracles.models import robot_file, robot_from_dict
 
 import dhdyn
 from dhdyn.kinematics.rcm import rcm_error, symbolic_rcm_residual
@@ -218,3 +219,26 @@ def test_energy_balance_with_friction(robot, tmp_path, monkeypatch):
     assert res.status == "success"
     assert res.dissipated[-1] > 0.5
     assert np.abs(res.energy_balance_error).max() < 1e-6
+
+
+def test_row_order_of_the_file_does_not_matter(robot, rng):
+    """The same tree with its subtrees interleaved in the file (main_insertion between the
+    parallelogram's bars): same tool pose and dynamics, and Pinocchio (built depth first)
+    agrees with it too."""
+    pytest.importorskip("pinocchio")
+    data = robot_file("dvrk-psm")
+    rows = {row["name"]: row for row in data["joints"]}
+    order = ["yaw", "pitch_pivot", "pitch_back", "pitch_back_corner", "pitch_front"]
+    order += ["pitch_bottom", "pitch_top", "main_insertion", "pitch_end"]
+    order += [r["name"] for r in data["joints"] if r["name"] not in order]
+    data["joints"] = [rows[name] for name in order]
+    shuffled = robot_from_dict(data)
+    assert shuffled.model.joint_names != robot.model.joint_names
+    for q, qd, qdd in states(robot, rng, 3):
+        np.testing.assert_allclose(
+            shuffled.forward_kinematics(q), robot.forward_kinematics(q), atol=FK_TOL
+        )
+        np.testing.assert_allclose(
+            shuffled.inverse_dynamics(q, qd, qdd), robot.inverse_dynamics(q, qd, qdd), atol=1e-12
+        )
+    assert_matches_pinocchio(shuffled, rng, n=3)

@@ -81,7 +81,8 @@ def pinocchio_with_frames(model) -> tuple[pin.Model, list[int], list[tuple[int, 
     pin_model : pinocchio.Model
         Gravity set to the model's.
     moving : list of int
-        The non-fixed rows, in the order of the Pinocchio joints (configuration entries).
+        The non-fixed rows, in the order of the Pinocchio joints (configuration entries):
+        depth first, which is the rows' order for a chain but not always for a tree.
     frames : list of (int, pinocchio.SE3)
         Per row: the Pinocchio joint its DH frame moves with, and that frame in the joint's.
     """
@@ -90,9 +91,10 @@ def pinocchio_with_frames(model) -> tuple[pin.Model, list[int], list[tuple[int, 
     pm = pin.Model()
     pm.gravity = pin.Motion(np.array(model.gravity, dtype=float), np.zeros(3))
     # Per row: (Pinocchio joint the row's frame moves with, that frame in the joint frame).
-    frames: list[tuple[int, pin.SE3]] = []
+    frames: list[tuple[int, pin.SE3] | None] = [None] * model.n_joints
     moving = []
-    for index, joint in enumerate(model.joints):
+    for index in _depth_first(model):
+        joint = model.joints[index]
         kind = str(joint.type)
         entries = {}
         for field in ("d", "theta", "a", "alpha"):
@@ -103,18 +105,35 @@ def pinocchio_with_frames(model) -> tuple[pin.Model, list[int], list[tuple[int, 
         )
         pre, post = _split(kind, convention, **entries)
         if kind == "fixed":
-            frames.append((parent_joint, parent_frame * post))
+            frames[index] = (parent_joint, parent_frame * post)
         else:
             model_type = pin.JointModelRZ() if kind == "revolute" else pin.JointModelPZ()
             jid = pm.addJoint(parent_joint, model_type, parent_frame * pre, joint.name)
-            frames.append((jid, post))
+            frames[index] = (jid, post)
             moving.append(index)
-        jid, placement = frames[-1]
+        jid, placement = frames[index]
         mass = float(joint.mass.subs(subs))
         com = np.array([float(c.subs(subs)) for c in joint.com])
         inertia = np.array(joint.inertia_matrix.subs(subs), dtype=float)
         pm.appendBodyToJoint(jid, pin.Inertia(mass, com, inertia), placement)
     return pm, moving, frames
+
+
+def _depth_first(model) -> list[int]:
+    """Rows in depth-first order, each subtree contiguous: Pinocchio's algorithms (crba) assume
+    that a joint's subtree is the run of joints after it, which a tree's file order (parents
+    before children, siblings interleaved) need not be."""
+    order: list[int] = []
+
+    def visit(i):
+        order.append(i)
+        for child in model.children[i]:
+            visit(child)
+
+    for i, joint in enumerate(model.joints):
+        if joint.parent < 0:
+            visit(i)
+    return order
 
 
 def full_mass_matrix(pin_model: pin.Model, q_joint: np.ndarray) -> np.ndarray:
