@@ -9,6 +9,8 @@ dynamics of the tree must agree with the Lagrangian oracle and with Pinocchio.
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 from model_checks import (
@@ -207,6 +209,7 @@ def test_urdf_export_has_the_bars_as_mimic_joints(robot, rng, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 def test_energy_balance_with_friction(robot, tmp_path, monkeypatch):
     """Free motion under gravity, friction on all seven actuators and the roll spring: the
     energy change is the work against friction. The light instrument disks make the smoothed
