@@ -47,6 +47,7 @@ __all__ = [
     "markdown_code",
     "markdown_text",
     "matlab_comment",
+    "plot_text",
     "python_text",
     "short_hash",
     "xml_comment",
@@ -197,6 +198,12 @@ def markdown_code(text: str) -> str:
     return f"{fence}{pad}{text.replace('|', chr(92) + '|')}{pad}{fence}"
 
 
+def plot_text(text: str) -> str:
+    """``text`` for a Matplotlib title or label: shown as written, never parsed as mathtext
+    (``$`` escaped; an odd ``$\\frac`` would otherwise fail at drawing), one line."""
+    return escape_unicode(text, ascii_only=False).replace("\\\\", "\\").replace("$", r"\$")
+
+
 # --- names ---------------------------------------------------------------------------------
 def identifier(name: str, *, max_length: int = IDENTIFIER_MAX, lead: str = "m") -> str:
     """``name`` as an ASCII identifier ``[A-Za-z][A-Za-z0-9_]*`` of at most ``max_length``.
@@ -221,14 +228,15 @@ def file_component(name: str, *, max_length: int = FILE_COMPONENT_MAX) -> str:
     """``name`` as one safe path component (a file or folder name).
 
     Letters, digits, ``.``, ``_`` and ``-`` stay; anything else (``/``, ``\\``, ``:``, spaces,
-    non-ASCII) becomes ``_``; leading dots go (no ``..``, no hidden file). A name that had to
+    non-ASCII) becomes ``_``; leading dots and dashes go (no ``..``, no hidden file, nothing
+    that reads as a command-line option). A name that had to
     change, is too long or is a Windows device name (``NUL``, ``COM1``) gets a hash suffix.
     """
     name = str(name)
-    safe = re.sub(r"[^A-Za-z0-9._-]", "_", name).lstrip(".")
+    safe = re.sub(r"[^A-Za-z0-9._-]", "_", name).lstrip(".-")  # no "..", no "-option"
     stem = safe.split(".")[0].upper()
     if safe == name and 0 < len(safe) <= max_length and stem not in _WINDOWS_DEVICES:
         return safe
-    safe = re.sub(r"_+", "_", safe).strip("_.") or "model"
+    safe = re.sub(r"_+", "_", safe).strip("_.-") or "model"
     safe = safe[: max_length - 9].rstrip("_.")
     return f"{safe}_{short_hash(name)}"

@@ -292,5 +292,22 @@ def test_reports_show_the_text_inert(hostile, tmp_path):
     header = md.splitlines()[2]
     assert header.startswith("# Evil") and "\n" not in header
     tex = write_latex(derivation, tmp_path / "model.tex").read_text(encoding="utf-8")
-    assert r"\$x\$" in tex and "${name}" not in tex
+    assert r"\$x\$" in tex and "${name}" not in tex and "\x1b" not in tex
+    assert r"\textbackslash{}x1b" in tex  # the terminal escape, shown as text
+
+
+def test_plots_show_the_name_as_text(hostile, tmp_path):
+    """A name with $...$ would be parsed as mathtext in a plot title (and fail to draw)."""
+    from dhdyn.text import plot_text
+    from dhdyn.viz.arm import plot_arm
+
+    robot, name, marker = hostile
+    plot_arm(robot, [0.2, 0.1], tmp_path / "hostile.png")
+    path = tmp_path / "dollar.toml"
+    path.write_text(POLAR.replace('name = "polar"', 'name = "bad $\\\\frac{$ name"'))
+    bad = dhdyn.load(path)
+    assert bad.name == "bad $\\frac{$ name"
+    assert plot_text(bad.name) == r"bad \$\frac{\$ name"
+    plot_arm(bad, [0.2, 0.1], tmp_path / "dollar.png")
+    assert (tmp_path / "dollar.png").stat().st_size > 0
     assert not marker.exists()

@@ -8,6 +8,7 @@ texlive-latex-base).
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from dhdyn.report.derivation import Derivation
@@ -46,7 +47,8 @@ _ESCAPE = {
 
 
 def escape(text: str) -> str:
-    """Plain text safe for LaTeX."""
+    """Plain text safe for LaTeX (control characters shown as ``\\x1b``-style escapes)."""
+    text = re.sub(r"[\x00-\x08\x0b-\x1f\x7f]", lambda m: f"\\x{ord(m.group(0)):02x}", str(text))
     return "".join(_ESCAPE.get(c, c) for c in text)
 
 

@@ -13,6 +13,7 @@ import numpy as np  # noqa: E402
 
 from dhdyn.kinematics.forward import joint_axes_in_base  # noqa: E402
 from dhdyn.ops import NUMPY  # noqa: E402
+from dhdyn.text import plot_text  # noqa: E402
 
 LINK_COLOR = "#37474f"
 REVOLUTE_COLOR = "#1e88e5"
@@ -187,7 +188,7 @@ def plot_arm(robot, q, path) -> None:
     draw_arm(ax, g)
     set_equal_box(ax, _points(g))
     ax.view_init(elev=22, azim=-60)
-    ax.set_title(f"{robot.name}\n{format_q(robot, q)}", fontsize=11)
+    ax.set_title(f"{plot_text(robot.name)}\n{format_q(robot, q)}", fontsize=11)
     ax.legend(loc="upper left", fontsize=8, framealpha=0.8)
     fig.tight_layout()
     fig.savefig(path)

@@ -11,6 +11,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from dhdyn.text import plot_text  # noqa: E402
+
 REFERENCE_STYLE = {"color": "black", "ls": "--", "lw": 1.2}
 LIMIT_STYLE = {"color": "#9e9e9e", "ls": ":", "lw": 1.2}
 DPI = 110
@@ -39,7 +41,7 @@ def _units(robot, quantity: str) -> list[str]:
 
 
 def _title(result, what: str) -> str:
-    return f"{result.model}: {what}  (controller: {result.controller})"
+    return f"{plot_text(result.model)}: {what}  (controller: {result.controller})"
 
 
 def _stack(result, height=1.9):
