@@ -1,8 +1,8 @@
 """Fuzz suite of issue 9: hostile robot files, expressions, names and report JSON.
 
-Robot files and reports are untrusted input. Hypothesis drives them through load, show, check,
-derive, codegen (importing the Python it wrote), compile, export-urdf and export-fmu, and every
-case asserts that
+Robot files, reports and URDFs are untrusted input. Hypothesis drives them through load, show,
+check, derive, codegen (importing the Python it wrote), compile, export-urdf, export-fmu and the
+URDF import, and every case asserts that
 
 * no marker file is ever created: payloads aimed at each target language (a Python docstring
   or string, a C comment or string literal, a MATLAB comment, XML, Markdown, a shell) would
@@ -320,6 +320,8 @@ FIELDS = [
     "j1.d", "j1.theta", "j1.a", "j1.alpha", "j1.mass", "j1.com", "j1.inertia",
     "j2.d", "j2.a", "j2.mass", "gravity", "limits.position", "limits.velocity",
     "limits.effort", "rcm.point", "c.l1", "c.m1", "c.c0", "c.c1",
+    "base.xyz", "base.rpy", "tool.xyz", "payload.mass", "payload.inertia", "drives.viscous",
+    "drives.rotor_inertia", "springs.stiffness", "springs.rest", "poses.home",
 ]  # fmt: skip
 
 
@@ -352,6 +354,28 @@ effort = {get("limits.effort", "50.0")}
 [rcm]
 joint = "j2"
 point = {vector("rcm.point", "[0, 0, 0]", 3)}
+
+[base]
+xyz = {vector("base.xyz", "[0, 0, 0.5]", 3)}
+rpy = {vector("base.rpy", "[0, 0, 0]", 3)}
+
+[tool]
+xyz = {vector("tool.xyz", "[0, 0, 0.1]", 3)}
+
+[payload]
+mass = {get("payload.mass", '"0.2"')}
+inertia = {vector("payload.inertia", "[0, 0, 0, 0, 0, 0]", 6)}
+
+[drives.q1]
+rotor_inertia = {get("drives.rotor_inertia", '"0.01"')}
+viscous = {get("drives.viscous", '"0.1"')}
+
+[springs.q2]
+stiffness = {get("springs.stiffness", '"10"')}
+rest = {get("springs.rest", '"0"')}
+
+[poses]
+home = {vector("poses.home", "[0.1, 0.2]", 2)}
 
 [[joints]]
 name = "j1"
@@ -704,4 +728,61 @@ def default_outputs(names: dict) -> str:
 @given(names=NAME_SETS.map(lambda n: dict(n, equivalent=None)), where=st.sampled_from(PATH_NAMES))
 def test_default_output_folders_stay_inside(names, where):
     isolated(default_outputs, dict(names, name=where))
+    assert_no_marker()
+
+
+# --- URDF import ---------------------------------------------------------------------------------
+URDF_ATTACKS = [
+    '<?xml version="1.0"?><!DOCTYPE r [<!ENTITY a "aaaaaaaaaa"><!ENTITY b "&a;&a;&a;&a;&a;&a;">'
+    '<!ENTITY c "&b;&b;&b;&b;&b;&b;&b;"><!ENTITY d "&c;&c;&c;&c;&c;&c;">]><robot name="&d;"/>',
+    '<?xml version="1.0"?><!DOCTYPE r [<!ENTITY x SYSTEM "file:///etc/passwd">]>'
+    '<robot name="&x;"><link name="a"/></robot>',
+    "<robot>" + "<link>" * 5000 + "</link>" * 5000 + "</robot>",
+    '<robot name="r"><joint name="j" type="revolute"><parent link="a"/><child link="a"/></joint>'
+    '<link name="a"/></robot>',
+    "",
+    "\x00\x01",
+]
+URDF_VALUES = st.one_of(
+    st.sampled_from(["nan", "inf", "-inf", "1e999", "", "1 2", "0 0 0 0", "-1", "1e-400"]),
+    st.sampled_from(["&amp;", "\\x00", "9" * 5000, "0x10", "1_0", "None", "q1", "__import__"]),
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.lists(st.floats(-1e6, 1e6).map(repr), min_size=1, max_size=4).map(" ".join),
+    st.text(max_size=12),
+)
+
+
+@pytest.fixture(scope="module")
+def exported_urdf(memory_cap):
+    path = WORK / "exported.urdf"
+    assert run_cli(["export-urdf", "polar", "-o", str(path)])[0] == 0
+    return path.read_text(encoding="utf-8")
+
+
+@fuzz_settings(150)
+@given(data=st.data())
+def test_urdf_import_loads_or_fails_clearly(exported_urdf, data):
+    import re
+    from xml.sax.saxutils import quoteattr
+
+    if data.draw(st.integers(0, 9), label="attack") == 0:
+        text = data.draw(st.sampled_from(URDF_ATTACKS), label="document")
+    else:
+        spans = [m.span(1) for m in re.finditer(r'="([^"]*)"', exported_urdf)]
+        chosen = data.draw(st.sets(st.sampled_from(spans), min_size=1, max_size=3), label="at")
+        text = exported_urdf
+        for start, end in sorted(chosen, reverse=True):
+            value = data.draw(URDF_VALUES, label="value")
+            text = text[: start - 1] + quoteattr(value) + text[end + 1 :]
+    path = WORK / "fuzzed.urdf"
+    path.write_text(text, encoding="utf-8", errors="surrogatepass")
+    with bounded():
+        try:
+            with np.errstate(all="ignore"):
+                robot = dhdyn.load(path)
+                robot.inverse_dynamics(
+                    np.zeros(robot.dof), np.zeros(robot.dof), np.zeros(robot.dof)
+                )
+        except ValueError as exc:
+            assert_clear(exc)
     assert_no_marker()

@@ -43,6 +43,9 @@ from dhdyn.model.transforms import rpy_matrix_numeric
 
 MAX_BYTES = 20_000_000
 MAX_JOINTS = 1000
+MAX_MAGNITUDE = 1e9
+"""Largest mass (kg), inertia entry (kg m^2) or length (m) read: past it the products of the
+conversion (m c, m |c|^2) overflow floats, and no arm is that size."""
 _EXACT = 1e-15
 _PARALLEL = 1e-12
 
@@ -170,9 +173,10 @@ def read_urdf(path) -> tuple[str, dict[str, _Link], list[_Joint]]:
             entry.mass = float(inertial.mass or 0.0)
             entry.com = p
             entry.inertia = R @ tensor @ R.T
-            if not np.isfinite(entry.mass) or entry.mass < 0 or not np.all(np.isfinite(tensor)):
+            if not _bounded(entry.mass, tensor, p) or entry.mass < 0:
                 raise UrdfError(
-                    "mass and inertia must be finite, mass >= 0",
+                    f"mass, inertia and origin must be finite and at most {MAX_MAGNITUDE:g}, "
+                    "mass >= 0",
                     source=source,
                     joint=link.name,
                     field="inertial",
@@ -206,10 +210,23 @@ def read_urdf(path) -> tuple[str, dict[str, _Link], list[_Joint]]:
                 float(1.0 if j.mimic.multiplier is None else j.mimic.multiplier),
                 float(j.mimic.offset or 0.0),
             )
-        if not np.all(np.isfinite(entry.origin)):
-            raise UrdfError("the origin is not finite", source=source, joint=j.name)
+        if not _bounded(entry.origin):
+            raise UrdfError(
+                f"the origin is not finite, or a length is over {MAX_MAGNITUDE:g} m",
+                source=source,
+                joint=j.name,
+            )
         joints.append(entry)
     return model.name, links, joints
+
+
+def _bounded(*values) -> bool:
+    """Every number finite and of magnitude at most MAX_MAGNITUDE."""
+    for v in values:
+        a = np.asarray(v, dtype=float)
+        if not (np.all(np.isfinite(a)) and np.all(np.abs(a) <= MAX_MAGNITUDE)):
+            return False
+    return True
 
 
 def _pose(origin) -> tuple[np.ndarray, np.ndarray]:
