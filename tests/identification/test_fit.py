@@ -97,8 +97,18 @@ def test_std_matches_the_scatter_over_noise_draws(puma):
     assert 0.8 < np.median(ratio) < 1.25 and np.all((0.35 < ratio) & (ratio < 1.9)), ratio
 
 
-def test_consistent_fit_passes_its_checks_where_least_squares_does_not(puma, tmp_path):
+# The PUMA's published link 1 and link 3 are not physical bodies (see the puma fixture)
+PHYSICAL = {
+    "puma560": {"I1xx": 0.35, "I1zz": 0.35, "I3zz": 0.025},
+    "puma560-drives": {"I1xx": 0.35, "I1zz": 0.35, "I3zz": 0.025},
+    "dvrk-psm": {},
+}
+
+
+@pytest.mark.parametrize("name", [m for m in PHYSICAL if m in dhdyn.shipped_models()])
+def test_consistent_fit_passes_its_checks_where_least_squares_does_not(name, tmp_path):
     """Poor data: a short, small motion with a noisy sensor."""
+    puma = dhdyn.load(name).with_constants(**PHYSICAL[name])
     run, _ = simulated_run(puma, trajectory(puma, seed=5, shrink=0.3), 120, noise=0.2, seed=9)
     ols = identify(puma, run, method="ols")
     consistent = identify(puma, run, method="consistent", prior="file")
@@ -120,9 +130,9 @@ def test_consistent_fit_passes_its_checks_where_least_squares_does_not(puma, tmp
         ols.robot  # noqa: B018
     path = consistent.write_robot(tmp_path / "identified.toml")
     robot = dhdyn.load(path)
-    assert robot.name == "puma560-identified"
+    assert robot.name == f"{name}-identified"
     rng = np.random.default_rng(0)
-    q, qd, qdd = rng.normal(size=(3, 20, 6))
+    q, qd, qdd = rng.normal(size=(3, 20, robot.dof))
     np.testing.assert_allclose(
         robot.inverse_dynamics(q, qd, qdd), consistent.predict((q, qd, qdd)), atol=1e-6
     )

@@ -58,6 +58,13 @@ def register(subparsers):
     )
     parser.add_argument("--starts", type=int, default=8, help="random starts (default 8)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the starts (default 0)")
+    parser.add_argument(
+        "--backend",
+        choices=("auto", "numpy", "compiled"),
+        default="auto",
+        help="regressor: a cached compiled build when there is one (auto, default), NumPy, "
+        "or compiled (built once if needed, ~10x faster iterations)",
+    )
     parser.add_argument("--rate", type=float, default=200.0, help="CSV sample rate, Hz (200)")
     parser.add_argument("--periods", type=int, default=1, help="periods in the CSV (default 1)")
     parser.add_argument(
@@ -179,6 +186,7 @@ def run(args) -> int:
         starts=args.starts,
         max_iterations=args.iterations,
         seed=args.seed,
+        backend=args.backend,
         progress=report,
     )
     if exc.history:

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
-from dhdyn.identification.fit import base_of
+from dhdyn.identification.fit import base_regressor_for
 from dhdyn.simulation.trajectories import Reference
 
 # Limits used where the robot file gives none (per coordinate kind), and the share of each
@@ -273,6 +273,7 @@ def excitation(
     starts: int = 8,
     max_iterations: int = MAX_ITERATIONS,
     seed: int = 0,
+    backend: str = "auto",
     progress=None,
 ) -> Excitation:
     """An excitation trajectory minimising the condition number of the base regressor.
@@ -298,6 +299,8 @@ def excitation(
     seed : int, optional
         Seed of the random starts (another seed, another trajectory: use one for a
         validation run).
+    backend : {"auto", "numpy", "compiled"}, optional
+        The regressor's, as for :func:`dhdyn.identify` (compiled: ~10x faster iterations).
     progress : callable, optional
         Called as ``progress(iteration, condition_number)``.
 
@@ -318,7 +321,7 @@ def excitation(
     lims = excitation_limits(robot, limits)
     dof, L = robot.dof, harmonics
     nx = 1 + 2 * L
-    base = base_of(robot)
+    base = base_regressor_for(robot, backend)
     t_cost = np.arange(samples) * period / samples
     Cq, Cv, Ca = basis(t_cost, period, L)
     # constraint grid: enough points per period of the highest harmonic
