@@ -121,3 +121,11 @@ def test_hostile_robot_name_stays_inert(tmp_path, capsys):
     report = (out / "identification.md").read_text()
     assert "<b>" not in report and "&lt;b" in report
     assert "\\$" in report and (out / "validation.png").is_file()
+
+
+def test_identify_on_a_local_dask_cluster(workflow, capsys):
+    out = workflow / "ident-dask"
+    args = ["identify", MODEL, str(workflow / "run1" / "run.npz"), "--dask", "-o", str(out)]
+    assert main(args) == 0
+    assert "tall-skinny QR on a local Dask cluster" in capsys.readouterr().err
+    assert (out / "identification.md").is_file()

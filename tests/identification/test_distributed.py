@@ -74,3 +74,18 @@ def test_errors(data, tmp_path):
     np.savez(tmp_path / "x.npz", t=r.t, q=r.q, tau=r.tau)
     with pytest.raises(ValueError, match="needs qd and qdd"):
         runs_as_dask([tmp_path / "x.npz"], robot.coordinates)
+
+
+def test_a_scheduler_address(data):
+    """The path for a remote ``dask.distributed`` scheduler, here a local one's address."""
+    from dask.distributed import LocalCluster
+
+    robot, runs = data
+    r = runs[0]
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0"
+    ) as c:
+        fit = identify_dask(
+            robot, r.q, r.qd, r.qdd, r.tau, "ols", chunk=64, address=c.scheduler_address
+        )
+    np.testing.assert_allclose(fit.values, identify(robot, r).values, rtol=1e-9, atol=1e-12)

@@ -199,3 +199,20 @@ def test_compiled_regressor_gives_the_numpy_fit(tmp_path, monkeypatch):
     np.testing.assert_allclose(fit.values, numpy_fit.values, rtol=1e-10, atol=1e-12)
     with pytest.raises(ValueError, match="backend must be one of"):
         identify(robot, run, backend="gpu")
+
+
+def test_from_positions_and_torques_alone(puma):
+    """A logger's run: q with encoder noise and tau at 500 Hz, no rates. Filtered (zero phase)
+    and differentiated, the fit predicts another run to the torque noise."""
+    traj = trajectory(puma, seed=3)
+    rate, n = 500.0, 3000  # one 6 s period
+    t = np.arange(n) / rate
+    q, qd, qdd = traj.evaluate(t)
+    rng = np.random.default_rng(5)
+    tau = puma.inverse_dynamics(q, qd, qdd) + rng.normal(0, TORQUE_NOISE, q.shape)
+    log = dhdyn.identification.Run(t=t, q=q + rng.normal(0, 1e-5, q.shape), tau=tau)
+    fit = identify(puma, log, method="wls", cutoff=8.0, trim=100)
+    val_run, _ = simulated_run(puma, trajectory(puma, seed=4), SAMPLES, seed=2)
+    err = fit.predict(val_run) - val_run.tau
+    ratio = np.sqrt(np.mean(err**2, axis=0)) / TORQUE_NOISE
+    assert np.all(ratio < 1.5), ratio

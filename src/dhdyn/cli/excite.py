@@ -172,8 +172,14 @@ def run(args) -> int:
         f"{args.samples} states per period, up to {args.iterations} iterations"
     )
 
+    tty = sys.stderr.isatty()
+
     def report(i, cond):
-        print(f"\r  iteration {i:3d}: cond(W) = {cond:10.4g}", end="", file=sys.stderr, flush=True)
+        if tty:  # one line, rewritten; in a log every 10th iteration on a line of its own
+            print(f"\r  iteration {i:3d}: cond(W) = {cond:10.4g}", end="", file=sys.stderr)
+        elif i % 10 == 0:
+            print(f"  iteration {i:3d}: cond(W) = {cond:10.4g}", file=sys.stderr)
+        sys.stderr.flush()
 
     with progress("base parameters"):
         base_of(robot)
@@ -189,7 +195,7 @@ def run(args) -> int:
         backend=args.backend,
         progress=report,
     )
-    if exc.history:
+    if exc.history and tty:
         print("", file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
     with progress("writing excitation.csv, excitation.toml, excitation.png"):
