@@ -24,7 +24,8 @@ Writes into DIR (default ./dhdyn-out/MODEL/identify/):
   identification.md  condition number, base parameters with standard deviations, noise per
                      coordinate, physical checks and, with --validate, torque errors
   validation.png     measured vs predicted torque per coordinate on the validation run
-  parameters.png     the base parameters with 2-sigma bars beside the file's values
+  parameters.png     per base parameter: its distance from the file's value in standard
+                     deviations, and its relative standard deviation
   identified.toml    the identified robot file (dhdyn.load reads it), where the fit is a
                      physical body (always for --method consistent)
 Methods: ols, wls (weighted per coordinate by its noise), consistent (every body's
