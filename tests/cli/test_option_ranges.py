@@ -39,3 +39,17 @@ def test_set_takes_finite_values_only(capsys, value):
     assert main(["show", "polar", "--set", f"l1={value}"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"dhdyn show: error: --set l1: '{value}' is not a finite number"]
+
+
+def test_robot_file_warnings_are_one_line_each(tmp_path, capsys):
+    path = tmp_path / "w.toml"
+    path.write_text(
+        'name = "w"\ncoordinates = ["q1"]\n[[joints]]\nname = "j1"\ntype = "revolute"\n'
+        'd = "0"\ntheta = "q1 + 1/q1"\na = "0.5"\nalpha = "0"\nmass = "1"\n'
+        'inertia = ["0.01", "0.02", "0.05", "0", "0", "0"]\n'
+    )
+    assert main(["show", str(path)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2, err
+    assert err[0].startswith("dhdyn show: warning: w.toml: joint 'j1', field 'theta': at q = 0")
+    assert err[1].startswith("dhdyn show: warning: w.toml: joint 'j1', field 'inertia'")

@@ -13,6 +13,7 @@ import importlib
 import os
 import re
 import sys
+import warnings
 
 from dhdyn import __version__
 
@@ -56,6 +57,15 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def _one_line_warning(command: str):
+    """Warnings (a robot file's RobotFileWarning) as one line each, like the errors."""
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"dhdyn {command}: warning: {message}", file=file or sys.stderr)
+
+    return show
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="dhdyn",
@@ -84,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    shown, warnings.showwarning = warnings.showwarning, _one_line_warning(args.command)
     try:
         return int(args.func(args) or 0)
     except BrokenPipeError:  # output piped into `head` and closed: not an error of ours
@@ -108,6 +119,8 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+    finally:
+        warnings.showwarning = shown
 
 
 if __name__ == "__main__":
