@@ -52,7 +52,7 @@ import numpy as np
 
 from dhdyn.errors import CompilerError, DhdynError
 from dhdyn.robot import Robot, _check_batch, check_states
-from dhdyn.text import c_comment, c_string
+from dhdyn.text import c_comment, c_string, escape_unicode
 
 TEMPLATE = Path(__file__).with_name("compiled_templates") / "module.c.tmpl"
 
@@ -72,7 +72,7 @@ METHODS = (
 OPTIONAL_METHODS = {"regressor": ("q", "qd", "qdd")}
 
 # Bumped when the layout of a cache entry or the build command changes.
-CACHE_FORMAT = "1"
+CACHE_FORMAT = "2"  # 2: manifest.json in place of the sha256 and module files
 
 
 @dataclass(frozen=True)
@@ -143,8 +143,8 @@ def _compiler_identity(path: str) -> str:
 
 
 # The parts of dhdyn the generated source and the extension depend on (not the CLI, plots, ...).
-SOURCE_PARTS = ("model", "kinematics", "dynamics", "ops.py", "robot.py", "codegen/common.py",
-                "codegen/__init__.py", "codegen/c", "codegen/compiled.py",
+SOURCE_PARTS = ("model", "kinematics", "dynamics", "ops.py", "robot.py", "text.py",
+                "codegen/common.py", "codegen/__init__.py", "codegen/c", "codegen/compiled.py",
                 "codegen/compiled_templates")  # fmt: skip
 
 
@@ -491,7 +491,8 @@ def build_extension(
         if run.returncode != 0 or not out.is_file():
             lines = (run.stderr or run.stdout).strip().splitlines()
             detail = "; ".join(lines[:3]) if lines else f"exit code {run.returncode}"
-            raise CompilerError(f"building the compiled module of '{robot.name}' failed: {detail}")
+            name = escape_unicode(robot.name, ascii_only=False)
+            raise CompilerError(f"building the compiled module of '{name}' failed: {detail}")
         problem = _elf_problem(out.read_bytes()) if sys.platform.startswith("linux") else None
         if problem:
             raise CompilerError(f"the compiler's output for '{robot.name}' is {problem}")
