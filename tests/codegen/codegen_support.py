@@ -7,6 +7,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+from oracles.models import moves_mass
 
 import dhdyn
 from dhdyn.codegen import collect
@@ -49,7 +50,11 @@ def reference(robot, q, qd, qdd, tau) -> dict[str, np.ndarray]:
         "gravity_torques": robot.gravity_torques(q),
         "forward_kinematics": robot.forward_kinematics(q).reshape(n, -1),
         "jacobian": robot.jacobian(q).reshape(n, -1),
-        "forward_dynamics": robot.forward_dynamics(q, qd, tau),
+        **(
+            {"forward_dynamics": robot.forward_dynamics(q, qd, tau)}
+            if moves_mass(robot)
+            else {}  # B singular: forward dynamics undefined (checked to fail where it runs)
+        ),
     }
 
 

@@ -158,8 +158,12 @@ def test_compiled_matches_numpy(name, tmp_path):
         np.testing.assert_allclose(got[key], value, rtol=RTOL, atol=ATOL, err_msg=key)
         # the _batch functions run the same code state by state: identical bits
         np.testing.assert_array_equal(got[key + "_batch"], got[key], err_msg=key)
-    assert list(got["forward_dynamics_rc"]) == [0] * states[0].shape[0]
-    assert got["forward_dynamics_batch_rc"] == 0
+    if "forward_dynamics" in expected:
+        assert list(got["forward_dynamics_rc"]) == [0] * states[0].shape[0]
+        assert got["forward_dynamics_batch_rc"] == 0
+    else:  # a coordinate moves no mass: B is singular and the C says so
+        assert all(rc != 0 for rc in got["forward_dynamics_rc"])
+        assert got["forward_dynamics_batch_rc"] != 0
 
 
 @needs_gcc

@@ -17,6 +17,7 @@ import dhdyn
 from dhdyn.codegen import compiled, generate
 from dhdyn.codegen.common import prefix_from_name
 from dhdyn.codegen.compiled import Sources, compile_robot
+from dhdyn.errors import DhdynError
 
 # Generated C and the NumPy recursion differ only in the order of floating-point operations.
 RTOL = 1e-10
@@ -73,6 +74,14 @@ CALLS = {
 @pytest.mark.parametrize("method", CALLS)
 def test_single_state_matches_numpy(fast, method, rng):
     call = CALLS[method]
+    from oracles.models import moves_mass  # here: subprocesses import this module alone
+
+    if method == "forward_dynamics" and not moves_mass(fast.robot):
+        args = states(fast.robot, rng)
+        for robot in (fast.robot, fast):  # B singular: both refuse
+            with pytest.raises(DhdynError, match="not positive definite"):
+                call(robot, *args)
+        return
     for _ in range(3):
         args = states(fast.robot, rng)
         expected = call(fast.robot, *args)
@@ -85,6 +94,13 @@ def test_single_state_matches_numpy(fast, method, rng):
 def test_batch_matches_numpy(fast, method, rng):
     call = CALLS[method]
     args = states(fast.robot, rng, N_BATCH)
+    from oracles.models import moves_mass  # here: subprocesses import this module alone
+
+    if method == "forward_dynamics" and not moves_mass(fast.robot):
+        for robot in (fast.robot, fast):
+            with pytest.raises(DhdynError, match="not positive definite"):
+                call(robot, *args)
+        return
     expected = call(fast.robot, *args)
     actual = call(fast, *args)
     assert actual.shape == expected.shape

@@ -52,9 +52,14 @@ RUNNER = textwrap.dedent(
     out = {}
     for name, args in calls.items():
         f = getattr(module, name)
-        out[name] = f(*args, params=params).reshape(n, -1)
-        out[name + "_single"] = np.array([f(*(a[k] for a in args), params=params)
-                                          for k in range(n)]).reshape(n, -1)
+        try:
+            out[name] = f(*args, params=params).reshape(n, -1)
+            out[name + "_single"] = np.array([f(*(a[k] for a in args), params=params)
+                                              for k in range(n)]).reshape(n, -1)
+        except ValueError:  # a singular mass matrix (a coordinate that moves no mass)
+            if name != "forward_dynamics":
+                raise
+            out["forward_dynamics_refused"] = np.array(1)
     np.savez("out.npz", **out)
     """
 )
@@ -94,9 +99,11 @@ def test_module_matches_numpy(name, tmp_path):
     robot = dhdyn.load(name)
     states = random_states(robot, seed=21)
     got = run_module(tmp_path, name, python_backend.render(collected(name)), states)
-    for key, value in reference(robot, *states).items():
+    expected = reference(robot, *states)
+    for key, value in expected.items():
         np.testing.assert_allclose(got[key], value, rtol=RTOL, atol=ATOL, err_msg=key)
         np.testing.assert_allclose(got[key + "_single"], got[key], rtol=1e-14, atol=1e-14)
+    assert ("forward_dynamics" in expected) != ("forward_dynamics_refused" in got)
 
 
 def test_parameters_change_the_results(tmp_path):

@@ -203,3 +203,13 @@ def with_random_drives(data: dict, rng: np.random.Generator, transmission: bool 
     out["drives"] = drives
     out["springs"] = {coords[0]: {"stiffness": float(rng.uniform(0.5, 3.0)), "rest": 0.2}}
     return out
+
+
+def moves_mass(robot, seed: int = 5) -> bool:
+    """Whether every coordinate moves inertia, so B(q) is positive definite (at a random
+    state): not so for the kinematics-only arms (kuka-lwr4, kuka-kr5, massless), the IRB 140
+    (no published wrist data) and the UR5 (point masses: its last joint turns none). Their
+    forward dynamics is undefined, a DhdynError (or the generated code's error code)."""
+    rng = np.random.default_rng(seed)
+    B = robot.mass_matrix(rng.uniform(-1, 1, robot.dof))
+    return bool(np.linalg.eigvalsh(B).min() > 1e-12 * max(1.0, np.abs(B).max()))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracles.models import moves_mass
 
 import dhdyn
 from dhdyn.errors import CompilerError, SimulationError
@@ -27,6 +28,8 @@ def robot():
 
 def test_fused_forward_dynamics_matches_the_robot(shipped_robot, rng):
     # one batched pass (B columns + bias, gravity as a base acceleration) against B^-1 (tau - b)
+    if not moves_mass(shipped_robot):
+        pytest.skip("a coordinate moves no mass: B is singular, no forward dynamics")
     fd = NumpyForwardDynamics(shipped_robot)
     for _ in range(3):
         q, qd, tau = rng.uniform(-0.5, 0.5, size=(3, shipped_robot.dof))
