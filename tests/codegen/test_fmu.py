@@ -255,3 +255,29 @@ def test_singular_mass_matrix_is_an_fmi_error(tmp_path):
     with pytest.raises(fmpy.fmi1.FMICallException, match="fmi2DoStep failed"):
         fmpy.simulate_fmu(str(path), stop_time=0.1, logger=logger)
     assert "the mass matrix is singular at this state" in messages
+
+
+def test_model_description_carries_si_units(tmp_path):
+    """Each variable's unit follows its coordinate's kind; the units are defined in SI base
+    units (read back with FMPy's own parser)."""
+    from fmpy import read_model_description
+
+    from dhdyn.codegen.fmu import export_fmu
+
+    path = tmp_path / "polar.fmu"
+    export_fmu(dhdyn.load("polar"), path, binary="none")
+    md = read_model_description(str(path), validate=True)
+    unit = {v.name: v.unit for v in md.modelVariables}
+    assert (unit["q_theta1"], unit["qd_theta1"], unit["der(qd_theta1)"]) == (
+        "rad",
+        "rad/s",
+        "rad/s2",
+    )
+    assert (unit["q_d2"], unit["qd_d2"], unit["der(qd_d2)"]) == ("m", "m/s", "m/s2")
+    assert (unit["tau_theta1"], unit["tau_d2"]) == ("N.m", "N")
+    assert unit["gravity_y"] == "m/s2" and unit["max_step"] == "s"
+    base = {u.name: u.baseUnit for u in md.unitDefinitions}
+    torque = base["N.m"]
+    assert (torque.kg, torque.m, torque.s, torque.rad) == (1, 2, -2, 0)
+    assert (base["rad/s"].rad, base["rad/s"].s) == (1, -1)
+    assert set(base) == {u for u in unit.values() if u}

@@ -224,6 +224,20 @@ class RobotModel:
         return tuple(out)
 
     @cached_property
+    def coordinate_kinds(self) -> tuple[str, ...]:
+        """``"prismatic"`` for a coordinate that drives a prismatic row, else ``"revolute"``
+        (which says its units: m, m/s, N or rad, rad/s, N m)."""
+        J = self.coupling.J
+        return tuple(
+            "prismatic"
+            if any(
+                J[i, k] != 0 and j.type is JointType.PRISMATIC for i, j in enumerate(self.joints)
+            )
+            else "revolute"
+            for k in range(self.dof)
+        )
+
+    @cached_property
     def coupling(self) -> Coupling:
         return Coupling.from_model(self)
 

@@ -44,6 +44,21 @@ from dhdyn.text import c_comment, c_string, xml_comment, xml_text
 TEMPLATE = Path(__file__).with_name("templates") / "fmu.c"
 HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 DEFAULT_MAX_STEP = 1e-3
+UNITS = {  # FMI 2.0 unit name -> exponents of the SI base units (fmi2Unit's BaseUnit)
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "s": {"s": 1},
+}
+_COORDINATE_UNITS = {  # position, rate, acceleration, effort
+    "revolute": ("rad", "rad/s", "rad/s2", "N.m"),
+    "prismatic": ("m", "m/s", "m/s2", "N"),
+}
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # no timestamps in the archive
 
 
@@ -59,6 +74,7 @@ class Variable:
     start: float | None
     description: str
     derivative: int | None = None  # 1-based index of the state it is the derivative of
+    unit: str | None = None  # a name of UNITS
 
 
 @dataclass(frozen=True)
@@ -95,39 +111,48 @@ def fmi2_headers() -> dict[str, str]:
 def model_variables(robot: Robot, max_step: float = DEFAULT_MAX_STEP) -> tuple[Variable, ...]:
     """The FMU's variables in value-reference order (see the module docstring)."""
     dof = robot.dof
+    units = [_COORDINATE_UNITS[k] for k in robot.model.coordinate_kinds]
     out = []
     for i, c in enumerate(robot.coordinates):
-        out.append(Variable(f"q_{c}", i, "output", "continuous", "exact", 0.0, f"coordinate {c}"))
+        out.append(
+            Variable(
+                f"q_{c}", i, "output", "continuous", "exact", 0.0, f"coordinate {c}",
+                unit=units[i][0],
+            )
+        )  # fmt: skip
     for i, c in enumerate(robot.coordinates):
         out.append(
-            Variable(f"qd_{c}", dof + i, "output", "continuous", "exact", 0.0, f"rate of {c}")
-        )
+            Variable(
+                f"qd_{c}", dof + i, "output", "continuous", "exact", 0.0, f"rate of {c}",
+                unit=units[i][1],
+            )
+        )  # fmt: skip
     for i, c in enumerate(robot.coordinates):
         out.append(
             Variable(
                 f"der(q_{c})", 2 * dof + i, "local", "continuous", "calculated", None,
-                f"d/dt q_{c}", derivative=i + 1,
+                f"d/dt q_{c}", derivative=i + 1, unit=units[i][1],
             )
         )  # fmt: skip
     for i, c in enumerate(robot.coordinates):
         out.append(
             Variable(
                 f"der(qd_{c})", 3 * dof + i, "local", "continuous", "calculated", None,
-                f"acceleration of {c}", derivative=dof + i + 1,
+                f"acceleration of {c}", derivative=dof + i + 1, unit=units[i][2],
             )
         )  # fmt: skip
     for i, c in enumerate(robot.coordinates):
         out.append(
             Variable(
                 f"tau_{c}", 4 * dof + i, "input", "continuous", None, 0.0,
-                f"generalized force on {c}",
+                f"generalized force on {c}", unit=units[i][3],
             )
         )  # fmt: skip
     vr = 5 * dof
     out.append(
         Variable(
             "max_step", vr, "parameter", "fixed", "exact", float(max_step),
-            "longest internal Runge-Kutta step of co-simulation (s)",
+            "longest internal Runge-Kutta step of co-simulation (s)", unit="s",
         )
     )  # fmt: skip
     for name, value in robot.constants.items():
@@ -138,7 +163,7 @@ def model_variables(robot: Robot, max_step: float = DEFAULT_MAX_STEP) -> tuple[V
         out.append(
             Variable(
                 f"gravity_{axis}", vr, "parameter", "fixed", "exact", float(value),
-                f"gravity along {axis} of frame 0 (m/s^2)",
+                f"gravity along {axis} of frame 0 (m/s^2)", unit="m/s2",
             )
         )  # fmt: skip
     names = [v.name for v in out]
@@ -159,7 +184,7 @@ def _xml_variable(v: Variable) -> str:
     if v.initial:
         attrs += f' initial="{v.initial}"'
     attrs += f" description={_attr(v.description)}"
-    real = []
+    real = [f'unit="{v.unit}"'] if v.unit else []
     if v.start is not None:
         real.append(f'start="{v.start!r}"')
     if v.derivative is not None:
@@ -185,6 +210,13 @@ def model_description(
         return "".join(f'\n      <Unknown index="{k}"/>' for k in indices)
 
     body = "\n".join(_xml_variable(v) for v in variables)
+    used = sorted({v.unit for v in variables if v.unit})
+    unit_defs = "".join(
+        f'\n    <Unit name="{u}"><BaseUnit '
+        + " ".join(f'{b}="{e}"' for b, e in UNITS[u].items())
+        + "/></Unit>"
+        for u in used
+    )
     comment_name = xml_comment(robot.name)
     return f"""<?xml version="1.0" encoding="UTF-8"?>
 <!-- Made by dhdyn {__version__} (dhdyn/codegen/fmu) from model "{comment_name}"; do not edit. -->
@@ -203,6 +235,8 @@ def model_description(
     modelIdentifier="{identifier}"
     canHandleVariableCommunicationStepSize="true"
     canNotUseMemoryManagementFunctions="true">{source_files}</CoSimulation>
+  <UnitDefinitions>{unit_defs}
+  </UnitDefinitions>
   <DefaultExperiment startTime="0.0" stopTime="1.0" stepSize="{DEFAULT_MAX_STEP!r}"/>
   <ModelVariables>
 {body}
