@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
+from dhdyn.errors import one_line
 from dhdyn.tables import text_table
 from dhdyn.text import escape_unicode, file_component
 
@@ -102,9 +103,13 @@ def table(
 
 @contextmanager
 def progress(message: str, stream=None):
-    """Print ``message ...`` then ``done (1.2 s)`` on stderr around a long step."""
+    """Print ``message ...`` then ``done (1.2 s)`` on stderr around a long step.
+
+    The message often holds a model name from a robot file: line breaks and control
+    characters (a terminal escape) are shown escaped, so the line stays one line.
+    """
     stream = stream or sys.stderr
-    print(f"  {message} ...", end="", file=stream, flush=True)
+    print(f"  {one_line(message)} ...", end="", file=stream, flush=True)
     t0 = time.perf_counter()
     try:
         yield
