@@ -52,6 +52,8 @@ def random_chain_toml(n: int, seed: int = 0) -> str:
             f"inertia = [{values}]",
             "",
         ]
+    for coord in coords:  # limits make the URDF export revolute (not continuous) joints
+        lines += [f"[limits.{coord}]", "position = [-3.1, 3.1]", ""]
     return "\n".join(lines)
 
 

@@ -1,0 +1,213 @@
+"""How the symbolic model, code generation and compiled code scale with the joints.
+
+    python benchmarks/scaling.py [--joints 3 6 12 24 48] [--budget 600] [--out benchmarks/]
+
+For seeded random-geometry chains (:mod:`chains`: nothing folds) of each size, in one process:
+the time of the complete symbolic model (``robot.symbolic(constants="numeric")``: tau, B, C,
+phi, g), of C code generation (``dhdyn.codegen.generate(robot, "c", constants="numeric")``)
+and of the first ``dhdyn.compile`` (generation and C build, empty cache); the operation counts
+of the generated tau, B, C and forward dynamics (B, the bias and the Cholesky solve of the C
+template); the compiled single-state inverse dynamics and mass matrix against Pinocchio's
+``rnea`` and ``crba`` on the chain's URDF export (checked to agree first). Then batches: the
+compiled inverse dynamics per state against ``pin.rneaInParallel`` (2 threads) for puma560 and
+panda. A size whose earlier steps passed ``--budget`` seconds is skipped and says so.
+
+Writes ``SCALING.md`` into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+import timeit
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from chains import random_chain  # noqa: E402
+
+import dhdyn  # noqa: E402
+from dhdyn.codegen import common, generate  # noqa: E402
+from dhdyn.urdf import urdf_from_robot  # noqa: E402
+
+CHECK_RTOL = 1e-9
+
+
+def cholesky_ops(n: int) -> int:
+    """Adds, mults, divs and square roots of the C template's Cholesky and two solves."""
+    ops = 0
+    for j in range(n):
+        ops += 2 * j + 1  # d -= L L over k < j; sqrt
+        ops += (n - j - 1) * (2 * j + 1)  # s -= ... over k < j; / d
+    ops += 2 * (n * n) + n  # tau - bias, two triangular solves
+    return ops
+
+
+def per_call(fn, repeats: int = 5, target_s: float = 0.2) -> float:
+    """Median seconds per call over ``repeats`` timings of about ``target_s`` each."""
+    number = 1
+    while timeit.timeit(fn, number=number) < target_s / 10:
+        number *= 4
+    return statistics.median(timeit.timeit(fn, number=number) / number for _ in range(repeats))
+
+
+def pinocchio_model(robot, folder: Path):
+    import pinocchio as pin
+
+    doc = urdf_from_robot(robot)
+    path = folder / f"{robot.name}.urdf"
+    doc.write(str(path))
+    model = pin.buildModelFromUrdf(str(path))
+    model.gravity.linear = np.asarray(robot.gravity)
+    return pin, model, model.createData()
+
+
+def chain_row(n: int, folder: Path) -> dict:
+    row = {"n": n}
+    robot = random_chain(n, seed=n, folder=folder)
+    t0 = time.perf_counter()
+    robot.symbolic(constants="numeric")
+    row["symbolic_s"] = time.perf_counter() - t0
+    common._CACHE.clear()
+    t0 = time.perf_counter()
+    generate(robot, "c", constants="numeric")
+    row["codegen_s"] = time.perf_counter() - t0
+    cmodel = common.collect(robot, constants="numeric")
+    counts = {k: f.count.total for k, f in cmodel.functions.items()}
+    row["ops"] = {
+        "tau": counts["inverse_dynamics"],
+        "B": counts["mass_matrix"],
+        "C": counts["coriolis_matrix"],
+        "FD": counts["mass_matrix"] + counts["inverse_dynamics"] + cholesky_ops(n),
+    }
+    common._CACHE.clear()
+    t0 = time.perf_counter()
+    fast = dhdyn.compile(robot, cache=folder / "cache")
+    row["compile_s"] = time.perf_counter() - t0
+    pin, model, data = pinocchio_model(robot, folder)
+    rng = np.random.default_rng(n)
+    q, qd, qdd = (rng.uniform(-1, 1, n) for _ in range(3))
+    tau_pin = pin.rnea(model, data, q, qd, qdd)
+    M_pin = pin.crba(model, data, q)
+    M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
+    np.testing.assert_allclose(
+        fast.inverse_dynamics(q, qd, qdd), tau_pin, rtol=CHECK_RTOL, atol=1e-9
+    )
+    np.testing.assert_allclose(fast.mass_matrix(q), M_pin, rtol=CHECK_RTOL, atol=1e-9)
+    row["id_us"] = 1e6 * per_call(lambda: fast.inverse_dynamics(q, qd, qdd))
+    row["rnea_us"] = 1e6 * per_call(lambda: pin.rnea(model, data, q, qd, qdd))
+    row["M_us"] = 1e6 * per_call(lambda: fast.mass_matrix(q))
+    row["crba_us"] = 1e6 * per_call(lambda: pin.crba(model, data, q))
+    return row
+
+
+def batch_row(name: str, folder: Path, n_states: int = 10_000, threads: int = 2) -> dict:
+    robot = dhdyn.load(name)
+    fast = dhdyn.compile(robot, cache=folder / "cache")
+    pin, model, _ = pinocchio_model(robot, folder)
+    rng = np.random.default_rng(1)
+    Q, QD, QDD = (rng.uniform(-1, 1, (n_states, robot.dof)) for _ in range(3))
+    pool = pin.ModelPool(model, threads)
+    QT, QDT, QDDT = (np.asfortranarray(a.T) for a in (Q, QD, QDD))
+    ref = pin.rneaInParallel(threads, pool, QT, QDT, QDDT).T
+    np.testing.assert_allclose(fast.inverse_dynamics(Q, QD, QDD), ref, rtol=1e-8, atol=1e-8)
+    ours = per_call(lambda: fast.inverse_dynamics(Q, QD, QDD)) / n_states
+    theirs = per_call(lambda: pin.rneaInParallel(threads, pool, QT, QDT, QDDT)) / n_states
+    return {"name": name, "ours_us": 1e6 * ours, "pin_us": 1e6 * theirs, "threads": threads}
+
+
+def linearity(rows) -> str:
+    """tau operations per joint, relative to the smallest chain's."""
+    base = rows[0]["ops"]["tau"] / rows[0]["n"]
+    return ", ".join(f"{r['n']}: {r['ops']['tau'] / r['n'] / base:.2f}x" for r in rows)
+
+
+def report(rows, skipped, batches, machine: str) -> str:
+    lines = [
+        "# dhdyn scaling with the joints",
+        "",
+        "Generated by `python benchmarks/scaling.py`. Do not edit; rerun it.",
+        "",
+        f"- machine: {machine}; times from one run (medians of 5 for per-call times)",
+        "- chains: `benchmarks/chains.py`, random geometry and inertia, seed = joints, "
+        "numeric constants",
+        "- symbolic: `robot.symbolic(constants='numeric')` (tau, B, C, phi, g); codegen: "
+        "`generate(robot, 'c', constants='numeric')`; compile: the first `dhdyn.compile` "
+        "(generation + C build, empty cache)",
+        "- FD operations: B + bias (the ID function) + the Cholesky factorisation and solves "
+        "of the generated C",
+        "",
+        "| joints | symbolic s | codegen s | first compile s | tau ops | B ops | C ops | FD ops "
+        "| ID us (vs pin.rnea) | M us (vs pin.crba) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        o = r["ops"]
+        lines.append(
+            f"| {r['n']} | {r['symbolic_s']:.1f} | {r['codegen_s']:.1f} | {r['compile_s']:.1f} "
+            f"| {o['tau']} | {o['B']} | {o['C']} | {o['FD']} "
+            f"| {r['id_us']:.2f} ({r['rnea_us']:.2f}, {r['id_us'] / r['rnea_us']:.2f}x) "
+            f"| {r['M_us']:.2f} ({r['crba_us']:.2f}, {r['M_us'] / r['crba_us']:.2f}x) |"
+        )
+    for n, why in skipped:
+        lines.append(f"| {n} | {why} | | | | | | | | |")
+    if rows:
+        lines += ["", f"tau operations per joint relative to {rows[0]['n']} joints: "
+                  f"{linearity(rows)}."]  # fmt: skip
+    if batches:
+        lines += [
+            "",
+            "## Batches of 10000 states, per state",
+            "",
+            "| robot | compiled ID | pin.rneaInParallel | speed-up |",
+            "|---|---|---|---|",
+        ]
+        for b in batches:
+            lines.append(
+                f"| {b['name']} | {b['ours_us']:.3f} us | {b['pin_us']:.3f} us "
+                f"({b['threads']} threads) | {b['pin_us'] / b['ours_us']:.2f}x |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--joints", type=int, nargs="+", default=[3, 6, 12, 24, 48])
+    parser.add_argument("--budget", type=float, default=600.0)
+    parser.add_argument("--batches", nargs="*", default=["puma560", "panda"])
+    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent)
+    args = parser.parse_args(argv)
+    warnings.simplefilter("ignore")
+    rows, skipped, batches = [], [], []
+    with tempfile.TemporaryDirectory(prefix="dhdyn-scaling-") as tmp:
+        folder = Path(tmp)
+        for b in args.batches:
+            batches.append(batch_row(b, folder))
+            print(batches[-1], flush=True)
+        for n in args.joints:
+            if (
+                rows
+                and sum(rows[-1][k] for k in ("symbolic_s", "codegen_s", "compile_s"))
+                * ((n / rows[-1]["n"]) ** 2)
+                > args.budget
+            ):
+                skipped.append((n, f"skipped: the estimate exceeds --budget {args.budget:.0f} s"))
+                continue
+            rows.append(chain_row(n, folder))
+            print(rows[-1], flush=True)
+    machine = f"{os.cpu_count()} cores, {os.uname().sysname} {os.uname().release}"
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "SCALING.md").write_text(report(rows, skipped, batches, machine))
+    print((args.out / "SCALING.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
