@@ -35,6 +35,10 @@ class SymbolicDynamics:
     With drives (``[drives]``, ``[transmission]``, ``[springs]``), B includes the reflected
     rotor inertia, g the springs, and ``friction`` holds A^-T (Fv md + Fc sign(md) + Fo).
 
+    tau, B, C, phi, g and tau_joint are expanded from the straight-line programs of
+    :mod:`dhdyn.dynamics.straightline` on first use (``timings`` holds the time of each
+    program; the trees of a long chain take much longer than the program).
+
     Attributes
     ----------
     q, qd, qdd : sympy.Matrix, shape (dof, 1)
@@ -78,6 +82,14 @@ class SymbolicDynamics:
 
         return symbolic_regressor(self.model, self.constants_mode, self.gravity_mode)[0]
 
+    def __getattribute__(self, name):
+        # tau, B, C, phi, g, tau_joint are expanded from their programs on first use
+        value = object.__getattribute__(self, name)
+        if type(value) is Expansion:
+            value = value.matrix()
+            object.__setattr__(self, name, value)
+        return value
+
     def __repr__(self) -> str:
         from dhdyn.dynamics.summary import short_repr
 
@@ -103,6 +115,29 @@ class SymbolicDynamics:
     def subs_constants(self) -> dict:
         """Substitution dict from the constants to the model's values."""
         return dict(self.model.constant_values)
+
+
+class Expansion:
+    """A matrix of :class:`SymbolicDynamics` not expanded yet: the outputs of a straight-line
+    program (:mod:`dhdyn.dynamics.straightline`), turned into expression trees on first use
+    (at 12 joints the trees of C take minutes; the program seconds)."""
+
+    __slots__ = ("program", "outputs", "shape", "substitute")
+
+    def __init__(self, program, outputs, shape, substitute: bool):
+        self.program, self.outputs, self.shape, self.substitute = (
+            program,
+            outputs,
+            shape,
+            substitute,
+        )
+
+    def matrix(self) -> sp.Matrix:
+        from sympy.core.parameters import distribute
+
+        with distribute(not self.substitute):
+            entries = self.program.expand(self.outputs)
+        return sp.Matrix(*self.shape, entries)
 
 
 def rate_symbols(model: RobotModel):
@@ -233,14 +268,11 @@ def symbolic_dynamics(
     -------
     SymbolicDynamics
     """
-    import time
 
     if constants not in CONSTANT_MODES:
         raise ValueError(f"constants must be one of {CONSTANT_MODES}, not {constants!r}")
     if gravity not in ("numeric", "symbolic"):
         raise ValueError(f"gravity must be 'numeric' or 'symbolic', not {gravity!r}")
-    from sympy.core.parameters import distribute
-
     from dhdyn.dynamics.straightline import programs
 
     substitute = constants == "numeric"
@@ -269,14 +301,12 @@ def symbolic_dynamics(
         ("phi", "velocity_torques"),
         ("g", "gravity_torques"),
     ):
-        t0 = time.perf_counter()
         program, outputs = derived[name]
-        with distribute(not substitute):
-            entries = program.expand(outputs)
-            if key == "tau":
-                tau_joint = sp.Matrix(program.expand(program.tau_joint))
-        out[key] = sp.Matrix(dof, dof, entries) if key in ("B", "C") else sp.Matrix(entries)
-        timings[key] = program.seconds + time.perf_counter() - t0
+        shape = (dof, dof) if key in ("B", "C") else (dof, 1)
+        out[key] = Expansion(program, outputs, shape, substitute)
+        timings[key] = program.seconds
+    program = derived["inverse_dynamics"][0]
+    tau_joint = Expansion(program, program.tau_joint, (model.n_joints, 1), substitute)
     tau, B, C, phi, g = out["tau"], out["B"], out["C"], out["phi"], out["g"]
     friction = sp.zeros(dof, 1)
     drives = symbolic_drive_terms(model, model.q, qd, qdd, substitute)
