@@ -268,7 +268,7 @@ VALUES = {"q1": sp.Rational(3, 10), "q2": sp.Integer(-2), "l1": sp.Rational(1, 2
 VALUES.update(m1=sp.Integer(2), c0=sp.Integer(10) ** 300)
 
 
-@fuzz_settings(1200)
+@fuzz_settings(2000)
 @given(text=EXPRESSIONS)
 def test_expressions_parse_or_fail_clearly(text):
     with bounded():
@@ -759,7 +759,7 @@ def exported_urdf(memory_cap):
     return path.read_text(encoding="utf-8")
 
 
-@fuzz_settings(150)
+@fuzz_settings(200)
 @given(data=st.data())
 def test_urdf_import_loads_or_fails_clearly(exported_urdf, data):
     import re
