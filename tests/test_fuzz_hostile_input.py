@@ -1,8 +1,8 @@
 """Fuzz suite of issue 9: hostile robot files, expressions, names and report JSON.
 
 Robot files, reports and URDFs are untrusted input. Hypothesis drives them through load, show,
-check, derive, codegen (importing the Python it wrote), compile, export-urdf, export-fmu and the
-URDF import, and every case asserts that
+check, derive, codegen (importing the Python it wrote, building and loading the C), compile,
+export-urdf, export-fmu and the URDF import, and every case asserts that
 
 * no marker file is ever created: payloads aimed at each target language (a Python docstring
   or string, a C comment or string literal, a MATLAB comment, XML, Markdown, a shell) would
@@ -599,6 +599,27 @@ def _import_python(path: Path):
     return module
 
 
+def load_c_library(sources: list[Path], library: Path) -> None:
+    """Build the generated C as a shared library and load it: an injected constructor would run
+    (and a comment or string the text escaped would not compile)."""
+    import ctypes
+    import subprocess
+
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None or not sources:
+        return
+    with bounded(4 * CASE_S):
+        build = subprocess.run(
+            [compiler, "-std=c99", "-shared", "-fPIC", "-O0", "-o", str(library)]
+            + [str(p) for p in sources]
+            + ["-lm"],
+            capture_output=True,
+            text=True,
+        )
+        assert build.returncode == 0, build.stderr[-2000:]
+        ctypes.CDLL(str(library))
+
+
 def pipeline(names: dict, build: bool) -> str:
     """Every command on one robot file; raises on anything the issue rules out."""
     case = Path(tempfile.mkdtemp(dir=WORK))
@@ -651,6 +672,8 @@ def pipeline(names: dict, build: bool) -> str:
                     tau = module.inverse_dynamics([0.1], [0.2], [0.3])
                     want = robot.inverse_dynamics([0.1], [0.2], [0.3])
                     assert np.allclose(tau, want, atol=1e-9), (tau, want)
+        if argv[0] == "codegen" and argv[3] == "c":
+            load_c_library(sorted((out / "c").glob("*.c")), case / "libgen.so")
         if argv[0] == "derive" and "-o" in argv:
             with bounded():
                 loaded = load_json(out / "derive" / "model.json")
