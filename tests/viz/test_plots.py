@@ -97,3 +97,36 @@ def test_interactive_page(run, robot, tmp_path):
     first = data["frames"][0]["pieces"][0][0]  # the first link: frame 0 to frame 1
     np.testing.assert_allclose(first, robot.frames(run.q[0])[:2, :3, 3], atol=1e-6)
     np.testing.assert_allclose(data["tip"], run.tool[:, :3, 3], atol=1e-6)
+
+
+def test_gif_has_the_requested_frames_and_none_is_blank(run, robot, tmp_path):
+    path = animate_run(run, robot, tmp_path / "arm.gif", frames=7, fps=10, dpi=50)
+    with Image.open(path) as im:
+        assert im.n_frames == 7 and im.info["loop"] == 0 and im.info["duration"] == 100
+        frames = []
+        for k in range(im.n_frames):
+            im.seek(k)
+            frames.append(np.asarray(im.convert("L"), dtype=float))
+    for frame in frames:
+        assert frame.var() > 100.0  # grey levels squared: axes, arm and text, not one colour
+    # the background is drawn once and each frame redrawn over it: consecutive frames differ
+    # only where the arm, the tip path and the title are, not everywhere
+    changed = np.mean(np.abs(frames[0] - frames[-1]) > 0)
+    assert 0 < changed < 0.2
+
+
+def test_a_plot_whose_labels_do_not_fit_the_margins_is_laid_out_again(run, robot, tmp_path):
+    from dhdyn.viz.plots import _finish, _stack
+
+    fig, axes = _stack(run)
+    for ax in axes:
+        ax.plot([0.0, 1.0], [123456.125, 123456.5])  # long tick labels: 123456.125
+        ax.ticklabel_format(useOffset=False, style="plain")
+        ax.set_ylabel("a long label of a quantity (unit)")
+    _finish(fig, axes, tmp_path / "long.png")
+    renderer = fig.canvas.get_renderer()
+    for ax in axes:
+        ext = ax.yaxis.label.get_window_extent(renderer)
+        assert ext.x0 >= 0  # the layout was redone: the label is in the picture
+    with Image.open(tmp_path / "long.png") as im:
+        assert im.size == (800, round(100 * (1.2 + 1.9 * run.dof))) and im.mode == "RGB"

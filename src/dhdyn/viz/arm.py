@@ -4,16 +4,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from dhdyn.kinematics.forward import joint_axes_in_base  # noqa: E402
-from dhdyn.ops import NUMPY  # noqa: E402
-from dhdyn.text import plot_text  # noqa: E402
+from dhdyn.kinematics.forward import joint_axes_in_base
+from dhdyn.ops import NUMPY
+from dhdyn.text import plot_text
 
 LINK_COLOR = "#37474f"
 REVOLUTE_COLOR = "#1e88e5"
@@ -21,6 +16,20 @@ PRISMATIC_COLOR = "#8e24aa"
 RCM_COLOR = "#e53935"
 SHAFT_COLOR = "#fb8c00"
 FRAME_COLORS = ("#d62728", "#2ca02c", "#1f77b4")  # x, y, z
+
+
+def new_figure(**kwargs):
+    """A matplotlib ``Figure`` on its own Agg canvas (``kwargs`` go to ``Figure``).
+
+    No pyplot: nothing global is registered (so nothing to close) and the user's backend is
+    left alone; matplotlib is imported on the first picture, not with dhdyn.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(**kwargs)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 @dataclass
@@ -183,7 +192,7 @@ def plot_arm(robot, q, path) -> None:
     path : str or path
     """
     g = arm_geometry(robot, q)
-    fig = plt.figure(figsize=(7, 6.5), dpi=110)
+    fig = new_figure(figsize=(7, 6.5), dpi=110)
     ax = fig.add_subplot(projection="3d")
     draw_arm(ax, g)
     set_equal_box(ax, _points(g))
@@ -192,4 +201,3 @@ def plot_arm(robot, q, path) -> None:
     ax.legend(loc="upper left", fontsize=8, framealpha=0.8)
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)

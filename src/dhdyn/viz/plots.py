@@ -1,21 +1,24 @@
-"""Plots of a simulated run (PNG): positions, rates, torques, tracking and RCM errors, energy."""
+"""Plots of a simulated run (PNG): positions, rates, torques, tracking and RCM errors, energy.
+
+Each plot is laid out with fixed margins (in inches, from the figure's size), drawn once on an
+Agg canvas and written from that canvas as an RGB PNG; only when a label would not fit (long
+tick labels) is the layout redone with ``tight_layout`` and drawn a second time. matplotlib is
+imported with the first plot, without pyplot.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from dhdyn.text import plot_text  # noqa: E402
+from dhdyn.text import plot_text
+from dhdyn.viz.arm import new_figure
 
 REFERENCE_STYLE = {"color": "black", "ls": "--", "lw": 1.2}
 LIMIT_STYLE = {"color": "#9e9e9e", "ls": ":", "lw": 1.2}
-DPI = 110
+DPI = 100
+MARGINS = {"left": 0.95, "right": 0.2, "top": 0.5, "bottom": 0.5, "gap": 0.3}  # inches
 
 
 def coordinate_kinds(robot) -> list[str]:
@@ -44,21 +47,64 @@ def _title(result, what: str) -> str:
     return f"{plot_text(result.model)}: {what}  (controller: {result.controller})"
 
 
+def _figure(rows: int, height: float, **kwargs):
+    """A figure 8 in wide with ``rows`` axes stacked in one column, sharing x."""
+    fig = new_figure(figsize=(8, height), dpi=DPI)
+    axes = fig.subplots(rows, 1, sharex=True, squeeze=False, **kwargs)[:, 0]
+    return fig, axes
+
+
 def _stack(result, height=1.9):
-    n = result.dof
-    fig, axes = plt.subplots(
-        n, 1, figsize=(8, 1.2 + height * n), dpi=DPI, sharex=True, squeeze=False
+    return _figure(result.dof, 1.2 + height * result.dof)
+
+
+def _fixed_layout(fig, rows: int) -> None:
+    w, h = fig.get_size_inches()
+    m = MARGINS
+    axes_h = (h - m["top"] - m["bottom"] - (rows - 1) * m["gap"]) / rows
+    fig.subplots_adjust(
+        left=m["left"] / w,
+        right=1 - m["right"] / w,
+        top=1 - m["top"] / h,
+        bottom=m["bottom"] / h,
+        hspace=m["gap"] / axes_h,
     )
-    return fig, axes[:, 0]
+
+
+def _overflows(fig, axes, renderer) -> bool:
+    """Whether a label, tick label or title of the drawn figure lies (partly) outside it."""
+    box = fig.bbox
+    texts = [fig._suptitle] if fig._suptitle is not None else []
+    for ax in axes:
+        texts += [ax.yaxis.label, ax.xaxis.label, ax.yaxis.offsetText, ax.title]
+        for axis in (ax.xaxis, ax.yaxis):
+            lo, hi = sorted(axis.get_view_interval())
+            ticks = axis.get_major_ticks(len(axis.get_majorticklocs()))
+            texts += [t.label1 for t in ticks if lo <= t.get_loc() <= hi]  # the drawn ones
+    for text in texts:
+        if not text.get_visible() or not text.get_text():
+            continue
+        ext = text.get_window_extent(renderer)
+        if ext.x0 < box.x0 or ext.y0 < box.y0 or ext.x1 > box.x1 or ext.y1 > box.y1:
+            return True
+    return False
 
 
 def _finish(fig, axes, path) -> Path:
+    """Grid, x label, layout; one draw; the canvas written as an RGB PNG."""
+    from PIL import Image
+
     axes[-1].set_xlabel("time t (s)")
     for ax in axes:
         ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _fixed_layout(fig, len(axes))
+    canvas = fig.canvas
+    canvas.draw()
+    if _overflows(fig, axes, canvas.get_renderer()):
+        fig.tight_layout()
+        canvas.draw()
+    rgb = np.asarray(canvas.buffer_rgba())[..., :3]
+    Image.fromarray(rgb).save(path, format="PNG", dpi=(DPI, DPI))
     return Path(path)
 
 
@@ -156,7 +202,7 @@ def plot_rcm_error(result, robot, path) -> Path:
     """Distance of the tool axis from the RCM point over time (log scale)."""
     if result.rcm_error is None:
         raise ValueError(f"{result.model} has no remote centre of motion, so no RCM error to plot")
-    fig, ax = plt.subplots(figsize=(8, 3.6), dpi=DPI)
+    fig, (ax,) = _figure(1, 3.6)
     floor = 1e-18  # exact zeros have no logarithm
     ax.semilogy(
         result.t,
@@ -176,9 +222,7 @@ def plot_rcm_error(result, robot, path) -> Path:
 def plot_energy(result, robot, path) -> Path:
     """Kinetic, potential and total energy with the work of tau (less the work against
     friction, for robots with drives), and the balance E - E0 - W (+ D)."""
-    fig, (ax, bx) = plt.subplots(
-        2, 1, figsize=(8, 6.2), dpi=DPI, sharex=True, gridspec_kw={"height_ratios": [2, 1]}
-    )
+    fig, (ax, bx) = _figure(2, 6.2, gridspec_kw={"height_ratios": [2, 1]})
     e0 = result.energy[0] if len(result.t) else 0.0
     ax.plot(result.t, result.kinetic, lw=1.6, label="kinetic T")
     ax.plot(result.t, result.potential, lw=1.6, label="potential U")
