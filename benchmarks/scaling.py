@@ -129,7 +129,107 @@ def linearity(rows) -> str:
     return ", ".join(f"{r['n']}: {r['ops']['tau'] / r['n'] / base:.2f}x" for r in rows)
 
 
-def report(rows, skipped, batches, machine: str) -> str:
+SYMPYBOTICS_PUMA_M = (407, 262)
+"""Multiplications and additions of SymPyBotics' PUMA 560 mass matrix (symbolic inertials)."""
+
+
+def puma_counts() -> dict:
+    """Operation totals of the generated puma560 functions, numeric and symbolic constants."""
+    from dhdyn.codegen import operation_counts
+
+    robot = dhdyn.load("puma560")
+    out = {}
+    for mode in ("numeric", "symbolic"):
+        counts = operation_counts(robot, constants=mode)
+        out[mode] = {k: (v["mults"] + v["divs"], v["adds"], v["total"]) for k, v in counts.items()}
+        mb, ab, tb = out[mode]["mass_matrix"]
+        mt, at, tt = out[mode]["inverse_dynamics"]
+        chol = cholesky_ops(6)
+        out[mode]["forward_dynamics"] = (None, None, tb + tt + chol)
+    return out
+
+
+def targets(rows, skipped, batches, puma) -> list[str]:
+    """Issue 14's targets, met or missed, from this run."""
+    lines = ["", "## Targets (issue 14)", ""]
+    by_n = {r["n"]: r for r in rows}
+
+    def met(ok):
+        return "met" if ok else "MISSED"
+
+    if 12 in by_n:
+        r = by_n[12]
+        total = r["symbolic_s"] + r["compile_s"]
+        lines.append(
+            f"- complete symbolic model + first compile, 12 joints, < 30 s: {total:.1f} s "
+            f"({r['symbolic_s']:.1f} + {r['compile_s']:.1f}): {met(total < 30)}"
+        )
+    if 48 in by_n:
+        r = by_n[48]
+        total = r["symbolic_s"] + r["compile_s"]
+        lines.append(f"- the same, 48 joints, < 300 s: {total:.0f} s: {met(total < 300)}")
+    else:
+        lines.append("- the same, 48 joints, < 300 s: not run (see the table): MISSED")
+    if len(rows) >= 2:
+        n = [r["n"] for r in rows]
+        ops = [r["ops"]["tau"] for r in rows]
+        slopes = [(ops[k + 1] - ops[k]) / (n[k + 1] - n[k]) for k in range(len(rows) - 1)]
+        per = [o / m for o, m in zip(ops, n, strict=True)]
+        lines.append(
+            "- tau operations linear in the joints: each added joint costs "
+            + ", ".join(f"{s:.0f}" for s in slopes)
+            + f" operations (between the sizes above); per joint {min(per):.0f} to "
+            f"{max(per):.0f} ({max(per) / min(per):.2f}x, the first links are cheaper: the "
+            f"base does not move): {met(max(slopes) / min(slopes) <= 1.2)} (affine)"
+        )
+    slow_id = [r["n"] for r in rows if r["id_us"] >= r["rnea_us"]]
+    slow_m = [r["n"] for r in rows if r["M_us"] >= r["crba_us"]]
+    lines.append(
+        f"- compiled ID faster than pin.rnea at every size: "
+        f"{met(not slow_id)}{' (not at ' + str(slow_id) + ')' if slow_id else ''}"
+    )
+    lines.append(
+        f"- compiled mass matrix faster than pin.crba at every size: "
+        f"{met(not slow_m)}{' (not at ' + str(slow_m) + ' joints)' if slow_m else ''}"
+    )
+    for b in batches:
+        ratio = b["pin_us"] / b["ours_us"]
+        lines.append(
+            f"- batched ID >= 5x faster per state than pin.rneaInParallel ({b['name']}): "
+            f"{ratio:.1f}x: {met(ratio >= 5)}"
+        )
+    if puma:
+        num, sym = puma["numeric"], puma["symbolic"]
+        lines.append(
+            f"- puma560 generated ID < 450 operations (numeric): {num['inverse_dynamics'][2]}: "
+            f"{met(num['inverse_dynamics'][2] < 450)}"
+        )
+        lines.append(
+            f"- puma560 generated ID < 700 operations (symbolic inertials): "
+            f"{sym['inverse_dynamics'][2]}: {met(sym['inverse_dynamics'][2] < 700)} (the "
+            "standard parameters are computed per call, not hoisted into the parameters)"
+        )
+        m, a = SYMPYBOTICS_PUMA_M
+        lines += [
+            "",
+            "| puma560 function | numeric mul / add / total | symbolic mul / add / total |",
+            "|---|---|---|",
+        ]
+        for key in ("inverse_dynamics", "mass_matrix", "coriolis_matrix", "forward_dynamics"):
+
+            def cell(v):
+                return f"{v[2]}" if v[0] is None else f"{v[0]} / {v[1]} / {v[2]}"
+
+            lines.append(f"| {key} | {cell(num[key])} | {cell(sym[key])} |")
+        lines.append(f"| SymPyBotics mass matrix (symbolic) | - | {m} / {a} / {m + a} |")
+        lines.append(
+            "\nforward_dynamics: B + the bias (ID at qdd = 0) + the Cholesky solve of the C "
+            "template (sqrt and divisions counted once each)."
+        )
+    return lines
+
+
+def report(rows, skipped, batches, machine: str, puma=None) -> str:
     lines = [
         "# dhdyn scaling with the joints",
         "",
@@ -174,6 +274,7 @@ def report(rows, skipped, batches, machine: str) -> str:
                 f"| {b['name']} | {b['ours_us']:.3f} us | {b['pin_us']:.3f} us "
                 f"({b['threads']} threads) | {b['pin_us'] / b['ours_us']:.2f}x |"
             )
+    lines += targets(rows, skipped, batches, puma)
     return "\n".join(lines) + "\n"
 
 
@@ -183,9 +284,27 @@ def main(argv=None) -> int:
     parser.add_argument("--budget", type=float, default=600.0)
     parser.add_argument("--batches", nargs="*", default=["puma560", "panda"])
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent)
+    parser.add_argument(
+        "--from-log", type=Path, help="re-render the table from the rows a run printed"
+    )
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
     rows, skipped, batches = [], [], []
+    machine = f"{os.cpu_count()} cores, {os.uname().sysname} {os.uname().release}"
+    if args.from_log is not None:
+        import ast
+
+        for line in args.from_log.read_text().splitlines():
+            if line.startswith("{"):
+                item = ast.literal_eval(line)
+                (batches if "name" in item else rows).append(item)
+            elif line.startswith("skipped "):
+                n, why = line[len("skipped ") :].split(": ", 1)
+                skipped.append((int(n), why))
+        text = report(rows, skipped, batches, machine, puma_counts())
+        (args.out / "SCALING.md").write_text(text)
+        print(text)
+        return 0
     with tempfile.TemporaryDirectory(prefix="dhdyn-scaling-") as tmp:
         folder = Path(tmp)
         for b in args.batches:
@@ -199,12 +318,12 @@ def main(argv=None) -> int:
                 > args.budget
             ):
                 skipped.append((n, f"skipped: the estimate exceeds --budget {args.budget:.0f} s"))
+                print(f"skipped {n}: {skipped[-1][1]}", flush=True)
                 continue
             rows.append(chain_row(n, folder))
             print(rows[-1], flush=True)
-    machine = f"{os.cpu_count()} cores, {os.uname().sysname} {os.uname().release}"
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "SCALING.md").write_text(report(rows, skipped, batches, machine))
+    (args.out / "SCALING.md").write_text(report(rows, skipped, batches, machine, puma_counts()))
     print((args.out / "SCALING.md").read_text())
     return 0
 
