@@ -296,7 +296,7 @@ def report(rows, skipped, batches, machine: str, puma=None) -> str:
         "Why the misses: building the programs is sympy object construction (about 0.3 ms per",
         "operation of the generated code), so C (O(n^2): 85k operations at 24 joints) dominates",
         "the derivation, and gcc -O2 needs minutes for one straight-line function of that size",
-        "(most of the first compile). The generated mass matrix (composite rigid body in DH frames,",
+        "(most of the first compile). The generated mass matrix (composite rigid body, DH frames,",
         "full 3x3 rotations) has more operations per joint pair than Pinocchio's spatial-algebra",
         "CRBA and, as straight-line code of 5-18k operations, runs out of the instruction cache",
         "past about 10 joints. The puma560 ID counts are those of the generic recursion with",
