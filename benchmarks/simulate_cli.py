@@ -18,6 +18,7 @@ import argparse
 import os
 import platform
 import re
+import resource
 import statistics
 import subprocess
 import sys
@@ -41,15 +42,18 @@ HEADING = "## dhdyn simulate end to end (SCARA)"
 def run_once(src: Path) -> dict[str, float]:
     env = dict(os.environ, PYTHONPATH=str(src), MPLBACKEND="Agg")
     with tempfile.TemporaryDirectory() as out:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         proc = subprocess.run(
             [sys.executable, *COMMAND, "-o", out], env=env, capture_output=True, text=True
         )
         wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
     text = proc.stdout + proc.stderr
     if proc.returncode != 0:
         raise SystemExit(f"dhdyn simulate failed with {src}:\n{text}")
-    times = {"end to end": wall}
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    times = {"end to end": wall, "end to end, CPU": cpu}
     for name, pattern in PHASES.items():
         m = pattern.search(text)
         times[name] = float(m.group(1)) if m else float("nan")
@@ -57,7 +61,7 @@ def run_once(src: Path) -> dict[str, float]:
 
 
 def section(rows: list[tuple[str, dict[str, float]]], repeats: int) -> str:
-    names = ["integrating", "plots", "animation", "end to end"]
+    names = ["integrating", "plots", "animation", "end to end", "end to end, CPU"]
     lines = [
         HEADING,
         "",
@@ -65,7 +69,8 @@ def section(rows: list[tuple[str, dict[str, float]]], repeats: int) -> str:
         f"{os.cpu_count()} cores (shared, loaded); medians of {repeats} runs per tree in "
         "alternation, seconds. The command: `dhdyn simulate tests/data/scara.toml --controller pd "
         "--reference sine --t-final 3` (5 PNG plots, 40-frame GIF, compiled backend from the "
-        "cache). Phases from the command's progress lines; end to end is the whole process.",
+        "cache). Phases from the command's progress lines (wall time); end to end is the whole "
+        "process (wall time, and the CPU time it used: the fairer figure on a loaded machine).",
         "",
         "| tree | " + " | ".join(names) + " |",
         "| --- | " + " | ".join("---:" for _ in names) + " |",
@@ -103,7 +108,8 @@ def main(argv=None) -> int:
     labels = args.label or [str(s) for s in args.src]
     if len(labels) != len(args.src):
         parser.error("--label takes one name per --src")
-    run_once(args.src[-1])  # build or find the compiled dynamics once
+    for src in args.src:
+        run_once(src)  # build or find the compiled dynamics once per tree
     samples = {label: [] for label in labels}
     for _ in range(args.repeats):
         for label, src in zip(labels, args.src, strict=True):

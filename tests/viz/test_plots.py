@@ -130,3 +130,16 @@ def test_a_plot_whose_labels_do_not_fit_the_margins_is_laid_out_again(run, robot
         assert ext.x0 >= 0  # the layout was redone: the label is in the picture
     with Image.open(tmp_path / "long.png") as im:
         assert im.size == (800, round(100 * (1.2 + 1.9 * run.dof))) and im.mode == "RGB"
+
+
+def test_plots_drawn_into_one_shared_figure_equal_plots_drawn_alone(run, robot, tmp_path):
+    """plot_run reuses one figure for the stacked plots: nothing of one may leak into the next
+    (lines, legends, limits, tick format, colours)."""
+    from dhdyn.viz import plots
+
+    together = plot_run(run, robot, tmp_path / "run")
+    for path in together:
+        alone = getattr(plots, f"plot_{path.stem}")(run, robot, tmp_path / path.name)
+        with Image.open(path) as a, Image.open(alone) as b:
+            assert a.size == b.size
+            assert np.array_equal(np.asarray(a), np.asarray(b)), path.name

@@ -8,6 +8,7 @@ imported with the first plot, without pyplot.
 
 from __future__ import annotations
 
+from contextvars import ContextVar
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,9 @@ REFERENCE_STYLE = {"color": "black", "ls": "--", "lw": 1.2}
 LIMIT_STYLE = {"color": "#9e9e9e", "ls": ":", "lw": 1.2}
 DPI = 100
 MARGINS = {"left": 0.95, "right": 0.2, "top": 0.5, "bottom": 0.5, "gap": 0.3}  # inches
+PNG_COMPRESSION = 1  # zlib level: flat colours compress well even so, and 3x faster than 6
+# while plot_run draws, the stacked plots share one figure: {dof: (figure, axes)}
+_SHARED_STACKS: ContextVar[dict | None] = ContextVar("shared_stacks", default=None)
 
 
 def coordinate_kinds(robot) -> list[str]:
@@ -55,7 +59,28 @@ def _figure(rows: int, height: float, **kwargs):
 
 
 def _stack(result, height=1.9):
-    return _figure(result.dof, 1.2 + height * result.dof)
+    """The figure of one axes per coordinate: new, or inside :func:`plot_run` the previous
+    plot's emptied (its axes and ticks are most of the cost of a plot)."""
+    shared = _SHARED_STACKS.get()
+    if shared is None:
+        return _figure(result.dof, 1.2 + height * result.dof)
+    if result.dof not in shared:
+        shared[result.dof] = _figure(result.dof, 1.2 + height * result.dof)
+        return shared[result.dof]
+    fig, axes = shared[result.dof]
+    from matplotlib.ticker import ScalarFormatter
+
+    for ax in axes:
+        for artist in [*ax.lines, *ax.texts]:
+            artist.remove()
+        if ax.get_legend() is not None:
+            ax.get_legend().remove()
+        ax.set_prop_cycle(None)
+        ax.yaxis.set_major_formatter(ScalarFormatter())
+        ax.relim()
+        ax.set_autoscale_on(True)
+        ax.set_ylabel("")
+    return fig, axes
 
 
 def _fixed_layout(fig, rows: int) -> None:
@@ -104,7 +129,7 @@ def _finish(fig, axes, path) -> Path:
         fig.tight_layout()
         canvas.draw()
     rgb = np.asarray(canvas.buffer_rgba())[..., :3]
-    Image.fromarray(rgb).save(path, format="PNG", dpi=(DPI, DPI))
+    Image.fromarray(rgb).save(path, format="PNG", dpi=(DPI, DPI), compress_level=PNG_COMPRESSION)
     return Path(path)
 
 
@@ -254,6 +279,14 @@ def plot_run(result, robot, directory) -> list[Path]:
     """Every plot that applies to the run, as PNGs in ``directory``; returns their paths."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
+    token = _SHARED_STACKS.set({})
+    try:
+        return _plot_run(result, robot, directory)
+    finally:
+        _SHARED_STACKS.reset(token)
+
+
+def _plot_run(result, robot, directory: Path) -> list[Path]:
     out = [
         plot_positions(result, robot, directory / "positions.png"),
         plot_velocities(result, robot, directory / "velocities.png"),
