@@ -8,7 +8,7 @@ means the model was compiled once before (in any process): plain robots then use
 build by themselves. Measured in one process, the peers in alternation, medians of the repeats;
 the toolbox's PUMA is ``rtb.models.DH.Puma560()`` as shipped (with its motors), whose ``rne``
 runs its C extension. The NumPy path (``DHDYN_BACKEND=numpy``, or no build yet) is shown too.
-Writes ``SINGLE_CALL.md`` into ``--out``.
+Writes the first section of ``SINGLE_CALL.md`` in ``--out`` (the others stay).
 """
 
 from __future__ import annotations
@@ -87,7 +87,13 @@ def main(argv=None) -> int:
         f"Target (no slower than rtb's rne from a warm process): {'met' if target else 'MISSED'}.",
     ]
     text = "\n".join(lines) + "\n"
-    Path(args.out, "SINGLE_CALL.md").write_text(text)
+    path = Path(args.out, "SINGLE_CALL.md")
+    kept = ""  # the sections other scripts write (simulate_cli.py's) stay
+    if path.exists():
+        old = path.read_text()
+        cut = old.find("\n## ")
+        kept = old[cut:] if cut >= 0 else ""
+    path.write_text(text + kept)
     print(text)
     return 0
 
