@@ -11,8 +11,10 @@ import re
 import shutil
 import subprocess
 import sys
+import tempfile
 import textwrap
 import threading
+import traceback
 from pathlib import Path
 
 import numpy as np
@@ -38,22 +40,61 @@ def robot_file(tmp_path: Path, text: str, stem: str = "model") -> dhdyn.Robot:
 
 
 # --- an unwritable cache -------------------------------------------------------------------
+NOBODY = 65534
+"""uid and gid of ``nobody``: root writes into read-only folders, so that case runs as nobody."""
+
+
 def _unwritable_cache(tmp_path: Path, how: str) -> Path:
     if how == "file in the way":
         (tmp_path / "taken").write_text("not a folder")
         return tmp_path / "taken" / "cache"
-    if os.geteuid() == 0:
-        pytest.skip("root writes into read-only folders")
-    folder = tmp_path / "read-only"
-    folder.mkdir(mode=0o500)
-    return folder / "cache"
+    # a folder nobody may write: world-readable, so that an unprivileged child can look
+    folder = Path(tempfile.mkdtemp(prefix="dhdyn-ro-"))
+    folder.chmod(0o755)
+    (folder / "read-only").mkdir(mode=0o555)
+    return folder / "read-only" / "cache"
+
+
+def _unprivileged(function) -> None:
+    """Run ``function()`` in a forked child without root's rights (as nobody) when we are root;
+    an exception there fails here with its traceback."""
+    if os.geteuid() != 0:
+        function()
+        return
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: never returns into pytest
+        os.close(read)
+        code, message = 0, b""
+        try:
+            os.setgid(NOBODY)
+            os.setuid(NOBODY)
+            function()
+        except BaseException:
+            code, message = 1, traceback.format_exc().encode()
+        os.write(write, message[:60_000])
+        os._exit(code)
+    os.close(write)
+    _, status = os.waitpid(pid, 0)
+    with os.fdopen(read, "rb") as f:
+        message = f.read().decode()
+    assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0, message
 
 
 @pytest.mark.parametrize("how", ["file in the way", "read-only folder"])
 def test_unwritable_cache_is_a_clear_error(tmp_path, how):
     cache = _unwritable_cache(tmp_path, how)
-    with pytest.raises(CompilerError, match=r"cannot be written .*set DHDYN_CACHE_DIR"):
-        dhdyn.compile(dhdyn.load("polar"), cache=cache)
+    robot = dhdyn.load("polar")
+
+    def attempt():
+        with pytest.raises(CompilerError, match=r"cannot be written .*set DHDYN_CACHE_DIR"):
+            dhdyn.compile(robot, cache=cache)
+
+    try:
+        _unprivileged(attempt)
+    finally:
+        if how != "file in the way":
+            shutil.rmtree(cache.parents[1], ignore_errors=True)
 
 
 def test_simulate_auto_falls_back_to_numpy_and_says_so(tmp_path, monkeypatch):
