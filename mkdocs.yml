@@ -12,7 +12,7 @@ nav:
   - Robot files: robot-files.md
   - Drives, friction, springs, payload: robot-file-drives.md
   - Real arms (dVRK, da Vinci Xi wrist): real-arms.md
-  - Base, tool and origin rows: any-arm.md
+  - "Any arm: base and tool, IK, URDF import": any-arm.md
   - Tutorials:
       - The da Vinci Xi derivation: tutorials/davinci.md
       - Your own arm: tutorials/own-arm.md

@@ -23,6 +23,7 @@ from dhdyn.errors import (
     RobotFileWarning,
     SimulationError,
 )
+from dhdyn.kinematics.ik import IKStatus
 from dhdyn.model.loader import shipped_models
 from dhdyn.robot import BaseMotion, Robot, load
 
@@ -66,6 +67,7 @@ __all__ = [
     "BaseMotion",
     "CompilerError",
     "DhdynError",
+    "IKStatus",
     "Robot",
     "RobotFileError",
     "RobotFileWarning",

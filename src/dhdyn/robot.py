@@ -336,7 +336,20 @@ class Robot:
         J = Jg @ Jc if Jc.ndim == 2 else np.einsum("nij,njk->nik", Jg, Jc)
         return np.broadcast_to(R, (n, 3, 3)), np.broadcast_to(p, (n, 3)), J
 
-    def inverse_kinematics(self, T, q0=None, **options):
+    def inverse_kinematics(
+        self,
+        T,
+        q0=None,
+        *,
+        position_only: bool | None = None,
+        method: str = "auto",
+        all_solutions: bool = False,
+        tol: float = 1e-10,
+        max_iter: int = 30,
+        restarts: int = 50,
+        seed: int = 0,
+        kinematics=None,
+    ):
         """Coordinates that place the tool at ``T``, and how that went.
 
         Parameters
@@ -354,9 +367,14 @@ class Robot:
         all_solutions : bool
             With a closed form: every branch, q of shape (branches, dof) or
             (N, branches, dof), a status per branch.
-        tol, max_iter, restarts, seed
-            Numeric solver: error norm (m and rad) to reach, iterations per start, random
-            restarts inside the limits, their seed.
+        tol : float
+            Error norm to reach (metres and radians).
+        max_iter : int
+            Iterations per start of the numeric solver.
+        restarts : int
+            Random restarts inside the limits per target.
+        seed : int
+            Seed of the restarts.
         kinematics : object, optional
             Whose ``forward_kinematics`` and ``jacobian`` the solver calls (e.g.
             ``dhdyn.compile(robot)``); default this robot's NumPy path.
@@ -375,7 +393,19 @@ class Robot:
         """
         from dhdyn.kinematics.ik import inverse_kinematics
 
-        return inverse_kinematics(self, T, q0, **options)
+        return inverse_kinematics(
+            self,
+            T,
+            q0,
+            position_only=position_only,
+            method=method,
+            all_solutions=all_solutions,
+            tol=tol,
+            max_iter=max_iter,
+            restarts=restarts,
+            seed=seed,
+            kinematics=kinematics,
+        )
 
     def manipulability(self, q, axes: str = "all"):
         """Yoshikawa's manipulability sqrt(det(J J^T)) of the tool Jacobian.

@@ -18,13 +18,17 @@ from codegen_support import (
     random_states,
     reference,
 )
+from oracles.models import moves_mass
 
 import dhdyn
 from dhdyn.codegen import matlab as matlab_backend
 
 GOLDEN = Path(__file__).parent / "golden" / "matlab"
 OCTAVE = shutil.which("octave")
-EXEC_MODELS = tuple(dhdyn.shipped_models())
+# Octave runs the Simulink block (forward dynamics) of each: the arms whose mass matrix is
+# singular (see oracles.models.moves_mass) have none, and their other functions are checked
+# through the same expressions by the C and Python tests.
+EXEC_MODELS = tuple(m for m in dhdyn.shipped_models() if moves_mass(dhdyn.load(m)))
 
 # (function, arguments) as the .m files take them; outputs are flattened row-major.
 CALLS = [
