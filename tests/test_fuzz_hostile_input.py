@@ -118,6 +118,7 @@ def memory_cap():
     if hard != resource.RLIM_INFINITY:
         cap = min(cap, hard)
     resource.setrlimit(resource.RLIMIT_AS, (cap, hard))
+    WORK.mkdir(parents=True, exist_ok=True)  # again: a full run has seen /tmp's copy vanish
     try:
         yield cap
     finally:

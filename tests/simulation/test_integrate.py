@@ -7,7 +7,7 @@ import pytest
 from oracles.models import moves_mass
 
 import dhdyn
-from dhdyn.errors import CompilerError, SimulationError
+from dhdyn.errors import CompilerError, DhdynError, SimulationError
 from dhdyn.simulation import ComputedTorque, GravityCompensation, PDGravity, Quintic, Sinusoid
 from dhdyn.simulation.integrate import NumpyForwardDynamics
 
@@ -28,9 +28,13 @@ def robot():
 
 def test_fused_forward_dynamics_matches_the_robot(shipped_robot, rng):
     # one batched pass (B columns + bias, gravity as a base acceleration) against B^-1 (tau - b)
-    if not moves_mass(shipped_robot):
-        pytest.skip("a coordinate moves no mass: B is singular, no forward dynamics")
     fd = NumpyForwardDynamics(shipped_robot)
+    if not moves_mass(shipped_robot):  # B singular: both refuse, with the same clear error
+        q, qd, tau = rng.uniform(-0.5, 0.5, size=(3, shipped_robot.dof))
+        for call in (fd, shipped_robot.forward_dynamics):
+            with pytest.raises(DhdynError, match="mass matrix is not positive definite"):
+                call(q, qd, tau)
+        return
     for _ in range(3):
         q, qd, tau = rng.uniform(-0.5, 0.5, size=(3, shipped_robot.dof))
         expected = shipped_robot.forward_dynamics(q, qd, tau)
