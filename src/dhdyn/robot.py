@@ -311,14 +311,18 @@ class Robot:
         if frame is None and tool is not None:
             offset = NUMPY.rotate(world[index][0], tool[1])
         cols = shift_jacobian_columns(cols, offset, base, NUMPY)
-        n = q.shape[0]
-        Jg = np.zeros((n, 6, self.model.n_joints))
+        out = self._coordinate_jacobian(q, cols)
+        return out if batched else out[0]
+
+    def _coordinate_jacobian(self, q: np.ndarray, cols) -> np.ndarray:
+        """The rows' twist columns [(v, w), ...] stacked and mapped to the coordinates by the
+        coupling Jacobian: shape (N, 6, dof)."""
+        Jg = np.zeros((q.shape[0], 6, self.model.n_joints))
         for i, (v, w) in enumerate(cols):
             Jg[:, :3, i] = v
             Jg[:, 3:, i] = w
         Jc = self._dynamics.coupling.jacobian(q)
-        out = Jg @ Jc if Jc.ndim == 2 else np.einsum("nij,njk->nik", Jg, Jc)
-        return out if batched else out[0]
+        return Jg @ Jc if Jc.ndim == 2 else np.einsum("nij,njk->nik", Jg, Jc)
 
     def _pose_jacobian(self, q: np.ndarray):
         """Tool pose and world Jacobian from one pass: R (N, 3, 3), p (N, 3), J (N, 6, dof)."""
@@ -328,12 +332,7 @@ class Robot:
         base, tool = self._base_tool
         (R, p), cols = tool_kinematics(self.model, world, base, tool, NUMPY)
         n = q.shape[0]
-        Jg = np.zeros((n, 6, self.model.n_joints))
-        for i, (v, w) in enumerate(cols):
-            Jg[:, :3, i] = v
-            Jg[:, 3:, i] = w
-        Jc = self._dynamics.coupling.jacobian(q)
-        J = Jg @ Jc if Jc.ndim == 2 else np.einsum("nij,njk->nik", Jg, Jc)
+        J = self._coordinate_jacobian(q, cols)
         return np.broadcast_to(R, (n, 3, 3)), np.broadcast_to(p, (n, 3)), J
 
     def inverse_kinematics(

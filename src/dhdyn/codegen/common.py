@@ -31,21 +31,14 @@ from pathlib import Path
 import sympy as sp
 from sympy.core.parameters import distribute
 
+from dhdyn.dynamics.straightline import FUNCTIONS as STRAIGHT_LINE_FUNCTIONS
 from dhdyn.dynamics.symbolic import GRAVITY_SYMBOLS, rate_symbols
 from dhdyn.text import identifier
 
 CONSTANT_MODES = ("symbolic", "numeric")
 
 # The functions a backend generates from expressions, in the order files list them.
-EXPRESSION_FUNCTIONS = (
-    "inverse_dynamics",
-    "mass_matrix",
-    "coriolis_matrix",
-    "velocity_torques",
-    "gravity_torques",
-    "forward_kinematics",
-    "jacobian",
-)
+EXPRESSION_FUNCTIONS = STRAIGHT_LINE_FUNCTIONS  # the straight-line programs derive them
 
 # Generated on request only (``collect(..., functions=...)``, ``dhdyn codegen --regressor``).
 OPTIONAL_FUNCTIONS = ("regressor",)
