@@ -38,7 +38,11 @@ from pathlib import Path
 
 import numpy as np
 
-import dhdyn
+# The "dhdyn NumPy" peer is the NumPy path: plain robots would otherwise take a cached compiled
+# build by themselves (dhdyn.robot._cached_build); the compiled peer asks for it explicitly.
+os.environ["DHDYN_BACKEND"] = "numpy"
+
+import dhdyn  # noqa: E402
 from dhdyn.urdf import urdf_from_robot
 
 ROBOTS = ("puma560", "davinci-xi")

@@ -69,3 +69,11 @@ def test_backend_variable_is_checked(monkeypatch):
     monkeypatch.setenv("DHDYN_BACKEND", "gpu")
     with pytest.raises(ValueError, match="DHDYN_BACKEND must be one of auto, numpy"):
         dhdyn.load("polar").gravity_torques([0.1, 0.2])
+
+
+def test_numpy_backend_keeps_a_compiled_robot_on_numpy(monkeypatch, tmp_path):
+    monkeypatch.setenv("DHDYN_BACKEND", "numpy")
+    monkeypatch.setenv("DHDYN_CACHE_DIR", str(tmp_path / "cache"))
+    robot = dhdyn.load("planar-2r")
+    dhdyn.compile(robot)
+    assert robot._fast is None

@@ -729,8 +729,8 @@ class Robot:
         from dhdyn.codegen.compiled import compile_robot
 
         fast = compile_robot(self, **kwargs)
-        if fast is not None and not kwargs:  # the default build: the methods use it from now on
-            self.__dict__["_fast"] = fast
+        if fast is not None and not kwargs and _backend_choice() != "numpy":
+            self.__dict__["_fast"] = fast  # the default build: the methods use it from now on
         return fast
 
     def with_constants(self, **values) -> Robot:
@@ -759,12 +759,17 @@ _FAST_CHECK_TOL = 1e-8
 _ANNOUNCED: set[str] = set()
 
 
-def _cached_build(robot: Robot):
-    """The cached compiled build of ``robot`` if there is one and it agrees with NumPy."""
+def _backend_choice() -> str:
+    """``DHDYN_BACKEND``, checked: ``auto`` (the default) or ``numpy``."""
     choice = os.environ.get("DHDYN_BACKEND", "auto").strip().lower() or "auto"
     if choice not in BACKENDS:
         raise ValueError(f"DHDYN_BACKEND must be one of {', '.join(BACKENDS)}, not {choice!r}")
-    if choice == "numpy":
+    return choice
+
+
+def _cached_build(robot: Robot):
+    """The cached compiled build of ``robot`` if there is one and it agrees with NumPy."""
+    if _backend_choice() == "numpy":
         return None
     from dhdyn.codegen.compiled import compile_robot
 
