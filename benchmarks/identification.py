@@ -140,7 +140,7 @@ def main(argv=None) -> int:
         repeats,
         args.quick,
     )
-    write_section(Path(args.out), text)
+    bench.write_section(Path(args.out), BEGIN, END, text)
     print(f"wrote the identification section of {Path(args.out) / 'RESULTS.md'}")
     return 0
 
@@ -193,18 +193,6 @@ def section(info, name, robot, base, n, setup, rows, dask_row, repeats, quick) -
         END,
     ]
     return "\n".join(lines) + "\n"
-
-
-def write_section(out: Path, text: str) -> None:
-    path = out / "RESULTS.md"
-    old = path.read_text(encoding="utf-8") if path.is_file() else ""
-    if BEGIN in old and END in old:
-        head, rest = old.split(BEGIN, 1)
-        tail = rest.split(END, 1)[1].lstrip("\n")
-        new = head + text + tail
-    else:
-        new = old.rstrip("\n") + ("\n\n" if old else "") + text
-    path.write_text(new, encoding="utf-8")
 
 
 if __name__ == "__main__":

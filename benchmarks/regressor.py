@@ -233,18 +233,6 @@ def section(info, derive, counts, evals, bases, repeats, n_batch, quick) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_section(out: Path, text: str) -> None:
-    path = out / "RESULTS.md"
-    old = path.read_text(encoding="utf-8") if path.is_file() else ""
-    if BEGIN in old and END in old:
-        head, rest = old.split(BEGIN, 1)
-        tail = rest.split(END, 1)[1].lstrip("\n")
-        new = head + text + tail
-    else:
-        new = old.rstrip("\n") + ("\n\n" if old else "") + text
-    path.write_text(new, encoding="utf-8")
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Benchmark dhdyn's regressor.")
     parser.add_argument("--quick", action="store_true", help="tiny sizes: a smoke run")
@@ -270,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
     base_models = ["planar-2r"] if args.quick else [*derive_models(), "puma560"]
     bases = {name: base_timing(name) for name in dict.fromkeys(base_models)}
     text = section(bench.machine(), derive, counts, evals, bases, repeats, n_batch, args.quick)
-    write_section(out, text)
+    bench.write_section(out, BEGIN, END, text)
     print(f"wrote the regressor section of {out / 'RESULTS.md'}")
     return 0
 

@@ -818,6 +818,20 @@ def kept_sections(path: Path) -> list[str]:
     return blocks
 
 
+def write_section(out: Path, begin: str, end: str, text: str) -> None:
+    """Replace the section between ``begin`` and ``end`` of ``out/RESULTS.md`` with ``text``
+    (which carries both markers), or append it; the rest of the file stays."""
+    path = out / "RESULTS.md"
+    old = path.read_text(encoding="utf-8") if path.is_file() else ""
+    if begin in old and end in old:
+        head, rest = old.split(begin, 1)
+        tail = rest.split(end, 1)[1].lstrip("\n")
+        new = head + text + tail
+    else:
+        new = old.rstrip("\n") + ("\n\n" if old else "") + text
+    path.write_text(new, encoding="utf-8")
+
+
 def write_chart(out: Path, rows: list[Row]) -> None:
     import matplotlib
 
