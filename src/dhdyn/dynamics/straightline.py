@@ -527,18 +527,11 @@ def mass_matrix_program(setup: Setup) -> tuple[Program, list[sp.Expr]]:
         I_o = [bind(v) for v in pi[4:]]  # xx, yy, zz, xy, xz, yz
         for k in model.children[i]:
             mk, hk, Ik = comp[k]
-            R, d = R_all[k], Vec(p_all[k])  # origin k in frame i
-            hr = ops.rotate(R, hk)
-            Ir = _rotate_inertia(program, R, Ik)
-            diagonal = 2 * ops.dot(hr, d) + mk * ops.dot(d, d)
-            shifted = []
-            for e, (a, b) in enumerate(_PAIRS):
-                extra = -(hr[a] * d[b] + d[a] * hr[b]) - mk * d[a] * d[b]
-                if a == b:
-                    extra += diagonal
-                shifted.append(bind(I_o[e] + Ir[e] + extra))
-            I_o = shifted
-            h = ops._vec(h + hr + Vec(mk * e for e in d))
+            hr, Ir = _composite_to_parent(
+                ops, params[k], values[k], R_all[k], p_all[k], mk, hk, Ik, model.convention
+            )
+            I_o = [bind(I_o[e] + Ir[e]) for e in range(6)]
+            h = ops._vec(h + hr)
             m = bind(m + mk)
         comp[i] = (m, h, I_o)
     B = sp.zeros(n, n)
@@ -561,21 +554,26 @@ def mass_matrix_program(setup: Setup) -> tuple[Program, list[sp.Expr]]:
         else:
             f, mu = ops.scale(m, z), ops.cross(h, z)
         i = j
-        while i >= 0:
+        while True:
             # (f, mu): force and moment about origin i, in frame i
             ji = model.joints[i]
-            if ji.type is JointType.REVOLUTE:
-                moment = mu if modified else mu + ops.cross(r_all[i], f)
-                B[i, j] = ops.dot(z_all[i], moment)
-            elif ji.type is JointType.PRISMATIC:
-                B[i, j] = ops.dot(z_all[i], f)
-            parent = ji.parent
-            if parent < 0:
+            f, mu, entry = _to_parent(
+                ops,
+                params[i],
+                values[i],
+                R_all[i],
+                p_all[i],
+                f,
+                mu,
+                ji,
+                model.convention,
+                ji.parent < 0,
+            )
+            if entry is not None:
+                B[i, j] = entry
+            if ji.parent < 0:
                 break
-            f_up = ops.rotate(R_all[i], f)
-            mu = ops.rotate(R_all[i], mu) + ops.cross(p_all[i], f_up)
-            f = f_up
-            i = parent
+            i = ji.parent
         _report(setup, f"B column {j + 1}/{n}", len(program.assignments))
     for j in range(n):  # rows i <= j are filled (i on the path from j to the base)
         for i in range(j):
@@ -586,6 +584,119 @@ def mass_matrix_program(setup: Setup) -> tuple[Program, list[sp.Expr]]:
         for j in range(i):
             Bq[j, i] = Bq[i, j]
     return program, list(Bq)
+
+
+def _rot_x(ops, c, s, v):
+    """Rx(alpha) v for c = cos(alpha), s = sin(alpha)."""
+    return ops._vec((v[0], c * v[1] - s * v[2], s * v[1] + c * v[2]))
+
+
+def _rot_z(ops, c, s, v):
+    """Rz(theta) v for c = cos(theta), s = sin(theta)."""
+    return ops._vec((c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]))
+
+
+def _to_parent(ops, row, value, R, p, f, mu, joint, convention, last):
+    """A force f and a moment mu about origin i, both in frame i, carried to origin i-1 in
+    frame i-1, and the entry of joint i (its axis's component of that wrench).
+
+    A DH transform is two elementary rotations and a shift along them: standard
+    Rz(theta) [Tz(d) Tx(a)] Rx(alpha), modified Rx(alpha) [Tx(a) Tz(d)] Rz(theta). Applied
+    one at a time, each rotation costs 4 multiplications and 2 additions per vector instead of
+    the 9 and 6 of a full 3x3 rotation, and the shift, along (a, 0, d) in the frame between
+    the rotations, 4 and 1 plus the moment's 3. Joint i's axis (z_{i-1} for standard DH, z_i
+    for modified) is a z axis at one end, so the entry needs no projection, and the last
+    rotation before the base is skipped for everything but what the entry reads. Returns
+    (f, mu, entry): ``entry`` is None for a fixed joint; ``f, mu`` are None when ``last``.
+    """
+    revolute, prismatic = joint.type is JointType.REVOLUTE, joint.type is JointType.PRISMATIC
+    if row.origin is not None:  # a fixed transform given by its matrix
+        if revolute or prismatic:  # (not made by the loader; kept general)
+            axis = ops.vector(0, 0, 1)
+            entry = ops.dot(axis, mu) if revolute else ops.dot(axis, f)
+        else:
+            entry = None
+        if last:
+            return None, None, entry
+        f_up = ops.rotate(R, f)
+        return f_up, ops._vec(ops.rotate(R, mu) + ops.cross(p, f_up)), entry
+    d, theta, a, alpha = row.entries(value)
+    d, a = ops.program.bind(d), ops.program.bind(a)
+    ct, st = ops.cos(theta), ops.sin(theta)
+    ca, sa = ops.cos(alpha), ops.sin(alpha)
+
+    def shift(u, v):  # v + (a, 0, d) x u
+        return ops._vec((v[0] - d * u[1], v[1] + d * u[0] - a * u[2], v[2] + a * u[1]))
+
+    if convention is Convention.STANDARD:
+        u, v = _rot_x(ops, ca, sa, f), _rot_x(ops, ca, sa, mu)
+        if last:  # only the axis's component: Rz leaves z alone
+            entry = (v[2] + a * u[1]) if revolute else u[2] if prismatic else None
+            return None, None, None if entry is None else ops.program.bind(entry)
+        w = shift(u, v)
+        entry = w[2] if revolute else u[2] if prismatic else None
+        return _rot_z(ops, ct, st, u), _rot_z(ops, ct, st, w), entry
+    entry = mu[2] if revolute else f[2] if prismatic else None
+    if last:
+        return None, None, entry
+    u, v = _rot_z(ops, ct, st, f), _rot_z(ops, ct, st, mu)
+    return _rot_x(ops, ca, sa, u), _rot_x(ops, ca, sa, shift(u, v)), entry
+
+
+def _shift_inertia(ops, m, h, inertia, d):
+    """First moment and rotational inertia (six entries) of a body about a point B, from those
+    about a point A at ``d`` from B (h_B = h_A + m d; I_B = I_A + (2 h_A.d + m d.d) 1
+    - (h_A d^T + d h_A^T) - m d d^T): zero entries of ``d`` drop their terms."""
+    bind = ops.program.bind
+    diagonal = 2 * ops.dot(h, d) + m * ops.dot(d, d)
+    shifted = []
+    for e, (a, b) in enumerate(_PAIRS):
+        extra = -(h[a] * d[b] + d[a] * h[b]) - m * d[a] * d[b]
+        if a == b:
+            extra += diagonal
+        shifted.append(bind(inertia[e] + extra))
+    return ops._vec(h + Vec(m * e for e in d)), shifted
+
+
+def _rotate_inertia_about(ops, axis: str, c, s, inertia) -> list:
+    """The six entries of R I R^T for an elementary rotation R about x or z (cosine ``c``,
+    sine ``s``): the entries off the rotation's plane turn like vectors, and the trace of the
+    plane's 2x2 block stays (about 20 operations instead of the 75 of a full rotation)."""
+    bind = ops.program.bind
+    xx, yy, zz, xy, xz, yz = inertia
+    cc, ss, cs = bind(c * c), bind(s * s), bind(c * s)
+    if axis == "z":  # plane (x, y)
+        p, q, pq, r1, r2, keep = xx, yy, xy, xz, yz, zz
+    else:  # plane (y, z)
+        p, q, pq, r1, r2, keep = yy, zz, yz, xy, xz, xx
+    p2 = bind(cc * p - 2 * cs * pq + ss * q)
+    q2 = bind(p + q - p2)
+    pq2 = bind(cs * (p - q) + (cc - ss) * pq)
+    r1n, r2n = bind(c * r1 - s * r2), bind(s * r1 + c * r2)
+    if axis == "z":
+        return [p2, q2, keep, pq2, r1n, r2n]
+    return [keep, p2, q2, r1n, r2n, pq2]
+
+
+def _composite_to_parent(ops, row, value, R, p, m, h, inertia, convention):
+    """First moment and inertia of a child's composite body (about origin k, in frame k)
+    about its parent's origin, in the parent's frame: through the DH row's two elementary
+    rotations and its shift (a, 0, d) between them, as :func:`_to_parent` carries wrenches."""
+    if row.origin is not None:
+        hr = ops.rotate(R, h)
+        return _shift_inertia(ops, m, hr, _rotate_inertia(ops.program, R, inertia), Vec(p))
+    d, theta, a, alpha = row.entries(value)
+    d, a = ops.program.bind(d), ops.program.bind(a)
+    ct, st = ops.cos(theta), ops.sin(theta)
+    ca, sa = ops.cos(alpha), ops.sin(alpha)
+    arm = Vec((a, sp.Integer(0), d))
+    if convention is Convention.STANDARD:  # Rz(theta) [shift] Rx(alpha)
+        h1 = _rot_x(ops, ca, sa, h)
+        h2, I2 = _shift_inertia(ops, m, h1, _rotate_inertia_about(ops, "x", ca, sa, inertia), arm)
+        return _rot_z(ops, ct, st, h2), _rotate_inertia_about(ops, "z", ct, st, I2)
+    h1 = _rot_z(ops, ct, st, h)  # Rx(alpha) [shift] Rz(theta)
+    h2, I2 = _shift_inertia(ops, m, h1, _rotate_inertia_about(ops, "z", ct, st, inertia), arm)
+    return _rot_x(ops, ca, sa, h2), _rotate_inertia_about(ops, "x", ca, sa, I2)
 
 
 _PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))

@@ -12,7 +12,7 @@
  * Operation counts (adds, mults, divs, trig calls of the generated code):
  *   function            adds  mults  divs  trig  other  total
  *   inverse_dynamics     279    367     0    18      0    664
- *   mass_matrix          225    298     0    11      0    534
+ *   mass_matrix          193    239     0     9      0    441
  *   coriolis_matrix      419    577     0    14      0   1010
  *   velocity_torques     242    329     0    14      0    585
  *   gravity_torques       69     97     0    13      0    179

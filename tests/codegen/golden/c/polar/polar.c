@@ -85,12 +85,13 @@ void polar_inverse_dynamics_batch(const polar_params *p, long n, const double *q
 void polar_mass_matrix(const polar_params *p, const double *q, double *B)
 {
     const double t0_ = p->I2yy + (p->l2*p->l2)*p->m2;
-    const double t1_ = p->I1yy + (p->l1*p->l1)*p->m1;
-    const double t2_ = p->l2*p->m2;
-    const double t3_ = q[1]*t2_;
-    const double t4_ = (q[1]*q[1]);
-    const double t5_ = p->m2*t4_ + t0_ + t1_ - 2*t3_;
-    B[0] = t5_;
+    const double t1_ = p->l2*p->m2;
+    const double t2_ = q[1]*t1_;
+    const double t3_ = (q[1]*q[1]);
+    const double t4_ = p->m2*t3_ + t0_ - 2*t2_;
+    const double t5_ = p->I1yy + (p->l1*p->l1)*p->m1;
+    const double t6_ = t4_ + t5_;
+    B[0] = t6_;
     B[1] = 0;
     B[2] = 0;
     B[3] = p->m2;

@@ -14,13 +14,14 @@ if nargin < 2
     p = polar_default_params();
 end
 t0_ = p.I2yy + p.l2.^2.*p.m2;
-t1_ = p.I1yy + p.l1.^2.*p.m1;
-t2_ = p.l2.*p.m2;
-t3_ = q(2).*t2_;
-t4_ = q(2).^2;
-t5_ = p.m2.*t4_ + t0_ + t1_ - 2*t3_;
+t1_ = p.l2.*p.m2;
+t2_ = q(2).*t1_;
+t3_ = q(2).^2;
+t4_ = p.m2.*t3_ + t0_ - 2*t2_;
+t5_ = p.I1yy + p.l1.^2.*p.m1;
+t6_ = t4_ + t5_;
 B = zeros(2, 2);
-B(1, 1) = t5_;
+B(1, 1) = t6_;
 B(1, 2) = 0;
 B(2, 1) = 0;
 B(2, 2) = p.m2;

@@ -138,13 +138,14 @@ def mass_matrix(q, params=None):
     c_I1yy = numpy.asarray(p["I1yy"], dtype=float)
     c_I2yy = numpy.asarray(p["I2yy"], dtype=float)
     t0_ = c_I2yy + c_l2**2*c_m2
-    t1_ = c_I1yy + c_l1**2*c_m1
-    t2_ = c_l2*c_m2
-    t3_ = q_1*t2_
-    t4_ = q_1**2
-    t5_ = c_m2*t4_ + t0_ + t1_ - 2*t3_
+    t1_ = c_l2*c_m2
+    t2_ = q_1*t1_
+    t3_ = q_1**2
+    t4_ = c_m2*t3_ + t0_ - 2*t2_
+    t5_ = c_I1yy + c_l1**2*c_m1
+    t6_ = t4_ + t5_
     B = numpy.empty(batch + (2, 2))
-    B[..., 0, 0] = t5_
+    B[..., 0, 0] = t6_
     B[..., 0, 1] = 0
     B[..., 1, 0] = 0
     B[..., 1, 1] = c_m2
