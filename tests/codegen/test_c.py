@@ -58,6 +58,7 @@ def driver_source(cmodel, overrides: dict[str, float] | None, gravity) -> str:
         set_params.append(f"    p.{cmodel.field_names[name]} = {value!r};")
     if gravity is not None:
         set_params += [f"    p.gravity[{k}] = {v!r};" for k, v in enumerate(gravity)]
+    set_params.append(f"    {p}_update_params(&p);")  # the contract after changing constants
     lines = [
         "#include <stdio.h>",
         f'#include "{p}.h"',
@@ -169,9 +170,11 @@ def test_compiled_matches_numpy(name, tmp_path):
 @needs_gcc
 @pytest.mark.parametrize("name", ["polar", "davinci-xi"])
 def test_parameters_change_the_results(name, tmp_path):
-    """Constants and gravity set in the struct give the dynamics of the changed robot."""
+    """Constants and gravity set in the struct, then PREFIX_update_params, give the dynamics
+    of the changed robot (its NumPy path)."""
     changed, constants, gravity = changed_robot(name)
     cmodel = collected(name)
+    assert cmodel.derived  # the driver's update_params recomputes them from the new constants
     exe = build(tmp_path, c_backend.render(cmodel), driver_source(cmodel, constants, gravity))
     states = random_states(changed, seed=12)
     got = run_driver(exe, *states, changed.dof)

@@ -156,3 +156,32 @@ def test_expression_functions_cover_the_c_api():
         "forward_kinematics",
         "jacobian",
     )
+
+
+def test_puma560_symbolic_inverse_dynamics_is_under_700_operations_per_state():
+    """Issue 14's target (SymPyBotics: 845 with symbolic inertials): what reads only the
+    constants is hoisted into the derived constants, paid once per parameter set."""
+    robot = dhdyn.load("puma560")
+    counts = dhdyn.codegen.operation_counts(robot, constants="symbolic")
+    assert counts["inverse_dynamics"]["total"] < 700
+    cmodel = collect(robot, constants="symbolic")
+    assert 0 < cmodel.derived_count.total < counts["inverse_dynamics"]["total"]
+
+
+def test_derived_constants_read_only_constants_and_are_hoisted_completely():
+    cmodel = collected("davinci-xi")
+    constants = set(cmodel.constant_symbols.values())
+    derived = [s for s, _ in cmodel.derived]
+    assert derived == [sp.Symbol(f"d{k}_") for k in range(len(derived))]
+    seen: set = set()
+    for sym, expr in cmodel.derived:  # each reads constants and earlier derived constants
+        assert expr.free_symbols <= constants | seen, sym
+        seen.add(sym)
+    assert len({e for _, e in cmodel.derived}) == len(derived)  # shared, never repeated
+    for f in cmodel.functions.values():  # no code is left that reads only parameters
+        for sym, expr in f.temporaries:  # (by induction: earlier temporaries read the state)
+            assert expr.free_symbols - constants - seen, (f.name, sym)
+        for expr in f.outputs:  # a constant output is one symbol, possibly negated
+            assert expr.is_Atom or (-expr).is_Atom or expr.free_symbols - constants - seen
+    numeric = collect(dhdyn.load("davinci-xi"), constants="numeric")
+    assert numeric.derived == () and numeric.derived_count.total == 0

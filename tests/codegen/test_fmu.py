@@ -281,3 +281,41 @@ def test_model_description_carries_si_units(tmp_path):
     assert (torque.kg, torque.m, torque.s, torque.rad) == (1, 2, -2, 0)
     assert (base["rad/s"].rad, base["rad/s"].s) == (1, -1)
     assert set(base) == {u for u in unit.values() if u}
+
+
+def test_a_changed_mass_changes_the_accelerations(robot, fmu_path, tmp_path):
+    """Setting a constant through fmi2SetReal recomputes the derived constants the generated
+    functions read (m2 l2, the inertia about the frame origin): the accelerations before and
+    after equal the NumPy forward dynamics of the robot with those constants."""
+    from ctypes import POINTER
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Model, fmi2Real
+
+    md = read_model_description(str(fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Model(
+        guid=md.guid,
+        unzipDirectory=extract(str(fmu_path), unzipdir=str(tmp_path / "unzipped")),
+        modelIdentifier=md.modelExchange.modelIdentifier,
+        instanceName="mass",
+    )
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    q = np.array([Q0[c] for c in robot.coordinates])
+    qd = np.array([QD0[c] for c in robot.coordinates])
+    tau = np.array([TAU[c] for c in robot.coordinates])
+    fmu.setReal([vr[f"tau_{c}"] for c in robot.coordinates], list(tau))
+    x = np.concatenate([q, qd])
+    fmu.setContinuousStates(x.ctypes.data_as(POINTER(fmi2Real)), x.size)
+    xdot = np.zeros(x.size)
+    try:
+        for m2 in (robot.constants["m2"], 1.7, 0.6):
+            fmu.setReal([vr["m2"]], [m2])
+            fmu.getDerivatives(xdot.ctypes.data_as(POINTER(fmi2Real)), xdot.size)
+            expected = robot.with_constants(m2=m2).forward_dynamics(q, qd, tau)
+            np.testing.assert_allclose(xdot[2:], expected, rtol=1e-12, atol=1e-12)
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()

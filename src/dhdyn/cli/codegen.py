@@ -59,6 +59,7 @@ def register(subparsers):
 
 def run(args) -> int:
     from dhdyn.codegen import EXPRESSION_FUNCTIONS, collect, generate
+    from dhdyn.codegen.common import DERIVED_ROW
 
     robot = load(args.model, constants=parse_constants(args.set))
     out = Path(args.output)
@@ -77,14 +78,22 @@ def run(args) -> int:
         "model": robot.name,
         "language": args.lang,
         "constants": args.constants,
-        "functions": counts,
+        "functions": counts,  # per state
+        "per_parameter_set": cmodel.derived_count.as_dict(),  # the derived constants
     }
     (out / "opcounts.json").write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
     rows = [(name, *(c[k] for k in COLUMNS)) for name, c in counts.items()]
+    if cmodel.derived:
+        rows.append((DERIVED_ROW, *(record["per_parameter_set"][k] for k in COLUMNS)))
     print(f"{robot.name}: {len(files)} {args.lang} file(s) written to {out}")
     print()
     print(table(("function", *COLUMNS), rows, "l" + "r" * len(COLUMNS)))
     print()
     print("forward_dynamics = mass_matrix + inverse_dynamics(qdd = 0) + a Cholesky solve")
+    if cmodel.derived:
+        print(
+            f"counts per state; '{DERIVED_ROW}': the {len(cmodel.derived)} derived constants "
+            "(what reads only the constants), computed once per parameter set"
+        )
     print(f"operation counts also in {out / 'opcounts.json'}")
     return 0

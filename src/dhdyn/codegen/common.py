@@ -11,10 +11,18 @@ CSE (:func:`pythagoras`); with numeric constants the model is derived with sympy
 distribution of numbers over sums switched off (``2*(x + y)`` stays one product) and the
 CSE'd code is folded and CSE'd again (:func:`_substitute`).
 
+Parameters hoisted (symbolic constants): every temporary, output or part of a sum or product
+that reads only the model's constants (the barycentric parameters m c and the inertia about
+the frame origin, products of DH lengths, ...) becomes a *derived constant* of
+:attr:`CodegenModel.derived`, shared by all functions of the model and computed once per
+parameter set (C: ``PREFIX_update_params``), not per call. The functions' operation counts are
+per state; :attr:`CodegenModel.derived_count` is the cost of one parameter set.
+
 Every symbol a backend has to name is a :class:`Argument` entry (``q``, ``qd``, ``qdd``), a
-constant or a gravity component; temporaries are ``t0_``, ``t1_``, ... so that no constant
-name (``e``, ``b``) can collide with them, and backends reach constants through a struct or a
-dictionary (``p->e``, ``p["e"]``), never as bare identifiers.
+constant, a gravity component or a derived constant; temporaries are ``t0_``, ``t1_``, ...
+and derived constants ``d0_``, ``d1_``, ... (made by the generator, never from a file) so
+that no constant name (``e``, ``b``) can collide with them, and backends reach constants
+through a struct or a dictionary (``p->e``, ``p["e"]``), never as bare identifiers.
 """
 
 from __future__ import annotations
@@ -25,7 +33,7 @@ import keyword
 import re
 import threading
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import sympy as sp
@@ -47,14 +55,14 @@ TRIG_FUNCTIONS = (sp.sin, sp.cos, sp.tan, sp.asin, sp.acos, sp.atan, sp.atan2)
 
 # Names that no language may use as a struct field or a dictionary key of the parameters:
 # C99 keywords (C99 6.4.1), C99 library macros a field could shadow, MATLAB keywords, the
-# gravity field itself.
+# gravity and derived-constants fields themselves.
 RESERVED_NAMES = frozenset(
     """auto break case char const continue default do double else enum extern float for goto
     if inline int long register restrict return short signed sizeof static struct switch
     typedef union unsigned void volatile while _Bool _Complex _Imaginary
     NAN INFINITY HUGE_VAL errno assert
     classdef elseif end endfunction function global otherwise parfor persistent spmd try catch
-    gravity""".split()
+    gravity derived""".split()
 ) | frozenset(keyword.kwlist)
 
 
@@ -182,6 +190,10 @@ class CodegenModel:
         ``numeric``: the constants' values are baked into the expressions (the parameters
         still carry gravity; the constants' fields are then unused).
     functions : mapping of str to GeneratedFunction
+    derived : tuple of (sympy.Symbol, sympy.Expr)
+        Derived constants ``d0_``, ``d1_``, ...: assignments, in order, that read only the
+        constants and earlier derived constants; the functions' temporaries and outputs read
+        them. Empty with numeric constants (the values are folded already).
     """
 
     name: str
@@ -196,9 +208,37 @@ class CodegenModel:
     gravity_symbols: tuple[sp.Symbol, sp.Symbol, sp.Symbol]
     constants_mode: str
     functions: Mapping[str, GeneratedFunction] = field(default_factory=dict)
+    derived: tuple[tuple[sp.Symbol, sp.Expr], ...] = ()
 
     def operation_counts(self) -> dict[str, dict[str, int]]:
+        """Operations of each function per state (the derived constants not included)."""
         return {name: f.count.as_dict() for name, f in self.functions.items()}
+
+    @property
+    def derived_count(self) -> OperationCount:
+        """Operations of the derived constants: paid once per parameter set."""
+        return count_operations(self.derived, [])
+
+    def derived_for(self, function: GeneratedFunction) -> tuple[tuple[sp.Symbol, sp.Expr], ...]:
+        """The derived constants ``function`` reads, directly or through others, in order
+        (for backends that compute them at the top of each function)."""
+        definitions = dict(self.derived)
+        needed: set[sp.Symbol] = set()
+        stack = [s for s in function.free_symbols() if s in definitions]
+        while stack:
+            s = stack.pop()
+            if s not in needed:
+                needed.add(s)
+                stack.extend(t for t in definitions[s].free_symbols if t in definitions)
+        return tuple((s, e) for s, e in self.derived if s in needed)
+
+    def with_derived_inlined(self, function: GeneratedFunction) -> GeneratedFunction:
+        """``function`` with the derived constants it reads as its first temporaries (its
+        count still per state, as the module header reports it)."""
+        inlined = self.derived_for(function)
+        if not inlined:
+            return function
+        return replace(function, temporaries=inlined + tuple(function.temporaries))
 
 
 def prefix_from_name(name: str) -> str:
@@ -253,6 +293,11 @@ def temporary_symbols() -> Iterator[sp.Symbol]:
     while True:
         yield sp.Symbol(f"t{k}_")
         k += 1
+
+
+def derived_index(symbol: sp.Symbol) -> int:
+    """k of the derived constant ``dk_`` (its entry in C's ``p->derived[k]``)."""
+    return int(symbol.name[1:-1])
 
 
 # --- operation counts ----------------------------------------------------------------------
@@ -472,6 +517,72 @@ def _ordered(assignments: Mapping, outputs) -> tuple[tuple, tuple]:
     return code, outs
 
 
+class _Hoist:
+    """Derived constants of several straight-line programs: every temporary, output, or
+    group of terms of a sum or factors of a product that reads only ``constants`` (and
+    derived constants) gets one derived symbol ``dk_``; equal expressions, in any program,
+    share one (they are compared after their own reads are renamed to derived symbols)."""
+
+    def __init__(self, constants):
+        self.constants = frozenset(constants)
+        self.assignments: list[tuple[sp.Symbol, sp.Expr]] = []
+        self._by_expr: dict[sp.Expr, sp.Symbol] = {}
+
+    def _pure(self, expr) -> bool:
+        return all(s in self.constants or s in self._derived for s in expr.free_symbols)
+
+    @property
+    def _derived(self):
+        return self._by_expr.values()
+
+    def intern(self, expr) -> sp.Expr:
+        """A derived symbol holding ``expr`` (itself when it is a number or a symbol)."""
+        if expr.is_Atom:
+            return expr
+        if expr.could_extract_minus_sign():  # -x and x share one derived constant
+            negated = -expr
+            if not negated.could_extract_minus_sign():
+                return -self.intern(negated)
+        sym = self._by_expr.get(expr)
+        if sym is None:
+            sym = sp.Symbol(f"d{len(self.assignments)}_")
+            self._by_expr[expr] = sym
+            self.assignments.append((sym, expr))
+        return sym
+
+    def _split(self, expr) -> sp.Expr:
+        """``expr`` (not pure) with its pure groups of terms or factors hoisted."""
+        if expr.is_Atom:
+            return expr
+        if isinstance(expr, (sp.Add, sp.Mul)):
+            pure = [a for a in expr.args if self._pure(a)]
+            rest = [self._split(a) for a in expr.args if not self._pure(a)]
+            if expr.is_Mul:
+                coeff, factors = sp.Mul(*pure).as_coeff_Mul()
+                sign = -1 if coeff.is_negative else 1
+                group = sign * coeff * factors
+                return sign * self.intern(group) * sp.Mul(*rest)
+            return self.intern(sp.Add(*pure)) + sp.Add(*rest)
+        args = tuple(self._split(a) for a in expr.args)
+        return expr.func(*args) if args != expr.args else expr
+
+    def program(self, temporaries, outputs):
+        """One program's code with its pure parts read from derived symbols."""
+        known: dict[sp.Symbol, sp.Expr] = {}
+        kept = {}
+        for sym, expr in temporaries:
+            value = expr.xreplace(known)
+            if self._pure(value):
+                known[sym] = self.intern(value)
+            else:
+                kept[sym] = self._split(value)
+        outs = []
+        for expr in outputs:
+            value = expr.xreplace(known)
+            outs.append(self.intern(value) if self._pure(value) else self._split(value))
+        return _ordered(kept, outs)
+
+
 def _function(name, summary, arguments, output, matrix, cse_options, numeric, values):
     """CSE one function; ``values``: constants still to substitute (numeric mode only)."""
     shape = (matrix.rows,) if matrix.cols == 1 else (matrix.rows, matrix.cols)
@@ -630,6 +741,8 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
     wanted = [f for f in functions if f in plan]
     programs = straight_line_programs(model, constants, "symbolic", wanted, progress)
     generated = {}
+    # symbolic constants: what reads only them is computed once per parameter set
+    hoist = None if numeric else _Hoist(model.constant_symbols.values())
     for name in EXPRESSION_FUNCTIONS + OPTIONAL_FUNCTIONS:
         if name == "regressor" and name in functions:
             generated[name] = _regressor(model, numeric, (q, qd, qdd))
@@ -638,6 +751,8 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
             program, outputs = programs[name]
             with distribute(not numeric):
                 temporaries, outs = _ordered(program.assignments, outputs)
+                if hoist is not None:
+                    temporaries, outs = hoist.program(temporaries, outs)
             generated[name] = GeneratedFunction(
                 name=name,
                 summary=summary,
@@ -661,6 +776,7 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
         gravity_symbols=GRAVITY_SYMBOLS,
         constants_mode=constants,
         functions=generated,
+        derived=tuple(hoist.assignments) if hoist is not None else (),
     )
 
 
@@ -728,13 +844,19 @@ def fill(text: str, /, **values) -> str:
     return string.Template(text).substitute(values)
 
 
+DERIVED_ROW = "per parameter set"
+"""Label of the derived constants' line in the count tables (paid once per parameter set)."""
+
+
 def count_table(cmodel: CodegenModel, comment: str = "") -> str:
-    """The operation counts as a fixed-width table, each line starting with ``comment``."""
+    """The operation counts as a fixed-width table, each line starting with ``comment``: one
+    line per function (per state), and with symbolic constants a last line, ``per parameter
+    set``, for the derived constants."""
     headers = ("function", "adds", "mults", "divs", "trig", "other", "total")
-    rows = [
-        (name, *(str(f.count.as_dict()[k]) for k in headers[1:]))
-        for name, f in cmodel.functions.items()
-    ]
+    counts = {name: f.count for name, f in cmodel.functions.items()}
+    if cmodel.derived:
+        counts[DERIVED_ROW] = cmodel.derived_count
+    rows = [(name, *(str(c.as_dict()[k]) for k in headers[1:])) for name, c in counts.items()]
     widths = [max(len(r[k]) for r in [headers, *rows]) for k in range(len(headers))]
 
     def line(row):

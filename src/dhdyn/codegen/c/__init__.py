@@ -5,8 +5,13 @@ as an identifier (``davinci_xi``)::
 
     #define PREFIX_DOF 3
     #define PREFIX_N_CONSTANTS 54
-    typedef struct { double <each constant>; double gravity[3]; } PREFIX_params;
-    void PREFIX_default_params(PREFIX_params *p);
+    #define PREFIX_N_DERIVED 85
+    typedef struct {
+        double <each constant>; double gravity[3];
+        double derived[PREFIX_N_DERIVED];   /* computed from the constants */
+    } PREFIX_params;
+    void PREFIX_default_params(PREFIX_params *p);   /* the file's values, then update_params */
+    void PREFIX_update_params(PREFIX_params *p);    /* derived from the constants */
     void PREFIX_inverse_dynamics(const PREFIX_params *p, const double *q, const double *qd,
                                  const double *qdd, double *tau);
     void PREFIX_mass_matrix(const PREFIX_params *p, const double *q, double *B);
@@ -23,6 +28,15 @@ as an identifier (``davinci_xi``)::
 
 Matrices are row-major (B, C: dof*dof; T: 4*4; J: 6*dof). Nothing allocates; there are no
 globals.
+
+Derived constants: with symbolic constants, whatever reads only the constants (the barycentric
+parameters m c and the inertia about each frame's origin, products of DH lengths, ...) is
+computed once per parameter set into ``p->derived`` by ``PREFIX_update_params``, and the
+functions read it from there. **After changing any constant field of a PREFIX_params, call
+PREFIX_update_params(p)** before the next computation (as RobCoGen's generated
+``InertiaProperties::updateParameters``); ``PREFIX_default_params`` calls it. Gravity is read
+directly and needs no update. With numeric constants there is nothing to derive (the array
+has one unused entry, ``PREFIX_N_DERIVED`` is 0).
 """
 
 from __future__ import annotations
@@ -31,7 +45,14 @@ import re
 from collections.abc import Mapping
 
 from dhdyn.codegen.c.printer import CPrinter
-from dhdyn.codegen.common import CodegenModel, collect, count_table, fill, template_text
+from dhdyn.codegen.common import (
+    CodegenModel,
+    collect,
+    count_table,
+    derived_index,
+    fill,
+    template_text,
+)
 from dhdyn.text import c_comment
 
 LANGUAGE = "c"
@@ -97,13 +118,15 @@ def struct_fields(field_names: Mapping[str, str]) -> dict[str, str]:
 def _names(cmodel: CodegenModel, function) -> dict:
     names = {}
     fields = struct_fields(cmodel.field_names)
-    for arg in function.arguments:
+    for arg in function.arguments if function is not None else ():
         for i, s in enumerate(arg.symbols):
             names[s] = f"{arg.name}[{i}]"
     for const, sym in cmodel.constant_symbols.items():
         names[sym] = f"p->{fields[const]}"
     for k, sym in enumerate(cmodel.gravity_symbols):
         names[sym] = f"p->gravity[{k}]"
+    for sym, _ in cmodel.derived:
+        names[sym] = f"p->derived[{derived_index(sym)}]"
     return names
 
 
@@ -111,9 +134,8 @@ def _body(cmodel: CodegenModel, function) -> str:
     printer = CPrinter(_names(cmodel, function))
     used = function.free_symbols()
     lines = []
-    uses_params = any(
-        s in used for s in (*cmodel.constant_symbols.values(), *cmodel.gravity_symbols)
-    )
+    params = (*cmodel.constant_symbols.values(), *cmodel.gravity_symbols)
+    uses_params = any(s in used for s in params + tuple(s for s, _ in cmodel.derived))
     if not uses_params:
         lines.append("    (void)p;")
     for arg in function.arguments:
@@ -195,6 +217,12 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
         f"    p->{names[name]} = {c_double(value)};" for name, value in cmodel.constants.items()
     ]
     defaults += [f"    p->gravity[{k}] = {c_double(v)};" for k, v in enumerate(cmodel.gravity)]
+    defaults.append(f"    {prefix}_update_params(p);")
+    printer = CPrinter(_names(cmodel, None))
+    updates = [
+        f"    p->derived[{derived_index(sym)}] = {printer.doprint(expr)};"
+        for sym, expr in cmodel.derived
+    ] or ["    (void)p;"]
     common = {
         "prefix": prefix,
         "name": c_comment(cmodel.name),
@@ -211,6 +239,7 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
         guard=f"DHDYN_{prefix.upper()}_H",
         dof=str(cmodel.dof),
         n_constants=str(len(cmodel.constants)),
+        n_derived=str(len(cmodel.derived)),
         fields="\n".join(fields),
         prototypes="\n".join(prototypes),
     )
@@ -219,6 +248,7 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
         **common,
         template=f"{source_name},\n * {function_name}",
         defaults="\n".join(defaults),
+        updates="\n".join(updates),
         functions="".join(functions),
     )
     return {f"{prefix}.h": header, f"{prefix}.c": source}

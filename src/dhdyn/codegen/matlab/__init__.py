@@ -7,11 +7,20 @@ For a model with prefix PREFIX: ``PREFIX_default_params.m`` (a struct of the con
 ``PREFIX_jacobian(q, p)``, ``PREFIX_forward_dynamics(q, qd, tau, p)`` (states are dof x 1 column
 vectors, ``p`` optional) and ``PREFIX_block(q, qd, tau)``: fixed-size forward dynamics for a
 MATLAB Function block. Everything carries ``%#codegen``.
+
+The functions keep no state (no ``persistent``): with symbolic constants each one first computes
+the derived constants it reads (:attr:`dhdyn.codegen.common.CodegenModel.derived`) from ``p``.
 """
 
 from __future__ import annotations
 
-from dhdyn.codegen.common import CodegenModel, collect, fill, template_text
+from dhdyn.codegen.common import (
+    CodegenModel,
+    collect,
+    count_operations,
+    fill,
+    template_text,
+)
 from dhdyn.codegen.matlab.printer import MatlabPrinter
 from dhdyn.text import matlab_comment
 
@@ -33,6 +42,7 @@ def _names(cmodel: CodegenModel, function) -> dict:
 
 
 def _body(cmodel: CodegenModel, function) -> str:
+    function = cmodel.with_derived_inlined(function)  # the derived constants, per call
     printer = MatlabPrinter(_names(cmodel, function))
     lines = [f"{sym.name} = {printer.doprint(expr)};" for sym, expr in function.temporaries]
     shape = function.shape if len(function.shape) == 2 else (function.shape[0], 1)
@@ -54,9 +64,13 @@ def _mode_text(cmodel: CodegenModel) -> str:
     return "the file's values, substituted; only p.gravity is read"
 
 
-def _count_text(function) -> str:
+def _count_text(cmodel: CodegenModel, function) -> str:
     c = function.count
-    return f"{c.adds} adds, {c.mults} mults, {c.divs} divs, {c.trig} trig calls"
+    text = f"{c.adds} adds, {c.mults} mults, {c.divs} divs, {c.trig} trig calls"
+    derived = count_operations(cmodel.derived_for(function), [])
+    if derived.total:
+        text += f"\n%   (per state), plus {derived.total} for the derived constants of p (per call)"
+    return text
 
 
 def render(cmodel: CodegenModel) -> dict[str, str]:
@@ -91,7 +105,7 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
             argument_text=argument_text,
             template=function_name,
             constants_mode=_mode_text(cmodel),
-            opcount=_count_text(function),
+            opcount=_count_text(cmodel, function),
             nargs=str(len(args) + 1),
             body=_body(cmodel, function),
         )

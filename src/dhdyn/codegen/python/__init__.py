@@ -5,6 +5,10 @@
 ``coriolis_matrix``, ``velocity_torques``, ``gravity_torques``, ``forward_kinematics``,
 ``jacobian`` and ``forward_dynamics(q, qd, tau, params=None)``; states have shape (dof,) or
 (N, dof).
+
+The module keeps no state: with symbolic constants each function first computes the derived
+constants it reads (:attr:`dhdyn.codegen.common.CodegenModel.derived`) from ``params``, once
+per call, so a batch of N states pays for them once.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ def _names(cmodel: CodegenModel, function) -> dict:
 
 
 def _body(cmodel: CodegenModel, function) -> list[str]:
+    function = cmodel.with_derived_inlined(function)  # once per call, before the states
     names = _names(cmodel, function)
     printer = PythonPrinter(names)
     used = function.free_symbols()
@@ -91,7 +96,8 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
         for name, f in cmodel.functions.items()
     ]
     mode = (
-        "parameters (entries of DEFAULT_PARAMS), gravity too"
+        "parameters (entries of DEFAULT_PARAMS), gravity too; each function computes\n"
+        "the derived constants it reads (d0_, d1_, ...) from them, once per call"
         if cmodel.constants_mode == "symbolic"
         else "the file's values, substituted; only params['gravity'] is read"
     )

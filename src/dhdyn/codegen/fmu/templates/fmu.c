@@ -155,6 +155,7 @@ static void defaults(Instance *m)
     m->max_step = @MAX_STEP@;
     @PREFIX@_default_params(&m->p);
 @SET_PARAMS@
+    @PREFIX@_update_params(&m->p);
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi2String guid,
@@ -259,28 +260,33 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
 {
     Instance *m = (Instance *)c;
+    fmi2Status status = fmi2OK;
+    int params_changed = 0;
     size_t i;
-    for (i = 0; i < nvr; ++i) {
+    for (i = 0; i < nvr && status == fmi2OK; ++i) {
         double *ptr = (vr[i] >= VR_DER_Q && vr[i] < VR_TAU) ? NULL : real_ptr(m, vr[i]);
         if (!ptr) {
             log_error(m, "fmi2SetReal: unknown or read-only value reference");
-            return fmi2Error;
-        }
-        if (!isfinite(value[i])) {
+            status = fmi2Error;
+        } else if (!isfinite(value[i])) {
             char message[200];
             snprintf(message, sizeof message, "fmi2SetReal: %.120s = %g is not a finite number",
                      VARIABLE_NAMES[vr[i]], value[i]);
             log_error(m, message);
-            return fmi2Error;
-        }
-        if (vr[i] == VR_MAX_STEP && !(value[i] > 0.0)) {
+            status = fmi2Error;
+        } else if (vr[i] == VR_MAX_STEP && !(value[i] > 0.0)) {
             log_errorf(m, "fmi2SetReal: max_step must be positive, not %g", value[i], 0.0, 0.0);
-            return fmi2Error;
+            status = fmi2Error;
+        } else {
+            *ptr = value[i];
+            if (vr[i] >= VR_PARAMS) params_changed = 1;
         }
-        *ptr = value[i];
     }
+    /* the generated functions read the derived constants: recompute them from the constants
+     * set here (also when a later value was refused, so they never disagree) */
+    if (params_changed) @PREFIX@_update_params(&m->p);
     m->xdot_valid = 0;
-    return fmi2OK;
+    return status;
 }
 
 static fmi2Status no_variables(Instance *m, size_t nvr, const char *what)

@@ -9,23 +9,31 @@
  * No function allocates memory or keeps state. Each F has F_batch, which runs n states
  * stored one after the other (q is n*dof, the output n*size).
  *
- * Operation counts (adds, mults, divs, trig calls of the generated code):
+ * After changing any constant field of a davinci_xi_params, call davinci_xi_update_params
+ * before the next computation: the functions read what depends only on the constants
+ * from p->derived, which it recomputes (davinci_xi_default_params calls it).
+ *
+ * Operation counts per state (adds, mults, divs, trig calls of the generated code; the
+ * derived constants are computed once per parameter set, by davinci_xi_update_params):
  *   function            adds  mults  divs  trig  other  total
- *   inverse_dynamics     279    367     0    18      0    664
- *   mass_matrix          193    239     0     9      0    441
- *   coriolis_matrix      419    577     0    14      0   1010
- *   velocity_torques     242    329     0    14      0    585
- *   gravity_torques       69     97     0    13      0    179
- *   forward_kinematics    38     60     0    14      0    112
- *   jacobian              53     66     0    14      0    133
+ *   inverse_dynamics     224    282     0     8      0    514
+ *   mass_matrix          165    205     0     6      0    376
+ *   coriolis_matrix      368    499     0     6      0    873
+ *   velocity_torques     191    251     0     6      0    448
+ *   gravity_torques       62     77     0     8      0    147
+ *   forward_kinematics    35     53     0     8      0     96
+ *   jacobian              50     59     0     8      0    117
+ *   per parameter set     94    134     0    11      0    239
  */
 #ifndef DHDYN_DAVINCI_XI_H
 #define DHDYN_DAVINCI_XI_H
 
 #define davinci_xi_DOF 3
 #define davinci_xi_N_CONSTANTS 54
+#define davinci_xi_N_DERIVED 91
 
-/* Parameters of the model: its constants (SI units) and gravity in frame 0 (m/s^2). */
+/* Parameters of the model: its constants (SI units), gravity in frame 0 (m/s^2) and the
+ * derived constants (filled by davinci_xi_update_params from the constants; not inputs). */
 typedef struct {
     double e; /* default 0.12 */
     double b; /* default 0.3 */
@@ -82,10 +90,14 @@ typedef struct {
     double I5xz; /* default 0.0 */
     double I5yz; /* default 0.0 */
     double gravity[3];
+    double derived[davinci_xi_N_DERIVED > 0 ? davinci_xi_N_DERIVED : 1];
 } davinci_xi_params;
 
-/* Fill p with the values of the model file. */
+/* Fill p with the values of the model file (and the derived constants). */
 void davinci_xi_default_params(davinci_xi_params *p);
+
+/* Recompute p->derived from the constants of p: call it after changing any constant. */
+void davinci_xi_update_params(davinci_xi_params *p);
 
 /* generalized forces tau = B(q) qdd + C(q, qd) qd + g(q); tau: 3 entries. */
 void davinci_xi_inverse_dynamics(const davinci_xi_params *p, const double *q, const double *qd, const double *qdd, double *tau);

@@ -6,15 +6,17 @@
  * Constants: parameters (the fields of polar_params), gravity too.
  * Compiles with gcc -std=c99 -pedantic -Wall -Wextra; link with -lm.
  *
- * Operation counts (adds, mults, divs, trig calls of the generated code):
+ * Operation counts per state (adds, mults, divs, trig calls of the generated code; the
+ * derived constants are computed once per parameter set, by polar_update_params):
  *   function            adds  mults  divs  trig  other  total
- *   inverse_dynamics      14     25     0     2      0     41
- *   mass_matrix            5      9     0     0      0     14
- *   coriolis_matrix        3     17     0     0      0     20
- *   velocity_torques       2     11     0     0      0     13
- *   gravity_torques        4     11     0     2      0     17
+ *   inverse_dynamics      12     19     0     2      0     33
+ *   mass_matrix            2      4     0     0      0      6
+ *   coriolis_matrix        3     16     0     0      0     19
+ *   velocity_torques       2     10     0     0      0     12
+ *   gravity_torques        4      9     0     2      0     15
  *   forward_kinematics     0      2     0     2      0      4
  *   jacobian               0      2     0     2      0      4
+ *   per parameter set      3      6     0     0      0      9
  */
 #include <math.h>
 
@@ -35,42 +37,49 @@ void polar_default_params(polar_params *p)
     p->gravity[0] = 0.0;
     p->gravity[1] = -9.81;
     p->gravity[2] = 0.0;
+    polar_update_params(p);
+}
+
+/* What depends only on the constants: call after changing any constant field of p. */
+void polar_update_params(polar_params *p)
+{
+    p->derived[0] = p->I1yy + (p->l1*p->l1)*p->m1;
+    p->derived[1] = p->l1*p->m1;
+    p->derived[2] = p->I2yy + (p->l2*p->l2)*p->m2;
+    p->derived[3] = p->l2*p->m2;
+    p->derived[4] = p->derived[0] + p->derived[2];
 }
 
 /* generalized forces tau = B(q) qdd + C(q, qd) qd + g(q); tau: 2 entries. */
 void polar_inverse_dynamics(const polar_params *p, const double *q, const double *qd, const double *qdd, double *tau)
 {
-    const double t0_ = p->I1yy + (p->l1*p->l1)*p->m1;
-    const double t1_ = t0_*qdd[0];
-    const double t2_ = p->l1*p->m1;
-    const double t3_ = cos(q[0]);
-    const double t4_ = sin(q[0]);
-    const double t5_ = p->gravity[0]*t3_ + p->gravity[1]*t4_;
-    const double t6_ = t2_*t5_;
-    const double t7_ = p->I2yy + (p->l2*p->l2)*p->m2;
-    const double t8_ = t7_*qdd[0];
-    const double t9_ = q[1]*qdd[0];
-    const double t10_ = 2*qd[1];
-    const double t11_ = t10_*qd[0];
-    const double t12_ = t11_ - t5_ + t9_;
-    const double t13_ = p->l2*p->m2;
-    const double t14_ = t12_*t13_;
-    const double t15_ = -t14_ + t8_;
-    const double t16_ = p->m2*t12_;
-    const double t17_ = t13_*qdd[0];
-    const double t18_ = t16_ - t17_;
-    const double t19_ = q[1]*t18_;
-    const double t20_ = t15_ + t19_ + t1_ - t6_;
-    const double t21_ = q[1]*qd[0];
-    const double t22_ = t21_*qd[0];
-    const double t23_ = -p->gravity[0]*t4_ + p->gravity[1]*t3_;
-    const double t24_ = qdd[1] - t22_ + t23_;
-    const double t25_ = p->m2*t24_;
-    const double t26_ = t13_*qd[0];
-    const double t27_ = t26_*qd[0];
-    const double t28_ = t25_ + t27_;
-    tau[0] = t20_;
-    tau[1] = t28_;
+    const double t0_ = 2*qd[1];
+    const double t1_ = t0_*qd[0];
+    const double t2_ = cos(q[0]);
+    const double t3_ = sin(q[0]);
+    const double t4_ = p->gravity[0]*t2_ + p->gravity[1]*t3_;
+    const double t5_ = q[1]*qdd[0];
+    const double t6_ = t1_ - t4_ + t5_;
+    const double t7_ = p->derived[3]*t6_;
+    const double t8_ = p->derived[2]*qdd[0];
+    const double t9_ = -t7_ + t8_;
+    const double t10_ = p->m2*t6_;
+    const double t11_ = p->derived[3]*qdd[0];
+    const double t12_ = t10_ - t11_;
+    const double t13_ = q[1]*t12_;
+    const double t14_ = p->derived[0]*qdd[0];
+    const double t15_ = p->derived[1]*t4_;
+    const double t16_ = t13_ + t14_ - t15_ + t9_;
+    const double t17_ = q[1]*qd[0];
+    const double t18_ = t17_*qd[0];
+    const double t19_ = -p->gravity[0]*t3_ + p->gravity[1]*t2_;
+    const double t20_ = qdd[1] - t18_ + t19_;
+    const double t21_ = p->m2*t20_;
+    const double t22_ = p->derived[3]*qd[0];
+    const double t23_ = t22_*qd[0];
+    const double t24_ = t21_ + t23_;
+    tau[0] = t16_;
+    tau[1] = t24_;
 }
 
 void polar_inverse_dynamics_batch(const polar_params *p, long n, const double *q, const double *qd, const double *qdd, double *tau)
@@ -84,14 +93,10 @@ void polar_inverse_dynamics_batch(const polar_params *p, long n, const double *q
 /* mass matrix B(q), full and symmetric; B: 2x2, row-major. */
 void polar_mass_matrix(const polar_params *p, const double *q, double *B)
 {
-    const double t0_ = p->I2yy + (p->l2*p->l2)*p->m2;
-    const double t1_ = p->l2*p->m2;
-    const double t2_ = q[1]*t1_;
-    const double t3_ = (q[1]*q[1]);
-    const double t4_ = p->m2*t3_ + t0_ - 2*t2_;
-    const double t5_ = p->I1yy + (p->l1*p->l1)*p->m1;
-    const double t6_ = t4_ + t5_;
-    B[0] = t6_;
+    const double t0_ = q[1]*p->derived[3];
+    const double t1_ = (q[1]*q[1]);
+    const double t2_ = p->derived[4] + p->m2*t1_ - 2*t0_;
+    B[0] = t2_;
     B[1] = 0;
     B[2] = 0;
     B[3] = p->m2;
@@ -109,24 +114,23 @@ void polar_mass_matrix_batch(const polar_params *p, long n, const double *q, dou
 void polar_coriolis_matrix(const polar_params *p, const double *q, const double *qd, double *C)
 {
     const double t0_ = 2*qd[1];
-    const double t1_ = p->l2*p->m2;
-    const double t2_ = t0_*t1_;
-    const double t3_ = p->m2*t0_;
-    const double t4_ = q[1]*t3_;
-    const double t5_ = -t2_ + t4_;
-    const double t6_ = 2*qd[0];
-    const double t7_ = t1_*t6_;
-    const double t8_ = p->m2*t6_;
-    const double t9_ = q[1]*t8_;
-    const double t10_ = -t7_ + t9_;
-    const double t11_ = q[1]*qd[0];
-    const double t12_ = 2*t11_;
-    const double t13_ = p->m2*t12_;
-    const double t14_ = t1_*qd[0];
-    const double t15_ = -t13_ + 2*t14_;
-    C[0] = (1.0/2.0)*t5_;
-    C[1] = (1.0/2.0)*t10_;
-    C[2] = (1.0/2.0)*t15_;
+    const double t1_ = p->derived[3]*t0_;
+    const double t2_ = p->m2*t0_;
+    const double t3_ = q[1]*t2_;
+    const double t4_ = -t1_ + t3_;
+    const double t5_ = 2*qd[0];
+    const double t6_ = p->derived[3]*t5_;
+    const double t7_ = p->m2*t5_;
+    const double t8_ = q[1]*t7_;
+    const double t9_ = -t6_ + t8_;
+    const double t10_ = q[1]*qd[0];
+    const double t11_ = 2*t10_;
+    const double t12_ = p->m2*t11_;
+    const double t13_ = p->derived[3]*qd[0];
+    const double t14_ = -t12_ + 2*t13_;
+    C[0] = (1.0/2.0)*t4_;
+    C[1] = (1.0/2.0)*t9_;
+    C[2] = (1.0/2.0)*t14_;
     C[3] = 0;
 }
 
@@ -143,19 +147,18 @@ void polar_velocity_torques(const polar_params *p, const double *q, const double
 {
     const double t0_ = 2*qd[1];
     const double t1_ = t0_*qd[0];
-    const double t2_ = p->l2*p->m2;
-    const double t3_ = t1_*t2_;
-    const double t4_ = p->m2*t1_;
-    const double t5_ = q[1]*t4_;
-    const double t6_ = -t3_ + t5_;
-    const double t7_ = q[1]*qd[0];
-    const double t8_ = t7_*qd[0];
-    const double t9_ = p->m2*t8_;
-    const double t10_ = t2_*qd[0];
-    const double t11_ = t10_*qd[0];
-    const double t12_ = t11_ - t9_;
-    phi[0] = t6_;
-    phi[1] = t12_;
+    const double t2_ = p->derived[3]*t1_;
+    const double t3_ = p->m2*t1_;
+    const double t4_ = q[1]*t3_;
+    const double t5_ = -t2_ + t4_;
+    const double t6_ = p->derived[3]*qd[0];
+    const double t7_ = t6_*qd[0];
+    const double t8_ = q[1]*qd[0];
+    const double t9_ = t8_*qd[0];
+    const double t10_ = p->m2*t9_;
+    const double t11_ = -t10_ + t7_;
+    phi[0] = t5_;
+    phi[1] = t11_;
 }
 
 void polar_velocity_torques_batch(const polar_params *p, long n, const double *q, const double *qd, double *phi)
@@ -169,20 +172,18 @@ void polar_velocity_torques_batch(const polar_params *p, long n, const double *q
 /* gravity torques g(q); g: 2 entries. */
 void polar_gravity_torques(const polar_params *p, const double *q, double *g)
 {
-    const double t0_ = p->l2*p->m2;
-    const double t1_ = cos(q[0]);
-    const double t2_ = sin(q[0]);
-    const double t3_ = p->gravity[0]*t1_ + p->gravity[1]*t2_;
-    const double t4_ = t0_*t3_;
-    const double t5_ = p->l1*p->m1;
-    const double t6_ = t3_*t5_;
-    const double t7_ = p->m2*t3_;
-    const double t8_ = q[1]*t7_;
-    const double t9_ = t4_ - t6_ - t8_;
-    const double t10_ = -p->gravity[0]*t2_ + p->gravity[1]*t1_;
-    const double t11_ = p->m2*t10_;
-    g[0] = t9_;
-    g[1] = t11_;
+    const double t0_ = cos(q[0]);
+    const double t1_ = sin(q[0]);
+    const double t2_ = p->gravity[0]*t0_ + p->gravity[1]*t1_;
+    const double t3_ = p->derived[3]*t2_;
+    const double t4_ = p->derived[1]*t2_;
+    const double t5_ = p->m2*t2_;
+    const double t6_ = q[1]*t5_;
+    const double t7_ = t3_ - t4_ - t6_;
+    const double t8_ = -p->gravity[0]*t1_ + p->gravity[1]*t0_;
+    const double t9_ = p->m2*t8_;
+    g[0] = t7_;
+    g[1] = t9_;
 }
 
 void polar_gravity_torques_batch(const polar_params *p, long n, const double *q, double *g)

@@ -9,23 +9,31 @@
  * No function allocates memory or keeps state. Each F has F_batch, which runs n states
  * stored one after the other (q is n*dof, the output n*size).
  *
- * Operation counts (adds, mults, divs, trig calls of the generated code):
+ * After changing any constant field of a polar_params, call polar_update_params
+ * before the next computation: the functions read what depends only on the constants
+ * from p->derived, which it recomputes (polar_default_params calls it).
+ *
+ * Operation counts per state (adds, mults, divs, trig calls of the generated code; the
+ * derived constants are computed once per parameter set, by polar_update_params):
  *   function            adds  mults  divs  trig  other  total
- *   inverse_dynamics      14     25     0     2      0     41
- *   mass_matrix            5      9     0     0      0     14
- *   coriolis_matrix        3     17     0     0      0     20
- *   velocity_torques       2     11     0     0      0     13
- *   gravity_torques        4     11     0     2      0     17
+ *   inverse_dynamics      12     19     0     2      0     33
+ *   mass_matrix            2      4     0     0      0      6
+ *   coriolis_matrix        3     16     0     0      0     19
+ *   velocity_torques       2     10     0     0      0     12
+ *   gravity_torques        4      9     0     2      0     15
  *   forward_kinematics     0      2     0     2      0      4
  *   jacobian               0      2     0     2      0      4
+ *   per parameter set      3      6     0     0      0      9
  */
 #ifndef DHDYN_POLAR_H
 #define DHDYN_POLAR_H
 
 #define polar_DOF 2
 #define polar_N_CONSTANTS 10
+#define polar_N_DERIVED 5
 
-/* Parameters of the model: its constants (SI units) and gravity in frame 0 (m/s^2). */
+/* Parameters of the model: its constants (SI units), gravity in frame 0 (m/s^2) and the
+ * derived constants (filled by polar_update_params from the constants; not inputs). */
 typedef struct {
     double l1; /* default 0.2 */
     double l2; /* default 0.25 */
@@ -38,10 +46,14 @@ typedef struct {
     double I2yy; /* default 0.008 */
     double I2zz; /* default 0.002 */
     double gravity[3];
+    double derived[polar_N_DERIVED > 0 ? polar_N_DERIVED : 1];
 } polar_params;
 
-/* Fill p with the values of the model file. */
+/* Fill p with the values of the model file (and the derived constants). */
 void polar_default_params(polar_params *p);
+
+/* Recompute p->derived from the constants of p: call it after changing any constant. */
+void polar_update_params(polar_params *p);
 
 /* generalized forces tau = B(q) qdd + C(q, qd) qd + g(q); tau: 2 entries. */
 void polar_inverse_dynamics(const polar_params *p, const double *q, const double *qd, const double *qdd, double *tau);
