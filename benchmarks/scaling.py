@@ -1,6 +1,7 @@
 """How the symbolic model, code generation and compiled code scale with the joints.
 
     python benchmarks/scaling.py [--joints 3 6 12 24 48] [--budget 600] [--out benchmarks/]
+    python benchmarks/scaling.py --only counts    # only the puma560 operation counts
 
 For seeded random-geometry chains (:mod:`chains`: nothing folds) of each size, in one process:
 the time of the complete symbolic model (``robot.symbolic(constants="numeric")``: tau, B, C,
@@ -149,7 +150,8 @@ SYMPYBOTICS_PUMA_M = (407, 262)
 
 
 def puma_counts() -> dict:
-    """Operation totals of the generated puma560 functions, numeric and symbolic constants."""
+    """Operation totals of the generated puma560 functions, numeric and symbolic constants:
+    per state, and (symbolic) the derived constants' count, paid once per parameter set."""
     from dhdyn.codegen import operation_counts
 
     robot = dhdyn.load("puma560")
@@ -161,6 +163,8 @@ def puma_counts() -> dict:
         mt, at, tt = out[mode]["inverse_dynamics"]
         chol = cholesky_ops(6)
         out[mode]["forward_dynamics"] = (None, None, tb + tt + chol)
+        d = common.collect(robot, constants=mode).derived_count
+        out[mode][common.DERIVED_ROW] = (d.mults + d.divs, d.adds, d.total)
     return out
 
 
@@ -213,35 +217,76 @@ def targets(rows, skipped, batches, puma) -> list[str]:
             f"- batched ID >= 5x faster per state than pin.rneaInParallel ({b['name']}): "
             f"{ratio:.1f}x: {met(ratio >= 5)}"
         )
-    if puma:
-        num, sym = puma["numeric"], puma["symbolic"]
-        lines.append(
-            f"- puma560 generated ID < 450 operations (numeric): {num['inverse_dynamics'][2]}: "
-            f"{met(num['inverse_dynamics'][2] < 450)}"
-        )
-        lines.append(
-            f"- puma560 generated ID < 700 operations (symbolic inertials): "
-            f"{sym['inverse_dynamics'][2]}: {met(sym['inverse_dynamics'][2] < 700)} (the "
-            "standard parameters are computed per call, not hoisted into the parameters)"
-        )
-        m, a = SYMPYBOTICS_PUMA_M
-        lines += [
-            "",
-            "| puma560 function | numeric mul / add / total | symbolic mul / add / total |",
-            "|---|---|---|",
-        ]
-        for key in ("inverse_dynamics", "mass_matrix", "coriolis_matrix", "forward_dynamics"):
-
-            def cell(v):
-                return f"{v[2]}" if v[0] is None else f"{v[0]} / {v[1]} / {v[2]}"
-
-            lines.append(f"| {key} | {cell(num[key])} | {cell(sym[key])} |")
-        lines.append(f"| SymPyBotics mass matrix (symbolic) | - | {m} / {a} / {m + a} |")
-        lines.append(
-            "\nforward_dynamics: B + the bias (ID at qdd = 0) + the Cholesky solve of the C "
-            "template (sqrt and divisions counted once each)."
-        )
+    lines += puma_lines(puma)
     return lines
+
+
+def puma_lines(puma) -> list[str]:
+    """The puma560 operation-count targets and table (the part ``--only counts`` rewrites)."""
+    if not puma:
+        return []
+
+    def met(ok):
+        return "met" if ok else "MISSED"
+
+    num, sym = puma["numeric"], puma["symbolic"]
+    lines = [
+        f"- puma560 generated ID < 450 operations (numeric): {num['inverse_dynamics'][2]}: "
+        f"{met(num['inverse_dynamics'][2] < 450)}",
+        f"- puma560 generated ID < 700 operations (symbolic inertials, per state): "
+        f"{sym['inverse_dynamics'][2]}: {met(sym['inverse_dynamics'][2] < 700)} (plus "
+        f"{sym[common.DERIVED_ROW][2]} once per parameter set for the derived constants, "
+        "shared by all functions; SymPyBotics: 845)",
+    ]
+    m, a = SYMPYBOTICS_PUMA_M
+    lines += [
+        "",
+        f"puma560 operation counts per state, dhdyn at commit {_commit()}:",
+        "",
+        "| puma560 function | numeric mul / add / total | symbolic mul / add / total |",
+        "|---|---|---|",
+    ]
+
+    def cell(v):
+        return f"{v[2]}" if v[0] is None else f"{v[0]} / {v[1]} / {v[2]}"
+
+    for key in ("inverse_dynamics", "mass_matrix", "coriolis_matrix", "forward_dynamics"):
+        lines.append(f"| {key} | {cell(num[key])} | {cell(sym[key])} |")
+    derived = common.DERIVED_ROW
+    lines.append(f"| derived constants, {derived} | - | {cell(sym[derived])} |")
+    lines.append(f"| SymPyBotics mass matrix (symbolic) | - | {m} / {a} / {m + a} |")
+    lines.append(
+        "\nforward_dynamics: B + the bias (ID at qdd = 0) + the Cholesky solve of the C "
+        "template (sqrt and divisions counted once each). With symbolic constants whatever "
+        "reads only the constants (m c, the inertia about each frame's origin, products of "
+        "DH lengths) is a derived constant, computed by PREFIX_update_params once per "
+        "parameter set and shared by every function; the function rows count per state."
+    )
+    return lines
+
+
+WHY_MISSES = [
+    "",
+    "Why the misses: building the programs is sympy object construction (about 0.3 ms per",
+    "operation of the generated code), so C (O(n^2): 85k operations at 24 joints) dominates",
+    "the derivation, and gcc -O2 needs minutes for one straight-line function of that size",
+    "(most of the first compile). The generated mass matrix (composite rigid body, DH frames,",
+    "full 3x3 rotations) has more operations per joint pair than Pinocchio's spatial-algebra",
+    "CRBA and, as straight-line code of 5-18k operations, runs out of the instruction cache",
+    "past about 10 joints.",
+]
+
+
+def rewrite_counts(path: Path, puma) -> str:
+    """``path`` (a SCALING.md) with only the puma560 operation counts made again: from its
+    first puma560 target line to the end (the count table and the closing notes)."""
+    text = path.read_text()
+    lines = text.splitlines()
+    try:
+        first = next(k for k, line in enumerate(lines) if line.startswith("- puma560 generated"))
+    except StopIteration:
+        raise SystemExit(f"{path} has no puma560 count lines; run the whole benchmark") from None
+    return "\n".join(lines[:first] + puma_lines(puma) + WHY_MISSES) + "\n"
 
 
 def report(rows, skipped, batches, machine: str, puma=None) -> str:
@@ -291,18 +336,7 @@ def report(rows, skipped, batches, machine: str, puma=None) -> str:
                 f"({b['threads']} threads) | {b['pin_us'] / b['ours_us']:.2f}x |"
             )
     lines += targets(rows, skipped, batches, puma)
-    lines += [
-        "",
-        "Why the misses: building the programs is sympy object construction (about 0.3 ms per",
-        "operation of the generated code), so C (O(n^2): 85k operations at 24 joints) dominates",
-        "the derivation, and gcc -O2 needs minutes for one straight-line function of that size",
-        "(most of the first compile). The generated mass matrix (composite rigid body, DH frames,",
-        "full 3x3 rotations) has more operations per joint pair than Pinocchio's spatial-algebra",
-        "CRBA and, as straight-line code of 5-18k operations, runs out of the instruction cache",
-        "past about 10 joints. The puma560 ID counts are those of the generic recursion with",
-        "zeros folded; the standard parameters (m c, inertia about the joint axis) are still",
-        "computed in each call with symbolic constants (not hoisted into the parameter struct).",
-    ]
+    lines += WHY_MISSES
     return "\n".join(lines) + "\n"
 
 
@@ -315,8 +349,19 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--from-log", type=Path, help="re-render the table from the rows a run printed"
     )
+    parser.add_argument(
+        "--only",
+        choices=("counts",),
+        help="counts: redo only the puma560 operation counts of the existing SCALING.md "
+        "(seconds; the timed rows stay those of the last full run)",
+    )
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
+    if args.only == "counts":
+        text = rewrite_counts(args.out / "SCALING.md", puma_counts())
+        (args.out / "SCALING.md").write_text(text)
+        print(text)
+        return 0
     rows, skipped, batches = [], [], []
     machine = f"{os.cpu_count()} cores, {os.uname().sysname} {os.uname().release}"
     if args.from_log is not None:
