@@ -17,20 +17,20 @@
  * derived constants are computed once per parameter set, by davinci_xi_update_params):
  *   function            adds  mults  divs  trig  other  total
  *   inverse_dynamics     224    282     0     8      0    514
- *   mass_matrix          165    205     0     6      0    376
+ *   mass_matrix          131    119     0     6      0    256
  *   coriolis_matrix      368    499     0     6      0    873
  *   velocity_torques     191    251     0     6      0    448
  *   gravity_torques       62     77     0     8      0    147
  *   forward_kinematics    35     53     0     8      0     96
  *   jacobian              50     59     0     8      0    117
- *   per parameter set     94    134     0    11      0    239
+ *   per parameter set     95    157     0    11      0    263
  */
 #ifndef DHDYN_DAVINCI_XI_H
 #define DHDYN_DAVINCI_XI_H
 
 #define davinci_xi_DOF 3
 #define davinci_xi_N_CONSTANTS 54
-#define davinci_xi_N_DERIVED 91
+#define davinci_xi_N_DERIVED 96
 
 /* Parameters of the model: its constants (SI units), gravity in frame 0 (m/s^2) and the
  * derived constants (filled by davinci_xi_update_params from the constants; not inputs). */

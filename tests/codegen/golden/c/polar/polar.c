@@ -10,13 +10,13 @@
  * derived constants are computed once per parameter set, by polar_update_params):
  *   function            adds  mults  divs  trig  other  total
  *   inverse_dynamics      12     19     0     2      0     33
- *   mass_matrix            2      4     0     0      0      6
+ *   mass_matrix            3      4     0     0      0      7
  *   coriolis_matrix        3     16     0     0      0     19
  *   velocity_torques       2     10     0     0      0     12
  *   gravity_torques        4      9     0     2      0     15
  *   forward_kinematics     0      2     0     2      0      4
  *   jacobian               0      2     0     2      0      4
- *   per parameter set      3      6     0     0      0      9
+ *   per parameter set      2      6     0     0      0      8
  */
 #include <math.h>
 
@@ -47,7 +47,6 @@ void polar_update_params(polar_params *p)
     p->derived[1] = p->l1*p->m1;
     p->derived[2] = p->I2yy + (p->l2*p->l2)*p->m2;
     p->derived[3] = p->l2*p->m2;
-    p->derived[4] = p->derived[0] + p->derived[2];
 }
 
 /* generalized forces tau = B(q) qdd + C(q, qd) qd + g(q); tau: 2 entries. */
@@ -95,8 +94,9 @@ void polar_mass_matrix(const polar_params *p, const double *q, double *B)
 {
     const double t0_ = q[1]*p->derived[3];
     const double t1_ = (q[1]*q[1]);
-    const double t2_ = p->derived[4] + p->m2*t1_ - 2*t0_;
-    B[0] = t2_;
+    const double t2_ = p->derived[2] + p->m2*t1_ - 2*t0_;
+    const double t3_ = p->derived[0] + t2_;
+    B[0] = t3_;
     B[1] = 0;
     B[2] = 0;
     B[3] = p->m2;

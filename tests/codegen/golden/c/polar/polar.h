@@ -17,20 +17,20 @@
  * derived constants are computed once per parameter set, by polar_update_params):
  *   function            adds  mults  divs  trig  other  total
  *   inverse_dynamics      12     19     0     2      0     33
- *   mass_matrix            2      4     0     0      0      6
+ *   mass_matrix            3      4     0     0      0      7
  *   coriolis_matrix        3     16     0     0      0     19
  *   velocity_torques       2     10     0     0      0     12
  *   gravity_torques        4      9     0     2      0     15
  *   forward_kinematics     0      2     0     2      0      4
  *   jacobian               0      2     0     2      0      4
- *   per parameter set      3      6     0     0      0      9
+ *   per parameter set      2      6     0     0      0      8
  */
 #ifndef DHDYN_POLAR_H
 #define DHDYN_POLAR_H
 
 #define polar_DOF 2
 #define polar_N_CONSTANTS 10
-#define polar_N_DERIVED 5
+#define polar_N_DERIVED 4
 
 /* Parameters of the model: its constants (SI units), gravity in frame 0 (m/s^2) and the
  * derived constants (filled by polar_update_params from the constants; not inputs). */

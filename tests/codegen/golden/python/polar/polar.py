@@ -14,13 +14,13 @@ may also be an array of shape (N,) to vary it across a batch of N states.
 Operation counts (adds, mults, divs, trig calls of the generated code):
     function            adds  mults  divs  trig  other  total
     inverse_dynamics      12     19     0     2      0     33
-    mass_matrix            2      4     0     0      0      6
+    mass_matrix            3      4     0     0      0      7
     coriolis_matrix        3     16     0     0      0     19
     velocity_torques       2     10     0     0      0     12
     gravity_torques        4      9     0     2      0     15
     forward_kinematics     0      2     0     2      0      4
     jacobian               0      2     0     2      0      4
-    per parameter set      3      6     0     0      0      9
+    per parameter set      2      6     0     0      0      8
 """
 
 import numpy
@@ -42,7 +42,7 @@ DEFAULT_PARAMS = {
 }
 OPERATION_COUNTS = {
     "inverse_dynamics": {'adds': 12, 'mults': 19, 'divs': 0, 'trig': 2, 'other': 0, 'total': 33},
-    "mass_matrix": {'adds': 2, 'mults': 4, 'divs': 0, 'trig': 0, 'other': 0, 'total': 6},
+    "mass_matrix": {'adds': 3, 'mults': 4, 'divs': 0, 'trig': 0, 'other': 0, 'total': 7},
     "coriolis_matrix": {'adds': 3, 'mults': 16, 'divs': 0, 'trig': 0, 'other': 0, 'total': 19},
     "velocity_torques": {'adds': 2, 'mults': 10, 'divs': 0, 'trig': 0, 'other': 0, 'total': 12},
     "gravity_torques": {'adds': 4, 'mults': 9, 'divs': 0, 'trig': 2, 'other': 0, 'total': 15},
@@ -142,12 +142,12 @@ def mass_matrix(q, params=None):
     d0_ = c_I1yy + c_l1**2*c_m1
     d2_ = c_I2yy + c_l2**2*c_m2
     d3_ = c_l2*c_m2
-    d4_ = d0_ + d2_
     t0_ = q_1*d3_
     t1_ = q_1**2
-    t2_ = d4_ + c_m2*t1_ - 2*t0_
+    t2_ = d2_ + c_m2*t1_ - 2*t0_
+    t3_ = d0_ + t2_
     B = numpy.empty(batch + (2, 2))
-    B[..., 0, 0] = t2_
+    B[..., 0, 0] = t3_
     B[..., 0, 1] = 0
     B[..., 1, 0] = 0
     B[..., 1, 1] = c_m2
