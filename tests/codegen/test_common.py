@@ -95,13 +95,14 @@ def test_names():
     # one) and carries a hash of the original, so two names never share a prefix
     assert prefix_from_name("6dof arm") == "m_6dof_arm_" + short_hash("6dof arm")
     assert prefix_from_name("6dof_arm") != prefix_from_name("6dof arm")
-    assert field_names(["e", "b", "int", "gravity", "end", "_x"]) == {
+    assert field_names(["e", "b", "int", "gravity", "end", "_x", "derived"]) == {
         "e": "e",
         "b": "b",
         "int": "int_",
         "gravity": "gravity_",
         "end": "end_",
         "_x": "k_x",
+        "derived": "derived_",  # the struct's array of derived constants
     }
     with pytest.raises(ValueError, match="constants 'int' and 'int_' would both be called 'int_'"):
         field_names(["int", "int_"])
