@@ -130,9 +130,16 @@ def _names(cmodel: CodegenModel, function) -> dict:
     return names
 
 
-def _body(cmodel: CodegenModel, function) -> str:
-    printer = CPrinter(_names(cmodel, function))
-    used = function.free_symbols()
+PART_STATEMENTS = 500
+"""Statements of one part of a long function. gcc's time and memory on one straight-line
+function grow faster than its length: the 40,000 statements of a random 24-joint chain's
+Coriolis matrix took 59 s and 1.9 GB at -O2 as one function, 9.5 s and 340 MB as parts of 500
+(and ran 10% faster). A body of more than twice this many statements is printed as static
+parts that pass the values later parts read through a scratch array on the caller's stack."""
+
+
+def _void_lines(cmodel: CodegenModel, function, used) -> list[str]:
+    """``(void)x;`` for each parameter a body does not read (-Wall -Wextra -Werror)."""
     lines = []
     params = (*cmodel.constant_symbols.values(), *cmodel.gravity_symbols)
     uses_params = any(s in used for s in params + tuple(s for s, _ in cmodel.derived))
@@ -141,11 +148,70 @@ def _body(cmodel: CodegenModel, function) -> str:
     for arg in function.arguments:
         if not used.intersection(arg.symbols):
             lines.append(f"    (void){arg.name};")
-    for sym, expr in function.temporaries:
+    return lines
+
+
+def _body(cmodel: CodegenModel, function) -> tuple[str, str]:
+    """(parts, body): the static part functions to print before the function (empty when the
+    body is short enough, :data:`PART_STATEMENTS`) and the function's body."""
+    temporaries = function.temporaries
+    if len(temporaries) > 2 * PART_STATEMENTS:
+        return _split_body(cmodel, function)
+    printer = CPrinter(_names(cmodel, function))
+    lines = _void_lines(cmodel, function, function.free_symbols())
+    for sym, expr in temporaries:
         lines.append(f"    const double {sym.name} = {printer.doprint(expr)};")
     for k, expr in enumerate(function.outputs):
         lines.append(f"    {function.output}[{k}] = {printer.doprint(expr)};")
-    return "\n".join(lines)
+    return "", "\n".join(lines)
+
+
+def _split_body(cmodel: CodegenModel, function) -> tuple[str, str]:
+    temporaries = function.temporaries
+    parts = [
+        temporaries[k : k + PART_STATEMENTS] for k in range(0, len(temporaries), PART_STATEMENTS)
+    ]
+    part_of = {sym: k for k, part in enumerate(parts) for sym, _ in part}
+    shared: dict = {}  # temporary -> its slot in the scratch array, in definition order
+    for k, part in enumerate(parts):
+        for _, expr in part:
+            for sym in expr.free_symbols:
+                if part_of.get(sym, k) != k:
+                    shared.setdefault(sym, None)
+    for expr in function.outputs:
+        shared.update((sym, None) for sym in expr.free_symbols if sym in part_of)
+    slots = {sym: k for k, sym in enumerate(sorted(shared, key=lambda s: int(s.name[1:-1])))}
+    names = _names(cmodel, function)
+    prefix, name = cmodel.prefix, function.name
+    ins = [f"const double *{a.name}" for a in function.arguments]
+    signature = ", ".join([f"const {prefix}_params *p", *ins, "double *s"])
+    args = ", ".join(["p", *(a.name for a in function.arguments), "s"])
+    texts, calls = [], []
+    for k, part in enumerate(parts):
+        own = {sym for sym, _ in part}
+        part_names = dict(names)
+        part_names.update((sym, f"s[{i}]") for sym, i in slots.items() if sym not in own)
+        printer = CPrinter(part_names)
+        used = set()
+        for _, expr in part:
+            used |= expr.free_symbols
+        lines = _void_lines(cmodel, function, used)
+        for sym, expr in part:
+            lines.append(f"    const double {sym.name} = {printer.doprint(expr)};")
+            if sym in slots:
+                lines.append(f"    s[{slots[sym]}] = {sym.name};")
+        texts.append(
+            f"/* {name}, statements {k * PART_STATEMENTS} to "
+            f"{k * PART_STATEMENTS + len(part) - 1}. */\n"
+            f"static void {prefix}_{name}_part{k}({signature})\n{{\n" + "\n".join(lines) + "\n}\n\n"
+        )
+        calls.append(f"    {prefix}_{name}_part{k}({args});")
+    names.update((sym, f"s[{i}]") for sym, i in slots.items())
+    printer = CPrinter(names)
+    lines = [f"    double s[{max(1, len(slots))}]; /* values the parts share */", *calls]
+    for k, expr in enumerate(function.outputs):
+        lines.append(f"    {function.output}[{k}] = {printer.doprint(expr)};")
+    return "".join(texts), "\n".join(lines)
 
 
 def _shape_text(function) -> str:
@@ -176,6 +242,7 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
     prototypes, functions = [], []
     for function in cmodel.functions.values():
         single, batch, call = _signatures(prefix, function)
+        parts, body = _body(cmodel, function)
         prototypes.append(f"/* {function.summary}; {function.output}: {_shape_text(function)}. */")
         prototypes.append(f"void {prefix}_{function.name}({single});")
         prototypes.append(f"void {prefix}_{function.name}_batch({batch});")
@@ -188,7 +255,8 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
                 prefix=prefix,
                 name=function.name,
                 signature=single,
-                body=_body(cmodel, function),
+                parts=parts,
+                body=body,
                 batch_signature=batch,
                 batch_call=call,
             )
