@@ -20,7 +20,7 @@ class CPrinter(C99CodePrinter):
 
     def __init__(self, names: Mapping[sp.Symbol, str]):
         # no math macros: M_PI_2 and friends are POSIX, not C99 (numbers print as values)
-        super().__init__({"strict": False, "math_macros": {}})
+        super().__init__({"strict": False, "math_macros": {}, "order": "none"})
         self._names = dict(names)
 
     def _print_Symbol(self, expr):

@@ -19,7 +19,7 @@ class MatlabPrinter(OctaveCodePrinter):
     """
 
     def __init__(self, names: Mapping[sp.Symbol, str]):
-        super().__init__({"strict": False})
+        super().__init__({"strict": False, "order": "none"})
         self._names = dict(names)
 
     def _print_Symbol(self, expr):

@@ -19,7 +19,7 @@ class PythonPrinter(NumPyPrinter):
     """
 
     def __init__(self, names: Mapping[sp.Symbol, str]):
-        super().__init__({"fully_qualified_modules": True, "strict": False})
+        super().__init__({"fully_qualified_modules": True, "strict": False, "order": "none"})
         self._names = dict(names)
 
     def _print_Symbol(self, expr):

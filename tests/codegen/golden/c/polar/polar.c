@@ -43,9 +43,9 @@ void polar_default_params(polar_params *p)
 /* What depends only on the constants: call after changing any constant field of p. */
 void polar_update_params(polar_params *p)
 {
-    p->derived[0] = p->I1yy + (p->l1*p->l1)*p->m1;
+    p->derived[0] = p->I1yy + p->m1*(p->l1*p->l1);
     p->derived[1] = p->l1*p->m1;
-    p->derived[2] = p->I2yy + (p->l2*p->l2)*p->m2;
+    p->derived[2] = p->I2yy + p->m2*(p->l2*p->l2);
     p->derived[3] = p->l2*p->m2;
 }
 
@@ -56,24 +56,24 @@ void polar_inverse_dynamics(const polar_params *p, const double *q, const double
     const double t1_ = t0_*qd[0];
     const double t2_ = cos(q[0]);
     const double t3_ = sin(q[0]);
-    const double t4_ = p->gravity[0]*t2_ + p->gravity[1]*t3_;
+    const double t4_ = t2_*p->gravity[0] + t3_*p->gravity[1];
     const double t5_ = q[1]*qdd[0];
-    const double t6_ = t1_ - t4_ + t5_;
+    const double t6_ = t1_ + t5_ - t4_;
     const double t7_ = p->derived[3]*t6_;
     const double t8_ = p->derived[2]*qdd[0];
-    const double t9_ = -t7_ + t8_;
-    const double t10_ = p->m2*t6_;
+    const double t9_ = t8_ - t7_;
+    const double t10_ = t6_*p->m2;
     const double t11_ = p->derived[3]*qdd[0];
     const double t12_ = t10_ - t11_;
-    const double t13_ = q[1]*t12_;
+    const double t13_ = t12_*q[1];
     const double t14_ = p->derived[0]*qdd[0];
     const double t15_ = p->derived[1]*t4_;
-    const double t16_ = t13_ + t14_ - t15_ + t9_;
+    const double t16_ = t13_ + t14_ + t9_ - t15_;
     const double t17_ = q[1]*qd[0];
     const double t18_ = t17_*qd[0];
-    const double t19_ = -p->gravity[0]*t3_ + p->gravity[1]*t2_;
-    const double t20_ = qdd[1] - t18_ + t19_;
-    const double t21_ = p->m2*t20_;
+    const double t19_ = t2_*p->gravity[1] - t3_*p->gravity[0];
+    const double t20_ = t19_ + qdd[1] - t18_;
+    const double t21_ = t20_*p->m2;
     const double t22_ = p->derived[3]*qd[0];
     const double t23_ = t22_*qd[0];
     const double t24_ = t21_ + t23_;
@@ -92,9 +92,9 @@ void polar_inverse_dynamics_batch(const polar_params *p, long n, const double *q
 /* mass matrix B(q), full and symmetric; B: 2x2, row-major. */
 void polar_mass_matrix(const polar_params *p, const double *q, double *B)
 {
-    const double t0_ = q[1]*p->derived[3];
+    const double t0_ = p->derived[3]*q[1];
     const double t1_ = (q[1]*q[1]);
-    const double t2_ = p->derived[2] + p->m2*t1_ - 2*t0_;
+    const double t2_ = p->derived[2] - 2*t0_ + t1_*p->m2;
     const double t3_ = p->derived[0] + t2_;
     B[0] = t3_;
     B[1] = 0;
@@ -115,17 +115,17 @@ void polar_coriolis_matrix(const polar_params *p, const double *q, const double 
 {
     const double t0_ = 2*qd[1];
     const double t1_ = p->derived[3]*t0_;
-    const double t2_ = p->m2*t0_;
-    const double t3_ = q[1]*t2_;
-    const double t4_ = -t1_ + t3_;
+    const double t2_ = t0_*p->m2;
+    const double t3_ = t2_*q[1];
+    const double t4_ = t3_ - t1_;
     const double t5_ = 2*qd[0];
     const double t6_ = p->derived[3]*t5_;
-    const double t7_ = p->m2*t5_;
-    const double t8_ = q[1]*t7_;
-    const double t9_ = -t6_ + t8_;
+    const double t7_ = t5_*p->m2;
+    const double t8_ = t7_*q[1];
+    const double t9_ = t8_ - t6_;
     const double t10_ = q[1]*qd[0];
     const double t11_ = 2*t10_;
-    const double t12_ = p->m2*t11_;
+    const double t12_ = t11_*p->m2;
     const double t13_ = p->derived[3]*qd[0];
     const double t14_ = -t12_ + 2*t13_;
     C[0] = (1.0/2.0)*t4_;
@@ -148,15 +148,15 @@ void polar_velocity_torques(const polar_params *p, const double *q, const double
     const double t0_ = 2*qd[1];
     const double t1_ = t0_*qd[0];
     const double t2_ = p->derived[3]*t1_;
-    const double t3_ = p->m2*t1_;
-    const double t4_ = q[1]*t3_;
-    const double t5_ = -t2_ + t4_;
+    const double t3_ = t1_*p->m2;
+    const double t4_ = t3_*q[1];
+    const double t5_ = t4_ - t2_;
     const double t6_ = p->derived[3]*qd[0];
     const double t7_ = t6_*qd[0];
     const double t8_ = q[1]*qd[0];
     const double t9_ = t8_*qd[0];
-    const double t10_ = p->m2*t9_;
-    const double t11_ = -t10_ + t7_;
+    const double t10_ = t9_*p->m2;
+    const double t11_ = t7_ - t10_;
     phi[0] = t5_;
     phi[1] = t11_;
 }
@@ -174,14 +174,14 @@ void polar_gravity_torques(const polar_params *p, const double *q, double *g)
 {
     const double t0_ = cos(q[0]);
     const double t1_ = sin(q[0]);
-    const double t2_ = p->gravity[0]*t0_ + p->gravity[1]*t1_;
+    const double t2_ = t0_*p->gravity[0] + t1_*p->gravity[1];
     const double t3_ = p->derived[3]*t2_;
     const double t4_ = p->derived[1]*t2_;
-    const double t5_ = p->m2*t2_;
-    const double t6_ = q[1]*t5_;
+    const double t5_ = t2_*p->m2;
+    const double t6_ = t5_*q[1];
     const double t7_ = t3_ - t4_ - t6_;
-    const double t8_ = -p->gravity[0]*t1_ + p->gravity[1]*t0_;
-    const double t9_ = p->m2*t8_;
+    const double t8_ = t0_*p->gravity[1] - t1_*p->gravity[0];
+    const double t9_ = t8_*p->m2;
     g[0] = t7_;
     g[1] = t9_;
 }
@@ -200,8 +200,8 @@ void polar_forward_kinematics(const polar_params *p, const double *q, double *T)
     (void)p;
     const double t0_ = cos(q[0]);
     const double t1_ = sin(q[0]);
-    const double t2_ = q[1]*t1_;
-    const double t3_ = q[1]*t0_;
+    const double t2_ = t1_*q[1];
+    const double t3_ = t0_*q[1];
     T[0] = t0_;
     T[1] = 0;
     T[2] = t1_;
@@ -233,9 +233,9 @@ void polar_jacobian(const polar_params *p, const double *q, double *J)
 {
     (void)p;
     const double t0_ = cos(q[0]);
-    const double t1_ = q[1]*t0_;
+    const double t1_ = t0_*q[1];
     const double t2_ = sin(q[0]);
-    const double t3_ = q[1]*t2_;
+    const double t3_ = t2_*q[1];
     J[0] = t1_;
     J[1] = t2_;
     J[2] = t3_;

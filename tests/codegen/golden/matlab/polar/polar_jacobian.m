@@ -14,9 +14,9 @@ if nargin < 2
     p = polar_default_params();
 end
 t0_ = cos(q(1));
-t1_ = q(2).*t0_;
+t1_ = t0_.*q(2);
 t2_ = sin(q(1));
-t3_ = q(2).*t2_;
+t3_ = t2_.*q(2);
 J = zeros(6, 2);
 J(1, 1) = t1_;
 J(1, 2) = t2_;

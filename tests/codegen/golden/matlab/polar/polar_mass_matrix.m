@@ -14,12 +14,12 @@ function B = polar_mass_matrix(q, p)
 if nargin < 2
     p = polar_default_params();
 end
-d0_ = p.I1yy + p.l1.^2.*p.m1;
-d2_ = p.I2yy + p.l2.^2.*p.m2;
+d0_ = p.I1yy + p.m1.*p.l1.^2;
+d2_ = p.I2yy + p.m2.*p.l2.^2;
 d3_ = p.l2.*p.m2;
-t0_ = q(2).*d3_;
+t0_ = d3_.*q(2);
 t1_ = q(2).^2;
-t2_ = d2_ + p.m2.*t1_ - 2*t0_;
+t2_ = d2_ - 2*t0_ + t1_.*p.m2;
 t3_ = d0_ + t2_;
 B = zeros(2, 2);
 B(1, 1) = t3_;
