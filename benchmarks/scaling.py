@@ -2,6 +2,7 @@
 
     python benchmarks/scaling.py [--joints 3 6 12 24 48] [--budget 600] [--out benchmarks/]
     python benchmarks/scaling.py --only counts    # only the puma560 operation counts
+    python benchmarks/scaling.py --only batches   # only the batch table and its targets
 
 For seeded random-geometry chains (:mod:`chains`: nothing folds) of each size, in one process:
 the time of the complete symbolic model (``robot.symbolic(constants="numeric")``: tau, B, C,
@@ -10,8 +11,9 @@ and of the first ``dhdyn.compile`` (generation and C build, empty cache); the op
 of the generated tau, B, C and forward dynamics (B, the bias and the Cholesky solve of the C
 template); the compiled single-state inverse dynamics and mass matrix against Pinocchio's
 ``rnea`` and ``crba`` on the chain's URDF export (checked to agree first). Then batches: the
-compiled inverse dynamics per state against ``pin.rneaInParallel`` (2 threads) for puma560 and
-panda. A size whose earlier steps passed ``--budget`` seconds is skipped and says so.
+compiled inverse dynamics per state (``DHDYN_THREADS`` 1 and 2) against ``pin.rneaInParallel``
+(2 threads) for puma560 and panda. A size whose earlier steps passed ``--budget`` seconds is
+skipped and says so.
 
 Writes ``SCALING.md`` into ``--out``.
 """
@@ -110,6 +112,8 @@ def chain_row(n: int, folder: Path) -> dict:
 
 
 def batch_row(name: str, folder: Path, n_states: int = 10_000, threads: int = 2) -> dict:
+    """Per-state time of the compiled batch ID with 1 and ``threads`` threads
+    (``DHDYN_THREADS``) and of ``pin.rneaInParallel`` with ``threads``, timed in turns."""
     robot = dhdyn.load(name)
     fast = dhdyn.compile(robot, cache=folder / "cache")
     pin, model, _ = pinocchio_model(robot, folder)
@@ -119,9 +123,32 @@ def batch_row(name: str, folder: Path, n_states: int = 10_000, threads: int = 2)
     QT, QDT, QDDT = (np.asfortranarray(a.T) for a in (Q, QD, QDD))
     ref = pin.rneaInParallel(threads, pool, QT, QDT, QDDT).T
     np.testing.assert_allclose(fast.inverse_dynamics(Q, QD, QDD), ref, rtol=1e-8, atol=1e-8)
-    ours = per_call(lambda: fast.inverse_dynamics(Q, QD, QDD)) / n_states
-    theirs = per_call(lambda: pin.rneaInParallel(threads, pool, QT, QDT, QDDT)) / n_states
-    return {"name": name, "ours_us": 1e6 * ours, "pin_us": 1e6 * theirs, "threads": threads}
+    saved = os.environ.get("DHDYN_THREADS")
+
+    def ours(k):
+        def call():
+            os.environ["DHDYN_THREADS"] = str(k)
+            fast.inverse_dynamics(Q, QD, QDD)
+
+        return call
+
+    calls = {
+        "ours1_us": ours(1),
+        "ours_us": ours(threads),
+        "pin_us": lambda: pin.rneaInParallel(threads, pool, QT, QDT, QDDT),
+    }
+    times: dict[str, list[float]] = {k: [] for k in calls}
+    try:
+        for _ in range(7):  # in turns, so that a busy moment hits all three alike
+            for key, fn in calls.items():
+                times[key].append(per_call(fn, repeats=1, target_s=0.1))
+    finally:
+        if saved is None:
+            os.environ.pop("DHDYN_THREADS", None)
+        else:
+            os.environ["DHDYN_THREADS"] = saved
+    row = {k: 1e6 * statistics.median(v) / n_states for k, v in times.items()}
+    return {"name": name, **row, "threads": threads}
 
 
 def _commit() -> str:
@@ -211,12 +238,7 @@ def targets(rows, skipped, batches, puma) -> list[str]:
         f"- compiled mass matrix faster than pin.crba at every size: "
         f"{met(not slow_m)}{' (not at ' + str(slow_m) + ' joints)' if slow_m else ''}"
     )
-    for b in batches:
-        ratio = b["pin_us"] / b["ours_us"]
-        lines.append(
-            f"- batched ID >= 5x faster per state than pin.rneaInParallel ({b['name']}): "
-            f"{ratio:.1f}x: {met(ratio >= 5)}"
-        )
+    lines += batch_targets(batches)
     lines += puma_lines(puma)
     return lines
 
@@ -289,6 +311,63 @@ def rewrite_counts(path: Path, puma) -> str:
     return "\n".join(lines[:first] + puma_lines(puma) + WHY_MISSES) + "\n"
 
 
+BATCH_HEADING = "## Batches of 10000 states, per state"
+BATCH_TARGET = "- batched ID >= 5x faster per state than pin.rneaInParallel"
+
+
+def batch_targets(batches) -> list[str]:
+    """The batch target lines: dhdyn's default threads against Pinocchio's as many."""
+    lines = []
+    for b in batches:
+        ratio = b["pin_us"] / b["ours_us"]
+        lines.append(
+            f"{BATCH_TARGET} ({b['name']}, both {b['threads']} threads): {ratio:.1f}x: "
+            f"{'met' if ratio >= 5 else 'MISSED'}"
+        )
+    return lines
+
+
+def batch_table(batches) -> list[str]:
+    lines = [
+        BATCH_HEADING,
+        "",
+        f"Timed in turns, median of 7; `DHDYN_THREADS` 1 and {batches[0]['threads']}; "
+        "OPENBLAS_NUM_THREADS=1 recommended.",
+        "",
+        "| robot | compiled ID, 1 thread | compiled ID, 2 threads | pin.rneaInParallel | "
+        "speed-up (1 / 2 threads) |",
+        "|---|---|---|---|---|",
+    ]
+    for b in batches:
+        one = b.get("ours1_us", float("nan"))
+        lines.append(
+            f"| {b['name']} | {one:.3f} us | {b['ours_us']:.3f} us | {b['pin_us']:.3f} us "
+            f"({b['threads']} threads) | {b['pin_us'] / one:.2f}x / "
+            f"{b['pin_us'] / b['ours_us']:.2f}x |"
+        )
+    return lines
+
+
+def replace_batches(text: str, batches) -> str:
+    """``text`` (a SCALING.md) with its batch table and batch target lines from ``batches``;
+    the rest (the chains' rows, run earlier) kept as it was."""
+    lines = text.splitlines()
+    start = lines.index(BATCH_HEADING)
+    end = next(k for k in range(start + 1, len(lines)) if lines[k].startswith("## "))
+    lines[start:end] = [*batch_table(batches), ""]
+    kept = [line for line in lines if not line.startswith(BATCH_TARGET)]
+    at = next(
+        (k for k, line in enumerate(kept) if line.startswith("- puma560 generated ID")),
+        kept.index("## Targets (issue 14)") + 2,
+    )
+    kept[at:at] = batch_targets(batches)
+    note = f"- batches rerun alone (`--only batches`) at commit {_commit()}"
+    kept = [line for line in kept if not line.startswith("- batches rerun alone")]
+    at = next(k for k, line in enumerate(kept) if line.startswith("- machine:"))
+    kept.insert(at + 1, note)
+    return "\n".join(kept) + "\n"
+
+
 def report(rows, skipped, batches, machine: str, puma=None) -> str:
     lines = [
         "# dhdyn scaling with the joints",
@@ -323,18 +402,7 @@ def report(rows, skipped, batches, machine: str, puma=None) -> str:
         lines += ["", f"tau operations per joint relative to {rows[0]['n']} joints: "
                   f"{linearity(rows)}."]  # fmt: skip
     if batches:
-        lines += [
-            "",
-            "## Batches of 10000 states, per state",
-            "",
-            "| robot | compiled ID | pin.rneaInParallel | speed-up |",
-            "|---|---|---|---|",
-        ]
-        for b in batches:
-            lines.append(
-                f"| {b['name']} | {b['ours_us']:.3f} us | {b['pin_us']:.3f} us "
-                f"({b['threads']} threads) | {b['pin_us'] / b['ours_us']:.2f}x |"
-            )
+        lines += ["", *batch_table(batches)]
     lines += targets(rows, skipped, batches, puma)
     lines += WHY_MISSES
     return "\n".join(lines) + "\n"
@@ -351,9 +419,10 @@ def main(argv=None) -> int:
     )
     parser.add_argument(
         "--only",
-        choices=("counts",),
+        choices=("counts", "batches"),
         help="counts: redo only the puma560 operation counts of the existing SCALING.md "
-        "(seconds; the timed rows stay those of the last full run)",
+        "(seconds; the timed rows stay those of the last full run); batches: time only the "
+        "batches and replace their table and targets there",
     )
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
@@ -383,6 +452,11 @@ def main(argv=None) -> int:
         for b in args.batches:
             batches.append(batch_row(b, folder))
             print(batches[-1], flush=True)
+        if args.only == "batches":
+            path = args.out / "SCALING.md"
+            path.write_text(replace_batches(path.read_text(), batches))
+            print("\n".join(batch_table(batches) + batch_targets(batches)))
+            return 0
         for n in args.joints:
             if (
                 rows

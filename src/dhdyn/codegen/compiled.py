@@ -142,6 +142,39 @@ def _compiler_identity(path: str) -> str:
     return f"{path} {first[0] if first else '?'}"
 
 
+OPT_FLAGS = ("-O2", "-fno-math-errno", "-ffp-contract=off")
+"""Optimisation flags of every build. gcc 12 and clang vectorise the block kernels of the
+batch functions at -O2; no contraction into FMA keeps the block and the scalar paths bit for
+bit equal (no -ffast-math: it changes results)."""
+
+
+@cache
+def target_flags(path: str) -> tuple[tuple[str, ...], str]:
+    """Flags for this CPU's instruction set and a text identifying it, for the cache keys.
+
+    ``-march=native`` where the compiler takes it (gcc, clang), else nothing. The text holds
+    what the compiler makes of the flag (its predefined macros and, with ``-###``, the
+    target options it passes on), so a cache shared between machines never loads code built
+    for instructions another CPU lacks. ``DHDYN_NATIVE=0`` builds for the compiler's
+    default target instead.
+    """
+    if os.environ.get("DHDYN_NATIVE", "").strip() == "0":
+        return (), "generic"
+    flags = ("-march=native",)
+    try:
+        probe = [path, *flags, "-E", "-x", "c", os.devnull]
+        macros = subprocess.run([*probe, "-dM"], capture_output=True, text=True, timeout=30)
+        driver = subprocess.run([*probe, "-###"], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return (), "generic"
+    if macros.returncode != 0 or driver.returncode != 0:
+        return (), "generic"
+    # the driver's commands name the temporary files it would write: keep the options only
+    options = re.sub(r"/tmp\S*|\S*\.(?:s|o|i)\b", "", driver.stderr)
+    text = "\n".join(sorted(macros.stdout.splitlines())) + "\n" + options
+    return flags, "native " + hashlib.sha256(text.encode()).hexdigest()
+
+
 # The parts of dhdyn the generated source and the extension depend on (not the CLI, plots, ...).
 SOURCE_PARTS = ("model", "kinematics", "dynamics", "ops.py", "robot.py", "text.py",
                 "codegen/common.py", "codegen/__init__.py", "codegen/c", "codegen/compiled.py",
@@ -198,7 +231,8 @@ def _model_fingerprint(robot: Robot, compiler: str, constants: str, functions=()
         parts.append(
             f"{joint.name}|{joint.type}|{joint.parent}|{origin}|" + "|".join(map(str, fields))
         )
-    parts += [_dhdyn_source_hash(), _compiler_identity(compiler), _platform_identity()]
+    parts += [_dhdyn_source_hash(), _compiler_identity(compiler), _platform_identity(),
+              target_flags(compiler)[1]]  # fmt: skip
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 
 
@@ -474,8 +508,8 @@ def build_extension(
         out = tmp / library_name
         cmd = [
             compiler,
-            "-O2",
-            "-fno-math-errno",
+            *OPT_FLAGS,
+            *target_flags(compiler)[0],
             "-shared",
             "-fPIC",
             "-o",
@@ -626,6 +660,7 @@ def compile_robot(
             repr(robot.gravity),
             _compiler_identity(cc),
             _platform_identity(),
+            target_flags(cc)[1],
         ):
             digest.update(part.encode())
             digest.update(b"\0")
@@ -682,18 +717,28 @@ def _run_batch(batch, arrays: list[np.ndarray], returns_index: bool):
     """One C batch call, or one per contiguous slice of rows on a thread pool.
 
     The generated functions are pure (no globals, no allocation), so slices can run at once;
-    the extension releases the GIL while the C loop runs.
+    the extension releases the GIL while the C loop runs. Each slice is whole blocks of
+    states for the block kernels (:mod:`dhdyn.codegen.c.block`).
     """
     n = arrays[0].shape[0]
     threads = min(batch_threads(), n // (PARALLEL_MIN_STATES // 2) or 1)
     if n < PARALLEL_MIN_STATES or threads < 2:
         return batch(*arrays)
     pool = _POOLS.get(threads)
-    if pool is None:
-        pool = _POOLS[threads] = concurrent.futures.ThreadPoolExecutor(max_workers=threads)
-    bounds = np.linspace(0, n, threads + 1).astype(int)
+    if pool is None:  # the calling thread runs the first slice itself
+        pool = _POOLS[threads] = concurrent.futures.ThreadPoolExecutor(max_workers=threads - 1)
+    # whole blocks of states per thread (PREFIX_BLOCK): only the last slice has a remainder
+    from dhdyn.codegen.c.block import BLOCK
+
+    blocks = -(-n // BLOCK)
+    bounds = np.minimum(np.linspace(0, blocks, threads + 1).astype(int) * BLOCK, n)
     slices = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
-    results = list(pool.map(lambda sl: batch(*(a[sl] for a in arrays)), slices))
+
+    def run(sl):
+        return batch(*(a[sl] for a in arrays))
+
+    others = [pool.submit(run, sl) for sl in slices[1:]]
+    results = [run(slices[0]), *(f.result() for f in others)]
     if not returns_index:
         return np.concatenate(results)
     out = np.concatenate([r[0] for r in results])

@@ -37,6 +37,11 @@ PREFIX_update_params(p)** before the next computation (as RobCoGen's generated
 ``InertiaProperties::updateParameters``); ``PREFIX_default_params`` calls it. Gravity is read
 directly and needs no update. With numeric constants there is nothing to derive (the array
 has one unused entry, ``PREFIX_N_DERIVED`` is 0).
+
+Batches: ``PREFIX_F_batch`` runs blocks of ``PREFIX_BLOCK`` states (a macro of ``PREFIX.c``, 4
+unless defined when compiling) through a static kernel that a compiler vectorises across
+states, and the rest through ``PREFIX_F``; both give the same bits without FMA contraction
+(:mod:`dhdyn.codegen.c.block`).
 """
 
 from __future__ import annotations
@@ -44,6 +49,13 @@ from __future__ import annotations
 import re
 from collections.abc import Mapping
 
+from dhdyn.codegen.c.block import (
+    BLOCK,
+    block_kernel,
+    block_loop,
+    forward_dynamics_blocks,
+    has_block,
+)
 from dhdyn.codegen.c.printer import CPrinter
 from dhdyn.codegen.common import (
     CodegenModel,
@@ -257,6 +269,12 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
                 signature=single,
                 parts=parts,
                 body=body,
+                block=(
+                    "\n" + block_kernel(prefix, function, _names(cmodel, function)) + "\n"
+                    if has_block(function)
+                    else ""
+                ),
+                block_loop=block_loop(prefix, function, call),
                 batch_signature=batch,
                 batch_call=call,
             )
@@ -317,6 +335,8 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
         template=f"{source_name},\n * {function_name}",
         defaults="\n".join(defaults),
         updates="\n".join(updates),
+        block=str(BLOCK),
+        fd_blocks=forward_dynamics_blocks(prefix, cmodel.functions),
         functions="".join(functions),
     )
     return {f"{prefix}.h": header, f"{prefix}.c": source}

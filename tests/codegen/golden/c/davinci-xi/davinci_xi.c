@@ -22,6 +22,12 @@
 
 #include "davinci_xi.h"
 
+/* States per block of the _batch functions: they run blocks of this many states through
+ * loops a compiler vectorises across states (one SIMD lane each), the rest one by one. */
+#ifndef davinci_xi_BLOCK
+#define davinci_xi_BLOCK 4
+#endif
+
 void davinci_xi_default_params(davinci_xi_params *p)
 {
     p->e = 0.12;
@@ -413,10 +419,314 @@ void davinci_xi_inverse_dynamics(const davinci_xi_params *p, const double *q, co
     tau[2] = t184_;
 }
 
+/* davinci_xi_inverse_dynamics of davinci_xi_BLOCK states, as structure of arrays. */
+static void davinci_xi_inverse_dynamics_block(const davinci_xi_params *restrict p, const double *restrict q, const double *restrict qd, const double *restrict qdd, double *restrict tau)
+{
+    double q_T[davinci_xi_DOF][davinci_xi_BLOCK];
+    double qd_T[davinci_xi_DOF][davinci_xi_BLOCK];
+    double qdd_T[davinci_xi_DOF][davinci_xi_BLOCK];
+    double f_T[11][davinci_xi_BLOCK];
+    double tau_T[3][davinci_xi_BLOCK];
+    int i, l;
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        for (i = 0; i < davinci_xi_DOF; ++i) {
+            q_T[i][l] = q[l * davinci_xi_DOF + i];
+            qd_T[i][l] = qd[l * davinci_xi_DOF + i];
+            qdd_T[i][l] = qdd[l * davinci_xi_DOF + i];
+        }
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        f_T[0][l] = sin(p->sigma);
+        const double t3_ = q_T[0][l] + 3.1415926535897932;
+        f_T[1][l] = cos(t3_);
+        f_T[2][l] = sin(t3_);
+        const double t13_ = p->gamma + q_T[1][l] + 3.1415926535897932;
+        f_T[3][l] = sin(t13_);
+        f_T[4][l] = cos(t13_);
+        const double t41_ = -p->gamma + p->sigma - q_T[1][l] - 1.0/2.0*3.1415926535897932;
+        f_T[5][l] = cos(t41_);
+        f_T[6][l] = sin(t41_);
+        const double t74_ = -p->sigma + q_T[1][l];
+        f_T[7][l] = cos(t74_);
+        f_T[8][l] = sin(t74_);
+        f_T[9][l] = sin(p->gamma);
+        f_T[10][l] = cos(p->gamma);
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        const double t0_ = p->I1yy + p->m1*((p->c1z*p->c1z) + ((p->c1x + p->e*f_T[0][l])*(p->c1x + p->e*f_T[0][l])));
+        const double t1_ = t0_*qdd_T[0][l];
+        const double t2_ = p->m1*(p->c1x + p->e*f_T[0][l]);
+        const double t4_ = f_T[1][l];
+        const double t5_ = f_T[2][l];
+        const double t6_ = p->gravity[0]*t4_ + p->gravity[1]*t5_;
+        const double t7_ = -p->gravity[0]*t5_ + p->gravity[1]*t4_;
+        const double t8_ = p->c1z*p->m1;
+        const double t9_ = t2_*t7_ + t6_*t8_;
+        const double t10_ = p->I2xx + p->m2*((p->c2y*p->c2y) + (p->c2z*p->c2z));
+        const double t11_ = p->I2xy - p->c2y*p->m2*(p->b + p->c2x);
+        const double t12_ = p->I2xz - p->c2z*p->m2*(p->b + p->c2x);
+        const double t14_ = f_T[3][l];
+        const double t15_ = t14_*qdd_T[0][l];
+        const double t16_ = f_T[4][l];
+        const double t17_ = t16_*qd_T[0][l];
+        const double t18_ = t17_*qd_T[1][l];
+        const double t19_ = t15_ + t18_;
+        const double t20_ = t16_*qdd_T[0][l];
+        const double t21_ = t14_*qd_T[0][l];
+        const double t22_ = t21_*qd_T[1][l];
+        const double t23_ = t20_ - t22_;
+        const double t24_ = t10_*t19_ + t11_*t23_ + t12_*qdd_T[1][l];
+        const double t25_ = p->I2yy + p->m2*((p->c2z*p->c2z) + ((p->b + p->c2x)*(p->b + p->c2x)));
+        const double t26_ = p->I2yz - p->c2y*p->c2z*p->m2;
+        const double t27_ = t11_*t21_ + t17_*t25_ + t26_*qd_T[1][l];
+        const double t28_ = p->I2zz + p->m2*((p->c2y*p->c2y) + ((p->b + p->c2x)*(p->b + p->c2x)));
+        const double t29_ = t12_*t21_ + t17_*t26_ + t28_*qd_T[1][l];
+        const double t30_ = t17_*t29_ - t27_*qd_T[1][l];
+        const double t31_ = p->c2y*p->m2;
+        const double t32_ = p->c2z*p->m2;
+        const double t33_ = p->e*f_T[0][l];
+        const double t34_ = t33_*qdd_T[0][l];
+        const double t35_ = -t34_ + t7_;
+        const double t36_ = t33_*qd_T[0][l];
+        const double t37_ = t36_*qd_T[0][l];
+        const double t38_ = t37_ + t6_;
+        const double t39_ = -p->gravity[2]*t16_ + t14_*t38_;
+        const double t40_ = t31_*t35_ - t32_*t39_;
+        const double t42_ = f_T[5][l];
+        const double t43_ = f_T[6][l];
+        const double t44_ = -t19_*t43_ + t23_*t42_;
+        const double t45_ = t17_*t43_ + t21_*t42_;
+        const double t46_ = t45_*qd_T[1][l];
+        const double t47_ = t44_ + t46_;
+        const double t48_ = p->I3xx + p->m3*((p->c3y*p->c3y) + (p->c3z*p->c3z));
+        const double t49_ = p->I3xy - p->c3y*p->m3*(p->c3x + p->e);
+        const double t50_ = t19_*t42_ + t23_*t43_;
+        const double t51_ = t17_*t42_ - t21_*t43_;
+        const double t52_ = t51_*qd_T[1][l];
+        const double t53_ = t50_ - t52_;
+        const double t54_ = t47_*t49_ + t48_*t53_;
+        const double t55_ = p->I3xz - p->c3z*p->m3*(p->c3x + p->e);
+        const double t56_ = p->I3yz - p->c3y*p->c3z*p->m3;
+        const double t57_ = t45_*t55_ + t51_*t56_;
+        const double t58_ = t51_*t57_;
+        const double t59_ = p->c3y*p->m3;
+        const double t60_ = p->c3z*p->m3;
+        const double t61_ = p->b*t23_;
+        const double t62_ = p->b*qd_T[1][l];
+        const double t63_ = t21_*t62_;
+        const double t64_ = t35_ - t61_ + t63_;
+        const double t65_ = p->gravity[2]*t14_ + t16_*t38_;
+        const double t66_ = p->b*t17_;
+        const double t67_ = t17_*t66_ + t62_*qd_T[1][l];
+        const double t68_ = t65_ + t67_;
+        const double t69_ = p->b*qdd_T[1][l];
+        const double t70_ = t21_*t66_;
+        const double t71_ = t39_ + t69_ + t70_;
+        const double t72_ = t42_*t71_ + t43_*t68_;
+        const double t73_ = t59_*t64_ - t60_*t72_;
+        const double t75_ = f_T[7][l];
+        const double t76_ = f_T[8][l];
+        const double t77_ = t47_*t76_ + t53_*t75_;
+        const double t78_ = t45_*t76_ - t51_*t75_;
+        const double t79_ = t78_*qd_T[1][l];
+        const double t80_ = t77_ - t79_;
+        const double t81_ = -t47_*t75_ + t53_*t76_;
+        const double t82_ = t45_*t75_ + t51_*t76_;
+        const double t83_ = t82_*qd_T[1][l];
+        const double t84_ = t81_ + t83_;
+        const double t85_ = p->I4xx + p->m4*((p->c4y*p->c4y) + (p->c4z*p->c4z));
+        const double t86_ = p->I4xy - p->c4y*p->m4*(p->b*f_T[9][l] + p->c4x);
+        const double t87_ = p->I4xz - p->c4z*p->m4*(p->b*f_T[9][l] + p->c4x);
+        const double t88_ = t80_*t85_ + t84_*t87_ + t86_*qdd_T[1][l];
+        const double t89_ = p->I4yy + p->m4*((p->c4z*p->c4z) + ((p->b*f_T[9][l] + p->c4x)*(p->b*f_T[9][l] + p->c4x)));
+        const double t90_ = p->I4yz - p->c4y*p->c4z*p->m4;
+        const double t91_ = t78_*t90_ + t82_*t86_ + t89_*qd_T[1][l];
+        const double t92_ = p->I4zz + p->m4*((p->c4y*p->c4y) + ((p->b*f_T[9][l] + p->c4x)*(p->b*f_T[9][l] + p->c4x)));
+        const double t93_ = t78_*t92_ + t82_*t87_ + t90_*qd_T[1][l];
+        const double t94_ = -t78_*t91_ + t93_*qd_T[1][l];
+        const double t95_ = p->e*t47_;
+        const double t96_ = t64_ - t95_;
+        const double t97_ = p->e*t51_;
+        const double t98_ = t51_*t97_;
+        const double t99_ = -t42_*t68_ + t43_*t71_;
+        const double t100_ = -t98_ + t99_;
+        const double t101_ = t45_*t97_;
+        const double t102_ = t101_ + t72_;
+        const double t103_ = t100_*t76_ - t102_*t75_;
+        const double t104_ = p->c4y*p->m4;
+        const double t105_ = p->c4z*p->m4;
+        const double t106_ = t103_*t104_ - t105_*t96_;
+        const double t107_ = p->I5xx + p->m5*((p->c5y*p->c5y) + (p->c5z*p->c5z));
+        const double t108_ = p->I5xy - p->c5x*p->c5y*p->m5;
+        const double t109_ = p->I5xz - p->c5x*p->c5z*p->m5;
+        const double t110_ = t107_*t80_ + t108_*qdd_T[1][l] + t109_*t84_;
+        const double t111_ = p->I5yy + p->m5*((p->c5x*p->c5x) + (p->c5z*p->c5z));
+        const double t112_ = p->I5yz - p->c5y*p->c5z*p->m5;
+        const double t113_ = t108_*t82_ + t111_*qd_T[1][l] + t112_*t78_;
+        const double t114_ = p->I5zz + p->m5*((p->c5x*p->c5x) + (p->c5y*p->c5y));
+        const double t115_ = t109_*t82_ + t112_*qd_T[1][l] + t114_*t78_;
+        const double t116_ = -t113_*t78_ + t115_*qd_T[1][l];
+        const double t117_ = p->b*f_T[9][l];
+        const double t118_ = t117_*t84_;
+        const double t119_ = t117_*qd_T[1][l];
+        const double t120_ = t119_*t82_;
+        const double t121_ = t118_ + t120_ + t96_;
+        const double t122_ = p->b*f_T[10][l] + q_T[2][l];
+        const double t123_ = t122_*t80_;
+        const double t124_ = t122_*qd_T[1][l];
+        const double t125_ = t124_*t78_;
+        const double t126_ = 2*qd_T[2][l];
+        const double t127_ = t126_*t82_;
+        const double t128_ = t121_ - t123_ + t125_ - t127_;
+        const double t129_ = t117_*qdd_T[1][l];
+        const double t130_ = t117_*t78_;
+        const double t131_ = t130_*t82_;
+        const double t132_ = t103_ - t129_ + t131_;
+        const double t133_ = t122_*t82_;
+        const double t134_ = t124_*qd_T[1][l] + t133_*t82_;
+        const double t135_ = qdd_T[2][l] + t132_ - t134_;
+        const double t136_ = p->c5y*p->m5;
+        const double t137_ = p->c5z*p->m5;
+        const double t138_ = -t128_*t137_ + t135_*t136_;
+        const double t139_ = t110_ + t116_ + t138_;
+        const double t140_ = p->m5*t128_;
+        const double t141_ = p->c5x*p->m5;
+        const double t142_ = -t137_*t80_ + t141_*t84_;
+        const double t143_ = -t136_*t78_ + t137_*qd_T[1][l];
+        const double t144_ = t136_*t82_ - t141_*qd_T[1][l];
+        const double t145_ = t143_*t78_ - t144_*t82_;
+        const double t146_ = t140_ + t142_ + t145_;
+        const double t147_ = t122_*t146_;
+        const double t148_ = t106_ + t139_ - t147_ + t88_ + t94_;
+        const double t149_ = t80_*t87_ + t84_*t92_ + t90_*qdd_T[1][l];
+        const double t150_ = t78_*t87_ + t82_*t85_ + t86_*qd_T[1][l];
+        const double t151_ = -t150_*qd_T[1][l] + t82_*t91_;
+        const double t152_ = t100_*t75_ + t102_*t76_;
+        const double t153_ = p->m4*(p->b*f_T[9][l] + p->c4x);
+        const double t154_ = -t104_*t152_ + t153_*t96_;
+        const double t155_ = t109_*t80_ + t112_*qdd_T[1][l] + t114_*t84_;
+        const double t156_ = t107_*t82_ + t108_*qd_T[1][l] + t109_*t78_;
+        const double t157_ = t113_*t82_ - t156_*qd_T[1][l];
+        const double t158_ = t119_*qd_T[1][l] + t130_*t78_;
+        const double t159_ = t152_ - t158_;
+        const double t160_ = t122_*qdd_T[1][l];
+        const double t161_ = t133_*t78_;
+        const double t162_ = t126_*qd_T[1][l];
+        const double t163_ = t159_ + t160_ + t161_ + t162_;
+        const double t164_ = t128_*t141_ - t136_*t163_;
+        const double t165_ = t155_ + t157_ + t164_;
+        const double t166_ = t117_*t146_;
+        const double t167_ = t149_ + t151_ + t154_ + t165_ + t166_;
+        const double t168_ = t148_*t75_ + t167_*t76_;
+        const double t169_ = t168_ + t54_ + t58_ + t73_;
+        const double t170_ = p->I3yy + p->m3*((p->c3z*p->c3z) + ((p->c3x + p->e)*(p->c3x + p->e)));
+        const double t171_ = t170_*t47_ + t49_*t53_;
+        const double t172_ = t45_*t57_;
+        const double t173_ = p->m3*(p->c3x + p->e);
+        const double t174_ = -t173_*t64_ + t60_*t99_;
+        const double t175_ = t148_*t76_ - t167_*t75_;
+        const double t176_ = p->m4*t96_;
+        const double t177_ = -t105_*t80_ + t153_*t84_;
+        const double t178_ = -t104_*t78_ + t105_*qd_T[1][l];
+        const double t179_ = t104_*t82_ - t153_*qd_T[1][l];
+        const double t180_ = t178_*t78_ - t179_*t82_;
+        const double t181_ = t146_ + t176_ + t177_ + t180_;
+        const double t182_ = p->e*t181_;
+        const double t183_ = t171_ - t172_ + t174_ + t175_ - t182_;
+        const double t184_ = t169_*t42_ - t183_*t43_;
+        const double t185_ = t184_ + t24_ + t30_ + t40_;
+        const double t186_ = t11_*t19_ + t23_*t25_ + t26_*qdd_T[1][l];
+        const double t187_ = t10_*t21_ + t11_*t17_ + t12_*qd_T[1][l];
+        const double t188_ = t187_*qd_T[1][l] - t21_*t29_;
+        const double t189_ = p->m2*(p->b + p->c2x);
+        const double t190_ = t189_*t35_ + t32_*t65_;
+        const double t191_ = t169_*t43_ + t183_*t42_;
+        const double t192_ = p->m3*t64_;
+        const double t193_ = -t173_*t47_ + t53_*t59_;
+        const double t194_ = t51_*t60_;
+        const double t195_ = t45_*t60_;
+        const double t196_ = t194_*t51_ + t195_*t45_;
+        const double t197_ = t181_ + t192_ + t193_ - t196_;
+        const double t198_ = p->b*t197_;
+        const double t199_ = t186_ + t188_ - t190_ + t191_ - t198_;
+        const double t200_ = t14_*t185_ + t16_*t199_;
+        const double t201_ = p->m2*t35_;
+        const double t202_ = -t189_*t23_ + t19_*t31_;
+        const double t203_ = t17_*t32_ - t31_*qd_T[1][l];
+        const double t204_ = t189_*qd_T[1][l] - t21_*t32_;
+        const double t205_ = -t17_*t203_ + t204_*t21_;
+        const double t206_ = t197_ + t201_ + t202_ + t205_;
+        const double t207_ = t206_*t33_;
+        const double t208_ = t1_ + t200_ - t207_ - t9_;
+        const double t209_ = t80_*t86_ + t84_*t90_ + t89_*qdd_T[1][l];
+        const double t210_ = t150_*t78_ - t82_*t93_;
+        const double t211_ = -t103_*t153_ + t105_*t152_;
+        const double t212_ = t108_*t80_ + t111_*qdd_T[1][l] + t112_*t84_;
+        const double t213_ = -t115_*t82_ + t156_*t78_;
+        const double t214_ = -t135_*t141_ + t137_*t163_;
+        const double t215_ = t212_ + t213_ + t214_;
+        const double t216_ = p->m5*t163_;
+        const double t217_ = -t136_*t84_ + t137_*qdd_T[1][l];
+        const double t218_ = -t137_*t82_ + t141_*t78_;
+        const double t219_ = t144_*qd_T[1][l] - t218_*t78_;
+        const double t220_ = t216_ + t217_ + t219_;
+        const double t221_ = p->m5*t135_;
+        const double t222_ = t136_*t80_ - t141_*qdd_T[1][l];
+        const double t223_ = -t143_*qd_T[1][l] + t218_*t82_;
+        const double t224_ = t221_ + t222_ + t223_;
+        const double t225_ = -t117_*t224_ + t122_*t220_;
+        const double t226_ = t209_ + t210_ + t211_ + t215_ + t225_;
+        const double t227_ = t47_*t56_ + t53_*t55_;
+        const double t228_ = t45_*t48_ + t49_*t51_;
+        const double t229_ = t170_*t51_ + t45_*t49_;
+        const double t230_ = -t228_*t51_ + t229_*t45_;
+        const double t231_ = t173_*t72_ - t59_*t99_;
+        const double t232_ = p->m4*t152_;
+        const double t233_ = -t104_*t84_ + t105_*qdd_T[1][l];
+        const double t234_ = -t105_*t82_ + t153_*t78_;
+        const double t235_ = t179_*qd_T[1][l] - t234_*t78_;
+        const double t236_ = t220_ + t232_ + t233_ + t235_;
+        const double t237_ = p->m4*t103_;
+        const double t238_ = t104_*t80_ - t153_*qdd_T[1][l];
+        const double t239_ = -t178_*qd_T[1][l] + t234_*t82_;
+        const double t240_ = t224_ + t237_ + t238_ + t239_;
+        const double t241_ = t236_*t76_ - t240_*t75_;
+        const double t242_ = p->e*t241_;
+        const double t243_ = t226_ + t227_ + t230_ + t231_ + t242_;
+        const double t244_ = t12_*t19_ + t23_*t26_ + t28_*qdd_T[1][l];
+        const double t245_ = -t17_*t187_ + t21_*t27_;
+        const double t246_ = t189_*t39_ + t31_*t65_;
+        const double t247_ = p->m3*t99_;
+        const double t248_ = t47_*t60_;
+        const double t249_ = -t173_*t51_ + t45_*t59_;
+        const double t250_ = t249_*t51_;
+        const double t251_ = t236_*t75_ + t240_*t76_;
+        const double t252_ = t247_ + t248_ + t250_ + t251_;
+        const double t253_ = p->m3*t72_;
+        const double t254_ = t53_*t60_;
+        const double t255_ = t249_*t45_;
+        const double t256_ = t241_ + t253_ - t254_ - t255_;
+        const double t257_ = t252_*t43_ + t256_*t42_;
+        const double t258_ = p->b*t257_;
+        const double t259_ = t243_ + t244_ + t245_ + t246_ + t258_;
+        tau_T[0][l] = t208_;
+        tau_T[1][l] = t226_ - t243_ + t259_;
+        tau_T[2][l] = t224_;
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        for (i = 0; i < 3; ++i) {
+            tau[l * 3 + i] = tau_T[i][l];
+        }
+    }
+}
+
 void davinci_xi_inverse_dynamics_batch(const davinci_xi_params *p, long n, const double *q, const double *qd, const double *qdd, double *tau)
 {
-    long k;
-    for (k = 0; k < n; ++k) {
+    long k = 0;
+    for (; k + davinci_xi_BLOCK <= n; k += davinci_xi_BLOCK) {
+        davinci_xi_inverse_dynamics_block(p, q + k * davinci_xi_DOF, qd + k * davinci_xi_DOF, qdd + k * davinci_xi_DOF, tau + k * 3);
+    }
+    for (; k < n; ++k) {
         davinci_xi_inverse_dynamics(p, q + k * davinci_xi_DOF, qd + k * davinci_xi_DOF, qdd + k * davinci_xi_DOF, tau + k * 3);
     }
 }
@@ -562,10 +872,252 @@ void davinci_xi_mass_matrix(const davinci_xi_params *p, const double *q, double 
     B[8] = p->m5;
 }
 
+/* davinci_xi_mass_matrix of davinci_xi_BLOCK states, as structure of arrays. */
+static void davinci_xi_mass_matrix_block(const davinci_xi_params *restrict p, const double *restrict q, double *restrict B)
+{
+    double q_T[davinci_xi_DOF][davinci_xi_BLOCK];
+    double f_T[9][davinci_xi_BLOCK];
+    double B_T[9][davinci_xi_BLOCK];
+    int i, l;
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        for (i = 0; i < davinci_xi_DOF; ++i) {
+            q_T[i][l] = q[l * davinci_xi_DOF + i];
+        }
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        const double t4_ = p->gamma + q_T[1][l] + 3.1415926535897932;
+        f_T[0][l] = cos(t4_);
+        const double t6_ = -p->gamma + p->sigma - q_T[1][l] - 1.0/2.0*3.1415926535897932;
+        f_T[1][l] = cos(t6_);
+        f_T[2][l] = sin(t6_);
+        const double t11_ = -p->sigma + q_T[1][l];
+        f_T[3][l] = cos(t11_);
+        f_T[4][l] = sin(p->gamma);
+        f_T[5][l] = sin(t11_);
+        f_T[6][l] = cos(p->gamma);
+        f_T[7][l] = sin(t4_);
+        f_T[8][l] = sin(p->sigma);
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        const double t0_ = p->m4 + p->m5;
+        const double t1_ = p->m3 + t0_;
+        const double t2_ = p->m2 + t1_;
+        const double t3_ = p->I1yy + p->m1*((p->c1x*p->c1x) + (p->c1z*p->c1z));
+        const double t5_ = f_T[0][l];
+        const double t7_ = f_T[1][l];
+        const double t8_ = p->e*t7_;
+        const double t9_ = p->c2x*p->m2;
+        const double t10_ = f_T[2][l];
+        const double t12_ = f_T[3][l];
+        const double t13_ = p->b*t12_*f_T[4][l];
+        const double t14_ = p->c3x*p->m3;
+        const double t15_ = f_T[5][l];
+        const double t16_ = p->c5x*p->m5;
+        const double t17_ = p->c4x*p->m4;
+        const double t18_ = t16_ + t17_;
+        const double t19_ = p->c5z*p->m5;
+        const double t20_ = p->c4z*p->m4;
+        const double t21_ = p->b*f_T[6][l] + q_T[2][l];
+        const double t22_ = p->m5*t21_ + t19_ + t20_;
+        const double t23_ = t12_*t18_ + t15_*t22_;
+        const double t24_ = t0_*t13_ + t14_ + t23_;
+        const double t25_ = p->b*t15_*f_T[4][l];
+        const double t26_ = p->c3y*p->m3;
+        const double t27_ = -t12_*t22_ + t15_*t18_;
+        const double t28_ = t0_*t25_ + t26_ + t27_;
+        const double t29_ = -t10_*t28_ + t24_*t7_;
+        const double t30_ = t1_*t8_ + t29_ + t9_;
+        const double t31_ = p->e*t10_;
+        const double t32_ = p->c2y*p->m2;
+        const double t33_ = t10_*t24_ + t28_*t7_;
+        const double t34_ = t1_*t31_ + t32_ + t33_;
+        const double t35_ = f_T[7][l];
+        const double t36_ = t30_*t35_ + t34_*t5_;
+        const double t37_ = p->I3xx + p->m3*((p->c3y*p->c3y) + (p->c3z*p->c3z));
+        const double t38_ = p->I5xx + p->m5*((p->c5y*p->c5y) + (p->c5z*p->c5z));
+        const double t39_ = p->I4xx + p->m4*((p->c4y*p->c4y) + (p->c4z*p->c4z));
+        const double t40_ = t19_*t21_;
+        const double t41_ = (t21_*t21_);
+        const double t42_ = p->m5*t41_ + t38_ + t39_ + 2*t40_;
+        const double t43_ = p->I5xz - p->c5x*p->c5z*p->m5;
+        const double t44_ = p->I4xz - p->c4x*p->c4z*p->m4;
+        const double t45_ = -t16_*t21_ + t43_ + t44_;
+        const double t46_ = t12_*t42_ + t15_*t45_;
+        const double t47_ = p->I5zz + p->m5*((p->c5x*p->c5x) + (p->c5y*p->c5y));
+        const double t48_ = p->I4zz + p->m4*((p->c4x*p->c4x) + (p->c4y*p->c4y));
+        const double t49_ = -p->m5*(t21_*t21_) + p->m5*t41_ - 2*t19_*t21_ + 2*t40_ + t47_ + t48_;
+        const double t50_ = t12_*t45_ + t15_*t49_;
+        const double t51_ = t12_*t46_ + t15_*t50_;
+        const double t52_ = t13_*t23_ + t25_*t27_;
+        const double t53_ = (t13_*t13_) + (t25_*t25_);
+        const double t54_ = -t0_*(t13_*t13_) + t0_*t53_ - 2*t13_*t23_ + t37_ + t51_ + 2*t52_;
+        const double t55_ = p->I3xy - p->c3x*p->c3y*p->m3;
+        const double t56_ = -t12_*t50_ + t15_*t46_;
+        const double t57_ = -t0_*t13_*t25_ - t13_*t27_ - t23_*t25_ + t55_ + t56_;
+        const double t58_ = -t10_*t57_ + t54_*t7_;
+        const double t59_ = p->I3yy + p->m3*((p->c3x*p->c3x) + (p->c3z*p->c3z));
+        const double t60_ = -t12_*t45_ + t15_*t42_;
+        const double t61_ = -t12_*t49_ + t15_*t45_;
+        const double t62_ = -t12_*t61_ + t15_*t60_;
+        const double t63_ = -t0_*(t25_*t25_) + t0_*t53_ - 2*t25_*t27_ + 2*t52_ + t59_ + t62_;
+        const double t64_ = -t10_*t63_ + t57_*t7_;
+        const double t65_ = -t10_*t64_ + t58_*t7_;
+        const double t66_ = t29_*t8_ + t31_*t33_;
+        const double t67_ = (t31_*t31_) + (t8_*t8_);
+        const double t68_ = p->I2xx + p->m2*((p->c2y*p->c2y) + (p->c2z*p->c2z));
+        const double t69_ = t1_*t67_ - t1_*(t8_*t8_) - 2*t29_*t8_ + t65_ + 2*t66_ + t68_;
+        const double t70_ = t10_*t58_ + t64_*t7_;
+        const double t71_ = p->I2xy - p->c2x*p->c2y*p->m2;
+        const double t72_ = -t1_*t31_*t8_ - t29_*t31_ - t33_*t8_ + t70_ + t71_;
+        const double t73_ = t35_*t69_ + t5_*t72_;
+        const double t74_ = t10_*t54_ + t57_*t7_;
+        const double t75_ = t10_*t57_ + t63_*t7_;
+        const double t76_ = t10_*t74_ + t75_*t7_;
+        const double t77_ = p->I2yy + p->m2*((p->c2x*p->c2x) + (p->c2z*p->c2z));
+        const double t78_ = -t1_*(t31_*t31_) + t1_*t67_ - 2*t31_*t33_ + 2*t66_ + t76_ + t77_;
+        const double t79_ = t35_*t72_ + t5_*t78_;
+        const double t80_ = t35_*t73_ + t5_*t79_;
+        const double t81_ = t30_*t5_ - t34_*t35_;
+        const double t82_ = p->b*t5_;
+        const double t83_ = p->b*t35_;
+        const double t84_ = t36_*t83_ + t81_*t82_;
+        const double t85_ = (t82_*t82_) + (t83_*t83_);
+        const double t86_ = -t2_*(t83_*t83_) + t2_*t85_ - 2*t36_*t83_ + t3_ + t80_ + 2*t84_;
+        const double t87_ = p->e*f_T[8][l];
+        const double t88_ = p->c1x*p->m1;
+        const double t89_ = t2_*t82_ + t81_ + t88_;
+        const double t90_ = t87_*t89_;
+        const double t91_ = p->m1 + t2_;
+        const double t92_ = t87_*t91_;
+        const double t93_ = t89_ + t92_;
+        const double t94_ = t87_*t93_;
+        const double t95_ = t86_ + t90_ + t94_;
+        const double t96_ = p->c5y*p->m5;
+        const double t97_ = p->c4y*p->m4;
+        const double t98_ = t96_ + t97_;
+        const double t99_ = p->I3xz - p->c3x*p->c3z*p->m3;
+        const double t100_ = p->I5xy - p->c5x*p->c5y*p->m5;
+        const double t101_ = p->I4xy - p->c4x*p->c4y*p->m4;
+        const double t102_ = t100_ + t101_;
+        const double t103_ = p->I5yz - p->c5y*p->c5z*p->m5;
+        const double t104_ = p->I4yz - p->c4y*p->c4z*p->m4;
+        const double t105_ = t103_ + t104_ - t21_*t96_;
+        const double t106_ = t102_*t12_ + t105_*t15_;
+        const double t107_ = t106_ - t13_*t98_ + t99_;
+        const double t108_ = p->I3yz - p->c3y*p->c3z*p->m3;
+        const double t109_ = t102_*t15_ - t105_*t12_;
+        const double t110_ = t108_ + t109_ - t25_*t98_;
+        const double t111_ = t107_*t10_ + t110_*t7_;
+        const double t112_ = p->c3z*p->m3;
+        const double t113_ = t112_ + t98_;
+        const double t114_ = p->I2yz - p->c2y*p->c2z*p->m2;
+        const double t115_ = t111_ - t113_*t31_ + t114_;
+        const double t116_ = p->I2xz - p->c2x*p->c2z*p->m2;
+        const double t117_ = t107_*t7_ - t10_*t110_;
+        const double t118_ = -t113_*t8_ + t116_ + t117_;
+        const double t119_ = p->c2z*p->m2;
+        const double t120_ = t113_ + t119_;
+        const double t121_ = p->b*t120_;
+        const double t122_ = t118_ - t121_;
+        const double t123_ = t115_*t5_ + t122_*t35_;
+        const double t124_ = p->e*t113_;
+        const double t125_ = t107_ - t124_;
+        const double t126_ = -t10_*t110_ + t125_*t7_;
+        const double t127_ = t10_*t125_ + t110_*t7_;
+        const double t128_ = t126_*t35_ + t127_*t5_;
+        const double t129_ = p->b*f_T[4][l];
+        const double t130_ = t129_*t98_;
+        const double t131_ = t102_ - t130_;
+        const double t132_ = t105_*t15_ + t12_*t131_;
+        const double t133_ = -t105_*t12_ + t131_*t15_;
+        const double t134_ = -t10_*t133_ + t132_*t7_;
+        const double t135_ = t10_*t132_ + t133_*t7_;
+        const double t136_ = t134_*t35_ + t135_*t5_;
+        const double t137_ = t123_ - t128_ + t136_;
+        const double t138_ = t12_*t96_;
+        const double t139_ = t15_*t96_;
+        const double t140_ = -t10_*t139_ + t138_*t7_;
+        const double t141_ = t10_*t138_ + t139_*t7_;
+        const double t142_ = t140_*t35_ + t141_*t5_;
+        const double t143_ = p->I5yy + p->m5*((p->c5x*p->c5x) + (p->c5z*p->c5z));
+        const double t144_ = p->I4yy + p->m4*((p->c4x*p->c4x) + (p->c4z*p->c4z));
+        const double t145_ = p->m5*t41_ + t143_ + t144_ + 2*t40_;
+        const double t146_ = p->I3zz + p->m3*((p->c3x*p->c3x) + (p->c3y*p->c3y));
+        const double t147_ = t0_*t53_ + t145_ + t146_ + 2*t52_;
+        const double t148_ = p->I2zz + p->m2*((p->c2x*p->c2x) + (p->c2y*p->c2y));
+        const double t149_ = t147_ + t148_ + t1_*t67_ + 2*t66_;
+        const double t150_ = p->b*t30_;
+        const double t151_ = p->b*t2_;
+        const double t152_ = t151_ + t30_;
+        const double t153_ = p->b*t152_;
+        const double t154_ = t149_ + t150_ + t153_;
+        const double t155_ = p->e*t24_;
+        const double t156_ = p->e*t1_;
+        const double t157_ = t156_ + t24_;
+        const double t158_ = p->e*t157_;
+        const double t159_ = t147_ + t155_ + t158_;
+        const double t160_ = t147_ + t155_;
+        const double t161_ = t10_*t157_ + t28_*t7_;
+        const double t162_ = -t10_*t28_ + t157_*t7_;
+        const double t163_ = t161_*t31_ + t162_*t8_;
+        const double t164_ = p->b*t162_;
+        const double t165_ = t160_ + t163_ + t164_;
+        const double t166_ = t129_*t18_;
+        const double t167_ = t0_*t129_;
+        const double t168_ = t167_ + t18_;
+        const double t169_ = t129_*t168_;
+        const double t170_ = t145_ + t166_ + t169_;
+        const double t171_ = t145_ + t166_;
+        const double t172_ = t12_*t22_ - t15_*t168_;
+        const double t173_ = t12_*t168_ + t15_*t22_;
+        const double t174_ = t13_*t173_ - t172_*t25_;
+        const double t175_ = p->e*t173_;
+        const double t176_ = t171_ + t174_ + t175_;
+        const double t177_ = t171_ + t174_;
+        const double t178_ = -t10_*t173_ + t172_*t7_;
+        const double t179_ = t10_*t172_ + t173_*t7_;
+        const double t180_ = -t178_*t31_ + t179_*t8_;
+        const double t181_ = p->b*t179_;
+        const double t182_ = t177_ + t180_ + t181_;
+        const double t183_ = t154_ + t159_ - 2*t165_ + t170_ - 2*t176_ + 2*t182_;
+        const double t184_ = p->m5*t129_;
+        const double t185_ = t16_ + t184_;
+        const double t186_ = p->m5*t15_;
+        const double t187_ = p->m5*t12_;
+        const double t188_ = t13_*t187_ + t186_*t25_;
+        const double t189_ = p->e*t187_;
+        const double t190_ = t16_ + t188_ + t189_;
+        const double t191_ = t16_ + t188_;
+        const double t192_ = t10_*t187_ + t186_*t7_;
+        const double t193_ = t10_*t186_ - t187_*t7_;
+        const double t194_ = -t192_*t31_ + t193_*t8_;
+        const double t195_ = p->b*t193_;
+        const double t196_ = -t191_ + t194_ + t195_;
+        const double t197_ = -t185_ + t190_ + t196_;
+        B_T[0][l] = t95_;
+        B_T[1][l] = t137_;
+        B_T[2][l] = t142_;
+        B_T[3][l] = t137_;
+        B_T[4][l] = t183_;
+        B_T[5][l] = t197_;
+        B_T[6][l] = t142_;
+        B_T[7][l] = t197_;
+        B_T[8][l] = p->m5;
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        for (i = 0; i < 9; ++i) {
+            B[l * 9 + i] = B_T[i][l];
+        }
+    }
+}
+
 void davinci_xi_mass_matrix_batch(const davinci_xi_params *p, long n, const double *q, double *B)
 {
-    long k;
-    for (k = 0; k < n; ++k) {
+    long k = 0;
+    for (; k + davinci_xi_BLOCK <= n; k += davinci_xi_BLOCK) {
+        davinci_xi_mass_matrix_block(p, q + k * davinci_xi_DOF, B + k * 9);
+    }
+    for (; k < n; ++k) {
         davinci_xi_mass_matrix(p, q + k * davinci_xi_DOF, B + k * 9);
     }
 }
@@ -977,10 +1529,486 @@ void davinci_xi_coriolis_matrix(const davinci_xi_params *p, const double *q, con
     C[8] = 0;
 }
 
+/* davinci_xi_coriolis_matrix of davinci_xi_BLOCK states, as structure of arrays. */
+static void davinci_xi_coriolis_matrix_block(const davinci_xi_params *restrict p, const double *restrict q, const double *restrict qd, double *restrict C)
+{
+    double q_T[davinci_xi_DOF][davinci_xi_BLOCK];
+    double qd_T[davinci_xi_DOF][davinci_xi_BLOCK];
+    double f_T[9][davinci_xi_BLOCK];
+    double C_T[9][davinci_xi_BLOCK];
+    int i, l;
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        for (i = 0; i < davinci_xi_DOF; ++i) {
+            q_T[i][l] = q[l * davinci_xi_DOF + i];
+            qd_T[i][l] = qd[l * davinci_xi_DOF + i];
+        }
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        const double t2_ = p->gamma + q_T[1][l] + 3.1415926535897932;
+        f_T[0][l] = cos(t2_);
+        f_T[1][l] = sin(t2_);
+        f_T[2][l] = sin(p->sigma);
+        const double t25_ = -p->gamma + p->sigma - q_T[1][l] - 1.0/2.0*3.1415926535897932;
+        f_T[3][l] = cos(t25_);
+        f_T[4][l] = sin(t25_);
+        const double t64_ = -p->sigma + q_T[1][l];
+        f_T[5][l] = cos(t64_);
+        f_T[6][l] = sin(t64_);
+        f_T[7][l] = sin(p->gamma);
+        f_T[8][l] = cos(p->gamma);
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        const double t0_ = p->I2xx + p->m2*((p->c2y*p->c2y) + (p->c2z*p->c2z));
+        const double t1_ = p->I2xy - p->c2y*p->m2*(p->b + p->c2x);
+        const double t3_ = f_T[0][l];
+        const double t4_ = t3_*qd_T[1][l];
+        const double t5_ = f_T[1][l];
+        const double t6_ = t5_*qd_T[1][l];
+        const double t7_ = t0_*t4_ - t1_*t6_;
+        const double t8_ = p->I2zz + p->m2*((p->c2y*p->c2y) + ((p->b + p->c2x)*(p->b + p->c2x)));
+        const double t9_ = p->I2xz - p->c2z*p->m2*(p->b + p->c2x);
+        const double t10_ = p->I2yz - p->c2y*p->c2z*p->m2;
+        const double t11_ = t5_*qd_T[0][l];
+        const double t12_ = t3_*qd_T[0][l];
+        const double t13_ = t10_*t12_ + t11_*t9_ + t8_*qd_T[1][l];
+        const double t14_ = t13_*t3_;
+        const double t15_ = p->I2yy + p->m2*((p->c2z*p->c2z) + ((p->b + p->c2x)*(p->b + p->c2x)));
+        const double t16_ = t15_*t3_ + t1_*t5_;
+        const double t17_ = t10_*t3_ + t5_*t9_;
+        const double t18_ = t12_*t17_ - t16_*qd_T[1][l];
+        const double t19_ = p->c2z*p->m2;
+        const double t20_ = p->e*f_T[2][l];
+        const double t21_ = t20_*qd_T[0][l];
+        const double t22_ = 2*t21_;
+        const double t23_ = t22_*t5_;
+        const double t24_ = t19_*t23_;
+        const double t26_ = f_T[3][l];
+        const double t27_ = f_T[4][l];
+        const double t28_ = t26_*t4_ - t27_*t6_;
+        const double t29_ = t26_*t3_ - t27_*t5_;
+        const double t30_ = t29_*qd_T[1][l];
+        const double t31_ = t28_ - t30_;
+        const double t32_ = t26_*t6_ + t27_*t4_;
+        const double t33_ = t26_*t5_ + t27_*t3_;
+        const double t34_ = t33_*qd_T[1][l];
+        const double t35_ = -t32_ + t34_;
+        const double t36_ = p->I3xx + p->m3*((p->c3y*p->c3y) + (p->c3z*p->c3z));
+        const double t37_ = p->I3xy - p->c3y*p->m3*(p->c3x + p->e);
+        const double t38_ = t31_*t36_ + t35_*t37_;
+        const double t39_ = p->I3xz - p->c3z*p->m3*(p->c3x + p->e);
+        const double t40_ = p->I3yz - p->c3y*p->c3z*p->m3;
+        const double t41_ = t11_*t26_ + t12_*t27_;
+        const double t42_ = -t11_*t27_ + t12_*t26_;
+        const double t43_ = t39_*t41_ + t40_*t42_;
+        const double t44_ = t29_*t43_;
+        const double t45_ = t29_*t40_ + t33_*t39_;
+        const double t46_ = t42_*t45_;
+        const double t47_ = p->b*t6_;
+        const double t48_ = p->b*qd_T[1][l];
+        const double t49_ = t48_*t5_;
+        const double t50_ = t47_ + t49_;
+        const double t51_ = t22_*t3_;
+        const double t52_ = p->b*t12_;
+        const double t53_ = t3_*t52_;
+        const double t54_ = p->b*t3_;
+        const double t55_ = t12_*t54_;
+        const double t56_ = t51_ + t53_ + t55_;
+        const double t57_ = t52_*t5_;
+        const double t58_ = t11_*t54_;
+        const double t59_ = t23_ + t57_ + t58_;
+        const double t60_ = t26_*t59_ + t27_*t56_;
+        const double t61_ = p->c3y*p->m3;
+        const double t62_ = p->c3z*p->m3;
+        const double t63_ = t50_*t61_ - t60_*t62_;
+        const double t65_ = f_T[5][l];
+        const double t66_ = f_T[6][l];
+        const double t67_ = t31_*t65_ + t35_*t66_;
+        const double t68_ = -t29_*t65_ + t33_*t66_;
+        const double t69_ = t68_*qd_T[1][l];
+        const double t70_ = t67_ - t69_;
+        const double t71_ = t31_*t66_ - t35_*t65_;
+        const double t72_ = t29_*t66_ + t33_*t65_;
+        const double t73_ = t72_*qd_T[1][l];
+        const double t74_ = t71_ + t73_;
+        const double t75_ = p->I4xx + p->m4*((p->c4y*p->c4y) + (p->c4z*p->c4z));
+        const double t76_ = p->I4xz - p->c4z*p->m4*(p->b*f_T[7][l] + p->c4x);
+        const double t77_ = t70_*t75_ + t74_*t76_;
+        const double t78_ = t41_*t65_ + t42_*t66_;
+        const double t79_ = t41_*t66_ - t42_*t65_;
+        const double t80_ = p->I4yy + p->m4*((p->c4z*p->c4z) + ((p->b*f_T[7][l] + p->c4x)*(p->b*f_T[7][l] + p->c4x)));
+        const double t81_ = p->I4xy - p->c4y*p->m4*(p->b*f_T[7][l] + p->c4x);
+        const double t82_ = p->I4yz - p->c4y*p->c4z*p->m4;
+        const double t83_ = t78_*t81_ + t79_*t82_ + t80_*qd_T[1][l];
+        const double t84_ = t68_*t83_;
+        const double t85_ = t68_*t82_ + t72_*t81_;
+        const double t86_ = p->I4zz + p->m4*((p->c4y*p->c4y) + ((p->b*f_T[7][l] + p->c4x)*(p->b*f_T[7][l] + p->c4x)));
+        const double t87_ = t68_*t86_ + t72_*t76_;
+        const double t88_ = -t79_*t85_ + t87_*qd_T[1][l];
+        const double t89_ = p->e*t35_;
+        const double t90_ = t50_ - t89_;
+        const double t91_ = -t26_*t56_ + t27_*t59_;
+        const double t92_ = p->e*t42_;
+        const double t93_ = t29_*t92_;
+        const double t94_ = p->e*t29_;
+        const double t95_ = t42_*t94_;
+        const double t96_ = t91_ - t93_ - t95_;
+        const double t97_ = t33_*t92_;
+        const double t98_ = t41_*t94_;
+        const double t99_ = t60_ + t97_ + t98_;
+        const double t100_ = -t65_*t99_ + t66_*t96_;
+        const double t101_ = p->c4y*p->m4;
+        const double t102_ = p->c4z*p->m4;
+        const double t103_ = t100_*t101_ - t102_*t90_;
+        const double t104_ = p->I5xx + p->m5*((p->c5y*p->c5y) + (p->c5z*p->c5z));
+        const double t105_ = p->I5xz - p->c5x*p->c5z*p->m5;
+        const double t106_ = t104_*t70_ + t105_*t74_;
+        const double t107_ = p->I5yy + p->m5*((p->c5x*p->c5x) + (p->c5z*p->c5z));
+        const double t108_ = p->I5xy - p->c5x*p->c5y*p->m5;
+        const double t109_ = p->I5yz - p->c5y*p->c5z*p->m5;
+        const double t110_ = t107_*qd_T[1][l] + t108_*t78_ + t109_*t79_;
+        const double t111_ = t110_*t68_;
+        const double t112_ = t108_*t72_ + t109_*t68_;
+        const double t113_ = p->I5zz + p->m5*((p->c5x*p->c5x) + (p->c5y*p->c5y));
+        const double t114_ = t105_*t72_ + t113_*t68_;
+        const double t115_ = -t112_*t79_ + t114_*qd_T[1][l];
+        const double t116_ = p->b*f_T[7][l];
+        const double t117_ = t116_*t74_;
+        const double t118_ = t116_*qd_T[1][l];
+        const double t119_ = t118_*t72_;
+        const double t120_ = t117_ + t119_ + t90_;
+        const double t121_ = p->b*f_T[8][l] + q_T[2][l];
+        const double t122_ = t121_*t70_;
+        const double t123_ = t121_*qd_T[1][l];
+        const double t124_ = t123_*t68_;
+        const double t125_ = 2*qd_T[2][l];
+        const double t126_ = t125_*t72_;
+        const double t127_ = t120_ - t122_ + t124_ - t126_;
+        const double t128_ = t116_*t79_;
+        const double t129_ = t128_*t72_;
+        const double t130_ = t116_*t68_;
+        const double t131_ = t130_*t78_;
+        const double t132_ = t100_ + t129_ + t131_;
+        const double t133_ = t121_*t78_;
+        const double t134_ = t133_*t72_;
+        const double t135_ = t121_*t72_;
+        const double t136_ = t135_*t78_;
+        const double t137_ = t132_ - t134_ - t136_;
+        const double t138_ = p->c5y*p->m5;
+        const double t139_ = p->c5z*p->m5;
+        const double t140_ = -t127_*t139_ + t137_*t138_;
+        const double t141_ = t106_ - t111_ + t115_ + t140_;
+        const double t142_ = p->m5*t127_;
+        const double t143_ = p->c5x*p->m5;
+        const double t144_ = -t139_*t70_ + t143_*t74_;
+        const double t145_ = -t138_*t79_ + t139_*qd_T[1][l];
+        const double t146_ = t138_*t78_ - t143_*qd_T[1][l];
+        const double t147_ = t145_*t68_ - t146_*t72_;
+        const double t148_ = t138_*t68_;
+        const double t149_ = t138_*t72_;
+        const double t150_ = t148_*t79_ + t149_*t78_;
+        const double t151_ = t142_ + t144_ + t147_ - t150_;
+        const double t152_ = t121_*t151_;
+        const double t153_ = t103_ + t141_ - t152_ + t77_ - t84_ + t88_;
+        const double t154_ = t70_*t76_ + t74_*t86_;
+        const double t155_ = t72_*t83_;
+        const double t156_ = t68_*t76_ + t72_*t75_;
+        const double t157_ = -t156_*qd_T[1][l] + t78_*t85_;
+        const double t158_ = t65_*t96_ + t66_*t99_;
+        const double t159_ = p->m4*(p->b*f_T[7][l] + p->c4x);
+        const double t160_ = -t101_*t158_ + t159_*t90_;
+        const double t161_ = t105_*t70_ + t113_*t74_;
+        const double t162_ = t110_*t72_;
+        const double t163_ = t104_*t72_ + t105_*t68_;
+        const double t164_ = t112_*t78_ - t163_*qd_T[1][l];
+        const double t165_ = t128_*t68_;
+        const double t166_ = t130_*t79_;
+        const double t167_ = t158_ - t165_ - t166_;
+        const double t168_ = t133_*t68_;
+        const double t169_ = t135_*t79_;
+        const double t170_ = t167_ + t168_ + t169_;
+        const double t171_ = t127_*t143_ - t138_*t170_;
+        const double t172_ = t161_ + t162_ + t164_ + t171_;
+        const double t173_ = t116_*t151_;
+        const double t174_ = t154_ + t155_ + t157_ + t160_ + t172_ + t173_;
+        const double t175_ = t153_*t65_ + t174_*t66_;
+        const double t176_ = t175_ + t38_ + t44_ + t46_ + t63_;
+        const double t177_ = p->I3yy + p->m3*((p->c3z*p->c3z) + ((p->c3x + p->e)*(p->c3x + p->e)));
+        const double t178_ = t177_*t35_ + t31_*t37_;
+        const double t179_ = t33_*t43_;
+        const double t180_ = t41_*t45_;
+        const double t181_ = p->m3*(p->c3x + p->e);
+        const double t182_ = -t181_*t50_ + t62_*t91_;
+        const double t183_ = t153_*t66_ - t174_*t65_;
+        const double t184_ = p->m4*t90_;
+        const double t185_ = -t102_*t70_ + t159_*t74_;
+        const double t186_ = -t101_*t79_ + t102_*qd_T[1][l];
+        const double t187_ = t101_*t78_ - t159_*qd_T[1][l];
+        const double t188_ = t186_*t68_ - t187_*t72_;
+        const double t189_ = t101_*t68_;
+        const double t190_ = t101_*t72_;
+        const double t191_ = t189_*t79_ + t190_*t78_;
+        const double t192_ = t151_ + t184_ + t185_ + t188_ - t191_;
+        const double t193_ = p->e*t192_;
+        const double t194_ = t178_ - t179_ - t180_ + t182_ + t183_ - t193_;
+        const double t195_ = t176_*t26_ - t194_*t27_;
+        const double t196_ = t14_ + t18_ + t195_ - t24_ + t7_;
+        const double t197_ = -t15_*t6_ + t1_*t4_;
+        const double t198_ = t13_*t5_;
+        const double t199_ = t0_*t5_ + t1_*t3_;
+        const double t200_ = -t11_*t17_ + t199_*qd_T[1][l];
+        const double t201_ = t19_*t51_;
+        const double t202_ = t176_*t27_ + t194_*t26_;
+        const double t203_ = p->m3*t50_;
+        const double t204_ = -t181_*t35_ + t31_*t61_;
+        const double t205_ = t42_*t62_;
+        const double t206_ = t41_*t62_;
+        const double t207_ = t205_*t29_ + t206_*t33_;
+        const double t208_ = t29_*t62_;
+        const double t209_ = t33_*t62_;
+        const double t210_ = t208_*t42_ + t209_*t41_;
+        const double t211_ = t192_ + t203_ + t204_ - t207_ - t210_;
+        const double t212_ = p->b*t211_;
+        const double t213_ = t197_ - t198_ + t200_ - t201_ + t202_ - t212_;
+        const double t214_ = t196_*t5_ + t213_*t3_;
+        const double t215_ = p->m2*(p->b + p->c2x);
+        const double t216_ = p->c2y*p->m2;
+        const double t217_ = t215_*t6_ + t216_*t4_;
+        const double t218_ = t12_*t19_ - t216_*qd_T[1][l];
+        const double t219_ = -t11_*t19_ + t215_*qd_T[1][l];
+        const double t220_ = -t218_*t3_ + t219_*t5_;
+        const double t221_ = t19_*t3_;
+        const double t222_ = t19_*t5_;
+        const double t223_ = t11_*t222_ + t12_*t221_;
+        const double t224_ = t211_ + t217_ + t220_ - t223_;
+        const double t225_ = t20_*t224_;
+        const double t226_ = t214_ - t225_;
+        const double t227_ = t10_*qd_T[1][l] + t11_*t1_ + t12_*t15_;
+        const double t228_ = t0_*t12_ - t11_*t1_;
+        const double t229_ = -t10_*qd_T[1][l] + t12_*t8_;
+        const double t230_ = p->b*t11_;
+        const double t231_ = 2*t230_;
+        const double t232_ = 2*t48_;
+        const double t233_ = t232_*t27_;
+        const double t234_ = t231_*t61_ - t233_*t62_;
+        const double t235_ = t76_*t78_ + t79_*t86_ + t82_*qd_T[1][l];
+        const double t236_ = -t75_*t79_ + t76_*t78_;
+        const double t237_ = -t79_*t80_ + t82_*qd_T[1][l];
+        const double t238_ = t232_*t26_;
+        const double t239_ = t233_*t65_ + t238_*t66_;
+        const double t240_ = t101_*t239_ + t102_*t231_;
+        const double t241_ = t105_*t78_ + t109_*qd_T[1][l] + t113_*t79_;
+        const double t242_ = -t104_*t79_ + t105_*t78_;
+        const double t243_ = -t107_*t79_ + t109_*qd_T[1][l];
+        const double t244_ = t116_*t78_;
+        const double t245_ = t231_ + 2*t244_;
+        const double t246_ = t121_*t79_;
+        const double t247_ = t245_ + 2*t246_;
+        const double t248_ = 2*t123_ + t239_;
+        const double t249_ = t138_*t248_ + t139_*t247_;
+        const double t250_ = t241_ + t242_ + t243_ - t249_;
+        const double t251_ = p->m5*t247_;
+        const double t252_ = t139_*t79_ + t143_*t78_;
+        const double t253_ = t251_ + 2*t252_;
+        const double t254_ = t121_*t253_;
+        const double t255_ = t235_ + t236_ + t237_ - t240_ + t250_ - t254_;
+        const double t256_ = t75_*t78_ + t76_*t79_ + t81_*qd_T[1][l];
+        const double t257_ = -t76_*t79_ + t78_*t86_;
+        const double t258_ = t78_*t80_ - t81_*qd_T[1][l];
+        const double t259_ = t233_*t66_ - t238_*t65_;
+        const double t260_ = -t101_*t259_ + t159_*t231_;
+        const double t261_ = t104_*t78_ + t105_*t79_ + t108_*qd_T[1][l];
+        const double t262_ = -t105_*t79_ + t113_*t78_;
+        const double t263_ = t107_*t78_ - t108_*qd_T[1][l];
+        const double t264_ = -2*t118_ + t259_;
+        const double t265_ = t125_ + t264_;
+        const double t266_ = -t138_*t265_ + t143_*t247_;
+        const double t267_ = -t261_ + t262_ + t263_ + t266_;
+        const double t268_ = t116_*t253_;
+        const double t269_ = -t256_ + t257_ + t258_ + t260_ + t267_ + t268_;
+        const double t270_ = t255_*t65_ + t269_*t66_;
+        const double t271_ = t234_ + t270_;
+        const double t272_ = t181_*t231_ + t238_*t62_;
+        const double t273_ = t255_*t66_ - t269_*t65_;
+        const double t274_ = p->m4*t231_;
+        const double t275_ = t102_*t79_ + t159_*t78_;
+        const double t276_ = t253_ + t274_ + 2*t275_;
+        const double t277_ = p->e*t276_;
+        const double t278_ = -t272_ + t273_ - t277_;
+        const double t279_ = t26_*t271_ - t278_*t27_;
+        const double t280_ = -t227_ + t228_ + t229_ + t279_;
+        const double t281_ = t0_*t11_ + t12_*t1_ + t9_*qd_T[1][l];
+        const double t282_ = -t11_*t15_ + t12_*t1_;
+        const double t283_ = -t11_*t8_ + t9_*qd_T[1][l];
+        const double t284_ = t26_*t278_ + t271_*t27_;
+        const double t285_ = p->m3*t231_;
+        const double t286_ = t276_ + t285_;
+        const double t287_ = p->b*t286_;
+        const double t288_ = t281_ + t282_ + t283_ + t284_ - t287_;
+        const double t289_ = t280_*t5_ + t288_*t3_;
+        const double t290_ = t11_*t215_ + t12_*t216_;
+        const double t291_ = t286_ + 2*t290_;
+        const double t292_ = t20_*t291_;
+        const double t293_ = t289_ - t292_;
+        const double t294_ = 2*t78_;
+        const double t295_ = t139_*t294_;
+        const double t296_ = p->m5*t294_;
+        const double t297_ = t121_*t296_;
+        const double t298_ = t295_ + t297_;
+        const double t299_ = 2*qd_T[1][l];
+        const double t300_ = t138_*t299_ + t143_*t294_;
+        const double t301_ = t116_*t296_;
+        const double t302_ = t300_ + t301_;
+        const double t303_ = t298_*t65_ - t302_*t66_;
+        const double t304_ = t298_*t66_ + t302_*t65_;
+        const double t305_ = p->e*t296_;
+        const double t306_ = t304_ + t305_;
+        const double t307_ = t26_*t303_ - t27_*t306_;
+        const double t308_ = t26_*t306_ + t27_*t303_;
+        const double t309_ = p->b*t296_;
+        const double t310_ = t308_ + t309_;
+        const double t311_ = t307_*t5_ + t310_*t3_;
+        const double t312_ = t20_*t296_;
+        const double t313_ = t311_ + t312_;
+        const double t314_ = t70_*t81_ + t74_*t82_;
+        const double t315_ = -t235_*t72_ + t256_*t68_;
+        const double t316_ = t156_*t79_ - t78_*t87_;
+        const double t317_ = -t100_*t159_ + t102_*t158_;
+        const double t318_ = t108_*t70_ + t109_*t74_;
+        const double t319_ = -t241_*t72_ + t261_*t68_;
+        const double t320_ = -t114_*t78_ + t163_*t79_;
+        const double t321_ = -t137_*t143_ + t139_*t170_;
+        const double t322_ = t318_ + t319_ + t320_ + t321_;
+        const double t323_ = p->m5*t170_;
+        const double t324_ = t138_*t74_;
+        const double t325_ = -t139_*t78_ + t143_*t79_;
+        const double t326_ = t325_*t68_;
+        const double t327_ = -t139_*t72_ + t143_*t68_;
+        const double t328_ = t149_*qd_T[1][l] - t327_*t79_;
+        const double t329_ = t323_ - t324_ - t326_ + t328_;
+        const double t330_ = p->m5*t137_;
+        const double t331_ = t138_*t70_;
+        const double t332_ = t325_*t72_;
+        const double t333_ = t148_*qd_T[1][l] + t327_*t78_;
+        const double t334_ = t330_ + t331_ + t332_ + t333_;
+        const double t335_ = -t116_*t334_ + t121_*t329_;
+        const double t336_ = t314_ + t315_ + t316_ + t317_ + t322_ + t335_;
+        const double t337_ = t31_*t39_ + t35_*t40_;
+        const double t338_ = t36_*t41_ + t37_*t42_;
+        const double t339_ = t177_*t42_ + t37_*t41_;
+        const double t340_ = -t29_*t338_ + t339_*t33_;
+        const double t341_ = t29_*t37_ + t33_*t36_;
+        const double t342_ = t177_*t29_ + t33_*t37_;
+        const double t343_ = -t341_*t42_ + t342_*t41_;
+        const double t344_ = t181_*t60_ - t61_*t91_;
+        const double t345_ = p->m4*t158_;
+        const double t346_ = t101_*t74_;
+        const double t347_ = -t102_*t78_ + t159_*t79_;
+        const double t348_ = t347_*t68_;
+        const double t349_ = -t102_*t72_ + t159_*t68_;
+        const double t350_ = t190_*qd_T[1][l] - t349_*t79_;
+        const double t351_ = t329_ + t345_ - t346_ - t348_ + t350_;
+        const double t352_ = p->m4*t100_;
+        const double t353_ = t101_*t70_;
+        const double t354_ = t347_*t72_;
+        const double t355_ = t189_*qd_T[1][l] + t349_*t78_;
+        const double t356_ = t334_ + t352_ + t353_ + t354_ + t355_;
+        const double t357_ = t351_*t66_ - t356_*t65_;
+        const double t358_ = p->e*t357_;
+        const double t359_ = t336_ + t337_ + t340_ + t343_ + t344_ + t358_;
+        const double t360_ = -t10_*t6_ + t4_*t9_;
+        const double t361_ = t227_*t5_ - t281_*t3_;
+        const double t362_ = t11_*t16_ - t12_*t199_;
+        const double t363_ = t215_*t23_ + t216_*t51_;
+        const double t364_ = p->m3*t91_;
+        const double t365_ = t35_*t62_;
+        const double t366_ = -t181_*t42_ + t41_*t61_;
+        const double t367_ = t29_*t366_;
+        const double t368_ = -t181_*t29_ + t33_*t61_;
+        const double t369_ = t368_*t42_;
+        const double t370_ = t351_*t65_ + t356_*t66_;
+        const double t371_ = t364_ + t365_ + t367_ + t369_ + t370_;
+        const double t372_ = p->m3*t60_;
+        const double t373_ = t31_*t62_;
+        const double t374_ = t33_*t366_;
+        const double t375_ = t368_*t41_;
+        const double t376_ = t357_ + t372_ - t373_ - t374_ - t375_;
+        const double t377_ = t26_*t376_ + t27_*t371_;
+        const double t378_ = p->b*t377_;
+        const double t379_ = t359_ + t360_ + t361_ + t362_ + t363_ + t378_;
+        const double t380_ = t78_*t82_ - t79_*t81_;
+        const double t381_ = -t78_*t82_ + t79_*t81_;
+        const double t382_ = t102_*t259_ + t159_*t239_;
+        const double t383_ = -t108_*t79_ + t109_*t78_;
+        const double t384_ = t108_*t79_ - t109_*t78_;
+        const double t385_ = t139_*t265_ + t143_*t248_;
+        const double t386_ = t383_ + t384_ + t385_;
+        const double t387_ = p->m5*t265_;
+        const double t388_ = t138_*t78_;
+        const double t389_ = t143_*qd_T[1][l];
+        const double t390_ = t146_ + t387_ - t388_ - t389_;
+        const double t391_ = p->m5*t248_;
+        const double t392_ = t138_*t79_;
+        const double t393_ = t139_*qd_T[1][l];
+        const double t394_ = t145_ + t391_ + t392_ + t393_;
+        const double t395_ = t116_*t394_ + t121_*t390_;
+        const double t396_ = t380_ + t381_ + t382_ + t386_ + t395_;
+        const double t397_ = t181_*t233_ + t238_*t61_;
+        const double t398_ = p->m4*t259_;
+        const double t399_ = t101_*t78_;
+        const double t400_ = t159_*qd_T[1][l];
+        const double t401_ = t187_ + t390_ + t398_ - t399_ - t400_;
+        const double t402_ = p->m4*t239_;
+        const double t403_ = t101_*t79_;
+        const double t404_ = t102_*qd_T[1][l];
+        const double t405_ = t186_ + t394_ + t402_ + t403_ + t404_;
+        const double t406_ = t401_*t66_ + t405_*t65_;
+        const double t407_ = p->e*t406_;
+        const double t408_ = t396_ + t397_ + t407_;
+        const double t409_ = -t10_*t11_ + t12_*t9_;
+        const double t410_ = t10_*t11_ - t12_*t9_;
+        const double t411_ = p->m3*t238_;
+        const double t412_ = t401_*t65_ - t405_*t66_;
+        const double t413_ = -t411_ + t412_;
+        const double t414_ = p->m3*t233_;
+        const double t415_ = t406_ + t414_;
+        const double t416_ = t26_*t415_ + t27_*t413_;
+        const double t417_ = p->b*t416_;
+        const double t418_ = t408_ + t409_ + t410_ + t417_;
+        const double t419_ = t139_*t299_;
+        const double t420_ = p->m5*t299_;
+        const double t421_ = t121_*t420_;
+        const double t422_ = t419_ + t421_;
+        const double t423_ = t420_*t66_;
+        const double t424_ = p->e*t423_;
+        const double t425_ = t422_ + t424_;
+        const double t426_ = t420_*t65_;
+        const double t427_ = t26_*t423_ + t27_*t426_;
+        const double t428_ = p->b*t427_;
+        const double t429_ = t425_ + t428_;
+        C_T[0][l] = (1.0/2.0)*t226_;
+        C_T[1][l] = (1.0/2.0)*t293_;
+        C_T[2][l] = (1.0/2.0)*t313_;
+        C_T[3][l] = (1.0/2.0)*t336_ - 1.0/2.0*t359_ + (1.0/2.0)*t379_;
+        C_T[4][l] = (1.0/2.0)*t396_ - 1.0/2.0*t408_ + (1.0/2.0)*t418_;
+        C_T[5][l] = (1.0/2.0)*t422_ - 1.0/2.0*t425_ + (1.0/2.0)*t429_;
+        C_T[6][l] = (1.0/2.0)*t334_;
+        C_T[7][l] = -1.0/2.0*t394_;
+        C_T[8][l] = 0;
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        for (i = 0; i < 9; ++i) {
+            C[l * 9 + i] = C_T[i][l];
+        }
+    }
+}
+
 void davinci_xi_coriolis_matrix_batch(const davinci_xi_params *p, long n, const double *q, const double *qd, double *C)
 {
-    long k;
-    for (k = 0; k < n; ++k) {
+    long k = 0;
+    for (; k + davinci_xi_BLOCK <= n; k += davinci_xi_BLOCK) {
+        davinci_xi_coriolis_matrix_block(p, q + k * davinci_xi_DOF, qd + k * davinci_xi_DOF, C + k * 9);
+    }
+    for (; k < n; ++k) {
         davinci_xi_coriolis_matrix(p, q + k * davinci_xi_DOF, qd + k * davinci_xi_DOF, C + k * 9);
     }
 }
@@ -1195,10 +2223,289 @@ void davinci_xi_velocity_torques(const davinci_xi_params *p, const double *q, co
     phi[2] = t166_;
 }
 
+/* davinci_xi_velocity_torques of davinci_xi_BLOCK states, as structure of arrays. */
+static void davinci_xi_velocity_torques_block(const davinci_xi_params *restrict p, const double *restrict q, const double *restrict qd, double *restrict phi)
+{
+    double q_T[davinci_xi_DOF][davinci_xi_BLOCK];
+    double qd_T[davinci_xi_DOF][davinci_xi_BLOCK];
+    double f_T[9][davinci_xi_BLOCK];
+    double phi_T[3][davinci_xi_BLOCK];
+    int i, l;
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        for (i = 0; i < davinci_xi_DOF; ++i) {
+            q_T[i][l] = q[l * davinci_xi_DOF + i];
+            qd_T[i][l] = qd[l * davinci_xi_DOF + i];
+        }
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        const double t2_ = p->gamma + q_T[1][l] + 3.1415926535897932;
+        f_T[0][l] = cos(t2_);
+        f_T[1][l] = sin(t2_);
+        f_T[2][l] = sin(p->sigma);
+        const double t25_ = -p->gamma + p->sigma - q_T[1][l] - 1.0/2.0*3.1415926535897932;
+        f_T[3][l] = cos(t25_);
+        f_T[4][l] = sin(t25_);
+        const double t55_ = -p->sigma + q_T[1][l];
+        f_T[5][l] = cos(t55_);
+        f_T[6][l] = sin(t55_);
+        f_T[7][l] = sin(p->gamma);
+        f_T[8][l] = cos(p->gamma);
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        const double t0_ = p->I2xx + p->m2*((p->c2y*p->c2y) + (p->c2z*p->c2z));
+        const double t1_ = p->I2xy - p->c2y*p->m2*(p->b + p->c2x);
+        const double t3_ = f_T[0][l];
+        const double t4_ = t3_*qd_T[0][l];
+        const double t5_ = t4_*qd_T[1][l];
+        const double t6_ = f_T[1][l];
+        const double t7_ = t6_*qd_T[0][l];
+        const double t8_ = t7_*qd_T[1][l];
+        const double t9_ = t0_*t5_ - t1_*t8_;
+        const double t10_ = p->I2yy + p->m2*((p->c2z*p->c2z) + ((p->b + p->c2x)*(p->b + p->c2x)));
+        const double t11_ = p->I2yz - p->c2y*p->c2z*p->m2;
+        const double t12_ = t10_*t4_ + t11_*qd_T[1][l] + t1_*t7_;
+        const double t13_ = p->I2zz + p->m2*((p->c2y*p->c2y) + ((p->b + p->c2x)*(p->b + p->c2x)));
+        const double t14_ = p->I2xz - p->c2z*p->m2*(p->b + p->c2x);
+        const double t15_ = t11_*t4_ + t13_*qd_T[1][l] + t14_*t7_;
+        const double t16_ = -t12_*qd_T[1][l] + t15_*t4_;
+        const double t17_ = p->c2z*p->m2;
+        const double t18_ = p->e*f_T[2][l];
+        const double t19_ = t18_*qd_T[0][l];
+        const double t20_ = t19_*qd_T[0][l];
+        const double t21_ = t20_*t6_;
+        const double t22_ = t17_*t21_;
+        const double t23_ = p->I3xx + p->m3*((p->c3y*p->c3y) + (p->c3z*p->c3z));
+        const double t24_ = p->I3xy - p->c3y*p->m3*(p->c3x + p->e);
+        const double t26_ = f_T[3][l];
+        const double t27_ = f_T[4][l];
+        const double t28_ = t26_*t5_ - t27_*t8_;
+        const double t29_ = t26_*t4_ - t27_*t7_;
+        const double t30_ = t29_*qd_T[1][l];
+        const double t31_ = t28_ - t30_;
+        const double t32_ = t26_*t8_ + t27_*t5_;
+        const double t33_ = t26_*t7_ + t27_*t4_;
+        const double t34_ = t33_*qd_T[1][l];
+        const double t35_ = -t32_ + t34_;
+        const double t36_ = t23_*t31_ + t24_*t35_;
+        const double t37_ = p->I3xz - p->c3z*p->m3*(p->c3x + p->e);
+        const double t38_ = p->I3yz - p->c3y*p->c3z*p->m3;
+        const double t39_ = t29_*t38_ + t33_*t37_;
+        const double t40_ = t29_*t39_;
+        const double t41_ = p->c3y*p->m3;
+        const double t42_ = p->c3z*p->m3;
+        const double t43_ = p->b*t8_;
+        const double t44_ = p->b*qd_T[1][l];
+        const double t45_ = t44_*t7_;
+        const double t46_ = t43_ + t45_;
+        const double t47_ = t20_*t3_;
+        const double t48_ = p->b*t4_;
+        const double t49_ = t44_*qd_T[1][l] + t48_*t4_;
+        const double t50_ = t47_ + t49_;
+        const double t51_ = t48_*t7_;
+        const double t52_ = t21_ + t51_;
+        const double t53_ = t26_*t52_ + t27_*t50_;
+        const double t54_ = t41_*t46_ - t42_*t53_;
+        const double t56_ = f_T[5][l];
+        const double t57_ = f_T[6][l];
+        const double t58_ = t31_*t56_ + t35_*t57_;
+        const double t59_ = -t29_*t56_ + t33_*t57_;
+        const double t60_ = t59_*qd_T[1][l];
+        const double t61_ = t58_ - t60_;
+        const double t62_ = t31_*t57_ - t35_*t56_;
+        const double t63_ = t29_*t57_ + t33_*t56_;
+        const double t64_ = t63_*qd_T[1][l];
+        const double t65_ = t62_ + t64_;
+        const double t66_ = p->I4xx + p->m4*((p->c4y*p->c4y) + (p->c4z*p->c4z));
+        const double t67_ = p->I4xz - p->c4z*p->m4*(p->b*f_T[7][l] + p->c4x);
+        const double t68_ = t61_*t66_ + t65_*t67_;
+        const double t69_ = p->I4yy + p->m4*((p->c4z*p->c4z) + ((p->b*f_T[7][l] + p->c4x)*(p->b*f_T[7][l] + p->c4x)));
+        const double t70_ = p->I4xy - p->c4y*p->m4*(p->b*f_T[7][l] + p->c4x);
+        const double t71_ = p->I4yz - p->c4y*p->c4z*p->m4;
+        const double t72_ = t59_*t71_ + t63_*t70_ + t69_*qd_T[1][l];
+        const double t73_ = p->I4zz + p->m4*((p->c4y*p->c4y) + ((p->b*f_T[7][l] + p->c4x)*(p->b*f_T[7][l] + p->c4x)));
+        const double t74_ = t59_*t73_ + t63_*t67_ + t71_*qd_T[1][l];
+        const double t75_ = -t59_*t72_ + t74_*qd_T[1][l];
+        const double t76_ = p->e*t35_;
+        const double t77_ = t46_ - t76_;
+        const double t78_ = -t26_*t50_ + t27_*t52_;
+        const double t79_ = p->e*t29_;
+        const double t80_ = t29_*t79_;
+        const double t81_ = t78_ - t80_;
+        const double t82_ = t33_*t79_;
+        const double t83_ = t53_ + t82_;
+        const double t84_ = -t56_*t83_ + t57_*t81_;
+        const double t85_ = p->c4y*p->m4;
+        const double t86_ = p->c4z*p->m4;
+        const double t87_ = -t77_*t86_ + t84_*t85_;
+        const double t88_ = p->I5xx + p->m5*((p->c5y*p->c5y) + (p->c5z*p->c5z));
+        const double t89_ = p->I5xz - p->c5x*p->c5z*p->m5;
+        const double t90_ = t61_*t88_ + t65_*t89_;
+        const double t91_ = p->I5yy + p->m5*((p->c5x*p->c5x) + (p->c5z*p->c5z));
+        const double t92_ = p->I5xy - p->c5x*p->c5y*p->m5;
+        const double t93_ = p->I5yz - p->c5y*p->c5z*p->m5;
+        const double t94_ = t59_*t93_ + t63_*t92_ + t91_*qd_T[1][l];
+        const double t95_ = p->I5zz + p->m5*((p->c5x*p->c5x) + (p->c5y*p->c5y));
+        const double t96_ = t59_*t95_ + t63_*t89_ + t93_*qd_T[1][l];
+        const double t97_ = -t59_*t94_ + t96_*qd_T[1][l];
+        const double t98_ = p->b*f_T[7][l];
+        const double t99_ = t65_*t98_;
+        const double t100_ = t98_*qd_T[1][l];
+        const double t101_ = t100_*t63_;
+        const double t102_ = t101_ + t77_ + t99_;
+        const double t103_ = p->b*f_T[8][l] + q_T[2][l];
+        const double t104_ = t103_*t61_;
+        const double t105_ = t103_*qd_T[1][l];
+        const double t106_ = t105_*t59_;
+        const double t107_ = 2*qd_T[2][l];
+        const double t108_ = t107_*t63_;
+        const double t109_ = t102_ - t104_ + t106_ - t108_;
+        const double t110_ = t59_*t98_;
+        const double t111_ = t110_*t63_;
+        const double t112_ = t111_ + t84_;
+        const double t113_ = t103_*t63_;
+        const double t114_ = t105_*qd_T[1][l] + t113_*t63_;
+        const double t115_ = t112_ - t114_;
+        const double t116_ = p->c5y*p->m5;
+        const double t117_ = p->c5z*p->m5;
+        const double t118_ = -t109_*t117_ + t115_*t116_;
+        const double t119_ = t118_ + t90_ + t97_;
+        const double t120_ = p->m5*t109_;
+        const double t121_ = p->c5x*p->m5;
+        const double t122_ = -t117_*t61_ + t121_*t65_;
+        const double t123_ = -t116_*t59_ + t117_*qd_T[1][l];
+        const double t124_ = t116_*t63_ - t121_*qd_T[1][l];
+        const double t125_ = t123_*t59_ - t124_*t63_;
+        const double t126_ = t120_ + t122_ + t125_;
+        const double t127_ = t103_*t126_;
+        const double t128_ = t119_ - t127_ + t68_ + t75_ + t87_;
+        const double t129_ = t61_*t67_ + t65_*t73_;
+        const double t130_ = t59_*t67_ + t63_*t66_ + t70_*qd_T[1][l];
+        const double t131_ = -t130_*qd_T[1][l] + t63_*t72_;
+        const double t132_ = t56_*t81_ + t57_*t83_;
+        const double t133_ = p->m4*(p->b*f_T[7][l] + p->c4x);
+        const double t134_ = -t132_*t85_ + t133_*t77_;
+        const double t135_ = t61_*t89_ + t65_*t95_;
+        const double t136_ = t59_*t89_ + t63_*t88_ + t92_*qd_T[1][l];
+        const double t137_ = -t136_*qd_T[1][l] + t63_*t94_;
+        const double t138_ = t100_*qd_T[1][l] + t110_*t59_;
+        const double t139_ = t132_ - t138_;
+        const double t140_ = t113_*t59_;
+        const double t141_ = t107_*qd_T[1][l];
+        const double t142_ = t139_ + t140_ + t141_;
+        const double t143_ = t109_*t121_ - t116_*t142_;
+        const double t144_ = t135_ + t137_ + t143_;
+        const double t145_ = t126_*t98_;
+        const double t146_ = t129_ + t131_ + t134_ + t144_ + t145_;
+        const double t147_ = t128_*t56_ + t146_*t57_;
+        const double t148_ = t147_ + t36_ + t40_ + t54_;
+        const double t149_ = p->I3yy + p->m3*((p->c3z*p->c3z) + ((p->c3x + p->e)*(p->c3x + p->e)));
+        const double t150_ = t149_*t35_ + t24_*t31_;
+        const double t151_ = t33_*t39_;
+        const double t152_ = p->m3*(p->c3x + p->e);
+        const double t153_ = -t152_*t46_ + t42_*t78_;
+        const double t154_ = t128_*t57_ - t146_*t56_;
+        const double t155_ = p->m4*t77_;
+        const double t156_ = t133_*t65_ - t61_*t86_;
+        const double t157_ = -t59_*t85_ + t86_*qd_T[1][l];
+        const double t158_ = -t133_*qd_T[1][l] + t63_*t85_;
+        const double t159_ = t157_*t59_ - t158_*t63_;
+        const double t160_ = t126_ + t155_ + t156_ + t159_;
+        const double t161_ = p->e*t160_;
+        const double t162_ = t150_ - t151_ + t153_ + t154_ - t161_;
+        const double t163_ = t148_*t26_ - t162_*t27_;
+        const double t164_ = t163_ + t16_ - t22_ + t9_;
+        const double t165_ = -t10_*t8_ + t1_*t5_;
+        const double t166_ = t0_*t7_ + t14_*qd_T[1][l] + t1_*t4_;
+        const double t167_ = -t15_*t7_ + t166_*qd_T[1][l];
+        const double t168_ = t17_*t47_;
+        const double t169_ = t148_*t27_ + t162_*t26_;
+        const double t170_ = p->m3*t46_;
+        const double t171_ = -t152_*t35_ + t31_*t41_;
+        const double t172_ = t29_*t42_;
+        const double t173_ = t33_*t42_;
+        const double t174_ = t172_*t29_ + t173_*t33_;
+        const double t175_ = t160_ + t170_ + t171_ - t174_;
+        const double t176_ = p->b*t175_;
+        const double t177_ = t165_ + t167_ - t168_ + t169_ - t176_;
+        const double t178_ = t164_*t6_ + t177_*t3_;
+        const double t179_ = p->m2*(p->b + p->c2x);
+        const double t180_ = p->c2y*p->m2;
+        const double t181_ = t179_*t8_ + t180_*t5_;
+        const double t182_ = t17_*t4_ - t180_*qd_T[1][l];
+        const double t183_ = t179_*qd_T[1][l] - t17_*t7_;
+        const double t184_ = -t182_*t4_ + t183_*t7_;
+        const double t185_ = t175_ + t181_ + t184_;
+        const double t186_ = t185_*t18_;
+        const double t187_ = t178_ - t186_;
+        const double t188_ = t61_*t70_ + t65_*t71_;
+        const double t189_ = t130_*t59_ - t63_*t74_;
+        const double t190_ = t132_*t86_ - t133_*t84_;
+        const double t191_ = t61_*t92_ + t65_*t93_;
+        const double t192_ = t136_*t59_ - t63_*t96_;
+        const double t193_ = -t115_*t121_ + t117_*t142_;
+        const double t194_ = t191_ + t192_ + t193_;
+        const double t195_ = p->m5*t142_;
+        const double t196_ = t116_*t65_;
+        const double t197_ = -t117_*t63_ + t121_*t59_;
+        const double t198_ = t124_*qd_T[1][l] - t197_*t59_;
+        const double t199_ = t195_ - t196_ + t198_;
+        const double t200_ = p->m5*t115_;
+        const double t201_ = t116_*t61_;
+        const double t202_ = -t123_*qd_T[1][l] + t197_*t63_;
+        const double t203_ = t200_ + t201_ + t202_;
+        const double t204_ = t103_*t199_ - t203_*t98_;
+        const double t205_ = t188_ + t189_ + t190_ + t194_ + t204_;
+        const double t206_ = t31_*t37_ + t35_*t38_;
+        const double t207_ = t23_*t33_ + t24_*t29_;
+        const double t208_ = t149_*t29_ + t24_*t33_;
+        const double t209_ = -t207_*t29_ + t208_*t33_;
+        const double t210_ = t152_*t53_ - t41_*t78_;
+        const double t211_ = p->m4*t132_;
+        const double t212_ = t65_*t85_;
+        const double t213_ = t133_*t59_ - t63_*t86_;
+        const double t214_ = t158_*qd_T[1][l] - t213_*t59_;
+        const double t215_ = t199_ + t211_ - t212_ + t214_;
+        const double t216_ = p->m4*t84_;
+        const double t217_ = t61_*t85_;
+        const double t218_ = -t157_*qd_T[1][l] + t213_*t63_;
+        const double t219_ = t203_ + t216_ + t217_ + t218_;
+        const double t220_ = t215_*t57_ - t219_*t56_;
+        const double t221_ = p->e*t220_;
+        const double t222_ = t205_ + t206_ + t209_ + t210_ + t221_;
+        const double t223_ = -t11_*t8_ + t14_*t5_;
+        const double t224_ = t12_*t7_ - t166_*t4_;
+        const double t225_ = t179_*t21_ + t180_*t47_;
+        const double t226_ = p->m3*t78_;
+        const double t227_ = t35_*t42_;
+        const double t228_ = -t152_*t29_ + t33_*t41_;
+        const double t229_ = t228_*t29_;
+        const double t230_ = t215_*t56_ + t219_*t57_;
+        const double t231_ = t226_ + t227_ + t229_ + t230_;
+        const double t232_ = p->m3*t53_;
+        const double t233_ = t31_*t42_;
+        const double t234_ = t228_*t33_;
+        const double t235_ = t220_ + t232_ - t233_ - t234_;
+        const double t236_ = t231_*t27_ + t235_*t26_;
+        const double t237_ = p->b*t236_;
+        const double t238_ = t222_ + t223_ + t224_ + t225_ + t237_;
+        phi_T[0][l] = t187_;
+        phi_T[1][l] = t205_ - t222_ + t238_;
+        phi_T[2][l] = t203_;
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        for (i = 0; i < 3; ++i) {
+            phi[l * 3 + i] = phi_T[i][l];
+        }
+    }
+}
+
 void davinci_xi_velocity_torques_batch(const davinci_xi_params *p, long n, const double *q, const double *qd, double *phi)
 {
-    long k;
-    for (k = 0; k < n; ++k) {
+    long k = 0;
+    for (; k + davinci_xi_BLOCK <= n; k += davinci_xi_BLOCK) {
+        davinci_xi_velocity_torques_block(p, q + k * davinci_xi_DOF, qd + k * davinci_xi_DOF, phi + k * 3);
+    }
+    for (; k < n; ++k) {
         davinci_xi_velocity_torques(p, q + k * davinci_xi_DOF, qd + k * davinci_xi_DOF, phi + k * 3);
     }
 }
@@ -1288,10 +2595,143 @@ void davinci_xi_gravity_torques(const davinci_xi_params *p, const double *q, dou
     g[2] = t57_;
 }
 
+/* davinci_xi_gravity_torques of davinci_xi_BLOCK states, as structure of arrays. */
+static void davinci_xi_gravity_torques_block(const davinci_xi_params *restrict p, const double *restrict q, double *restrict g)
+{
+    double q_T[davinci_xi_DOF][davinci_xi_BLOCK];
+    double f_T[11][davinci_xi_BLOCK];
+    double g_T[3][davinci_xi_BLOCK];
+    int i, l;
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        for (i = 0; i < davinci_xi_DOF; ++i) {
+            q_T[i][l] = q[l * davinci_xi_DOF + i];
+        }
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        f_T[0][l] = sin(p->sigma);
+        const double t1_ = q_T[0][l] + 3.1415926535897932;
+        f_T[1][l] = cos(t1_);
+        f_T[2][l] = sin(t1_);
+        const double t10_ = p->gamma + q_T[1][l] + 3.1415926535897932;
+        f_T[3][l] = cos(t10_);
+        f_T[4][l] = sin(t10_);
+        const double t15_ = -p->sigma + q_T[1][l];
+        f_T[5][l] = cos(t15_);
+        f_T[6][l] = sin(t15_);
+        const double t21_ = -p->gamma + p->sigma - q_T[1][l] - 1.0/2.0*3.1415926535897932;
+        f_T[7][l] = cos(t21_);
+        f_T[8][l] = sin(t21_);
+        f_T[9][l] = cos(p->gamma);
+        f_T[10][l] = sin(p->gamma);
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        const double t0_ = p->m1*(p->c1x + p->e*f_T[0][l]);
+        const double t2_ = f_T[1][l];
+        const double t3_ = f_T[2][l];
+        const double t4_ = p->gravity[0]*t2_ + p->gravity[1]*t3_;
+        const double t5_ = -p->gravity[0]*t3_ + p->gravity[1]*t2_;
+        const double t6_ = p->c1z*p->m1;
+        const double t7_ = t0_*t5_ + t4_*t6_;
+        const double t8_ = p->c2y*p->m2;
+        const double t9_ = p->c2z*p->m2;
+        const double t11_ = f_T[3][l];
+        const double t12_ = f_T[4][l];
+        const double t13_ = -p->gravity[2]*t11_ + t12_*t4_;
+        const double t14_ = -t13_*t9_ + t5_*t8_;
+        const double t16_ = f_T[5][l];
+        const double t17_ = f_T[6][l];
+        const double t18_ = p->c5y*p->m5;
+        const double t19_ = p->c5z*p->m5;
+        const double t20_ = p->gravity[2]*t12_ + t11_*t4_;
+        const double t22_ = f_T[7][l];
+        const double t23_ = f_T[8][l];
+        const double t24_ = t13_*t23_ - t20_*t22_;
+        const double t25_ = t13_*t22_ + t20_*t23_;
+        const double t26_ = -t16_*t25_ + t17_*t24_;
+        const double t27_ = t18_*t26_ - t19_*t5_;
+        const double t28_ = p->c4y*p->m4;
+        const double t29_ = p->c4z*p->m4;
+        const double t30_ = t26_*t28_ - t29_*t5_;
+        const double t31_ = p->b*f_T[9][l] + q_T[2][l];
+        const double t32_ = p->m5*t5_;
+        const double t33_ = t31_*t32_;
+        const double t34_ = t27_ + t30_ - t33_;
+        const double t35_ = p->c5x*p->m5;
+        const double t36_ = t16_*t24_ + t17_*t25_;
+        const double t37_ = -t18_*t36_ + t35_*t5_;
+        const double t38_ = p->m4*(p->b*f_T[10][l] + p->c4x);
+        const double t39_ = -t28_*t36_ + t38_*t5_;
+        const double t40_ = p->b*f_T[10][l];
+        const double t41_ = t32_*t40_;
+        const double t42_ = t37_ + t39_ + t41_;
+        const double t43_ = t16_*t34_ + t17_*t42_;
+        const double t44_ = p->c3y*p->m3;
+        const double t45_ = p->c3z*p->m3;
+        const double t46_ = -t25_*t45_ + t44_*t5_;
+        const double t47_ = t43_ + t46_;
+        const double t48_ = -t16_*t42_ + t17_*t34_;
+        const double t49_ = p->m4*t5_;
+        const double t50_ = t32_ + t49_;
+        const double t51_ = p->e*t50_;
+        const double t52_ = p->m3*(p->c3x + p->e);
+        const double t53_ = t24_*t45_ - t52_*t5_;
+        const double t54_ = t48_ - t51_ + t53_;
+        const double t55_ = t22_*t47_ - t23_*t54_;
+        const double t56_ = t14_ + t55_;
+        const double t57_ = p->m2*(p->b + p->c2x);
+        const double t58_ = t20_*t9_ + t57_*t5_;
+        const double t59_ = t22_*t54_ + t23_*t47_;
+        const double t60_ = p->m3*t5_;
+        const double t61_ = t50_ + t60_;
+        const double t62_ = p->b*t61_;
+        const double t63_ = -t58_ + t59_ - t62_;
+        const double t64_ = t11_*t63_ + t12_*t56_;
+        const double t65_ = p->m2*t5_;
+        const double t66_ = t61_ + t65_;
+        const double t67_ = p->e*f_T[0][l];
+        const double t68_ = t66_*t67_;
+        const double t69_ = t64_ - t68_ - t7_;
+        const double t70_ = -t24_*t44_ + t25_*t52_;
+        const double t71_ = p->m5*t36_;
+        const double t72_ = p->m4*t36_;
+        const double t73_ = t71_ + t72_;
+        const double t74_ = p->m5*t26_;
+        const double t75_ = p->m4*t26_;
+        const double t76_ = t74_ + t75_;
+        const double t77_ = -t16_*t76_ + t17_*t73_;
+        const double t78_ = p->e*t77_;
+        const double t79_ = t19_*t36_ - t26_*t35_;
+        const double t80_ = -t26_*t38_ + t29_*t36_;
+        const double t81_ = t31_*t71_ - t40_*t74_;
+        const double t82_ = t79_ + t80_ + t81_;
+        const double t83_ = t70_ + t78_ + t82_;
+        const double t84_ = t13_*t57_ + t20_*t8_;
+        const double t85_ = t16_*t73_ + t17_*t76_;
+        const double t86_ = p->m3*t24_;
+        const double t87_ = t85_ + t86_;
+        const double t88_ = p->m3*t25_;
+        const double t89_ = t77_ + t88_;
+        const double t90_ = t22_*t89_ + t23_*t87_;
+        const double t91_ = p->b*t90_;
+        const double t92_ = t83_ + t84_ + t91_;
+        g_T[0][l] = t69_;
+        g_T[1][l] = t82_ - t83_ + t92_;
+        g_T[2][l] = t74_;
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        for (i = 0; i < 3; ++i) {
+            g[l * 3 + i] = g_T[i][l];
+        }
+    }
+}
+
 void davinci_xi_gravity_torques_batch(const davinci_xi_params *p, long n, const double *q, double *g)
 {
-    long k;
-    for (k = 0; k < n; ++k) {
+    long k = 0;
+    for (; k + davinci_xi_BLOCK <= n; k += davinci_xi_BLOCK) {
+        davinci_xi_gravity_torques_block(p, q + k * davinci_xi_DOF, g + k * 3);
+    }
+    for (; k < n; ++k) {
         davinci_xi_gravity_torques(p, q + k * davinci_xi_DOF, g + k * 3);
     }
 }
@@ -1377,10 +2817,125 @@ void davinci_xi_forward_kinematics(const davinci_xi_params *p, const double *q, 
     T[15] = 1;
 }
 
+/* davinci_xi_forward_kinematics of davinci_xi_BLOCK states, as structure of arrays. */
+static void davinci_xi_forward_kinematics_block(const davinci_xi_params *restrict p, const double *restrict q, double *restrict T)
+{
+    double q_T[davinci_xi_DOF][davinci_xi_BLOCK];
+    double f_T[12][davinci_xi_BLOCK];
+    double T_T[16][davinci_xi_BLOCK];
+    int i, l;
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        for (i = 0; i < davinci_xi_DOF; ++i) {
+            q_T[i][l] = q[l * davinci_xi_DOF + i];
+        }
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        const double t0_ = p->gamma + q_T[1][l] + 3.1415926535897932;
+        f_T[0][l] = cos(t0_);
+        const double t2_ = q_T[0][l] + 3.1415926535897932;
+        f_T[1][l] = cos(t2_);
+        f_T[2][l] = sin(t0_);
+        const double t7_ = -p->gamma + p->sigma - q_T[1][l] - 1.0/2.0*3.1415926535897932;
+        f_T[3][l] = cos(t7_);
+        f_T[4][l] = sin(t7_);
+        const double t12_ = -p->sigma + q_T[1][l];
+        f_T[5][l] = cos(t12_);
+        f_T[6][l] = sin(t12_);
+        f_T[7][l] = sin(t2_);
+        f_T[8][l] = sin(p->sigma);
+        f_T[9][l] = sin(p->gamma);
+        f_T[10][l] = cos(p->gamma);
+        f_T[11][l] = cos(p->sigma);
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        const double t1_ = f_T[0][l];
+        const double t3_ = f_T[1][l];
+        const double t4_ = t1_*t3_;
+        const double t5_ = f_T[2][l];
+        const double t6_ = t3_*t5_;
+        const double t8_ = f_T[3][l];
+        const double t9_ = f_T[4][l];
+        const double t10_ = t4_*t8_ - t6_*t9_;
+        const double t11_ = t4_*t9_ + t6_*t8_;
+        const double t13_ = f_T[5][l];
+        const double t14_ = f_T[6][l];
+        const double t15_ = t10_*t13_ - t11_*t14_;
+        const double t16_ = f_T[7][l];
+        const double t17_ = t10_*t14_ + t11_*t13_;
+        const double t18_ = p->b*t1_;
+        const double t19_ = t18_*t3_;
+        const double t20_ = p->e*t3_*f_T[8][l];
+        const double t21_ = t19_ + t20_;
+        const double t22_ = p->e*t8_;
+        const double t23_ = p->e*t9_;
+        const double t24_ = t22_*t4_ - t23_*t6_;
+        const double t25_ = t21_ + t24_;
+        const double t26_ = p->b*t13_*f_T[9][l];
+        const double t27_ = p->b*t14_*f_T[9][l];
+        const double t28_ = t10_*t26_ - t11_*t27_;
+        const double t29_ = t25_ + t28_;
+        const double t30_ = p->b*f_T[10][l] + q_T[2][l];
+        const double t31_ = t17_*t30_;
+        const double t32_ = t29_ + t31_;
+        const double t33_ = t16_*t1_;
+        const double t34_ = t16_*t5_;
+        const double t35_ = t33_*t8_ - t34_*t9_;
+        const double t36_ = t33_*t9_ + t34_*t8_;
+        const double t37_ = t13_*t35_ - t14_*t36_;
+        const double t38_ = t13_*t36_ + t14_*t35_;
+        const double t39_ = t16_*t18_;
+        const double t40_ = p->e*t16_*f_T[8][l];
+        const double t41_ = t39_ + t40_;
+        const double t42_ = t22_*t33_ - t23_*t34_;
+        const double t43_ = t41_ + t42_;
+        const double t44_ = t26_*t35_ - t27_*t36_;
+        const double t45_ = t43_ + t44_;
+        const double t46_ = t30_*t38_;
+        const double t47_ = t45_ + t46_;
+        const double t48_ = t1_*t9_ + t5_*t8_;
+        const double t49_ = t1_*t8_ - t5_*t9_;
+        const double t50_ = t13_*t48_ + t14_*t49_;
+        const double t51_ = -t13_*t49_ + t14_*t48_;
+        const double t52_ = p->b*t5_;
+        const double t53_ = p->e*f_T[11][l];
+        const double t54_ = t52_ - t53_;
+        const double t55_ = t1_*t23_ + t22_*t5_;
+        const double t56_ = t54_ + t55_;
+        const double t57_ = t26_*t48_ + t27_*t49_;
+        const double t58_ = t56_ + t57_;
+        const double t59_ = t30_*t51_;
+        const double t60_ = t58_ + t59_;
+        T_T[0][l] = t15_;
+        T_T[1][l] = t16_;
+        T_T[2][l] = t17_;
+        T_T[3][l] = t32_;
+        T_T[4][l] = t37_;
+        T_T[5][l] = -t3_;
+        T_T[6][l] = t38_;
+        T_T[7][l] = t47_;
+        T_T[8][l] = t50_;
+        T_T[9][l] = 0;
+        T_T[10][l] = t51_;
+        T_T[11][l] = t60_;
+        T_T[12][l] = 0;
+        T_T[13][l] = 0;
+        T_T[14][l] = 0;
+        T_T[15][l] = 1;
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        for (i = 0; i < 16; ++i) {
+            T[l * 16 + i] = T_T[i][l];
+        }
+    }
+}
+
 void davinci_xi_forward_kinematics_batch(const davinci_xi_params *p, long n, const double *q, double *T)
 {
-    long k;
-    for (k = 0; k < n; ++k) {
+    long k = 0;
+    for (; k + davinci_xi_BLOCK <= n; k += davinci_xi_BLOCK) {
+        davinci_xi_forward_kinematics_block(p, q + k * davinci_xi_DOF, T + k * 16);
+    }
+    for (; k < n; ++k) {
         davinci_xi_forward_kinematics(p, q + k * davinci_xi_DOF, T + k * 16);
     }
 }
@@ -1483,29 +3038,154 @@ void davinci_xi_jacobian(const davinci_xi_params *p, const double *q, double *J)
     J[17] = 0;
 }
 
+/* davinci_xi_jacobian of davinci_xi_BLOCK states, as structure of arrays. */
+static void davinci_xi_jacobian_block(const davinci_xi_params *restrict p, const double *restrict q, double *restrict J)
+{
+    double q_T[davinci_xi_DOF][davinci_xi_BLOCK];
+    double f_T[12][davinci_xi_BLOCK];
+    double J_T[18][davinci_xi_BLOCK];
+    int i, l;
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        for (i = 0; i < davinci_xi_DOF; ++i) {
+            q_T[i][l] = q[l * davinci_xi_DOF + i];
+        }
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        const double t0_ = p->gamma + q_T[1][l] + 3.1415926535897932;
+        f_T[0][l] = cos(t0_);
+        const double t3_ = q_T[0][l] + 3.1415926535897932;
+        f_T[1][l] = sin(t3_);
+        f_T[2][l] = sin(p->sigma);
+        f_T[3][l] = sin(t0_);
+        const double t11_ = -p->gamma + p->sigma - q_T[1][l] - 1.0/2.0*3.1415926535897932;
+        f_T[4][l] = cos(t11_);
+        f_T[5][l] = sin(t11_);
+        const double t20_ = -p->sigma + q_T[1][l];
+        f_T[6][l] = cos(t20_);
+        f_T[7][l] = sin(p->gamma);
+        f_T[8][l] = sin(t20_);
+        f_T[9][l] = cos(p->gamma);
+        f_T[10][l] = cos(t3_);
+        f_T[11][l] = cos(p->sigma);
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        const double t1_ = f_T[0][l];
+        const double t2_ = p->b*t1_;
+        const double t4_ = f_T[1][l];
+        const double t5_ = t2_*t4_;
+        const double t6_ = p->e*t4_*f_T[2][l];
+        const double t7_ = t5_ + t6_;
+        const double t8_ = t1_*t4_;
+        const double t9_ = f_T[3][l];
+        const double t10_ = t4_*t9_;
+        const double t12_ = f_T[4][l];
+        const double t13_ = p->e*t12_;
+        const double t14_ = f_T[5][l];
+        const double t15_ = p->e*t14_;
+        const double t16_ = -t10_*t15_ + t13_*t8_;
+        const double t17_ = t16_ + t7_;
+        const double t18_ = -t10_*t14_ + t12_*t8_;
+        const double t19_ = t10_*t12_ + t14_*t8_;
+        const double t21_ = f_T[6][l];
+        const double t22_ = p->b*t21_*f_T[7][l];
+        const double t23_ = f_T[8][l];
+        const double t24_ = p->b*t23_*f_T[7][l];
+        const double t25_ = t18_*t22_ - t19_*t24_;
+        const double t26_ = t17_ + t25_;
+        const double t27_ = p->b*f_T[9][l] + q_T[2][l];
+        const double t28_ = t18_*t23_ + t19_*t21_;
+        const double t29_ = t27_*t28_;
+        const double t30_ = t26_ + t29_;
+        const double t31_ = f_T[10][l];
+        const double t32_ = p->b*t9_;
+        const double t33_ = p->e*f_T[11][l];
+        const double t34_ = t32_ - t33_;
+        const double t35_ = t13_*t9_ + t15_*t1_;
+        const double t36_ = t34_ + t35_;
+        const double t37_ = t12_*t9_ + t14_*t1_;
+        const double t38_ = t12_*t1_ - t14_*t9_;
+        const double t39_ = t22_*t37_ + t24_*t38_;
+        const double t40_ = t36_ + t39_;
+        const double t41_ = -t21_*t38_ + t23_*t37_;
+        const double t42_ = t27_*t41_;
+        const double t43_ = t40_ + t42_;
+        const double t44_ = t33_ + t43_;
+        const double t45_ = t31_*t44_;
+        const double t46_ = -t34_ + t43_;
+        const double t47_ = t31_*t46_;
+        const double t48_ = -t36_ + t43_;
+        const double t49_ = t31_*t48_;
+        const double t50_ = t1_*t31_;
+        const double t51_ = t31_*t9_;
+        const double t52_ = t12_*t50_ - t14_*t51_;
+        const double t53_ = t12_*t51_ + t14_*t50_;
+        const double t54_ = t21_*t53_ + t23_*t52_;
+        const double t55_ = t2_*t31_;
+        const double t56_ = p->e*t31_*f_T[2][l];
+        const double t57_ = t55_ + t56_;
+        const double t58_ = t13_*t50_ - t15_*t51_;
+        const double t59_ = t57_ + t58_;
+        const double t60_ = t22_*t52_ - t24_*t53_;
+        const double t61_ = t59_ + t60_;
+        const double t62_ = t27_*t54_;
+        const double t63_ = t61_ + t62_;
+        const double t64_ = t44_*t4_;
+        const double t65_ = t46_*t4_;
+        const double t66_ = t48_*t4_;
+        const double t67_ = -t56_ + t63_;
+        const double t68_ = t30_ - t6_;
+        const double t69_ = t31_*t67_ + t4_*t68_;
+        const double t70_ = -t57_ + t63_;
+        const double t71_ = t30_ - t7_;
+        const double t72_ = t31_*t70_ + t4_*t71_;
+        const double t73_ = -t59_ + t63_;
+        const double t74_ = -t17_ + t30_;
+        const double t75_ = t31_*t73_ + t4_*t74_;
+        J_T[0][l] = -t30_;
+        J_T[1][l] = -t45_ + t47_ - t49_;
+        J_T[2][l] = t54_;
+        J_T[3][l] = t63_;
+        J_T[4][l] = -t64_ + t65_ - t66_;
+        J_T[5][l] = t28_;
+        J_T[6][l] = 0;
+        J_T[7][l] = t69_ - t72_ + t75_;
+        J_T[8][l] = t41_;
+        J_T[9][l] = 0;
+        J_T[10][l] = t4_;
+        J_T[11][l] = 0;
+        J_T[12][l] = 0;
+        J_T[13][l] = -t31_;
+        J_T[14][l] = 0;
+        J_T[15][l] = 1;
+        J_T[16][l] = 0;
+        J_T[17][l] = 0;
+    }
+    for (l = 0; l < davinci_xi_BLOCK; ++l) {
+        for (i = 0; i < 18; ++i) {
+            J[l * 18 + i] = J_T[i][l];
+        }
+    }
+}
+
 void davinci_xi_jacobian_batch(const davinci_xi_params *p, long n, const double *q, double *J)
 {
-    long k;
-    for (k = 0; k < n; ++k) {
+    long k = 0;
+    for (; k + davinci_xi_BLOCK <= n; k += davinci_xi_BLOCK) {
+        davinci_xi_jacobian_block(p, q + k * davinci_xi_DOF, J + k * 18);
+    }
+    for (; k < n; ++k) {
         davinci_xi_jacobian(p, q + k * davinci_xi_DOF, J + k * 18);
     }
 }
 
-/* qdd = B^-1 (tau - phi - g): B = L L^T (Cholesky), then two triangular solves. */
-int davinci_xi_forward_dynamics(const davinci_xi_params *p, const double *q, const double *qd, const double *tau, double *qdd)
+/* qdd = B^-1 (tau - bias) from L = B (overwritten by its Cholesky factor); 0, or -1 if B is
+ * not positive definite. */
+static int davinci_xi_solve(double *L, const double *bias, const double *tau, double *qdd)
 {
     enum { n = davinci_xi_DOF };
-    double L[n * n];
-    double bias[n];
-    double zero[n];
     double y[n];
     int i, j, k;
 
-    for (i = 0; i < n; ++i) {
-        zero[i] = 0.0;
-    }
-    davinci_xi_mass_matrix(p, q, L);
-    davinci_xi_inverse_dynamics(p, q, qd, zero, bias); /* phi + g */
     for (j = 0; j < n; ++j) {
         const double bjj = L[j * n + j];
         double d = bjj;
@@ -1542,11 +3222,44 @@ int davinci_xi_forward_dynamics(const davinci_xi_params *p, const double *q, con
     return 0;
 }
 
-/* Returns 0, or the index + 1 of the first state whose mass matrix is not positive definite. */
+/* qdd = B^-1 (tau - phi - g): B = L L^T (Cholesky), then two triangular solves. */
+int davinci_xi_forward_dynamics(const davinci_xi_params *p, const double *q, const double *qd, const double *tau, double *qdd)
+{
+    enum { n = davinci_xi_DOF };
+    double L[n * n];
+    double bias[n];
+    double zero[n];
+    int i;
+
+    for (i = 0; i < n; ++i) {
+        zero[i] = 0.0;
+    }
+    davinci_xi_mass_matrix(p, q, L);
+    davinci_xi_inverse_dynamics(p, q, qd, zero, bias); /* phi + g */
+    return davinci_xi_solve(L, bias, tau, qdd);
+}
+
+/* Returns 0, or the index + 1 of the first state whose mass matrix is not positive definite
+ * (the states after it are not computed). */
 int davinci_xi_forward_dynamics_batch(const davinci_xi_params *p, long n, const double *q, const double *qd, const double *tau, double *qdd)
 {
-    long k;
-    for (k = 0; k < n; ++k) {
+    long k = 0;
+    for (; k + davinci_xi_BLOCK <= n; k += davinci_xi_BLOCK) {
+        const double zero[davinci_xi_BLOCK * davinci_xi_DOF] = {0.0};
+        double L[davinci_xi_BLOCK * davinci_xi_DOF * davinci_xi_DOF];
+        double bias[davinci_xi_BLOCK * davinci_xi_DOF];
+        const long o = k * davinci_xi_DOF;
+        int i;
+        davinci_xi_mass_matrix_block(p, q + o, L);
+        davinci_xi_inverse_dynamics_block(p, q + o, qd + o, zero, bias); /* phi + g */
+        for (i = 0; i < davinci_xi_BLOCK; ++i) {
+            const long s = o + i * davinci_xi_DOF;
+            if (davinci_xi_solve(L + i * davinci_xi_DOF * davinci_xi_DOF, bias + i * davinci_xi_DOF, tau + s, qdd + s) != 0) {
+                return (int)(k + i + 1);
+            }
+        }
+    }
+    for (; k < n; ++k) {
         const long o = k * davinci_xi_DOF;
         if (davinci_xi_forward_dynamics(p, q + o, qd + o, tau + o, qdd + o) != 0) {
             return (int)(k + 1);

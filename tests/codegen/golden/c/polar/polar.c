@@ -22,6 +22,12 @@
 
 #include "polar.h"
 
+/* States per block of the _batch functions: they run blocks of this many states through
+ * loops a compiler vectorises across states (one SIMD lane each), the rest one by one. */
+#ifndef polar_BLOCK
+#define polar_BLOCK 4
+#endif
+
 void polar_default_params(polar_params *p)
 {
     p->l1 = 0.2;
@@ -81,10 +87,73 @@ void polar_inverse_dynamics(const polar_params *p, const double *q, const double
     tau[1] = t24_;
 }
 
+/* polar_inverse_dynamics of polar_BLOCK states, as structure of arrays. */
+static void polar_inverse_dynamics_block(const polar_params *restrict p, const double *restrict q, const double *restrict qd, const double *restrict qdd, double *restrict tau)
+{
+    double q_T[polar_DOF][polar_BLOCK];
+    double qd_T[polar_DOF][polar_BLOCK];
+    double qdd_T[polar_DOF][polar_BLOCK];
+    double f_T[2][polar_BLOCK];
+    double tau_T[2][polar_BLOCK];
+    int i, l;
+    for (l = 0; l < polar_BLOCK; ++l) {
+        for (i = 0; i < polar_DOF; ++i) {
+            q_T[i][l] = q[l * polar_DOF + i];
+            qd_T[i][l] = qd[l * polar_DOF + i];
+            qdd_T[i][l] = qdd[l * polar_DOF + i];
+        }
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        f_T[0][l] = cos(q_T[0][l]);
+        f_T[1][l] = sin(q_T[0][l]);
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        const double t0_ = p->I1yy + (p->l1*p->l1)*p->m1;
+        const double t1_ = t0_*qdd_T[0][l];
+        const double t2_ = p->l1*p->m1;
+        const double t3_ = f_T[0][l];
+        const double t4_ = f_T[1][l];
+        const double t5_ = p->gravity[0]*t3_ + p->gravity[1]*t4_;
+        const double t6_ = t2_*t5_;
+        const double t7_ = p->I2yy + (p->l2*p->l2)*p->m2;
+        const double t8_ = t7_*qdd_T[0][l];
+        const double t9_ = q_T[1][l]*qdd_T[0][l];
+        const double t10_ = 2*qd_T[1][l];
+        const double t11_ = t10_*qd_T[0][l];
+        const double t12_ = t11_ - t5_ + t9_;
+        const double t13_ = p->l2*p->m2;
+        const double t14_ = t12_*t13_;
+        const double t15_ = -t14_ + t8_;
+        const double t16_ = p->m2*t12_;
+        const double t17_ = t13_*qdd_T[0][l];
+        const double t18_ = t16_ - t17_;
+        const double t19_ = q_T[1][l]*t18_;
+        const double t20_ = t15_ + t19_ + t1_ - t6_;
+        const double t21_ = q_T[1][l]*qd_T[0][l];
+        const double t22_ = t21_*qd_T[0][l];
+        const double t23_ = -p->gravity[0]*t4_ + p->gravity[1]*t3_;
+        const double t24_ = qdd_T[1][l] - t22_ + t23_;
+        const double t25_ = p->m2*t24_;
+        const double t26_ = t13_*qd_T[0][l];
+        const double t27_ = t26_*qd_T[0][l];
+        const double t28_ = t25_ + t27_;
+        tau_T[0][l] = t20_;
+        tau_T[1][l] = t28_;
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        for (i = 0; i < 2; ++i) {
+            tau[l * 2 + i] = tau_T[i][l];
+        }
+    }
+}
+
 void polar_inverse_dynamics_batch(const polar_params *p, long n, const double *q, const double *qd, const double *qdd, double *tau)
 {
-    long k;
-    for (k = 0; k < n; ++k) {
+    long k = 0;
+    for (; k + polar_BLOCK <= n; k += polar_BLOCK) {
+        polar_inverse_dynamics_block(p, q + k * polar_DOF, qd + k * polar_DOF, qdd + k * polar_DOF, tau + k * 2);
+    }
+    for (; k < n; ++k) {
         polar_inverse_dynamics(p, q + k * polar_DOF, qd + k * polar_DOF, qdd + k * polar_DOF, tau + k * 2);
     }
 }
@@ -102,10 +171,43 @@ void polar_mass_matrix(const polar_params *p, const double *q, double *B)
     B[3] = p->m2;
 }
 
+/* polar_mass_matrix of polar_BLOCK states, as structure of arrays. */
+static void polar_mass_matrix_block(const polar_params *restrict p, const double *restrict q, double *restrict B)
+{
+    double q_T[polar_DOF][polar_BLOCK];
+    double B_T[4][polar_BLOCK];
+    int i, l;
+    for (l = 0; l < polar_BLOCK; ++l) {
+        for (i = 0; i < polar_DOF; ++i) {
+            q_T[i][l] = q[l * polar_DOF + i];
+        }
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        const double t0_ = p->I2yy + (p->l2*p->l2)*p->m2;
+        const double t1_ = p->I1yy + (p->l1*p->l1)*p->m1;
+        const double t2_ = p->l2*p->m2;
+        const double t3_ = q_T[1][l]*t2_;
+        const double t4_ = (q_T[1][l]*q_T[1][l]);
+        const double t5_ = p->m2*t4_ + t0_ + t1_ - 2*t3_;
+        B_T[0][l] = t5_;
+        B_T[1][l] = 0;
+        B_T[2][l] = 0;
+        B_T[3][l] = p->m2;
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        for (i = 0; i < 4; ++i) {
+            B[l * 4 + i] = B_T[i][l];
+        }
+    }
+}
+
 void polar_mass_matrix_batch(const polar_params *p, long n, const double *q, double *B)
 {
-    long k;
-    for (k = 0; k < n; ++k) {
+    long k = 0;
+    for (; k + polar_BLOCK <= n; k += polar_BLOCK) {
+        polar_mass_matrix_block(p, q + k * polar_DOF, B + k * 4);
+    }
+    for (; k < n; ++k) {
         polar_mass_matrix(p, q + k * polar_DOF, B + k * 4);
     }
 }
@@ -134,10 +236,55 @@ void polar_coriolis_matrix(const polar_params *p, const double *q, const double 
     C[3] = 0;
 }
 
+/* polar_coriolis_matrix of polar_BLOCK states, as structure of arrays. */
+static void polar_coriolis_matrix_block(const polar_params *restrict p, const double *restrict q, const double *restrict qd, double *restrict C)
+{
+    double q_T[polar_DOF][polar_BLOCK];
+    double qd_T[polar_DOF][polar_BLOCK];
+    double C_T[4][polar_BLOCK];
+    int i, l;
+    for (l = 0; l < polar_BLOCK; ++l) {
+        for (i = 0; i < polar_DOF; ++i) {
+            q_T[i][l] = q[l * polar_DOF + i];
+            qd_T[i][l] = qd[l * polar_DOF + i];
+        }
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        const double t0_ = 2*qd_T[1][l];
+        const double t1_ = p->l2*p->m2;
+        const double t2_ = t0_*t1_;
+        const double t3_ = p->m2*t0_;
+        const double t4_ = q_T[1][l]*t3_;
+        const double t5_ = -t2_ + t4_;
+        const double t6_ = 2*qd_T[0][l];
+        const double t7_ = t1_*t6_;
+        const double t8_ = p->m2*t6_;
+        const double t9_ = q_T[1][l]*t8_;
+        const double t10_ = -t7_ + t9_;
+        const double t11_ = q_T[1][l]*qd_T[0][l];
+        const double t12_ = 2*t11_;
+        const double t13_ = p->m2*t12_;
+        const double t14_ = t1_*qd_T[0][l];
+        const double t15_ = -t13_ + 2*t14_;
+        C_T[0][l] = (1.0/2.0)*t5_;
+        C_T[1][l] = (1.0/2.0)*t10_;
+        C_T[2][l] = (1.0/2.0)*t15_;
+        C_T[3][l] = 0;
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        for (i = 0; i < 4; ++i) {
+            C[l * 4 + i] = C_T[i][l];
+        }
+    }
+}
+
 void polar_coriolis_matrix_batch(const polar_params *p, long n, const double *q, const double *qd, double *C)
 {
-    long k;
-    for (k = 0; k < n; ++k) {
+    long k = 0;
+    for (; k + polar_BLOCK <= n; k += polar_BLOCK) {
+        polar_coriolis_matrix_block(p, q + k * polar_DOF, qd + k * polar_DOF, C + k * 4);
+    }
+    for (; k < n; ++k) {
         polar_coriolis_matrix(p, q + k * polar_DOF, qd + k * polar_DOF, C + k * 4);
     }
 }
@@ -161,10 +308,50 @@ void polar_velocity_torques(const polar_params *p, const double *q, const double
     phi[1] = t11_;
 }
 
+/* polar_velocity_torques of polar_BLOCK states, as structure of arrays. */
+static void polar_velocity_torques_block(const polar_params *restrict p, const double *restrict q, const double *restrict qd, double *restrict phi)
+{
+    double q_T[polar_DOF][polar_BLOCK];
+    double qd_T[polar_DOF][polar_BLOCK];
+    double phi_T[2][polar_BLOCK];
+    int i, l;
+    for (l = 0; l < polar_BLOCK; ++l) {
+        for (i = 0; i < polar_DOF; ++i) {
+            q_T[i][l] = q[l * polar_DOF + i];
+            qd_T[i][l] = qd[l * polar_DOF + i];
+        }
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        const double t0_ = 2*qd_T[1][l];
+        const double t1_ = t0_*qd_T[0][l];
+        const double t2_ = p->l2*p->m2;
+        const double t3_ = t1_*t2_;
+        const double t4_ = p->m2*t1_;
+        const double t5_ = q_T[1][l]*t4_;
+        const double t6_ = -t3_ + t5_;
+        const double t7_ = q_T[1][l]*qd_T[0][l];
+        const double t8_ = t7_*qd_T[0][l];
+        const double t9_ = p->m2*t8_;
+        const double t10_ = t2_*qd_T[0][l];
+        const double t11_ = t10_*qd_T[0][l];
+        const double t12_ = t11_ - t9_;
+        phi_T[0][l] = t6_;
+        phi_T[1][l] = t12_;
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        for (i = 0; i < 2; ++i) {
+            phi[l * 2 + i] = phi_T[i][l];
+        }
+    }
+}
+
 void polar_velocity_torques_batch(const polar_params *p, long n, const double *q, const double *qd, double *phi)
 {
-    long k;
-    for (k = 0; k < n; ++k) {
+    long k = 0;
+    for (; k + polar_BLOCK <= n; k += polar_BLOCK) {
+        polar_velocity_torques_block(p, q + k * polar_DOF, qd + k * polar_DOF, phi + k * 2);
+    }
+    for (; k < n; ++k) {
         polar_velocity_torques(p, q + k * polar_DOF, qd + k * polar_DOF, phi + k * 2);
     }
 }
@@ -186,10 +373,52 @@ void polar_gravity_torques(const polar_params *p, const double *q, double *g)
     g[1] = t9_;
 }
 
+/* polar_gravity_torques of polar_BLOCK states, as structure of arrays. */
+static void polar_gravity_torques_block(const polar_params *restrict p, const double *restrict q, double *restrict g)
+{
+    double q_T[polar_DOF][polar_BLOCK];
+    double f_T[2][polar_BLOCK];
+    double g_T[2][polar_BLOCK];
+    int i, l;
+    for (l = 0; l < polar_BLOCK; ++l) {
+        for (i = 0; i < polar_DOF; ++i) {
+            q_T[i][l] = q[l * polar_DOF + i];
+        }
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        f_T[0][l] = cos(q_T[0][l]);
+        f_T[1][l] = sin(q_T[0][l]);
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        const double t0_ = p->l2*p->m2;
+        const double t1_ = f_T[0][l];
+        const double t2_ = f_T[1][l];
+        const double t3_ = p->gravity[0]*t1_ + p->gravity[1]*t2_;
+        const double t4_ = t0_*t3_;
+        const double t5_ = p->l1*p->m1;
+        const double t6_ = t3_*t5_;
+        const double t7_ = p->m2*t3_;
+        const double t8_ = q_T[1][l]*t7_;
+        const double t9_ = t4_ - t6_ - t8_;
+        const double t10_ = -p->gravity[0]*t2_ + p->gravity[1]*t1_;
+        const double t11_ = p->m2*t10_;
+        g_T[0][l] = t9_;
+        g_T[1][l] = t11_;
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        for (i = 0; i < 2; ++i) {
+            g[l * 2 + i] = g_T[i][l];
+        }
+    }
+}
+
 void polar_gravity_torques_batch(const polar_params *p, long n, const double *q, double *g)
 {
-    long k;
-    for (k = 0; k < n; ++k) {
+    long k = 0;
+    for (; k + polar_BLOCK <= n; k += polar_BLOCK) {
+        polar_gravity_torques_block(p, q + k * polar_DOF, g + k * 2);
+    }
+    for (; k < n; ++k) {
         polar_gravity_torques(p, q + k * polar_DOF, g + k * 2);
     }
 }
@@ -220,10 +449,59 @@ void polar_forward_kinematics(const polar_params *p, const double *q, double *T)
     T[15] = 1;
 }
 
+/* polar_forward_kinematics of polar_BLOCK states, as structure of arrays. */
+static void polar_forward_kinematics_block(const polar_params *restrict p, const double *restrict q, double *restrict T)
+{
+    double q_T[polar_DOF][polar_BLOCK];
+    double f_T[2][polar_BLOCK];
+    double T_T[16][polar_BLOCK];
+    int i, l;
+    (void)p;
+    for (l = 0; l < polar_BLOCK; ++l) {
+        for (i = 0; i < polar_DOF; ++i) {
+            q_T[i][l] = q[l * polar_DOF + i];
+        }
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        f_T[0][l] = cos(q_T[0][l]);
+        f_T[1][l] = sin(q_T[0][l]);
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        const double t0_ = f_T[0][l];
+        const double t1_ = f_T[1][l];
+        const double t2_ = q_T[1][l]*t1_;
+        const double t3_ = q_T[1][l]*t0_;
+        T_T[0][l] = t0_;
+        T_T[1][l] = 0;
+        T_T[2][l] = t1_;
+        T_T[3][l] = t2_;
+        T_T[4][l] = t1_;
+        T_T[5][l] = 0;
+        T_T[6][l] = -t0_;
+        T_T[7][l] = -t3_;
+        T_T[8][l] = 0;
+        T_T[9][l] = 1;
+        T_T[10][l] = 0;
+        T_T[11][l] = 0;
+        T_T[12][l] = 0;
+        T_T[13][l] = 0;
+        T_T[14][l] = 0;
+        T_T[15][l] = 1;
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        for (i = 0; i < 16; ++i) {
+            T[l * 16 + i] = T_T[i][l];
+        }
+    }
+}
+
 void polar_forward_kinematics_batch(const polar_params *p, long n, const double *q, double *T)
 {
-    long k;
-    for (k = 0; k < n; ++k) {
+    long k = 0;
+    for (; k + polar_BLOCK <= n; k += polar_BLOCK) {
+        polar_forward_kinematics_block(p, q + k * polar_DOF, T + k * 16);
+    }
+    for (; k < n; ++k) {
         polar_forward_kinematics(p, q + k * polar_DOF, T + k * 16);
     }
 }
@@ -250,29 +528,67 @@ void polar_jacobian(const polar_params *p, const double *q, double *J)
     J[11] = 0;
 }
 
+/* polar_jacobian of polar_BLOCK states, as structure of arrays. */
+static void polar_jacobian_block(const polar_params *restrict p, const double *restrict q, double *restrict J)
+{
+    double q_T[polar_DOF][polar_BLOCK];
+    double f_T[2][polar_BLOCK];
+    double J_T[12][polar_BLOCK];
+    int i, l;
+    (void)p;
+    for (l = 0; l < polar_BLOCK; ++l) {
+        for (i = 0; i < polar_DOF; ++i) {
+            q_T[i][l] = q[l * polar_DOF + i];
+        }
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        f_T[0][l] = cos(q_T[0][l]);
+        f_T[1][l] = sin(q_T[0][l]);
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        const double t0_ = f_T[0][l];
+        const double t1_ = q_T[1][l]*t0_;
+        const double t2_ = f_T[1][l];
+        const double t3_ = q_T[1][l]*t2_;
+        J_T[0][l] = t1_;
+        J_T[1][l] = t2_;
+        J_T[2][l] = t3_;
+        J_T[3][l] = -t0_;
+        J_T[4][l] = 0;
+        J_T[5][l] = 0;
+        J_T[6][l] = 0;
+        J_T[7][l] = 0;
+        J_T[8][l] = 0;
+        J_T[9][l] = 0;
+        J_T[10][l] = 1;
+        J_T[11][l] = 0;
+    }
+    for (l = 0; l < polar_BLOCK; ++l) {
+        for (i = 0; i < 12; ++i) {
+            J[l * 12 + i] = J_T[i][l];
+        }
+    }
+}
+
 void polar_jacobian_batch(const polar_params *p, long n, const double *q, double *J)
 {
-    long k;
-    for (k = 0; k < n; ++k) {
+    long k = 0;
+    for (; k + polar_BLOCK <= n; k += polar_BLOCK) {
+        polar_jacobian_block(p, q + k * polar_DOF, J + k * 12);
+    }
+    for (; k < n; ++k) {
         polar_jacobian(p, q + k * polar_DOF, J + k * 12);
     }
 }
 
-/* qdd = B^-1 (tau - phi - g): B = L L^T (Cholesky), then two triangular solves. */
-int polar_forward_dynamics(const polar_params *p, const double *q, const double *qd, const double *tau, double *qdd)
+/* qdd = B^-1 (tau - bias) from L = B (overwritten by its Cholesky factor); 0, or -1 if B is
+ * not positive definite. */
+static int polar_solve(double *L, const double *bias, const double *tau, double *qdd)
 {
     enum { n = polar_DOF };
-    double L[n * n];
-    double bias[n];
-    double zero[n];
     double y[n];
     int i, j, k;
 
-    for (i = 0; i < n; ++i) {
-        zero[i] = 0.0;
-    }
-    polar_mass_matrix(p, q, L);
-    polar_inverse_dynamics(p, q, qd, zero, bias); /* phi + g */
     for (j = 0; j < n; ++j) {
         const double bjj = L[j * n + j];
         double d = bjj;
@@ -309,11 +625,44 @@ int polar_forward_dynamics(const polar_params *p, const double *q, const double 
     return 0;
 }
 
-/* Returns 0, or the index + 1 of the first state whose mass matrix is not positive definite. */
+/* qdd = B^-1 (tau - phi - g): B = L L^T (Cholesky), then two triangular solves. */
+int polar_forward_dynamics(const polar_params *p, const double *q, const double *qd, const double *tau, double *qdd)
+{
+    enum { n = polar_DOF };
+    double L[n * n];
+    double bias[n];
+    double zero[n];
+    int i;
+
+    for (i = 0; i < n; ++i) {
+        zero[i] = 0.0;
+    }
+    polar_mass_matrix(p, q, L);
+    polar_inverse_dynamics(p, q, qd, zero, bias); /* phi + g */
+    return polar_solve(L, bias, tau, qdd);
+}
+
+/* Returns 0, or the index + 1 of the first state whose mass matrix is not positive definite
+ * (the states after it are not computed). */
 int polar_forward_dynamics_batch(const polar_params *p, long n, const double *q, const double *qd, const double *tau, double *qdd)
 {
-    long k;
-    for (k = 0; k < n; ++k) {
+    long k = 0;
+    for (; k + polar_BLOCK <= n; k += polar_BLOCK) {
+        const double zero[polar_BLOCK * polar_DOF] = {0.0};
+        double L[polar_BLOCK * polar_DOF * polar_DOF];
+        double bias[polar_BLOCK * polar_DOF];
+        const long o = k * polar_DOF;
+        int i;
+        polar_mass_matrix_block(p, q + o, L);
+        polar_inverse_dynamics_block(p, q + o, qd + o, zero, bias); /* phi + g */
+        for (i = 0; i < polar_BLOCK; ++i) {
+            const long s = o + i * polar_DOF;
+            if (polar_solve(L + i * polar_DOF * polar_DOF, bias + i * polar_DOF, tau + s, qdd + s) != 0) {
+                return (int)(k + i + 1);
+            }
+        }
+    }
+    for (; k < n; ++k) {
         const long o = k * polar_DOF;
         if (polar_forward_dynamics(p, q + o, qd + o, tau + o, qdd + o) != 0) {
             return (int)(k + 1);
