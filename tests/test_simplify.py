@@ -43,3 +43,23 @@ def test_forward_kinematics_display_form():
     assert sp.expand(
         T[:3, 3] - sp.Matrix([d2 * sp.sin(theta1), -d2 * sp.cos(theta1), 0])
     ) == sp.zeros(3, 1)
+
+
+def test_expanded_terms_bounds_the_terms_of_the_expansion():
+    """expanded_terms is an upper bound on the terms sympy's expand produces (checked on
+    products of sums, powers and trig functions), exact when nothing cancels."""
+    import random
+
+    from dhdyn.simplify import expanded_terms
+
+    x, y, z = sp.symbols("x y z")
+    atoms = [x, y, z, sp.cos(x), sp.sin(y), sp.Integer(2)]
+    rng = random.Random(3)
+    for _ in range(200):
+        expr = rng.choice(atoms)
+        for _ in range(rng.randint(1, 5)):
+            other = rng.choice(atoms) + rng.choice(atoms) * rng.choice(atoms)
+            expr = rng.choice([expr + other, expr * other, expr**2 * other])
+        assert len(sp.Add.make_args(sp.expand(expr))) <= expanded_terms(expr)
+    assert expanded_terms((x + y) * (x + z + 1)) == 6
+    assert expanded_terms((x + y + z) ** 3) == 27  # a bound: expand gives 10 terms

@@ -20,6 +20,47 @@ RECOMBINE_NODES = 1000
 expanded forms up to this size get it (a 3000-node C entry of puma560 takes 20 s)."""
 
 
+EXPANDED_TERMS = 50_000
+"""Entries whose expanded form could have more terms than this (:func:`expanded_terms`) are
+left as they are: davinci-xi's B_11 (3477 nodes, a bound of 100,905 terms) takes 7 s to expand
+into 46,254 nodes; the entries that do collapse (g_1, C_13 of davinci-xi) are below 25,000."""
+
+
+def expanded_terms(expr: sp.Basic) -> int:
+    """An upper bound on the number of terms of ``sp.expand(expr)``, in time linear in the
+    distinct subexpressions: a sum adds its terms' counts, a product multiplies them, a
+    positive integer power raises them."""
+    memo: dict[int, int] = {}
+    stack = [expr]
+    while stack:
+        node = stack[-1]
+        if id(node) in memo:
+            stack.pop()
+            continue
+        if not (node.is_Add or node.is_Mul or node.is_Pow):
+            memo[id(node)] = 1
+            stack.pop()
+            continue
+        pending = [a for a in node.args if id(a) not in memo]
+        if pending:
+            stack.extend(pending)
+            continue
+        counts = [memo[id(a)] for a in node.args]
+        if node.is_Add:
+            value = sum(counts)
+        elif node.is_Mul:
+            value = 1
+            for c in counts:
+                value = min(value * c, 10**12)
+        elif node.exp.is_Integer and node.exp > 0:
+            value = min(counts[0] ** min(int(node.exp), 40), 10**12)
+        else:
+            value = 1
+        memo[id(node)] = value
+        stack.pop()
+    return memo[id(expr)]
+
+
 def tree_size(expr: sp.Basic, _memo: dict | None = None) -> int:
     """Number of nodes of ``expr`` printed as a tree (shared parts counted each time).
 
@@ -74,7 +115,10 @@ def display_form(expr: sp.Expr, budget: NodeBudget | None = None) -> sp.Expr:
         return expr
     if budget is not None and not budget.spend(size):
         return expr
-    candidate = sp.expand(sp.expand_trig(expr))
+    candidate = sp.expand_trig(expr)
+    if expanded_terms(candidate) > EXPANDED_TERMS:
+        return expr
+    candidate = sp.expand(candidate)
     if tree_size(candidate) > 4 * size:
         return expr
     candidate = sp.expand(candidate.replace(_is_sine_power, _pythagoras))
