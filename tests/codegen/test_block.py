@@ -8,12 +8,15 @@ scalar function; each state of it must equal the scalar function's result for th
 
 from __future__ import annotations
 
+import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import dhdyn
+from dhdyn.codegen import c as c_backend
 from dhdyn.codegen.c.block import BLOCK
 from dhdyn.codegen.compiled import METHODS, compile_robot
 
@@ -66,7 +69,6 @@ def test_block_path_equals_the_scalar_path(key, tmp_path):
         np.testing.assert_allclose(
             batch, single, rtol=BLOCK_RTOL, atol=BLOCK_RTOL * scale, err_msg=f"{key} {name}"
         )
-        np.testing.assert_array_equal(batch, single, err_msg=f"{key} {name}")
 
 
 def test_a_singular_state_inside_a_block_is_named(tmp_path):
@@ -95,3 +97,97 @@ def test_large_functions_batch_through_the_scalar_function(monkeypatch):
     source = c_backend.render(cmodel)["polar.c"]
     assert "_block(" not in source
     assert "polar_inverse_dynamics(p, q + k * polar_DOF" in source
+
+
+SINCOS_ULPS = 1.5
+"""fdlibm's kernels after a three-part reduction: 1.27 ulp from exact measured here; 1 ulp from
+glibc's (correctly rounded nearly always) on 8 million arguments up to 9e4."""
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+def test_block_sincos_is_within_an_ulp_and_a_half_of_exact(tmp_path):
+    """PREFIX_sincos (the block kernels' sin and cos) against mpmath at 40 digits, on lanes
+    of small, large and near-multiple-of-pi/2 arguments; a block with a lane past 1e5, inf
+    or NaN takes the C library's values."""
+    import mpmath
+
+    files = c_backend.render(dhdyn.codegen.collect(dhdyn.load("polar")))
+    assert "static void polar_sincos(" in files["polar.c"]
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    rng = np.random.default_rng(23)
+    near = np.arange(-40, 40) * (np.pi / 2)
+    x = np.concatenate(
+        [
+            [0.0, -0.0, 1e-300, -1e-8, np.pi / 4, -np.pi / 4, 99999.0, -99999.0],
+            rng.uniform(-1, 1, 400),
+            rng.uniform(-10, 10, 400),
+            rng.uniform(-1e4, 1e4, 400),
+            np.nextafter(near, np.inf),
+            np.nextafter(near, -np.inf),
+            near + rng.uniform(-1e-9, 1e-9, near.size),
+        ]
+    )
+    special = np.array([3e5, 0.5, -0.25, 1.0, np.inf, 0.5, 1.0, 2.0, np.nan, 1.0, 2.0, 3.0])
+    x = np.concatenate([x[: x.size // BLOCK * BLOCK], special])
+    driver = tmp_path / "driver.c"
+    driver.write_text(
+        '#include <stdio.h>\n#include "polar.c"\n'
+        "int main(void) {\n"
+        "    double x[polar_BLOCK], s[polar_BLOCK], c[polar_BLOCK];\n"
+        "    int i;\n"
+        "    for (;;) {\n"
+        '        for (i = 0; i < polar_BLOCK; ++i) if (scanf("%lf", &x[i]) != 1) return 0;\n'
+        "        polar_sincos(x, s, c);\n"
+        '        for (i = 0; i < polar_BLOCK; ++i) printf("%.17g %.17g\\n", s[i], c[i]);\n'
+        "    }\n}\n"
+    )
+    exe = tmp_path / "driver"
+    flags = ["-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off"]
+    build = subprocess.run(
+        ["gcc", *flags, "-o", str(exe), str(driver), "-lm"], capture_output=True, text=True
+    )
+    assert build.returncode == 0, build.stderr
+    run = subprocess.run(
+        [str(exe)], input=" ".join(repr(float(v)) for v in x), capture_output=True, text=True
+    )
+    got = np.array([line.split() for line in run.stdout.splitlines()], dtype=float)
+    assert got.shape == (x.size, 2)
+    mpmath.mp.dps = 40
+    body = x.size - special.size
+    worst = 0.0
+    for k in range(x.size):
+        if not np.isfinite(x[k]):
+            assert np.isnan(got[k]).all()
+            continue
+        for value, exact in zip(got[k], (mpmath.sin(x[k]), mpmath.cos(x[k])), strict=True):
+            error = abs(mpmath.mpf(value) - exact) / np.spacing(abs(float(exact)))
+            bound = SINCOS_ULPS if k < body else 1  # the C library's in the special blocks
+            assert error <= bound, (x[k], value, float(exact), float(error))
+            worst = max(worst, float(error))
+    assert worst > 0.5  # the test sees the kernel's own rounding, not libm's
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+@pytest.mark.parametrize("vectorise", ["-O1", "-O3"])
+def test_libm_trig_makes_blocks_bit_equal(tmp_path, vectorise):
+    """With PREFIX_LIBM_TRIG defined the blocks call sin() and cos() like the scalar
+    functions: every batch output equals the one-state output bit for bit (13 states)."""
+    from codegen_support import random_states
+    from test_c import CALLS, driver_source, run_driver
+
+    robot = dhdyn.load("davinci-xi")
+    cmodel = dhdyn.codegen.collect(robot)
+    files = c_backend.render(cmodel)
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    (tmp_path / "driver.c").write_text(driver_source(cmodel, None, None))
+    exe = tmp_path / "driver"
+    flags = ["-std=c99", "-Wall", "-Wextra", "-Werror", vectorise, "-ffp-contract=off"]
+    sources = [str(tmp_path / f"{cmodel.prefix}.c"), str(tmp_path / "driver.c")]
+    command = ["gcc", *flags, f"-D{cmodel.prefix}_LIBM_TRIG", "-o", str(exe), *sources, "-lm"]
+    build = subprocess.run(command, capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr
+    got = run_driver(exe, *random_states(robot, seed=24, n=N_STATES), robot.dof)
+    for name, _ in CALLS:
+        np.testing.assert_array_equal(got[name + "_batch"], got[name], err_msg=name)

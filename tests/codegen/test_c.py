@@ -24,6 +24,7 @@ from dhdyn.codegen import c as c_backend
 
 GOLDEN = Path(__file__).parent / "golden" / "c"
 CFLAGS = ["-Wall", "-Wextra", "-Werror", "-std=c99", "-pedantic", "-O1"]
+BLOCK_RTOL = 1e-14  # batch (blocks of states) against one state at a time
 GCC = shutil.which("gcc")
 needs_gcc = pytest.mark.skipif(GCC is None, reason="gcc not installed")
 
@@ -157,8 +158,11 @@ def test_compiled_matches_numpy(name, tmp_path):
     expected = reference(robot, *states)
     for key, value in expected.items():
         np.testing.assert_allclose(got[key], value, rtol=RTOL, atol=ATOL, err_msg=key)
-        # the _batch functions run the same code state by state: identical bits
-        np.testing.assert_array_equal(got[key + "_batch"], got[key], err_msg=key)
+        # the _batch functions' blocks: the same expressions, sin and cos within 1.5 ulp
+        scale = np.max(np.abs(got[key]))
+        np.testing.assert_allclose(
+            got[key + "_batch"], got[key], rtol=BLOCK_RTOL, atol=BLOCK_RTOL * scale, err_msg=key
+        )
     if "forward_dynamics" in expected:
         assert list(got["forward_dynamics_rc"]) == [0] * states[0].shape[0]
         assert got["forward_dynamics_batch_rc"] == 0

@@ -40,8 +40,9 @@ has one unused entry, ``PREFIX_N_DERIVED`` is 0).
 
 Batches: ``PREFIX_F_batch`` runs blocks of ``PREFIX_BLOCK`` states (a macro of ``PREFIX.c``, 4
 unless defined when compiling) through a static kernel that a compiler vectorises across
-states, and the rest through ``PREFIX_F``; both give the same bits without FMA contraction
-(:mod:`dhdyn.codegen.c.block`).
+states, with its own vectorisable sin and cos, and the rest through ``PREFIX_F``: the two agree
+to 1e-14 relative without FMA contraction, bit for bit when ``PREFIX_LIBM_TRIG`` is defined
+too (:mod:`dhdyn.codegen.c.block`).
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ from collections.abc import Mapping
 
 from dhdyn.codegen.c.block import (
     BLOCK,
+    block_helpers,
     block_kernel,
     block_loop,
     forward_dynamics_blocks,
@@ -337,6 +339,7 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
         updates="\n".join(updates),
         block=str(BLOCK),
         fd_blocks=forward_dynamics_blocks(prefix, cmodel.functions),
+        block_helpers=block_helpers(prefix, "".join(functions)),
         functions="".join(functions),
     )
     return {f"{prefix}.h": header, f"{prefix}.c": source}

@@ -5,17 +5,23 @@
 A block kernel holds the W states as structure of arrays (``q_T[i][l]``: coordinate i of
 state l) and has three parts:
 
-1. the library calls (``sin``, ``cos``, ``asin``, ...) of all W states, in a loop of scalar
-   calls, each with the temporaries its argument needs;
+1. the library calls of all W states. Where every call is a sin or cos of arithmetic (DH
+   angles: always, unless coordinates are coupled through asin and the like), their
+   arguments are computed in a vectorisable loop and ``PREFIX_sincos`` gives sin and cos of
+   W lanes at once (portable C, vectorised by the compiler; within 1.5 ulp of the exact
+   values, at most 1 ulp from glibc's); otherwise a loop of scalar calls, each with the
+   temporaries its argument needs;
 2. one ``for (l = 0; l < W; ++l)`` loop over the straight-line arithmetic, the calls read
    from step 1: no call, branch or aliasing in it, so a compiler vectorises it across states
    (one SIMD lane per state; gcc does at -O2 from version 12, or -O3);
 3. the outputs copied back state by state.
 
 Each state is computed by the same expressions, printed the same way and in the same order
-as in the scalar function, so without floating-point contraction (``-ffp-contract=off``:
-gcc's default in ISO C modes, ``-std=c99``) the two agree bit for bit; with FMA contraction
-allowed, a compiler may contract the two differently (a few ulp).
+as in the scalar function. Without floating-point contraction (``-ffp-contract=off``: gcc's
+default in ISO C modes, ``-std=c99``) block and scalar results differ only through sin and
+cos (1e-14 relative, tests/codegen/test_block.py); defining ``PREFIX_LIBM_TRIG`` when
+compiling takes the C library's sin and cos in the blocks too, and then they agree bit for
+bit.
 """
 
 from __future__ import annotations
@@ -88,6 +94,132 @@ def _needed(roots, temporaries, calls, temps) -> list[int]:
     return sorted(index[s] for s in want)
 
 
+def _trig_arguments(calls, temporaries, temps) -> list[sp.Expr] | None:
+    """The arguments of the calls, in order, when every call is a sin or cos of arithmetic
+    (no call inside it, also through the temporaries it reads); else None."""
+    if not calls or not all(isinstance(c, (sp.sin, sp.cos)) for c in calls):
+        return None
+    arguments = list(dict.fromkeys(c.args[0] for c in calls))
+    if any(a.atoms(sp.Function) for a in arguments):
+        return None
+    for k in _needed(arguments, temporaries, {}, temps):
+        if temporaries[k][1].atoms(sp.Function):
+            return None
+    return arguments
+
+
+def _lane_row(argument, names) -> str | None:
+    """``q_T[1]`` when a trig argument is an input entry itself, else None."""
+    name = names.get(argument) if isinstance(argument, sp.Symbol) else None
+    if name is not None and name.endswith("[l]") and "_T[" in name:
+        return name[: -len("[l]")]
+    return None
+
+
+def _trig_declarations(prefix: str, arguments, names) -> list[str]:
+    w, n = f"{prefix}_BLOCK", len(arguments)
+    lines = []
+    computed = sum(_lane_row(a, names) is None for a in arguments)
+    if computed:
+        lines.append(f"    double a_T[{computed}][{w}]; /* arguments of sin and cos */")
+    lines.append(f"    double s_T[{n}][{w}];")
+    lines.append(f"    double c_T[{n}][{w}];")
+    return lines
+
+
+def _trig_lines(prefix: str, arguments, temporaries, temps, printer, names) -> list[str]:
+    """The arguments of sin and cos of the block (a vectorisable loop where they are not
+    inputs themselves), then ``PREFIX_sincos`` of each; the calls then print as reads."""
+    rows, computed = [], []
+    for argument in arguments:
+        row = _lane_row(argument, names)
+        if row is None:
+            row = f"a_T[{len(computed)}]"
+            computed.append((row, argument))
+        rows.append(row)
+    lines = []
+    if computed:
+        lines.append(f"    for (l = 0; l < {prefix}_BLOCK; ++l) {{")
+        for k in _needed([a for _, a in computed], temporaries, {}, temps):
+            sym, expr = temporaries[k]
+            lines.append(f"        const double {sym.name} = {printer.doprint(expr)};")
+        for row, argument in computed:
+            lines.append(f"        {row}[l] = {printer.doprint(argument)};")
+        lines.append("    }")
+    for j, (row, argument) in enumerate(zip(rows, arguments, strict=True)):
+        lines.append(f"    {prefix}_sincos({row}, s_T[{j}], c_T[{j}]);")
+        printer.calls[sp.sin(argument)] = f"s_T[{j}][l]"
+        printer.calls[sp.cos(argument)] = f"c_T[{j}][l]"
+    return lines
+
+
+SINCOS = """
+/* sin and cos of the ${prefix}_BLOCK lanes of x, in a loop a compiler vectorises: x is reduced
+ * by pi/2 in three parts (Cody-Waite, as fdlibm's __ieee754_rem_pio2 for |x| < 2^19 pi/2) and
+ * fdlibm's kernels run on [-pi/4, pi/4]; within 1.5 ulp of the exact values (1 of glibc's).
+ * A block with a lane of magnitude 1e5 or more, or NaN, calls sin() and cos()
+ * instead. Needs round-to-nearest and no value-changing optimisation (-ffast-math would
+ * fold the rounding by adding and subtracting 1.5 * 2^52). */
+static void ${prefix}_sincos(const double *restrict x, double *restrict s, double *restrict c)
+{
+    int i, big = 0;
+#ifdef ${prefix}_LIBM_TRIG
+    big = 1; /* the C library's sin and cos, as in the scalar functions: the same bits */
+#endif
+    for (i = 0; i < ${prefix}_BLOCK; ++i) {
+        big |= !(fabs(x[i]) < 1e5);
+    }
+    if (big) {
+        for (i = 0; i < ${prefix}_BLOCK; ++i) {
+            s[i] = sin(x[i]);
+            c[i] = cos(x[i]);
+        }
+        return;
+    }
+    for (i = 0; i < ${prefix}_BLOCK; ++i) {
+        const double shift = 6755399441055744.0; /* 1.5 * 2^52: x + shift - shift rounds */
+        const double fn = (x[i] * 6.36619772367581382433e-01 + shift) - shift;
+        const double m = fn - 4.0 * ((fn * 0.25 + shift) - shift); /* quadrant, -2 .. 2 */
+        double r = x[i] - fn * 1.57079632673412561417e+00; /* exact: 33 bits of pi/2 */
+        double t = r, w = fn * 6.07710050630396597660e-11, y0, y1, z, v, ps, pc, hz, hw;
+        r = t - w;
+        w = fn * 2.02226624879595063154e-21 - ((t - r) - w);
+        t = r;
+        w = fn * 2.02226624871116645580e-21;
+        r = t - w;
+        w = fn * 8.47842766036889956997e-32 - ((t - r) - w);
+        y0 = r - w; /* x - fn pi/2 = y0 + y1 */
+        y1 = (r - y0) - w;
+        z = y0 * y0;
+        v = z * y0;
+        ps = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04
+             + z * (2.75573137070700676789e-06 + z * (-2.50507602534068634195e-08
+             + z * 1.58969099521155010221e-10)));
+        pc = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03
+             + z * (2.48015872894767294178e-05 + z * (-2.75573143513906633035e-07
+             + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11)))));
+        ps = y0 - ((z * (0.5 * y1 - v * ps) - y1) + v * 1.66666666666666324348e-01);
+        hz = 0.5 * z;
+        hw = 1.0 - hz;
+        pc = hw + (((1.0 - hw) - hz) + (z * pc - y0 * y1));
+        {
+            const int odd = m == 1.0 || m == -1.0;
+            const double a = odd ? pc : ps, b = odd ? ps : pc;
+            s[i] = (m == 0.0 || m == 1.0) ? a : -a;
+            c[i] = (m == 0.0 || m == -1.0) ? b : -b;
+        }
+    }
+}
+"""
+
+
+def block_helpers(prefix: str, kernels: str) -> str:
+    """The static helpers the block kernels ``kernels`` call (``PREFIX_sincos``), or ''."""
+    if f"{prefix}_sincos(" not in kernels:
+        return ""
+    return SINCOS.replace("${prefix}", prefix)
+
+
 def block_kernel(prefix: str, function, names: Mapping[sp.Symbol, str]) -> str:
     """The C of ``static void PREFIX_F_block(...)``: ``function`` over PREFIX_BLOCK states.
 
@@ -120,7 +252,10 @@ def block_kernel(prefix: str, function, names: Mapping[sp.Symbol, str]) -> str:
     ]
     for arg in arguments:
         lines.append(f"    double {arg.name}_T[{dof}][{prefix}_BLOCK];")
-    if calls:
+    trig = _trig_arguments(calls, temporaries, temps)
+    if trig is not None:
+        lines += _trig_declarations(prefix, trig, names)
+    elif calls:
         lines.append(f"    double f_T[{len(calls)}][{prefix}_BLOCK];")
     lines.append(f"    double {out}_T[{size}][{prefix}_BLOCK];")
     lines.append("    int i, l;")
@@ -136,7 +271,9 @@ def block_kernel(prefix: str, function, names: Mapping[sp.Symbol, str]) -> str:
             lines.append(f"            {arg.name}_T[i][l] = {arg.name}[l * {dof} + i];")
         lines += ["        }", "    }"]
 
-    if calls:
+    if trig is not None:
+        lines += _trig_lines(prefix, trig, temporaries, temps, printer, names)
+    elif calls:
         lines.append(f"    for (l = 0; l < {prefix}_BLOCK; ++l) {{")
         done: set[int] = set()
         for m, call in enumerate(calls):

@@ -191,6 +191,63 @@ void davinci_xi_update_params(davinci_xi_params *p)
     p->derived[95] = p->e*cos(p->sigma);
 }
 
+/* sin and cos of the davinci_xi_BLOCK lanes of x, in a loop a compiler vectorises: x is reduced
+ * by pi/2 in three parts (Cody-Waite, as fdlibm's __ieee754_rem_pio2 for |x| < 2^19 pi/2) and
+ * fdlibm's kernels run on [-pi/4, pi/4]; within 1.5 ulp of the exact values (1 of glibc's).
+ * A block with a lane of magnitude 1e5 or more, or NaN, calls sin() and cos()
+ * instead. Needs round-to-nearest and no value-changing optimisation (-ffast-math would
+ * fold the rounding by adding and subtracting 1.5 * 2^52). */
+static void davinci_xi_sincos(const double *restrict x, double *restrict s, double *restrict c)
+{
+    int i, big = 0;
+#ifdef davinci_xi_LIBM_TRIG
+    big = 1; /* the C library's sin and cos, as in the scalar functions: the same bits */
+#endif
+    for (i = 0; i < davinci_xi_BLOCK; ++i) {
+        big |= !(fabs(x[i]) < 1e5);
+    }
+    if (big) {
+        for (i = 0; i < davinci_xi_BLOCK; ++i) {
+            s[i] = sin(x[i]);
+            c[i] = cos(x[i]);
+        }
+        return;
+    }
+    for (i = 0; i < davinci_xi_BLOCK; ++i) {
+        const double shift = 6755399441055744.0; /* 1.5 * 2^52: x + shift - shift rounds */
+        const double fn = (x[i] * 6.36619772367581382433e-01 + shift) - shift;
+        const double m = fn - 4.0 * ((fn * 0.25 + shift) - shift); /* quadrant, -2 .. 2 */
+        double r = x[i] - fn * 1.57079632673412561417e+00; /* exact: 33 bits of pi/2 */
+        double t = r, w = fn * 6.07710050630396597660e-11, y0, y1, z, v, ps, pc, hz, hw;
+        r = t - w;
+        w = fn * 2.02226624879595063154e-21 - ((t - r) - w);
+        t = r;
+        w = fn * 2.02226624871116645580e-21;
+        r = t - w;
+        w = fn * 8.47842766036889956997e-32 - ((t - r) - w);
+        y0 = r - w; /* x - fn pi/2 = y0 + y1 */
+        y1 = (r - y0) - w;
+        z = y0 * y0;
+        v = z * y0;
+        ps = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04
+             + z * (2.75573137070700676789e-06 + z * (-2.50507602534068634195e-08
+             + z * 1.58969099521155010221e-10)));
+        pc = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03
+             + z * (2.48015872894767294178e-05 + z * (-2.75573143513906633035e-07
+             + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11)))));
+        ps = y0 - ((z * (0.5 * y1 - v * ps) - y1) + v * 1.66666666666666324348e-01);
+        hz = 0.5 * z;
+        hw = 1.0 - hz;
+        pc = hw + (((1.0 - hw) - hz) + (z * pc - y0 * y1));
+        {
+            const int odd = m == 1.0 || m == -1.0;
+            const double a = odd ? pc : ps, b = odd ? ps : pc;
+            s[i] = (m == 0.0 || m == 1.0) ? a : -a;
+            c[i] = (m == 0.0 || m == -1.0) ? b : -b;
+        }
+    }
+}
+
 /* generalized forces tau = B(q) qdd + C(q, qd) qd + g(q); tau: 3 entries. */
 void davinci_xi_inverse_dynamics(const davinci_xi_params *p, const double *q, const double *qd, const double *qdd, double *tau)
 {
@@ -425,7 +482,9 @@ static void davinci_xi_inverse_dynamics_block(const davinci_xi_params *restrict 
     double q_T[davinci_xi_DOF][davinci_xi_BLOCK];
     double qd_T[davinci_xi_DOF][davinci_xi_BLOCK];
     double qdd_T[davinci_xi_DOF][davinci_xi_BLOCK];
-    double f_T[8][davinci_xi_BLOCK];
+    double a_T[4][davinci_xi_BLOCK]; /* arguments of sin and cos */
+    double s_T[4][davinci_xi_BLOCK];
+    double c_T[4][davinci_xi_BLOCK];
     double tau_T[3][davinci_xi_BLOCK];
     int i, l;
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
@@ -437,33 +496,33 @@ static void davinci_xi_inverse_dynamics_block(const davinci_xi_params *restrict 
     }
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
         const double t1_ = p->derived[6] + q_T[1][l];
-        f_T[0][l] = sin(t1_);
-        f_T[1][l] = cos(t1_);
         const double t6_ = -p->derived[13] - q_T[1][l];
-        f_T[2][l] = cos(t6_);
-        f_T[3][l] = sin(t6_);
         const double t14_ = 3.1415926535897932 + q_T[0][l];
-        f_T[4][l] = cos(t14_);
-        f_T[5][l] = sin(t14_);
         const double t34_ = q_T[1][l] - p->sigma;
-        f_T[6][l] = cos(t34_);
-        f_T[7][l] = sin(t34_);
+        a_T[0][l] = t1_;
+        a_T[1][l] = t6_;
+        a_T[2][l] = t14_;
+        a_T[3][l] = t34_;
     }
+    davinci_xi_sincos(a_T[0], s_T[0], c_T[0]);
+    davinci_xi_sincos(a_T[1], s_T[1], c_T[1]);
+    davinci_xi_sincos(a_T[2], s_T[2], c_T[2]);
+    davinci_xi_sincos(a_T[3], s_T[3], c_T[3]);
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
         const double t0_ = p->derived[0]*qdd_T[0][l];
-        const double t2_ = f_T[0][l];
-        const double t3_ = f_T[1][l];
+        const double t2_ = s_T[0][l];
+        const double t3_ = c_T[0][l];
         const double t4_ = t3_*qd_T[0][l];
         const double t5_ = t2_*qd_T[0][l];
-        const double t7_ = f_T[2][l];
-        const double t8_ = f_T[3][l];
+        const double t7_ = c_T[1][l];
+        const double t8_ = s_T[1][l];
         const double t9_ = t4_*t7_ - t5_*t8_;
         const double t10_ = t9_*p->e;
         const double t11_ = t10_*t9_;
         const double t12_ = p->derived[12]*qd_T[0][l];
         const double t13_ = t12_*qd_T[0][l];
-        const double t15_ = f_T[4][l];
-        const double t16_ = f_T[5][l];
+        const double t15_ = c_T[2][l];
+        const double t16_ = s_T[2][l];
         const double t17_ = t15_*p->gravity[0] + t16_*p->gravity[1];
         const double t18_ = t13_ + t17_;
         const double t19_ = t18_*t3_ + t2_*p->gravity[2];
@@ -481,8 +540,8 @@ static void davinci_xi_inverse_dynamics_block(const davinci_xi_params *restrict 
         const double t31_ = t10_*t30_;
         const double t32_ = t23_*t8_ + t27_*t7_;
         const double t33_ = t31_ + t32_;
-        const double t35_ = f_T[6][l];
-        const double t36_ = f_T[7][l];
+        const double t35_ = c_T[3][l];
+        const double t36_ = s_T[3][l];
         const double t37_ = t29_*t36_ - t33_*t35_;
         const double t38_ = p->derived[12]*qdd_T[0][l];
         const double t39_ = t15_*p->gravity[1] - t16_*p->gravity[0];
@@ -833,7 +892,9 @@ void davinci_xi_mass_matrix(const davinci_xi_params *p, const double *q, double 
 static void davinci_xi_mass_matrix_block(const davinci_xi_params *restrict p, const double *restrict q, double *restrict B)
 {
     double q_T[davinci_xi_DOF][davinci_xi_BLOCK];
-    double f_T[6][davinci_xi_BLOCK];
+    double a_T[3][davinci_xi_BLOCK]; /* arguments of sin and cos */
+    double s_T[3][davinci_xi_BLOCK];
+    double c_T[3][davinci_xi_BLOCK];
     double B_T[9][davinci_xi_BLOCK];
     int i, l;
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
@@ -843,26 +904,26 @@ static void davinci_xi_mass_matrix_block(const davinci_xi_params *restrict p, co
     }
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
         const double t3_ = q_T[1][l] - p->sigma;
-        f_T[0][l] = cos(t3_);
-        f_T[1][l] = sin(t3_);
         const double t9_ = -p->derived[13] - q_T[1][l];
-        f_T[2][l] = cos(t9_);
-        f_T[3][l] = sin(t9_);
         const double t55_ = p->derived[6] + q_T[1][l];
-        f_T[4][l] = cos(t55_);
-        f_T[5][l] = sin(t55_);
+        a_T[0][l] = t3_;
+        a_T[1][l] = t9_;
+        a_T[2][l] = t55_;
     }
+    davinci_xi_sincos(a_T[0], s_T[0], c_T[0]);
+    davinci_xi_sincos(a_T[1], s_T[1], c_T[1]);
+    davinci_xi_sincos(a_T[2], s_T[2], c_T[2]);
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
         const double t0_ = p->derived[35] + q_T[2][l];
         const double t1_ = p->derived[37] + t0_*p->m5;
         const double t2_ = p->derived[27] + t1_;
-        const double t4_ = f_T[0][l];
-        const double t5_ = f_T[1][l];
+        const double t4_ = c_T[0][l];
+        const double t5_ = s_T[0][l];
         const double t6_ = p->derived[48]*t4_ + t2_*t5_;
         const double t7_ = p->derived[44] + t6_;
         const double t8_ = p->derived[50] + t7_;
-        const double t10_ = f_T[2][l];
-        const double t11_ = f_T[3][l];
+        const double t10_ = c_T[1][l];
+        const double t11_ = s_T[1][l];
         const double t12_ = p->derived[48]*t5_ - t2_*t4_;
         const double t13_ = p->derived[18] + t12_;
         const double t14_ = t10_*t8_ - t11_*t13_;
@@ -906,9 +967,9 @@ static void davinci_xi_mass_matrix_block(const davinci_xi_params *restrict p, co
         const double t52_ = t39_*(t40_ - t41_) + t42_*(t33_ - t36_);
         const double t53_ = p->derived[75] + t52_;
         const double t54_ = t53_ - t51_*p->b;
-        const double t56_ = f_T[4][l];
+        const double t56_ = c_T[2][l];
         const double t57_ = (t56_*t56_);
-        const double t58_ = f_T[5][l];
+        const double t58_ = s_T[2][l];
         const double t59_ = (t58_*t58_);
         const double t60_ = t56_*t58_;
         const double t61_ = t46_*t57_ + t49_*t59_ - 2*t54_*t60_;
@@ -1417,7 +1478,9 @@ static void davinci_xi_coriolis_matrix_block(const davinci_xi_params *restrict p
 {
     double q_T[davinci_xi_DOF][davinci_xi_BLOCK];
     double qd_T[davinci_xi_DOF][davinci_xi_BLOCK];
-    double f_T[6][davinci_xi_BLOCK];
+    double a_T[3][davinci_xi_BLOCK]; /* arguments of sin and cos */
+    double s_T[3][davinci_xi_BLOCK];
+    double c_T[3][davinci_xi_BLOCK];
     double C_T[9][davinci_xi_BLOCK];
     int i, l;
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
@@ -1428,29 +1491,29 @@ static void davinci_xi_coriolis_matrix_block(const davinci_xi_params *restrict p
     }
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
         const double t0_ = p->derived[6] + q_T[1][l];
-        f_T[0][l] = sin(t0_);
-        f_T[1][l] = cos(t0_);
         const double t10_ = q_T[1][l] - p->sigma;
-        f_T[2][l] = cos(t10_);
-        f_T[3][l] = sin(t10_);
         const double t13_ = -p->derived[13] - q_T[1][l];
-        f_T[4][l] = cos(t13_);
-        f_T[5][l] = sin(t13_);
+        a_T[0][l] = t0_;
+        a_T[1][l] = t10_;
+        a_T[2][l] = t13_;
     }
+    davinci_xi_sincos(a_T[0], s_T[0], c_T[0]);
+    davinci_xi_sincos(a_T[1], s_T[1], c_T[1]);
+    davinci_xi_sincos(a_T[2], s_T[2], c_T[2]);
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
-        const double t1_ = f_T[0][l];
+        const double t1_ = s_T[0][l];
         const double t2_ = t1_*qd_T[0][l];
-        const double t3_ = f_T[1][l];
+        const double t3_ = c_T[0][l];
         const double t4_ = t3_*qd_T[0][l];
         const double t5_ = p->derived[5]*t2_ + p->derived[8]*t4_ + p->derived[9]*qd_T[1][l];
         const double t6_ = t3_*t5_;
         const double t7_ = p->derived[4]*t1_ + p->derived[7]*t3_;
         const double t8_ = p->derived[5]*t1_ + p->derived[8]*t3_;
         const double t9_ = t4_*t8_ - t7_*qd_T[1][l];
-        const double t11_ = f_T[2][l];
-        const double t12_ = f_T[3][l];
-        const double t14_ = f_T[4][l];
-        const double t15_ = f_T[5][l];
+        const double t11_ = c_T[1][l];
+        const double t12_ = s_T[1][l];
+        const double t14_ = c_T[2][l];
+        const double t15_ = s_T[2][l];
         const double t16_ = p->derived[12]*qd_T[0][l];
         const double t17_ = 2*t16_;
         const double t18_ = t17_*t3_;
@@ -2071,7 +2134,9 @@ static void davinci_xi_velocity_torques_block(const davinci_xi_params *restrict 
 {
     double q_T[davinci_xi_DOF][davinci_xi_BLOCK];
     double qd_T[davinci_xi_DOF][davinci_xi_BLOCK];
-    double f_T[6][davinci_xi_BLOCK];
+    double a_T[3][davinci_xi_BLOCK]; /* arguments of sin and cos */
+    double s_T[3][davinci_xi_BLOCK];
+    double c_T[3][davinci_xi_BLOCK];
     double phi_T[3][davinci_xi_BLOCK];
     int i, l;
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
@@ -2082,27 +2147,27 @@ static void davinci_xi_velocity_torques_block(const davinci_xi_params *restrict 
     }
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
         const double t1_ = -p->derived[13] - q_T[1][l];
-        f_T[0][l] = cos(t1_);
-        f_T[1][l] = sin(t1_);
         const double t4_ = p->derived[6] + q_T[1][l];
-        f_T[2][l] = cos(t4_);
-        f_T[3][l] = sin(t4_);
         const double t11_ = q_T[1][l] - p->sigma;
-        f_T[4][l] = cos(t11_);
-        f_T[5][l] = sin(t11_);
+        a_T[0][l] = t1_;
+        a_T[1][l] = t4_;
+        a_T[2][l] = t11_;
     }
+    davinci_xi_sincos(a_T[0], s_T[0], c_T[0]);
+    davinci_xi_sincos(a_T[1], s_T[1], c_T[1]);
+    davinci_xi_sincos(a_T[2], s_T[2], c_T[2]);
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
         const double t0_ = p->derived[34]*qd_T[1][l];
-        const double t2_ = f_T[0][l];
-        const double t3_ = f_T[1][l];
-        const double t5_ = f_T[2][l];
+        const double t2_ = c_T[0][l];
+        const double t3_ = s_T[0][l];
+        const double t5_ = c_T[1][l];
         const double t6_ = t5_*qd_T[0][l];
-        const double t7_ = f_T[3][l];
+        const double t7_ = s_T[1][l];
         const double t8_ = t7_*qd_T[0][l];
         const double t9_ = t2_*t6_ - t3_*t8_;
         const double t10_ = t2_*t8_ + t3_*t6_;
-        const double t12_ = f_T[4][l];
-        const double t13_ = f_T[5][l];
+        const double t12_ = c_T[2][l];
+        const double t13_ = s_T[2][l];
         const double t14_ = t10_*t12_ + t13_*t9_;
         const double t15_ = t0_*t14_;
         const double t16_ = t8_*qd_T[1][l];
@@ -2402,7 +2467,9 @@ void davinci_xi_gravity_torques(const davinci_xi_params *p, const double *q, dou
 static void davinci_xi_gravity_torques_block(const davinci_xi_params *restrict p, const double *restrict q, double *restrict g)
 {
     double q_T[davinci_xi_DOF][davinci_xi_BLOCK];
-    double f_T[8][davinci_xi_BLOCK];
+    double a_T[4][davinci_xi_BLOCK]; /* arguments of sin and cos */
+    double s_T[4][davinci_xi_BLOCK];
+    double c_T[4][davinci_xi_BLOCK];
     double g_T[3][davinci_xi_BLOCK];
     int i, l;
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
@@ -2412,31 +2479,31 @@ static void davinci_xi_gravity_torques_block(const davinci_xi_params *restrict p
     }
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
         const double t0_ = p->derived[6] + q_T[1][l];
-        f_T[0][l] = cos(t0_);
-        f_T[1][l] = sin(t0_);
         const double t3_ = 3.1415926535897932 + q_T[0][l];
-        f_T[2][l] = cos(t3_);
-        f_T[3][l] = sin(t3_);
         const double t10_ = -p->derived[13] - q_T[1][l];
-        f_T[4][l] = cos(t10_);
-        f_T[5][l] = sin(t10_);
         const double t13_ = q_T[1][l] - p->sigma;
-        f_T[6][l] = cos(t13_);
-        f_T[7][l] = sin(t13_);
+        a_T[0][l] = t0_;
+        a_T[1][l] = t3_;
+        a_T[2][l] = t10_;
+        a_T[3][l] = t13_;
     }
+    davinci_xi_sincos(a_T[0], s_T[0], c_T[0]);
+    davinci_xi_sincos(a_T[1], s_T[1], c_T[1]);
+    davinci_xi_sincos(a_T[2], s_T[2], c_T[2]);
+    davinci_xi_sincos(a_T[3], s_T[3], c_T[3]);
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
-        const double t1_ = f_T[0][l];
-        const double t2_ = f_T[1][l];
-        const double t4_ = f_T[2][l];
-        const double t5_ = f_T[3][l];
+        const double t1_ = c_T[0][l];
+        const double t2_ = s_T[0][l];
+        const double t4_ = c_T[1][l];
+        const double t5_ = s_T[1][l];
         const double t6_ = t4_*p->gravity[0] + t5_*p->gravity[1];
         const double t7_ = t2_*t6_ - t1_*p->gravity[2];
         const double t8_ = t4_*p->gravity[1] - t5_*p->gravity[0];
         const double t9_ = p->derived[10]*t8_ - p->derived[11]*t7_;
-        const double t11_ = f_T[4][l];
-        const double t12_ = f_T[5][l];
-        const double t14_ = f_T[6][l];
-        const double t15_ = f_T[7][l];
+        const double t11_ = c_T[2][l];
+        const double t12_ = s_T[2][l];
+        const double t14_ = c_T[3][l];
+        const double t15_ = s_T[3][l];
         const double t16_ = t1_*t6_ + t2_*p->gravity[2];
         const double t17_ = t12_*t7_ - t11_*t16_;
         const double t18_ = t11_*t7_ + t12_*t16_;
@@ -2605,7 +2672,9 @@ void davinci_xi_forward_kinematics(const davinci_xi_params *p, const double *q, 
 static void davinci_xi_forward_kinematics_block(const davinci_xi_params *restrict p, const double *restrict q, double *restrict T)
 {
     double q_T[davinci_xi_DOF][davinci_xi_BLOCK];
-    double f_T[8][davinci_xi_BLOCK];
+    double a_T[4][davinci_xi_BLOCK]; /* arguments of sin and cos */
+    double s_T[4][davinci_xi_BLOCK];
+    double c_T[4][davinci_xi_BLOCK];
     double T_T[16][davinci_xi_BLOCK];
     int i, l;
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
@@ -2615,32 +2684,32 @@ static void davinci_xi_forward_kinematics_block(const davinci_xi_params *restric
     }
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
         const double t0_ = p->derived[6] + q_T[1][l];
-        f_T[0][l] = cos(t0_);
         const double t2_ = 3.1415926535897932 + q_T[0][l];
-        f_T[1][l] = cos(t2_);
-        f_T[2][l] = sin(t0_);
         const double t7_ = -p->derived[13] - q_T[1][l];
-        f_T[3][l] = cos(t7_);
-        f_T[4][l] = sin(t7_);
         const double t12_ = q_T[1][l] - p->sigma;
-        f_T[5][l] = cos(t12_);
-        f_T[6][l] = sin(t12_);
-        f_T[7][l] = sin(t2_);
+        a_T[0][l] = t0_;
+        a_T[1][l] = t2_;
+        a_T[2][l] = t7_;
+        a_T[3][l] = t12_;
     }
+    davinci_xi_sincos(a_T[0], s_T[0], c_T[0]);
+    davinci_xi_sincos(a_T[1], s_T[1], c_T[1]);
+    davinci_xi_sincos(a_T[2], s_T[2], c_T[2]);
+    davinci_xi_sincos(a_T[3], s_T[3], c_T[3]);
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
-        const double t1_ = f_T[0][l];
-        const double t3_ = f_T[1][l];
+        const double t1_ = c_T[0][l];
+        const double t3_ = c_T[1][l];
         const double t4_ = t1_*t3_;
-        const double t5_ = f_T[2][l];
+        const double t5_ = s_T[0][l];
         const double t6_ = t3_*t5_;
-        const double t8_ = f_T[3][l];
-        const double t9_ = f_T[4][l];
+        const double t8_ = c_T[2][l];
+        const double t9_ = s_T[2][l];
         const double t10_ = t4_*t8_ - t6_*t9_;
         const double t11_ = t4_*t9_ + t6_*t8_;
-        const double t13_ = f_T[5][l];
-        const double t14_ = f_T[6][l];
+        const double t13_ = c_T[3][l];
+        const double t14_ = s_T[3][l];
         const double t15_ = t10_*t13_ - t11_*t14_;
-        const double t16_ = f_T[7][l];
+        const double t16_ = s_T[1][l];
         const double t17_ = t10_*t14_ + t11_*t13_;
         const double t18_ = t1_*p->b;
         const double t19_ = t18_*t3_;
@@ -2821,7 +2890,9 @@ void davinci_xi_jacobian(const davinci_xi_params *p, const double *q, double *J)
 static void davinci_xi_jacobian_block(const davinci_xi_params *restrict p, const double *restrict q, double *restrict J)
 {
     double q_T[davinci_xi_DOF][davinci_xi_BLOCK];
-    double f_T[8][davinci_xi_BLOCK];
+    double a_T[4][davinci_xi_BLOCK]; /* arguments of sin and cos */
+    double s_T[4][davinci_xi_BLOCK];
+    double c_T[4][davinci_xi_BLOCK];
     double J_T[18][davinci_xi_BLOCK];
     int i, l;
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
@@ -2831,27 +2902,27 @@ static void davinci_xi_jacobian_block(const davinci_xi_params *restrict p, const
     }
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
         const double t0_ = 3.1415926535897932 + q_T[0][l];
-        f_T[0][l] = sin(t0_);
         const double t2_ = p->derived[6] + q_T[1][l];
-        f_T[1][l] = sin(t2_);
         const double t5_ = -p->derived[13] - q_T[1][l];
-        f_T[2][l] = cos(t5_);
-        f_T[3][l] = sin(t5_);
-        f_T[4][l] = cos(t2_);
         const double t20_ = q_T[1][l] - p->sigma;
-        f_T[5][l] = cos(t20_);
-        f_T[6][l] = sin(t20_);
-        f_T[7][l] = cos(t0_);
+        a_T[0][l] = t0_;
+        a_T[1][l] = t2_;
+        a_T[2][l] = t5_;
+        a_T[3][l] = t20_;
     }
+    davinci_xi_sincos(a_T[0], s_T[0], c_T[0]);
+    davinci_xi_sincos(a_T[1], s_T[1], c_T[1]);
+    davinci_xi_sincos(a_T[2], s_T[2], c_T[2]);
+    davinci_xi_sincos(a_T[3], s_T[3], c_T[3]);
     for (l = 0; l < davinci_xi_BLOCK; ++l) {
-        const double t1_ = f_T[0][l];
-        const double t3_ = f_T[1][l];
+        const double t1_ = s_T[0][l];
+        const double t3_ = s_T[1][l];
         const double t4_ = t1_*t3_;
-        const double t6_ = f_T[2][l];
+        const double t6_ = c_T[2][l];
         const double t7_ = t6_*p->e;
-        const double t8_ = f_T[3][l];
+        const double t8_ = s_T[2][l];
         const double t9_ = t8_*p->e;
-        const double t10_ = f_T[4][l];
+        const double t10_ = c_T[1][l];
         const double t11_ = t10_*t1_;
         const double t12_ = t11_*t7_ - t4_*t9_;
         const double t13_ = t10_*p->b;
@@ -2861,9 +2932,9 @@ static void davinci_xi_jacobian_block(const davinci_xi_params *restrict p, const
         const double t17_ = t12_ + t16_;
         const double t18_ = t11_*t6_ - t4_*t8_;
         const double t19_ = t11_*t8_ + t4_*t6_;
-        const double t21_ = f_T[5][l];
+        const double t21_ = c_T[3][l];
         const double t22_ = p->derived[34]*t21_;
-        const double t23_ = f_T[6][l];
+        const double t23_ = s_T[3][l];
         const double t24_ = p->derived[34]*t23_;
         const double t25_ = t18_*t22_ - t19_*t24_;
         const double t26_ = t17_ + t25_;
@@ -2871,7 +2942,7 @@ static void davinci_xi_jacobian_block(const davinci_xi_params *restrict p, const
         const double t28_ = t18_*t23_ + t19_*t21_;
         const double t29_ = t27_*t28_;
         const double t30_ = t26_ + t29_;
-        const double t31_ = f_T[7][l];
+        const double t31_ = c_T[0][l];
         const double t32_ = t3_*p->b;
         const double t33_ = t32_ - p->derived[95];
         const double t34_ = t10_*t9_ + t3_*t7_;

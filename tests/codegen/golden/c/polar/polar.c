@@ -55,6 +55,63 @@ void polar_update_params(polar_params *p)
     p->derived[3] = p->l2*p->m2;
 }
 
+/* sin and cos of the polar_BLOCK lanes of x, in a loop a compiler vectorises: x is reduced
+ * by pi/2 in three parts (Cody-Waite, as fdlibm's __ieee754_rem_pio2 for |x| < 2^19 pi/2) and
+ * fdlibm's kernels run on [-pi/4, pi/4]; within 1.5 ulp of the exact values (1 of glibc's).
+ * A block with a lane of magnitude 1e5 or more, or NaN, calls sin() and cos()
+ * instead. Needs round-to-nearest and no value-changing optimisation (-ffast-math would
+ * fold the rounding by adding and subtracting 1.5 * 2^52). */
+static void polar_sincos(const double *restrict x, double *restrict s, double *restrict c)
+{
+    int i, big = 0;
+#ifdef polar_LIBM_TRIG
+    big = 1; /* the C library's sin and cos, as in the scalar functions: the same bits */
+#endif
+    for (i = 0; i < polar_BLOCK; ++i) {
+        big |= !(fabs(x[i]) < 1e5);
+    }
+    if (big) {
+        for (i = 0; i < polar_BLOCK; ++i) {
+            s[i] = sin(x[i]);
+            c[i] = cos(x[i]);
+        }
+        return;
+    }
+    for (i = 0; i < polar_BLOCK; ++i) {
+        const double shift = 6755399441055744.0; /* 1.5 * 2^52: x + shift - shift rounds */
+        const double fn = (x[i] * 6.36619772367581382433e-01 + shift) - shift;
+        const double m = fn - 4.0 * ((fn * 0.25 + shift) - shift); /* quadrant, -2 .. 2 */
+        double r = x[i] - fn * 1.57079632673412561417e+00; /* exact: 33 bits of pi/2 */
+        double t = r, w = fn * 6.07710050630396597660e-11, y0, y1, z, v, ps, pc, hz, hw;
+        r = t - w;
+        w = fn * 2.02226624879595063154e-21 - ((t - r) - w);
+        t = r;
+        w = fn * 2.02226624871116645580e-21;
+        r = t - w;
+        w = fn * 8.47842766036889956997e-32 - ((t - r) - w);
+        y0 = r - w; /* x - fn pi/2 = y0 + y1 */
+        y1 = (r - y0) - w;
+        z = y0 * y0;
+        v = z * y0;
+        ps = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04
+             + z * (2.75573137070700676789e-06 + z * (-2.50507602534068634195e-08
+             + z * 1.58969099521155010221e-10)));
+        pc = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03
+             + z * (2.48015872894767294178e-05 + z * (-2.75573143513906633035e-07
+             + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11)))));
+        ps = y0 - ((z * (0.5 * y1 - v * ps) - y1) + v * 1.66666666666666324348e-01);
+        hz = 0.5 * z;
+        hw = 1.0 - hz;
+        pc = hw + (((1.0 - hw) - hz) + (z * pc - y0 * y1));
+        {
+            const int odd = m == 1.0 || m == -1.0;
+            const double a = odd ? pc : ps, b = odd ? ps : pc;
+            s[i] = (m == 0.0 || m == 1.0) ? a : -a;
+            c[i] = (m == 0.0 || m == -1.0) ? b : -b;
+        }
+    }
+}
+
 /* generalized forces tau = B(q) qdd + C(q, qd) qd + g(q); tau: 2 entries. */
 void polar_inverse_dynamics(const polar_params *p, const double *q, const double *qd, const double *qdd, double *tau)
 {
@@ -93,7 +150,8 @@ static void polar_inverse_dynamics_block(const polar_params *restrict p, const d
     double q_T[polar_DOF][polar_BLOCK];
     double qd_T[polar_DOF][polar_BLOCK];
     double qdd_T[polar_DOF][polar_BLOCK];
-    double f_T[2][polar_BLOCK];
+    double s_T[1][polar_BLOCK];
+    double c_T[1][polar_BLOCK];
     double tau_T[2][polar_BLOCK];
     int i, l;
     for (l = 0; l < polar_BLOCK; ++l) {
@@ -103,15 +161,12 @@ static void polar_inverse_dynamics_block(const polar_params *restrict p, const d
             qdd_T[i][l] = qdd[l * polar_DOF + i];
         }
     }
-    for (l = 0; l < polar_BLOCK; ++l) {
-        f_T[0][l] = cos(q_T[0][l]);
-        f_T[1][l] = sin(q_T[0][l]);
-    }
+    polar_sincos(q_T[0], s_T[0], c_T[0]);
     for (l = 0; l < polar_BLOCK; ++l) {
         const double t0_ = 2*qd_T[1][l];
         const double t1_ = t0_*qd_T[0][l];
-        const double t2_ = f_T[0][l];
-        const double t3_ = f_T[1][l];
+        const double t2_ = c_T[0][l];
+        const double t3_ = s_T[0][l];
         const double t4_ = t2_*p->gravity[0] + t3_*p->gravity[1];
         const double t5_ = q_T[1][l]*qdd_T[0][l];
         const double t6_ = t1_ + t5_ - t4_;
@@ -369,7 +424,8 @@ void polar_gravity_torques(const polar_params *p, const double *q, double *g)
 static void polar_gravity_torques_block(const polar_params *restrict p, const double *restrict q, double *restrict g)
 {
     double q_T[polar_DOF][polar_BLOCK];
-    double f_T[2][polar_BLOCK];
+    double s_T[1][polar_BLOCK];
+    double c_T[1][polar_BLOCK];
     double g_T[2][polar_BLOCK];
     int i, l;
     for (l = 0; l < polar_BLOCK; ++l) {
@@ -377,13 +433,10 @@ static void polar_gravity_torques_block(const polar_params *restrict p, const do
             q_T[i][l] = q[l * polar_DOF + i];
         }
     }
+    polar_sincos(q_T[0], s_T[0], c_T[0]);
     for (l = 0; l < polar_BLOCK; ++l) {
-        f_T[0][l] = cos(q_T[0][l]);
-        f_T[1][l] = sin(q_T[0][l]);
-    }
-    for (l = 0; l < polar_BLOCK; ++l) {
-        const double t0_ = f_T[0][l];
-        const double t1_ = f_T[1][l];
+        const double t0_ = c_T[0][l];
+        const double t1_ = s_T[0][l];
         const double t2_ = t0_*p->gravity[0] + t1_*p->gravity[1];
         const double t3_ = p->derived[3]*t2_;
         const double t4_ = p->derived[1]*t2_;
@@ -443,7 +496,8 @@ void polar_forward_kinematics(const polar_params *p, const double *q, double *T)
 static void polar_forward_kinematics_block(const polar_params *restrict p, const double *restrict q, double *restrict T)
 {
     double q_T[polar_DOF][polar_BLOCK];
-    double f_T[2][polar_BLOCK];
+    double s_T[1][polar_BLOCK];
+    double c_T[1][polar_BLOCK];
     double T_T[16][polar_BLOCK];
     int i, l;
     (void)p;
@@ -452,13 +506,10 @@ static void polar_forward_kinematics_block(const polar_params *restrict p, const
             q_T[i][l] = q[l * polar_DOF + i];
         }
     }
+    polar_sincos(q_T[0], s_T[0], c_T[0]);
     for (l = 0; l < polar_BLOCK; ++l) {
-        f_T[0][l] = cos(q_T[0][l]);
-        f_T[1][l] = sin(q_T[0][l]);
-    }
-    for (l = 0; l < polar_BLOCK; ++l) {
-        const double t0_ = f_T[0][l];
-        const double t1_ = f_T[1][l];
+        const double t0_ = c_T[0][l];
+        const double t1_ = s_T[0][l];
         const double t2_ = t1_*q_T[1][l];
         const double t3_ = t0_*q_T[1][l];
         T_T[0][l] = t0_;
@@ -522,7 +573,8 @@ void polar_jacobian(const polar_params *p, const double *q, double *J)
 static void polar_jacobian_block(const polar_params *restrict p, const double *restrict q, double *restrict J)
 {
     double q_T[polar_DOF][polar_BLOCK];
-    double f_T[2][polar_BLOCK];
+    double s_T[1][polar_BLOCK];
+    double c_T[1][polar_BLOCK];
     double J_T[12][polar_BLOCK];
     int i, l;
     (void)p;
@@ -531,14 +583,11 @@ static void polar_jacobian_block(const polar_params *restrict p, const double *r
             q_T[i][l] = q[l * polar_DOF + i];
         }
     }
+    polar_sincos(q_T[0], s_T[0], c_T[0]);
     for (l = 0; l < polar_BLOCK; ++l) {
-        f_T[0][l] = cos(q_T[0][l]);
-        f_T[1][l] = sin(q_T[0][l]);
-    }
-    for (l = 0; l < polar_BLOCK; ++l) {
-        const double t0_ = f_T[0][l];
+        const double t0_ = c_T[0][l];
         const double t1_ = t0_*q_T[1][l];
-        const double t2_ = f_T[1][l];
+        const double t2_ = s_T[0][l];
         const double t3_ = t2_*q_T[1][l];
         J_T[0][l] = t1_;
         J_T[1][l] = t2_;
