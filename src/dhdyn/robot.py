@@ -36,10 +36,12 @@ class BaseMotion:
     linear_acceleration: object = (0.0, 0.0, 0.0)
 
 
-def check_states(name: str, value, dof: int) -> tuple[np.ndarray, bool]:
+def check_states(name: str, value, dof: int, *, finite: bool = True) -> tuple[np.ndarray, bool]:
     """An array of states as (N, dof) floats and whether the input was a batch.
 
     An empty batch, shape (0, dof), is a batch: every method gives an empty result for it.
+    ``finite=False`` leaves NaN and inf to the caller (the compiled batches check them in C,
+    then call this again for the message).
 
     Raises
     ------
@@ -55,6 +57,8 @@ def check_states(name: str, value, dof: int) -> tuple[np.ndarray, bool]:
         batched = True
     else:
         raise ValueError(f"{name} must have shape ({dof},) or (N, {dof}); got shape {arr.shape}")
+    if not finite:
+        return arr, batched
     bad = ~np.isfinite(arr)
     if bad.any():
         where = tuple(int(i) for i in np.argwhere(bad)[0])

@@ -191,3 +191,26 @@ def test_libm_trig_makes_blocks_bit_equal(tmp_path, vectorise):
     got = run_driver(exe, *random_states(robot, seed=24, n=N_STATES), robot.dof)
     for name, _ in CALLS:
         np.testing.assert_array_equal(got[name + "_batch"], got[name], err_msg=name)
+
+
+def test_nan_or_inf_in_a_batch_is_named(tmp_path, monkeypatch):
+    """The C batches find NaN and inf themselves (each thread its slice); the fallback then
+    names the argument and index, in a block, in the remainder and in a later slice."""
+    from dhdyn.codegen.compiled import PARALLEL_MIN_STATES
+
+    robot = dhdyn.load("polar")
+    fast = compile_robot(robot, cache=tmp_path)
+    values = _states(robot, seed=25)
+    q, qd, qdd = values["q"], values["qd"], values["qdd"]
+    for k, bad in ((2 * BLOCK + 1, np.nan), (N_STATES - 1, -np.inf)):
+        broken = qdd.copy()
+        broken[k, 1] = bad
+        assert fast._module._batch_inverse_dynamics(q, qd, broken) is None
+        with pytest.raises(ValueError, match=rf"qdd contains NaN or inf \(at index \({k}, 1\)\)"):
+            fast.inverse_dynamics(q, qd, broken)
+    n = 2 * PARALLEL_MIN_STATES
+    big = np.zeros((n, robot.dof))
+    big[n - 3, 0] = np.inf
+    monkeypatch.setenv("DHDYN_THREADS", "2")
+    with pytest.raises(ValueError, match=rf"tau contains NaN or inf \(at index \({n - 3}, 0\)\)"):
+        fast.forward_dynamics(np.full_like(big, 0.5), np.zeros_like(big), big)

@@ -739,6 +739,8 @@ def _run_batch(batch, arrays: list[np.ndarray], returns_index: bool):
 
     others = [pool.submit(run, sl) for sl in slices[1:]]
     results = [run(slices[0]), *(f.result() for f in others)]
+    if any(r is None for r in results):  # NaN or inf in a slice
+        return None
     if not returns_index:
         return np.concatenate(results)
     out = np.concatenate([r[0] for r in results])
@@ -772,14 +774,22 @@ def _fallback(module, name: str, args: tuple[str, ...], dof: int, model: str):
         missing = [a for a in args if a not in bound]
         if missing:
             raise TypeError(f"{name}() missing argument(s): {', '.join(missing)}")
-        checked = {a: check_states(a, bound[a], dof) for a in args}
-        if any(b for _, b in checked.values()):
+        # NaN and inf: found by the C batch, without the GIL (None), then named here
+        checked = {a: check_states(a, bound[a], dof, finite=False) for a in args}
+        sizes = {a.shape[0] for a, b in checked.values() if b}
+        if len(sizes) == 1 and all(b for _, b in checked.values()):  # nothing to broadcast
+            arrays, batched = [a for a, _ in checked.values()], True
+        elif sizes:
             arrays, batched = _check_batch(checked)
         else:  # single states: nothing to broadcast
             arrays, batched = [a for a, _ in checked.values()], False
         # the C side reads aligned, C-contiguous native doubles: copy anything else
         arrays = [np.require(a, np.float64, ("C_CONTIGUOUS", "ALIGNED")) for a in arrays]
         out = _run_batch(batch, arrays, name == "forward_dynamics")
+        if out is None:
+            for a in args:
+                check_states(a, bound[a], dof)
+            raise DhdynError(f"the compiled {name} found NaN or inf that the checks did not")
         if name == "regressor" and batched:  # (N, dof, p) -> (N * dof, p), state by state
             out = out.reshape(-1, out.shape[-1])
         if name == "forward_dynamics":
