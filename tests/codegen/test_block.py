@@ -214,3 +214,23 @@ def test_nan_or_inf_in_a_batch_is_named(tmp_path, monkeypatch):
     monkeypatch.setenv("DHDYN_THREADS", "2")
     with pytest.raises(ValueError, match=rf"tau contains NaN or inf \(at index \({n - 3}, 0\)\)"):
         fast.forward_dynamics(np.full_like(big, 0.5), np.zeros_like(big), big)
+
+
+def test_batch_writes_into_a_given_output(tmp_path):
+    """The threads' slices write into one array given after the inputs; an output of the
+    wrong shape, type or layout, or read-only, is refused."""
+    robot = dhdyn.load("polar")
+    fast = compile_robot(robot, cache=tmp_path)
+    values = _states(robot, seed=26)
+    q, qd, qdd = values["q"], values["qd"], values["qdd"]
+    out = np.full((N_STATES + 2, robot.dof), 7.0)
+    got = fast._module._batch_inverse_dynamics(q, qd, qdd, out[1:-1])
+    assert got.base is out
+    np.testing.assert_array_equal(out[1:-1], fast._module._batch_inverse_dynamics(q, qd, qdd))
+    assert (out[[0, -1]] == 7.0).all()
+    frozen = np.zeros((N_STATES, robot.dof))
+    frozen.flags.writeable = False
+    for bad in (np.zeros((N_STATES, 3)), np.zeros((N_STATES, 2), np.float32),
+                np.zeros((N_STATES, 4))[:, ::2], frozen, [[0.0] * 2] * N_STATES):  # fmt: skip
+        with pytest.raises(ValueError, match="batch output must be"):
+            fast._module._batch_inverse_dynamics(q, qd, qdd, bad)

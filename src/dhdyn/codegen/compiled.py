@@ -690,8 +690,11 @@ def compile_robot(
     return CompiledRobot(robot, module, info, functions)
 
 
-PARALLEL_MIN_STATES = 2048
-"""Batches at least this large are split over the cores (the C batch releases the GIL)."""
+PARALLEL_MIN_STATES = 8192
+"""Batches at least this large are split over the cores (the C batch releases the GIL). A
+split costs about 120 us here (handing a slice to a pool thread and waking it); puma560's
+batched inverse dynamics (0.045 us per state) gains from 8000 states on, its Coriolis matrix
+from 4000."""
 
 _POOLS: dict[int, concurrent.futures.ThreadPoolExecutor] = {}
 
@@ -721,7 +724,7 @@ def _run_batch(batch, arrays: list[np.ndarray], returns_index: bool):
     states for the block kernels (:mod:`dhdyn.codegen.c.block`).
     """
     n = arrays[0].shape[0]
-    threads = min(batch_threads(), n // (PARALLEL_MIN_STATES // 2) or 1)
+    threads = min(batch_threads(), n // (PARALLEL_MIN_STATES // 2) or 1)  # >= 4096 each
     if n < PARALLEL_MIN_STATES or threads < 2:
         return batch(*arrays)
     pool = _POOLS.get(threads)
@@ -734,16 +737,19 @@ def _run_batch(batch, arrays: list[np.ndarray], returns_index: bool):
     bounds = np.minimum(np.linspace(0, blocks, threads + 1).astype(int) * BLOCK, n)
     slices = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
 
+    # the threads write their slices of one output array (the C takes it after the inputs)
+    empty = batch(*(a[:0] for a in arrays))
+    out = np.empty((n, *(empty[0] if returns_index else empty).shape[1:]))
+
     def run(sl):
-        return batch(*(a[sl] for a in arrays))
+        return batch(*(a[sl] for a in arrays), out[sl])
 
     others = [pool.submit(run, sl) for sl in slices[1:]]
     results = [run(slices[0]), *(f.result() for f in others)]
     if any(r is None for r in results):  # NaN or inf in a slice
         return None
     if not returns_index:
-        return np.concatenate(results)
-    out = np.concatenate([r[0] for r in results])
+        return out
     bad = next((sl.start + r[1] for sl, r in zip(slices, results, strict=True) if r[1] >= 0), -1)
     return out, bad
 
