@@ -33,8 +33,9 @@ import sympy as sp
 from dhdyn.codegen.c.printer import CPrinter
 
 BLOCK = 4
-"""States per block (the default of ``PREFIX_BLOCK``): four AVX2 lanes of doubles; measured
-on puma560 and panda with gcc 12 (benchmarks/SCALING.md)."""
+"""States per block (the default of ``PREFIX_BLOCK``): four AVX2 lanes of doubles. Eight were
+no faster for puma560's batched ID with gcc 12 -march=native (0.067 against 0.063 us per
+state at -O3, 0.068 against 0.067 at -O2, libm sin and cos)."""
 
 
 BLOCK_MAX_STATEMENTS = 1000
