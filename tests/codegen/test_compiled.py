@@ -299,3 +299,22 @@ def test_bad_thread_count(monkeypatch, value, match):
     monkeypatch.setenv("DHDYN_THREADS", value)
     with pytest.raises(ValueError, match=f"DHDYN_THREADS must be {match}"):
         compiled.batch_threads()
+
+
+def test_the_cpu_target_is_part_of_the_cache_key(monkeypatch, tmp_path):
+    """A build for this CPU (-march=native) is never found by a process that builds for the
+    compiler's default target (DHDYN_NATIVE=0), as it would not be on another CPU."""
+    robot = dhdyn.load("planar-2r")
+    native = compile_robot(robot, cache=tmp_path)
+    assert compiled.target_flags(compiled.find_compiler())[1].startswith(("native ", "generic"))
+    monkeypatch.setenv("DHDYN_NATIVE", "0")
+    compiled.target_flags.cache_clear()
+    try:
+        assert compiled.target_flags(compiled.find_compiler()) == ((), "generic")
+        generic = compile_robot(robot, cache=tmp_path)
+        assert generic.build.built and generic.build.key != native.build.key
+        assert len(list((tmp_path / "index").iterdir())) == 2
+        q = np.array([[0.3, -0.2]] * 5)
+        np.testing.assert_allclose(generic.mass_matrix(q), native.mass_matrix(q), rtol=1e-14)
+    finally:
+        compiled.target_flags.cache_clear()
