@@ -221,12 +221,13 @@ def targets(rows, skipped, batches, puma) -> list[str]:
         ops = [r["ops"]["tau"] for r in rows]
         slopes = [(ops[k + 1] - ops[k]) / (n[k + 1] - n[k]) for k in range(len(rows) - 1)]
         per = [o / m for o, m in zip(ops, n, strict=True)]
+        strict = max(per) / min(per)
         lines.append(
-            "- tau operations linear in the joints: each added joint costs "
-            + ", ".join(f"{s:.0f}" for s in slopes)
-            + f" operations (between the sizes above); per joint {min(per):.0f} to "
-            f"{max(per):.0f} ({max(per) / min(per):.2f}x, the first links are cheaper: the "
-            f"base does not move): {met(max(slopes) / min(slopes) <= 1.2)} (affine)"
+            f"- tau operations within 1.2x of linear: per joint {min(per):.0f} to {max(per):.0f} "
+            f"({strict:.2f}x): {met(strict <= 1.2)}; the cost is affine: each added joint "
+            "costs " + ", ".join(f"{s:.0f}" for s in slopes) + " operations between the sizes "
+            f"above ({met(max(slopes) / min(slopes) <= 1.2)} as affine), the first links are "
+            "cheaper (the base does not move)"
         )
     slow_id = [r["n"] for r in rows if r["id_us"] >= r["rnea_us"]]
     slow_m = [r["n"] for r in rows if r["M_us"] >= r["crba_us"]]
@@ -289,13 +290,12 @@ def puma_lines(puma) -> list[str]:
 
 WHY_MISSES = [
     "",
-    "Why the misses: building the programs is sympy object construction (about 0.3 ms per",
-    "operation of the generated code), so C (O(n^2): 85k operations at 24 joints) dominates",
-    "the derivation, and gcc -O2 needs minutes for one straight-line function of that size",
-    "(most of the first compile). The generated mass matrix (composite rigid body, DH frames,",
-    "full 3x3 rotations) has more operations per joint pair than Pinocchio's spatial-algebra",
-    "CRBA and, as straight-line code of 5-18k operations, runs out of the instruction cache",
-    "past about 10 joints.",
+    "Why the misses: puma560's numeric inverse dynamics (483) is the generic barycentric",
+    "recursion with its zeros folded: each link's inertia about a point of its joint axis is a",
+    "full 3x3 matrix once the centre of mass is off the axis, and gravity stays a parameter of",
+    "the generated code (three symbols carried through the chain). tau costs the same 287",
+    "operations for every added joint; per joint it is lower on short chains because the",
+    "first links start from a base at rest.",
 ]
 
 
