@@ -113,10 +113,10 @@ def display_form(expr: sp.Expr, budget: NodeBudget | None = None) -> sp.Expr:
     size = tree_size(expr)
     if size <= 1 or size > SIMPLIFY_NODES:
         return expr
-    if budget is not None and not budget.spend(size):
-        return expr
     candidate = sp.expand_trig(expr)
-    if expanded_terms(candidate) > EXPANDED_TERMS:
+    if expanded_terms(candidate) > EXPANDED_TERMS:  # before the budget: skipping is free
+        return expr
+    if budget is not None and not budget.spend(size):
         return expr
     candidate = sp.expand(candidate)
     if tree_size(candidate) > 4 * size:

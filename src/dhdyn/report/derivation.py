@@ -159,7 +159,9 @@ def derive(
         "J": coupling.J.subs(subs) if subs else coupling.J,
         "T": symbolic_forward_kinematics(model, substitute=substitute, simplify=False),
     }
-    for name in ("B", "g", "C"):  # the order they draw on the simplification budget
+    # the order they draw on the simplification budget: g first, its n entries are small and
+    # collapse most (g_2 of puma560: 2257 nodes -> 281), then B, then C
+    for name in ("g", "B", "C"):
         raw[name] = getattr(dyn, name)
 
     budget = NodeBudget(SIMPLIFY_BUDGET)
