@@ -80,6 +80,9 @@ def forward_recursion(
     """
     n = model.n_joints
     modified = model.convention is Convention.MODIFIED
+    # wd x v + w x (w x v) in one call where the ops table offers it (the straight-line
+    # recording forms the matrix wd^ + w^ w^ once per link and shares it with the force)
+    spin = getattr(ops, "spin", None)
     omega, omegadot, pdd = [None] * n, [None] * n, [None] * n
     R_all, p_all, r_all, axes = [None] * n, [None] * n, [None] * n, [None] * n
     for i, (joint, row) in enumerate(zip(model.joints, params, strict=True)):
@@ -102,10 +105,16 @@ def forward_recursion(
             w, wd = w_in, ops.rotate_back(R, wd_p)
         if modified:
             r = p  # origin p -> origin i, in frame p: carried by the parent link
-            a = ops.rotate_back(R, a_p + ops.cross(wd_p, r) + ops.cross(w_p, ops.cross(w_p, r)))
+            if spin is not None:
+                a = ops.rotate_back(R, a_p + spin(wd_p, w_p, r))
+            else:
+                a = ops.rotate_back(R, a_p + ops.cross(wd_p, r) + ops.cross(w_p, ops.cross(w_p, r)))
         else:
             # origin p -> origin i, in frame i: carried by link i
-            a = ops.rotate_back(R, a_p) + ops.cross(wd, r_i) + ops.cross(w, ops.cross(w, r_i))
+            if spin is not None:
+                a = ops.rotate_back(R, a_p) + spin(wd, w, r_i)
+            else:
+                a = ops.rotate_back(R, a_p) + ops.cross(wd, r_i) + ops.cross(w, ops.cross(w, r_i))
         if joint.type is JointType.PRISMATIC:
             a = a + ops.scale(qdd_joint[i], z) + ops.scale(2 * qd_joint[i], ops.cross(w, z))
         omega[i], omegadot[i], pdd[i] = w, wd, a

@@ -73,6 +73,7 @@ class Program:
         self._names = (sp.Dummy(f"w{k}") for k in itertools.count())
         self.limit = limit
         self.trig: dict = {}
+        self.spin: dict = {}  # (w, wd) -> the matrix of RecordingOps.spin
         self.tau_joint: list = []  # the rows' torques of an inverse-dynamics program
         self.seconds = 0.0  # time it took to record
 
@@ -192,6 +193,29 @@ class RecordingOps(SympyOps):
                 out = self.program.trig[key] = self.program.bind(f(x))
         return out
 
+    def spin(self, wd, w, v):
+        """wd x v + w x (w x v) as U v, U = wd^ + w^ w^ = wd^ + w w^T - (w.w) 1 formed once
+        per (w, wd) and shared by every vector it turns (the link's r and its first moment
+        h: 15 operations for each instead of 30, and fewer where v has zeros)."""
+        w0, w1, w2 = self._vec(w)
+        d0, d1, d2 = self._vec(wd)
+        key = (w0, w1, w2, d0, d1, d2)
+        U = self.program.spin.get(key)
+        if U is None:
+            bind = self.program.bind
+            s0, s1, s2 = bind(w0 * w0), bind(w1 * w1), bind(w2 * w2)
+            p01, p02, p12 = bind(w0 * w1), bind(w0 * w2), bind(w1 * w2)
+            U = self.program.spin[key] = (
+                (-(s1 + s2), p01 - d2, p02 + d1),
+                (p01 + d2, -(s0 + s2), p12 - d0),
+                (p02 - d1, p12 + d0, -(s0 + s1)),
+            )
+        v = self._vec(v)
+        bind = self.program.bind
+        return self._vec(
+            sp.Add(*(sp.Mul(bind(U[i][j]), v[j]) for j in range(3) if v[j] != 0)) for i in range(3)
+        )
+
     def sin(self, x):
         return self._trig(sp.sin, x)
 
@@ -307,6 +331,9 @@ class DualRecordingOps(RecordingOps):
         plain = RecordingOps.rotate
         return DualVector(plain(self, R, v.value), plain(self, R, v.tangent))
 
+    def spin(self, wd, w, v):
+        return self.cross(wd, v) + self.cross(w, self.cross(w, v))
+
     def rotate_back(self, R, v):
         v = self._d(v)
         plain = RecordingOps.rotate_back
@@ -421,7 +448,7 @@ def rnea(model: RobotModel, bodies, q_joint, qd_joint, qdd_joint, omega0, omegad
         _, body = bodies[i]
         w, wd, a_q = kin.omega[i], kin.omegadot[i], acc_q[i]
         h, inertia = body.first_moment, body.inertia
-        force = ops.scale(body.mass, a_q) + ops.cross(wd, h) + ops.cross(w, ops.cross(w, h))
+        force = ops.scale(body.mass, a_q) + ops.spin(wd, w, h)
         moment = ops.rotate(inertia, wd) + ops.cross(w, ops.rotate(inertia, w)) + ops.cross(h, a_q)
         for k in model.children[i]:
             fk = ops.rotate(kin.R[k], f[k])

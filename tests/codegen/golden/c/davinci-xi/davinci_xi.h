@@ -16,10 +16,10 @@
  * Operation counts per state (adds, mults, divs, trig calls of the generated code; the
  * derived constants are computed once per parameter set, by davinci_xi_update_params):
  *   function            adds  mults  divs  trig  other  total
- *   inverse_dynamics     224    282     0     8      0    514
+ *   inverse_dynamics     215    250     0     8      0    473
  *   mass_matrix          131    119     0     6      0    256
  *   coriolis_matrix      368    499     0     6      0    873
- *   velocity_torques     191    251     0     6      0    448
+ *   velocity_torques     184    228     0     6      0    418
  *   gravity_torques       62     77     0     8      0    147
  *   forward_kinematics    35     53     0     8      0     96
  *   jacobian              50     59     0     8      0    117

@@ -9,10 +9,10 @@
  * Operation counts per state (adds, mults, divs, trig calls of the generated code; the
  * derived constants are computed once per parameter set, by polar_update_params):
  *   function            adds  mults  divs  trig  other  total
- *   inverse_dynamics      12     19     0     2      0     33
+ *   inverse_dynamics      12     18     0     2      0     32
  *   mass_matrix            3      4     0     0      0      7
  *   coriolis_matrix        3     16     0     0      0     19
- *   velocity_torques       2     10     0     0      0     12
+ *   velocity_torques       2      9     0     0      0     11
  *   gravity_torques        4      9     0     2      0     15
  *   forward_kinematics     0      2     0     2      0      4
  *   jacobian               0      2     0     2      0      4
@@ -132,16 +132,15 @@ void polar_inverse_dynamics(const polar_params *p, const double *q, const double
     const double t14_ = p->derived[0]*qdd[0];
     const double t15_ = p->derived[1]*t4_;
     const double t16_ = t13_ + t14_ + t9_ - t15_;
-    const double t17_ = q[1]*qd[0];
-    const double t18_ = t17_*qd[0];
+    const double t17_ = (qd[0]*qd[0]);
+    const double t18_ = t17_*q[1];
     const double t19_ = t2_*p->gravity[1] - t3_*p->gravity[0];
     const double t20_ = t19_ + qdd[1] - t18_;
     const double t21_ = t20_*p->m2;
-    const double t22_ = p->derived[3]*qd[0];
-    const double t23_ = t22_*qd[0];
-    const double t24_ = t21_ + t23_;
+    const double t22_ = p->derived[3]*t17_;
+    const double t23_ = t21_ + t22_;
     tau[0] = t16_;
-    tau[1] = t24_;
+    tau[1] = t23_;
 }
 
 /* polar_inverse_dynamics of polar_BLOCK states, as structure of arrays. */
@@ -180,16 +179,15 @@ static void polar_inverse_dynamics_block(const polar_params *restrict p, const d
         const double t14_ = p->derived[0]*qdd_T[0][l];
         const double t15_ = p->derived[1]*t4_;
         const double t16_ = t13_ + t14_ + t9_ - t15_;
-        const double t17_ = q_T[1][l]*qd_T[0][l];
-        const double t18_ = t17_*qd_T[0][l];
+        const double t17_ = (qd_T[0][l]*qd_T[0][l]);
+        const double t18_ = t17_*q_T[1][l];
         const double t19_ = t2_*p->gravity[1] - t3_*p->gravity[0];
         const double t20_ = t19_ + qdd_T[1][l] - t18_;
         const double t21_ = t20_*p->m2;
-        const double t22_ = p->derived[3]*qd_T[0][l];
-        const double t23_ = t22_*qd_T[0][l];
-        const double t24_ = t21_ + t23_;
+        const double t22_ = p->derived[3]*t17_;
+        const double t23_ = t21_ + t22_;
         tau_T[0][l] = t16_;
-        tau_T[1][l] = t24_;
+        tau_T[1][l] = t23_;
     }
     for (l = 0; l < polar_BLOCK; ++l) {
         for (i = 0; i < 2; ++i) {
@@ -346,14 +344,13 @@ void polar_velocity_torques(const polar_params *p, const double *q, const double
     const double t3_ = t1_*p->m2;
     const double t4_ = t3_*q[1];
     const double t5_ = t4_ - t2_;
-    const double t6_ = p->derived[3]*qd[0];
-    const double t7_ = t6_*qd[0];
-    const double t8_ = q[1]*qd[0];
-    const double t9_ = t8_*qd[0];
-    const double t10_ = t9_*p->m2;
-    const double t11_ = t7_ - t10_;
+    const double t6_ = (qd[0]*qd[0]);
+    const double t7_ = p->derived[3]*t6_;
+    const double t8_ = t6_*q[1];
+    const double t9_ = t8_*p->m2;
+    const double t10_ = t7_ - t9_;
     phi[0] = t5_;
-    phi[1] = t11_;
+    phi[1] = t10_;
 }
 
 /* polar_velocity_torques of polar_BLOCK states, as structure of arrays. */
@@ -376,14 +373,13 @@ static void polar_velocity_torques_block(const polar_params *restrict p, const d
         const double t3_ = t1_*p->m2;
         const double t4_ = t3_*q_T[1][l];
         const double t5_ = t4_ - t2_;
-        const double t6_ = p->derived[3]*qd_T[0][l];
-        const double t7_ = t6_*qd_T[0][l];
-        const double t8_ = q_T[1][l]*qd_T[0][l];
-        const double t9_ = t8_*qd_T[0][l];
-        const double t10_ = t9_*p->m2;
-        const double t11_ = t7_ - t10_;
+        const double t6_ = (qd_T[0][l]*qd_T[0][l]);
+        const double t7_ = p->derived[3]*t6_;
+        const double t8_ = t6_*q_T[1][l];
+        const double t9_ = t8_*p->m2;
+        const double t10_ = t7_ - t9_;
         phi_T[0][l] = t5_;
-        phi_T[1][l] = t11_;
+        phi_T[1][l] = t10_;
     }
     for (l = 0; l < polar_BLOCK; ++l) {
         for (i = 0; i < 2; ++i) {

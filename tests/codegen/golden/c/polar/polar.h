@@ -16,10 +16,10 @@
  * Operation counts per state (adds, mults, divs, trig calls of the generated code; the
  * derived constants are computed once per parameter set, by polar_update_params):
  *   function            adds  mults  divs  trig  other  total
- *   inverse_dynamics      12     19     0     2      0     33
+ *   inverse_dynamics      12     18     0     2      0     32
  *   mass_matrix            3      4     0     0      0      7
  *   coriolis_matrix        3     16     0     0      0     19
- *   velocity_torques       2     10     0     0      0     12
+ *   velocity_torques       2      9     0     0      0     11
  *   gravity_torques        4      9     0     2      0     15
  *   forward_kinematics     0      2     0     2      0      4
  *   jacobian               0      2     0     2      0      4

@@ -13,10 +13,10 @@ may also be an array of shape (N,) to vary it across a batch of N states.
 
 Operation counts (adds, mults, divs, trig calls of the generated code):
     function            adds  mults  divs  trig  other  total
-    inverse_dynamics      12     19     0     2      0     33
+    inverse_dynamics      12     18     0     2      0     32
     mass_matrix            3      4     0     0      0      7
     coriolis_matrix        3     16     0     0      0     19
-    velocity_torques       2     10     0     0      0     12
+    velocity_torques       2      9     0     0      0     11
     gravity_torques        4      9     0     2      0     15
     forward_kinematics     0      2     0     2      0      4
     jacobian               0      2     0     2      0      4
@@ -41,10 +41,10 @@ DEFAULT_PARAMS = {
     "gravity": (0.0, -9.81, 0.0),
 }
 OPERATION_COUNTS = {
-    "inverse_dynamics": {'adds': 12, 'mults': 19, 'divs': 0, 'trig': 2, 'other': 0, 'total': 33},
+    "inverse_dynamics": {'adds': 12, 'mults': 18, 'divs': 0, 'trig': 2, 'other': 0, 'total': 32},
     "mass_matrix": {'adds': 3, 'mults': 4, 'divs': 0, 'trig': 0, 'other': 0, 'total': 7},
     "coriolis_matrix": {'adds': 3, 'mults': 16, 'divs': 0, 'trig': 0, 'other': 0, 'total': 19},
-    "velocity_torques": {'adds': 2, 'mults': 10, 'divs': 0, 'trig': 0, 'other': 0, 'total': 12},
+    "velocity_torques": {'adds': 2, 'mults': 9, 'divs': 0, 'trig': 0, 'other': 0, 'total': 11},
     "gravity_torques": {'adds': 4, 'mults': 9, 'divs': 0, 'trig': 2, 'other': 0, 'total': 15},
     "forward_kinematics": {'adds': 0, 'mults': 2, 'divs': 0, 'trig': 2, 'other': 0, 'total': 4},
     "jacobian": {'adds': 0, 'mults': 2, 'divs': 0, 'trig': 2, 'other': 0, 'total': 4},
@@ -114,17 +114,16 @@ def inverse_dynamics(q, qd, qdd, params=None):
     t14_ = d0_*qdd_0
     t15_ = d1_*t4_
     t16_ = t13_ + t14_ + t9_ - t15_
-    t17_ = q_1*qd_0
-    t18_ = t17_*qd_0
+    t17_ = qd_0**2
+    t18_ = t17_*q_1
     t19_ = t2_*gravity_1 - t3_*gravity_0
     t20_ = t19_ + qdd_1 - t18_
     t21_ = t20_*c_m2
-    t22_ = d3_*qd_0
-    t23_ = t22_*qd_0
-    t24_ = t21_ + t23_
+    t22_ = d3_*t17_
+    t23_ = t21_ + t22_
     tau = numpy.empty(batch + (2,))
     tau[..., 0] = t16_
-    tau[..., 1] = t24_
+    tau[..., 1] = t23_
     return tau
 
 
@@ -203,15 +202,14 @@ def velocity_torques(q, qd, params=None):
     t3_ = t1_*c_m2
     t4_ = t3_*q_1
     t5_ = t4_ - t2_
-    t6_ = d3_*qd_0
-    t7_ = t6_*qd_0
-    t8_ = q_1*qd_0
-    t9_ = t8_*qd_0
-    t10_ = t9_*c_m2
-    t11_ = t7_ - t10_
+    t6_ = qd_0**2
+    t7_ = d3_*t6_
+    t8_ = t6_*q_1
+    t9_ = t8_*c_m2
+    t10_ = t7_ - t9_
     phi = numpy.empty(batch + (2,))
     phi[..., 0] = t5_
-    phi[..., 1] = t11_
+    phi[..., 1] = t10_
     return phi
 
 
