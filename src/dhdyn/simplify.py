@@ -26,39 +26,45 @@ left as they are: davinci-xi's B_11 (3477 nodes, a bound of 100,905 terms) takes
 into 46,254 nodes; the entries that do collapse (g_1, C_13 of davinci-xi) are below 25,000."""
 
 
-def expanded_terms(expr: sp.Basic) -> int:
-    """An upper bound on the number of terms of ``sp.expand(expr)``, in time linear in the
-    distinct subexpressions: a sum adds its terms' counts, a product multiplies them, a
-    positive integer power raises them."""
-    memo: dict[int, int] = {}
+def fold(expr: sp.Basic, combine, memo: dict | None = None):
+    """``combine(node, values of its arguments)`` over the distinct nodes of ``expr``, arguments
+    first: linear in the number of distinct objects of a DAG (a recursive walk of the tree
+    would visit shared parts once per use). ``memo`` (keyed by ``id``) may be kept between
+    calls on parts of one expression."""
+    memo = {} if memo is None else memo
     stack = [expr]
     while stack:
         node = stack[-1]
         if id(node) in memo:
             stack.pop()
             continue
-        if not (node.is_Add or node.is_Mul or node.is_Pow):
-            memo[id(node)] = 1
-            stack.pop()
-            continue
         pending = [a for a in node.args if id(a) not in memo]
         if pending:
             stack.extend(pending)
             continue
-        counts = [memo[id(a)] for a in node.args]
+        memo[id(node)] = combine(node, [memo[id(a)] for a in node.args])
+        stack.pop()
+    return memo[id(expr)]
+
+
+def expanded_terms(expr: sp.Basic) -> int:
+    """An upper bound on the number of terms of ``sp.expand(expr)``, in time linear in the
+    distinct subexpressions: a sum adds its terms' counts, a product multiplies them, a
+    positive integer power raises them."""
+
+    def terms(node, counts):
         if node.is_Add:
-            value = sum(counts)
-        elif node.is_Mul:
+            return sum(counts)
+        if node.is_Mul:
             value = 1
             for c in counts:
                 value = min(value * c, 10**12)
-        elif node.exp.is_Integer and node.exp > 0:
-            value = min(counts[0] ** min(int(node.exp), 40), 10**12)
-        else:
-            value = 1
-        memo[id(node)] = value
-        stack.pop()
-    return memo[id(expr)]
+            return value
+        if node.is_Pow and node.exp.is_Integer and node.exp > 0:
+            return min(counts[0] ** min(int(node.exp), 40), 10**12)
+        return 1
+
+    return fold(expr, terms)
 
 
 def tree_size(expr: sp.Basic, _memo: dict | None = None) -> int:
@@ -67,20 +73,7 @@ def tree_size(expr: sp.Basic, _memo: dict | None = None) -> int:
     Linear in the number of distinct objects: ``sp.count_ops`` walks the tree itself and takes
     seconds on the large derivations.
     """
-    memo = {} if _memo is None else _memo
-    stack = [expr]
-    while stack:
-        node = stack[-1]
-        if id(node) in memo:
-            stack.pop()
-            continue
-        pending = [a for a in node.args if id(a) not in memo]
-        if pending:
-            stack.extend(pending)
-            continue
-        memo[id(node)] = 1 + sum(memo[id(a)] for a in node.args)
-        stack.pop()
-    return memo[id(expr)]
+    return fold(expr, lambda node, sizes: 1 + sum(sizes), _memo)
 
 
 class NodeBudget:
