@@ -637,16 +637,11 @@ def _to_parent(ops, row, value, R, p, f, mu, joint, convention, last):
     (f, mu, entry): ``entry`` is None for a fixed joint; ``f, mu`` are None when ``last``.
     """
     revolute, prismatic = joint.type is JointType.REVOLUTE, joint.type is JointType.PRISMATIC
-    if row.origin is not None:  # a fixed transform given by its matrix
-        if revolute or prismatic:  # (not made by the loader; kept general)
-            axis = ops.vector(0, 0, 1)
-            entry = ops.dot(axis, mu) if revolute else ops.dot(axis, f)
-        else:
-            entry = None
+    if row.origin is not None:  # a fixed row given by its transform (only fixed rows are)
         if last:
-            return None, None, entry
+            return None, None, None
         f_up = ops.rotate(R, f)
-        return f_up, ops._vec(ops.rotate(R, mu) + ops.cross(p, f_up)), entry
+        return f_up, ops._vec(ops.rotate(R, mu) + ops.cross(p, f_up)), None
     d, theta, a, alpha = row.entries(value)
     d, a = ops.program.bind(d), ops.program.bind(a)
     ct, st = ops.cos(theta), ops.sin(theta)
