@@ -202,9 +202,7 @@ class RecordingOps(SympyOps):
         key = (w0, w1, w2, d0, d1, d2)
         U = self.program.spin.get(key)
         if U is None:
-            bind = self.program.bind
-            s0, s1, s2 = bind(w0 * w0), bind(w1 * w1), bind(w2 * w2)
-            p01, p02, p12 = bind(w0 * w1), bind(w0 * w2), bind(w1 * w2)
+            s0, s1, s2, p01, p02, p12 = self._products((w0, w1, w2))
             U = self.program.spin[key] = (
                 (-(s1 + s2), p01 - d2, p02 + d1),
                 (p01 + d2, -(s0 + s2), p12 - d0),
@@ -214,6 +212,39 @@ class RecordingOps(SympyOps):
         bind = self.program.bind
         return self._vec(
             sp.Add(*(sp.Mul(bind(U[i][j]), v[j]) for j in range(3) if v[j] != 0)) for i in range(3)
+        )
+
+    def _products(self, w):
+        """w0^2, w1^2, w2^2, w0 w1, w0 w2, w1 w2, named once (spin and gyroscopic share
+        them)."""
+        w0, w1, w2 = w
+        bind = self.program.bind
+        return (
+            bind(w0 * w0),
+            bind(w1 * w1),
+            bind(w2 * w2),
+            bind(w0 * w1),
+            bind(w0 * w2),
+            bind(w1 * w2),
+        )
+
+    def gyroscopic(self, inertia, w):
+        """w x (I w) for a symmetric I from the products of w's components: (I_zz - I_yy)
+        w1 w2 + I_xz w0 w1 - I_xy w0 w2 + I_yz (w1^2 - w2^2) and its cyclic forms (the
+        differences of inertias are constants; the products are those of :meth:`spin`). A
+        full I keeps w x (I w): it costs less there."""
+        xx, yy, zz = inertia[0, 0], inertia[1, 1], inertia[2, 2]
+        xy, xz, yz = inertia[0, 1], inertia[0, 2], inertia[1, 2]
+        if all(e != 0 for e in (xy, xz, yz)):
+            return self.cross(w, self.rotate(inertia, w))
+        s0, s1, s2, p01, p02, p12 = self._products(self._vec(w))
+        bind = self.program.bind
+        return self._vec(
+            (
+                bind(zz - yy) * p12 + xz * p01 - xy * p02 + yz * bind(s1 - s2),
+                bind(xx - zz) * p02 + xy * p12 - yz * p01 + xz * bind(s2 - s0),
+                bind(yy - xx) * p01 + yz * p02 - xz * p12 + xy * bind(s0 - s1),
+            )
         )
 
     def sin(self, x):
@@ -334,6 +365,9 @@ class DualRecordingOps(RecordingOps):
     def spin(self, wd, w, v):
         return self.cross(wd, v) + self.cross(w, self.cross(w, v))
 
+    def gyroscopic(self, inertia, w):
+        return self.cross(w, self.rotate(inertia, w))
+
     def rotate_back(self, R, v):
         v = self._d(v)
         plain = RecordingOps.rotate_back
@@ -449,7 +483,7 @@ def rnea(model: RobotModel, bodies, q_joint, qd_joint, qdd_joint, omega0, omegad
         w, wd, a_q = kin.omega[i], kin.omegadot[i], acc_q[i]
         h, inertia = body.first_moment, body.inertia
         force = ops.scale(body.mass, a_q) + ops.spin(wd, w, h)
-        moment = ops.rotate(inertia, wd) + ops.cross(w, ops.rotate(inertia, w)) + ops.cross(h, a_q)
+        moment = ops.rotate(inertia, wd) + ops.gyroscopic(inertia, w) + ops.cross(h, a_q)
         for k in model.children[i]:
             fk = ops.rotate(kin.R[k], f[k])
             force = force + fk
