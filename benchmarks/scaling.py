@@ -290,14 +290,11 @@ def puma_lines(puma) -> list[str]:
 
 WHY_MISSES = [
     "",
-    "Why the misses: puma560's numeric inverse dynamics is the generic barycentric recursion",
-    "with its zeros folded: each link's inertia about a point of its joint axis is a full 3x3",
-    "matrix once the centre of mass is off the axis, and gravity stays a parameter of the",
-    "generated code (three symbols carried through the chain; folded as (0, 0, -9.81) the same",
-    "recursion takes 443 operations). tau costs the same number of operations for every added",
-    "joint; per joint it is lower on short chains because the first links start from a base",
-    "at rest. The chain rows above are from the commit named at the top; the puma560 counts",
-    "from the commit named above their table.",
+    "Why the miss: tau costs the same number of operations for every added joint; per joint",
+    "it is lower on short chains because the first links start from a base at rest, so the",
+    "per-joint ratio between 3 and 48 joints stays above 1.2 however cheap each link gets.",
+    "The chain rows above are from the commit named at the top; the batches and the puma560",
+    "counts from the commits named with them.",
 ]
 
 
