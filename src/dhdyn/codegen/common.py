@@ -527,13 +527,10 @@ class _Hoist:
         self.constants = frozenset(constants)
         self.assignments: list[tuple[sp.Symbol, sp.Expr]] = []
         self._by_expr: dict[sp.Expr, sp.Symbol] = {}
+        self._symbols: set[sp.Symbol] = set()  # the derived symbols made so far
 
     def _pure(self, expr) -> bool:
-        return all(s in self.constants or s in self._derived for s in expr.free_symbols)
-
-    @property
-    def _derived(self):
-        return self._by_expr.values()
+        return all(s in self.constants or s in self._symbols for s in expr.free_symbols)
 
     def intern(self, expr) -> sp.Expr:
         """A derived symbol holding ``expr`` (itself when it is a number or a symbol)."""
@@ -547,6 +544,7 @@ class _Hoist:
         if sym is None:
             sym = sp.Symbol(f"d{len(self.assignments)}_")
             self._by_expr[expr] = sym
+            self._symbols.add(sym)
             self.assignments.append((sym, expr))
         return sym
 
