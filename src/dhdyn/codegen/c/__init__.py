@@ -186,15 +186,15 @@ def _split_body(cmodel: CodegenModel, function) -> tuple[str, str]:
         temporaries[k : k + PART_STATEMENTS] for k in range(0, len(temporaries), PART_STATEMENTS)
     ]
     part_of = {sym: k for k, part in enumerate(parts) for sym, _ in part}
-    shared: dict = {}  # temporary -> its slot in the scratch array, in definition order
+    shared: set = set()  # temporaries read outside their part (slots in definition order)
     for k, part in enumerate(parts):
         for _, expr in part:
             for sym in expr.free_symbols:
                 if part_of.get(sym, k) != k:
-                    shared.setdefault(sym, None)
+                    shared.add(sym)
     for expr in function.outputs:
-        shared.update((sym, None) for sym in expr.free_symbols if sym in part_of)
-    slots = {sym: k for k, sym in enumerate(sorted(shared, key=lambda s: int(s.name[1:-1])))}
+        shared.update(sym for sym in expr.free_symbols if sym in part_of)
+    slots = {sym: k for k, sym in enumerate(s for s, _ in temporaries if s in shared)}
     names = _names(cmodel, function)
     prefix, name = cmodel.prefix, function.name
     ins = [f"const double *{a.name}" for a in function.arguments]
