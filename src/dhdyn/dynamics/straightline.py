@@ -657,6 +657,13 @@ def _rot_z(ops, c, s, v):
     return ops._vec((c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]))
 
 
+def _row_factors(ops, row, value):
+    """(d, a, cos theta, sin theta, cos alpha, sin alpha) of a DH row, named in the program."""
+    d, theta, a, alpha = row.entries(value)
+    bind = ops.program.bind
+    return bind(d), bind(a), ops.cos(theta), ops.sin(theta), ops.cos(alpha), ops.sin(alpha)
+
+
 def _to_parent(ops, row, value, R, p, f, mu, joint, convention, last):
     """A force f and a moment mu about origin i, both in frame i, carried to origin i-1 in
     frame i-1, and the entry of joint i (its axis's component of that wrench).
@@ -676,21 +683,17 @@ def _to_parent(ops, row, value, R, p, f, mu, joint, convention, last):
             return None, None, None
         f_up = ops.rotate(R, f)
         return f_up, ops._vec(ops.rotate(R, mu) + ops.cross(p, f_up)), None
-    d, theta, a, alpha = row.entries(value)
-    d, a = ops.program.bind(d), ops.program.bind(a)
-    ct, st = ops.cos(theta), ops.sin(theta)
-    ca, sa = ops.cos(alpha), ops.sin(alpha)
+    d, a, ct, st, ca, sa = _row_factors(ops, row, value)
 
     def shift(u, v):  # v + (a, 0, d) x u
         return ops._vec((v[0] - d * u[1], v[1] + d * u[0] - a * u[2], v[2] + a * u[1]))
 
     if convention is Convention.STANDARD:
         u, v = _rot_x(ops, ca, sa, f), _rot_x(ops, ca, sa, mu)
-        if last:  # only the axis's component: Rz leaves z alone
-            entry = (v[2] + a * u[1]) if revolute else u[2] if prismatic else None
-            return None, None, None if entry is None else ops.program.bind(entry)
         w = shift(u, v)
         entry = w[2] if revolute else u[2] if prismatic else None
+        if last:  # only the axis's component: Rz leaves z alone
+            return None, None, entry
         return _rot_z(ops, ct, st, u), _rot_z(ops, ct, st, w), entry
     entry = mu[2] if revolute else f[2] if prismatic else None
     if last:
@@ -741,10 +744,7 @@ def _composite_to_parent(ops, row, value, R, p, m, h, inertia, convention):
     if row.origin is not None:
         hr = ops.rotate(R, h)
         return _shift_inertia(ops, m, hr, _rotate_inertia(ops.program, R, inertia), Vec(p))
-    d, theta, a, alpha = row.entries(value)
-    d, a = ops.program.bind(d), ops.program.bind(a)
-    ct, st = ops.cos(theta), ops.sin(theta)
-    ca, sa = ops.cos(alpha), ops.sin(alpha)
+    d, a, ct, st, ca, sa = _row_factors(ops, row, value)
     arm = Vec((a, sp.Integer(0), d))
     if convention is Convention.STANDARD:  # Rz(theta) [shift] Rx(alpha)
         h1 = _rot_x(ops, ca, sa, h)
