@@ -368,8 +368,9 @@ class Robot:
         position_only : bool, optional
             Match the position alone (default for positions and for position closed forms).
         method : {"auto", "numeric", "closed-form"}
-            ``auto`` uses the robot's closed form when it has one (``davinci-xi``,
-            ``dvrk-psm``), else the numeric solver (damped least squares with joint limits).
+            ``auto`` uses the closed form the robot file declares (``[ik] closed_form``:
+            ``davinci-xi`` or ``dvrk-psm``) when it reproduces the robot's kinematics, else
+            the numeric solver (damped least squares with joint limits).
         all_solutions : bool
             With a closed form: every branch, q of shape (branches, dof) or
             (N, branches, dof), a status per branch.

@@ -3,19 +3,24 @@ solver's convergence, statuses, and manipulability against the Robotics Toolbox.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import dhdyn
-from dhdyn.errors import DhdynError
+from dhdyn.errors import DhdynError, RobotFileError
 from dhdyn.kinematics.ik import Bounds, IKStatus, closed_form_for, psm_branches, psm_forward
 
 # The dVRK PSM with the Large Needle Driver as published (sawIntuitiveResearchKit PSM.json and
 # LARGE_NEEDLE_DRIVER_400006.json, modified DH), the tooltip offset as [tool].
 PSM = """
-name = "dvrk-psm"
+name = "published-psm"
 convention = "modified"
 coordinates = ["yaw", "pitch", "insertion", "roll", "wrist_pitch", "wrist_yaw"]
+
+[ik]
+closed_form = "dvrk-psm"
 
 [tool]
 matrix = [[0, -1, 0, 0], [0, 0, 1, 0.0102], [-1, 0, 0, 0], [0, 0, 0, 1]]
@@ -107,14 +112,15 @@ def test_xi_refuses_the_rcm():
 
 
 def test_psm_closed_form_every_branch(rng, tmp_path):
-    path = tmp_path / "dvrk-psm.toml"
+    path = tmp_path / "published-psm.toml"
     path.write_text(PSM, encoding="utf-8")
     robot = dhdyn.load(path)
     q = _random_q(robot, N_CLOSED, rng)
     T = robot.forward_kinematics(q)
     # the robot file (dhdyn's DH machinery) and the closed form's own product agree
     assert np.abs(psm_forward(q) - T).max() < 1e-12
-    assert closed_form_for(robot) is not None  # the robot file is the published PSM
+    # the robot file is the published PSM and declares the form (its name plays no part)
+    assert closed_form_for(robot) is not None
     branches = psm_branches(T)
     finite = np.isfinite(branches).all(axis=2)
     assert finite.sum(axis=1).min() >= 4
@@ -248,3 +254,83 @@ def test_solver_kinematics_with_base_tool_and_origin_rows(rng, tmp_path):
         assert np.abs(R - T[:, :3, :3]).max() < 1e-14
         assert np.abs(p - T[:, :3, 3]).max() < 1e-14
         assert np.abs(J - robot.jacobian(q)).max() < 1e-14
+
+
+# --- the closed form a robot file declares ([ik] closed_form) ---------------------------------
+def test_every_declared_closed_form_of_a_shipped_file_fits_it(rng):
+    """A shipped file's [ik] closed_form reproduces its own forward kinematics (the fit checks it
+    at random configurations): the declared form is used, and its branches reach the targets."""
+    declared = {}
+    for name in dhdyn.shipped_models():
+        robot = dhdyn.load(name)
+        if robot.model.ik_closed_form is not None:
+            declared[name] = robot.model.ik_closed_form
+            assert closed_form_for(robot) is not None, name
+            q = _random_q(robot, 20, rng)
+            T = robot.forward_kinematics(q)
+            sol, status = robot.inverse_kinematics(T, method="closed-form", q0=q)
+            assert (status == IKStatus.CONVERGED).all(), name
+            assert np.abs(robot.forward_kinematics(sol)[:, :3, 3] - T[:, :3, 3]).max() < 1e-9
+    assert declared == {
+        "davinci-xi": "davinci-xi",
+        "davinci-xi-reduced": "davinci-xi",
+        "dvrk-psm": "dvrk-psm",
+        "dvrk-psm-identified": "dvrk-psm",
+    }
+
+
+def test_a_closed_form_is_declared_not_looked_up_by_name(tmp_path, rng):
+    """The shipped PSM under its own name but without [ik] gets the numeric solver only; a
+    declared form that does not reproduce the robot's kinematics is not used, and says why."""
+    text = Path(dhdyn.load("dvrk-psm").model.path).read_text(encoding="utf-8")
+    start = text.index("[ik]")
+    undeclared = text[:start] + text[text.index("\n\n", start) + 2 :]
+    path = tmp_path / "dvrk-psm.toml"
+    path.write_text(undeclared, encoding="utf-8")
+    robot = dhdyn.load(path)
+    assert robot.name == "dvrk-psm" and robot.model.ik_closed_form is None
+    assert closed_form_for(robot) is None
+    T = robot.forward_kinematics(_random_q(robot, 1, rng)[0])
+    with pytest.raises(ValueError, match=r"declares none \(\[ik\] closed_form"):
+        robot.inverse_kinematics(T, method="closed-form")
+    panda = Path(dhdyn.load("panda").model.path).read_text(encoding="utf-8")
+    path = tmp_path / "panda-psm.toml"
+    path.write_text(panda + '\n[ik]\nclosed_form = "dvrk-psm"\n', encoding="utf-8")
+    robot = dhdyn.load(path)
+    assert robot.model.ik_closed_form == "dvrk-psm" and closed_form_for(robot) is None
+    T = robot.forward_kinematics(_random_q(robot, 1, rng)[0])
+    with pytest.raises(ValueError, match="does not reproduce its kinematics"):
+        robot.inverse_kinematics(T, method="closed-form")
+    q, status = robot.inverse_kinematics(T)
+    assert status == IKStatus.CONVERGED  # auto: the numeric solver
+
+
+@pytest.mark.parametrize(
+    ("table", "field", "message"),
+    [
+        ('[ik]\nclosed_form = "puma"\n', "ik.closed_form", "one of davinci-xi, dvrk-psm"),
+        ("[ik]\nclosed_form = 3\n", "ik.closed_form", "not 3"),
+        ('[ik]\nsolver = "x"\n', "ik", "unknown key"),
+        ('ik = "dvrk-psm"\n', "ik", "must be a table"),
+    ],
+)
+def test_a_malformed_ik_table_is_refused_with_its_place(tmp_path, table, field, message):
+    text = Path(dhdyn.load("planar-2r").model.path).read_text(encoding="utf-8")
+    if not table.startswith("["):  # a plain key goes before the first table
+        text = table + text
+    else:
+        text = text + "\n" + table
+    path = tmp_path / "bad.toml"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(RobotFileError, match=message) as info:
+        dhdyn.load(path)
+    assert info.value.field == field and "bad.toml" in str(info.value)
+
+
+def test_the_declarable_names_are_the_solvers():
+    """The names a robot file may declare (the model layer's list) are the forms solved here."""
+    from dhdyn.kinematics.ik import CLOSED_FORMS
+    from dhdyn.model.robot_model import IK_CLOSED_FORMS
+
+    assert set(IK_CLOSED_FORMS) == set(CLOSED_FORMS)
+    assert all(form.name == name for name, form in CLOSED_FORMS.items())

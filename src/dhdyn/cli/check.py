@@ -17,6 +17,7 @@ from dhdyn.cli.common import (
     table,
     whole_number,
 )
+from dhdyn.kinematics.ik import closed_form_for
 from dhdyn.kinematics.rcm import (
     pose_difference,
     rcm_error,
@@ -183,7 +184,8 @@ SOLVE_TOLERANCE = 1e-12
 def generic_checks(robot, n: int, rng) -> tuple[list[tuple], bool, list[str]]:
     """The checks any robot file gets: the mass matrix symmetric positive definite over random
     states within the limits, forward dynamics undoing inverse dynamics, the bodies' principal
-    moments within the triangle inequality, the ``[poses]`` within the position limits.
+    moments within the triangle inequality, a declared ``[ik]`` closed form reproducing the
+    forward kinematics, the ``[poses]`` within the position limits.
 
     Returns the table rows, whether one failed, and notes to print below the table."""
     rows, failed, notes = [], False, []
@@ -245,6 +247,12 @@ def generic_checks(robot, n: int, rng) -> tuple[list[tuple], bool, list[str]]:
                 "rigid body has it. Published or identified parameter sets can (PUMA 560 link "
                 "3, Corke's table); the mass matrix stays positive definite, as checked above."
             )
+    declared = robot.model.ik_closed_form
+    if declared is not None:  # the fit checks the form's branches at random configurations
+        ok = closed_form_for(robot) is not None
+        failed |= not ok
+        rows.append((f"[ik] closed form {declared} reproduces the kinematics",
+                     "4 configurations", "yes" if ok else "no", _mark(ok)))  # fmt: skip
     limits = robot.limits
     if robot.poses:
         outside = [

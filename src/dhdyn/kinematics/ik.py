@@ -22,8 +22,9 @@ Closed forms (:data:`CLOSED_FORMS`) return every branch:
   yaw, pitch, insertion, roll, wrist pitch, wrist yaw, tooltip offset); a tool pose gives up to
   eight branches (the wrist-pitch axis sign, the shaft sign, the pitch branch).
 
-A closed form is used only for a robot whose own forward kinematics it reproduces (checked at
-random configurations the first time); otherwise the numeric solver runs. The forms themselves
+A robot file declares its closed form (``[ik] closed_form = "dvrk-psm"``); a declared form is
+used only when it reproduces the robot's own forward kinematics (checked at random
+configurations the first time); otherwise the numeric solver runs. The forms themselves
 are in :mod:`dhdyn.kinematics.ik_closed_form` (their names are importable from here too).
 """
 
@@ -351,9 +352,6 @@ def _hom(R, p) -> np.ndarray:
     return T
 
 
-_FORM_CORE = {"davinci-xi": 3, "dvrk-psm": 6}
-"""The coordinates each closed form solves (the first ones of its robot)."""
-
 _CLOSED_FORM_OF: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 """Robot -> its fitted closed form (or None), found once per robot object."""
 _CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -372,10 +370,11 @@ def closed_form_for(robot) -> BoundClosedForm | None:
 
 
 def _fit_closed_form(robot) -> BoundClosedForm | None:
-    form = CLOSED_FORMS.get(robot.name)
-    if form is None or robot.dof < _FORM_CORE[robot.name]:
+    declared = robot.model.ik_closed_form  # the robot file's [ik] closed_form
+    if declared is None or robot.dof < CLOSED_FORMS[declared].core:
         return None
-    core = _FORM_CORE[robot.name]
+    form = CLOSED_FORMS[declared]
+    core = form.core
     if form.position_only and robot.model.tool is not None:
         _, pt = robot.numeric_kinematics.base_tool[1]
         if np.any(pt):
@@ -449,10 +448,15 @@ def inverse_kinematics(
     targets, batched, positions = _targets(T)
     form = closed_form_for(robot) if method != "numeric" else None
     if method == "closed-form" and form is None:
-        raise ValueError(
-            f"{robot.name} has no closed-form inverse kinematics (closed forms: "
-            f"{', '.join(sorted(CLOSED_FORMS))}, for robots that reproduce their kinematics)"
-        )
+        declared = robot.model.ik_closed_form
+        if declared is None:
+            why = (
+                "its file declares none ([ik] closed_form = one of "
+                f"{', '.join(sorted(CLOSED_FORMS))})"
+            )
+        else:
+            why = f"its file declares {declared!r}, which does not reproduce its kinematics"
+        raise ValueError(f"{robot.name} has no closed-form inverse kinematics: {why}")
     if position_only is None:
         position_only = positions or (form is not None and form.position_only)
     if positions and not position_only:

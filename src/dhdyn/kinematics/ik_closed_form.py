@@ -192,18 +192,24 @@ def refuse_rcm(r: np.ndarray):
 
 @dataclass(frozen=True)
 class ClosedForm:
-    """A closed-form solver: ``solve(T (N, 4, 4) in frame 0) -> (N, branches, dof)``."""
+    """A closed-form solver: ``solve(T (N, 4, 4) in frame 0) -> (N, branches, core)``, for the
+    first ``core`` coordinates of a robot; its name is the one robot files declare
+    (``[ik] closed_form``, :data:`dhdyn.model.robot_model.IK_CLOSED_FORMS`)."""
 
     name: str
+    core: int
     position_only: bool
     solve: object
     forward: object  # q (N, dof) -> (N, 4, 4) in frame 0 (tip position only if position_only)
 
 
 CLOSED_FORMS = {
-    "davinci-xi": ClosedForm("davinci-xi", True, lambda T: davinci_xi_branches(T[:, :3, 3]), None),
+    "davinci-xi": ClosedForm(
+        "davinci-xi", 3, True, lambda T: davinci_xi_branches(T[:, :3, 3]), None
+    ),
     "dvrk-psm": ClosedForm(
         "dvrk-psm",
+        6,
         False,
         lambda T: psm_branches(T, tooltip=False),
         lambda q: psm_forward(q, tooltip=False),

@@ -38,6 +38,7 @@ from dhdyn.model.model_files import (  # noqa: F401 - re-exported
     shipped_models,
 )
 from dhdyn.model.robot_model import (
+    IK_CLOSED_FORMS,
     Convention,
     Limits,
     RcmSpec,
@@ -66,6 +67,7 @@ _TOP_KEYS = {
     "joints",
     "limits",
     "rcm",
+    "ik",
     "equivalent_to",
     "source",
     "base",
@@ -226,6 +228,8 @@ class _Reader(JointsReader):
         )
         if "rcm" in data:
             model = _replace(model, rcm=self.rcm(data["rcm"], model))
+        if "ik" in data:
+            model = _replace(model, ik_closed_form=self.ik(data["ik"]))
         if "poses" in data:
             model = _replace(model, poses=self.poses(data["poses"], model, csyms, values))
         model = add_drives(model, data, csyms, values, self.source)
@@ -531,6 +535,25 @@ class _Reader(JointsReader):
             return self.error(message, field=where)
 
         return check_bounds(raw["bounds"], names, error, actuators, frictions)
+
+    def ik(self, raw) -> str | None:
+        """``[ik]``: ``closed_form`` names one of :data:`IK_CLOSED_FORMS` (or is absent)."""
+        if not isinstance(raw, Mapping):
+            raise self.error("[ik] must be a table: [ik] closed_form = '<name>'", field="ik")
+        unknown = set(raw) - {"closed_form"}
+        if unknown:
+            raise self.error(
+                f"unknown key(s) {sorted(unknown)} in [ik]; known: ['closed_form']", field="ik"
+            )
+        form = raw.get("closed_form")
+        if form is None:
+            return None
+        if form not in IK_CLOSED_FORMS:
+            raise self.error(
+                f"closed_form must be one of {', '.join(IK_CLOSED_FORMS)}, not {_shown(form)}",
+                field="ik.closed_form",
+            )
+        return form
 
     def rcm(self, raw, model: RobotModel) -> RcmSpec:
         if not isinstance(raw, Mapping) or "joint" not in raw:

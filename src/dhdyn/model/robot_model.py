@@ -104,6 +104,13 @@ class RcmSpec:
     point: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
+IK_CLOSED_FORMS = ("davinci-xi", "dvrk-psm")
+"""The closed-form inverse kinematics a robot file may declare (``[ik] closed_form``): the
+da Vinci Xi's tip position to its three coordinates, and the dVRK PSM's tool pose to its six
+joints. The solvers are in :mod:`dhdyn.kinematics.ik_closed_form`; one is used only when it
+reproduces the robot's own forward kinematics (checked on first use)."""
+
+
 @dataclass(frozen=True, eq=False)
 class RobotModel:
     """An immutable, checked robot description.
@@ -141,6 +148,9 @@ class RobotModel:
     drives : DriveModel or None
         Transmission, drives and springs (:mod:`dhdyn.model.drives`); None when the file
         has none. A ``[payload]`` is a fixed row named ``payload`` after the last row.
+    ik_closed_form : str or None
+        The closed-form inverse kinematics the file declares (``[ik] closed_form``), one of
+        :data:`IK_CLOSED_FORMS`; None when it declares none (the numeric solver only).
     identification_bounds : mapping or None
         The file's ``[identification.bounds]``, checked (:func:`dhdyn.model.bounds.
         check_bounds`): the plausibility bounds a consistent fit uses by default; None when
@@ -173,6 +183,7 @@ class RobotModel:
     poses: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
     drives: DriveModel | None = None
     identification_bounds: Mapping | None = None
+    ik_closed_form: str | None = None
 
     @property
     def dof(self) -> int:
