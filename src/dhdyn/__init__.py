@@ -49,11 +49,14 @@ def simulate(robot: Robot, t_final: float, controller=None, **kwargs):
     return _simulate(robot, t_final, controller=controller, **kwargs)
 
 
-def identify(robot: Robot, runs, method: str = "ols", prior=None, **kwargs):
-    """Fit the base parameters to measured runs; see :func:`dhdyn.identification.identify`."""
+def identify(robot: Robot, runs, method: str | None = None, prior=None, **kwargs):
+    """Fit the base parameters to measured runs; see :func:`dhdyn.identification.identify`
+    (``method`` None: its default, ``"wls"``, the one of the CLI)."""
     from dhdyn.identification import identify as _identify
 
-    return _identify(robot, runs, method=method, prior=prior, **kwargs)
+    if method is not None:
+        kwargs["method"] = method
+    return _identify(robot, runs, prior=prior, **kwargs)
 
 
 def load_run(path, robot: Robot, layout=None):

@@ -15,7 +15,8 @@ from dhdyn.cli.common import (
     progress,
     table,
 )
-from dhdyn.identification.fit import DEFAULT_FILTER_ORDER, DEFAULT_METHOD, DEFAULT_PRIOR_WEIGHT
+from dhdyn.identification.fit import DEFAULT_FILTER_ORDER, DEFAULT_PRIOR_WEIGHT
+from dhdyn.identification.methods import DEFAULT_METHOD, METHODS
 from dhdyn.robot import load
 from dhdyn.text import terminal_text
 
@@ -71,9 +72,10 @@ def register(subparsers):
     )
     parser.add_argument(
         "--method",
-        choices=("ols", "wls", "consistent"),
+        choices=tuple(METHODS),
         default=DEFAULT_METHOD,
-        help=f"default: {DEFAULT_METHOD} (as dhdyn.identify)",
+        help="; ".join(f"{m.name}: {m.summary}" for m in METHODS.values())
+        + f" (default: {DEFAULT_METHOD}, as dhdyn.identify)",
     )
     parser.add_argument(
         "--prior",
@@ -265,7 +267,7 @@ def _summary(args, fit, base, report):
         validation_errors,
     )
 
-    if args.method == "consistent":
+    if METHODS[args.method].consistent:
         rows.append(("plausibility bounds", bounds_summary(fit, short=True)))
 
     errors = validation_errors(fit, args.validate) if args.validate else None

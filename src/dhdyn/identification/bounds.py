@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dhdyn.identification.methods import method_named
 from dhdyn.identification.structure import parameter_structure
 from dhdyn.model.bounds import check_bounds
 from dhdyn.text import terminal_text
@@ -187,7 +188,7 @@ def resolve_bounds(robot, bounds, method: str) -> Bounds | None:
     methods take none); ``False`` -> none; a :class:`Bounds`, a mapping or a TOML file's path
     -> those, replacing the file's (only with ``method="consistent"``)."""
     if bounds is None:
-        return Bounds.of_robot(robot) if method == "consistent" else None
+        return Bounds.of_robot(robot) if method_named(method).consistent else None
     if bounds is False:
         return None
     if isinstance(bounds, bool):
@@ -197,6 +198,6 @@ def resolve_bounds(robot, bounds, method: str) -> Bounds | None:
             bounds = Bounds.load(bounds, robot)
         else:
             bounds = Bounds.from_data(dict(bounds), robot, "bounds given to identify")
-    if method != "consistent":
+    if not method_named(method).consistent:
         raise ValueError("bounds apply to method 'consistent' only")
     return bounds

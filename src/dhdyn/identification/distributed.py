@@ -27,7 +27,6 @@ import numpy as np
 from dhdyn.identification.blas import with_one_blas_thread
 from dhdyn.identification.data import DEFAULT_MIN_VELOCITY
 from dhdyn.identification.fit import (
-    METHODS,
     Statistics,
     base_of,
     base_regressor_for,
@@ -35,6 +34,7 @@ from dhdyn.identification.fit import (
     resolve_bounds,
     resolve_prior,
 )
+from dhdyn.identification.methods import DEFAULT_METHOD, method_named
 
 DEFAULT_CHUNK = 20_000  # samples per chunk when the arrays are given as NumPy
 # Fewer samples per chunk make one task per handful of samples: the scheduler's cost per task
@@ -217,7 +217,7 @@ def identify_dask(
     qd,
     qdd,
     tau,
-    method: str = "wls",  # DEFAULT_METHOD of identification.fit, as dhdyn.identify
+    method: str = DEFAULT_METHOD,
     prior=None,
     *,
     address: str | None = None,
@@ -254,8 +254,7 @@ def identify_dask(
 
     from dhdyn.identification.fit import DEFAULT_PRIOR_WEIGHT
 
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+    method_named(method)  # a ValueError naming the choices
     bounds = resolve_bounds(robot, bounds, method)
     started = time.perf_counter()
     factors, counts = dask_statistics(

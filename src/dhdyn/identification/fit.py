@@ -61,6 +61,11 @@ from dhdyn.identification.estimation import (  # noqa: F401 - re-exported
     statistics,
 )
 from dhdyn.identification.loading import load_run
+from dhdyn.identification.methods import (  # noqa: F401 - METHODS re-exported
+    DEFAULT_METHOD,
+    METHODS,
+    method_named,
+)
 from dhdyn.identification.robot_file import identified_robot_data, write_toml
 from dhdyn.identification.run import Run
 from dhdyn.identification.structure import (  # noqa: F401 - re-exported
@@ -70,8 +75,6 @@ from dhdyn.identification.structure import (  # noqa: F401 - re-exported
 )
 from dhdyn.model.inertial import inertial_from_parameters, pseudo_inertia
 
-METHODS = ("ols", "wls", "consistent")
-DEFAULT_METHOD = "wls"  # the API's and the CLI's
 DEFAULT_FILTER_ORDER = 4
 # Drive parameters (by name suffix) that physics keeps non-negative; offsets are free.
 # A pseudo-inertia eigenvalue counts as non-negative down to -tol * (its largest + 1e-9).
@@ -379,7 +382,8 @@ def identify(
         Each with t, q, tau (T, dof); qd and qdd are differentiated from q where absent.
     method : {"wls", "ols", "consistent"}
         Weighted (default, as the CLI's) or ordinary least squares, or the physically
-        consistent fit (see the module).
+        consistent fit (see the module); the registry is
+        :data:`dhdyn.identification.methods.METHODS`.
     prior : None, "file", dhdyn.Robot or array_like of shape (p,), optional
         Standard parameters the consistent fit is pulled towards in the directions the data
         cannot see ("file": the robot file's values); for least squares, where the standard
@@ -412,8 +416,7 @@ def identify(
     -------
     Fit
     """
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+    method_named(method)  # a ValueError naming the choices
     if not (np.isfinite(prior_weight) and prior_weight >= 0):
         raise ValueError(f"prior_weight must be a non-negative number, got {prior_weight}")
     if isinstance(filter_order, bool) or not isinstance(filter_order, int) or filter_order < 1:
@@ -467,9 +470,10 @@ def fit_from_statistics(
     structure = parameter_structure(robot)
     K = getattr(base, "combination", None)
     K = base_map(robot, base) if K is None else np.asarray(K, dtype=float)
-    est = least_squares(stats, "ols" if method == "ols" else "wls")
+    chosen = method_named(method)
+    est = least_squares(stats, chosen.weighting)
     info = {"statistics_time": t_stats}
-    if method == "consistent":
+    if chosen.consistent:
         pi, solver = consistent_parameters(
             stats, est.weights, K, structure, prior_vec, prior_weight, bounds
         )
