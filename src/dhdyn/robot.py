@@ -11,37 +11,17 @@ import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
-from typing import NamedTuple
 
 import numpy as np
 
 from dhdyn.kinematics.forward import NumericKinematics, geometric_jacobian_joints
 from dhdyn.model.loader import load_model, resolve_model_path
-from dhdyn.model.robot_model import RobotModel
+from dhdyn.model.robot_model import CoordinateLimits, RobotModel  # noqa: F401 - re-exported
 from dhdyn.model.transforms import compose_base_tool, shift_jacobian_columns
 from dhdyn.ops import NUMPY
 from dhdyn.states import _shown, check_states, real_array  # noqa: F401 - re-exported
 from dhdyn.states import check_batch as _check_batch
 from dhdyn.states import check_vector3 as _check_vector3
-
-
-class CoordinateLimits(NamedTuple):
-    """The limits of the robot file's ``[limits.COORD]`` tables, one entry per coordinate.
-
-    Attributes
-    ----------
-    lower, upper : ndarray, shape (dof,)
-        Position limits (rad or m); ``-inf`` and ``inf`` where the file gives none.
-    velocity : ndarray, shape (dof,)
-        Largest speed (rad/s or m/s); ``inf`` where none.
-    effort : ndarray, shape (dof,)
-        Largest torque or force (N m or N); ``inf`` where none.
-    """
-
-    lower: np.ndarray
-    upper: np.ndarray
-    velocity: np.ndarray
-    effort: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -149,19 +129,8 @@ class Robot:
     @property
     def limits(self) -> CoordinateLimits:
         """Position, velocity and effort limits per coordinate, arrays of shape (dof,), with
-        ``inf`` (``-inf`` for ``lower``) where the file gives none."""
-        rows = [self.model.limits.get(c) for c in self.coordinates]
-
-        def column(field: str, missing: float) -> np.ndarray:
-            values = [getattr(r, field, None) if r is not None else None for r in rows]
-            return np.array([missing if v is None else float(v) for v in values], dtype=float)
-
-        return CoordinateLimits(
-            column("lower", -np.inf),
-            column("upper", np.inf),
-            column("velocity", np.inf),
-            column("effort", np.inf),
-        )
+        ``inf`` (``-inf`` for ``lower``) where the file gives none (read-only)."""
+        return self.model.limit_arrays
 
     def random_configuration(self, n: int, seed=None) -> np.ndarray:
         """``n`` configurations drawn uniformly within the position limits, shape (n, dof).
@@ -182,11 +151,7 @@ class Robot:
         """
         if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 0:
             raise ValueError(f"n must be a whole number >= 0, got {n!r}")
-        limits = self.limits
-        prismatic = np.array([k == "prismatic" for k in self.model.coordinate_kinds])
-        default = np.where(prismatic, 0.3, np.pi)
-        lower = np.where(np.isfinite(limits.lower), limits.lower, -default)
-        upper = np.where(np.isfinite(limits.upper), limits.upper, default)
+        lower, upper = self.model.sampling_range
         return np.random.default_rng(seed).uniform(lower, upper, size=(int(n), self.dof))
 
     @cached_property

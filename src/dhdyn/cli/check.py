@@ -274,12 +274,7 @@ _GRID_MAX = 50_000
 def _grid(robot, per_axis: int) -> np.ndarray:
     while per_axis > 1 and per_axis**robot.dof > _GRID_MAX:
         per_axis -= 1
-    lows, highs = [], []
-    for name in robot.coordinates:
-        lim = robot.model.limits.get(name)
-        lo, hi = (lim.lower, lim.upper) if lim and lim.lower is not None else (-np.pi, np.pi)
-        lows.append(lo)
-        highs.append(hi)
+    lows, highs = robot.model.sampling_range
     axes = [np.linspace(lo, hi, per_axis) for lo, hi in zip(lows, highs, strict=True)]
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, robot.dof)
 

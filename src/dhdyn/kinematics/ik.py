@@ -31,7 +31,6 @@ are in :mod:`dhdyn.kinematics.ik_closed_form` (their names are importable from h
 from __future__ import annotations
 
 import enum
-import math
 import weakref
 from dataclasses import dataclass
 
@@ -129,32 +128,8 @@ class Bounds:
 
     @classmethod
     def of(cls, robot) -> Bounds:
-        lo, hi, slo, shi = [], [], [], []
-        revolute = _revolute_coordinates(robot)
-        for k, name in enumerate(robot.coordinates):
-            lim = robot.model.limits.get(name)
-            if lim is not None and lim.lower is not None:
-                lo.append(lim.lower)
-                hi.append(lim.upper)
-                slo.append(lim.lower)
-                shi.append(lim.upper)
-            else:
-                lo.append(-np.inf)
-                hi.append(np.inf)
-                span = math.pi if revolute[k] else 1.0
-                slo.append(-span)
-                shi.append(span)
-        return cls(*(np.array(v, dtype=float) for v in (lo, hi, slo, shi)))
-
-
-def _revolute_coordinates(robot) -> list[bool]:
-    """Whether each coordinate moves a revolute row (else prismatic)."""
-    J = robot.coupling_jacobian()
-    out = []
-    for k in range(robot.dof):
-        rows = [i for i in range(robot.model.n_joints) if J[i, k] != 0]
-        out.append(any(robot.joints[i].type.value == "revolute" for i in rows))
-    return out
+        limits = robot.model.limit_arrays
+        return cls(limits.lower, limits.upper, *robot.model.sampling_range)
 
 
 def solve_numeric(

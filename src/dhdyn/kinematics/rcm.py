@@ -46,22 +46,9 @@ def rcm_error(robot, q) -> np.ndarray:
 
 def sample_configurations(robot, n: int, rng: np.random.Generator) -> np.ndarray:
     """``n`` random configurations, shape (n, dof): within the file's limits when given,
-    else angles in [-pi, pi] and lengths in [-0.3, 0.3] m."""
-    lows, highs = [], []
-    coupling = robot.model.coupling
-    for k, name in enumerate(robot.coordinates):
-        lim = robot.model.limits.get(name)
-        if lim is not None and lim.lower is not None:
-            lows.append(lim.lower)
-            highs.append(lim.upper)
-            continue
-        prismatic = any(
-            coupling.J[i, k] != 0 and j.type.value == "prismatic"
-            for i, j in enumerate(robot.joints)
-        )
-        lows.append(-0.3 if prismatic else -np.pi)
-        highs.append(0.3 if prismatic else np.pi)
-    return rng.uniform(lows, highs, size=(n, robot.dof))
+    else the default range of the coordinate's kind (``RobotModel.sampling_range``)."""
+    lower, upper = robot.model.sampling_range
+    return rng.uniform(lower, upper, size=(n, robot.dof))
 
 
 @dataclass

@@ -9,10 +9,13 @@ never change it.
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import NamedTuple
 
+import numpy as np
 import sympy as sp
 
 from dhdyn.model.drives import DriveModel
@@ -23,6 +26,37 @@ class JointType(enum.StrEnum):
     REVOLUTE = "revolute"
     PRISMATIC = "prismatic"
     FIXED = "fixed"
+
+
+DEFAULT_RANGES = {"revolute": (-math.pi, math.pi), "prismatic": (-0.3, 0.3)}
+"""Where a coordinate without position limits is sampled (random configurations, IK restarts,
+RCM and equivalence checks, sweeps), by its kind (:attr:`RobotModel.coordinate_kinds`): a
+turn for an angle (rad), 0.3 m either way for a length."""
+
+
+class CoordinateLimits(NamedTuple):
+    """The limits of the robot file's ``[limits.COORD]`` tables, one entry per coordinate.
+
+    Attributes
+    ----------
+    lower, upper : ndarray, shape (dof,)
+        Position limits (rad or m); ``-inf`` and ``inf`` where the file gives none.
+    velocity : ndarray, shape (dof,)
+        Largest speed (rad/s or m/s); ``inf`` where none.
+    effort : ndarray, shape (dof,)
+        Largest torque or force (N m or N); ``inf`` where none.
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+
+def _read_only(values) -> np.ndarray:
+    out = np.array(values, dtype=float)
+    out.flags.writeable = False  # shared by every caller of a cached property
+    return out
 
 
 class Convention(enum.StrEnum):
@@ -272,6 +306,34 @@ class RobotModel:
             else "revolute"
             for k in range(self.dof)
         )
+
+    @cached_property
+    def limit_arrays(self) -> CoordinateLimits:
+        """The ``[limits.COORD]`` tables as arrays of shape (dof,), ``inf`` (``-inf`` for
+        ``lower``) where the file gives none (read-only; ``robot.limits``)."""
+        rows = [self.limits.get(c) for c in self.coordinates]
+
+        def column(name: str, missing: float) -> np.ndarray:
+            values = [getattr(r, name, None) if r is not None else None for r in rows]
+            return _read_only([missing if v is None else float(v) for v in values])
+
+        return CoordinateLimits(
+            column("lower", -np.inf),
+            column("upper", np.inf),
+            column("velocity", np.inf),
+            column("effort", np.inf),
+        )
+
+    @cached_property
+    def sampling_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper), shape (dof,) each: the position limits where the file gives them,
+        else :data:`DEFAULT_RANGES` of the coordinate's kind. Every random configuration,
+        restart and sweep of dhdyn draws from here (read-only)."""
+        limits = self.limit_arrays
+        default = np.array([DEFAULT_RANGES[k] for k in self.coordinate_kinds]).reshape(-1, 2)
+        lower = np.where(np.isfinite(limits.lower), limits.lower, default[:, 0])
+        upper = np.where(np.isfinite(limits.upper), limits.upper, default[:, 1])
+        return _read_only(lower), _read_only(upper)
 
     @cached_property
     def coupling(self) -> Coupling:

@@ -117,31 +117,12 @@ def _check_initial(name: str, value, dof: int) -> np.ndarray:
     return arr
 
 
-def _effort_limits(robot) -> np.ndarray:
-    lim = np.full(robot.dof, np.inf)
-    for k, c in enumerate(robot.coordinates):
-        spec = robot.model.limits.get(c)
-        if spec is not None and spec.effort is not None:
-            lim[k] = spec.effort
-    return lim
-
-
-def _position_limits(robot):
-    lower = np.full(robot.dof, -np.inf)
-    upper = np.full(robot.dof, np.inf)
-    for k, c in enumerate(robot.coordinates):
-        spec = robot.model.limits.get(c)
-        if spec is not None and spec.lower is not None:
-            lower[k], upper[k] = spec.lower, spec.upper
-    return lower, upper
-
-
 def default_start(robot) -> np.ndarray:
     """Where a run starts when no ``q0`` is given, shape (dof,): the file's ``home`` pose
     (``[poses]``) if it lies within the position limits, else zeros, with every coordinate
     whose zero is not strictly inside its position limits (the dVRK's insertion, whose lower
     limit is 0) moved to the middle of its range."""
-    lower, upper = _position_limits(robot)
+    lower, upper = robot.limits.lower, robot.limits.upper
     poses = robot.model.poses
     if "home" in poses:
         home = np.asarray(poses["home"], dtype=float)
@@ -279,8 +260,8 @@ def simulate(
         raise SimulationError(f"{robot.name}: {exc}", result) from exc
 
     dof = robot.dof
-    effort = _effort_limits(robot) if saturation == "effort" else np.full(dof, np.inf)
-    lower, upper = _position_limits(robot)
+    effort = robot.limits.effort if saturation == "effort" else np.full(dof, np.inf)
+    lower, upper = robot.limits.lower, robot.limits.upper
     torque = _torque_function(controller, name, dof, effort)
     problem = Problem(
         rhs=_right_hand_side(torque, robot.numeric_dynamics.drives, fd, dof),

@@ -26,15 +26,9 @@ _SHARED_STACKS: ContextVar[dict | None] = ContextVar("shared_stacks", default=No
 
 
 def coordinate_kinds(robot) -> list[str]:
-    """``"prismatic"`` for a coordinate that drives a prismatic row, else ``"revolute"``."""
-    J = robot.model.coupling.J
-    kinds = []
-    for k in range(robot.dof):
-        prismatic = any(
-            J[i, k] != 0 and j.type.value == "prismatic" for i, j in enumerate(robot.joints)
-        )
-        kinds.append("prismatic" if prismatic else "revolute")
-    return kinds
+    """``"prismatic"`` or ``"revolute"`` per coordinate: the model's
+    (:attr:`dhdyn.model.RobotModel.coordinate_kinds`, the one rule)."""
+    return list(robot.model.coordinate_kinds)
 
 
 def _units(robot, quantity: str) -> list[str]:
