@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/wpi_psm.py DIR [--model dvrk-psm] [--method consistent] [--write FILE]
-        [--bounds FILE | --no-bounds]
+        [--bounds FILE | --no-bounds] [--align]
 
 DIR holds ``one_results.csv`` (the fit) and ``two_results.csv`` (the test) of WPI's
 dvrk_dynamics_identification (``data/psm/measured_trajectory/``; the package states no
@@ -19,6 +19,15 @@ insertion, roll as joints and the wrist pitch, wrist yaw and jaw as the instrume
 inertia, and the fit time. The consistent fit is dhdyn's default: with the model's own
 ``[identification.bounds]`` (the shipped dvrk-psm has them); ``--bounds FILE`` replaces them,
 ``--no-bounds`` drops them.
+
+``--align`` adds a variant that is not dhdyn's default: each of WPI's seven efforts is paired
+with the state a few samples before it (the effort lags the motion), the lag per coordinate
+chosen on the fit run alone: for every lag d = 0..MAX_LAG the same fit with all efforts lagged
+by d, and per coordinate the d of the smallest error on the fit run itself. The test run is
+predicted the same way (each effort from the state d_j samples earlier; the measured window
+is the same first period). On WPI's runs the wrist disks' efforts lag by 40-65 ms: WPI's own
+fit absorbs that lag as negative rotor inertias (params.json: links 11, 14, 15; a torque
+f(qd(t - d)) ~ f(qd) - d f'(qd) qdd), which a consistent fit (rotor inertia >= 0) cannot.
 """
 
 from __future__ import annotations
@@ -26,6 +35,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -36,30 +46,72 @@ from dhdyn.identification.data import prepare
 from dhdyn.identification.fit import parameter_structure
 from dhdyn.model.inertial import inertial_from_parameters
 
-# main_psm.ipynb, its printed SDP test-run errors (WPI's coordinates)
-WPI_SDP = (0.093, 0.178, 0.191, 0.134, 0.239, 0.213, 0.264)
+# main_psm.ipynb, its printed SDP test-run errors (WPI's coordinates), as printed there (the
+# issue quotes them to three digits: 0.093 0.178 0.191 0.134 0.239 0.213 0.264)
+WPI_SDP = (0.09289571, 0.17829876, 0.1907355, 0.13445973, 0.2393902, 0.21251855, 0.26420205)
 JOINTS = ("yaw", "pitch", "insertion", "roll", "m5 (wrist pitch disk)", "m6", "m7")
 RATE = 200.0
 CUTOFF = 5.4 * 2 * np.pi / RATE * RATE / 2  # WPI's Wn = 2 pi fc h, read as scipy reads it
 ORDER = 6
 TRIM = 200
 PERIOD = int(1 / 0.18 * RATE)  # 1111 samples: one period of WPI's 0.18 Hz trajectory
+MAX_LAG = 20  # samples (100 ms at 200 Hz): the longest lag of an effort --align tries
+
+
+def wpi_matrix(robot):
+    """M with tau_wpi = tau @ M: the first four coordinates, then actuators 5-7 (A^T tau)."""
+    A = robot.model.drives.coordinates_from_actuators.xreplace(robot.model.constant_values)
+    M = np.array(A, dtype=float)
+    M[:, :4] = np.eye(M.shape[0])[:, :4]
+    return M
 
 
 def wpi_space(robot, tau):
     """Efforts in WPI's coordinates: the first four coordinates, then actuators 5-7."""
-    A = robot.model.drives.coordinates_from_actuators.xreplace(robot.model.constant_values)
-    tau_m = tau @ np.array(A, dtype=float)  # tau_m = A^T tau
-    return np.hstack([tau[:, :4], tau_m[:, 4:]])
+    return tau @ wpi_matrix(robot)
 
 
-def relative_errors(robot, fit, run):
+def lagged(robot, run, lags):
+    """A prepared run whose effort j (WPI's coordinates) is the one measured lags[j] samples
+    after each state: the state at k is paired with tau_j at k + lags[j]."""
+    M = wpi_matrix(robot)
+    n = len(run.t) - max(lags)
+    tau_w = wpi_space(robot, run.tau)
+    tau_w = np.stack([tau_w[d : d + n, j] for j, d in enumerate(lags)], axis=1)
+    return replace(
+        run, t=run.t[:n], q=run.q[:n], qd=run.qd[:n], qdd=run.qdd[:n], tau=tau_w @ np.linalg.inv(M)
+    )
+
+
+def relative_errors(robot, fit, run, lags=(0,) * 7):
+    """WPI's metric on the first period of the filtered ``run``; with ``lags``, effort j is
+    predicted from the state lags[j] samples before it (the measured window stays the same)."""
     test = prepare(run, CUTOFF, order=ORDER)
-    sl = slice(TRIM, TRIM + PERIOD)
-    measured = test.tau[sl]
-    predicted = fit.predict((test.q[sl], test.qd[sl], test.qdd[sl]))
-    meas, pred = wpi_space(robot, measured), wpi_space(robot, predicted)
+    top = max(lags)
+    states = slice(TRIM - top, TRIM + PERIOD)
+    predicted = wpi_space(robot, fit.predict((test.q[states], test.qd[states], test.qdd[states])))
+    meas = wpi_space(robot, test.tau[TRIM : TRIM + PERIOD])
+    pred = np.stack([predicted[top - d : top - d + PERIOD, j] for j, d in enumerate(lags)], axis=1)
     return np.linalg.norm(meas - pred, axis=0) / np.linalg.norm(meas, axis=0)
+
+
+def fit_errors(robot, fit, run):
+    """WPI's metric on the fit's own samples (``run`` prepared and lagged as fitted)."""
+    sl = slice(TRIM, len(run.t) - TRIM)
+    meas = wpi_space(robot, run.tau[sl])
+    pred = wpi_space(robot, fit.predict((run.q[sl], run.qd[sl], run.qdd[sl])))
+    return np.linalg.norm(meas - pred, axis=0) / np.linalg.norm(meas, axis=0)
+
+
+def choose_lags(robot, train, fit_one):
+    """Per coordinate, the lag (0..MAX_LAG samples) of the smallest error on the fit run
+    itself, each lag tried on every coordinate at once; and the errors per lag, (lags, 7)."""
+    errors = []
+    for d in range(MAX_LAG + 1):
+        run = lagged(robot, train, (d,) * 7)
+        errors.append(fit_errors(robot, fit_one(run), run))
+    errors = np.array(errors)
+    return tuple(int(d) for d in errors.argmin(axis=0)), errors
 
 
 def plausibility(fit):
@@ -92,6 +144,11 @@ def main(argv=None) -> int:
         "--no-bounds", action="store_true", help="no plausibility bounds, not even the model's"
     )
     parser.add_argument("--write", type=Path, help="also write the identified robot file here")
+    parser.add_argument(
+        "--align",
+        action="store_true",
+        help="also the variant with each effort lagged behind the state (lags from the fit run)",
+    )
     args = parser.parse_args(argv)
     robot = dhdyn.load(args.model)
     fit_file, test_file = args.folder / "one_results.csv", args.folder / "two_results.csv"
@@ -105,15 +162,20 @@ def main(argv=None) -> int:
         extra["bounds"] = args.bounds
     elif args.no_bounds:
         extra["bounds"] = False
+
+    def fit_one(run):
+        return identify(
+            robot,
+            [run],
+            method=args.method,
+            prior="file" if args.method == "consistent" else None,
+            trim=TRIM,
+            **extra,
+        )
+
+    prepared = prepare(train, CUTOFF, order=ORDER)
     started = time.perf_counter()
-    fit = identify(
-        robot,
-        [prepare(train, CUTOFF, order=ORDER)],
-        method=args.method,
-        prior="file" if args.method == "consistent" else None,
-        trim=TRIM,
-        **extra,
-    )
+    fit = fit_one(prepared)
     elapsed = time.perf_counter() - started
     errors = relative_errors(robot, fit, test)
     masses, moments = plausibility(fit)
@@ -126,7 +188,7 @@ def main(argv=None) -> int:
     print(f"{'joint':<24}{'dhdyn':>8}{'WPI SDP':>10}")
     for name, ours, theirs in zip(JOINTS, errors, WPI_SDP, strict=True):
         mark = "" if ours <= theirs else "  (above)"
-        print(f"{name:<24}{ours:8.3f}{theirs:10.3f}{mark}")
+        print(f"{name:<24}{ours:8.4f}{theirs:10.4f}{mark}")
     print(f"at or below WPI on {int(np.sum(errors <= np.array(WPI_SDP)))} of 7 joints")
     heaviest = max(masses, key=masses.get)
     print(
@@ -138,7 +200,36 @@ def main(argv=None) -> int:
     if args.write:
         fit.write_robot(args.write)
         print(f"identified robot file: {args.write}")
+    if args.align:
+        align(robot, prepared, test, fit_one)
     return 0
+
+
+def align(robot, prepared, test, fit_one):
+    """The --align variant: lags chosen on the fit run, then the fit and the test errors."""
+    started = time.perf_counter()
+    lags, _ = choose_lags(robot, prepared, fit_one)
+    chosen = time.perf_counter() - started
+    started = time.perf_counter()
+    fit = fit_one(lagged(robot, prepared, lags))
+    elapsed = time.perf_counter() - started
+    errors = relative_errors(robot, fit, test, lags)
+    masses, moments = plausibility(fit)
+    print(
+        f"\n--align: each effort lagged behind the state, the lags chosen on the fit run "
+        f"({chosen:.1f} s)"
+    )
+    print(f"{'joint':<24}{'lag (ms)':>9}{'dhdyn':>8}{'WPI SDP':>10}")
+    for name, d, ours, theirs in zip(JOINTS, lags, errors, WPI_SDP, strict=True):
+        mark = "" if ours <= theirs else "  (above)"
+        print(f"{name:<24}{1000 * d / RATE:9.0f}{ours:8.4f}{theirs:10.4f}{mark}")
+    print(f"at or below WPI on {int(np.sum(errors <= np.array(WPI_SDP)))} of 7 joints")
+    heaviest = max(masses, key=masses.get)
+    print(
+        f"total mass {sum(masses.values()):.2f} kg; heaviest body {heaviest} "
+        f"{masses[heaviest]:.2f} kg; largest principal inertia {max(moments.values()):.3g} "
+        f"kg m^2; checks {'pass' if fit.consistent else 'FAIL'}; fit time {elapsed:.1f} s"
+    )
 
 
 if __name__ == "__main__":
