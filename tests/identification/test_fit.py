@@ -165,6 +165,27 @@ def test_consistent_fit_passes_its_checks_where_least_squares_does_not(name, tmp
     )
 
 
+def test_consistent_fit_reaches_the_least_squares_optimum_when_no_constraint_binds():
+    """A physical arm with a margin (every pseudo-inertia's smallest eigenvalue above 1e-5) on
+    precise data (torque noise 1e-4: the estimates' spread lies far inside that margin): the
+    weighted least-squares estimate is itself consistent, so it is the consistent fit's optimum
+    (without a prior, the same convex problem unconstrained). Checked by the distance between
+    the two in the units of the estimate's covariance, which a solver stopping short of the
+    optimum shows (with the data term scaled to ||R11|| = 1, the fit stopped 2e4 units away)."""
+    from dhdyn.model.inertial import pseudo_inertia
+
+    robot = dhdyn.load("puma560").with_constants(m1=5.0, I1xx=0.35, I1zz=0.35, I3zz=0.025)
+    truth = robot.parameter_vector()
+    for _, k in parameter_structure(robot).bodies:
+        assert np.linalg.eigvalsh(pseudo_inertia(truth[k : k + 10])).min() > 1e-5
+    run, _ = simulated_run(robot, trajectory(robot, seed=3), SAMPLES, noise=1e-4, seed=4)
+    wls = identify(robot, run, method="wls")
+    consistent = identify(robot, run, method="consistent", prior="file", prior_weight=0.0)
+    assert consistent.consistent
+    d = consistent.values - wls.values
+    assert float(d @ np.linalg.solve(wls.covariance, d)) < 1e-6
+
+
 def test_weighted_fit_finds_each_coordinates_noise(puma, runs):
     noise = np.array([0.2, 0.2, 0.05, 0.01, 0.01, 0.01])
     run, _ = simulated_run(puma, trajectory(puma, seed=3), SAMPLES, noise=noise, seed=4)

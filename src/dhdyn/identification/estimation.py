@@ -178,8 +178,12 @@ def consistent_parameters(
     R = _triangular(np.vstack([w * Rj for w, Rj in zip(weights, stats.R, strict=True)]), b + 1)
     R11, r12 = R[:b, :b], R[:b, b]
     A = R11 @ K
-    # scale the data term to order one: the solver's tolerances are absolute
-    scale = float(np.linalg.norm(R11, 2)) or 1.0
+    # the data term in the units of the noise (the weights are 1 / sigma_j: a change of the
+    # fit by one standard deviation changes it by 1), so that the solver's absolute tolerances
+    # (1e-8) lie far below what the data resolve. Scaled to ||R11|| = 1 instead, the optimum's
+    # excess residual is ~1e-8 itself on a long run, and the solver stops a few per cent of it
+    # short of the optimum (a 5599-sample PSM run: 2 % above its minimum).
+    scale = 1.0
     A_s, c_s = A / scale, r12 / scale
     eig_min = float(np.linalg.svd(R11 / scale, compute_uv=False)[-1] ** 2)
     lam = prior_weight * eig_min
