@@ -127,6 +127,12 @@ def test_the_shipped_psm_bounds_file_reads():
     # and the example is the shipped model's own table, as a --bounds file
     shipped = Bounds.of_robot(robot)
     assert (shipped.total_mass, shipped.bodies) == (bounds.total_mass, bounds.bodies)
+    assert (shipped.drives, shipped.friction) == (bounds.drives, bounds.friction)
+    # a range for each of the four drive parameters of every actuator and friction direction
+    assert set(shipped.drives) == set(robot.actuators)
+    assert set(shipped.friction) == {"blade1", "blade2", "jaw"}
+    for ranges in [*shipped.drives.values(), *shipped.friction.values()]:
+        assert set(ranges) == {"rotor_inertia", "viscous", "coulomb", "offset"}
 
 
 # --- the robot file's own bounds ([identification.bounds]) ---------------------------------
@@ -370,6 +376,8 @@ def test_bad_drive_ranges(data, match):
 
 def test_drive_ranges_in_the_robot_file(tmp_path):
     text = PSM_FILE.read_text()
+    start, end = text.index("\n# Drives (actuator side"), text.index("\n[constants]\n")
+    text = text[:start] + text[end:]  # the shipped file without its own drive ranges
     table = "[identification.bounds.drives.m3]\nviscous = [0.0, 2.0]\n\n[constants]\n"
     path = tmp_path / "psm.toml"
     path.write_text(text.replace("[constants]\n", table, 1))
