@@ -144,6 +144,7 @@ def test_consistent_fit_passes_its_checks_where_least_squares_does_not(name, tmp
     assert not ols.consistent
     assert sum(not c.ok for c in ols.checks) >= 2
     assert consistent.consistent
+    assert np.all(consistent.parameters[list(structure.nonnegative)] >= 0)  # exactly: the loader's
     # independent of the fit's own checks: every pseudo-inertia's eigenvalues
     from dhdyn.model.inertial import pseudo_inertia
 

@@ -219,7 +219,12 @@ def consistent_parameters(
     solve_time = time.perf_counter() - started
     if problem.status not in ("optimal", "optimal_inaccurate") or x.value is None:
         raise RuntimeError(f"the consistent fit did not converge (solver status {problem.status})")
-    return np.asarray(x.value, dtype=float), {
+    pi = np.asarray(x.value, dtype=float)
+    # an interior-point solution meets x >= 0 to the solver's tolerance (-1e-14, say): a rotor
+    # inertia or friction of that size is zero, and the robot file's loader refuses negatives
+    nonnegative = list(structure.nonnegative)
+    pi[nonnegative] = np.maximum(pi[nonnegative], 0.0)
+    return pi, {
         "status": problem.status,
         "solve_time": solve_time,
         "objective": float(problem.value) * scale**2,
