@@ -92,6 +92,90 @@ def test_the_checker_finds_a_cycle_and_relative_imports(tmp_path):
     assert layers.violations(src) == []
 
 
+def test_a_lazy_declaration_is_an_import_under_the_same_rules(tmp_path):
+    """``x = lazy_module("dhdyn.x")`` (dhdyn.lazy) is read as an import of dhdyn.x: against the
+    layers it fails, and it closes a cycle like any import."""
+    src = _tree(
+        tmp_path,
+        {
+            "dhdyn/lazy.py": "def lazy_module(name):\n    return name\n",
+            "dhdyn/model/__init__.py": "",
+            "dhdyn/model/up.py": "from dhdyn.lazy import lazy_module\n"
+            "# start-up: the whole CLI\n"
+            "main = lazy_module('dhdyn.cli.main')\n",
+            "dhdyn/cli/__init__.py": "",
+            "dhdyn/cli/main.py": "",
+            "dhdyn/dynamics/__init__.py": "",
+            "dhdyn/dynamics/a.py": "import dhdyn.lazy\n"
+            "b = dhdyn.lazy.lazy_module('dhdyn.dynamics.b')  # start-up: b is big\n"
+            "pathlib = dhdyn.lazy.lazy_module('pathlib')  # not dhdyn's: not checked\n",
+            "dhdyn/dynamics/b.py": "from dhdyn.dynamics import a\n",
+        },
+    )
+    (bad,) = layers.violations(src)
+    assert (bad.source, bad.target, bad.line, bad.in_function, bad.lazy) == (
+        "dhdyn.model.up",
+        "dhdyn.cli.main",
+        3,
+        False,
+        True,
+    )
+    assert bad.reason == "start-up: the whole CLI"
+    assert layers.cycles(src) == [["dhdyn.dynamics.a", "dhdyn.dynamics.b"]]
+    lazy = {(i.source, i.target, i.reason) for i in layers.imports(src) if i.lazy}
+    assert lazy == {
+        ("dhdyn.model.up", "dhdyn.cli.main", "start-up: the whole CLI"),
+        ("dhdyn.dynamics.a", "dhdyn.dynamics.b", "start-up: b is big"),
+    }
+    assert layers.main([str(src)]) == 1
+
+
+@pytest.mark.parametrize(
+    ("declaration", "message"),
+    [
+        ("lazy_module(NAME)", "must name its module by one literal string"),
+        ("lazy_module('dhdyn.model', 'x')", "must name its module by one literal string"),
+        ("lazy_module('dhdyn.modle.x')", r"lazy_module\('dhdyn.modle.x'\) names no module"),
+    ],
+)
+def test_a_lazy_declaration_the_checker_cannot_read_is_named(tmp_path, declaration, message):
+    src = _tree(
+        tmp_path,
+        {
+            "dhdyn/model/__init__.py": "",
+            "dhdyn/model/m.py": f"from dhdyn.lazy import lazy_module\nx = {declaration}\n",
+        },
+    )
+    with pytest.raises(ValueError, match=f"dhdyn.model.m:2: .*{message}"):
+        layers.imports(src)
+
+
+def test_the_checker_reads_the_reason_of_an_import(tmp_path):
+    src = _tree(
+        tmp_path,
+        {
+            "dhdyn/errors.py": "",
+            "dhdyn/model/__init__.py": "",
+            "dhdyn/model/m.py": "def f():\n"
+            "    # start-up: big,\n"
+            "    # and slow\n"
+            "    from dhdyn.errors import E\n"
+            "def g():\n"
+            "    from dhdyn.errors import E  # noqa: F401\n"
+            "def h():\n"
+            "    from dhdyn.errors import E  # optional: a reason\n",
+        },
+    )
+    reasons = [(i.line, i.in_function, i.reason) for i in layers.imports(src)]
+    assert reasons == [
+        (4, True, "start-up: big, and slow"),
+        (6, True, ""),
+        (8, True, "optional: a reason"),
+    ]
+    assert len(layers.in_function_imports(src)) == 3
+    assert layers.main([str(src)]) == 1  # the one without a reason
+
+
 def test_a_module_outside_every_layer_is_named(tmp_path):
     src = _tree(tmp_path, {"dhdyn/stray.py": ""})
     with pytest.raises(ValueError, match="dhdyn.stray belongs to no layer"):

@@ -5,9 +5,17 @@
 
 Reads every module under ``SRC/dhdyn`` with the ``ast`` module (nothing is imported or run),
 including imports inside functions (not those under ``if TYPE_CHECKING:``, which only serve
-annotations), and maps each module to its layer. A module may import
-its own layer and the layers below it; an import of a higher layer is a violation. The test
-``tests/test_architecture.py`` runs this on the repository.
+annotations) and the lazy declarations of ``dhdyn.lazy`` (``x = lazy_module("dhdyn.x")``, an
+import made on first use: it counts as an import of ``dhdyn.x``, flagged ``lazy``), and maps
+each module to its layer. A module may import its own layer and the layers below it; an import
+of a higher layer is a violation, and an import cycle is one whatever kind of import closes it.
+A lazy declaration must name a module of the package by a literal string (else ``imports``
+raises ``ValueError``), so that the import it declares is checked like any other. Each import
+carries its ``reason``: the comment on its line or the comment line just above it; an import
+inside a function, or a lazy one, says there why it is not an import at the top
+(ARCHITECTURE.md, "Imports"). The test ``tests/test_architecture.py`` runs this on the
+repository and keeps the imports inside functions outside ``cli/`` at most
+``MAX_IN_FUNCTION``.
 
 The facade's private attributes (``_name``, one leading underscore, of ``dhdyn.robot.Robot``)
 are its own: :func:`private_uses` finds every ``<expr>._name`` outside ``robot.py`` with such a
@@ -20,7 +28,9 @@ name: a class that has an attribute of the same name itself may use it on its ``
 from __future__ import annotations
 
 import ast
+import io
 import sys
+import tokenize
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +40,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
         "base",
         (
             "dhdyn.errors",
+            "dhdyn.lazy",
             "dhdyn.version",
             "dhdyn.states",
             "dhdyn.text",
@@ -66,6 +77,16 @@ class Import:
     target: str  # imported dhdyn module, dotted
     line: int
     in_function: bool
+    lazy: bool = False  # a declaration `x = lazy_module("dhdyn.x")`, imported on first use
+    reason: str = ""  # the comment on its line or the comment line above ("" without one)
+
+
+MAX_IN_FUNCTION = 15
+"""The most dhdyn-internal imports inside functions outside ``cli/`` (issue 19): the others are
+at the top, or declared lazily there (``dhdyn.lazy``)."""
+
+_LAZY = "lazy_module"
+_NOT_REASONS = ("noqa", "type:", "fmt:", "pragma")
 
 
 def layer_of(module: str) -> int:
@@ -107,7 +128,22 @@ def imports(src: Path) -> list[Import]:
             for stmt in block.body
             for n in ast.walk(stmt)
         }
+        comments = _comments(path)
         for node in ast.walk(tree):
+            if id(node) in typing_only:
+                continue
+            reason = _reason(comments, node)
+            if _is_lazy_declaration(node):
+                target = _lazy_target(node, name)
+                if target.partition(".")[0] != "dhdyn":
+                    continue  # an optional dependency declared lazily: not a dhdyn import
+                if target not in mods:
+                    raise ValueError(
+                        f"{name}:{node.lineno}: lazy_module({target!r}) names no module of dhdyn"
+                    )
+                if target != name:
+                    found.append(Import(name, target, node.lineno, id(node) in inner, True, reason))
+                continue
             if isinstance(node, ast.ImportFrom):
                 if node.level:
                     base = package.split(".")[: len(package.split(".")) - node.level + 1]
@@ -119,8 +155,6 @@ def imports(src: Path) -> list[Import]:
                 candidates = [a.name for a in node.names]
             else:
                 continue
-            if id(node) in typing_only:
-                continue
             seen = set()
             for cand in candidates:
                 t = cand
@@ -128,8 +162,72 @@ def imports(src: Path) -> list[Import]:
                     t = t.rpartition(".")[0]
                 if t in mods and t != name and t not in seen:
                     seen.add(t)
-                    found.append(Import(name, t, node.lineno, id(node) in inner))
+                    found.append(Import(name, t, node.lineno, id(node) in inner, False, reason))
     return found
+
+
+def in_function_imports(src: Path) -> list[Import]:
+    """The dhdyn-internal imports inside functions outside ``cli/`` (and ``__main__``), each
+    with its reason (at most :data:`MAX_IN_FUNCTION` of them; the CLI imports its commands'
+    modules on use, which is its own start-up, not the library's)."""
+    return [
+        i
+        for i in imports(src)
+        if i.in_function and not i.lazy and layer_of(i.source) != len(LAYERS) - 1
+    ]
+
+
+def _is_lazy_declaration(node: ast.AST) -> bool:
+    if not isinstance(node, ast.Call):
+        return False
+    f = node.func
+    return (isinstance(f, ast.Name) and f.id == _LAZY) or (
+        isinstance(f, ast.Attribute) and f.attr == _LAZY
+    )
+
+
+def _lazy_target(node: ast.Call, module: str) -> str:
+    """The module a ``lazy_module(...)`` call names; it must be one literal string."""
+    args = node.args
+    if (
+        len(args) != 1
+        or node.keywords
+        or not isinstance(args[0], ast.Constant)
+        or not isinstance(args[0].value, str)
+    ):
+        raise ValueError(
+            f"{module}:{node.lineno}: {ast.unparse(node)} must name its module by one literal "
+            f"string (lazy_module(\"dhdyn.x\")) so that tools/layers.py can check the import"
+        )
+    return args[0].value
+
+
+def _comments(path: Path) -> dict[int, tuple[str, bool]]:
+    """Line -> (its comment without the ``#``, whether the line holds nothing else)."""
+    out = {}
+    text = path.read_text(encoding="utf-8")
+    for tok in tokenize.generate_tokens(io.StringIO(text).readline):
+        if tok.type == tokenize.COMMENT:
+            alone = not tok.line[: tok.start[1]].strip()
+            out[tok.start[0]] = (tok.string.lstrip("#").strip(), alone)
+    return out
+
+
+def _reason(comments: dict[int, tuple[str, bool]], node: ast.AST) -> str:
+    """The comment that gives ``node``'s reason: one on its lines (not a ``noqa`` or other
+    tool's directive), else the comment lines just above it."""
+    if not hasattr(node, "lineno"):
+        return ""
+    for line in range(node.lineno, (node.end_lineno or node.lineno) + 1):
+        text = comments.get(line, ("", False))[0]
+        if text and not text.startswith(_NOT_REASONS):
+            return text
+    above = []
+    line = node.lineno - 1
+    while line in comments and comments[line][1]:
+        above.insert(0, comments[line][0])
+        line -= 1
+    return " ".join(above)
 
 
 def _is_type_checking(test: ast.expr) -> bool:
@@ -357,6 +455,7 @@ def main(argv=None) -> int:
     bad = violations(src)
     for i in bad:
         where = "inside a function" if i.in_function else "module level"
+        where += ", lazy" if i.lazy else ""
         print(
             f"{i.source}:{i.line} imports {i.target} ({LAYERS[layer_of(i.source)][0]} -> "
             f"{LAYERS[layer_of(i.target)][0]}, {where})"
@@ -367,11 +466,18 @@ def main(argv=None) -> int:
     uses = private_uses(src)
     for u in uses:
         print(f"{u.module}:{u.line} uses {u.name}, a private attribute of the facade: {u.text}")
+    deferred = in_function_imports(src)
+    unexplained = [i for i in imports(src) if (i.lazy or i in deferred) and not i.reason]
+    for i in unexplained:
+        print(f"{i.source}:{i.line} imports {i.target} on use without a comment saying why")
     print(
         f"{len(bad)} imports against the layers, {len(groups)} import cycles, "
-        f"{len(uses)} uses of the facade's private attributes"
+        f"{len(uses)} uses of the facade's private attributes, "
+        f"{len(deferred)} imports inside functions outside cli/ (at most {MAX_IN_FUNCTION}), "
+        f"{len(unexplained)} of them or of the lazy ones without a reason"
     )
-    return 1 if bad or groups or uses else 0
+    failed = bad or groups or uses or unexplained or len(deferred) > MAX_IN_FUNCTION
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":
