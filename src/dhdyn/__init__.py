@@ -25,9 +25,16 @@ from dhdyn.errors import (
     SimulationError,
 )
 from dhdyn.kinematics.ik import IKStatus
+from dhdyn.lazy import lazy_module
 from dhdyn.model.loader import shipped_models
 from dhdyn.robot import BaseMotion, Robot, load
 from dhdyn.version import __version__
+
+# what `import dhdyn` does not load (ARCHITECTURE.md, "Imports"):
+_simulation = lazy_module("dhdyn.simulation")  # start-up: SciPy's integrators
+_identification = lazy_module("dhdyn.identification")  # start-up: SciPy, the readers, the fits
+_casadi_functions = lazy_module("dhdyn.casadi_functions")  # start-up: the programs; CasADi
+_jax_functions = lazy_module("dhdyn.jax_functions")  # start-up: the programs; JAX
 
 
 def compile(robot: Robot, **kwargs):  # noqa: A001 - the public name of DESIGN.md
@@ -44,52 +51,40 @@ def compile(robot: Robot, **kwargs):  # noqa: A001 - the public name of DESIGN.m
 
 def simulate(robot: Robot, t_final: float, controller=None, **kwargs):
     """Integrate the forward dynamics; see :func:`dhdyn.simulation.simulate`."""
-    from dhdyn.simulation import simulate as _simulate
-
-    return _simulate(robot, t_final, controller=controller, **kwargs)
+    return _simulation.simulate(robot, t_final, controller=controller, **kwargs)
 
 
 def identify(robot: Robot, runs, method: str | None = None, prior=None, **kwargs):
     """Fit the base parameters to measured runs; see :func:`dhdyn.identification.identify`
     (``method`` None: its default, ``"wls"``, the one of the CLI)."""
-    from dhdyn.identification import identify as _identify
-
     if method is not None:
         kwargs["method"] = method
-    return _identify(robot, runs, prior=prior, **kwargs)
+    return _identification.identify(robot, runs, prior=prior, **kwargs)
 
 
 def load_run(path, robot: Robot, layout=None):
     """Read a measured run (CSV, NPZ, a layout, a ROS bag) in the robot's coordinates; see
     :func:`dhdyn.identification.load_run`."""
-    from dhdyn.identification import load_run as _load_run
-
-    return _load_run(path, robot, layout=layout)
+    return _identification.load_run(path, robot, layout=layout)
 
 
 def excitation(robot: Robot, **kwargs):
     """An optimised excitation trajectory; see :func:`dhdyn.identification.excitation`."""
-    from dhdyn.identification import excitation as _excitation
-
-    return _excitation(robot, **kwargs)
+    return _identification.excitation(robot, **kwargs)
 
 
 def casadi(robot: Robot):
     """The model as ``casadi.Function`` s; see :func:`dhdyn.casadi_functions.casadi_functions`."""
     if not isinstance(robot, Robot):
         raise ValueError(f"dhdyn.casadi takes a dhdyn.Robot, got {type(robot).__name__}")
-    from dhdyn.casadi_functions import casadi_functions
-
-    return casadi_functions(robot)
+    return _casadi_functions.casadi_functions(robot)
 
 
 def jax(robot: Robot):
     """The model as jitted JAX functions; see :func:`dhdyn.jax_functions.jax_functions`."""
     if not isinstance(robot, Robot):
         raise ValueError(f"dhdyn.jax takes a dhdyn.Robot, got {type(robot).__name__}")
-    from dhdyn.jax_functions import jax_functions
-
-    return jax_functions(robot)
+    return _jax_functions.jax_functions(robot)
 
 
 __all__ = [
