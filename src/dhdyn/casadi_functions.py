@@ -16,6 +16,10 @@ from functools import cached_property
 
 import sympy as sp
 
+from dhdyn.dynamics.program_derivatives import differentiate
+from dhdyn.dynamics.regressor import symbolic_regressor
+from dhdyn.dynamics.straightline import kinematics_program, programs, setup_for
+
 _UNARY = {
     sp.sin: "sin",
     sp.cos: "cos",
@@ -163,8 +167,6 @@ class CasadiModel:
     # --- the programs -------------------------------------------------------------------------
     @cached_property
     def _setup(self):
-        from dhdyn.dynamics.straightline import setup_for
-
         return setup_for(self.model, "numeric")
 
     def _inputs(self):
@@ -177,8 +179,6 @@ class CasadiModel:
         return env
 
     def _program(self, name):
-        from dhdyn.dynamics.straightline import programs
-
         return programs(self.model, constants="numeric", functions=(name,))[name]
 
     def _sx(self, program, outputs, rows: int, cols: int = 1):
@@ -256,8 +256,6 @@ class CasadiModel:
     @cached_property
     def _id_derivatives(self):
         """d tau / dq and d tau / dqd by forward mode through the program of tau."""
-        from dhdyn.dynamics.program_derivatives import differentiate
-
         program, outputs = self._program("inverse_dynamics")
         dof = self.robot.dof
         inputs = list(self.model.q) + list(self._setup.qd)
@@ -292,8 +290,6 @@ class CasadiModel:
 
     @cached_property
     def _kinematics(self):
-        from dhdyn.dynamics.straightline import kinematics_program
-
         program, T, J = kinematics_program(self._setup)
         dof = self.robot.dof
         return self._sx(program, T, 4, 4), self._sx(program, J, 6, dof)
@@ -310,8 +306,6 @@ class CasadiModel:
 
     @cached_property
     def regressor(self):
-        from dhdyn.dynamics.regressor import symbolic_regressor
-
         Y, _ = symbolic_regressor(self.model, constants="numeric")
         rows, cols = Y.shape
         Y_sx = self._sx(None, list(Y), rows, cols)

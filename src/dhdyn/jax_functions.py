@@ -18,6 +18,9 @@ from functools import cached_property
 
 import sympy as sp
 
+from dhdyn.dynamics.program_derivatives import differentiate
+from dhdyn.dynamics.straightline import kinematics_program, programs, setup_for
+
 _UNARY = {
     sp.sin: "sin",
     sp.cos: "cos",
@@ -154,8 +157,6 @@ class JaxModel:
 
     @cached_property
     def _setup(self):
-        from dhdyn.dynamics.straightline import setup_for
-
         return setup_for(self.model, "numeric")
 
     def _inputs(self, names):
@@ -165,8 +166,6 @@ class JaxModel:
         return {sym: (a, k) for a, n in enumerate(names) for k, sym in enumerate(symbols[n])}
 
     def _program(self, name):
-        from dhdyn.dynamics.straightline import programs
-
         return programs(self.model, constants="numeric", functions=(name,))[name]
 
     def _evaluator(self, program, outputs, names, shape):
@@ -233,8 +232,6 @@ class JaxModel:
 
     @cached_property
     def _derivatives(self):
-        from dhdyn.dynamics.program_derivatives import differentiate
-
         dof = self.robot.dof
         program, outputs = self._program("inverse_dynamics")
         rows = differentiate(program, outputs, list(self.model.q) + list(self._setup.qd))
@@ -271,8 +268,6 @@ class JaxModel:
 
     @cached_property
     def _kinematics(self):
-        from dhdyn.dynamics.straightline import kinematics_program
-
         program, T, J = kinematics_program(self._setup)
         dof = self.robot.dof
         return (
