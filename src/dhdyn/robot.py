@@ -14,7 +14,11 @@ from functools import cached_property
 
 import numpy as np
 
+from dhdyn.kinematics import ik
 from dhdyn.kinematics.forward import NumericKinematics, geometric_jacobian_joints
+from dhdyn.lazy import lazy_module
+from dhdyn.model.drives import payload_fields
+from dhdyn.model.edits import carry_drives, with_payload_row, without_drives
 from dhdyn.model.loader import load_model, resolve_model_path
 from dhdyn.model.robot_model import CoordinateLimits, RobotModel  # noqa: F401 - re-exported
 from dhdyn.model.transforms import compose_base_tool, shift_jacobian_columns
@@ -22,6 +26,17 @@ from dhdyn.ops import NUMPY
 from dhdyn.states import _shown, check_states, real_array  # noqa: F401 - re-exported
 from dhdyn.states import check_batch as _check_batch
 from dhdyn.states import check_vector3 as _check_vector3
+
+# Imported on first use, not by `import dhdyn` (ARCHITECTURE.md, "Imports"):
+describe = lazy_module("dhdyn.model.describe")  # start-up: the tables of print(robot)
+numeric = lazy_module("dhdyn.dynamics.numeric")  # start-up: the dynamics, on their first call
+choice = lazy_module("dhdyn.codegen.choice")  # start-up: codegen, on the first dynamics call
+compiled = lazy_module("dhdyn.codegen.compiled")  # start-up: the C build, for robot.compile()
+derivatives = lazy_module("dhdyn.dynamics.derivatives")  # start-up: the dual-number passes
+regressor = lazy_module("dhdyn.dynamics.regressor")  # start-up: the regressor, for identification
+base_parameters = lazy_module("dhdyn.dynamics.base_parameters")  # start-up: SciPy
+symbolic = lazy_module("dhdyn.dynamics.symbolic")  # start-up: the symbolic derivation
+urdf_import = lazy_module("dhdyn.urdf_import")  # start-up: defusedxml and the URDF checks
 
 
 @dataclass(frozen=True)
@@ -62,19 +77,13 @@ class Robot:
 
     def __str__(self) -> str:
         """The DH table as text, as ``print(robot)`` shows it."""
-        from dhdyn.model.describe import text
-
-        return text(self.model)
+        return describe.text(self.model)
 
     def _repr_markdown_(self) -> str:
-        from dhdyn.model.describe import markdown
-
-        return markdown(self.model)
+        return describe.markdown(self.model)
 
     def _repr_html_(self) -> str:
-        from dhdyn.model.describe import html
-
-        return html(self.model)
+        return describe.html(self.model)
 
     # --- description --------------------------------------------------------------------
     @property
@@ -156,9 +165,7 @@ class Robot:
 
     @cached_property
     def _dynamics(self):
-        from dhdyn.dynamics.numeric import NumericDynamics
-
-        return NumericDynamics(self.model)
+        return numeric.NumericDynamics(self.model)
 
     @property
     def numeric_dynamics(self):
@@ -205,9 +212,7 @@ class Robot:
             with _CHOICE_LOCK:
                 in_use = self.__dict__.get("_in_use")
                 if in_use is None:
-                    from dhdyn.codegen.choice import for_robot
-
-                    in_use = self.__dict__["_in_use"] = for_robot(self)
+                    in_use = self.__dict__["_in_use"] = choice.for_robot(self)
         return in_use.fast
 
     @property
@@ -364,9 +369,7 @@ class Robot:
         DhdynError
             For a closed-form arm's target at the remote centre of motion.
         """
-        from dhdyn.kinematics.ik import inverse_kinematics
-
-        return inverse_kinematics(
+        return ik.inverse_kinematics(
             self,
             T,
             q0,
@@ -393,10 +396,8 @@ class Robot:
         -------
         float or ndarray of shape (N,)
         """
-        from dhdyn.kinematics.ik import manipulability
-
         q, batched = check_states("q", q, self.dof)
-        out = manipulability(self._kinematics.pose_jacobian(q)[2], axes)
+        out = ik.manipulability(self._kinematics.pose_jacobian(q)[2], axes)
         return out if batched else float(out[0])
 
     def _frame_index(self, frame) -> int:
@@ -581,8 +582,6 @@ class Robot:
 
     def rigid_body(self) -> Robot:
         """The same robot without drives, friction and springs (a payload stays)."""
-        from dhdyn.model.edits import without_drives
-
         return Robot(without_drives(self.model))
 
     def with_payload(self, mass=0.0, com=(0.0, 0.0, 0.0), inertia=(0.0,) * 6) -> Robot:
@@ -601,9 +600,6 @@ class Robot:
         -------
         Robot
         """
-        from dhdyn.model.drives import payload_fields
-        from dhdyn.model.edits import with_payload_row
-
         return Robot(with_payload_row(self.model, payload_fields(mass, com, inertia)))
 
     def kinetic_energy(self, q, qd):
@@ -630,9 +626,7 @@ class Robot:
     # --- derivatives and linearisation (dhdyn.dynamics.derivatives) --------------------------
     @cached_property
     def _derivatives(self):
-        from dhdyn.dynamics.derivatives import DynamicsDerivatives
-
-        return DynamicsDerivatives(self._dynamics)
+        return derivatives.DynamicsDerivatives(self._dynamics)
 
     def inverse_dynamics_derivatives(
         self, q, qd, qdd, base: BaseMotion | None = None, coulomb: str = "sign", space="coordinates"
@@ -724,32 +718,24 @@ class Robot:
         A : ndarray, shape (2 dof, 2 dof) or (N, 2 dof, 2 dof)
         B : ndarray, shape (2 dof, dof) or (N, 2 dof, dof)
         """
-        from dhdyn.dynamics.derivatives import discretize, state_space
-
         dq, dqd, dtau = self.forward_dynamics_derivatives(q, qd, tau, coulomb=coulomb)
-        A, B = state_space(dq, dqd, dtau)
-        return (A, B) if dt is None else discretize(A, B, dt)
+        A, B = derivatives.state_space(dq, dqd, dtau)
+        return (A, B) if dt is None else derivatives.discretize(A, B, dt)
 
     # --- identification: the regressor --------------------------------------------------------
     @cached_property
     def _regressor(self):
-        from dhdyn.dynamics.regressor import NumericRegressor
-
-        return NumericRegressor(self.model)
+        return regressor.NumericRegressor(self.model)
 
     @property
     def parameters(self) -> tuple[str, ...]:
         """Names of the standard parameters pi, in order: ``<row>.m``, ``<row>.mx``, ... (10 per
         DH row; see docs/identification.md)."""
-        from dhdyn.dynamics.regressor import parameter_names
-
-        return parameter_names(self.model)
+        return regressor.parameter_names(self.model)
 
     def parameter_vector(self):
         """The robot file's standard parameters pi, shape (p,), in the order of ``parameters``."""
-        from dhdyn.dynamics.regressor import parameter_values
-
-        return parameter_values(self.model)
+        return regressor.parameter_values(self.model)
 
     def regressor(self, q, qd, qdd, base: BaseMotion | None = None):
         """The regressor Y with ``inverse_dynamics(q, qd, qdd) = Y @ parameter_vector()``.
@@ -779,9 +765,7 @@ class Robot:
             (K, shape (b, p): pi_b = K pi), ``.values()`` and ``.regressor(q, qd, qdd)`` (Y_b,
             shape (dof, b) or (N * dof, b)).
         """
-        from dhdyn.dynamics.base_parameters import base_parameters
-
-        return base_parameters(self, n_states=n_states, seed=seed)
+        return base_parameters.base_parameters(self, n_states=n_states, seed=seed)
 
     # --- symbolic and compiled paths -------------------------------------------------------
     def symbolic(self, constants: str = "symbolic", gravity: str = "numeric"):
@@ -798,22 +782,17 @@ class Robot:
         -------
         dhdyn.dynamics.symbolic.SymbolicDynamics
         """
-        from dhdyn.dynamics.symbolic import symbolic_dynamics
-
-        return symbolic_dynamics(self.model, constants=constants, gravity=gravity)
+        return symbolic.symbolic_dynamics(self.model, constants=constants, gravity=gravity)
 
     def compile(self, **kwargs):
         """The compiled fast path (generated C); see :func:`dhdyn.compile`."""
-        from dhdyn.codegen.choice import Choice, InUse, backend_from, spot_check
-        from dhdyn.codegen.compiled import compile_robot
-
-        fast = compile_robot(self, **kwargs)
-        if fast is not None and not kwargs and backend_from(None) != "numpy":
-            problem = spot_check(self, fast)  # the default build: the methods use it from now on
+        fast = compiled.compile_robot(self, **kwargs)
+        if fast is not None and not kwargs and choice.backend_from(None) != "numpy":
+            problem = choice.spot_check(self, fast)  # the default build: the methods use it now
             if problem is None:
-                choice = Choice("compiled", "dhdyn.compile(robot) was called", fast.build)
-                in_use = self.__dict__.setdefault("_in_use", InUse())  # one atomic step
-                in_use.use(fast, choice)  # a background build's record too: it may update it
+                chosen = choice.Choice("compiled", "dhdyn.compile(robot) was called", fast.build)
+                in_use = self.__dict__.setdefault("_in_use", choice.InUse())  # one atomic step
+                in_use.use(fast, chosen)  # a background build's record too: it may update it
         return fast
 
     def with_constants(self, **values) -> Robot:
@@ -830,8 +809,6 @@ class Robot:
                 "dhdyn.model.model_from_dict(data, constants=...)"
             )
         merged = {**self.model.constants, **values}
-        from dhdyn.model.edits import carry_drives
-
         fresh = load(self.model.path, constants=merged, gravity=self.world_gravity).model
         return Robot(carry_drives(self.model, fresh))
 
@@ -859,8 +836,5 @@ def load(name_or_path, constants: Mapping[str, float] | None = None, gravity=Non
     """
     path = resolve_model_path(name_or_path)
     if path.suffix.lower() == ".urdf":
-        # the URDF import (defusedxml and its checks) is loaded only for a URDF: start-up time
-        from dhdyn.urdf_import import load_urdf
-
-        return Robot(load_urdf(path, constants=constants, gravity=gravity))
+        return Robot(urdf_import.load_urdf(path, constants=constants, gravity=gravity))
     return Robot(load_model(path, constants=constants, gravity=gravity))
