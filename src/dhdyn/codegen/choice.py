@@ -37,6 +37,13 @@ from pathlib import Path
 import numpy as np
 
 from dhdyn.errors import CompilerError
+from dhdyn.lazy import lazy_module
+from dhdyn.text import escape_unicode
+
+# start-up: the first dynamics call of every robot loads this module; these only where a
+# compiled build (or the background build's straight-line Python) is looked for or used
+compiled = lazy_module("dhdyn.codegen.compiled")  # start-up: the C build, its cache and loader
+scalar = lazy_module("dhdyn.codegen.scalar")  # start-up: the straight-line Python's robot
 
 BACKENDS = ("auto", "numpy", "compiled")
 """The backend names, everywhere (``backend=`` arguments, ``--backend``, ``$DHDYN_BACKEND``)."""
@@ -179,8 +186,6 @@ def _describe(fast) -> str:
 
 
 def _name(robot) -> str:
-    from dhdyn.text import escape_unicode
-
     return escape_unicode(robot.name, ascii_only=False)
 
 
@@ -296,9 +301,7 @@ def numpy_robot(robot_class, model):
 
 
 def _model_key(robot) -> str:
-    from dhdyn.codegen.compiled import model_key
-
-    return model_key(robot)
+    return compiled.model_key(robot)
 
 
 def for_robot(robot) -> InUse:
@@ -318,8 +321,6 @@ def for_robot(robot) -> InUse:
     if backend == "compiled":
         fast, choice = choose(robot, "compiled")
         return InUse(fast, choice)
-    from dhdyn.codegen import compiled
-
     key = _model_key(robot)
     with _BACKGROUND_LOCK:
         job = _BACKGROUND.get(key)
@@ -379,8 +380,6 @@ def _worker_command(cache: Path) -> tuple[list[str], dict]:
 
 def _take(message: dict, robot, job: _Background, cache: Path, seconds: float):
     """Act on one message of the build process; a Choice when it ends the background build."""
-    from dhdyn.codegen import compiled, scalar
-
     if "python" in message:
         fast = scalar.ScalarRobot(numpy_robot(type(robot), robot.model), message["python"])
         problem = spot_check(robot, fast)
