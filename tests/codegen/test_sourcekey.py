@@ -52,8 +52,11 @@ def test_imports_inside_functions_and_relative_ones_are_followed(tmp_path):
         "    from dhdyn.model import loader\n"
         "    import dhdyn.ops\n"
         "    from .dynamics.numeric import NumericDynamics\n"
+        "symbolic = lazy_module('dhdyn.dynamics.symbolic')  # imported on use\n"
     )
     found = sourcekey._imports("dhdyn", path, module_level_only=False)
     assert {"dhdyn.text", "dhdyn.model.loader", "dhdyn.ops", "dhdyn.dynamics.numeric"} <= found
+    assert "dhdyn.dynamics.symbolic" in found  # a lazy declaration (dhdyn.lazy) is followed
     assert "numpy" not in found
+    # importing the package runs its module-level imports, not its lazy declarations
     assert sourcekey._imports("dhdyn", path, module_level_only=True) == {"dhdyn", "dhdyn.text"}

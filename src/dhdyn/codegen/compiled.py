@@ -46,7 +46,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dhdyn.codegen import cachefs
+from dhdyn.codegen import EXPRESSION_FUNCTIONS, cachefs, generate
+from dhdyn.codegen.common import field_names, prefix_from_name
 from dhdyn.codegen.compiled_cache import (  # noqa: F401 - re-exported
     Manifest,
     _check_cache_folder,
@@ -67,8 +68,15 @@ from dhdyn.codegen.compiled_robot import (  # noqa: F401 - re-exported
     CompiledRobot,
     batch_threads,
 )
+from dhdyn.codegen.sourcekey import source_hash
 from dhdyn.errors import CompilerError
+from dhdyn.lazy import lazy_module
+from dhdyn.model.drives import drives_key
 from dhdyn.text import c_comment, c_string, escape_unicode
+
+# start-up: a robot's first dynamics call loads this module (to look for its build in the
+# cache); the C generator (sympy's printers) only when a build is made
+c_generator = lazy_module("dhdyn.codegen.c")
 
 TEMPLATE = Path(__file__).with_name("compiled_templates") / "module.c.tmpl"
 
@@ -197,8 +205,6 @@ def target_flags(path: str) -> tuple[tuple[str, ...], str]:
 def _dhdyn_source_hash() -> str:
     """Hash of the dhdyn source the build depends on (every module its code can import, found
     from the imports: :mod:`dhdyn.codegen.sourcekey`): a new generator never reuses a build."""
-    from dhdyn.codegen.sourcekey import source_hash
-
     return source_hash()
 
 
@@ -210,8 +216,6 @@ def _platform_identity() -> str:
 
 def _model_parts(robot, constants: str, functions=()) -> list[str]:
     """What the generated source of ``robot`` depends on, from the model (not the toolchain)."""
-    from dhdyn.model.drives import drives_key
-
     model = robot.model
     parts = [
         constants,
@@ -271,11 +275,6 @@ def generate_sources(robot, constants: str = "numeric", functions=()) -> Sources
     functions : sequence of str
         Optional functions (:data:`OPTIONAL_METHODS`) generated besides the standard ones.
     """
-    try:
-        from dhdyn.codegen import EXPRESSION_FUNCTIONS, generate
-        from dhdyn.codegen.common import prefix_from_name
-    except ImportError as exc:
-        raise CompilerError(f"the C code generator is not available ({exc})") from None
     prefix = prefix_from_name(robot.name)
     files = generate(robot, "c", constants, functions=EXPRESSION_FUNCTIONS + tuple(functions))
     return Sources(prefix=prefix, header=f"{prefix}.h", files=dict(files))
@@ -283,10 +282,7 @@ def generate_sources(robot, constants: str = "numeric", functions=()) -> Sources
 
 def struct_fields(robot) -> dict[str, str]:
     """Constant name -> its field in the generated parameter struct."""
-    from dhdyn.codegen.c import struct_fields as c_fields
-    from dhdyn.codegen.common import field_names
-
-    return c_fields(field_names(robot.constants))
+    return c_generator.struct_fields(field_names(robot.constants))
 
 
 def _c_double(value: float) -> str:

@@ -17,8 +17,12 @@ from pathlib import Path
 import numpy as np
 
 from dhdyn.errors import DhdynError
+from dhdyn.lazy import lazy_module
 from dhdyn.states import check_batch as _check_batch
 from dhdyn.states import check_states
+
+# start-up: the C generator's block kernels (and sympy's printers), for threaded batches only
+block = lazy_module("dhdyn.codegen.c.block")
 
 # (method, its state arguments), in the order of the extension's fallback table
 METHODS = (
@@ -92,10 +96,8 @@ def _run_batch(batch, arrays: list[np.ndarray], returns_index: bool):
     if pool is None:  # the calling thread runs the first slice itself
         pool = _POOLS[threads] = concurrent.futures.ThreadPoolExecutor(max_workers=threads - 1)
     # whole blocks of states per thread (PREFIX_BLOCK): only the last slice has a remainder
-    from dhdyn.codegen.c.block import BLOCK
-
-    blocks = -(-n // BLOCK)
-    bounds = np.minimum(np.linspace(0, blocks, threads + 1).astype(int) * BLOCK, n)
+    blocks = -(-n // block.BLOCK)
+    bounds = np.minimum(np.linspace(0, blocks, threads + 1).astype(int) * block.BLOCK, n)
     slices = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
 
     # the threads write their slices of one output array (the C takes it after the inputs)

@@ -3,10 +3,12 @@
 The cache key of a build (:mod:`dhdyn.codegen.compiled`) hashes the source of every dhdyn
 module the build's code can import, so that changing or moving any of them never reuses a stale
 build. The set is read from the code itself: starting at :data:`ROOTS`, every ``import`` and
-``from ... import`` of a dhdyn module, at module level or inside a function, is followed
+``from ... import`` of a dhdyn module, at module level or inside a function, and every lazy
+declaration (``lazy_module("dhdyn.x")``, :mod:`dhdyn.lazy`) is followed
 (read from the text of the statements; ``tests/codegen/test_sourcekey.py`` checks that
 every dhdyn module a build loads is in it).
-Parent packages are included with their module-level imports (what importing a submodule runs);
+Parent packages are included with their module-level imports (what importing a submodule runs,
+which a lazy declaration does not import);
 template folders beside an included module (``templates/``, ``compiled_templates/``) are
 included whole.
 """
@@ -63,6 +65,7 @@ def module_file(name: str) -> Path | None:
 
 _IMPORT = re.compile(r"^([ \t]*)import[ \t]+([\w., \t]+)", re.M)
 _FROM = re.compile(r"^([ \t]*)from[ \t]+(\.*[\w.]*)[ \t]+import[ \t]+(\([^)]*\)|[^\n]+)", re.M)
+_LAZY = re.compile(r"lazy_module\([ \t]*[\"']([\w.]+)[\"']")
 
 
 def _names(text: str) -> list[str]:
@@ -72,7 +75,8 @@ def _names(text: str) -> list[str]:
 
 def _imports(name: str, path: Path, module_level_only: bool) -> set[str]:
     """The dhdyn modules ``path`` (module ``name``) imports: every ``import`` and ``from ...
-    import`` statement, indented ones (inside functions) too unless ``module_level_only``.
+    import`` statement, indented ones (inside functions) too unless ``module_level_only``, and
+    unless ``module_level_only`` every lazy declaration (imported on use, not by importing it).
 
     Read with regular expressions rather than :mod:`ast` (a tenth of the time, and this runs on
     the first call of a process): a match inside a string only adds a module to the key."""
@@ -94,6 +98,8 @@ def _imports(name: str, path: Path, module_level_only: bool) -> set[str]:
             target = module
         found.add(target)
         found.update(f"{target}.{n}" for n in _names(names))
+    if not module_level_only:
+        found.update(_LAZY.findall(text))
     return {m for m in found if (m == PACKAGE or m.startswith(PACKAGE + ".")) and module_file(m)}
 
 

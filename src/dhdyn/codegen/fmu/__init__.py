@@ -35,7 +35,11 @@ from typing import TYPE_CHECKING
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
+import sympy as sp
 
+from dhdyn.codegen.c import render
+from dhdyn.codegen.c.printer import CPrinter
+from dhdyn.codegen.common import collect, prefix_from_name
 from dhdyn.codegen.compiled import (
     Sources,
     _c_double,
@@ -43,6 +47,7 @@ from dhdyn.codegen.compiled import (
     find_compiler,
     struct_fields,
 )
+from dhdyn.dynamics.drives import along_directions, inverse_transmission
 from dhdyn.errors import CompilerError, DhdynError
 from dhdyn.text import c_comment, c_string, xml_comment, xml_text
 from dhdyn.version import __version__
@@ -332,9 +337,6 @@ def fmu_sources(robot: Robot) -> Sources:
     Sources
         ``PREFIX.c`` and ``PREFIX.h``, PREFIX the model name as an identifier.
     """
-    from dhdyn.codegen.c import render
-    from dhdyn.codegen.common import collect, prefix_from_name
-
     prefix = prefix_from_name(robot.name)
     files = render(collect(robot, "symbolic", functions=FMU_FUNCTIONS), variants="scalar")
     return Sources(prefix=prefix, header=f"{prefix}.h", files=files)
@@ -345,10 +347,6 @@ def _coulomb_directions(robot: Robot):
     without Coulomb friction: each term is the force s^T Fc sign(s qd) of the inverse dynamics
     (a drive: s the actuator's row of A^-1, so s qd = md; a ``[friction.NAME]``: its direction),
     which the FMU integrates as s^T Fc tanh(s qd / width). s is a sympy (1, dof) row."""
-    import sympy as sp
-
-    from dhdyn.dynamics.drives import along_directions, inverse_transmission
-
     spec = robot.model.drives
     if spec is None or all(d.coulomb == 0 for d in (*spec.drives, *spec.frictions)):
         return None
@@ -361,8 +359,6 @@ def _coulomb_directions(robot: Robot):
 
 
 def _c_printer(robot: Robot, qd):
-    from dhdyn.codegen.c.printer import CPrinter
-
     names = {s: f"qd[{k}]" for k, s in enumerate(qd)}
     fields = struct_fields(robot)
     names.update({robot.model.constant_symbols[c]: f"p->{f}" for c, f in fields.items()})
