@@ -54,6 +54,8 @@ from dhdyn.codegen.expressions import (  # noqa: F401 - re-exported
 )
 from dhdyn.dynamics.inputs import GRAVITY_SYMBOLS, rate_symbols
 from dhdyn.dynamics.straightline import FUNCTIONS as STRAIGHT_LINE_FUNCTIONS
+from dhdyn.dynamics.straightline import programs as straight_line_programs
+from dhdyn.model.drives import drives_key
 from dhdyn.text import identifier
 
 CONSTANT_MODES = ("symbolic", "numeric")
@@ -372,8 +374,6 @@ _COLLECT_LOCK = threading.RLock()
 def _cache_key(model, constants, functions):
     if not model.path or not Path(model.path).is_file():
         return None
-    from dhdyn.model.drives import drives_key
-
     text = Path(model.path).read_bytes()
     return (
         str(Path(model.path).resolve()),
@@ -420,8 +420,6 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
             (6, dof),
         ),
     }
-    from dhdyn.dynamics.straightline import programs as straight_line_programs
-
     wanted = [f for f in functions if f in plan]
     programs = straight_line_programs(model, constants, "symbolic", wanted, progress)
     generated = {}
@@ -492,8 +490,9 @@ def _derivative_programs(model, constants, functions, numeric, progress, program
     wanted = [f for f in DERIVATIVE_FUNCTIONS if f in functions]
     if not wanted:
         return {}
+    # start-up: a robot's first dynamics call loads this module; the derivative passes only
+    # when derivatives are generated
     from dhdyn.dynamics.program_derivatives import differentiate
-    from dhdyn.dynamics.straightline import programs as straight_line_programs
 
     dof = model.dof
     qd, _ = rate_symbols(model)
@@ -513,6 +512,7 @@ def _derivative_programs(model, constants, functions, numeric, progress, program
 
 def _regressor(model, numeric: bool, arguments) -> GeneratedFunction:
     """The regressor Y (dof x p) as one CSE'd function of expression trees."""
+    # start-up: the regressor (about 10 ms), only when it is generated, not on a first call
     from dhdyn.dynamics.regressor import symbolic_regressor
 
     Y, values = None, None
