@@ -35,7 +35,8 @@ import numpy as np
 import scipy.linalg
 import sympy as sp
 
-from dhdyn.dynamics.regressor import NumericRegressor, body_rows
+from dhdyn.dynamics.regressor import NumericRegressor, body_rows, parameter_values
+from dhdyn.errors import DhdynError
 from dhdyn.model.inertial import BODY_FIELDS
 from dhdyn.model.parameters import NumericCoupling
 from dhdyn.model.robot_model import RobotModel
@@ -135,8 +136,6 @@ class BaseParameters:
     def values(self, pi=None) -> np.ndarray:
         """pi_b = K pi, shape (b,); ``pi`` defaults to the robot file's standard parameters."""
         if pi is None:
-            from dhdyn.dynamics.regressor import parameter_values
-
             pi = parameter_values(self._model)
         return self.combination @ np.asarray(pi, dtype=float)
 
@@ -190,8 +189,6 @@ def base_parameters(
     dhdyn.DhdynError
         When the dependencies found on one set of states do not hold on another.
     """
-    from dhdyn.errors import DhdynError
-
     model = robot.model
     if evaluate is None:
 

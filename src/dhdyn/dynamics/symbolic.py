@@ -17,7 +17,9 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import sympy as sp
+from sympy.core.parameters import distribute
 
+from dhdyn.dynamics import summary
 from dhdyn.dynamics.drives import symbolic_drive_terms
 from dhdyn.dynamics.inputs import (  # noqa: F401 - re-exported
     GRAVITY_SYMBOLS,
@@ -26,7 +28,10 @@ from dhdyn.dynamics.inputs import (  # noqa: F401 - re-exported
     symbolic_inputs,
 )
 from dhdyn.dynamics.newton_euler import NewtonEulerTrace, newton_euler
+from dhdyn.dynamics.program_derivatives import differentiate
+from dhdyn.dynamics.regressor import symbolic_regressor
 from dhdyn.dynamics.shared_matrix import SharedMatrix
+from dhdyn.dynamics.straightline import programs
 from dhdyn.model.robot_model import RobotModel
 from dhdyn.simplify import display_matrix
 
@@ -87,17 +92,10 @@ class SymbolicDynamics:
 
     @cached_property
     def Y(self) -> sp.Matrix:  # noqa: N802 - the notes' name
-        from dhdyn.dynamics.regressor import symbolic_regressor
-
         return symbolic_regressor(self.model, self.constants_mode, self.gravity_mode)[0]
 
     @cached_property
     def _tau_derivatives(self) -> tuple[sp.Matrix, sp.Matrix]:
-        from sympy.core.parameters import distribute
-
-        from dhdyn.dynamics.program_derivatives import differentiate
-        from dhdyn.dynamics.straightline import programs
-
         dof = self.model.dof
         substitute = self.constants_mode == "numeric"
         program, tau = programs(
@@ -128,15 +126,11 @@ class SymbolicDynamics:
         return value
 
     def __repr__(self) -> str:
-        from dhdyn.dynamics.summary import short_repr
-
-        return short_repr(self)
+        return summary.short_repr(self)
 
     def _repr_markdown_(self) -> str:
         """Sizes and the small entries, bounded (a few kB, well under a second)."""
-        from dhdyn.dynamics.summary import markdown
-
-        return markdown(self)
+        return summary.markdown(self)
 
     def simplified(self, name: str) -> sp.Matrix:
         """A display form of ``tau``, ``B``, ``C``, ``phi`` or ``g``.
@@ -227,8 +221,6 @@ def symbolic_dynamics(
         raise ValueError(f"constants must be one of {CONSTANT_MODES}, not {constants!r}")
     if gravity not in ("numeric", "symbolic"):
         raise ValueError(f"gravity must be 'numeric' or 'symbolic', not {gravity!r}")
-    from dhdyn.dynamics.straightline import programs
-
     substitute = constants == "numeric"
     qd, qdd = rate_symbols(model)
     dof = model.dof
