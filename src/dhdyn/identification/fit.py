@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 
+from dhdyn.codegen.choice import backend_from, choose
 from dhdyn.identification.blas import with_one_blas_thread
 from dhdyn.identification.bounds import (  # noqa: F401 - re-exported
     ROBOT_FILE_BOUNDS,
@@ -74,6 +75,8 @@ from dhdyn.identification.structure import (  # noqa: F401 - re-exported
     parameter_structure,
 )
 from dhdyn.model.inertial import inertial_from_parameters, pseudo_inertia
+from dhdyn.model.loader import model_from_dict
+from dhdyn.robot import Robot
 
 DEFAULT_FILTER_ORDER = 4
 # Drive parameters (by name suffix) that physics keeps non-negative; offsets are free.
@@ -122,8 +125,6 @@ def base_regressor_for(robot, backend: str | None = None):
     a large arm), checked against NumPy first; NumPy when it cannot be had (``"auto"``) or when
     asked for (``"numpy"``); ``"compiled"`` raises when it cannot be had.
     """
-    from dhdyn.codegen.choice import backend_from, choose
-
     backend = backend_from(backend)
     base = base_of(robot)
     if backend == "numpy" or not hasattr(base, "independent"):
@@ -293,9 +294,6 @@ class Fit:
             Where the parameters are not a physical body (negative mass or inertia): a
             least-squares fit on poor data; ``method="consistent"`` always gives one.
         """
-        from dhdyn.model.loader import model_from_dict
-        from dhdyn.robot import Robot
-
         return Robot(model_from_dict(self.robot_data(), source=f"{self.source.name} identified"))
 
     def report(self, out_dir, validate=None) -> Path:
@@ -312,6 +310,7 @@ class Fit:
         pathlib.Path
             The report, ``out_dir/identification.md``.
         """
+        # start-up: the report draws with matplotlib (about 0.8 s to import), only for this
         from dhdyn.identification.report import write_report
 
         return write_report(self, out_dir, validate=validate)
