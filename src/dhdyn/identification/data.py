@@ -26,6 +26,7 @@ import numpy as np
 
 # Run and reading live in their own modules; their names are re-exported here, where callers
 # have always imported them from.
+from dhdyn.identification.checks import check_masked
 from dhdyn.identification.loading import (  # noqa: F401 - re-exported
     PREFIXES,
     Columns,
@@ -163,7 +164,5 @@ def stack_runs(runs, *, min_velocity: float = DEFAULT_MIN_VELOCITY, trim: int = 
         raise ValueError("no samples left after trimming the runs")
     keep = np.abs(arrays["qd"]) >= float(min_velocity)
     if min_velocity > 0:
-        from dhdyn.identification.checks import check_masked
-
         check_masked(runs, [np.abs(qd) >= float(min_velocity) for qd in parts["qd"]], min_velocity)
     return Samples(keep=keep, runs=tuple(r.name for r in runs), **arrays)

@@ -27,6 +27,7 @@ import numpy as np
 from dhdyn.identification.blas import with_one_blas_thread
 from dhdyn.identification.data import DEFAULT_MIN_VELOCITY
 from dhdyn.identification.fit import (
+    DEFAULT_PRIOR_WEIGHT,
     Statistics,
     base_of,
     base_regressor_for,
@@ -35,6 +36,8 @@ from dhdyn.identification.fit import (
     resolve_prior,
 )
 from dhdyn.identification.methods import DEFAULT_METHOD, method_named
+from dhdyn.identification.readers import npy_header, read_npz, shown_path
+from dhdyn.robot import load
 
 DEFAULT_CHUNK = 20_000  # samples per chunk when the arrays are given as NumPy
 # Fewer samples per chunk make one task per handful of samples: the scheduler's cost per task
@@ -103,8 +106,6 @@ _LOCK = threading.Lock()  # the threads of a worker share the cache: compute it 
 
 def _robot_cache(robot_file, constants, gravity, backend):
     """One Robot per worker and model (its base parameters are computed once)."""
-    from dhdyn.robot import load
-
     key = (robot_file, tuple(sorted(constants.items())), tuple(gravity), backend)
     with _LOCK:
         if key not in _CACHE:
@@ -252,8 +253,6 @@ def identify_dask(
     """
     import dask
 
-    from dhdyn.identification.fit import DEFAULT_PRIOR_WEIGHT
-
     method_named(method)  # a ValueError naming the choices
     bounds = resolve_bounds(robot, bounds, method)
     started = time.perf_counter()
@@ -304,8 +303,6 @@ def runs_as_dask(paths, coordinates, chunk: int = DEFAULT_CHUNK):
     import dask
     import dask.array as da
 
-    from dhdyn.identification.readers import npy_header, shown_path
-
     chunk = check_chunk(chunk)
     dof = len(coordinates)
     parts = {k: [] for k in ("q", "qd", "qdd", "tau")}
@@ -350,8 +347,6 @@ def runs_as_dask(paths, coordinates, chunk: int = DEFAULT_CHUNK):
 
 
 def _load_key(path: str, key: str, shown: str) -> np.ndarray:
-    from dhdyn.identification.readers import read_npz
-
     arr = read_npz(Path(path), shown, (key,))[0][key]
     bad = np.argwhere(~np.isfinite(arr))
     if bad.size:

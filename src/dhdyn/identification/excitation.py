@@ -29,6 +29,7 @@ from scipy.optimize import minimize
 from dhdyn.identification.blas import with_one_blas_thread
 from dhdyn.identification.fit import base_regressor_for
 from dhdyn.simulation.trajectories import Reference
+from dhdyn.viz.plots import coordinate_kinds
 
 # Limits used where the robot file gives none (per coordinate kind), and the share of each
 # position range kept clear of the limits.
@@ -182,8 +183,6 @@ def excitation_limits(robot, overrides=None) -> list[CoordinateLimits]:
     -------
     list of CoordinateLimits, one per coordinate
     """
-    from dhdyn.viz.plots import coordinate_kinds
-
     overrides = dict(overrides or {})
     unknown = set(overrides) - set(robot.coordinates)
     if unknown:

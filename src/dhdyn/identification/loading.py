@@ -10,11 +10,15 @@ tau_m = A^T tau) exactly. :func:`load_run` is the entry point; the bounded file 
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from dhdyn.identification.checks import check_run as _check_run
+from dhdyn.identification.layouts import layout_from
+from dhdyn.identification.readers import is_bag, read_bag, read_csv, read_npz, shown_path
 from dhdyn.identification.run import Run
 
 
@@ -165,11 +169,6 @@ def load_run(path, robot, layout=None) -> Run:
     RunFileWarning
         Where the log reads but looks wrong for the robot (see :func:`check_run`).
     """
-    import os
-
-    from dhdyn.identification.layouts import layout_from
-    from dhdyn.identification.readers import shown_path
-
     if not isinstance(path, (str, os.PathLike)):
         raise ValueError(f"a run file is a path, not {type(path).__name__}")
     shown = shown_path(path)
@@ -188,8 +187,6 @@ def load_run(path, robot, layout=None) -> Run:
 
 
 def _load_run(p: Path, shown: str, spaces: Spaces, spec) -> Run:
-    from dhdyn.identification.readers import is_bag
-
     suffix = p.suffix.lower()
     if is_bag(p) or (spec is not None and spec.format == "ros"):
         columns = _columns_from_bag(p, shown, spaces, spec)
@@ -213,8 +210,6 @@ PREFIXES = {"position": "q", "velocity": "qd", "acceleration": "qdd", "effort": 
 
 
 def _columns_from_csv(path: Path, shown: str, spaces: Spaces, spec) -> Columns:
-    from dhdyn.identification.readers import read_csv
-
     wanted: list = []  # (quantity or "time", name, scale)
 
     chosen: list = []  # (index, label) as select returned them
@@ -303,8 +298,6 @@ def _columns_from_csv(path: Path, shown: str, spaces: Spaces, spec) -> Columns:
 
 
 def _columns_from_bag(path: Path, shown: str, spaces: Spaces, spec) -> Columns:
-    from dhdyn.identification.readers import read_bag
-
     topics = spec.topics if spec is not None else ()
     rename = spec.names if spec is not None else {}
     stamp = spec.stamp if spec is not None else "header"
@@ -378,8 +371,6 @@ def _nonfinite(x: float) -> str:
 
 
 def _run_from_npz(path: Path, shown: str, spaces: Spaces) -> Run:
-    from dhdyn.identification.readers import read_npz
-
     arrays, headers = read_npz(path, shown, ("t", "q", "tau"), ("qd", "qdd"))
     dof = spaces.dof
     t = arrays["t"]
@@ -522,6 +513,4 @@ def check_run(run: Run, spaces: Spaces, columns: Columns | None = None) -> list[
 
     See :mod:`dhdyn.identification.checks`; returns the messages warned.
     """
-    from dhdyn.identification.checks import check_run as _check
-
-    return _check(run, spaces, columns)
+    return _check_run(run, spaces, columns)

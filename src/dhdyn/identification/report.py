@@ -22,6 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from dhdyn.text import markdown_text  # noqa: E402
+from dhdyn.viz.plots import coordinate_kinds  # noqa: E402
 
 DPI = 110
 
@@ -232,8 +233,6 @@ def write_json(fit, path, errors=None) -> Path:
 
 def plot_validation(fit, errors, path) -> Path:
     robot = fit.source
-    from dhdyn.viz.plots import coordinate_kinds
-
     n = robot.dof
     fig, axes = plt.subplots(n, 1, figsize=(8, 1.2 + 1.8 * n), dpi=DPI, sharex=True, squeeze=False)
     for k, (ax, c, kind) in enumerate(

@@ -20,6 +20,7 @@ import numpy as np
 
 from dhdyn.identification.structure import parameter_structure
 from dhdyn.model.inertial import inertial_from_parameters
+from dhdyn.model.loader import model_from_dict
 
 
 def identified_robot_data(fit) -> dict:
@@ -174,8 +175,6 @@ def dumps(data: dict) -> str:
 
 def write_toml(data: dict, path) -> Path:
     """Write ``data`` as TOML, once it reads back to the same tables and loads as a robot."""
-    from dhdyn.model.loader import model_from_dict
-
     path = Path(path)
     text = "# written by dhdyn identify\n" + dumps(data)
     if tomllib.loads(text) != data:
