@@ -41,6 +41,8 @@ from pathlib import Path
 import numpy as np
 
 from dhdyn.errors import RobotFileError
+from dhdyn.model.expressions import BUILTIN_NAMES, FUNCTIONS
+from dhdyn.model.loader import model_from_dict
 from dhdyn.urdf_read import (
     MAX_BYTES,
     MAX_JOINTS,
@@ -390,8 +392,6 @@ _IDENT = re.compile(r"[^0-9A-Za-z_]")
 
 
 def _identifier(name: str) -> str:
-    from dhdyn.model.expressions import BUILTIN_NAMES, FUNCTIONS
-
     text = _IDENT.sub("_", name)
     if not text or text[0].isdigit():
         text = "j_" + text
@@ -446,8 +446,6 @@ def _model_of_text(text, path, constants=None, gravity=None):
     """The model of an imported robot file's text; a load error is a UrdfError on the URDF."""
     import dataclasses
     import tomllib
-
-    from dhdyn.model.loader import model_from_dict
 
     source = Path(path).name
     try:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dhdyn.errors import RobotFileError
+from dhdyn.errors import RobotFileError, RobotFileWarning
 from dhdyn.model.transforms import rpy_matrix_numeric
 
 MAX_BYTES = 20_000_000
@@ -312,8 +312,6 @@ def _project_negligible(links: dict, source: str) -> None:
     """Slightly non-PSD inertias of negligible bodies to the nearest PSD tensor, with a warning
     (see :data:`PSD_TOLERANCE`)."""
     import warnings
-
-    from dhdyn.errors import RobotFileWarning
 
     scale = max((float(np.linalg.eigvalsh(k.inertia).max()) for k in links.values()), default=0)
     for link in links.values():

@@ -49,6 +49,8 @@ from dhdyn.kinematics.ik_closed_form import (
     refuse_rcm,
     rot_x,
 )
+from dhdyn.model.robot_model import Convention, JointType
+from dhdyn.states import check_states
 
 __all__ = [
     "CLOSED_FORMS",
@@ -254,8 +256,6 @@ class ChainKinematics:
     """
 
     def __init__(self, kinematics):
-        from dhdyn.model.robot_model import Convention, JointType
-
         model = kinematics.model
         self.modified = model.convention is Convention.MODIFIED
         self.coupling = kinematics.coupling
@@ -511,8 +511,6 @@ def _targets(T):
 
 
 def _starts(robot, q0, n):
-    from dhdyn.states import check_states
-
     if q0 is None:
         bounds = Bounds.of(robot)
         mid = 0.5 * (bounds.sample_lower + bounds.sample_upper)

@@ -15,6 +15,7 @@ import sympy as sp
 from dhdyn.kinematics.forward import joint_axes_in_base
 from dhdyn.kinematics.symbolic import symbolic_frames
 from dhdyn.ops import NUMPY
+from dhdyn.states import check_states
 
 
 def rcm_error(robot, q) -> np.ndarray:
@@ -31,8 +32,6 @@ def rcm_error(robot, q) -> np.ndarray:
     ndarray, shape () or (N,)
         Metres.
     """
-    from dhdyn.states import check_states
-
     spec = robot.model.rcm
     if spec is None:
         raise ValueError(f"{robot.name} declares no remote centre of motion ([rcm] table)")

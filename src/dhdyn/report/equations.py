@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
+from dhdyn.model.describe import origin_text
 from dhdyn.report.derivation import Derivation
 from dhdyn.report.display import latex_lines, latex_name, latex_symbol_names, to_latex
 
@@ -215,8 +216,6 @@ def dh_rows(derivation: Derivation) -> list[tuple[str, ...]]:
     rows = []
     for i, j in enumerate(model.joints):
         if j.origin is not None:
-            from dhdyn.model.describe import origin_text
-
             xyz, rpy = origin_text(j.origin)
             cells = [rf"\text{{origin {xyz}}}", rf"\text{{rpy {rpy}}}", "", ""]
         else:

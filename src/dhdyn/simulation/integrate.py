@@ -18,8 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from dhdyn.codegen.choice import BACKENDS as CHOICES
+from dhdyn.codegen.choice import choose
 from dhdyn.errors import CompilerError, DhdynError, SimulationError
-from dhdyn.simulation.control import FreeMotion
+from dhdyn.kinematics.rcm import rcm_error
+from dhdyn.simulation.control import FreeMotion, make_controller
 from dhdyn.simulation.result import SimulationResult
 from dhdyn.simulation.stepping import (  # noqa: F401  (STIFF_*: importable from here too)
     ADAPTIVE,
@@ -75,8 +77,6 @@ def forward_dynamics_backend(robot, backend: str | None = None):
     when the compiled path cannot be had; ``"auto"`` falls back to NumPy then (and when the
     compiled result disagrees with NumPy), and the note says why.
     """
-    from dhdyn.codegen.choice import choose
-
     fast, choice = choose(robot, backend, methods=("forward_dynamics",))
     if fast is None:
         if choice.reason == "the NumPy path was asked for":
@@ -290,8 +290,6 @@ def _resolve_controller(robot, controller, reference):
     """The controller (a built-in one by name, free motion for None), its name, and the
     reference (the controller's own when none is given)."""
     if isinstance(controller, str):  # a built-in controller by name, as on the command line
-        from dhdyn.simulation.control import make_controller
-
         controller = make_controller(controller, robot, reference=reference)
     name = getattr(controller, "name", None) or getattr(controller, "__name__", "custom")
     if controller is None:
@@ -500,8 +498,6 @@ def _assemble(
         refs = tuple(np.asarray(a, dtype=float) for a in reference.evaluate(t))
     rcm = None
     if robot.model.rcm is not None and t.shape[0]:
-        from dhdyn.kinematics.rcm import rcm_error
-
         rcm = rcm_error(robot, q)
     empty = t.shape[0] == 0
     events = []

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from dhdyn.text import terminal_text
+
 # (field, per-coordinate?) in the order of the CSV columns
 _SERIES = (
     ("q", True),
@@ -86,8 +88,6 @@ class SimulationResult:
     limit_events: list = field(default_factory=list)
 
     def __repr__(self) -> str:
-        from dhdyn.text import terminal_text
-
         span = f"t = {self.t[0]:g}..{self.t[-1]:g} s" if len(self.t) else "no samples"
         events = "".join(
             f", past the {side} limit of {c} from t = {t:.4g} s"

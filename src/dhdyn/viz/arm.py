@@ -8,6 +8,7 @@ import numpy as np
 
 from dhdyn.kinematics.forward import joint_axes_in_base
 from dhdyn.ops import NUMPY
+from dhdyn.states import check_states
 from dhdyn.text import plot_text
 
 LINK_COLOR = "#37474f"
@@ -67,8 +68,6 @@ class ArmGeometry:
 
 def arm_geometry(robot, q) -> ArmGeometry:
     """The geometry of :func:`plot_arm` at one configuration ``q`` (shape (dof,))."""
-    from dhdyn.states import check_states
-
     q, _ = check_states("q", q, robot.dof)
     frames = robot.frames(q[0])
     origins = frames[:, :3, 3]
