@@ -23,6 +23,14 @@ SRC = ROOT / "src"
 # (importer, imported): why it is still there. Each goes with the step of issue 19 named.
 KNOWN_VIOLATIONS: dict[tuple[str, str], str] = {}
 KNOWN_CYCLES: list[list[str]] = []
+# (importer, imported): imports inside functions without a comment giving the reason, in a
+# module that another branch is rewriting (issue 19: hoisted or explained there, then struck)
+KNOWN_SILENT: dict[tuple[str, str], str] = {
+    ("dhdyn.dynamics.straightline", "dhdyn.kinematics.forward"): "branch backward: import it "
+    "at the top (import dhdyn loads it)",
+    ("dhdyn.dynamics.straightline", "dhdyn.dynamics.drives"): "branch backward: import it at "
+    "the top (every dynamics call loads it)",
+}
 
 
 def test_every_module_has_a_layer():
@@ -174,6 +182,26 @@ def test_the_checker_reads_the_reason_of_an_import(tmp_path):
     ]
     assert len(layers.in_function_imports(src)) == 3
     assert layers.main([str(src)]) == 1  # the one without a reason
+
+
+def test_few_imports_inside_functions_each_with_its_reason():
+    """A module imports what it uses at its top, or declares it lazily there (dhdyn.lazy) with
+    the reason in a comment; at most MAX_IN_FUNCTION imports stay inside functions outside the
+    CLI (issue 19), each with its reason (ARCHITECTURE.md, "Imports")."""
+    assert layers.MAX_IN_FUNCTION <= 5  # lower both as imports leave functions; never raise
+    inside = layers.in_function_imports(SRC)
+    assert len(inside) <= layers.MAX_IN_FUNCTION, "imports inside functions: " + "; ".join(
+        f"{i.source}:{i.line} imports {i.target}" for i in inside
+    )
+    lazy = [i for i in layers.imports(SRC) if i.lazy]
+    assert lazy, "no lazy declaration found: does tools/layers.py still read them?"
+    silent = {(i.source, i.target): i for i in inside + lazy if not i.reason}
+    new = sorted(set(silent) - set(KNOWN_SILENT))
+    gone = sorted(set(KNOWN_SILENT) - set(silent))
+    assert not new, "imports on use without a comment saying why: " + "; ".join(
+        f"{s}:{silent[s, t].line} imports {t}" for s, t in new
+    )
+    assert not gone, f"no longer there, strike them from KNOWN_SILENT: {gone}"
 
 
 def test_a_module_outside_every_layer_is_named(tmp_path):

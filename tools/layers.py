@@ -81,9 +81,10 @@ class Import:
     reason: str = ""  # the comment on its line or the comment line above ("" without one)
 
 
-MAX_IN_FUNCTION = 15
-"""The most dhdyn-internal imports inside functions outside ``cli/`` (issue 19): the others are
-at the top, or declared lazily there (``dhdyn.lazy``)."""
+MAX_IN_FUNCTION = 5
+"""The most dhdyn-internal imports inside functions outside ``cli/``: today's count, to be
+lowered as they leave and never raised (issue 19 asks for at most 15). The others are at the
+top of their modules, or declared lazily there (``dhdyn.lazy``)."""
 
 _LAZY = "lazy_module"
 _NOT_REASONS = ("noqa", "type:", "fmt:", "pragma")
@@ -197,7 +198,7 @@ def _lazy_target(node: ast.Call, module: str) -> str:
     ):
         raise ValueError(
             f"{module}:{node.lineno}: {ast.unparse(node)} must name its module by one literal "
-            f"string (lazy_module(\"dhdyn.x\")) so that tools/layers.py can check the import"
+            f'string (lazy_module("dhdyn.x")) so that tools/layers.py can check the import'
         )
     return args[0].value
 
