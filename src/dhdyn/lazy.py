@@ -21,16 +21,18 @@ declaration leaves ``sys.modules`` as it was.
 (``tests/test_architecture.py``). The name must therefore be a literal, absolute dotted name of
 a module (not a package attribute). See ARCHITECTURE.md, "Imports".
 
-Thread safety: the first uses from several threads may each call
-:func:`importlib.import_module`, whose per-module locks make them all wait for the one import
-and get the same module; storing it is a single assignment.
+Thread safety: the first uses from several threads may each import the module, and the
+import system's per-module locks make them all wait for the one import and get the same
+module; storing it is a single assignment.
 """
 
 from __future__ import annotations
 
-import importlib
 import sys
-from types import ModuleType
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from types import ModuleType
 
 __all__ = ["LazyModule", "lazy_module"]
 
@@ -57,14 +59,14 @@ class LazyModule:
         if module is not None:
             return module
         try:
-            module = importlib.import_module(self._lazy_name)
+            __import__(self._lazy_name)  # not importlib: `import dhdyn` does not load it
         except ImportError as exc:
             message = (
                 f"{self._lazy_name} (imported lazily by {self._lazy_declarer}) could not be "
                 f"imported: {exc}"
             )
             raise type(exc)(message, name=exc.name, path=exc.path) from exc
-        self._lazy_module = module
+        module = self._lazy_module = sys.modules[self._lazy_name]
         namespace = self._lazy_namespace
         if namespace is not None:
             for key in [k for k, v in namespace.items() if v is self]:
