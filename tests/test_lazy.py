@@ -75,7 +75,7 @@ def test_first_uses_from_many_threads_import_it_once(modules):
 
     def use():
         start.wait()
-        seen.append((proxy.VALUE, proxy._load()))
+        seen.append((proxy.VALUE, proxy._lazy_load()))
 
     threads = [threading.Thread(target=use) for _ in range(THREADS)]
     for t in threads:
@@ -117,6 +117,13 @@ def test_an_attribute_the_module_lacks_is_named(modules):
     modules({"lazy_counter": "RUNS = []\n", "lazy_target": TARGET})
     with pytest.raises(AttributeError, match="module 'lazy_target' has no attribute 'nothing'"):
         lazy_module("lazy_target").nothing  # noqa: B018
+
+
+def test_the_stand_in_hides_none_of_the_modules_names(modules):
+    """A module's private helpers (``compiled._load``) are reached through the stand-in."""
+    modules({"lazy_private": "def _load():\n    return 'the module'\n_module = 1\n"})
+    proxy = lazy_module("lazy_private")
+    assert proxy._load() == "the module" and proxy._module == 1
 
 
 @pytest.mark.parametrize("name", ["", ".relative", 3])

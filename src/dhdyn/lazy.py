@@ -42,8 +42,10 @@ class LazyModule:
 
     Made by :func:`lazy_module`; ``declarer`` is the name of the module that declared it and
     ``namespace`` that module's globals, in which every name bound to this stand-in is rebound
-    to the module once imported. Names of the form ``__x__`` (introspection: ``inspect``,
-    ``doctest``, ``copy``) do not import it; once it is imported they are the module's.
+    to the module once imported. Its own attributes are named ``_lazy_*``, so that it hides
+    none of the module's. Names of the form ``__x__`` (introspection: ``inspect``,
+    ``doctest``, ``copy``) do not import it; once it is imported those it does not define
+    itself (``__repr__``, ``__doc__``, ...) are the module's.
     """
 
     __slots__ = ("_lazy_name", "_lazy_declarer", "_lazy_namespace", "_lazy_module")
@@ -54,7 +56,7 @@ class LazyModule:
         self._lazy_namespace = namespace
         self._lazy_module: ModuleType | None = None
 
-    def _load(self) -> ModuleType:
+    def _lazy_load(self) -> ModuleType:
         module = self._lazy_module
         if module is not None:
             return module
@@ -80,16 +82,16 @@ class LazyModule:
                 f"{attr} of the lazy module {self._lazy_name}: not imported yet (dunder names "
                 f"do not import it)"
             )
-        return getattr(self._load(), attr)
+        return getattr(self._lazy_load(), attr)
 
     def __setattr__(self, attr: str, value) -> None:
         if attr in LazyModule.__slots__:
             object.__setattr__(self, attr, value)
         else:
-            setattr(self._load(), attr, value)
+            setattr(self._lazy_load(), attr, value)
 
     def __dir__(self) -> list[str]:
-        return dir(self._load())
+        return dir(self._lazy_load())
 
     def __repr__(self) -> str:
         state = "imported" if self._lazy_module is not None else "not imported yet"
