@@ -6,6 +6,7 @@ removed but is still listed (strike it from the list in the same commit)."""
 
 from __future__ import annotations
 
+import ast
 import importlib.util
 import sys
 from pathlib import Path
@@ -295,3 +296,27 @@ def test_the_checker_finds_a_use_of_the_facades_private_attributes(tmp_path):
     texts = {u.text for u in layers.private_uses(src)}
     assert {"robot.model._world", "r._dynamics", "type(robot)._LOCK"} <= texts
     assert layers.main([str(src)]) == 1
+
+
+# --- sizes (ARCHITECTURE.md, "Sizes") ------------------------------------------------------
+MAX_MODULE_LINES = 600
+MAX_FUNCTION_LINES = 100
+LONG_FUNCTIONS = {("dhdyn/simulation/integrate.py", "simulate")}
+"""The functions over MAX_FUNCTION_LINES that ARCHITECTURE.md gives a reason for."""
+
+
+def test_no_module_over_600_lines_and_no_function_over_100():
+    """Counted with docstrings and comments; a new long module or function fails here, and so
+    does an exception that is no longer needed (strike it from LONG_FUNCTIONS and the page)."""
+    big, long = [], set()
+    for path in sorted((SRC / "dhdyn").rglob("*.py")):
+        text = path.read_text(encoding="utf-8")
+        rel = path.relative_to(SRC).as_posix()
+        if text.count("\n") > MAX_MODULE_LINES:
+            big.append(f"{rel}: {text.count(chr(10))} lines")
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                if node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES:
+                    long.add((rel, node.name))
+    assert not big, big
+    assert long == LONG_FUNCTIONS

@@ -18,7 +18,8 @@ repository and keeps the imports inside functions outside ``cli/`` at most
 ``MAX_IN_FUNCTION``.
 
 The facade's private attributes (``_name``, one leading underscore, of ``dhdyn.robot.Robot``)
-are its own: :func:`private_uses` finds every ``<expr>._name`` outside ``robot.py`` with such a
+are its own: :func:`private_uses` finds every ``<expr>._name`` outside the facade's modules
+(``robot.py``, ``robot_kinematics.py``, ``robot_dynamics.py``: :data:`FACADE`) with such a
 name, every ``getattr``/``hasattr``/``setattr``/``delattr`` of such a name given as a string,
 and every ``<expr>.__dict__`` entry of such a name given as a string (``d["_name"]``,
 ``d.get("_name")``, ``d.update(_name=...)``, ``"_name" in d``). Without types, the rule is by
@@ -63,7 +64,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
             "dhdyn.jax_functions",
         ),
     ),
-    ("facade", ("dhdyn.robot",)),
+    ("facade", ("dhdyn.robot", "dhdyn.robot_kinematics", "dhdyn.robot_dynamics")),
     ("simulation and viz", ("dhdyn.simulation", "dhdyn.viz")),
     ("identification", ("dhdyn.identification",)),
     ("api", ("dhdyn.__init__",)),
@@ -246,8 +247,13 @@ class PrivateUse:
     how: str  # "attribute" (x._name), "by name" (getattr(x, "_name")) or "__dict__"
 
 
-FACADE = ("robot.py", "Robot")
-"""Where the facade lives under ``SRC/dhdyn``, and its class."""
+FACADE = (
+    ("robot.py", "Robot"),
+    ("robot_kinematics.py", "KinematicsMethods"),
+    ("robot_dynamics.py", "DynamicsMethods"),
+)
+"""Where the facade lives under ``SRC/dhdyn``: each module and its class (``Robot`` and the
+two bases it is split into, by what they compute); their private attributes are one set."""
 
 
 def _is_private(name: str) -> bool:
@@ -349,16 +355,21 @@ def _on(node: ast.AST, name: str) -> bool:
 
 
 def facade_privates(src: Path) -> set[str]:
-    """The private attribute names of the facade class (see :data:`FACADE`); none for a
-    tree without the facade's module."""
-    path = src / "dhdyn" / FACADE[0]
-    if not path.exists():
-        return set()
-    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-    for node in tree.body:
-        if isinstance(node, ast.ClassDef) and node.name == FACADE[1]:
-            return {n for n in _own_names(node) if _is_private(n)}
-    raise ValueError(f"{path} defines no class {FACADE[1]}: update FACADE in tools/layers.py")
+    """The private attribute names of the facade's classes (see :data:`FACADE`); none for a
+    tree without the facade's modules."""
+    names = set()
+    for file, class_name in FACADE:
+        path = src / "dhdyn" / file
+        if not path.exists():
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        for node in tree.body:
+            if isinstance(node, ast.ClassDef) and node.name == class_name:
+                names |= {n for n in _own_names(node) if _is_private(n)}
+                break
+        else:
+            raise ValueError(f"{path} defines no class {class_name}: update FACADE in {__file__}")
+    return names
 
 
 def private_uses(src: Path) -> list[PrivateUse]:
@@ -367,10 +378,10 @@ def private_uses(src: Path) -> list[PrivateUse]:
     ``delattr``) and every ``<expr>.__dict__`` entry of such a name given as a string, except
     a class's use of its own attribute of that name on ``self``."""
     private = facade_privates(src)
-    facade = (src / "dhdyn" / FACADE[0]).resolve()
+    facade = {(src / "dhdyn" / file).resolve() for file, _ in FACADE}
     found = []
     for name, path in modules(src).items():
-        if path.resolve() == facade:
+        if path.resolve() in facade:
             continue
         tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
         own = set()  # (node id, name): a class's use of its own attribute on its self
