@@ -5,14 +5,104 @@ expressions (:data:`SYMPY`, for derivations and code generation) or on batched N
 (:data:`NUMPY`, for numerics). With NumPy, a scalar is a float or an array of shape (N,), a
 vector has shape (3,) or (N, 3), a rotation (3, 3) or (N, 3, 3); constants broadcast against
 batches. With sympy, a scalar is an expression, a vector a 3x1 Matrix, a rotation a 3x3 Matrix.
+:class:`Ops` is the protocol every table conforms to (the NumPy and sympy tables here, their
+dual-number forms :class:`DualSympyOps` and :class:`dhdyn.dynamics.derivatives.DualOps`, the
+recording tables of :mod:`dhdyn.dynamics.recording` and the regressor's sparse sympy table).
 """
 
 from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import sympy as sp
 
 _LARGE_BATCH = 3 * 64
+
+
+@runtime_checkable
+class Ops(Protocol):
+    """The operations a recursion may call on its ``ops`` argument: all of them required.
+
+    Three kinds of value, each in the table's own form:
+
+    scalar
+        NumPy: a float or an array of shape (N,) (a batch of N states); sympy: an expression;
+        dual tables: a dual number (value and tangents).
+    vector
+        NumPy: shape (3,) or (N, 3); sympy: a 3x1 Matrix (the recording tables: a ``Vec``).
+    rotation
+        A 3x3 matrix: NumPy shape (3, 3) or (N, 3, 3); sympy a 3x3 Matrix (recording: a
+        ``Mat``). Symmetric inertias (``I`` below) take the same form.
+
+    Batched and unbatched operands mix: an unbatched constant (a link's first moment, its
+    inertia, the zero base motion) broadcasts against a batch, and the result is batched
+    when any operand is. Sums and differences of two vectors (or scalars) are the values' own
+    ``+`` and ``-`` (and ``*`` of two scalars); every other operation goes through the table.
+
+    Optional operations (not members of the protocol; callers fall back when a table lacks
+    them): ``times(a, b)`` and ``add(terms)``, the scalar product and sum that
+    :func:`dhdyn.dynamics.regressor.body_columns` takes from the regressor's sparse sympy
+    table (products by literal zeros and ones skipped) and otherwise computes with ``*`` and
+    ``+``. The recording tables also have ``program`` and ``_vec`` (a vector as named
+    temporaries), which the straight-line programs use and no recursion does.
+    """
+
+    name: str
+    """What the table computes on, for messages ("numpy", "sympy", ...)."""
+
+    def sin(self, x: Any) -> Any:
+        """sin of a scalar: a scalar."""
+
+    def cos(self, x: Any) -> Any:
+        """cos of a scalar: a scalar."""
+
+    def vector(self, x: Any, y: Any, z: Any) -> Any:
+        """The vector of three scalars (batched when any of them is)."""
+
+    def matrix(self, rows: Any) -> Any:
+        """The rotation of three rows of three scalars each."""
+
+    def zeros(self) -> Any:
+        """The zero vector (unbatched: shape (3,) with NumPy)."""
+
+    def scale(self, s: Any, v: Any) -> Any:
+        """s v: a scalar times a vector, a vector."""
+
+    def cross(self, a: Any, b: Any) -> Any:
+        """a x b of two vectors, a vector."""
+
+    def dot(self, a: Any, b: Any) -> Any:
+        """a . b of two vectors, a scalar."""
+
+    def rotate(self, R: Any, v: Any) -> Any:
+        """R v of a rotation (or inertia) and a vector, a vector."""
+
+    def rotate_back(self, R: Any, v: Any) -> Any:
+        """R^T v of a rotation and a vector, a vector."""
+
+    def compose(self, R1: Any, R2: Any) -> Any:
+        """R1 R2 of two rotations, a rotation."""
+
+    def column(self, R: Any, k: int) -> Any:
+        """Column k (0, 1 or 2) of a rotation, a vector."""
+
+    def row(self, R: Any, k: int) -> Any:
+        """Row k (0, 1 or 2) of a rotation, as a vector."""
+
+    def component(self, v: Any, k: int) -> Any:
+        """Component k (0, 1 or 2) of a vector, a scalar."""
+
+    def spin(self, wd: Any, w: Any, v: Any) -> Any:
+        """wd x v + w x (w x v) of three vectors, a vector.
+
+        The acceleration of a point at v of a body turning at w with angular acceleration wd
+        (relative to a point of the body): the forward recursion's origins, the barycentric
+        force's first-moment term.
+        """
+
+    def gyroscopic(self, inertia: Any, w: Any) -> Any:
+        """w x (I w) of a symmetric inertia I (rotation-shaped) and a vector, a vector."""
 
 
 class NumpyOps:
@@ -75,6 +165,28 @@ class NumpyOps:
         return R1 @ R2
 
     @staticmethod
+    def spin(wd, w, v):
+        """wd x v + w x (w x v) = wd x v + w (w . v) - v (w . w), in one stack."""
+        d0, d1, d2 = wd[..., 0], wd[..., 1], wd[..., 2]
+        w0, w1, w2 = w[..., 0], w[..., 1], w[..., 2]
+        v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
+        wv = w0 * v0 + w1 * v1 + w2 * v2
+        ww = w0 * w0 + w1 * w1 + w2 * w2
+        return np.stack(
+            [
+                d1 * v2 - d2 * v1 + w0 * wv - v0 * ww,
+                d2 * v0 - d0 * v2 + w1 * wv - v1 * ww,
+                d0 * v1 - d1 * v0 + w2 * wv - v2 * ww,
+            ],
+            axis=-1,
+        )
+
+    @staticmethod
+    def gyroscopic(inertia, w):
+        """w x (I w)."""
+        return NumpyOps.cross(w, NumpyOps.rotate(inertia, w))
+
+    @staticmethod
     def column(R, k):
         return R[..., :, k]
 
@@ -129,6 +241,14 @@ class SympyOps:
     @staticmethod
     def compose(R1, R2):
         return R1 * R2
+
+    def spin(self, wd, w, v):
+        """wd x v + w x (w x v), through this table's ``cross``."""
+        return self.cross(wd, v) + self.cross(w, self.cross(w, v))
+
+    def gyroscopic(self, inertia, w):
+        """w x (I w), through this table's ``cross`` and ``rotate``."""
+        return self.cross(w, self.rotate(inertia, w))
 
     @staticmethod
     def column(R, k):

@@ -186,3 +186,75 @@ def test_oracle_derivatives_are_exact():
         lambda p: lg.derivative(lambda u: lg.asin(u[0] * u[1]), p, [1.0, 0.0]), [x, y], [0.0, 1.0]
     )
     assert mixed == pytest.approx((1 - (x * y) ** 2) ** -1.5, abs=1e-14)
+
+
+def _row_inputs(dynamics, q, qd, qdd):
+    """The per-row joint values, rates and accelerations of states (N, dof), as lists."""
+    qj = dynamics.coupling.values(q)
+    qdj = dynamics.coupling.rates(q, qd)
+    qddj = dynamics.coupling.accelerations(q, qd, qdd)
+    cols = range(dynamics.model.n_joints)
+    return [qj[:, i] for i in cols], [qdj[:, i] for i in cols], [qddj[:, i] for i in cols]
+
+
+@pytest.mark.parametrize(
+    "file", ["puma560", "davinci-xi", "spatial-rpr-modified.toml", "tree-two-branches.toml"]
+)
+@pytest.mark.parametrize("convention", ["standard", "modified"])
+def test_barycentric_pass_matches_centre_of_mass_pass(file, convention, rng):
+    """rnea (the pass every path runs, inertia about a point on each joint axis) against
+    newton_euler (the worked solution's centre-of-mass form, eqs. 7.111-7.112) on NumPy, with
+    the base moving, for trees, fixed and prismatic rows in both conventions."""
+    from dhdyn.dynamics.newton_euler import newton_euler, numeric_bodies, rnea
+    from dhdyn.dynamics.numeric import NumericDynamics
+    from dhdyn.model.parameters import numeric_parameters
+    from dhdyn.ops import NUMPY
+
+    data = robot_file(file)
+    data["convention"] = convention
+    model = robot_from_dict(data, source=file).model
+    params = numeric_parameters(model)
+    dynamics = NumericDynamics(model)
+    n = 5
+    q, qd, qdd = (rng.uniform(-1.5, 1.5, size=(n, model.dof)) for _ in range(3))
+    base = rng.normal(size=(3, n, 3))
+    inputs = _row_inputs(dynamics, q, qd, qdd)
+    com_form = newton_euler(model, params, *inputs, *base, NUMPY).tau
+    barycentric = rnea(model, numeric_bodies(model, params), *inputs, *base, NUMPY)
+    for a, b in zip(com_form, barycentric, strict=True):
+        np.testing.assert_allclose(np.broadcast_to(b, (n,)), a, rtol=0, atol=ORACLE_TOL)
+    assert np.abs(np.stack(com_form)).max() > 1.0  # not a comparison of zeros
+
+
+def test_barycentric_pass_matches_centre_of_mass_pass_symbolically():
+    """The same two passes on sympy expressions (symbolic constants and rates): their
+    difference evaluates to zero at random numbers for every symbol."""
+    import sympy as sp
+
+    from dhdyn.dynamics.inputs import symbolic_inputs
+    from dhdyn.dynamics.newton_euler import (
+        BodyParameters,
+        newton_euler,
+        parameters_about_reference,
+        rnea,
+    )
+
+    model = robot_from_dict(robot_file("spatial-rpr-modified.toml")).model
+    qd = sp.symbols(f"qd0:{model.dof}")
+    qdd = sp.symbols(f"qdd0:{model.dof}")
+    params, *inputs, ops = symbolic_inputs(model, qd, qdd, gravity=True, substitute=False)
+    bodies = []
+    for row, (at_parent, pi) in zip(
+        params, parameters_about_reference(model, params, ops, sp.Integer(0)), strict=True
+    ):
+        m, hx, hy, hz, xx, yy, zz, xy, xz, yz = pi
+        inertia = sp.Matrix([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+        bodies.append((row, BodyParameters(m, sp.Matrix([hx, hy, hz]), inertia, at_parent)))
+    com_form = newton_euler(model, params, *inputs, ops).tau
+    barycentric = rnea(model, bodies, *inputs, ops)
+    rng = np.random.default_rng(7)
+    for a, b in zip(com_form, barycentric, strict=True):
+        diff = sp.sympify(a - b)
+        values = {s: rng.uniform(0.2, 1.5) for s in diff.free_symbols}
+        scale = abs(float(sp.sympify(a).xreplace(values))) + 1.0
+        assert abs(float(diff.xreplace(values))) < 1e-9 * scale

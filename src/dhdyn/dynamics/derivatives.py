@@ -1,10 +1,12 @@
 """Analytical derivatives of the dynamics: forward mode through the Newton-Euler recursion.
 
-The recursion of :mod:`dhdyn.dynamics.newton_euler` is written once against an ops table.
-Here it runs on :class:`DualOps`, whose scalars, vectors and rotations are :class:`Dual`
-arrays: a value (the batched NumPy array of :data:`dhdyn.ops.NUMPY`) and its tangents along K
-directions at once, ``tangent[k]`` = d value / d x_k, with the direction axis first (shape
-(K,) + the value's shape). One pass with the 2 dof directions (q_1..q_dof, qd_1..qd_dof)
+The recursion of :mod:`dhdyn.dynamics.newton_euler` is written once against an ops table
+(:class:`dhdyn.ops.Ops`): the barycentric pass :func:`~dhdyn.dynamics.newton_euler.rnea`,
+the same lines the NumPy path and the generated code run. Here it runs on :class:`DualOps`,
+whose scalars, vectors and rotations are :class:`Dual` arrays: a value (the batched NumPy
+array of :data:`dhdyn.ops.NUMPY`) and its tangents along K directions at once,
+``tangent[k]`` = d value / d x_k, with the direction axis first (shape (K,) + the value's
+shape). One pass with the 2 dof directions (q_1..q_dof, qd_1..qd_dof)
 gives d tau / dq and d tau / dqd exactly (to rounding): every operation applies its own
 derivative rule (product rule, d sin = cos, ...), so there is no step size and no truncation
 error. d tau / dqdd is the mass matrix B (tau is affine in qdd).
@@ -30,7 +32,7 @@ import numpy as np
 import sympy as sp
 
 from dhdyn.dynamics.drives import COULOMB_MODES
-from dhdyn.dynamics.newton_euler import newton_euler
+from dhdyn.dynamics.newton_euler import rnea
 from dhdyn.model.parameters import _vectorized
 from dhdyn.ops import NUMPY
 
@@ -112,7 +114,9 @@ def _stacked(entries):
 
 
 class DualOps:
-    """The ops table of :mod:`dhdyn.ops` on :class:`Dual` arrays (plain arrays are constants)."""
+    """The ops table of :mod:`dhdyn.ops` (:class:`~dhdyn.ops.Ops`) on :class:`Dual` arrays
+    (plain arrays are constants): the shapes of :data:`~dhdyn.ops.NUMPY` for the values, a
+    leading axis of K directions for the tangents."""
 
     name = "numpy-dual"
 
@@ -168,6 +172,16 @@ class DualOps:
     @staticmethod
     def compose(R1, R2):
         return _bilinear(np.matmul, R1, R2)
+
+    @staticmethod
+    def spin(wd, w, v):
+        """wd x v + w x (w x v), by the product rule of each cross product."""
+        return DualOps.cross(wd, v) + DualOps.cross(w, DualOps.cross(w, v))
+
+    @staticmethod
+    def gyroscopic(inertia, w):
+        """w x (I w) (the inertia is a constant: no tangent)."""
+        return DualOps.cross(w, DualOps.rotate(inertia, w))
 
     @staticmethod
     def column(R, k):
@@ -317,9 +331,9 @@ class DynamicsDerivatives:
         def column(d, i):
             return Dual(d.value[:, i], None if d.tangent is None else d.tangent[:, :, i])
 
-        trace = newton_euler(
+        tau_rows = rnea(
             model,
-            dyn.params,
+            dyn.bodies,
             [column(qj, i) for i in cols],
             [column(qdj, i) for i in cols],
             [column(qddj, i) for i in cols],
@@ -330,7 +344,7 @@ class DynamicsDerivatives:
         )
         K = 2 * dof
         values, tangents = [], []
-        for t in trace.tau:
+        for t in tau_rows:
             v, dt = _parts(t)
             values.append(np.broadcast_to(v, (n,)))
             tangents.append(np.zeros((K, n)) if dt is None else np.broadcast_to(dt, (K, n)))

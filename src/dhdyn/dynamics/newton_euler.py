@@ -24,14 +24,34 @@ joint axis. For modified (Craig) DH the joint moves about z_i through origin i, 
 carried by the parent link (pdd_i = R^T (pdd_p + omegadot_p x r + omega_p x (omega_p x r))) and
 mu_i is taken about origin i. Trees: the backward pass sums the wrenches of all children c.
 Gravity enters as a base acceleration pdd_0 = -g (ERRATA.md, point 4).
+
+Two backward passes share the forward recursion:
+
+- :func:`rnea`, the barycentric form, is the one every path computes torques with: the NumPy
+  path (:class:`~dhdyn.dynamics.numeric.NumericDynamics`), its dual-number derivatives
+  (:mod:`dhdyn.dynamics.derivatives`), and the straight-line programs behind the generated
+  code, the compiled build and ``robot.symbolic()`` (:mod:`dhdyn.dynamics.straightline`).
+  Each link's inertia is taken about a point Q on its joint axis (:class:`BodyParameters`,
+  built once per model: :func:`numeric_bodies`, or bound into a program by
+  :func:`dhdyn.dynamics.straightline.body_parameters`), so no centre-of-mass acceleration
+  and no moment arm to the centre of mass is computed per call.
+- :func:`newton_euler`, the centre-of-mass form above (eqs. 7.111-7.112), keeps every
+  intermediate of the notes (:class:`NewtonEulerTrace`) for the worked solution of the
+  derivation report (:mod:`dhdyn.report.derivation`); ``tests/dynamics/test_newton_euler.py``
+  checks the two forms against each other.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
 
 from dhdyn.kinematics.dh import joint_axis, row_origin_in_own_frame, row_transform
+from dhdyn.model.inertial import parameters_from_inertial
 from dhdyn.model.robot_model import Convention, JointType, RobotModel
+from dhdyn.ops import NUMPY, Ops
 
 
 @dataclass
@@ -80,9 +100,6 @@ def forward_recursion(
     """
     n = model.n_joints
     modified = model.convention is Convention.MODIFIED
-    # wd x v + w x (w x v) in one call where the ops table offers it (the straight-line
-    # recording forms the matrix wd^ + w^ w^ once per link and shares it with the force)
-    spin = getattr(ops, "spin", None)
     omega, omegadot, pdd = [None] * n, [None] * n, [None] * n
     R_all, p_all, r_all, axes = [None] * n, [None] * n, [None] * n, [None] * n
     for i, (joint, row) in enumerate(zip(model.joints, params, strict=True)):
@@ -103,18 +120,11 @@ def forward_recursion(
             )
         else:
             w, wd = w_in, ops.rotate_back(R, wd_p)
-        if modified:
-            r = p  # origin p -> origin i, in frame p: carried by the parent link
-            if spin is not None:
-                a = ops.rotate_back(R, a_p + spin(wd_p, w_p, r))
-            else:
-                a = ops.rotate_back(R, a_p + ops.cross(wd_p, r) + ops.cross(w_p, ops.cross(w_p, r)))
-        else:
-            # origin p -> origin i, in frame i: carried by link i
-            if spin is not None:
-                a = ops.rotate_back(R, a_p) + spin(wd, w, r_i)
-            else:
-                a = ops.rotate_back(R, a_p) + ops.cross(wd, r_i) + ops.cross(w, ops.cross(w, r_i))
+        # spin(wd, w, r) = wd x r + w x (w x r)
+        if modified:  # origin p -> origin i, in frame p: carried by the parent link
+            a = ops.rotate_back(R, a_p + ops.spin(wd_p, w_p, p))
+        else:  # origin p -> origin i, in frame i: carried by link i
+            a = ops.rotate_back(R, a_p) + ops.spin(wd, w, r_i)
         if joint.type is JointType.PRISMATIC:
             a = a + ops.scale(qdd_joint[i], z) + ops.scale(2 * qd_joint[i], ops.cross(w, z))
         omega[i], omegadot[i], pdd[i] = w, wd, a
@@ -194,3 +204,154 @@ def newton_euler(
         else:
             tau[i] = 0 * ops.dot(axes[i], f[i])
     return NewtonEulerTrace(omega, omegadot, pdd, pdd_com, f, mu, tau, R_all, r_all)
+
+
+@dataclass(frozen=True)
+class BodyParameters:
+    """The inertia of one row's link about its reference point Q, in its own frame i.
+
+    Q is origin i-1 (on the joint axis) for a revolute or fixed row of standard DH, whose
+    vector r_i from origin i-1 to origin i is constant in frame i; else origin i (on the joint
+    axis of a modified-DH row; a prismatic row of standard DH projects the force, for which
+    any point does).
+
+    Attributes
+    ----------
+    mass : scalar
+        m (a float, or a sympy expression / program temporary).
+    first_moment : vector, shape (3,)
+        m (c - Q), c the centre of mass.
+    inertia : rotation-shaped, shape (3, 3)
+        The (symmetric) rotational inertia about Q.
+    at_parent_origin : bool
+        Whether Q is origin i-1.
+    """
+
+    mass: Any
+    first_moment: Any
+    inertia: Any
+    at_parent_origin: bool
+
+
+def reference_at_parent_origin(model: RobotModel, joint) -> bool:
+    """Whether a row's reference point Q is origin i-1 (:class:`BodyParameters`)."""
+    return model.convention is Convention.STANDARD and joint.type is not JointType.PRISMATIC
+
+
+def parameters_about_reference(model: RobotModel, params, ops: Ops, zero=0) -> list[tuple]:
+    """Per row: (whether Q is origin i-1, the 10 standard parameters of its link about Q).
+
+    The parameters are those of :func:`dhdyn.model.inertial.parameters_from_inertial`
+    (m, m (c - Q), the inertia about Q: xx, yy, zz, xy, xz, yz), from a row's mass, centre of
+    mass and inertia about it in ``params`` (numbers, or sympy expressions with ``ops`` the
+    sympy table). ``zero`` is the joint value at which r_i is read (it does not depend on the
+    joint value where Q is origin i-1).
+    """
+    out = []
+    for joint, row in zip(model.joints, params, strict=True):
+        at_parent = reference_at_parent_origin(model, joint)
+        s = row.com
+        if at_parent:  # the centre of mass seen from origin i-1: r_i + c
+            R, p = row_transform(row, zero, model.convention, ops)
+            s = row.com + row_origin_in_own_frame(row, zero, R, p, model.convention, ops)
+        Ic = row.inertia
+        pi = parameters_from_inertial(
+            row.mass, tuple(s), (Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2])
+        )
+        out.append((at_parent, tuple(pi)))
+    return out
+
+
+def inertia_entries_matrix(xx, yy, zz, xy, xz, yz) -> np.ndarray:
+    """The symmetric 3x3 array of six inertia entries."""
+    return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]], dtype=float)
+
+
+def numeric_bodies(model: RobotModel, params) -> list[tuple]:
+    """Per row: (its numeric parameters, its :class:`BodyParameters` of floats and arrays).
+
+    Parameters
+    ----------
+    model : RobotModel
+    params : sequence of RowParameters
+        Numbers (:func:`~dhdyn.model.parameters.numeric_parameters`).
+
+    Returns
+    -------
+    list of (RowParameters, BodyParameters)
+        ``mass`` a float, ``first_moment`` shape (3,), ``inertia`` shape (3, 3): what
+        :func:`rnea` takes with the NumPy ops (and the dual-number ops of
+        :mod:`dhdyn.dynamics.derivatives`). Computed once per model.
+    """
+    out = []
+    about = parameters_about_reference(model, params, NUMPY, 0.0)
+    for row, (at_parent, pi) in zip(params, about, strict=True):
+        m, hx, hy, hz, *inertia = (float(v) for v in pi)
+        body = BodyParameters(
+            m, np.array([hx, hy, hz]), inertia_entries_matrix(*inertia), at_parent
+        )
+        out.append((row, body))
+    return out
+
+
+def rnea(model: RobotModel, bodies, q_joint, qd_joint, qdd_joint, omega0, omegadot0, pdd0, ops):
+    """Joint torques of one recursive Newton-Euler pass in barycentric form.
+
+    The forward recursion is :func:`forward_recursion`; the backward one is that of
+    :func:`newton_euler` (and checked against it) with each link's inertia about a point Q of
+    its own frame (:class:`BodyParameters`): force f = m a_Q + omegadot x h + omega x
+    (omega x h) and moment about Q n = I_Q omegadot + omega x (I_Q omega) + h x a_Q, plus the
+    children's wrenches carried to Q. With Q on the joint axis, tau_i = z_i . n_i: no
+    centre-of-mass acceleration and no moment arm is computed per call.
+
+    Parameters
+    ----------
+    model : RobotModel
+    bodies : sequence of (RowParameters, BodyParameters)
+        One per row: :func:`numeric_bodies`, or
+        :func:`dhdyn.dynamics.straightline.body_parameters` (bound into a program).
+    q_joint, qd_joint, qdd_joint, omega0, omegadot0, pdd0, ops
+        As for :func:`newton_euler`; ``ops`` any table of :class:`dhdyn.ops.Ops`.
+
+    Returns
+    -------
+    list
+        One torque (force) per row: a scalar of ``ops`` (shape (N,) batched), the integer 0
+        for a fixed row.
+    """
+    n = model.n_joints
+    rows = [row for row, _ in bodies]
+    kin = forward_recursion(model, rows, q_joint, qd_joint, qdd_joint, omega0, omegadot0, pdd0, ops)
+    acc_q = []
+    for i, (joint, (_, body)) in enumerate(zip(model.joints, bodies, strict=True)):
+        if body.at_parent_origin:  # origin i-1, fixed in the parent link
+            a_p = kin.pdd[joint.parent] if joint.parent >= 0 else pdd0
+            acc_q.append(ops.rotate_back(kin.R[i], a_p))
+        else:
+            acc_q.append(kin.pdd[i])
+    f, mu, tau = [None] * n, [None] * n, [None] * n
+    for i in reversed(range(n)):
+        joint = model.joints[i]
+        _, body = bodies[i]
+        w, wd, a_q = kin.omega[i], kin.omegadot[i], acc_q[i]
+        h, inertia = body.first_moment, body.inertia
+        force = ops.scale(body.mass, a_q) + ops.spin(wd, w, h)
+        moment = ops.rotate(inertia, wd) + ops.gyroscopic(inertia, w) + ops.cross(h, a_q)
+        for k in model.children[i]:
+            fk = ops.rotate(kin.R[k], f[k])
+            force = force + fk
+            moment = moment + ops.rotate(kin.R[k], mu[k])
+            # arm from Q_i to Q_k, in frame i (origin i-1 is at -r_i from origin i)
+            arm = None if bodies[k][1].at_parent_origin else kin.p[k]
+            if body.at_parent_origin:
+                arm = kin.r[i] if arm is None else arm + kin.r[i]
+            if arm is not None:
+                moment = moment + ops.cross(arm, fk)
+        f[i], mu[i] = force, moment
+        if joint.type is JointType.REVOLUTE:
+            tau[i] = ops.dot(kin.axis[i], moment)
+        elif joint.type is JointType.PRISMATIC:
+            tau[i] = ops.dot(kin.axis[i], force)
+        else:
+            tau[i] = 0
+    return tau

@@ -1,5 +1,9 @@
 """Numeric rigid-body dynamics on batches of states, built on the Newton-Euler recursion.
 
+The torques are those of :func:`dhdyn.dynamics.newton_euler.rnea`, the barycentric pass that
+the generated code and the compiled build run too, with each link's inertia about its
+reference point computed once per model (:func:`~dhdyn.dynamics.newton_euler.numeric_bodies`).
+
 The partition of the course notes is done by zeroing inputs of the same recursion:
 B(q) qdd with qd = 0 and no gravity, phi(q, qd) with qdd = 0 and no gravity, g(q) with
 qd = qdd = 0. The mass matrix takes one pass per column (unit accelerations, all columns of all
@@ -14,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from dhdyn.dynamics.drives import NumericDrives
-from dhdyn.dynamics.newton_euler import newton_euler
+from dhdyn.dynamics.newton_euler import numeric_bodies, rnea
 from dhdyn.errors import DhdynError
 from dhdyn.model.parameters import NumericCoupling, numeric_parameters
 from dhdyn.model.robot_model import RobotModel
@@ -33,6 +37,9 @@ class NumericDynamics:
     model : RobotModel
     params : tuple of RowParameters
         One per DH row, numbers.
+    bodies : list of (RowParameters, BodyParameters)
+        Each row's link about its reference point Q (mass, first moment, inertia about Q),
+        what :func:`~dhdyn.dynamics.newton_euler.rnea` takes.
     coupling : dhdyn.model.parameters.NumericCoupling
         q_joint(q) and its Jacobian dq_joint/dq.
     gravity : ndarray, shape (3,)
@@ -44,6 +51,7 @@ class NumericDynamics:
     def __init__(self, model: RobotModel):
         self.model = model
         self.params = numeric_parameters(model)
+        self.bodies = numeric_bodies(model, self.params)
         self.coupling = NumericCoupling(model)
         self.gravity = np.asarray(model.gravity, dtype=float)
         self.drives = NumericDrives(model) if model.drives is not None else None
@@ -61,9 +69,9 @@ class NumericDynamics:
         if gravity:
             pdd0 = pdd0 - self.gravity
         cols = range(self.model.n_joints)
-        trace = newton_euler(
+        tau = rnea(
             self.model,
-            self.params,
+            self.bodies,
             [qj[:, i] for i in cols],
             [qdj[:, i] for i in cols],
             [qddj[:, i] for i in cols],
@@ -72,7 +80,7 @@ class NumericDynamics:
             pdd0,
             NUMPY,
         )
-        return np.stack([np.broadcast_to(t, (q.shape[0],)) for t in trace.tau], axis=-1)
+        return np.stack([np.broadcast_to(t, (q.shape[0],)) for t in tau], axis=-1)
 
     def project(self, q, tau_joint):
         """Generalized forces J(q)^T tau_joint, shape (N, dof)."""

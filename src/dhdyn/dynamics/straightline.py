@@ -21,19 +21,21 @@ The pieces: :mod:`dhdyn.dynamics.program` (the :class:`Program`),
 (what every program starts from) and :mod:`dhdyn.dynamics.mass_matrix_program` (B); this
 module holds the Newton-Euler programs (tau, g, phi, C), the pose and Jacobian, and
 :func:`programs`, which builds those asked for. The names of the pieces are importable from
-here too.
+here too. The backward pass these programs record, :func:`~dhdyn.dynamics.newton_euler.rnea`
+(barycentric: each link's inertia about a point on its joint axis), is the one the NumPy path
+runs (:mod:`dhdyn.dynamics.newton_euler`); here only its body parameters are bound into the
+program (:func:`body_parameters`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 
 import sympy as sp
 from sympy.core.parameters import distribute
 
 from dhdyn.dynamics.mass_matrix_program import mass_matrix_program
-from dhdyn.dynamics.newton_euler import forward_recursion
+from dhdyn.dynamics.newton_euler import BodyParameters, parameters_about_reference, rnea
 from dhdyn.dynamics.program import MAX_TEMPORARIES, Program
 from dhdyn.dynamics.program_setup import (
     Setup,
@@ -52,10 +54,9 @@ from dhdyn.dynamics.recording import (
     inertia_matrix,
 )
 from dhdyn.dynamics.shared_matrix import SharedMatrix
-from dhdyn.kinematics.dh import row_origin_in_own_frame, row_transform
-from dhdyn.model.inertial import parameters_from_inertial
+from dhdyn.kinematics.dh import row_transform
 from dhdyn.model.parameters import symbolic_base_tool, symbolic_parameters
-from dhdyn.model.robot_model import Convention, JointType, RobotModel
+from dhdyn.model.robot_model import RobotModel
 from dhdyn.ops import Dual, DualVector, SympyOps
 
 __all__ = [
@@ -102,92 +103,19 @@ def _project(program: Program, J: sp.Matrix, tau_joint) -> list[sp.Expr]:
     return out
 
 
-@dataclass(frozen=True)
-class BodyParameters:
-    """The inertia of one row's link about its reference point Q, in its own frame.
-
-    Q is origin i-1 (on the joint axis) for a revolute or fixed row of standard DH, whose
-    vector r_i from origin i-1 to origin i is constant in frame i; else origin i.
-    """
-
-    mass: sp.Expr
-    first_moment: Vec  # m (COM - Q)
-    inertia: Mat  # rotational inertia about Q
-    at_parent_origin: bool
-
-
 def body_parameters(model: RobotModel, program: Program, substitute: bool):
     """Per row: the row's parameters and its :class:`BodyParameters` (named in ``program``:
     with symbolic constants these temporaries read only constants), from the standard
-    parameters of :func:`dhdyn.model.inertial.parameters_from_inertial` about Q."""
+    parameters about Q of :func:`dhdyn.dynamics.newton_euler.parameters_about_reference`
+    (the numeric path's are :func:`dhdyn.dynamics.newton_euler.numeric_bodies`)."""
     params = symbolic_parameters(model, substitute=substitute)
-    plain = SympyOps()
+    about = parameters_about_reference(model, params, SympyOps(), sp.Integer(0))
     out = []
-    for joint, row in zip(model.joints, params, strict=True):
-        at_parent = model.convention is Convention.STANDARD and joint.type is not (
-            JointType.PRISMATIC
-        )
-        s = row.com
-        if at_parent:  # the centre of mass seen from origin i-1: r_i + c
-            R, p = row_transform(row, sp.Integer(0), model.convention, plain)
-            s = row.com + row_origin_in_own_frame(row, sp.Integer(0), R, p, model.convention, plain)
-        Ic = row.inertia
-        pi = parameters_from_inertial(
-            row.mass, tuple(s), (Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2])
-        )
+    for row, (at_parent, pi) in zip(params, about, strict=True):
         m, hx, hy, hz, xx, yy, zz, xy, xz, yz = (program.bind(v) for v in pi)
         inertia = inertia_matrix((xx, yy, zz, xy, xz, yz))
         out.append((row, BodyParameters(m, Vec((hx, hy, hz)), inertia, at_parent)))
     return out
-
-
-def rnea(model: RobotModel, bodies, q_joint, qd_joint, qdd_joint, omega0, omegadot0, pdd0, ops):
-    """Joint torques of one recursive Newton-Euler pass in barycentric form.
-
-    The forward recursion is :func:`dhdyn.dynamics.newton_euler.forward_recursion`; the
-    backward one is that of :func:`dhdyn.dynamics.newton_euler.newton_euler` (and checked
-    against it) with each link's inertia about a point Q of its own frame
-    (:class:`BodyParameters`): force f = m a_Q + omegadot x h + omega x (omega x h) and moment
-    about Q n = I_Q omegadot + omega x (I_Q omega) + h x a_Q, plus the children's wrenches
-    carried to Q. With Q on the joint axis, tau_i = z_i . n_i: no centre-of-mass acceleration
-    and no moment arm is computed per call.
-    """
-    n = model.n_joints
-    rows = [row for row, _ in bodies]
-    kin = forward_recursion(model, rows, q_joint, qd_joint, qdd_joint, omega0, omegadot0, pdd0, ops)
-    acc_q = []
-    for i, (joint, (_, body)) in enumerate(zip(model.joints, bodies, strict=True)):
-        if body.at_parent_origin:  # origin i-1, fixed in the parent link
-            a_p = kin.pdd[joint.parent] if joint.parent >= 0 else pdd0
-            acc_q.append(ops.rotate_back(kin.R[i], a_p))
-        else:
-            acc_q.append(kin.pdd[i])
-    f, mu, tau = [None] * n, [None] * n, [None] * n
-    for i in reversed(range(n)):
-        joint = model.joints[i]
-        _, body = bodies[i]
-        w, wd, a_q = kin.omega[i], kin.omegadot[i], acc_q[i]
-        h, inertia = body.first_moment, body.inertia
-        force = ops.scale(body.mass, a_q) + ops.spin(wd, w, h)
-        moment = ops.rotate(inertia, wd) + ops.gyroscopic(inertia, w) + ops.cross(h, a_q)
-        for k in model.children[i]:
-            fk = ops.rotate(kin.R[k], f[k])
-            force = force + fk
-            moment = moment + ops.rotate(kin.R[k], mu[k])
-            # arm from Q_i to Q_k, in frame i (origin i-1 is at -r_i from origin i)
-            arm = None if bodies[k][1].at_parent_origin else kin.p[k]
-            if body.at_parent_origin:
-                arm = kin.r[i] if arm is None else arm + kin.r[i]
-            if arm is not None:
-                moment = moment + ops.cross(arm, fk)
-        f[i], mu[i] = force, moment
-        if joint.type is JointType.REVOLUTE:
-            tau[i] = ops.dot(kin.axis[i], moment)
-        elif joint.type is JointType.PRISMATIC:
-            tau[i] = ops.dot(kin.axis[i], force)
-        else:
-            tau[i] = 0
-    return tau
 
 
 def inverse_dynamics_program(

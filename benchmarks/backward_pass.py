@@ -1,0 +1,132 @@
+"""The NumPy path's timings for two source trees, measured interleaved in one session.
+
+    python benchmarks/backward_pass.py --before /path/to/old/src --after src [--rounds 7]
+
+Written for issue 19's "one backward pass" (the NumPy path moved from the centre-of-mass
+Newton-Euler pass to the barycentric one the generated code runs): each round starts one
+worker process per tree, in alternating order, and each worker times
+``robot.numeric_dynamics`` (no argument checks, no compiled build) for puma560 and
+davinci-xi: inverse dynamics, mass matrix and forward dynamics for one state per call and for
+a batch of 10000 states (time per state), and the analytical derivatives of inverse dynamics
+(``DynamicsDerivatives``) for one state and a batch of 1000. A worker first checks that its
+inverse dynamics agree with the other tree's at seeded states (the printed maximum
+difference). The table holds the median over the rounds of each worker's best of three.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+MODELS = ("puma560", "davinci-xi")
+CASES = ("inverse dynamics", "mass matrix", "forward dynamics", "ID derivatives")
+
+
+def _best(fn, calls: int, repeats: int = 3) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / calls)
+    return best
+
+
+def _model_times(name: str) -> dict:
+    """Seconds per call (one state) and per state (batch) of each case for one model."""
+    import numpy as np
+
+    import dhdyn
+    from dhdyn.dynamics.derivatives import DynamicsDerivatives
+
+    robot = dhdyn.load(name)
+    dyn = robot.numeric_dynamics
+    der = DynamicsDerivatives(dyn)
+    rng = np.random.default_rng(0)
+    big = [rng.uniform(-1, 1, (10_000, robot.dof)) for _ in range(3)]
+    one = [x[:1] for x in big]
+    mid = [x[:1000] for x in big]
+    calls = {
+        "inverse dynamics": lambda s: dyn.inverse_dynamics(*s),
+        "mass matrix": lambda s: dyn.mass_matrix(s[0]),
+        "forward dynamics": lambda s: dyn.forward_dynamics(*s),
+        "ID derivatives": lambda s: der.inverse_dynamics(*s),
+    }
+    row = {"check": dyn.inverse_dynamics(*[x[:5] for x in big]).tolist()}
+    for case, fn in calls.items():
+        batch = mid if case == "ID derivatives" else big
+        row[f"{case}|single"] = _best(lambda fn=fn: fn(one), 200)
+        row[f"{case}|batch"] = _best(lambda fn=fn, b=batch: fn(b), 2) / batch[0].shape[0]
+    return row
+
+
+def _worker() -> dict:
+    return {name: _model_times(name) for name in MODELS}
+
+
+def _run(src: str) -> dict:
+    env = dict(os.environ, PYTHONPATH=os.path.abspath(src), DHDYN_BACKEND="numpy")
+    done = subprocess.run(
+        [sys.executable, __file__, "--worker"], env=env, capture_output=True, text=True, check=True
+    )
+    return json.loads(done.stdout)
+
+
+def _fmt(seconds: float) -> str:
+    us = seconds * 1e6
+    return f"{us:.1f} us" if us >= 10 else f"{us:.2f} us"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--before", help="the old tree's src folder")
+    parser.add_argument("--after", default="src", help="the new tree's src folder")
+    parser.add_argument("--rounds", type=int, default=7)
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.worker:
+        print(json.dumps(_worker()))
+        return 0
+    if not args.before:
+        parser.error("--before is required")
+    trees = {"before": args.before, "after": args.after}
+    results = {label: [] for label in trees}
+    for r in range(args.rounds):
+        order = list(trees) if r % 2 == 0 else list(reversed(trees))
+        for label in order:
+            results[label].append(_run(trees[label]))
+        print(f"round {r + 1}/{args.rounds} done", file=sys.stderr)
+    import numpy as np
+
+    for name in MODELS:
+        a = np.array(results["before"][0][name]["check"])
+        b = np.array(results["after"][0][name]["check"])
+        print(f"{name}: max |tau_before - tau_after| = {np.max(np.abs(a - b)):.1e}")
+    print()
+    print("| model | case | before | after | after / before |")
+    print("| --- | --- | ---: | ---: | ---: |")
+    for name in MODELS:
+        for case in CASES:
+            for kind in ("single", "batch"):
+                key = f"{case}|{kind}"
+                med = {
+                    label: statistics.median(run[name][key] for run in runs)
+                    for label, runs in results.items()
+                }
+                how = "one state per call" if kind == "single" else "batch, per state"
+                label = f"{case}, {how}"
+                ratio = med["after"] / med["before"]
+                print(
+                    f"| {name} | {label} | {_fmt(med['before'])} | {_fmt(med['after'])} "
+                    f"| {ratio:.2f} |"
+                )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
