@@ -22,7 +22,9 @@ import statistics
 import subprocess
 import sys
 import time
+from pathlib import Path
 
+BEGIN, END = "<!-- section:backward-pass -->", "<!-- /section:backward-pass -->"
 MODELS = ("puma560", "davinci-xi")
 CASES = ("inverse dynamics", "mass matrix", "forward dynamics", "ID derivatives")
 
@@ -82,11 +84,35 @@ def _fmt(seconds: float) -> str:
     return f"{us:.1f} us" if us >= 10 else f"{us:.2f} us"
 
 
+def _table(results: dict) -> list[str]:
+    lines = [
+        "| model | case | before | after | after / before |",
+        "| --- | --- | ---: | ---: | ---: |",
+    ]
+    for name in MODELS:
+        for case in CASES:
+            for kind in ("single", "batch"):
+                key = f"{case}|{kind}"
+                med = {
+                    label: statistics.median(run[name][key] for run in runs)
+                    for label, runs in results.items()
+                }
+                how = "one state per call" if kind == "single" else "batch, per state"
+                lines.append(
+                    f"| {name} | {case}, {how} | {_fmt(med['before'])} | {_fmt(med['after'])} "
+                    f"| {med['after'] / med['before']:.2f} |"
+                )
+    return lines
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--before", help="the old tree's src folder")
     parser.add_argument("--after", default="src", help="the new tree's src folder")
+    parser.add_argument("--before-name", help="what the old tree is (a commit), for the text")
+    parser.add_argument("--after-name", help="what the new tree is (a commit), for the text")
     parser.add_argument("--rounds", type=int, default=7)
+    parser.add_argument("--out", help="folder whose RESULTS.md gets the section (else: print)")
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
@@ -103,28 +129,38 @@ def main(argv=None) -> int:
         print(f"round {r + 1}/{args.rounds} done", file=sys.stderr)
     import numpy as np
 
+    checks = []
     for name in MODELS:
         a = np.array(results["before"][0][name]["check"])
         b = np.array(results["after"][0][name]["check"])
-        print(f"{name}: max |tau_before - tau_after| = {np.max(np.abs(a - b)):.1e}")
-    print()
-    print("| model | case | before | after | after / before |")
-    print("| --- | --- | ---: | ---: | ---: |")
-    for name in MODELS:
-        for case in CASES:
-            for kind in ("single", "batch"):
-                key = f"{case}|{kind}"
-                med = {
-                    label: statistics.median(run[name][key] for run in runs)
-                    for label, runs in results.items()
-                }
-                how = "one state per call" if kind == "single" else "batch, per state"
-                label = f"{case}, {how}"
-                ratio = med["after"] / med["before"]
-                print(
-                    f"| {name} | {label} | {_fmt(med['before'])} | {_fmt(med['after'])} "
-                    f"| {ratio:.2f} |"
-                )
+        checks.append(f"{name} {np.max(np.abs(a - b)):.1e}")
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import run as bench
+
+    info = bench.machine()
+    before = args.before_name or args.before
+    after = args.after_name or args.after
+    lines = [
+        BEGIN,
+        "## One backward pass: the NumPy path before and after (`benchmarks/backward_pass.py`)",
+        "",
+        f"`robot.numeric_dynamics` with the centre-of-mass backward pass (before: {before}) "
+        f"and with the barycentric `rnea` the generated code runs (after: {after}), issue 19. "
+        f"{args.rounds} rounds, each one worker process per tree in alternating order; per "
+        "case the median over the rounds of each worker's best of three. Machine: "
+        f"{info.get('cpu', '?')}, {info.get('cores', '?')} cores (shared), "
+        f"{info.get('date', '?')}, load average {os.getloadavg()[0]:.1f} at the end. "
+        "Largest |tau_before - tau_after| at five seeded states (N m): " + ", ".join(checks) + ".",
+        "",
+        *_table(results),
+        "",
+        END,
+    ]
+    text = "\n".join(lines) + "\n"
+    if args.out:
+        bench.write_section(Path(args.out), BEGIN, END, text)
+        print(f"wrote the backward-pass section of {Path(args.out) / 'RESULTS.md'}")
+    print(text)
     return 0
 
 

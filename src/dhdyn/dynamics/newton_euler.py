@@ -78,7 +78,9 @@ class Kinematics:
 
     ``R`` and ``p`` are row i's rotation and origin in its parent's frame, ``r`` the vector from
     the parent's origin to origin i in frame i (R^T p), ``axis`` the joint axis in frame i;
-    ``pdd`` is the acceleration of origin i, gravity included as a base acceleration.
+    ``pdd`` is the acceleration of origin i, gravity included as a base acceleration;
+    ``pdd_parent`` that of the parent's origin in frame i (R^T pdd_p) for standard DH, where
+    the recursion forms it (None for modified DH).
     """
 
     omega: list
@@ -88,6 +90,7 @@ class Kinematics:
     p: list
     r: list
     axis: list
+    pdd_parent: list
 
 
 def forward_recursion(
@@ -100,7 +103,7 @@ def forward_recursion(
     """
     n = model.n_joints
     modified = model.convention is Convention.MODIFIED
-    omega, omegadot, pdd = [None] * n, [None] * n, [None] * n
+    omega, omegadot, pdd, pdd_parent = [None] * n, [None] * n, [None] * n, [None] * n
     R_all, p_all, r_all, axes = [None] * n, [None] * n, [None] * n, [None] * n
     for i, (joint, row) in enumerate(zip(model.joints, params, strict=True)):
         R, p = row_transform(row, q_joint[i], model.convention, ops)
@@ -124,12 +127,13 @@ def forward_recursion(
         if modified:  # origin p -> origin i, in frame p: carried by the parent link
             a = ops.rotate_back(R, a_p + ops.spin(wd_p, w_p, p))
         else:  # origin p -> origin i, in frame i: carried by link i
-            a = ops.rotate_back(R, a_p) + ops.spin(wd, w, r_i)
+            pdd_parent[i] = ops.rotate_back(R, a_p)
+            a = pdd_parent[i] + ops.spin(wd, w, r_i)
         if joint.type is JointType.PRISMATIC:
             a = a + ops.scale(qdd_joint[i], z) + ops.scale(2 * qd_joint[i], ops.cross(w, z))
         omega[i], omegadot[i], pdd[i] = w, wd, a
         R_all[i], p_all[i], r_all[i], axes[i] = R, p, r_i, z
-    return Kinematics(omega, omegadot, pdd, R_all, p_all, r_all, axes)
+    return Kinematics(omega, omegadot, pdd, R_all, p_all, r_all, axes, pdd_parent)
 
 
 def newton_euler(
@@ -322,13 +326,11 @@ def rnea(model: RobotModel, bodies, q_joint, qd_joint, qdd_joint, omega0, omegad
     n = model.n_joints
     rows = [row for row, _ in bodies]
     kin = forward_recursion(model, rows, q_joint, qd_joint, qdd_joint, omega0, omegadot0, pdd0, ops)
-    acc_q = []
-    for i, (joint, (_, body)) in enumerate(zip(model.joints, bodies, strict=True)):
-        if body.at_parent_origin:  # origin i-1, fixed in the parent link
-            a_p = kin.pdd[joint.parent] if joint.parent >= 0 else pdd0
-            acc_q.append(ops.rotate_back(kin.R[i], a_p))
-        else:
-            acc_q.append(kin.pdd[i])
+    # a_Q: origin i-1 (fixed in the parent link) or origin i
+    acc_q = [
+        kin.pdd_parent[i] if body.at_parent_origin else kin.pdd[i]
+        for i, (_, body) in enumerate(bodies)
+    ]
     f, mu, tau = [None] * n, [None] * n, [None] * n
     for i in reversed(range(n)):
         joint = model.joints[i]

@@ -5,7 +5,9 @@ passes of :mod:`dhdyn.dynamics.straightline` and :mod:`dhdyn.dynamics.mass_matri
 on sympy scalars, binding each result as a temporary of a
 :class:`~dhdyn.dynamics.program.Program`; :class:`DualRecordingOps` does the same in
 forward mode (one derivative pass per coordinate, for C). Vectors are :class:`Vec`, rotations
-and inertias :class:`Mat`.
+and inertias :class:`Mat`. Both are tables of the protocol :class:`dhdyn.ops.Ops`; the
+backward pass they record, :func:`dhdyn.dynamics.newton_euler.rnea`, is the one the NumPy path
+runs too.
 """
 
 from __future__ import annotations
@@ -259,9 +261,12 @@ class DualRecordingOps(RecordingOps):
         return DualVector(plain(self, R, v.value), plain(self, R, v.tangent))
 
     def spin(self, wd, w, v):
+        """wd x v + w x (w x v) by the dual cross products (the shared U of
+        :meth:`RecordingOps.spin` has no tangent form)."""
         return self.cross(wd, v) + self.cross(w, self.cross(w, v))
 
     def gyroscopic(self, inertia, w):
+        """w x (I w) by the dual cross product and rotation."""
         return self.cross(w, self.rotate(inertia, w))
 
     def rotate_back(self, R, v):
