@@ -10,7 +10,7 @@ davinci-xi: inverse dynamics, mass matrix and forward dynamics for one state per
 a batch of 10000 states (time per state), and the analytical derivatives of inverse dynamics
 (``DynamicsDerivatives``) for one state and a batch of 1000. A worker first checks that its
 inverse dynamics agree with the other tree's at seeded states (the printed maximum
-difference). The table holds the median over the rounds of each worker's best of three.
+difference). The table holds the median over the rounds of each worker's best of five.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ MODELS = ("puma560", "davinci-xi")
 CASES = ("inverse dynamics", "mass matrix", "forward dynamics", "ID derivatives")
 
 
-def _best(fn, calls: int, repeats: int = 3) -> float:
+def _best(fn, calls: int, repeats: int = 5) -> float:
     best = float("inf")
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -62,8 +62,8 @@ def _model_times(name: str) -> dict:
     row = {"check": dyn.inverse_dynamics(*[x[:5] for x in big]).tolist()}
     for case, fn in calls.items():
         batch = mid if case == "ID derivatives" else big
-        row[f"{case}|single"] = _best(lambda fn=fn: fn(one), 200)
-        row[f"{case}|batch"] = _best(lambda fn=fn, b=batch: fn(b), 2) / batch[0].shape[0]
+        row[f"{case}|single"] = _best(lambda fn=fn: fn(one), 40)
+        row[f"{case}|batch"] = _best(lambda fn=fn, b=batch: fn(b), 1) / batch[0].shape[0]
     return row
 
 
@@ -111,8 +111,9 @@ def main(argv=None) -> int:
     parser.add_argument("--after", default="src", help="the new tree's src folder")
     parser.add_argument("--before-name", help="what the old tree is (a commit), for the text")
     parser.add_argument("--after-name", help="what the new tree is (a commit), for the text")
-    parser.add_argument("--rounds", type=int, default=7)
+    parser.add_argument("--rounds", type=int, default=11)
     parser.add_argument("--out", help="folder whose RESULTS.md gets the section (else: print)")
+    parser.add_argument("--raw", help="a JSON file for every worker's times")
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
@@ -147,7 +148,7 @@ def main(argv=None) -> int:
         f"`robot.numeric_dynamics` with the centre-of-mass backward pass (before: {before}) "
         f"and with the barycentric `rnea` the generated code runs (after: {after}), issue 19. "
         f"{args.rounds} rounds, each one worker process per tree in alternating order; per "
-        "case the median over the rounds of each worker's best of three. Machine: "
+        "case the median over the rounds of each worker's best of five. Machine: "
         f"{info.get('cpu', '?')}, {info.get('cores', '?')} cores (shared), "
         f"{info.get('date', '?')}, load average {os.getloadavg()[0]:.1f} at the end. "
         "Largest |tau_before - tau_after| at five seeded states (N m): " + ", ".join(checks) + ".",
@@ -157,6 +158,8 @@ def main(argv=None) -> int:
         END,
     ]
     text = "\n".join(lines) + "\n"
+    if args.raw:
+        Path(args.raw).write_text(json.dumps(results), encoding="utf-8")
     if args.out:
         bench.write_section(Path(args.out), BEGIN, END, text)
         print(f"wrote the backward-pass section of {Path(args.out) / 'RESULTS.md'}")
