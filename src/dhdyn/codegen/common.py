@@ -55,6 +55,7 @@ from dhdyn.codegen.expressions import (  # noqa: F401 - re-exported
 from dhdyn.dynamics.inputs import GRAVITY_SYMBOLS, rate_symbols
 from dhdyn.dynamics.straightline import FUNCTIONS as STRAIGHT_LINE_FUNCTIONS
 from dhdyn.dynamics.straightline import programs as straight_line_programs
+from dhdyn.dynamics.straightline import setup_for, timed
 from dhdyn.model.drives import drives_key
 from dhdyn.text import identifier
 
@@ -64,8 +65,9 @@ CONSTANT_MODES = ("symbolic", "numeric")
 EXPRESSION_FUNCTIONS = STRAIGHT_LINE_FUNCTIONS  # the straight-line programs derive them
 
 # Generated on request only (``collect(..., functions=...)``, ``dhdyn codegen --extra``).
-# dtau_dq, dtau_dqd: the derivatives of tau, forward mode through its straight-line program
-# (dhdyn.dynamics.program_derivatives; docs/derivatives.md).
+# dtau_dq, dtau_dqd: the derivatives of tau, by the analytical recursion of Carpentier and
+# Mansard as a straight-line program (dhdyn.dynamics.rnea_derivatives_program;
+# docs/derivatives.md).
 OPTIONAL_FUNCTIONS = ("regressor", "dtau_dq", "dtau_dqd")
 DERIVATIVE_FUNCTIONS = ("dtau_dq", "dtau_dqd")
 
@@ -481,33 +483,26 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
 
 
 def _derivative_programs(model, constants, functions, numeric, progress, programs) -> dict:
-    """The program of tau with its tangents in q and qd (one forward-mode pass for both), and
-    the outputs of ``dtau_dq`` and ``dtau_dqd``, row-major (dof * dof each).
-
-    The program of ``inverse_dynamics`` in ``programs`` (the straight-line programs of the
-    other functions), where it is one, is extended rather than derived again: the tangents
-    are new temporaries after its own, and tau's code (what its outputs read) stays the same."""
+    """The program of d tau / dq and d tau / dqd by the analytical recursion of Carpentier and
+    Mansard (:func:`dhdyn.dynamics.rnea_derivatives_program.rnea_derivatives_program`, one
+    program for both), and the outputs of ``dtau_dq`` and ``dtau_dqd``, row-major (dof * dof
+    each). Its size grows as dof^2 dot products plus a few hundred operations per row, where
+    the forward-mode tangents of tau's program
+    (:func:`~dhdyn.dynamics.rnea_derivatives_program.forward_mode_derivatives`, its
+    reference in the tests) grow as dof times tau's program. ``numeric`` and ``programs``
+    (the other functions' programs) are not read: the recursion shares nothing with tau's."""
     wanted = [f for f in DERIVATIVE_FUNCTIONS if f in functions]
     if not wanted:
         return {}
-    # start-up: a robot's first dynamics call loads this module; the derivative passes only
-    # when derivatives are generated
-    from dhdyn.dynamics.program_derivatives import differentiate
+    # start-up: a robot's first dynamics call loads this module; the analytical derivative
+    # recursion only when derivatives are generated
+    from dhdyn.dynamics.rnea_derivatives_program import rnea_derivatives_program
 
-    dof = model.dof
-    qd, _ = rate_symbols(model)
-    if "inverse_dynamics" in programs:
-        program, tau = programs["inverse_dynamics"]
-    else:
-        program, tau = straight_line_programs(
-            model, constants, "symbolic", ("inverse_dynamics",), progress
-        )["inverse_dynamics"]
-    with distribute(not numeric):
-        rows = differentiate(program, tau, list(model.q) + list(qd))
-    return {
-        "dtau_dq": (program, [rows[i][k] for i in range(dof) for k in range(dof)]),
-        "dtau_dqd": (program, [rows[i][dof + k] for i in range(dof) for k in range(dof)]),
-    }
+    setup = setup_for(model, constants, "symbolic", progress)
+    program, dq, dqd = timed(setup, "dtau", lambda: rnea_derivatives_program(setup))
+    if progress is not None:
+        progress(f"{model.name}: dtau_dq, dtau_dqd derived ({len(program.assignments)} temporaries)")
+    return {"dtau_dq": (program, dq), "dtau_dqd": (program, dqd)}
 
 
 def _regressor(model, numeric: bool, arguments) -> GeneratedFunction:

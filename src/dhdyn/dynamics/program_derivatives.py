@@ -83,3 +83,8 @@ def differentiate(
         t = tangent(out)
         rows.append([t.get(k, sp.Integer(0)) for k in range(len(inputs))])
     return rows
+
+
+def expression_derivative(expr, symbol: sp.Symbol) -> sp.Expr:
+    """d expr / d symbol of one small expression, the derivative of sign taken as 0."""
+    return _drop_dirac(sp.diff(expr, symbol))

@@ -1,0 +1,431 @@
+"""d tau / dq and d tau / dqd as a straight-line program of the analytical recursion.
+
+Carpentier and Mansard, "Analytical Derivatives of Rigid Body Dynamics Algorithms" (RSS 2018),
+Algorithm 1, as Pinocchio's ``computeRNEADerivatives``: every quantity in frame 0 and at its
+origin, in Plücker coordinates (a motion is (w, v), angular velocity and the velocity of the
+point at origin 0; a force (n, f), the moment about origin 0 and the force). Row j's joint
+motion S_j is (z, o x z) for a revolute joint about axis z through point o, (0, z) for a
+prismatic one; body k's inertia Y_k is (m, h, I): mass, first moment and rotational inertia
+about origin 0.
+
+Forward, base to tip: v_k = v_p + S_k qd_k, a_k = a_p + S_k qdd_k + (v_k x S_k) qd_k (a_0 =
+(0, -g)), the body's wrench f_k = Y_k a_k + v_k x* Y_k v_k. Moving q_j moves the subtree of j
+rigidly by S_j: every quantity fixed in it turns with it, and S_i . F_i is unchanged for i in
+the subtree; what does not turn is the parent's motion v_p, a_p. The response to that is, with
+dV_j = v_p x S_j and c_j = a_p x S_j + v_p x dV_j,
+
+    d f_k / d q_j = Y_k c_j + BY_k dV_j,    d f_k / d qd_j = BY_k S_j + 2 Y_k dV_j   (k >= j)
+
+where BY_k x = v_k x* Y_k x - Y_k (v_k x x) + x x* Y_k v_k (Pinocchio's ``doYcrb``) reads only
+x's angular part w: BY_k x = (A_k w, 2 w x P_k), A_k = [W]I - I[W] - [I W] - 2 [h][V] for
+v_k = (W, V), P_k the body's linear momentum. These are linear in the body, so the subtree's
+sums (composite Yc_i, Ac_i, Pc_i and the wrench F_i) carry them. With u_i = Yc_i S_i and
+w_i = Ac_i^T S_i.w + 2 Pc_i x S_i.v (so that S_i . BYc_i x = w_i . x.w), each entry is one
+or two dot products:
+
+    i in the subtree of j:  d tau_i / d q_j  = u_i . c_j + w_i . dV_j.w
+                            d tau_i / d qd_j = w_i . S_j.w + 2 u_i . dV_j
+    i an ancestor of j:     d tau_i / d q_j  = S_i . (S_j x* F_j + Yc_j c_j + BYc_j dV_j)
+                            d tau_i / d qd_j = S_i . (BYc_j S_j + 2 Yc_j dV_j)
+
+and zero elsewhere; d tau_i / d qdd_j = u_i . S_j is the joints' mass matrix. Fixed rows are
+bodies without a column. The coupling tau = J(q)^T tau_joint(q_joint(q), J qd, J qdd + Jdot
+qd) is applied by the chain rule, its own derivatives taken by sympy on its small expressions;
+so are the drive terms of ``[drives]``, ``[transmission]`` and ``[springs]`` (per coordinate:
+rotor inertia, friction, springs; the derivative of sign is 0 away from 0, as in
+:mod:`dhdyn.dynamics.program_derivatives`).
+
+The model has no part this path does not handle (DH rows of both conventions, revolute,
+prismatic and fixed rows, trees, couplings, drives); :func:`forward_mode_derivatives`, the
+forward-mode tangents of tau's program, stays as the reference it is tested against. The
+program grows as the number of ancestor pairs (dof^2 / 2 entries of a few products each) plus
+about 400 operations per row, where the forward-mode tangents grow as dof times tau's program.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+from sympy.core.parameters import distribute
+
+from dhdyn.dynamics.inputs import rate_symbols
+from dhdyn.dynamics.program import Program
+from dhdyn.dynamics.program_derivatives import differentiate, expression_derivative
+from dhdyn.dynamics.straightline import (
+    ZERO,
+    Mat,
+    RecordingOps,
+    Setup,
+    Vec,
+    body_parameters,
+    joint_coupling,
+)
+from dhdyn.kinematics.dh import row_transform
+from dhdyn.model.robot_model import Convention, JointType, RobotModel
+
+__all__ = ["forward_mode_derivatives", "rnea_derivatives_program"]
+
+
+class _Spatial:
+    """Spatial algebra on pairs (angular, linear) of :class:`Vec`, recorded by ``ops``."""
+
+    def __init__(self, ops: RecordingOps):
+        self.ops = ops
+        self.bind = ops.program.bind
+
+    def add(self, a, b):
+        return (self.ops._vec(a[0] + b[0]), self.ops._vec(a[1] + b[1]))
+
+    def scale(self, s, a):
+        return (self.ops.scale(s, a[0]), self.ops.scale(s, a[1]))
+
+    def cross(self, a, b):
+        """Motion x motion: (a.w x b.w, a.w x b.v + a.v x b.w)."""
+        c = self.ops.cross
+        return (c(a[0], b[0]), self.ops._vec(c(a[0], b[1]) + c(a[1], b[0])))
+
+    def cross_force(self, m, f):
+        """Motion x* force: (m.w x f.n + m.v x f.f, m.w x f.f)."""
+        c = self.ops.cross
+        return (self.ops._vec(c(m[0], f[0]) + c(m[1], f[1])), c(m[0], f[1]))
+
+    def pair(self, m, f):
+        """The power of force f along motion m (zero parts dropped)."""
+        terms = [a * b for a, b in zip((*m[0], *m[1]), (*f[0], *f[1]), strict=True)]
+        return self.bind(sp.Add(*terms))
+
+    def inertia(self, Y, x):
+        """Y x for Y = (m, h, I): (I x.w + h x x.v, m x.v - h x x.w)."""
+        m, h, inertia = Y
+        ops = self.ops
+        return (
+            ops._vec(ops.rotate(inertia, x[0]) + ops.cross(h, x[1])),
+            ops._vec(ops.scale(m, x[1]) - ops.cross(h, x[0])),
+        )
+
+
+def _is_zero(v) -> bool:
+    return all(e == 0 for e in v)
+
+
+def _matmul(bind, A: Mat, B: Mat, transpose_b: bool = False) -> Mat:
+    """A B (or A B^T), each entry named."""
+
+    def b(k, j):
+        return B[j, k] if transpose_b else B[k, j]
+
+    return Mat(
+        bind(sp.Add(*(A[i, k] * b(k, j) for k in range(3)))) for i in range(3) for j in range(3)
+    )
+
+
+def _skew(v) -> Mat:
+    x, y, z = v
+    return Mat((0, -z, y, z, 0, -x, -y, x, 0))
+
+
+def _world_inertia(program, R: Mat, q_point, body):
+    """(m, h, I) of a body about origin 0 in frame 0, from its inertia about Q (at
+    ``q_point``) in its own frame (rotation ``R`` in frame 0)."""
+    bind = program.bind
+    ops = RecordingOps(program)
+    m = body.mass
+    h_q = ops.rotate(R, body.first_moment)
+    RI = _matmul(bind, R, body.inertia)
+    I_q = _matmul(bind, RI, R, transpose_b=True)
+    # about origin 0: I_O = I_Q + m (|q|^2 1 - q q^T) + 2 (q . h_Q) 1 - q h_Q^T - h_Q q^T
+    q = ops._vec(q_point)
+    if _is_zero(q):
+        return m, h_q, Mat(I_q.entries)
+    qq = bind(sp.Add(*(e * e for e in q)))
+    qh = bind(sp.Add(*(a * b for a, b in zip(q, h_q, strict=True))))
+    diagonal = bind(m * qq + 2 * qh)
+    entries = []
+    for a in range(3):
+        for b in range(3):
+            if b < a:
+                entries.append(entries[3 * b + a])
+                continue
+            e = I_q[a, b] - m * q[a] * q[b] - q[a] * h_q[b] - h_q[a] * q[b]
+            entries.append(bind(e + diagonal if a == b else e))
+    h = ops._vec(h_q + ops.scale(m, q))
+    return m, h, Mat(entries)
+
+
+def _gyro_matrix(bind, Y, v, momentum_angular_part):
+    """A = [W]I - I[W] - [I W] - 2 [h][V] of a body moving with v = (W, V) (see module text):
+    [h][V] = V h^T - (h . V) 1."""
+    _, h, inertia = Y
+    W, V = v
+    IW = momentum_angular_part
+    commutator = []
+    WI = _matmul(bind, _skew(W), inertia)
+    for a in range(3):
+        for b in range(3):
+            # [W]I - I[W] = [W]I + ([W]I)^T (I symmetric, [W] skew): symmetric
+            commutator.append(bind(WI[a, b] + WI[b, a]) if b >= a else commutator[3 * b + a])
+    skew_iw = _skew(IW)
+    hv = bind(sp.Add(*(a * b for a, b in zip(h, V, strict=True))))
+    entries = []
+    for a in range(3):
+        for b in range(3):
+            e = commutator[3 * a + b] - skew_iw[a, b] - 2 * V[a] * h[b]
+            entries.append(bind(e + 2 * hv if a == b else e))
+    return Mat(entries)
+
+
+def _add_mat(bind, A: Mat, B: Mat) -> Mat:
+    return Mat(bind(a + b) for a, b in zip(A.entries, B.entries, strict=True))
+
+
+def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joint, gravity):
+    """Per row (joints x joints lists, zero rows and columns for fixed rows): d tau_joint /
+    d q_joint, d tau_joint / d qd_joint, the joints' mass matrix and tau_joint itself."""
+    model = setup.model
+    ops = RecordingOps(program)
+    sv = _Spatial(ops)
+    bind = program.bind
+    n = model.n_joints
+    bodies = body_parameters(model, program, setup.substitute)
+    standard = model.convention is Convention.STANDARD
+    zero6 = (ZERO, ZERO)
+    base_acceleration = (ZERO, ops._vec(-Vec(gravity)))
+
+    R0, o0, S, v, a, Y, f = ([None] * n for _ in range(7))
+    P, A = [None] * n, [None] * n
+    for i, (joint, (row, body)) in enumerate(zip(model.joints, bodies, strict=True)):
+        R, p = row_transform(row, values[i], model.convention, ops)
+        parent = joint.parent
+        if parent >= 0:
+            Rp, op = R0[parent], o0[parent]
+            R0[i], o0[i] = ops.compose(Rp, R), ops._vec(op + ops.rotate(Rp, p))
+            v_p, a_p = v[parent], a[parent]
+        else:
+            Rp, op = None, ZERO
+            R0[i], o0[i] = R, ops._vec(p)
+            v_p, a_p = zero6, base_acceleration
+        if joint.type is not JointType.FIXED:
+            if standard:  # about z_{i-1} through origin i-1
+                z = ops.column(Rp, 2) if Rp is not None else Vec((0, 0, 1))
+                o = op
+            else:  # about z_i through origin i
+                z, o = ops.column(R0[i], 2), o0[i]
+            z = ops._vec(z)
+            if joint.type is JointType.REVOLUTE:
+                S[i] = (z, ops.cross(o, z))
+            else:
+                S[i] = (ZERO, z)
+            v[i] = sv.add(v_p, sv.scale(qd_joint[i], S[i]))
+            a[i] = sv.add(
+                sv.add(a_p, sv.scale(qdd_joint[i], S[i])),
+                sv.scale(qd_joint[i], sv.cross(v[i], S[i])),
+            )
+        else:
+            v[i], a[i] = v_p, a_p
+        q_point = op if body.at_parent_origin else o0[i]
+        Y[i] = _world_inertia(program, R0[i], q_point, body)
+        momentum = sv.inertia(Y[i], v[i])
+        P[i] = momentum[1]
+        f[i] = sv.add(sv.inertia(Y[i], a[i]), sv.cross_force(v[i], momentum))
+        A[i] = _gyro_matrix(bind, Y[i], v[i], ops.rotate(Y[i][2], v[i][0]))
+
+    # composites, tip to base: the subtree's inertia, wrench, momentum and A
+    Yc, F, Pc, Ac = list(Y), list(f), list(P), list(A)
+    for i in reversed(range(n)):
+        parent = model.joints[i].parent
+        if parent >= 0:
+            m1, h1, I1 = Yc[parent]
+            m2, h2, I2 = Yc[i]
+            Yc[parent] = (bind(m1 + m2), ops._vec(h1 + h2), _add_mat(bind, I1, I2))
+            F[parent] = sv.add(F[parent], F[i])
+            Pc[parent] = ops._vec(Pc[parent] + Pc[i])
+            Ac[parent] = _add_mat(bind, Ac[parent], Ac[i])
+
+    def by(i, x):  # BYc_i x
+        return (ops.rotate(Ac[i], x[0]), ops.scale(2, ops.cross(x[0], Pc[i])))
+
+    zero = sp.Integer(0)
+    Dq = [[zero] * n for _ in range(n)]
+    Dqd = [[zero] * n for _ in range(n)]
+    M = [[zero] * n for _ in range(n)]
+    tau = [zero] * n
+    moving = [i for i in range(n) if S[i] is not None]
+    u, w = [None] * n, [None] * n
+    for i in moving:
+        u[i] = sv.inertia(Yc[i], S[i])
+        Ac_t = Mat(Ac[i][b, a_] for a_ in range(3) for b in range(3))
+        w[i] = ops._vec(ops.rotate(Ac_t, S[i][0]) + ops.scale(2, ops.cross(Pc[i], S[i][1])))
+        tau[i] = sv.pair(S[i], F[i])
+    ancestors = [[] for _ in range(n)]
+    for i in range(n):
+        parent = model.joints[i].parent
+        if parent >= 0:
+            ancestors[i] = [parent, *ancestors[parent]]
+    for j in moving:
+        parent = model.joints[j].parent
+        v_p, a_p = (v[parent], a[parent]) if parent >= 0 else (zero6, base_acceleration)
+        dV = sv.cross(v_p, S[j])
+        c = sv.add(sv.cross(a_p, S[j]), sv.cross(v_p, dV))
+        descendants = [i for i in moving if i == j or j in ancestors[i]]
+        for i in descendants:
+            u_dv = sv.pair(dV, u[i])
+            Dq[i][j] = bind(sv.pair(c, u[i]) + ops.dot(w[i], dV[0]))
+            Dqd[i][j] = bind(ops.dot(w[i], S[j][0]) + 2 * u_dv)
+            M[i][j] = M[j][i] = sv.pair(S[j], u[i])
+        above = [i for i in ancestors[j] if S[i] is not None]
+        if above:
+            Yc_dV = sv.inertia(Yc[j], dV)
+            phi = sv.add(
+                sv.add(sv.cross_force(S[j], F[j]), sv.inertia(Yc[j], c)), by(j, dV)
+            )
+            psi = sv.add(by(j, S[j]), sv.scale(2, Yc_dV))
+            for i in above:
+                Dq[i][j] = sv.pair(S[i], phi)
+                Dqd[i][j] = sv.pair(S[i], psi)
+    return Dq, Dqd, M, tau
+
+
+def _product(bind, A, B) -> list[list]:
+    """A B of lists of lists, zero entries skipped, each entry named."""
+    rows, inner, cols = len(A), len(B), len(B[0]) if B else 0
+    return [
+        [
+            bind(sp.Add(*(A[i][k] * B[k][j] for k in range(inner) if A[i][k] != 0 and B[k][j] != 0)))
+            for j in range(cols)
+        ]
+        for i in range(rows)
+    ]
+
+
+def _transpose(A) -> list[list]:
+    return [list(col) for col in zip(*A, strict=True)]
+
+
+def rnea_derivatives_program(setup: Setup) -> tuple[Program, list[sp.Expr], list[sp.Expr]]:
+    """d tau / dq and d tau / dqd of one model, by the analytical recursion (module text).
+
+    Parameters
+    ----------
+    setup : Setup
+        The model, its constants mode, gravity and rate symbols
+        (:func:`dhdyn.dynamics.straightline.setup_for`).
+
+    Returns
+    -------
+    program : Program
+    dtau_dq, dtau_dqd : list of sympy.Expr, length dof * dof
+        Row-major: entry ``i * dof + k`` is d tau_i / d q_k (d qd_k).
+    """
+    model = setup.model
+    numeric = setup.substitute
+    program = Program()
+    with distribute(not numeric):
+        bind = program.bind
+        values, J, Jdot_qd = joint_coupling(setup, program)
+        qd_joint = program.bind_matrix(J * sp.Matrix(setup.qd))
+        qdd_joint = program.bind_matrix(J * sp.Matrix(setup.qdd) + Jdot_qd)
+        Dq, Dqd, M, tau = _joint_derivatives(
+            setup, program, list(values), list(qd_joint), list(qdd_joint), setup.gravity
+        )
+        dq, dqd = _chain_rule(setup, program, (values, J, qd_joint, qdd_joint), Dq, Dqd, M, tau)
+        drives = _drive_derivatives(setup)
+        if drives is not None:
+            for k, (eq, eqd) in enumerate(zip(*drives, strict=True)):
+                dq[k] = bind(dq[k] + eq) if eq != 0 else dq[k]
+                dqd[k] = bind(dqd[k] + eqd) if eqd != 0 else dqd[k]
+    return program, dq, dqd
+
+
+def _chain_rule(setup, program, joint, Dq, Dqd, M, tau):
+    """d tau / dq and d tau / dqd (row-major) of tau = J^T tau_joint from the rows' own."""
+    model = setup.model
+    bind = program.bind
+    dof, n = model.dof, model.n_joints
+    coupling = model.coupling
+    values, J, qd_joint, qdd_joint = joint
+    q = list(model.q)
+    subs = model.constant_values if setup.substitute else {}
+    rates = dict(zip(coupling.qd, setup.qd, strict=True))
+
+    def named(expr):
+        expr = expr.xreplace(subs) if subs else expr
+        return bind(expr)
+
+    Jl = [[J[i, k] for k in range(dof)] for i in range(n)]
+    JT = _transpose(Jl)
+    if coupling.is_affine:
+        dq = _product(bind, JT, _product(bind, Dq, Jl))
+        dqd = _product(bind, JT, _product(bind, Dqd, Jl))
+    else:
+        # d q_joint / dq = J; d (J qd) / dq and d (J qdd + Jdot qd) / dq, d (Jdot qd) / dqd
+        # from the coupling's sympy expressions (a few terms per row)
+        qd = sp.Matrix(coupling.qd)
+        qdd = sp.Matrix(setup.qdd)
+        Jqd = coupling.J * qd
+        acc = coupling.J * qdd + coupling.Jdot_qd
+        dqd_joint_dq = [[named(Jqd[i].diff(s).xreplace(rates)) for s in q] for i in range(n)]
+        dqdd_joint_dq = [[named(acc[i].diff(s).xreplace(rates)) for s in q] for i in range(n)]
+        dqdd_joint_dqd = [
+            [named(coupling.Jdot_qd[i].diff(s).xreplace(rates)) for s in coupling.qd]
+            for i in range(n)
+        ]
+        inner_q = [
+            [bind(a + b + c) for a, b, c in zip(*rows, strict=True)]
+            for rows in zip(
+                _product(bind, Dq, Jl),
+                _product(bind, Dqd, dqd_joint_dq),
+                _product(bind, M, dqdd_joint_dq),
+                strict=True,
+            )
+        ]
+        inner_qd = [
+            [bind(a + b) for a, b in zip(*rows, strict=True)]
+            for rows in zip(
+                _product(bind, Dqd, Jl), _product(bind, M, dqdd_joint_dqd), strict=True
+            )
+        ]
+        dq = _product(bind, JT, inner_q)
+        dqd = _product(bind, JT, inner_qd)
+        # (d J^T / dq_l) tau_joint
+        for k in range(dof):
+            for l_, s in enumerate(q):
+                terms = [
+                    named(coupling.J[i, k].diff(s)) * tau[i]
+                    for i in range(n)
+                    if tau[i] != 0 and coupling.J[i, k].has(s)
+                ]
+                if terms:
+                    dq[k][l_] = bind(dq[k][l_] + sp.Add(*terms))
+    return [e for r in dq for e in r], [e for r in dqd for e in r]
+
+
+def _drive_derivatives(setup: Setup):
+    """d/dq and d/dqd (row-major) of what the drive terms add to tau, or None."""
+    from dhdyn.dynamics.drives import symbolic_drive_terms
+
+    model = setup.model
+    full = symbolic_drive_terms(model, model.q, setup.qd, setup.qdd, setup.substitute)
+    if full is None:
+        return None
+    rotor, friction, springs = full
+    total = rotor + friction + springs
+    dq = [expression_derivative(total[i], s) for i in range(model.dof) for s in model.q]
+    dqd = [expression_derivative(total[i], s) for i in range(model.dof) for s in setup.qd]
+    return dq, dqd
+
+
+def forward_mode_derivatives(
+    model: RobotModel, constants: str = "symbolic", gravity: str = "symbolic"
+) -> tuple[Program, list[sp.Expr], list[sp.Expr]]:
+    """The reference: d tau / dq and d tau / dqd as the forward-mode tangents of tau's own
+    program (:func:`dhdyn.dynamics.program_derivatives.differentiate`), drive terms included;
+    outputs as :func:`rnea_derivatives_program`."""
+    from dhdyn.dynamics.straightline import programs
+
+    dof = model.dof
+    qd, _ = rate_symbols(model)
+    program, tau = programs(model, constants, gravity, ("inverse_dynamics",))["inverse_dynamics"]
+    with distribute(constants != "numeric"):
+        rows = differentiate(program, tau, list(model.q) + list(qd))
+    dq = [rows[i][k] for i in range(dof) for k in range(dof)]
+    dqd = [rows[i][dof + k] for i in range(dof) for k in range(dof)]
+    return program, dq, dqd
