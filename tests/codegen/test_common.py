@@ -188,14 +188,15 @@ def test_derived_constants_read_only_constants_and_are_hoisted_completely():
     assert numeric.derived == () and numeric.derived_count.total == 0
 
 
-def test_the_derivatives_extend_the_inverse_dynamics_program(monkeypatch):
-    """collect derives tau's straight-line program once for inverse_dynamics and for its
-    derivatives, and the derivatives' code is the code of a program derived for them alone."""
+def test_the_derivatives_are_their_own_program(monkeypatch):
+    """The derivatives of tau are the analytical recursion's program, not tangents of tau's:
+    collect records tau's program for inverse_dynamics alone, and the derivatives' code is
+    the same whether or not inverse_dynamics is collected beside them."""
     from dhdyn.codegen import common
     from dhdyn.dynamics import straightline
 
     robot = dhdyn.load("planar-2r")
-    functions = ("inverse_dynamics", "mass_matrix", "dtau_dq", "dtau_dqd")
+    derivatives = ("dtau_dq", "dtau_dqd", "rnea_derivatives")
     recorded = []
     program = straightline.inverse_dynamics_program
 
@@ -204,11 +205,13 @@ def test_the_derivatives_extend_the_inverse_dynamics_program(monkeypatch):
         return program(*args, **kwargs)
 
     monkeypatch.setattr(straightline, "inverse_dynamics_program", counted)
-    shared = common._collect(robot, "symbolic", functions)
+    # numeric constants: no derived constants, whose names depend on what else is collected
+    shared = common._collect(robot, "numeric", ("inverse_dynamics", "mass_matrix", *derivatives))
     assert len(recorded) == 1
-    derive = common._derivative_programs
-    monkeypatch.setattr(common, "_derivative_programs", lambda *args: derive(*args[:-1], {}))
-    alone = common._collect(robot, "symbolic", functions)
-    assert len(recorded) == 3  # inverse_dynamics, then again for the derivatives alone
-    assert shared.functions == alone.functions
-    assert shared.derived == alone.derived
+    alone = common._collect(robot, "numeric", derivatives)
+    assert len(recorded) == 1
+    for name in derivatives:
+        assert shared.functions[name] == alone.functions[name]
+    stacked = alone.functions["rnea_derivatives"]
+    assert stacked.shape == (3 * robot.dof, robot.dof)
+    assert stacked.outputs[: robot.dof**2] == alone.functions["dtau_dq"].outputs

@@ -67,9 +67,10 @@ EXPRESSION_FUNCTIONS = STRAIGHT_LINE_FUNCTIONS  # the straight-line programs der
 # Generated on request only (``collect(..., functions=...)``, ``dhdyn codegen --extra``).
 # dtau_dq, dtau_dqd: the derivatives of tau, by the analytical recursion of Carpentier and
 # Mansard as a straight-line program (dhdyn.dynamics.rnea_derivatives_program;
-# docs/derivatives.md).
-OPTIONAL_FUNCTIONS = ("regressor", "dtau_dq", "dtau_dqd")
-DERIVATIVE_FUNCTIONS = ("dtau_dq", "dtau_dqd")
+# docs/derivatives.md); rnea_derivatives: the three of Pinocchio's computeRNEADerivatives
+# (dtau_dq, dtau_dqd, B) stacked, from one pass.
+OPTIONAL_FUNCTIONS = ("regressor", "dtau_dq", "dtau_dqd", "rnea_derivatives")
+DERIVATIVE_FUNCTIONS = ("dtau_dq", "dtau_dqd", "rnea_derivatives")
 
 # Names that no language may use as a struct field or a dictionary key of the parameters:
 # C99 keywords (C99 6.4.1), C99 library macros a field could shadow, MATLAB keywords, the
@@ -437,13 +438,19 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
                 temporaries, outs = _ordered(program.assignments, outputs)
                 if hoist is not None:
                     temporaries, outs = hoist.program(temporaries, outs)
-            wrt = "q" if name == "dtau_dq" else "qd"
+            if name == "rnea_derivatives":
+                summary = "[d tau / dq; d tau / dqd; B] (q, qd, qdd), stacked rows"
+                shape = (3 * dof, dof)
+            else:
+                wrt = "q" if name == "dtau_dq" else "qd"
+                summary = f"d tau / d {wrt} (q, qd, qdd), entry (i, j) = d tau_i / d {wrt}_j"
+                shape = (dof, dof)
             generated[name] = GeneratedFunction(
                 name=name,
-                summary=f"d tau / d {wrt} (q, qd, qdd), entry (i, j) = d tau_i / d {wrt}_j",
+                summary=summary,
                 arguments=(q, qd, qdd),
                 output="D",
-                shape=(dof, dof),
+                shape=shape,
                 temporaries=temporaries,
                 outputs=outs,
                 count=count_operations(temporaries, outs),
@@ -483,10 +490,10 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
 
 
 def _derivative_programs(model, constants, functions, numeric, progress, programs) -> dict:
-    """The program of d tau / dq and d tau / dqd by the analytical recursion of Carpentier and
-    Mansard (:func:`dhdyn.dynamics.rnea_derivatives_program.rnea_derivatives_program`, one
-    program for both), and the outputs of ``dtau_dq`` and ``dtau_dqd``, row-major (dof * dof
-    each). Its size grows as dof^2 dot products plus a few hundred operations per row, where
+    """The program of d tau / dq, d tau / dqd and B by the analytical recursion of Carpentier
+    and Mansard (:func:`dhdyn.dynamics.rnea_derivatives_program.rnea_derivatives_program`,
+    one program for all), and the outputs of ``dtau_dq`` and ``dtau_dqd``, row-major (dof *
+    dof each), and of ``rnea_derivatives``, the three stacked (3 dof * dof). Its size grows as dof^2 dot products plus a few hundred operations per row, where
     the forward-mode tangents of tau's program
     (:func:`~dhdyn.dynamics.rnea_derivatives_program.forward_mode_derivatives`, its
     reference in the tests) grow as dof times tau's program. ``numeric`` and ``programs``
@@ -499,10 +506,14 @@ def _derivative_programs(model, constants, functions, numeric, progress, program
     from dhdyn.dynamics.rnea_derivatives_program import rnea_derivatives_program
 
     setup = setup_for(model, constants, "symbolic", progress)
-    program, dq, dqd = timed(setup, "dtau", lambda: rnea_derivatives_program(setup))
+    program, dq, dqd, B = timed(setup, "dtau", lambda: rnea_derivatives_program(setup))
     if progress is not None:
-        progress(f"{model.name}: dtau_dq, dtau_dqd derived ({len(program.assignments)} temporaries)")
-    return {"dtau_dq": (program, dq), "dtau_dqd": (program, dqd)}
+        progress(f"{model.name}: derivatives of tau ({len(program.assignments)} temporaries)")
+    return {
+        "dtau_dq": (program, dq),
+        "dtau_dqd": (program, dqd),
+        "rnea_derivatives": (program, dq + dqd + B),
+    }
 
 
 def _regressor(model, numeric: bool, arguments) -> GeneratedFunction:

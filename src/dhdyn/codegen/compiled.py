@@ -303,6 +303,17 @@ def _extra_methods(robot, prefix: str, functions) -> tuple[str, str]:
             doc = f"{name}(q, qd, qdd) -> d tau / d {name[5:]}, shape (dof, dof) or (N, dof, dof)"
             defs += [f'    FAST({name}, "{doc}"),', f"    BATCHDEF({name}),"]
             continue
+        if name == "rnea_derivatives":  # [dtau_dq; dtau_dqd; B], (3 dof, dof) per state
+            call = f"{prefix}_{name}(&P, x[0], x[1], x[2], y)"
+            code.append(f"SINGLE({k}, {name}, 3, {call}, 2, 3 * DOF, DOF)")
+            call = f"{prefix}_{name}_batch(&P, (long)n, x[0], x[1], x[2], y)"
+            code.append(f"BATCH({name}, 3, {call}, 3, 3 * DOF, DOF)")
+            doc = (
+                f"{name}(q, qd, qdd) -> [dtau_dq; dtau_dqd; B], shape (3 dof, dof) "
+                "or (N, 3 dof, dof)"
+            )
+            defs += [f'    FAST({name}, "{doc}"),', f"    BATCHDEF({name}),"]
+            continue
         if name != "regressor":
             raise ValueError(
                 f"no optional compiled method {name!r}; choose from {OPTIONAL_METHODS}"
@@ -433,6 +444,9 @@ def _checked_arguments(robot, constants: str, functions) -> tuple[str, ...]:
     if constants not in ("numeric", "symbolic"):
         raise ValueError(f"constants must be 'numeric' or 'symbolic', not {constants!r}")
     functions = tuple(dict.fromkeys(functions))
+    if {"dtau_dq", "dtau_dqd"} <= set(functions):
+        # inverse_dynamics_derivatives in one C call: the three from one pass
+        functions = tuple(dict.fromkeys((*functions, "rnea_derivatives")))
     unknown = [f for f in functions if f not in OPTIONAL_METHODS]
     if unknown:
         raise ValueError(
@@ -487,7 +501,9 @@ def compile_robot(
     functions : sequence of str, optional
         Optional methods to build besides the standard ones: ``("regressor",)`` adds
         ``regressor(q, qd, qdd)`` (Y, as ``robot.regressor``; a longer derivation);
-        ``("dtau_dq", "dtau_dqd")`` add the derivatives of tau (docs/derivatives.md).
+        ``("dtau_dq", "dtau_dqd")`` add the derivatives of tau and, with them,
+        ``rnea_derivatives`` (the two and B stacked, from one pass: what
+        ``inverse_dynamics_derivatives`` calls; docs/derivatives.md).
     build : bool
         Build when the cache has no entry (the default), or return None then: a look-up that
         never runs the generator or the compiler.

@@ -42,6 +42,9 @@ OPTIONAL_METHODS = {
     # d tau / dq and d tau / dqd (docs/derivatives.md), (dof, dof) per state
     "dtau_dq": ("q", "qd", "qdd"),
     "dtau_dqd": ("q", "qd", "qdd"),
+    # the three of inverse_dynamics_derivatives stacked, (3 dof, dof) per state: one C call
+    # and one pass (added to a build with both of the above)
+    "rnea_derivatives": ("q", "qd", "qdd"),
 }
 
 
@@ -191,9 +194,10 @@ class CompiledRobot:
     - ``jacobian(q)`` -> [v; w] of the last frame, (6, dof) or (N, 6, dof)
     - ``regressor(q, qd, qdd)`` -> Y, (dof, p) or (N * dof, p), when compiled with
       ``functions=("regressor",)``
-    - ``dtau_dq(q, qd, qdd)``, ``dtau_dqd(q, qd, qdd)`` -> (dof, dof) or (N, dof, dof), and
-      ``inverse_dynamics_derivatives(q, qd, qdd)``, when compiled with
-      ``functions=("dtau_dq", "dtau_dqd")`` (docs/derivatives.md)
+    - ``dtau_dq(q, qd, qdd)``, ``dtau_dqd(q, qd, qdd)`` -> (dof, dof) or (N, dof, dof),
+      ``rnea_derivatives(q, qd, qdd)`` -> the two and B stacked, (3 dof, dof) or (N, 3 dof,
+      dof), and ``inverse_dynamics_derivatives(q, qd, qdd)`` (from ``rnea_derivatives``),
+      when compiled with ``functions=("dtau_dq", "dtau_dqd")`` (docs/derivatives.md)
 
     Attributes
     ----------
@@ -233,13 +237,18 @@ class CompiledRobot:
     def inverse_dynamics_derivatives(self, q, qd, qdd):
         """(d tau / dq, d tau / dqd, d tau / dqdd = B), as ``robot.inverse_dynamics_derivatives``
         (sign Coulomb friction), each (dof, dof) or (N, dof, dof); needs a build with
-        ``functions=("dtau_dq", "dtau_dqd")``."""
-        if not (hasattr(self, "dtau_dq") and hasattr(self, "dtau_dqd")):
+        ``functions=("dtau_dq", "dtau_dqd")`` (or ``("rnea_derivatives",)``): one C call of
+        ``rnea_derivatives``, whose (3 dof, dof) rows per state are the three, returned as
+        views."""
+        stacked = getattr(self, "rnea_derivatives", None)
+        if stacked is None:
             raise ValueError(
                 f"{self.name}: compiled without derivatives; "
                 'dhdyn.compile(robot, functions=("dtau_dq", "dtau_dqd"))'
             )
-        return self.dtau_dq(q, qd, qdd), self.dtau_dqd(q, qd, qdd), self.mass_matrix(q)
+        D = stacked(q, qd, qdd)
+        n = D.shape[-1]
+        return D[..., :n, :], D[..., n : 2 * n, :], D[..., 2 * n :, :]
 
     def __repr__(self) -> str:
         return f"<CompiledRobot '{self.name}': {self.dof} coordinates, cache {self.build.path}>"

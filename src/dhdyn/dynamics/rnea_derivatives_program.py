@@ -300,8 +300,11 @@ def _transpose(A) -> list[list]:
     return [list(col) for col in zip(*A, strict=True)]
 
 
-def rnea_derivatives_program(setup: Setup) -> tuple[Program, list[sp.Expr], list[sp.Expr]]:
-    """d tau / dq and d tau / dqd of one model, by the analytical recursion (module text).
+def rnea_derivatives_program(
+    setup: Setup,
+) -> tuple[Program, list[sp.Expr], list[sp.Expr], list[sp.Expr]]:
+    """d tau / dq, d tau / dqd and d tau / dqdd = B of one model, by the analytical recursion
+    (module text).
 
     Parameters
     ----------
@@ -312,8 +315,9 @@ def rnea_derivatives_program(setup: Setup) -> tuple[Program, list[sp.Expr], list
     Returns
     -------
     program : Program
-    dtau_dq, dtau_dqd : list of sympy.Expr, length dof * dof
-        Row-major: entry ``i * dof + k`` is d tau_i / d q_k (d qd_k).
+    dtau_dq, dtau_dqd, dtau_dqdd : list of sympy.Expr, length dof * dof
+        Row-major: entry ``i * dof + k`` is d tau_i / d q_k (d qd_k, d qdd_k); dtau_dqdd is
+        the mass matrix B, drives' reflected rotor inertia included.
     """
     model = setup.model
     numeric = setup.substitute
@@ -326,17 +330,19 @@ def rnea_derivatives_program(setup: Setup) -> tuple[Program, list[sp.Expr], list
         Dq, Dqd, M, tau = _joint_derivatives(
             setup, program, list(values), list(qd_joint), list(qdd_joint), setup.gravity
         )
-        dq, dqd = _chain_rule(setup, program, (values, J, qd_joint, qdd_joint), Dq, Dqd, M, tau)
+        outputs = _chain_rule(setup, program, (values, J, qd_joint, qdd_joint), Dq, Dqd, M, tau)
         drives = _drive_derivatives(setup)
         if drives is not None:
-            for k, (eq, eqd) in enumerate(zip(*drives, strict=True)):
-                dq[k] = bind(dq[k] + eq) if eq != 0 else dq[k]
-                dqd[k] = bind(dqd[k] + eqd) if eqd != 0 else dqd[k]
-    return program, dq, dqd
+            for out, terms in zip(outputs, drives, strict=True):
+                for k, e in enumerate(terms):
+                    if e != 0:
+                        out[k] = bind(out[k] + e)
+    return program, *outputs
 
 
 def _chain_rule(setup, program, joint, Dq, Dqd, M, tau):
-    """d tau / dq and d tau / dqd (row-major) of tau = J^T tau_joint from the rows' own."""
+    """d tau / dq, d tau / dqd and d tau / dqdd (each row-major) of tau = J^T tau_joint from
+    the rows' own."""
     model = setup.model
     bind = program.bind
     dof, n = model.dof, model.n_joints
@@ -355,6 +361,7 @@ def _chain_rule(setup, program, joint, Dq, Dqd, M, tau):
     if coupling.is_affine:
         dq = _product(bind, JT, _product(bind, Dq, Jl))
         dqd = _product(bind, JT, _product(bind, Dqd, Jl))
+        dqdd = _product(bind, JT, _product(bind, M, Jl))
     else:
         # d q_joint / dq = J; d (J qd) / dq and d (J qdd + Jdot qd) / dq, d (Jdot qd) / dqd
         # from the coupling's sympy expressions (a few terms per row)
@@ -385,6 +392,7 @@ def _chain_rule(setup, program, joint, Dq, Dqd, M, tau):
         ]
         dq = _product(bind, JT, inner_q)
         dqd = _product(bind, JT, inner_qd)
+        dqdd = _product(bind, JT, _product(bind, M, Jl))
         # (d J^T / dq_l) tau_joint
         for k in range(dof):
             for l_, s in enumerate(q):
@@ -395,11 +403,11 @@ def _chain_rule(setup, program, joint, Dq, Dqd, M, tau):
                 ]
                 if terms:
                     dq[k][l_] = bind(dq[k][l_] + sp.Add(*terms))
-    return [e for r in dq for e in r], [e for r in dqd for e in r]
+    return [[e for r in d for e in r] for d in (dq, dqd, dqdd)]
 
 
 def _drive_derivatives(setup: Setup):
-    """d/dq and d/dqd (row-major) of what the drive terms add to tau, or None."""
+    """d/dq, d/dqd and d/dqdd (row-major) of what the drive terms add to tau, or None."""
     from dhdyn.dynamics.drives import symbolic_drive_terms
 
     model = setup.model
@@ -410,7 +418,8 @@ def _drive_derivatives(setup: Setup):
     total = rotor + friction + springs
     dq = [expression_derivative(total[i], s) for i in range(model.dof) for s in model.q]
     dqd = [expression_derivative(total[i], s) for i in range(model.dof) for s in setup.qd]
-    return dq, dqd
+    dqdd = [expression_derivative(total[i], s) for i in range(model.dof) for s in setup.qdd]
+    return dq, dqd, dqdd
 
 
 def forward_mode_derivatives(
