@@ -290,6 +290,41 @@ def _c_double(value: float) -> str:
     return text if any(ch in text for ch in ".eEn") else text + ".0"
 
 
+# One state of rnea_derivatives: the three (dof, dof) results as a tuple of three arrays, made
+# here (slicing one array in Python, or PySequence_Tuple, cost more than the C call); the
+# results are computed on the stack up to 32 kB.
+_RNEA_DERIVATIVES_SINGLE = """\
+#define RNEA_D_SIZE (3 * DOF * DOF)
+#define RNEA_D_STACK (RNEA_D_SIZE <= 4096 ? RNEA_D_SIZE : 1)
+static PyObject *py_rnea_derivatives(PyObject *self, PyObject *const *args, size_t nargsf,
+                                     PyObject *kwnames)
+{
+    double b[3][DOF > 0 ? DOF : 1], stack[RNEA_D_STACK], *y = stack;
+    const double *x[3] = {NULL, NULL, NULL};
+    Py_ssize_t i, nargs = PyVectorcall_NARGS(nargsf);
+    PyObject *parts;
+    (void)self;
+    if (kwnames || nargs != 3) return fallback(@K@, args, nargsf, kwnames);
+    for (i = 0; i < 3; ++i)
+        if (!(x[i] = state(args[i], b[i]))) return fallback(@K@, args, nargsf, kwnames);
+    if (RNEA_D_SIZE > RNEA_D_STACK && !(y = (double *)PyMem_Malloc(sizeof(double) * RNEA_D_SIZE)))
+        return PyErr_NoMemory();
+    @PREFIX@_rnea_derivatives(&P, x[0], x[1], x[2], y);
+    parts = PyTuple_New(3);
+    for (i = 0; parts && i < 3; ++i) {
+        PyObject *part = new_array(2, DOF, DOF, 0);
+        if (!part) {
+            Py_CLEAR(parts);
+            break;
+        }
+        memcpy(PyArray_DATA((PyArrayObject *)part), y + i * DOF * DOF, sizeof(double) * DOF * DOF);
+        PyTuple_SET_ITEM(parts, i, part);
+    }
+    if (y != stack) PyMem_Free(y);
+    return parts;
+}"""
+
+
 def _extra_methods(robot, prefix: str, functions) -> tuple[str, str]:
     """C of the optional methods: their SINGLE / BATCH lines and their method table entries."""
     code, defs = [], []
@@ -304,14 +339,10 @@ def _extra_methods(robot, prefix: str, functions) -> tuple[str, str]:
             defs += [f'    FAST({name}, "{doc}"),', f"    BATCHDEF({name}),"]
             continue
         if name == "rnea_derivatives":  # [dtau_dq; dtau_dqd; B], (3 dof, dof) per state
-            call = f"{prefix}_{name}(&P, x[0], x[1], x[2], y)"
-            code.append(f"SINGLE({k}, {name}, 3, {call}, 2, 3 * DOF, DOF)")
+            code.append(_RNEA_DERIVATIVES_SINGLE.replace("@K@", str(k)).replace("@PREFIX@", prefix))
             call = f"{prefix}_{name}_batch(&P, (long)n, x[0], x[1], x[2], y)"
             code.append(f"BATCH({name}, 3, {call}, 3, 3 * DOF, DOF)")
-            doc = (
-                f"{name}(q, qd, qdd) -> [dtau_dq; dtau_dqd; B], shape (3 dof, dof) "
-                "or (N, 3 dof, dof)"
-            )
+            doc = f"{name}(q, qd, qdd) -> (dtau_dq, dtau_dqd, B), each (dof, dof) or (N, dof, dof)"
             defs += [f'    FAST({name}, "{doc}"),', f"    BATCHDEF({name}),"]
             continue
         if name != "regressor":

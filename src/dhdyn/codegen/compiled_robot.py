@@ -164,6 +164,9 @@ def _fallback(module, name: str, args: tuple[str, ...], dof: int, model: str):
             raise DhdynError(f"the compiled {name} found NaN or inf that the checks did not")
         if name == "regressor" and batched:  # (N, dof, p) -> (N * dof, p), state by state
             out = out.reshape(-1, out.shape[-1])
+        if name == "rnea_derivatives":  # (N, 3 dof, dof) -> its three (N, dof, dof)
+            parts = out.reshape(len(out), 3, dof, dof)
+            return tuple(parts[:, k] if batched else parts[0, k] for k in range(3))
         if name == "forward_dynamics":
             out, bad = out
             if bad >= 0:
@@ -195,9 +198,9 @@ class CompiledRobot:
     - ``regressor(q, qd, qdd)`` -> Y, (dof, p) or (N * dof, p), when compiled with
       ``functions=("regressor",)``
     - ``dtau_dq(q, qd, qdd)``, ``dtau_dqd(q, qd, qdd)`` -> (dof, dof) or (N, dof, dof),
-      ``rnea_derivatives(q, qd, qdd)`` -> the two and B stacked, (3 dof, dof) or (N, 3 dof,
-      dof), and ``inverse_dynamics_derivatives(q, qd, qdd)`` (from ``rnea_derivatives``),
-      when compiled with ``functions=("dtau_dq", "dtau_dqd")`` (docs/derivatives.md)
+      ``rnea_derivatives(q, qd, qdd)`` -> (dtau_dq, dtau_dqd, B) from one pass, and
+      ``inverse_dynamics_derivatives(q, qd, qdd)`` (the same), when compiled with
+      ``functions=("dtau_dq", "dtau_dqd")`` (docs/derivatives.md)
 
     Attributes
     ----------
@@ -238,17 +241,14 @@ class CompiledRobot:
         """(d tau / dq, d tau / dqd, d tau / dqdd = B), as ``robot.inverse_dynamics_derivatives``
         (sign Coulomb friction), each (dof, dof) or (N, dof, dof); needs a build with
         ``functions=("dtau_dq", "dtau_dqd")`` (or ``("rnea_derivatives",)``): one C call of
-        ``rnea_derivatives``, whose (3 dof, dof) rows per state are the three, returned as
-        views."""
+        ``rnea_derivatives``, the three from one pass (views of one array)."""
         stacked = getattr(self, "rnea_derivatives", None)
         if stacked is None:
             raise ValueError(
                 f"{self.name}: compiled without derivatives; "
                 'dhdyn.compile(robot, functions=("dtau_dq", "dtau_dqd"))'
             )
-        D = stacked(q, qd, qdd)
-        n = D.shape[-1]
-        return D[..., :n, :], D[..., n : 2 * n, :], D[..., 2 * n :, :]
+        return stacked(q, qd, qdd)
 
     def __repr__(self) -> str:
         return f"<CompiledRobot '{self.name}': {self.dof} coordinates, cache {self.build.path}>"

@@ -50,57 +50,71 @@ from sympy.core.parameters import distribute
 from dhdyn.dynamics.inputs import rate_symbols
 from dhdyn.dynamics.program import Program
 from dhdyn.dynamics.program_derivatives import differentiate, expression_derivative
-from dhdyn.dynamics.straightline import (
-    ZERO,
-    Mat,
-    RecordingOps,
-    Setup,
-    Vec,
-    body_parameters,
-    joint_coupling,
-)
+from dhdyn.dynamics.program_setup import Setup, is_identity, joint_coupling
+from dhdyn.dynamics.recording import ZERO, Mat, RecordingOps, Vec
+from dhdyn.dynamics.straightline import body_parameters
 from dhdyn.kinematics.dh import row_transform
 from dhdyn.model.robot_model import Convention, JointType, RobotModel
 
 __all__ = ["forward_mode_derivatives", "rnea_derivatives_program"]
 
 
+def _cross(a, b) -> tuple:
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+
+
+def _plus(*vectors) -> tuple:
+    return tuple(sp.Add(*parts) for parts in zip(*vectors, strict=True))
+
+
 class _Spatial:
-    """Spatial algebra on pairs (angular, linear) of :class:`Vec`, recorded by ``ops``."""
+    """Spatial algebra on pairs (angular, linear) of 3-tuples. The operations return their
+    entries unnamed (sums of products of named entries); :meth:`named` names a result, one
+    temporary per entry: an expression of a few operations is one statement of the
+    generated code, not one per operation."""
 
-    def __init__(self, ops: RecordingOps):
-        self.ops = ops
-        self.bind = ops.program.bind
+    def __init__(self, program: Program):
+        self.bind = program.bind
 
-    def add(self, a, b):
-        return (self.ops._vec(a[0] + b[0]), self.ops._vec(a[1] + b[1]))
+    def named(self, a):
+        return (Vec(self.bind(e) for e in a[0]), Vec(self.bind(e) for e in a[1]))
 
-    def scale(self, s, a):
-        return (self.ops.scale(s, a[0]), self.ops.scale(s, a[1]))
+    @staticmethod
+    def add(*terms):
+        return (_plus(*(t[0] for t in terms)), _plus(*(t[1] for t in terms)))
 
-    def cross(self, a, b):
+    @staticmethod
+    def scale(s, a):
+        return (tuple(s * e for e in a[0]), tuple(s * e for e in a[1]))
+
+    @staticmethod
+    def cross(a, b):
         """Motion x motion: (a.w x b.w, a.w x b.v + a.v x b.w)."""
-        c = self.ops.cross
-        return (c(a[0], b[0]), self.ops._vec(c(a[0], b[1]) + c(a[1], b[0])))
+        return (_cross(a[0], b[0]), _plus(_cross(a[0], b[1]), _cross(a[1], b[0])))
 
-    def cross_force(self, m, f):
+    @staticmethod
+    def cross_force(m, f):
         """Motion x* force: (m.w x f.n + m.v x f.f, m.w x f.f)."""
-        c = self.ops.cross
-        return (self.ops._vec(c(m[0], f[0]) + c(m[1], f[1])), c(m[0], f[1]))
+        return (_plus(_cross(m[0], f[0]), _cross(m[1], f[1])), _cross(m[0], f[1]))
 
     def pair(self, m, f):
-        """The power of force f along motion m (zero parts dropped)."""
-        terms = [a * b for a, b in zip((*m[0], *m[1]), (*f[0], *f[1]), strict=True)]
-        return self.bind(sp.Add(*terms))
+        """The power of force f along motion m, named (zero parts dropped)."""
+        return self.bind(self.power(m, f))
 
-    def inertia(self, Y, x):
+    @staticmethod
+    def power(m, f):
+        terms = [a * b for a, b in zip((*m[0], *m[1]), (*f[0], *f[1]), strict=True)]
+        return sp.Add(*terms)
+
+    @staticmethod
+    def inertia(Y, x):
         """Y x for Y = (m, h, I): (I x.w + h x x.v, m x.v - h x x.w)."""
         m, h, inertia = Y
-        ops = self.ops
-        return (
-            ops._vec(ops.rotate(inertia, x[0]) + ops.cross(h, x[1])),
-            ops._vec(ops.scale(m, x[1]) - ops.cross(h, x[0])),
-        )
+        w, v = x
+        Iw = tuple(sp.Add(*(inertia[r, k] * w[k] for k in range(3))) for r in range(3))
+        return (_plus(Iw, _cross(h, v)), _plus(tuple(m * e for e in v), _cross(w, h)))
 
 
 def _is_zero(v) -> bool:
@@ -131,23 +145,23 @@ def _world_inertia(program, R: Mat, q_point, body):
     m = body.mass
     h_q = ops.rotate(R, body.first_moment)
     RI = _matmul(bind, R, body.inertia)
-    I_q = _matmul(bind, RI, R, transpose_b=True)
-    # about origin 0: I_O = I_Q + m (|q|^2 1 - q q^T) + 2 (q . h_Q) 1 - q h_Q^T - h_Q q^T
     q = ops._vec(q_point)
-    if _is_zero(q):
-        return m, h_q, Mat(I_q.entries)
-    qq = bind(sp.Add(*(e * e for e in q)))
-    qh = bind(sp.Add(*(a * b for a, b in zip(q, h_q, strict=True))))
-    diagonal = bind(m * qq + 2 * qh)
+    # about origin 0: I_O = R I_Q R^T + m (|q|^2 1 - q q^T) + 2 (q . h_Q) 1 - q h_Q^T - h_Q q^T
+    diagonal = 0
+    if not _is_zero(q):
+        qq = sp.Add(*(e * e for e in q))
+        qh = sp.Add(*(a * b for a, b in zip(q, h_q, strict=True)))
+        diagonal = bind(m * qq + 2 * qh)
     entries = []
     for a in range(3):
         for b in range(3):
-            if b < a:
+            if b < a:  # symmetric
                 entries.append(entries[3 * b + a])
                 continue
-            e = I_q[a, b] - m * q[a] * q[b] - q[a] * h_q[b] - h_q[a] * q[b]
+            e = sp.Add(*(RI[a, k] * R[b, k] for k in range(3)))
+            e = e - m * q[a] * q[b] - q[a] * h_q[b] - h_q[a] * q[b]
             entries.append(bind(e + diagonal if a == b else e))
-    h = ops._vec(h_q + ops.scale(m, q))
+    h = ops._vec(_plus(h_q, tuple(m * e for e in q)))
     return m, h, Mat(entries)
 
 
@@ -157,18 +171,18 @@ def _gyro_matrix(bind, Y, v, momentum_angular_part):
     _, h, inertia = Y
     W, V = v
     IW = momentum_angular_part
-    commutator = []
-    WI = _matmul(bind, _skew(W), inertia)
-    for a in range(3):
-        for b in range(3):
-            # [W]I - I[W] = [W]I + ([W]I)^T (I symmetric, [W] skew): symmetric
-            commutator.append(bind(WI[a, b] + WI[b, a]) if b >= a else commutator[3 * b + a])
+    Wx = _skew(W)
+
+    def wi(a, b):  # ([W] I)[a, b]
+        return sp.Add(*(Wx[a, k] * inertia[k, b] for k in range(3)))
+
     skew_iw = _skew(IW)
     hv = bind(sp.Add(*(a * b for a, b in zip(h, V, strict=True))))
     entries = []
     for a in range(3):
         for b in range(3):
-            e = commutator[3 * a + b] - skew_iw[a, b] - 2 * V[a] * h[b]
+            # [W]I - I[W] = [W]I + ([W]I)^T (I symmetric, [W] skew)
+            e = wi(a, b) + wi(b, a) - skew_iw[a, b] - 2 * V[a] * h[b]
             entries.append(bind(e + 2 * hv if a == b else e))
     return Mat(entries)
 
@@ -177,12 +191,17 @@ def _add_mat(bind, A: Mat, B: Mat) -> Mat:
     return Mat(bind(a + b) for a, b in zip(A.entries, B.entries, strict=True))
 
 
+def _rotate(R: Mat, v) -> tuple:
+    return tuple(sp.Add(*(R[r, k] * v[k] for k in range(3))) for r in range(3))
+
+
 def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joint, gravity):
     """Per row (joints x joints lists, zero rows and columns for fixed rows): d tau_joint /
     d q_joint, d tau_joint / d qd_joint, the joints' mass matrix and tau_joint itself."""
     model = setup.model
     ops = RecordingOps(program)
-    sv = _Spatial(ops)
+    sv = _Spatial(program)
+    named = sv.named
     bind = program.bind
     n = model.n_joints
     bodies = body_parameters(model, program, setup.substitute)
@@ -197,7 +216,8 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
         parent = joint.parent
         if parent >= 0:
             Rp, op = R0[parent], o0[parent]
-            R0[i], o0[i] = ops.compose(Rp, R), ops._vec(op + ops.rotate(Rp, p))
+            R0[i] = ops.compose(Rp, R)
+            o0[i] = ops._vec(_plus(op, _rotate(Rp, ops._vec(p))))
             v_p, a_p = v[parent], a[parent]
         else:
             Rp, op = None, ZERO
@@ -211,22 +231,25 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
                 z, o = ops.column(R0[i], 2), o0[i]
             z = ops._vec(z)
             if joint.type is JointType.REVOLUTE:
-                S[i] = (z, ops.cross(o, z))
+                S[i] = (z, ops._vec(_cross(o, z)))
             else:
                 S[i] = (ZERO, z)
-            v[i] = sv.add(v_p, sv.scale(qd_joint[i], S[i]))
-            a[i] = sv.add(
-                sv.add(a_p, sv.scale(qdd_joint[i], S[i])),
-                sv.scale(qd_joint[i], sv.cross(v[i], S[i])),
+            v[i] = named(sv.add(v_p, sv.scale(qd_joint[i], S[i])))
+            a[i] = named(
+                sv.add(
+                    a_p,
+                    sv.scale(qdd_joint[i], S[i]),
+                    sv.scale(qd_joint[i], sv.cross(v[i], S[i])),
+                )
             )
         else:
             v[i], a[i] = v_p, a_p
         q_point = op if body.at_parent_origin else o0[i]
         Y[i] = _world_inertia(program, R0[i], q_point, body)
-        momentum = sv.inertia(Y[i], v[i])
+        momentum = named(sv.inertia(Y[i], v[i]))
         P[i] = momentum[1]
-        f[i] = sv.add(sv.inertia(Y[i], a[i]), sv.cross_force(v[i], momentum))
-        A[i] = _gyro_matrix(bind, Y[i], v[i], ops.rotate(Y[i][2], v[i][0]))
+        f[i] = named(sv.add(sv.inertia(Y[i], a[i]), sv.cross_force(v[i], momentum)))
+        A[i] = _gyro_matrix(bind, Y[i], v[i], ops._vec(_rotate(Y[i][2], v[i][0])))
 
     # composites, tip to base: the subtree's inertia, wrench, momentum and A
     Yc, F, Pc, Ac = list(Y), list(f), list(P), list(A)
@@ -235,13 +258,13 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
         if parent >= 0:
             m1, h1, I1 = Yc[parent]
             m2, h2, I2 = Yc[i]
-            Yc[parent] = (bind(m1 + m2), ops._vec(h1 + h2), _add_mat(bind, I1, I2))
-            F[parent] = sv.add(F[parent], F[i])
-            Pc[parent] = ops._vec(Pc[parent] + Pc[i])
+            Yc[parent] = (bind(m1 + m2), ops._vec(_plus(h1, h2)), _add_mat(bind, I1, I2))
+            F[parent] = named(sv.add(F[parent], F[i]))
+            Pc[parent] = ops._vec(_plus(Pc[parent], Pc[i]))
             Ac[parent] = _add_mat(bind, Ac[parent], Ac[i])
 
-    def by(i, x):  # BYc_i x
-        return (ops.rotate(Ac[i], x[0]), ops.scale(2, ops.cross(x[0], Pc[i])))
+    def by(i, x):  # BYc_i x, unnamed
+        return (_rotate(Ac[i], x[0]), tuple(2 * e for e in _cross(x[0], Pc[i])))
 
     zero = sp.Integer(0)
     Dq = [[zero] * n for _ in range(n)]
@@ -251,9 +274,11 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
     moving = [i for i in range(n) if S[i] is not None]
     u, w = [None] * n, [None] * n
     for i in moving:
-        u[i] = sv.inertia(Yc[i], S[i])
+        u[i] = named(sv.inertia(Yc[i], S[i]))
         Ac_t = Mat(Ac[i][b, a_] for a_ in range(3) for b in range(3))
-        w[i] = ops._vec(ops.rotate(Ac_t, S[i][0]) + ops.scale(2, ops.cross(Pc[i], S[i][1])))
+        w[i] = ops._vec(
+            _plus(_rotate(Ac_t, S[i][0]), tuple(2 * e for e in _cross(Pc[i], S[i][1])))
+        )
         tau[i] = sv.pair(S[i], F[i])
     ancestors = [[] for _ in range(n)]
     for i in range(n):
@@ -263,24 +288,24 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
     for j in moving:
         parent = model.joints[j].parent
         v_p, a_p = (v[parent], a[parent]) if parent >= 0 else (zero6, base_acceleration)
-        dV = sv.cross(v_p, S[j])
-        c = sv.add(sv.cross(a_p, S[j]), sv.cross(v_p, dV))
+        dV = named(sv.cross(v_p, S[j]))
+        c = named(sv.add(sv.cross(a_p, S[j]), sv.cross(v_p, dV)))
         descendants = [i for i in moving if i == j or j in ancestors[i]]
         for i in descendants:
-            u_dv = sv.pair(dV, u[i])
-            Dq[i][j] = bind(sv.pair(c, u[i]) + ops.dot(w[i], dV[0]))
-            Dqd[i][j] = bind(ops.dot(w[i], S[j][0]) + 2 * u_dv)
-            M[i][j] = M[j][i] = sv.pair(S[j], u[i])
+            u_dv = sv.power(dV, u[i])
+            w_dv = sp.Add(*(x * y for x, y in zip(w[i], dV[0], strict=True)))
+            w_s = sp.Add(*(x * y for x, y in zip(w[i], S[j][0], strict=True)))
+            # unnamed: an entry is read once, by the output (or the coupling's products)
+            Dq[i][j] = sv.power(c, u[i]) + w_dv
+            Dqd[i][j] = w_s + 2 * u_dv
+            M[i][j] = M[j][i] = sv.pair(S[j], u[i])  # named: read twice
         above = [i for i in ancestors[j] if S[i] is not None]
         if above:
-            Yc_dV = sv.inertia(Yc[j], dV)
-            phi = sv.add(
-                sv.add(sv.cross_force(S[j], F[j]), sv.inertia(Yc[j], c)), by(j, dV)
-            )
-            psi = sv.add(by(j, S[j]), sv.scale(2, Yc_dV))
+            phi = named(sv.add(sv.cross_force(S[j], F[j]), sv.inertia(Yc[j], c), by(j, dV)))
+            psi = named(sv.add(by(j, S[j]), sv.scale(2, sv.inertia(Yc[j], dV))))
             for i in above:
-                Dq[i][j] = sv.pair(S[i], phi)
-                Dqd[i][j] = sv.pair(S[i], psi)
+                Dq[i][j] = sv.power(S[i], phi)
+                Dqd[i][j] = sv.power(S[i], psi)
     return Dq, Dqd, M, tau
 
 
@@ -358,7 +383,9 @@ def _chain_rule(setup, program, joint, Dq, Dqd, M, tau):
 
     Jl = [[J[i, k] for k in range(dof)] for i in range(n)]
     JT = _transpose(Jl)
-    if coupling.is_affine:
+    if is_identity(J):
+        dq, dqd, dqdd = Dq, Dqd, M
+    elif coupling.is_affine:
         dq = _product(bind, JT, _product(bind, Dq, Jl))
         dqd = _product(bind, JT, _product(bind, Dqd, Jl))
         dqdd = _product(bind, JT, _product(bind, M, Jl))
