@@ -493,8 +493,9 @@ def _derivative_programs(model, constants, functions, numeric, progress, program
     """The program of d tau / dq, d tau / dqd and B by the analytical recursion of Carpentier
     and Mansard (:func:`dhdyn.dynamics.rnea_derivatives_program.rnea_derivatives_program`,
     one program for all), and the outputs of ``dtau_dq`` and ``dtau_dqd``, row-major (dof *
-    dof each), and of ``rnea_derivatives``, the three stacked (3 dof * dof). Its size grows as dof^2 dot products plus a few hundred operations per row, where
-    the forward-mode tangents of tau's program
+    dof each), and of ``rnea_derivatives``, the three stacked (3 dof * dof). Its size grows
+    as dof^2 dot products plus a few hundred operations per row, where the forward-mode
+    tangents of tau's program
     (:func:`~dhdyn.dynamics.rnea_derivatives_program.forward_mode_derivatives`, its
     reference in the tests) grow as dof times tau's program. ``numeric`` and ``programs``
     (the other functions' programs) are not read: the recursion shares nothing with tau's."""

@@ -195,22 +195,18 @@ def _rotate(R: Mat, v) -> tuple:
     return tuple(sp.Add(*(R[r, k] * v[k] for k in range(3))) for r in range(3))
 
 
-def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joint, gravity):
-    """Per row (joints x joints lists, zero rows and columns for fixed rows): d tau_joint /
-    d q_joint, d tau_joint / d qd_joint, the joints' mass matrix and tau_joint itself."""
+def _forward_pass(setup: Setup, program: Program, values, qd_joint, qdd_joint, base):
+    """Base to tip, per row in frame 0: the joint motion S (None for a fixed row), velocity
+    v, acceleration a, inertia Y about origin 0, the body's wrench f, linear momentum P and
+    the matrix A of BY (module text)."""
     model = setup.model
     ops = RecordingOps(program)
     sv = _Spatial(program)
     named = sv.named
-    bind = program.bind
     n = model.n_joints
     bodies = body_parameters(model, program, setup.substitute)
     standard = model.convention is Convention.STANDARD
-    zero6 = (ZERO, ZERO)
-    base_acceleration = (ZERO, ops._vec(-Vec(gravity)))
-
-    R0, o0, S, v, a, Y, f = ([None] * n for _ in range(7))
-    P, A = [None] * n, [None] * n
+    R0, o0, S, v, a, Y, f, P, A = ([None] * n for _ in range(9))
     for i, (joint, (row, body)) in enumerate(zip(model.joints, bodies, strict=True)):
         R, p = row_transform(row, values[i], model.convention, ops)
         parent = joint.parent
@@ -222,7 +218,7 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
         else:
             Rp, op = None, ZERO
             R0[i], o0[i] = R, ops._vec(p)
-            v_p, a_p = zero6, base_acceleration
+            v_p, a_p = base
         if joint.type is not JointType.FIXED:
             if standard:  # about z_{i-1} through origin i-1
                 z = ops.column(Rp, 2) if Rp is not None else Vec((0, 0, 1))
@@ -230,10 +226,7 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
             else:  # about z_i through origin i
                 z, o = ops.column(R0[i], 2), o0[i]
             z = ops._vec(z)
-            if joint.type is JointType.REVOLUTE:
-                S[i] = (z, ops._vec(_cross(o, z)))
-            else:
-                S[i] = (ZERO, z)
+            S[i] = (z, ops._vec(_cross(o, z))) if joint.type is JointType.REVOLUTE else (ZERO, z)
             v[i] = named(sv.add(v_p, sv.scale(qd_joint[i], S[i])))
             a[i] = named(
                 sv.add(
@@ -244,60 +237,73 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
             )
         else:
             v[i], a[i] = v_p, a_p
-        q_point = op if body.at_parent_origin else o0[i]
-        Y[i] = _world_inertia(program, R0[i], q_point, body)
+        Y[i] = _world_inertia(program, R0[i], op if body.at_parent_origin else o0[i], body)
         momentum = named(sv.inertia(Y[i], v[i]))
         P[i] = momentum[1]
         f[i] = named(sv.add(sv.inertia(Y[i], a[i]), sv.cross_force(v[i], momentum)))
-        A[i] = _gyro_matrix(bind, Y[i], v[i], ops._vec(_rotate(Y[i][2], v[i][0])))
+        A[i] = _gyro_matrix(program.bind, Y[i], v[i], ops._vec(_rotate(Y[i][2], v[i][0])))
+    return S, v, a, Y, f, P, A
 
-    # composites, tip to base: the subtree's inertia, wrench, momentum and A
+
+def _composites(model, program: Program, Y, f, P, A):
+    """Tip to base: each subtree's inertia Yc, wrench F, momentum Pc and Ac (sums)."""
+    ops = RecordingOps(program)
+    sv = _Spatial(program)
+    bind = program.bind
     Yc, F, Pc, Ac = list(Y), list(f), list(P), list(A)
-    for i in reversed(range(n)):
+    for i in reversed(range(model.n_joints)):
         parent = model.joints[i].parent
         if parent >= 0:
             m1, h1, I1 = Yc[parent]
             m2, h2, I2 = Yc[i]
             Yc[parent] = (bind(m1 + m2), ops._vec(_plus(h1, h2)), _add_mat(bind, I1, I2))
-            F[parent] = named(sv.add(F[parent], F[i]))
+            F[parent] = sv.named(sv.add(F[parent], F[i]))
             Pc[parent] = ops._vec(_plus(Pc[parent], Pc[i]))
             Ac[parent] = _add_mat(bind, Ac[parent], Ac[i])
+    return Yc, F, Pc, Ac
+
+
+def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joint, gravity):
+    """Per row (joints x joints lists, zero rows and columns for fixed rows): d tau_joint /
+    d q_joint, d tau_joint / d qd_joint, the joints' mass matrix and tau_joint itself."""
+    model = setup.model
+    ops = RecordingOps(program)
+    sv = _Spatial(program)
+    named = sv.named
+    n = model.n_joints
+    base = ((ZERO, ZERO), (ZERO, ops._vec(-Vec(gravity))))  # v_0, a_0 = (0, -g)
+    S, v, a, Y, f, P, A = _forward_pass(setup, program, values, qd_joint, qdd_joint, base)
+    Yc, F, Pc, Ac = _composites(model, program, Y, f, P, A)
 
     def by(i, x):  # BYc_i x, unnamed
         return (_rotate(Ac[i], x[0]), tuple(2 * e for e in _cross(x[0], Pc[i])))
 
     zero = sp.Integer(0)
-    Dq = [[zero] * n for _ in range(n)]
-    Dqd = [[zero] * n for _ in range(n)]
-    M = [[zero] * n for _ in range(n)]
+    Dq, Dqd, M = ([[zero] * n for _ in range(n)] for _ in range(3))
     tau = [zero] * n
     moving = [i for i in range(n) if S[i] is not None]
     u, w = [None] * n, [None] * n
     for i in moving:
         u[i] = named(sv.inertia(Yc[i], S[i]))
-        Ac_t = Mat(Ac[i][b, a_] for a_ in range(3) for b in range(3))
-        w[i] = ops._vec(
-            _plus(_rotate(Ac_t, S[i][0]), tuple(2 * e for e in _cross(Pc[i], S[i][1])))
-        )
+        Ac_t = Mat(Ac[i][c, r] for r in range(3) for c in range(3))
+        twice = tuple(2 * e for e in _cross(Pc[i], S[i][1]))
+        w[i] = ops._vec(_plus(_rotate(Ac_t, S[i][0]), twice))
         tau[i] = sv.pair(S[i], F[i])
     ancestors = [[] for _ in range(n)]
-    for i in range(n):
-        parent = model.joints[i].parent
-        if parent >= 0:
-            ancestors[i] = [parent, *ancestors[parent]]
+    for i, joint in enumerate(model.joints):
+        if joint.parent >= 0:
+            ancestors[i] = [joint.parent, *ancestors[joint.parent]]
     for j in moving:
         parent = model.joints[j].parent
-        v_p, a_p = (v[parent], a[parent]) if parent >= 0 else (zero6, base_acceleration)
+        v_p, a_p = (v[parent], a[parent]) if parent >= 0 else base
         dV = named(sv.cross(v_p, S[j]))
         c = named(sv.add(sv.cross(a_p, S[j]), sv.cross(v_p, dV)))
-        descendants = [i for i in moving if i == j or j in ancestors[i]]
-        for i in descendants:
-            u_dv = sv.power(dV, u[i])
+        for i in (i for i in moving if i == j or j in ancestors[i]):  # the subtree of j
+            # unnamed: an entry is read once, by the output (or the coupling's products)
             w_dv = sp.Add(*(x * y for x, y in zip(w[i], dV[0], strict=True)))
             w_s = sp.Add(*(x * y for x, y in zip(w[i], S[j][0], strict=True)))
-            # unnamed: an entry is read once, by the output (or the coupling's products)
             Dq[i][j] = sv.power(c, u[i]) + w_dv
-            Dqd[i][j] = w_s + 2 * u_dv
+            Dqd[i][j] = w_s + 2 * sv.power(dV, u[i])
             M[i][j] = M[j][i] = sv.pair(S[j], u[i])  # named: read twice
         above = [i for i in ancestors[j] if S[i] is not None]
         if above:
@@ -312,13 +318,11 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
 def _product(bind, A, B) -> list[list]:
     """A B of lists of lists, zero entries skipped, each entry named."""
     rows, inner, cols = len(A), len(B), len(B[0]) if B else 0
-    return [
-        [
-            bind(sp.Add(*(A[i][k] * B[k][j] for k in range(inner) if A[i][k] != 0 and B[k][j] != 0)))
-            for j in range(cols)
-        ]
-        for i in range(rows)
-    ]
+
+    def entry(i, j):
+        return sp.Add(*(A[i][k] * B[k][j] for k in range(inner) if A[i][k] != 0 != B[k][j]))
+
+    return [[bind(entry(i, j)) for j in range(cols)] for i in range(rows)]
 
 
 def _transpose(A) -> list[list]:
@@ -344,7 +348,6 @@ def rnea_derivatives_program(
         Row-major: entry ``i * dof + k`` is d tau_i / d q_k (d qd_k, d qdd_k); dtau_dqdd is
         the mass matrix B, drives' reflected rotor inertia included.
     """
-    model = setup.model
     numeric = setup.substitute
     program = Program()
     with distribute(not numeric):
@@ -413,9 +416,7 @@ def _chain_rule(setup, program, joint, Dq, Dqd, M, tau):
         ]
         inner_qd = [
             [bind(a + b) for a, b in zip(*rows, strict=True)]
-            for rows in zip(
-                _product(bind, Dqd, Jl), _product(bind, M, dqdd_joint_dqd), strict=True
-            )
+            for rows in zip(_product(bind, Dqd, Jl), _product(bind, M, dqdd_joint_dqd), strict=True)
         ]
         dq = _product(bind, JT, inner_q)
         dqd = _product(bind, JT, inner_qd)
