@@ -5,9 +5,10 @@ Run:  python benchmarks/derivatives.py [--out benchmarks/DERIVATIVES.md] [--batc
 Per model (puma560, panda: a 7-joint arm with inertias, a 12-joint random chain of
 benchmarks/chains.py):
 
-- per call, one state: dhdyn's compiled ``dtau_dq`` + ``dtau_dqd`` + ``mass_matrix`` (all of
-  computeRNEADerivatives' outputs) against ``pin.computeRNEADerivatives``; the NumPy dual-number
-  path (``robot.inverse_dynamics_derivatives``) beside it;
+- per call, one state: dhdyn's compiled ``inverse_dynamics_derivatives`` (one C call of
+  ``rnea_derivatives``: dtau_dq, dtau_dqd and B, all of computeRNEADerivatives' outputs, from one
+  pass of the analytical recursion) against ``pin.computeRNEADerivatives``; the NumPy
+  dual-number path (``robot.inverse_dynamics_derivatives``) beside it;
 - per state in a batch of N: the compiled batches against Pinocchio's per-call time (it has no
   batched derivatives);
 - forward dynamics: ``pin.computeABADerivatives`` against the compiled pieces plus a batched
@@ -82,17 +83,13 @@ def row(robot, folder: Path, batch: int, repeats: int) -> dict:
     agree_numpy = max(float(np.abs(a - b).max()) for a, b in zip(mine, numpy_path, strict=True))
 
     def compiled_call():
-        fast.dtau_dq(q, qd, qdd)
-        fast.dtau_dqd(q, qd, qdd)
-        fast.mass_matrix(q)
+        fast.inverse_dynamics_derivatives(q, qd, qdd)
 
     def compiled_batch():
-        fast.dtau_dq(Q, QD, QDD)
-        fast.dtau_dqd(Q, QD, QDD)
-        fast.mass_matrix(Q)
+        fast.inverse_dynamics_derivatives(Q, QD, QDD)
 
     def compiled_fd_batch():
-        dq, dqd, B = fast.dtau_dq(Q, QD, QDD), fast.dtau_dqd(Q, QD, QDD), fast.mass_matrix(Q)
+        dq, dqd, B = fast.inverse_dynamics_derivatives(Q, QD, QDD)
         B_inv = np.linalg.inv(B)
         return -B_inv @ dq, -B_inv @ dqd, B_inv
 

@@ -60,7 +60,8 @@ def register(subparsers):
         default=[],
         choices=OPTIONAL_FUNCTIONS,
         help="also generate this function: regressor (Y with tau = Y pi, docs/identification.md), "
-        "dtau_dq, dtau_dqd (derivatives of tau, docs/derivatives.md)",
+        "dtau_dq, dtau_dqd (derivatives of tau, docs/derivatives.md), rnea_derivatives (the "
+        "two and B stacked, from one pass)",
     )
     add_constants_option(parser)
     parser.set_defaults(func=run)
