@@ -428,7 +428,7 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
     generated = {}
     # symbolic constants: what reads only them is computed once per parameter set
     hoist = None if numeric else _Hoist(model.constant_symbols.values())
-    derivatives = _derivative_programs(model, constants, functions, numeric, progress, programs)
+    derivatives = _derivative_programs(model, constants, functions, progress)
     for name in EXPRESSION_FUNCTIONS + OPTIONAL_FUNCTIONS:
         if name == "regressor" and name in functions:
             generated[name] = _regressor(model, numeric, (q, qd, qdd))
@@ -489,7 +489,7 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
     )
 
 
-def _derivative_programs(model, constants, functions, numeric, progress, programs) -> dict:
+def _derivative_programs(model, constants, functions, progress) -> dict:
     """The program of d tau / dq, d tau / dqd and B by the analytical recursion of Carpentier
     and Mansard (:func:`dhdyn.dynamics.rnea_derivatives_program.rnea_derivatives_program`,
     one program for all), and the outputs of ``dtau_dq`` and ``dtau_dqd``, row-major (dof *
@@ -497,8 +497,8 @@ def _derivative_programs(model, constants, functions, numeric, progress, program
     as dof^2 dot products plus a few hundred operations per row, where the forward-mode
     tangents of tau's program
     (:func:`~dhdyn.dynamics.rnea_derivatives_program.forward_mode_derivatives`, its
-    reference in the tests) grow as dof times tau's program. ``numeric`` and ``programs``
-    (the other functions' programs) are not read: the recursion shares nothing with tau's."""
+    reference in the tests) grow as dof times tau's program. The recursion shares nothing
+    with the other functions' programs."""
     wanted = [f for f in DERIVATIVE_FUNCTIONS if f in functions]
     if not wanted:
         return {}
