@@ -1,4 +1,4 @@
-"""d tau / dq and d tau / dqd as a straight-line program of the analytical recursion.
+"""d tau / dq, d tau / dqd and B as a straight-line program of the analytical recursion.
 
 Carpentier and Mansard, "Analytical Derivatives of Rigid Body Dynamics Algorithms" (RSS 2018),
 Algorithm 1, as Pinocchio's ``computeRNEADerivatives``: every quantity in frame 0 and at its
@@ -8,11 +8,12 @@ motion S_j is (z, o x z) for a revolute joint about axis z through point o, (0, 
 prismatic one; body k's inertia Y_k is (m, h, I): mass, first moment and rotational inertia
 about origin 0.
 
-Forward, base to tip: v_k = v_p + S_k qd_k, a_k = a_p + S_k qdd_k + (v_k x S_k) qd_k (a_0 =
-(0, -g)), the body's wrench f_k = Y_k a_k + v_k x* Y_k v_k. Moving q_j moves the subtree of j
-rigidly by S_j: every quantity fixed in it turns with it, and S_i . F_i is unchanged for i in
-the subtree; what does not turn is the parent's motion v_p, a_p. The response to that is, with
-dV_j = v_p x S_j and c_j = a_p x S_j + v_p x dV_j,
+Forward, base to tip: v_k = v_p + S_k qd_k, a_k = a_p + S_k qdd_k + (v_k x S_k) qd_k (v_0 = 0
+and a_0 = (0, -g): a fixed base, as in tau's program), the body's wrench f_k = Y_k a_k + v_k
+x* Y_k v_k. Moving q_j moves the subtree of j rigidly by S_j: every quantity fixed in it
+turns with it, and S_i . F_i is unchanged for i in the subtree; what does not turn is the
+parent's motion v_p, a_p. The response to that is, with dV_j = v_p x S_j and
+c_j = a_p x S_j + v_p x dV_j,
 
     d f_k / d q_j = Y_k c_j + BY_k dV_j,    d f_k / d qd_j = BY_k S_j + 2 Y_k dV_j   (k >= j)
 
@@ -39,7 +40,10 @@ The model has no part this path does not handle (DH rows of both conventions, re
 prismatic and fixed rows, trees, couplings, drives); :func:`forward_mode_derivatives`, the
 forward-mode tangents of tau's program, stays as the reference it is tested against. The
 program grows as the number of ancestor pairs (dof^2 / 2 entries of a few products each) plus
-about 400 operations per row, where the forward-mode tangents grow as dof times tau's program.
+about 500 operations per row, where the forward-mode tangents grow as dof times tau's program.
+Each entry of a spatial vector is one temporary, a sum of products of earlier ones (not one
+temporary per operation): a generated function's statements, which decide whether the C
+backend gives it a SIMD block kernel, stay few.
 """
 
 from __future__ import annotations
