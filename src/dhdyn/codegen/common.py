@@ -53,9 +53,9 @@ from dhdyn.codegen.expressions import (  # noqa: F401 - re-exported
     temporary_symbols,
 )
 from dhdyn.dynamics.inputs import GRAVITY_SYMBOLS, rate_symbols
+from dhdyn.dynamics.rnea_derivatives_program import derivative_programs
 from dhdyn.dynamics.straightline import FUNCTIONS as STRAIGHT_LINE_FUNCTIONS
 from dhdyn.dynamics.straightline import programs as straight_line_programs
-from dhdyn.dynamics.straightline import setup_for, timed
 from dhdyn.model.drives import drives_key
 from dhdyn.text import identifier
 
@@ -428,7 +428,8 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
     generated = {}
     # symbolic constants: what reads only them is computed once per parameter set
     hoist = None if numeric else _Hoist(model.constant_symbols.values())
-    derivatives = _derivative_programs(model, constants, functions, progress)
+    wanted = [f for f in DERIVATIVE_FUNCTIONS if f in functions]
+    derivatives = derivative_programs(model, constants, progress) if wanted else {}
     for name in EXPRESSION_FUNCTIONS + OPTIONAL_FUNCTIONS:
         if name == "regressor" and name in functions:
             generated[name] = _regressor(model, numeric, (q, qd, qdd))
@@ -487,34 +488,6 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
         functions=generated,
         derived=tuple(hoist.assignments) if hoist is not None else (),
     )
-
-
-def _derivative_programs(model, constants, functions, progress) -> dict:
-    """The program of d tau / dq, d tau / dqd and B by the analytical recursion of Carpentier
-    and Mansard (:func:`dhdyn.dynamics.rnea_derivatives_program.rnea_derivatives_program`,
-    one program for all), and the outputs of ``dtau_dq`` and ``dtau_dqd``, row-major (dof *
-    dof each), and of ``rnea_derivatives``, the three stacked (3 dof * dof). Its size grows
-    as dof^2 dot products plus a few hundred operations per row, where the forward-mode
-    tangents of tau's program
-    (:func:`~dhdyn.dynamics.rnea_derivatives_program.forward_mode_derivatives`, its
-    reference in the tests) grow as dof times tau's program. The recursion shares nothing
-    with the other functions' programs."""
-    wanted = [f for f in DERIVATIVE_FUNCTIONS if f in functions]
-    if not wanted:
-        return {}
-    # start-up: a robot's first dynamics call loads this module; the analytical derivative
-    # recursion only when derivatives are generated
-    from dhdyn.dynamics.rnea_derivatives_program import rnea_derivatives_program
-
-    setup = setup_for(model, constants, "symbolic", progress)
-    program, dq, dqd, B = timed(setup, "dtau", lambda: rnea_derivatives_program(setup))
-    if progress is not None:
-        progress(f"{model.name}: derivatives of tau ({len(program.assignments)} temporaries)")
-    return {
-        "dtau_dq": (program, dq),
-        "dtau_dqd": (program, dqd),
-        "rnea_derivatives": (program, dq + dqd + B),
-    }
 
 
 def _regressor(model, numeric: bool, arguments) -> GeneratedFunction:

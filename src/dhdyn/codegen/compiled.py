@@ -290,9 +290,8 @@ def _c_double(value: float) -> str:
     return text if any(ch in text for ch in ".eEn") else text + ".0"
 
 
-# One state of rnea_derivatives: the three (dof, dof) results as a tuple of three arrays, made
-# here (slicing one array in Python, or PySequence_Tuple, cost more than the C call); the
-# results are computed on the stack up to 32 kB.
+# One state of rnea_derivatives: the three (dof, dof) results as a tuple of arrays made here
+# (slicing in Python costs more than the C call); computed on the stack up to 32 kB.
 _RNEA_DERIVATIVES_SINGLE = """\
 #define RNEA_D_SIZE (3 * DOF * DOF)
 #define RNEA_D_STACK (RNEA_D_SIZE <= 4096 ? RNEA_D_SIZE : 1)

@@ -51,12 +51,13 @@ from __future__ import annotations
 import sympy as sp
 from sympy.core.parameters import distribute
 
+from dhdyn.dynamics.drives import symbolic_drive_terms
 from dhdyn.dynamics.inputs import rate_symbols
 from dhdyn.dynamics.program import Program
 from dhdyn.dynamics.program_derivatives import differentiate, expression_derivative
-from dhdyn.dynamics.program_setup import Setup, is_identity, joint_coupling
+from dhdyn.dynamics.program_setup import Setup, is_identity, joint_coupling, setup_for, timed
 from dhdyn.dynamics.recording import ZERO, Mat, RecordingOps, Vec
-from dhdyn.dynamics.straightline import body_parameters
+from dhdyn.dynamics.straightline import body_parameters, programs
 from dhdyn.kinematics.dh import row_transform
 from dhdyn.model.robot_model import Convention, JointType, RobotModel
 
@@ -440,8 +441,6 @@ def _chain_rule(setup, program, joint, Dq, Dqd, M, tau):
 
 def _drive_derivatives(setup: Setup):
     """d/dq, d/dqd and d/dqdd (row-major) of what the drive terms add to tau, or None."""
-    from dhdyn.dynamics.drives import symbolic_drive_terms
-
     model = setup.model
     full = symbolic_drive_terms(model, model.q, setup.qd, setup.qdd, setup.substitute)
     if full is None:
@@ -460,8 +459,6 @@ def forward_mode_derivatives(
     """The reference: d tau / dq and d tau / dqd as the forward-mode tangents of tau's own
     program (:func:`dhdyn.dynamics.program_derivatives.differentiate`), drive terms included;
     outputs as :func:`rnea_derivatives_program`."""
-    from dhdyn.dynamics.straightline import programs
-
     dof = model.dof
     qd, _ = rate_symbols(model)
     program, tau = programs(model, constants, gravity, ("inverse_dynamics",))["inverse_dynamics"]
@@ -470,3 +467,24 @@ def forward_mode_derivatives(
     dq = [rows[i][k] for i in range(dof) for k in range(dof)]
     dqd = [rows[i][dof + k] for i in range(dof) for k in range(dof)]
     return program, dq, dqd
+
+
+def derivative_programs(model: RobotModel, constants: str = "symbolic", progress=None) -> dict:
+    """The program of d tau / dq, d tau / dqd and B by the analytical recursion of Carpentier
+    and Mansard (:func:`rnea_derivatives_program`,
+    one program for all), and the outputs of ``dtau_dq`` and ``dtau_dqd``, row-major (dof *
+    dof each), and of ``rnea_derivatives``, the three stacked (3 dof * dof). Its size grows
+    as dof^2 dot products plus a few hundred operations per row, where the forward-mode
+    tangents of tau's program
+    (:func:`forward_mode_derivatives`, its
+    reference in the tests) grow as dof times tau's program. The recursion shares nothing
+    with the other functions' programs."""
+    setup = setup_for(model, constants, "symbolic", progress)
+    program, dq, dqd, B = timed(setup, "dtau", lambda: rnea_derivatives_program(setup))
+    if progress is not None:
+        progress(f"{model.name}: derivatives of tau ({len(program.assignments)} temporaries)")
+    return {
+        "dtau_dq": (program, dq),
+        "dtau_dqd": (program, dqd),
+        "rnea_derivatives": (program, dq + dqd + B),
+    }
