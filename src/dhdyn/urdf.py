@@ -44,7 +44,7 @@ import numpy as np
 import sympy as sp
 
 from dhdyn.model.parameters import numeric_base_tool, numeric_parameters
-from dhdyn.model.robot_model import Convention, JointType, RobotModel
+from dhdyn.model.robot_model import Convention, RobotModel
 from dhdyn.model.transforms import rpy_from_matrix  # noqa: F401 (dhdyn.urdf.rpy_from_matrix)
 from dhdyn.text import xml_comment, xml_text
 
@@ -263,7 +263,7 @@ def _joint_element(root, joint, urdf_type, parent, link, before, axis_sign, limi
     _element(element, "parent", link=parent)
     _element(element, "child", link=link)
     _origin(element, before)
-    if joint.type is not JointType.FIXED:
+    if joint.type.kind.moves:
         _element(element, "axis", xyz=f"0 0 {_num(axis_sign)}")
     if limit:
         _element(element, "limit", **limit)
@@ -336,9 +336,10 @@ def _split_row(convention, row, jtype, motion, drivers, i):
         return _homogeneous(*row.origin), np.eye(4), sign
     d, theta, a, alpha = row.entries(const)
     if convention is Convention.STANDARD:
-        if jtype is JointType.REVOLUTE:
+        # the factor that holds the joint variable moves; the rest is the fixed origin after it
+        if jtype.kind.variable == "theta":
             return _rz(theta), _tz(d) @ _tx(a) @ _rx(alpha), sign
-        if jtype is JointType.PRISMATIC:
+        if jtype.kind.variable == "d":
             return _tz(d), _rz(theta) @ _tx(a) @ _rx(alpha), sign
         return _rz(theta) @ _tz(d) @ _tx(a) @ _rx(alpha), np.eye(4), sign
     # Craig eq. 3.6: the motion Rz or Tz is the last factor, about z_i of the row's own frame.
@@ -379,16 +380,16 @@ def _limits(model, joint, motion, mimic, notes):
     velocity = DEFAULT_VELOCITY * scale if velocity is None else velocity * scale
     attrs = {"effort": _num(effort), "velocity": _num(velocity)}
     if lim is None or lim.lower is None:
-        if joint.type is JointType.REVOLUTE:
+        if joint.type.kind.rotates:
             notes.append(f"{joint.name}: a continuous joint (no position limits)")
             return "continuous", attrs
         notes.append(f"{joint.name}: lower = upper = 0, URDF's default (no position limits)")
-        return joint.type.value, attrs
+        return joint.type.kind.urdf, attrs
     lower, upper = lim.lower, lim.upper
     if mimic:
         ends = sorted(mimic.multiplier * v + mimic.offset for v in (lower, upper))
         lower, upper = ends
-    return joint.type.value, {"lower": _num(lower), "upper": _num(upper), **attrs}
+    return joint.type.kind.urdf, {"lower": _num(lower), "upper": _num(upper), **attrs}
 
 
 def _inertial(link, row, after) -> None:

@@ -21,7 +21,7 @@ from dhdyn.dynamics.regressor import symbolic_regressor
 SHIPPED = dhdyn.shipped_models()
 TOL = 1e-10  # Y pi and Newton-Euler are the same sums in another order: ~1e-14 observed
 PIN_TOL = 1e-9
-RIGID_BODY_ONLY = ("drives", "transmission", "springs", "payload", "friction")
+RIGID_BODY_ONLY = ("drives", "transmission", "springs", "payload", "friction", "identification")
 TEST_ROBOTS = ("tree-two-branches.toml", "fixed-hub-tree.toml", "spatial-rpr-modified.toml")
 # dhdyn's (Ixx, Iyy, Izz, Ixy, Ixz, Iyz) in Pinocchio's order (xx, xy, yy, xz, yz, zz)
 PIN_ORDER = [0, 1, 2, 3, 4, 7, 5, 8, 9, 6]

@@ -16,7 +16,7 @@ from dhdyn.dynamics.recording import RecordingOps, Vec, inertia_matrix
 from dhdyn.kinematics.dh import joint_axis, row_origin_in_own_frame, row_transform
 from dhdyn.model.inertial import parameters_from_inertial
 from dhdyn.model.parameters import symbolic_parameters
-from dhdyn.model.robot_model import Convention, JointType
+from dhdyn.model.robot_model import Convention
 
 
 def _row_axis(row, R, convention, ops):
@@ -68,12 +68,12 @@ def mass_matrix_program(setup: Setup) -> tuple[Program, list[sp.Expr]]:
     B = sp.zeros(n, n)
     for j in range(n):
         joint = model.joints[j]
-        if joint.type is JointType.FIXED:
+        if not joint.type.kind.moves:
             continue
         m, h, I_o = comp[j]
         z = z_all[j]
         Im = inertia_matrix(I_o)
-        if joint.type is JointType.REVOLUTE:
+        if joint.type.kind.rotates:
             # unit angular acceleration about the axis through point A (origin j for modified
             # DH, origin j-1 = origin j - r_j for standard): origin j accelerates by z x (o - A)
             if modified:
@@ -82,7 +82,7 @@ def mass_matrix_program(setup: Setup) -> tuple[Program, list[sp.Expr]]:
                 a = ops.cross(z, r_all[j])
                 f = ops.scale(m, a) + ops.cross(z, h)
                 mu = ops.rotate(Im, z) + ops.cross(h, a)
-        else:
+        else:  # a slide: unit linear acceleration along the axis
             f, mu = ops.scale(m, z), ops.cross(h, z)
         i = j
         while True:
@@ -147,7 +147,7 @@ def _to_parent(ops, row, value, R, p, f, mu, joint, convention, last):
     rotation before the base is skipped for everything but what the entry reads. Returns
     (f, mu, entry): ``entry`` is None for a fixed joint; ``f, mu`` are None when ``last``.
     """
-    revolute, prismatic = joint.type is JointType.REVOLUTE, joint.type is JointType.PRISMATIC
+    revolute, prismatic = joint.type.kind.rotates, joint.type.kind.slides
     if row.origin is not None:  # a fixed row given by its transform (only fixed rows are)
         if last:
             return None, None, None

@@ -42,7 +42,7 @@ from dhdyn.dynamics.inputs import GRAVITY_SYMBOLS, rate_symbols, symbolic_inputs
 from dhdyn.dynamics.newton_euler import forward_recursion
 from dhdyn.model.inertial import BODY_FIELDS, body_parameters
 from dhdyn.model.parameters import NumericCoupling, numeric_parameters
-from dhdyn.model.robot_model import Convention, JointType, RobotModel
+from dhdyn.model.robot_model import Convention, RobotModel
 from dhdyn.ops import NUMPY, SympyOps
 
 N_BODY = len(BODY_FIELDS)
@@ -82,7 +82,7 @@ def _joint_screw(model: RobotModel, kin, i: int, ops):
     wrench (f, n) about origin i in frame i (eq. 7.114 with the moment taken on the axis)."""
     joint = model.joints[i]
     z = kin.axis[i]
-    if joint.type is JointType.PRISMATIC:
+    if not joint.type.kind.rotates:  # a slide: the force along the axis
         return z, None
     if model.convention is Convention.STANDARD:
         # about origin i-1, on the axis: z . (n + r_i x f) = (z x r_i) . f + z . n
@@ -170,7 +170,7 @@ def regressor_rows(
     column = {k: b for b, k in enumerate(body_rows(model))}
     Y = [[0] * (N_BODY * len(column)) for _ in range(n)]
     for i, joint in enumerate(model.joints):
-        if joint.type is JointType.FIXED:
+        if not joint.type.kind.moves:
             continue
         # body i itself, then its descendants (rows after i whose ancestors include i)
         screws = {i: _joint_screw(model, kin, i, ops)}

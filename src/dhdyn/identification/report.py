@@ -21,6 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from dhdyn.model.robot_model import UNITS  # noqa: E402
 from dhdyn.text import markdown_text  # noqa: E402
 from dhdyn.viz.plots import coordinate_kinds  # noqa: E402
 
@@ -238,7 +239,7 @@ def plot_validation(fit, errors, path) -> Path:
     for k, (ax, c, kind) in enumerate(
         zip(axes[:, 0], robot.coordinates, coordinate_kinds(robot), strict=True)
     ):
-        unit = "N" if kind == "prismatic" else "N m"
+        unit = UNITS[kind]["effort"]
         ax.plot(errors["t"], errors["measured"][:, k], color="#9e9e9e", lw=0.8, label="measured")
         ax.plot(errors["t"], errors["predicted"][:, k], color="C0", lw=1.2, label="predicted")
         ax.set_ylabel(f"{plain(c)} ({unit})")

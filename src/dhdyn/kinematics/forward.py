@@ -14,7 +14,7 @@ import numpy as np
 
 from dhdyn.kinematics.dh import row_transform
 from dhdyn.model.parameters import NumericCoupling, numeric_base_tool, numeric_parameters
-from dhdyn.model.robot_model import Convention, JointType, RobotModel
+from dhdyn.model.robot_model import Convention, RobotModel
 from dhdyn.model.transforms import compose_base_tool, shift_jacobian_columns
 from dhdyn.ops import NUMPY
 
@@ -77,12 +77,16 @@ def geometric_jacobian_joints(model: RobotModel, world, target: int, ops):
     columns = []
     for i, joint in enumerate(model.joints):
         z, point = axes[i]
-        if i not in on_path or joint.type is JointType.FIXED:
+        kind = joint.type.kind
+        if i not in on_path or not kind.moves:
             columns.append((ops.zeros(), ops.zeros()))
-        elif joint.type is JointType.REVOLUTE:
-            columns.append((ops.cross(z, p_target - point), z))  # Siciliano eq. 3.30
-        else:
-            columns.append((z, ops.zeros()))
+            continue
+        # a turn about the axis through `point` moves the target by z x (p - point) and turns
+        # it by z (Siciliano eq. 3.30); a slide along the axis moves it by z
+        v = ops.cross(z, p_target - point) if kind.rotates else None
+        if kind.slides:
+            v = z if v is None else v + z
+        columns.append((v, z if kind.rotates else ops.zeros()))
     return columns
 
 

@@ -49,7 +49,7 @@ from dhdyn.kinematics.ik_closed_form import (
     refuse_rcm,
     rot_x,
 )
-from dhdyn.model.robot_model import Convention, JointType
+from dhdyn.model.robot_model import Convention
 from dhdyn.states import check_states
 
 __all__ = [
@@ -262,9 +262,8 @@ class ChainKinematics:
         self.Jc = np.asarray(self.coupling.J, dtype=float)
         self.params = kinematics.params
         self.parents = [j.parent for j in model.joints]
-        self.kinds = [j.type for j in model.joints]
+        self.kinds = [j.type.kind for j in model.joints]
         self.path = model.ancestors(model.n_joints - 1)
-        self.REVOLUTE, self.PRISMATIC = JointType.REVOLUTE, JointType.PRISMATIC
         base, tool = kinematics.base_tool
         self.base = np.eye(4) if base is None else _hom(*base)
         self.tool = np.eye(4) if tool is None else _hom(*tool)
@@ -303,7 +302,7 @@ class ChainKinematics:
         Jg = np.zeros((n, 6, len(frames)))
         for i in self.path:
             kind = self.kinds[i]
-            if kind is not self.REVOLUTE and kind is not self.PRISMATIC:
+            if not kind.moves:
                 continue
             if self.modified:
                 F = frames[i]
@@ -312,11 +311,11 @@ class ChainKinematics:
             else:
                 F = np.broadcast_to(self.base, (n, 4, 4))
             z, o = F[:, :3, 2], F[:, :3, 3]
-            if kind is self.REVOLUTE:
+            if kind.rotates:
                 Jg[:, :3, i] = np.cross(z, p_tool - o)
                 Jg[:, 3:, i] = z
-            else:
-                Jg[:, :3, i] = z
+            if kind.slides:
+                Jg[:, :3, i] += z
         return T[:, :3, :3], p_tool, Jg @ self.Jc
 
 

@@ -131,7 +131,7 @@ class JointsReader:
         origin = None
         if "origin" in row:
             given = [f for f in _DH_FIELDS if f in row]
-            if jtype is not JointType.FIXED:
+            if jtype.kind.moves:
                 raise self.error(
                     "only a fixed row may give 'origin' instead of DH entries", jname, "origin"
                 )
@@ -166,7 +166,7 @@ class JointsReader:
         """
         given = [f for f in _INERTIAL_FIELDS if f in row]
         if "body" not in row:
-            return bool(given) or jtype is not JointType.FIXED
+            return bool(given) or jtype.kind.moves
         body = row["body"]
         if not isinstance(body, bool):
             raise self.error(f"must be true or false, not {body!r}", jname, "body")
@@ -199,10 +199,10 @@ class JointsReader:
         return order
 
     def check_variable(self, jtype: JointType, dh, qset, jname: str):
-        allowed = {JointType.REVOLUTE: "theta", JointType.PRISMATIC: "d"}.get(jtype)
+        allowed = jtype.kind.variable
         for field, expr in dh.items():
             if field != allowed and not expr.free_symbols.isdisjoint(qset):
-                if jtype is JointType.FIXED:
+                if allowed is None:
                     why = "a fixed row has no coordinate"
                 else:
                     why = f"a {jtype.value} row's coordinates belong in '{allowed}' only"

@@ -44,7 +44,7 @@ class RowParameters:
 
 
 def _variable_field(joint) -> str | None:
-    return {JointType.REVOLUTE: "theta", JointType.PRISMATIC: "d"}.get(joint.type)
+    return joint.type.kind.variable
 
 
 def numeric_parameters(model: RobotModel) -> tuple[RowParameters, ...]:

@@ -22,10 +22,71 @@ from dhdyn.model.drives import DriveModel
 from dhdyn.model.transforms import Transform
 
 
+@dataclass(frozen=True)
+class JointKind:
+    """What a joint type is, for the algorithms to ask instead of branching on the type
+    (:data:`JOINT_KINDS`, ``joint.type.kind``).
+
+    Attributes
+    ----------
+    variable : str or None
+        The DH entry that holds the joint variable (``"theta"``, ``"d"``), None for a row
+        that does not move.
+    rotates, slides : bool
+        Whether the joint variable turns the row about its axis (angular velocity qd z) and
+        whether it moves it along the axis (linear velocity qd z); the recursions, the
+        Jacobians and the projections of wrenches on the axis read these.
+    coordinate_kind : str or None
+        What a coordinate driving such a row measures: ``"revolute"`` (rad, rad/s, N m) or
+        ``"prismatic"`` (m, m/s, N) (:attr:`RobotModel.coordinate_kinds`,
+        :data:`DEFAULT_RANGES`, :data:`UNITS`); None for a fixed row.
+    urdf : str
+        The URDF joint type it is written as (``continuous`` for a revolute joint without
+        position limits).
+    """
+
+    variable: str | None
+    rotates: bool
+    slides: bool
+    coordinate_kind: str | None
+    urdf: str
+
+    @property
+    def moves(self) -> bool:
+        """Whether the row has a joint variable at all."""
+        return self.variable is not None
+
+
 class JointType(enum.StrEnum):
     REVOLUTE = "revolute"
     PRISMATIC = "prismatic"
     FIXED = "fixed"
+
+    @property
+    def kind(self) -> JointKind:
+        """This type's row of :data:`JOINT_KINDS`."""
+        return JOINT_KINDS[self]
+
+
+JOINT_KINDS = {
+    JointType.REVOLUTE: JointKind("theta", True, False, "revolute", "revolute"),
+    JointType.PRISMATIC: JointKind("d", False, True, "prismatic", "prismatic"),
+    JointType.FIXED: JointKind(None, False, False, None, "fixed"),
+}
+"""Every joint type and what it is: a new kind of joint is a row here, its reading
+(``model/joints_reader.py``) and its transform (``kinematics/dh.py``) (ARCHITECTURE.md)."""
+
+UNITS = {
+    "revolute": {
+        "position": "rad",
+        "velocity": "rad/s",
+        "acceleration": "rad/s^2",
+        "effort": "N m",
+    },
+    "prismatic": {"position": "m", "velocity": "m/s", "acceleration": "m/s^2", "effort": "N"},
+}
+"""The units of a coordinate of each kind (:attr:`RobotModel.coordinate_kinds`), as people
+read them (plots, reports, tables)."""
 
 
 DEFAULT_RANGES = {"revolute": (-math.pi, math.pi), "prismatic": (-0.3, 0.3)}
@@ -116,12 +177,10 @@ class Joint:
 
     @property
     def variable(self) -> sp.Expr | None:
-        """The joint variable: ``theta`` of a revolute row, ``d`` of a prismatic one."""
-        if self.type is JointType.REVOLUTE:
-            return self.theta
-        if self.type is JointType.PRISMATIC:
-            return self.d
-        return None
+        """The joint variable: ``theta`` of a revolute row, ``d`` of a prismatic one (the
+        entry :attr:`JointKind.variable` names); None for a fixed row."""
+        field = self.type.kind.variable
+        return None if field is None else getattr(self, field)
 
     @property
     def inertia_matrix(self) -> sp.Matrix:
@@ -301,7 +360,8 @@ class RobotModel:
         return tuple(
             "prismatic"
             if any(
-                J[i, k] != 0 and j.type is JointType.PRISMATIC for i, j in enumerate(self.joints)
+                J[i, k] != 0 and j.type.kind.coordinate_kind == "prismatic"
+                for i, j in enumerate(self.joints)
             )
             else "revolute"
             for k in range(self.dof)

@@ -79,9 +79,9 @@ def arm_geometry(robot, q) -> ArmGeometry:
         p = np.broadcast_to(p, (1, 3))[0]
         axes.append((p.copy(), z / np.linalg.norm(z)))
     axes = [
-        (p, z, j.type.value)
+        (p, z, j.type.kind.coordinate_kind)
         for (p, z), j in zip(axes, robot.joints, strict=True)
-        if j.type.value != "fixed"
+        if j.type.kind.moves
     ]
     rcm = shaft = None
     spec = robot.model.rcm

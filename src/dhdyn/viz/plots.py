@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dhdyn.model.robot_model import UNITS
 from dhdyn.text import plot_text
 from dhdyn.viz.arm import new_figure
 
@@ -32,13 +33,8 @@ def coordinate_kinds(robot) -> list[str]:
 
 
 def _units(robot, quantity: str) -> list[str]:
-    table = {
-        "position": ("rad", "m"),
-        "velocity": ("rad/s", "m/s"),
-        "torque": ("N m", "N"),
-    }
-    rev, pri = table[quantity]
-    return [pri if k == "prismatic" else rev for k in coordinate_kinds(robot)]
+    key = "effort" if quantity == "torque" else quantity
+    return [UNITS[k][key] for k in robot.model.coordinate_kinds]
 
 
 def _title(result, what: str) -> str:
