@@ -44,8 +44,10 @@ def test_check_davinci_passes_all_checks(capsys):
     code, out, err = run(capsys, "check", "davinci-xi", "--samples", "500")
     assert code == 0, out + err
     # 4 generic checks (B symmetric, B positive definite, forward of inverse, triangle
-    # inequality: davinci-xi has no [poses]), the RCM error and the tool position and orientation
-    assert out.count(" ok\n") == 7 and out.count("proved") == 2
+    # inequality: davinci-xi has no [poses]), its declared [ik] closed form reproducing the
+    # kinematics, the RCM error and the tool position and orientation
+    assert out.count(" ok\n") == 8 and out.count("proved") == 2
+    assert "[ik] closed form davinci-xi reproduces the kinematics" in out
     assert "FAILED" not in out and "warning" not in out
     assert "RCM error" in err  # progress lines go to stderr
 
