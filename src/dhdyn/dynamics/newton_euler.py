@@ -50,7 +50,7 @@ import numpy as np
 
 from dhdyn.kinematics.dh import joint_axis, row_origin_in_own_frame, row_transform
 from dhdyn.model.inertial import parameters_from_inertial
-from dhdyn.model.robot_model import Convention, JointType, RobotModel
+from dhdyn.model.robot_model import Convention, RobotModel
 from dhdyn.ops import NUMPY, Ops
 
 
@@ -114,7 +114,7 @@ def forward_recursion(
         else:
             w_p, wd_p, a_p = omega0, omegadot0, pdd0
         w_in = ops.rotate_back(R, w_p)
-        if joint.type is JointType.REVOLUTE:
+        if joint.type.kind.rotates:  # the joint turns the link about z
             w = w_in + ops.scale(qd_joint[i], z)
             wd = (
                 ops.rotate_back(R, wd_p)
@@ -129,7 +129,7 @@ def forward_recursion(
         else:  # origin p -> origin i, in frame i: carried by link i
             pdd_parent[i] = ops.rotate_back(R, a_p)
             a = pdd_parent[i] + ops.spin(wd, w, r_i)
-        if joint.type is JointType.PRISMATIC:
+        if joint.type.kind.slides:  # the joint moves the link along z
             a = a + ops.scale(qdd_joint[i], z) + ops.scale(2 * qd_joint[i], ops.cross(w, z))
         omega[i], omegadot[i], pdd[i] = w, wd, a
         R_all[i], p_all[i], r_all[i], axes[i] = R, p, r_i, z
@@ -201,9 +201,9 @@ def newton_euler(
             + moment_arm_children
             + ops.cross(s, inertial_force)
         )
-        if joint.type is JointType.REVOLUTE:
+        if joint.type.kind.rotates:
             tau[i] = ops.dot(axes[i], mu[i])
-        elif joint.type is JointType.PRISMATIC:
+        elif joint.type.kind.slides:
             tau[i] = ops.dot(axes[i], f[i])
         else:
             tau[i] = 0 * ops.dot(axes[i], f[i])
@@ -239,7 +239,7 @@ class BodyParameters:
 
 def reference_at_parent_origin(model: RobotModel, joint) -> bool:
     """Whether a row's reference point Q is origin i-1 (:class:`BodyParameters`)."""
-    return model.convention is Convention.STANDARD and joint.type is not JointType.PRISMATIC
+    return model.convention is Convention.STANDARD and not joint.type.kind.slides
 
 
 def parameters_about_reference(model: RobotModel, params, ops: Ops, zero=0) -> list[tuple]:
@@ -350,9 +350,9 @@ def rnea(model: RobotModel, bodies, q_joint, qd_joint, qdd_joint, omega0, omegad
             if arm is not None:
                 moment = moment + ops.cross(arm, fk)
         f[i], mu[i] = force, moment
-        if joint.type is JointType.REVOLUTE:
+        if joint.type.kind.rotates:  # the moment about the axis
             tau[i] = ops.dot(kin.axis[i], moment)
-        elif joint.type is JointType.PRISMATIC:
+        elif joint.type.kind.slides:  # the force along it
             tau[i] = ops.dot(kin.axis[i], force)
         else:
             tau[i] = 0

@@ -59,7 +59,7 @@ from dhdyn.dynamics.program_setup import Setup, is_identity, joint_coupling, set
 from dhdyn.dynamics.recording import ZERO, Mat, RecordingOps, Vec
 from dhdyn.dynamics.straightline import body_parameters, programs
 from dhdyn.kinematics.dh import row_transform
-from dhdyn.model.robot_model import Convention, JointType, RobotModel
+from dhdyn.model.robot_model import Convention, RobotModel
 
 __all__ = ["forward_mode_derivatives", "rnea_derivatives_program"]
 
@@ -224,14 +224,14 @@ def _forward_pass(setup: Setup, program: Program, values, qd_joint, qdd_joint, b
             Rp, op = None, ZERO
             R0[i], o0[i] = R, ops._vec(p)
             v_p, a_p = base
-        if joint.type is not JointType.FIXED:
+        if joint.type.kind.moves:
             if standard:  # about z_{i-1} through origin i-1
                 z = ops.column(Rp, 2) if Rp is not None else Vec((0, 0, 1))
                 o = op
             else:  # about z_i through origin i
                 z, o = ops.column(R0[i], 2), o0[i]
             z = ops._vec(z)
-            S[i] = (z, ops._vec(_cross(o, z))) if joint.type is JointType.REVOLUTE else (ZERO, z)
+            S[i] = (z, ops._vec(_cross(o, z))) if joint.type.kind.rotates else (ZERO, z)
             v[i] = named(sv.add(v_p, sv.scale(qd_joint[i], S[i])))
             a[i] = named(
                 sv.add(
