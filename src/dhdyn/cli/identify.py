@@ -38,14 +38,22 @@ Methods: ols, wls (weighted per coordinate by its noise), consistent (every body
 pseudo-inertia positive semidefinite; --prior file pulls the directions the data cannot
 see towards the robot file's values; the robot file's [identification.bounds], where it
 has them, keep the arm plausible: --bounds FILE replaces them, --no-bounds drops them).
-The validation run is read, filtered (--cutoff, --filter-order), differentiated and
-trimmed (--trim) exactly as the fit's runs.
+The validation run is read, filtered (--cutoff, --filter-order), differentiated,
+lagged (--effort-lag) and trimmed (--trim) exactly as the fit's runs.
+--effort-lag pairs each measured effort (a column as logged: an actuator's where the log
+gives actuators) with the state that long before it: auto chooses each effort's lag in
+0-100 ms on the fit's runs; SECONDS lags every effort; NAME=SECONDS,... lags those named
+(others 0); 0 none, whatever the robot file's [identification] effort_lag says (its
+default).
 
 examples:
   dhdyn identify puma560 run1/run.npz --validate run2/run.npz
   dhdyn identify puma560 a.csv b.csv --method consistent --prior file --cutoff 20
   dhdyn identify dvrk-psm one_results.csv --layout wpi-psm --validate two_results.csv \\
       --cutoff 16.96 --filter-order 6 --trim 200 --method consistent --prior file
+  dhdyn identify dvrk-psm one_results.csv --layout wpi-psm --validate two_results.csv \
+      --cutoff 16.96 --filter-order 6 --trim 200 --method consistent --prior file \
+      --effort-lag m5=0.065,m6=0.045,m7=0.04
   dhdyn identify puma560 big/*.npz --dask                 tall-skinny QR on a local Dask cluster
   dhdyn identify puma560 big/*.npz --dask tcp://10.0.0.5:8786
 """
@@ -130,6 +138,14 @@ def register(subparsers):
         help="samples dropped at both ends of every run (the validation run's too)",
     )
     parser.add_argument(
+        "--effort-lag",
+        metavar="auto|SECONDS|NAME=SECONDS,...",
+        help="the measured efforts lag the state by this (each effort paired with the state "
+        "that long before it): auto (chosen per effort on the fit's runs, 0-0.1 s), a number "
+        "of seconds for every effort, or per logged effort column NAME=SECONDS,...; 0: none "
+        "(default: the robot file's [identification] effort_lag, else none)",
+    )
+    parser.add_argument(
         "--dask",
         nargs="?",
         const="local",
@@ -157,10 +173,15 @@ def run(args) -> int:
     prior = "file" if args.prior == "file" else None
     bounds = False if args.no_bounds else args.bounds
     _check_options(args)
+    effort_lag = parse_effort_lag(args.effort_lag)
     print(f"{terminal_text(robot.name)}: {args.method} fit from {len(args.runs)} run(s)")
     with progress("base parameters"):
         base = base_of(robot)
-    fit = _fit_dask(args, robot, prior, bounds) if args.dask else _fit(args, robot, prior, bounds)
+    fit = (
+        _fit_dask(args, robot, prior, bounds, effort_lag)
+        if args.dask
+        else _fit(args, robot, prior, bounds, effort_lag)
+    )
     report, written, robot_note = _write_results(args, fit, out)
     print()
     rows, errors = _summary(args, fit, base, report)
@@ -185,7 +206,47 @@ def _check_options(args) -> None:
             raise ValueError(f"{terminal_text(path)}: no such run file")
 
 
-def _fit_dask(args, robot, prior, bounds):
+def parse_effort_lag(text: str | None):
+    """--effort-lag's value: None (not given), "auto", seconds, or {name: seconds}.
+
+    Raises
+    ------
+    ValueError
+        Naming the option and the part that is not a number or not NAME=SECONDS.
+    """
+    if text is None:
+        return None
+    text = text.strip()
+    if text in ("auto", "none"):
+        return "auto" if text == "auto" else 0.0
+    if "=" not in text:
+        return _seconds(text, "--effort-lag")
+    out = {}
+    for part in text.split(","):
+        name, sep, value = part.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ValueError(
+                f"--effort-lag: {terminal_text(part.strip())!r} is not NAME=SECONDS "
+                "(give auto, SECONDS or NAME=SECONDS,...)"
+            )
+        if name in out:
+            raise ValueError(f"--effort-lag: {terminal_text(name)} is given twice")
+        out[name] = _seconds(value, f"--effort-lag {terminal_text(name)}")
+    return out
+
+
+def _seconds(text: str, what: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(
+            f"{what}: {terminal_text(text.strip())!r} is not a number of seconds "
+            "(give auto, SECONDS or NAME=SECONDS,...)"
+        ) from None
+
+
+def _fit_dask(args, robot, prior, bounds, effort_lag):
     """The fit on a Dask cluster (--dask): NPZ runs, no filter, no layout."""
     from dhdyn.identification.distributed import identify_dask, runs_as_dask
 
@@ -206,10 +267,11 @@ def _fit_dask(args, robot, prior, bounds):
             min_velocity=args.min_velocity,
             backend=args.backend,
             bounds=bounds,
+            effort_lag=effort_lag,
         )
 
 
-def _fit(args, robot, prior, bounds):
+def _fit(args, robot, prior, bounds, effort_lag):
     """The fit in this process: read and process the runs, build the regressor, solve."""
     from dhdyn.identification import identify
 
@@ -227,6 +289,7 @@ def _fit(args, robot, prior, bounds):
             filter_order=args.filter_order,
             prior_weight=args.prior_weight,
             bounds=bounds,
+            effort_lag=effort_lag,
         )
 
 
@@ -269,6 +332,9 @@ def _summary(args, fit, base, report):
 
     if METHODS[args.method].consistent:
         rows.append(("plausibility bounds", bounds_summary(fit, short=True)))
+    if fit.effort_lag:
+        lags = " ".join(f"{n} {1000 * d:.4g}" for n, d in fit.effort_lag.items())
+        rows.append(("effort lag (ms)", lags))
 
     errors = validation_errors(fit, args.validate) if args.validate else None
     poor = poorly_determined(fit)

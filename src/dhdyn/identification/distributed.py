@@ -227,6 +227,7 @@ def identify_dask(
     backend: str | None = None,
     client=None,
     bounds=None,
+    effort_lag=None,
 ):
     """:func:`dhdyn.identify` on Dask arrays, on a local cluster or a scheduler's.
 
@@ -245,6 +246,13 @@ def identify_dask(
     backend : {"auto", "numpy", "compiled"}, optional
         The workers' regressor (see :func:`dhdyn.identify`; a compiled build is per machine,
         in its cache).
+    effort_lag : None or 0
+        The Dask path takes no effort lag (its arrays are runs stacked end to end, so a shift
+        would pair one run's efforts with another's states): a lag raises ValueError, and a
+        robot file's ``[identification] effort_lag`` is not applied
+        (``fit.info["effort_lag_not_applied"]`` says so). Shift the efforts before
+        (:func:`dhdyn.identification.lag.shift_efforts`, per run) or use
+        :func:`dhdyn.identify`.
 
     Returns
     -------
@@ -255,6 +263,13 @@ def identify_dask(
     from dhdyn.identification.fit import DEFAULT_PRIOR_WEIGHT
 
     method_named(method)  # a ValueError naming the choices
+    if effort_lag is not None and effort_lag is not False and effort_lag != 0:
+        raise ValueError(
+            "effort_lag is not applied on the Dask path (its arrays are runs stacked end to "
+            "end): shift each run's efforts first (dhdyn.identification.lag.shift_efforts) "
+            "or use dhdyn.identify"
+        )
+    file_lag = getattr(robot.model, "identification_effort_lag", None)
     bounds = resolve_bounds(robot, bounds, method)
     started = time.perf_counter()
     factors, counts = dask_statistics(
@@ -275,7 +290,7 @@ def identify_dask(
         R[j, : Rj.shape[0]] = Rj[:width]
     stats = Statistics(R, np.asarray(counts_np))
     t_stats = time.perf_counter() - started
-    return fit_from_statistics(
+    fit = fit_from_statistics(
         robot,
         base_of(robot),
         stats,
@@ -287,6 +302,12 @@ def identify_dask(
         t_stats,
         bounds,
     )
+    if file_lag is not None and effort_lag is None:
+        fit.info["effort_lag_not_applied"] = (
+            f"the robot file's [identification] effort_lag ({file_lag!r}): the Dask path "
+            "takes no lag"
+        )
+    return fit
 
 
 def runs_as_dask(paths, coordinates, chunk: int = DEFAULT_CHUNK):

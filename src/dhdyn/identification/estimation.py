@@ -52,6 +52,10 @@ def _triangular(stack: np.ndarray, width: int) -> np.ndarray:
     return out
 
 
+triangular = _triangular
+"""The R factor of a stack of rows, public (the effort-lag choice's column subsets)."""
+
+
 def chunk_rows(base_regressor, q, qd, qdd, tau, keep) -> np.ndarray:
     """[W_j | tau_j] for one chunk, shape (dof, n, b + 1); left-out equations are zero rows."""
     n, dof = q.shape

@@ -60,6 +60,13 @@ from dhdyn.identification.estimation import (  # noqa: F401 - re-exported
     least_squares,
     statistics,
 )
+from dhdyn.identification.lag import (
+    EFFORT_LAG_AUTO,
+    choose_lags,
+    lag_record,
+    resolve_effort_lag,
+    shift_efforts,
+)
 from dhdyn.identification.loading import load_run
 from dhdyn.identification.methods import (  # noqa: F401 - METHODS re-exported
     DEFAULT_METHOD,
@@ -232,8 +239,13 @@ class Fit:
     runs: tuple = ()
     info: dict = field(default_factory=dict)
     processing: Processing | None = None
-    """The filter, trim and layout of the fit's runs (:class:`Processing`): ``predict`` and the
-    validation apply the same to a run read from a file or given as a Run."""
+    """The filter, trim, layout and effort lag of the fit's runs (:class:`Processing`):
+    ``predict`` and the validation apply the same to a run read from a file or given as a
+    Run."""
+    effort_lag: dict | None = None
+    """{effort name: s}: the lag of each logged effort behind the state the fit applied
+    (:mod:`dhdyn.identification.lag`; chosen on the fit's runs with ``effort_lag="auto"``);
+    None: no lag."""
 
     @property
     def consistent(self) -> bool:
@@ -243,10 +255,15 @@ class Fit:
     def prepare(self, run) -> Run:
         """A run processed exactly as the fit's runs were: read with the fit's layout, low-pass
         filtered with its cutoff and order, rates differentiated from the filtered q where the
-        run has none (the trim is not applied: see :func:`~dhdyn.identification.report.
-        validation_errors`)."""
+        run has none, and with the fit's :attr:`effort_lag` each logged effort paired with the
+        state its lag earlier (the run then ends max(lag) earlier: see
+        :func:`dhdyn.identification.lag.shift_efforts`). The trim is not applied: see
+        :func:`~dhdyn.identification.report.validation_errors`."""
         p = self.processing or Processing()
-        return as_run(run, self.source, p.cutoff, p.layout, order=p.order)
+        r = as_run(run, self.source, p.cutoff, p.layout, order=p.order)
+        if p.effort_lag is not None:
+            r = shift_efforts(r, self.source, p.effort_lag)
+        return r
 
     @with_one_blas_thread
     def predict(self, run) -> np.ndarray:
@@ -255,12 +272,16 @@ class Fit:
         Parameters
         ----------
         run : Run, SimulationResult, path, or tuple (q, qd, qdd) of arrays of shape (T, dof)
-            A run is processed as the fit's runs were (:meth:`prepare`: filter, derivatives);
-            a tuple is taken as given.
+            A run is processed as the fit's runs were (:meth:`prepare`: filter, derivatives,
+            the effort lag); a tuple is taken as given.
 
         Returns
         -------
         ndarray, shape (T, dof)
+            The torque of the state at each sample. With an :attr:`effort_lag`, effort i of it
+            is the one measured lag_i later: a run's rows pair with ``fit.prepare(run).tau``
+            (T is then the run's length less the largest lag); for a tuple, compare row k of
+            logged effort i with the effort logged lag_i after state k.
         """
         if isinstance(run, tuple):
             q, qd, qdd = (np.atleast_2d(np.asarray(a, dtype=float)) for a in run)
@@ -371,6 +392,7 @@ def identify(
     backend: str | None = None,
     layout=None,
     bounds=None,
+    effort_lag=None,
     statistics_=None,
 ) -> Fit:
     """Identify a robot's base parameters from measured runs.
@@ -411,6 +433,18 @@ def identify(
     layout : str, path or Mapping, optional
         How run files given as paths are read (:func:`dhdyn.load_run`): ``"wpi-psm"``, a
         layout file or table.
+    effort_lag : None, 0, float, mapping or "auto", optional
+        How long the measured efforts lag the measured state, seconds
+        (:mod:`dhdyn.identification.lag`): a number for every effort, {effort name: s} per
+        effort column as logged (a coordinate, or an actuator where the run logs actuators;
+        not named: 0), or ``"auto"``: each effort's lag in [0, 0.1 s]
+        (:data:`~dhdyn.identification.lag.AUTO_MAX_LAG`) chosen on these runs alone, the
+        lag whose fit leaves that effort the smallest residual. Effort i at sample k + n_i
+        (n_i = its lag in whole samples) is paired with the state at k; each run ends
+        max(n_i) samples earlier. None (default): the robot file's ``[identification]
+        effort_lag`` where it declares one, else none; 0: none. ``fit.effort_lag`` and
+        ``fit.info["effort_lag"]`` record what was applied; validation and :meth:`Fit.predict`
+        apply the same.
 
     Returns
     -------
@@ -422,24 +456,63 @@ def identify(
     if isinstance(filter_order, bool) or not isinstance(filter_order, int) or filter_order < 1:
         raise ValueError(f"filter_order must be a positive integer, got {filter_order!r}")
     bounds = resolve_bounds(robot, bounds, method)
+    given_lag = effort_lag
+    lag = resolve_effort_lag(robot, effort_lag)
     started = time.perf_counter()
     base = base_regressor_for(robot, backend)
     prior_vec = resolve_prior(robot, prior)
+    lag_info = None
     if statistics_ is None:
         if isinstance(runs, (str, Path, Run)) or hasattr(runs, "tau"):
             runs = [runs]
         prepared = [as_run(r, robot, cutoff, layout, order=filter_order) for r in runs]
+        if lag is not None:
+            lag_info = {"given": "auto" if lag == EFFORT_LAG_AUTO else lag}
+            lag_info["source"] = "robot file" if given_lag is None else "effort_lag"
+            if lag == EFFORT_LAG_AUTO:
+                estimate = estimator(robot, base, method, prior_vec, prior_weight, bounds)
+                lag, chosen = choose_lags(
+                    robot, base, prepared, estimate, trim=trim, min_velocity=min_velocity
+                )
+                lag_info.update(chosen)
+            lag_info["lags"] = lag_record(prepared, robot, lag)
+            prepared = [shift_efforts(r, robot, lag) for r in prepared]
         samples = _stack(prepared, min_velocity=min_velocity, trim=trim)
         stats = statistics(base, samples)
         n_samples, names = samples.q.shape[0], samples.runs
     else:
+        if lag is not None and given_lag is not None:
+            raise ValueError("effort_lag needs the runs: it cannot apply to given statistics")
+        lag = None
         stats, n_samples, names = statistics_
     t_stats = time.perf_counter() - started
     fit = fit_from_statistics(
         robot, base, stats, method, prior_vec, prior_weight, n_samples, names, t_stats, bounds
     )
-    fit.processing = Processing(cutoff, filter_order, trim, min_velocity, layout)
+    fit.processing = Processing(cutoff, filter_order, trim, min_velocity, layout, lag)
+    fit.effort_lag = None if lag_info is None else dict(lag_info["lags"])
+    fit.info["effort_lag"] = lag_info  # its choice_time is within statistics_time
     return fit
+
+
+def estimator(robot, base, method, prior_vec, prior_weight, bounds):
+    """The base parameters ``method`` gives from statistics, as a function (the lag choice
+    fits once per lag tried)."""
+    structure = parameter_structure(robot)
+    K = getattr(base, "combination", None)
+    K = base_map(robot, base) if K is None else np.asarray(K, dtype=float)
+    chosen = method_named(method)
+
+    def estimate(stats) -> np.ndarray:
+        est = least_squares(stats, chosen.weighting)
+        if not chosen.consistent:
+            return est.values
+        pi, _ = consistent_parameters(
+            stats, est.weights, K, structure, prior_vec, prior_weight, bounds
+        )
+        return K @ pi
+
+    return estimate
 
 
 @dataclass(frozen=True)
@@ -451,6 +524,8 @@ class Processing:
     trim: int = 0
     min_velocity: float = DEFAULT_MIN_VELOCITY
     layout: object = None
+    effort_lag: object = None
+    """None, a float (s, every effort) or {effort name: s}: the lags applied (auto's chosen)."""
 
 
 def fit_from_statistics(

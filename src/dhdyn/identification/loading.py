@@ -464,6 +464,9 @@ def run_from_columns(columns: Columns, spaces: Spaces, *, check: bool = True) ->
         named = columns.values[quantity]
         Y = np.column_stack([named[n] for n in named])
         out[PREFIXES[quantity]] = Y.copy() if M is None else np.linalg.solve(M, Y.T).T
+    # the effort columns as logged, for a lag (dhdyn.identification.lag) to shift
+    out["efforts"] = tuple(columns.values["effort"])
+    out["effort_rows"] = systems["effort"]
     run = Run(name=shown, t=t, **out)
     if check:
         check_run(run, spaces, columns)

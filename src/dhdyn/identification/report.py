@@ -40,7 +40,8 @@ def validation_errors(fit, run) -> dict:
     """Measured vs predicted torque on a run processed exactly as the fit's runs were.
 
     The run is read with the fit's layout, filtered with its cutoff and order, differentiated
-    the same way (:meth:`Fit.prepare`) and trimmed by the same number of samples at both ends;
+    the same way, its efforts paired with the state the fit's effort lag earlier
+    (:meth:`Fit.prepare`) and trimmed by the same number of samples at both ends;
     every sample counts (near-zero velocities included: the error of the prediction a user
     would make).
 
@@ -171,6 +172,7 @@ def write_json(fit, path, errors=None) -> Path:
     ``processing`` (cutoff, filter_order, trim, min_velocity), ``noise`` (coordinate ->
     sigma), ``parameters`` (one object per base parameter: ``name``, ``value``, ``std``,
     ``poorly_determined``), ``checks`` (``what``, ``ok``, ``value``, ``detail``),
+    ``effort_lag`` (:func:`effort_lag_json`, null without a lag),
     ``consistent``, ``bounds`` (the consistent fit's plausibility bounds: ``source``,
     ``total_mass``, ``bodies``, ``broken``; null without), ``next_step`` and, with a
     validation run, ``validation`` with ``run``, ``rms``, ``noise_ratio`` and
@@ -197,6 +199,7 @@ def write_json(fit, path, errors=None) -> Path:
             "trim": p.trim,
             "min_velocity": p.min_velocity,
         },
+        "effort_lag": effort_lag_json(fit),
         "noise": dict(zip(robot.coordinates, map(float, fit.sigma), strict=True)),
         "parameters": [
             {"name": n, "value": float(v), "std": float(s), "poorly_determined": n in poor}
@@ -228,6 +231,23 @@ def write_json(fit, path, errors=None) -> Path:
     path = Path(path)
     path.write_text(json.dumps(data, indent=2, allow_nan=True) + "\n")
     return path
+
+
+def effort_lag_json(fit) -> dict | None:
+    """The effort lag for identification.json: ``lags`` (effort -> s), ``given`` ("auto", s or
+    effort -> s), ``source`` ("effort_lag" or "robot file") and, for auto, ``max_lag`` and
+    ``relative_residual`` (effort -> per lag tried, ``candidates`` s); null without a lag."""
+    info = fit.info.get("effort_lag")
+    if info is None:
+        return None
+    out = {"lags": {k: float(v) for k, v in info["lags"].items()}}
+    given = info["given"]
+    out["given"] = {k: float(v) for k, v in given.items()} if isinstance(given, dict) else given
+    out["source"] = info["source"]
+    for key in ("max_lag", "candidates", "relative_residual"):
+        if key in info:
+            out[key] = info[key]
+    return out
 
 
 def plot_validation(fit, errors, path) -> Path:
@@ -340,12 +360,31 @@ def _summary_lines(fit) -> list[str]:
         + ", ".join(f"{md(c)} {s:.3g}" for c, s in zip(robot.coordinates, fit.sigma, strict=True)),
         f"- physically consistent: **{'yes' if fit.consistent else 'no'}** (checks below)",
     ]
+    lines.append(f"- {md(lag_summary(fit))}")
     if "solve_time" in fit.info:
         lines.append(
             f"- consistent fit: solver status {fit.info['status']}, {fit.info['solve_time']:.2f} s"
         )
         lines.append(f"- plausibility bounds: {md(bounds_summary(fit))}")
     return lines
+
+
+def lag_summary(fit) -> str:
+    """One line: the effort lag the fit applied, per logged effort, and where it comes from."""
+    info = fit.info.get("effort_lag")
+    if not fit.effort_lag or info is None:
+        return "effort lag: none (efforts paired with the state of their own sample)"
+    lags = ", ".join(f"{name} {1000 * s:.4g} ms" for name, s in fit.effort_lag.items())
+    if info.get("given") == "auto":
+        how = f"chosen on the fit's runs, 0-{1000 * info['max_lag']:.4g} ms tried"
+    else:
+        how = "as given"
+    if info.get("source") == "robot file":
+        how += ", the robot file's [identification] effort_lag"
+    return (
+        f"effort lag ({how}): {lags}; each effort paired with the state its lag earlier, "
+        "in the validation too"
+    )
 
 
 def _validation_lines(fit, errors) -> list[str]:

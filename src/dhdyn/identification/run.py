@@ -25,6 +25,13 @@ class Run:
         None where the run gives none (see :func:`dhdyn.identification.data.prepare`).
     name : str
         Where it came from (a file name).
+    efforts : tuple of str, or None
+        The names of the effort columns as logged (coordinates or actuators), in the order of
+        ``effort_rows``; None: the coordinates themselves (an NPZ, a simulation).
+    effort_rows : ndarray, shape (dof, dof), or None
+        M with ``tau @ M.T`` the logged efforts (M tau = the effort columns; actuator efforts
+        are A^T tau); None: the identity. A lag (:mod:`dhdyn.identification.lag`) shifts
+        these columns.
     """
 
     t: np.ndarray
@@ -33,6 +40,8 @@ class Run:
     qd: np.ndarray | None = None
     qdd: np.ndarray | None = None
     name: str = "run"
+    efforts: tuple | None = None
+    effort_rows: np.ndarray | None = None
 
     def __post_init__(self):
         for key in ("t", "q", "tau", "qd", "qdd"):
@@ -63,6 +72,16 @@ class Run:
         }
         if len(dofs) != 1:
             raise ValueError(f"{self.name}: q, tau, qd, qdd have different numbers of columns")
+        dof = dofs.pop()
+        if self.efforts is not None:
+            object.__setattr__(self, "efforts", tuple(str(n) for n in self.efforts))
+            if len(self.efforts) != dof or len(set(self.efforts)) != dof:
+                raise ValueError(f"{self.name}: efforts must name {dof} distinct columns")
+        if self.effort_rows is not None:
+            rows = np.asarray(self.effort_rows, dtype=float)
+            if rows.shape != (dof, dof) or not np.all(np.isfinite(rows)):
+                raise ValueError(f"{self.name}: effort_rows must be a finite ({dof}, {dof}) array")
+            object.__setattr__(self, "effort_rows", rows)
         if t.shape[0] < 2:
             raise ValueError(f"{self.name}: {t.shape[0]} sample(s); a run needs at least 2")
         if not np.all(np.isfinite(t)):

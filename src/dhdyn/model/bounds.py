@@ -180,3 +180,77 @@ def _kind(value) -> str:
 def _shown(value, limit: int = 60) -> str:
     text = repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+EFFORT_LAG_AUTO = "auto"
+"""The ``effort_lag`` that chooses each effort's lag on the fit's own runs."""
+MAX_EFFORT_LAG = 10.0
+"""Largest lag (s) a robot file or a call may give: beyond it a number is a mistake."""
+
+
+def check_effort_lag(value, names, error: Callable[[str, str], Exception]):
+    """A checked effort lag: None (no lag), ``"auto"``, a float (s, every effort) or a dict
+    {effort name: float (s)}.
+
+    Parameters
+    ----------
+    value : None, str, number or mapping
+        As given (``[identification] effort_lag`` of a robot file, or ``effort_lag=``).
+    names : iterable of str
+        The names an effort may have: the robot's coordinates and actuators.
+    error : callable (message, field) -> Exception
+        Builds the error raised; ``field`` is ``""`` for the value itself, the effort's name
+        for an entry of a table.
+
+    Raises
+    ------
+    Exception
+        What ``error`` builds: a string other than ``"auto"``, a lag that is not a finite
+        number in [0, :data:`MAX_EFFORT_LAG`] s, an unknown effort name.
+    """
+    if value is None:
+        return None
+    if isinstance(value, str):
+        if value != EFFORT_LAG_AUTO:
+            raise error(
+                f"an effort lag is 'auto', a number of seconds or a table of them, not "
+                f"{_shown(value)}",
+                "",
+            )
+        return EFFORT_LAG_AUTO
+    if isinstance(value, Mapping):
+        known = tuple(names)
+        out = {}
+        for name, seconds in value.items():
+            if name not in known:
+                raise error(
+                    f"{_shown(name)} is no coordinate or actuator (known: {short_list(known)})",
+                    str(name),
+                )
+            out[str(name)] = _lag_seconds(seconds, error, str(name))
+        return out or None
+    seconds = _lag_seconds(value, error, "")
+    return seconds or None
+
+
+def _lag_seconds(value, error, field: str) -> float:
+    what = f"the lag of {field}" if field else "an effort lag"
+    if hasattr(value, "item") and getattr(value, "shape", None) == ():
+        value = value.item()  # a NumPy scalar
+    if not _number(value):
+        raise error(
+            f"{what} must be a finite number of seconds, not {_kind_of(value)} {_shown(value)}",
+            field,
+        )
+    seconds = float(value)
+    if not 0.0 <= seconds <= MAX_EFFORT_LAG:
+        raise error(
+            f"{what} must lie in [0, {MAX_EFFORT_LAG:g}] s (an effort lags the state, it does "
+            f"not lead it), got {seconds:g}",
+            field,
+        )
+    return seconds
+
+
+def _kind_of(value) -> str:
+    return "a table" if isinstance(value, Mapping) else type(value).__name__

@@ -189,6 +189,10 @@ class RobotModel:
         The file's ``[identification.bounds]``, checked (:func:`dhdyn.model.bounds.
         check_bounds`): the plausibility bounds a consistent fit uses by default; None when
         the file gives none.
+    identification_effort_lag : None, "auto", float or mapping
+        The file's ``[identification] effort_lag``, checked (:func:`dhdyn.model.bounds.
+        check_effort_lag`): the lag of the measured efforts behind the state that
+        :func:`dhdyn.identify` applies by default; None when the file gives none.
     source : str
         Where the model was read from.
     reference : str
@@ -217,6 +221,7 @@ class RobotModel:
     poses: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
     drives: DriveModel | None = None
     identification_bounds: Mapping | None = None
+    identification_effort_lag: object = None
     ik_closed_form: str | None = None
 
     @property
