@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/wpi_psm.py DIR [--model dvrk-psm] [--method consistent] [--write FILE]
-        [--bounds FILE | --no-bounds] [--align]
+        [--bounds FILE | --no-bounds] [--no-lag]
 
 DIR holds ``one_results.csv`` (the fit) and ``two_results.csv`` (the test) of WPI's
 dvrk_dynamics_identification (``data/psm/measured_trajectory/``; the package states no
@@ -20,14 +20,16 @@ inertia, and the fit time. The consistent fit is dhdyn's default: with the model
 ``[identification.bounds]`` (the shipped dvrk-psm has them); ``--bounds FILE`` replaces them,
 ``--no-bounds`` drops them.
 
-``--align`` adds a variant that is not dhdyn's default: each of WPI's seven efforts is paired
-with the state a few samples before it (the effort lags the motion), the lag per coordinate
-chosen on the fit run alone: for every lag d = 0..MAX_LAG the same fit with all efforts lagged
-by d, and per coordinate the d of the smallest error on the fit run itself. The test run is
-predicted the same way (each effort from the state d_j samples earlier; the measured window
-is the same first period). On WPI's runs the wrist disks' efforts lag by 40-65 ms: WPI's own
+The default fit is dhdyn's default for the model: the shipped dvrk-psm declares
+``[identification] effort_lag = "auto"``, so each of WPI's seven efforts (its layout's
+columns: yaw, pitch, insertion, roll, m5..m7) is paired with the state its lag earlier, the
+lag per effort chosen by the library on the fit run alone (:mod:`dhdyn.identification.lag`,
+0-100 ms). The test run is predicted the same way: each effort from the state its lag
+earlier, on the same measured window (the first period). ``--no-lag`` pairs the efforts as
+logged (``effort_lag=0``). On WPI's runs the wrist disks' efforts lag by 40-65 ms: WPI's own
 fit absorbs that lag as negative rotor inertias (params.json: links 11, 14, 15; a torque
 f(qd(t - d)) ~ f(qd) - d f'(qd) qdd), which a consistent fit (rotor inertia >= 0) cannot.
+The fit time printed includes the choice of the lags.
 """
 
 from __future__ import annotations
@@ -35,7 +37,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -55,7 +56,7 @@ CUTOFF = 5.4 * 2 * np.pi / RATE * RATE / 2  # WPI's Wn = 2 pi fc h, read as scip
 ORDER = 6
 TRIM = 200
 PERIOD = int(1 / 0.18 * RATE)  # 1111 samples: one period of WPI's 0.18 Hz trajectory
-MAX_LAG = 20  # samples (100 ms at 200 Hz): the longest lag of an effort --align tries
+WPI_EFFORTS = ("yaw", "pitch", "insertion", "roll", "m5", "m6", "m7")  # the layout's columns
 
 
 def wpi_matrix(robot):
@@ -71,21 +72,17 @@ def wpi_space(robot, tau):
     return tau @ wpi_matrix(robot)
 
 
-def lagged(robot, run, lags):
-    """A prepared run whose effort j (WPI's coordinates) is the one measured lags[j] samples
-    after each state: the state at k is paired with tau_j at k + lags[j]."""
-    M = wpi_matrix(robot)
-    n = len(run.t) - max(lags)
-    tau_w = wpi_space(robot, run.tau)
-    tau_w = np.stack([tau_w[d : d + n, j] for j, d in enumerate(lags)], axis=1)
-    return replace(
-        run, t=run.t[:n], q=run.q[:n], qd=run.qd[:n], qdd=run.qdd[:n], tau=tau_w @ np.linalg.inv(M)
-    )
+def lag_samples(fit):
+    """The fit's effort lag per WPI effort, whole samples (0 without a lag)."""
+    lags = fit.effort_lag or {}
+    return tuple(int(round(lags.get(name, 0.0) * RATE)) for name in WPI_EFFORTS)
 
 
-def relative_errors(robot, fit, run, lags=(0,) * 7):
-    """WPI's metric on the first period of the filtered ``run``; with ``lags``, effort j is
-    predicted from the state lags[j] samples before it (the measured window stays the same)."""
+def relative_errors(robot, fit, run):
+    """WPI's metric on the first period of the filtered ``run``; with the fit's effort lag,
+    effort j is predicted from the state lags[j] samples before it (the measured window stays
+    the same)."""
+    lags = lag_samples(fit)
     test = prepare(run, CUTOFF, order=ORDER)
     top = max(lags)
     states = slice(TRIM - top, TRIM + PERIOD)
@@ -93,25 +90,6 @@ def relative_errors(robot, fit, run, lags=(0,) * 7):
     meas = wpi_space(robot, test.tau[TRIM : TRIM + PERIOD])
     pred = np.stack([predicted[top - d : top - d + PERIOD, j] for j, d in enumerate(lags)], axis=1)
     return np.linalg.norm(meas - pred, axis=0) / np.linalg.norm(meas, axis=0)
-
-
-def fit_errors(robot, fit, run):
-    """WPI's metric on the fit's own samples (``run`` prepared and lagged as fitted)."""
-    sl = slice(TRIM, len(run.t) - TRIM)
-    meas = wpi_space(robot, run.tau[sl])
-    pred = wpi_space(robot, fit.predict((run.q[sl], run.qd[sl], run.qdd[sl])))
-    return np.linalg.norm(meas - pred, axis=0) / np.linalg.norm(meas, axis=0)
-
-
-def choose_lags(robot, train, fit_one):
-    """Per coordinate, the lag (0..MAX_LAG samples) of the smallest error on the fit run
-    itself, each lag tried on every coordinate at once; and the errors per lag, (lags, 7)."""
-    errors = []
-    for d in range(MAX_LAG + 1):
-        run = lagged(robot, train, (d,) * 7)
-        errors.append(fit_errors(robot, fit_one(run), run))
-    errors = np.array(errors)
-    return tuple(int(d) for d in errors.argmin(axis=0)), errors
 
 
 def plausibility(fit):
@@ -145,9 +123,9 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--write", type=Path, help="also write the identified robot file here")
     parser.add_argument(
-        "--align",
+        "--no-lag",
         action="store_true",
-        help="also the variant with each effort lagged behind the state (lags from the fit run)",
+        help="pair the efforts with the state as logged (effort_lag=0), not the model's lag",
     )
     args = parser.parse_args(argv)
     robot = dhdyn.load(args.model)
@@ -162,6 +140,8 @@ def main(argv=None) -> int:
         extra["bounds"] = args.bounds
     elif args.no_bounds:
         extra["bounds"] = False
+    if args.no_lag:
+        extra["effort_lag"] = 0
 
     def fit_one(run):
         return identify(
@@ -180,47 +160,22 @@ def main(argv=None) -> int:
     errors = relative_errors(robot, fit, test)
     masses, moments = plausibility(fit)
     print(f"dVRK PSM, WPI's runs, model {args.model}, method {args.method}")
+    lag = fit.info.get("effort_lag")
+    if lag is None:
+        print("effort lag: none (efforts paired with the state as logged)")
+    else:
+        how = "chosen on the fit run" if lag["given"] == "auto" else "as given"
+        print(
+            f"effort lag ({how}, {lag['source']}): "
+            + ", ".join(f"{name} {1000 * d:.0f} ms" for name, d in fit.effort_lag.items())
+        )
     if args.method == "consistent":
         used = fit.info.get("bounds")
         print(f"plausibility bounds: {'none' if used is None else used['source']}")
         if fit.info.get("bounds_broken"):
             print("bounds broken: " + "; ".join(fit.info["bounds_broken"]))
-    print(f"{'joint':<24}{'dhdyn':>8}{'WPI SDP':>10}")
-    for name, ours, theirs in zip(JOINTS, errors, WPI_SDP, strict=True):
-        mark = "" if ours <= theirs else "  (above)"
-        print(f"{name:<24}{ours:8.4f}{theirs:10.4f}{mark}")
-    print(f"at or below WPI on {int(np.sum(errors <= np.array(WPI_SDP)))} of 7 joints")
-    heaviest = max(masses, key=masses.get)
-    print(
-        f"total mass {sum(masses.values()):.2f} kg; heaviest body {heaviest} "
-        f"{masses[heaviest]:.2f} kg; largest principal inertia {max(moments.values()):.3g} "
-        f"kg m^2; checks {'pass' if fit.consistent else 'FAIL'}"
-    )
-    print(f"fit time {elapsed:.1f} s ({fit.samples} samples, {len(fit.names)} base parameters)")
-    if args.write:
-        fit.write_robot(args.write)
-        print(f"identified robot file: {args.write}")
-    if args.align:
-        align(robot, prepared, test, fit_one)
-    return 0
-
-
-def align(robot, prepared, test, fit_one):
-    """The --align variant: lags chosen on the fit run, then the fit and the test errors."""
-    started = time.perf_counter()
-    lags, _ = choose_lags(robot, prepared, fit_one)
-    chosen = time.perf_counter() - started
-    started = time.perf_counter()
-    fit = fit_one(lagged(robot, prepared, lags))
-    elapsed = time.perf_counter() - started
-    errors = relative_errors(robot, fit, test, lags)
-    masses, moments = plausibility(fit)
-    print(
-        f"\n--align: each effort lagged behind the state, the lags chosen on the fit run "
-        f"({chosen:.1f} s)"
-    )
     print(f"{'joint':<24}{'lag (ms)':>9}{'dhdyn':>8}{'WPI SDP':>10}")
-    for name, d, ours, theirs in zip(JOINTS, lags, errors, WPI_SDP, strict=True):
+    for name, d, ours, theirs in zip(JOINTS, lag_samples(fit), errors, WPI_SDP, strict=True):
         mark = "" if ours <= theirs else "  (above)"
         print(f"{name:<24}{1000 * d / RATE:9.0f}{ours:8.4f}{theirs:10.4f}{mark}")
     print(f"at or below WPI on {int(np.sum(errors <= np.array(WPI_SDP)))} of 7 joints")
@@ -228,8 +183,18 @@ def align(robot, prepared, test, fit_one):
     print(
         f"total mass {sum(masses.values()):.2f} kg; heaviest body {heaviest} "
         f"{masses[heaviest]:.2f} kg; largest principal inertia {max(moments.values()):.3g} "
-        f"kg m^2; checks {'pass' if fit.consistent else 'FAIL'}; fit time {elapsed:.1f} s"
+        f"kg m^2; checks {'pass' if fit.consistent else 'FAIL'}"
     )
+    chosen = (lag or {}).get("choice_time")
+    print(
+        f"fit time {elapsed:.1f} s ({fit.samples} samples, {len(fit.names)} base parameters"
+        + (f"; {chosen:.1f} s of it choosing the lags" if chosen is not None else "")
+        + ")"
+    )
+    if args.write:
+        fit.write_robot(args.write)
+        print(f"identified robot file: {args.write}")
+    return 0
 
 
 if __name__ == "__main__":

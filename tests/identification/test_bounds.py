@@ -315,8 +315,8 @@ def test_bad_robot_file_bounds(tmp_path, old, new, key, match):
 @pytest.mark.parametrize(
     ("value", "key", "match"),
     [
-        (1, "identification", "takes one table"),
-        ({"prior": 1.0}, "identification", "takes one table"),
+        (1, "identification", "takes [identification.bounds] and effort_lag"),
+        ({"prior": 1.0}, "identification", "takes [identification.bounds] and effort_lag"),
         ({"bounds": [20.0]}, "identification.bounds", "must be a table"),
         ({"bounds": {"bodies": 3}}, "identification.bounds.bodies", "must be a table"),
         ({"bounds": {"bodies": {"joint2": [1]}}}, "identification.bounds.bodies.joint2", "a table"),

@@ -55,7 +55,7 @@ def coupled(tmp_path_factory):
     return dhdyn.load(path)
 
 
-def lagged_log(robot, path, lags: dict, seed: int, efforts=("m1", "m2")):
+def lagged_log(robot, path, lags: dict, seed: int, efforts=("m1", "m2"), noise=TORQUE_NOISE):
     """A CSV in dhdyn's columns whose effort column ``name`` is the torque of the state
     ``lags[name]`` seconds before its row (actuator efforts A^T tau, coordinate efforts tau),
     plus noise; returns the path and the noise-free efforts of the state of each row."""
@@ -75,7 +75,7 @@ def lagged_log(robot, path, lags: dict, seed: int, efforts=("m1", "m2")):
             column = tau[:, robot.coordinates.index(name)]
         else:
             column = (tau @ A)[:, robot.actuators.index(name)]
-        cols[f"tau_{name}"] = column + rng.normal(0.0, TORQUE_NOISE, SAMPLES)
+        cols[f"tau_{name}"] = column + rng.normal(0.0, noise, SAMPLES)
     data = np.column_stack(list(cols.values()))
     np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
     return path
@@ -142,6 +142,18 @@ def test_no_lag_gives_auto_zero(coupled, tmp_path):
     fit = identify(coupled, [path], method="wls", effort_lag="auto")
     assert fit.effort_lag == {"m1": 0.0, "m2": 0.0}
     assert within_uncertainty(fit, base_of(coupled).values())
+
+
+def test_efforts_at_their_noise_get_no_lag(coupled, tmp_path):
+    """Torques no larger than their noise: no lag can be told from another (the residual is
+    the noise's at every lag, and some lag is lowest by chance), so auto keeps 0."""
+    clean = load_run(lagged_log(coupled, tmp_path / "clean.csv", {}, seed=13, noise=0.0), coupled)
+    noise = float(np.std(clean.tau @ coupled.coordinates_from_actuators))
+    path = lagged_log(coupled, tmp_path / "noisy.csv", {}, seed=13, noise=noise)
+    fit = identify(coupled, [path], method="wls", effort_lag="auto")
+    residual = fit.info["effort_lag"]["relative_residual"]
+    assert all(np.ptp(v) < 0.05 for v in residual.values())  # flat: the lag is not seen
+    assert fit.effort_lag == {"m1": 0.0, "m2": 0.0}
 
 
 def test_a_mixed_log_lags_its_columns_as_logged(coupled, tmp_path):

@@ -19,11 +19,14 @@ to the shortened run. A common lag of every effort is the same in any space.
 .. round(:data:`AUTO_MAX_LAG` * rate) the fit with every effort lagged by n, on the same
 states (each run shortened by the longest lag tried), and per effort the n whose fit leaves
 the smallest relative residual ||tau_i - tau_i,pred|| / ||tau_i|| of that effort, over every
-kept state (near-zero velocities included; ties: the smaller lag). The regressor is evaluated
-once: the sufficient statistics of [W | tau(n = 0) | ... | tau(n = N)] give each candidate's
-statistics exactly (the R factor of a column subset is the R factor of the same columns of
-R). The fit that is returned is then the ordinary fit with the chosen lags (the same as
-giving them as numbers). The Dask path takes no lag (its arrays are runs stacked end to end).
+kept state (near-zero velocities included; ties: the smaller lag), where that lag lowers the
+effort's residual sum of squares by more than :data:`LAG_SIGNIFICANCE` sqrt(2 / n) of it
+against no lag (n states: noise alone moves it by about sqrt(2 / n)); else 0. The regressor
+is evaluated once: the sufficient statistics of [W | tau(n = 0) | ... | tau(n = N)] give each
+candidate's statistics exactly (the R factor of a column subset is the R factor of the same
+columns of R). The fit that is returned is then the ordinary fit with the chosen lags (the
+same as giving them as numbers). The Dask path takes no lag (its arrays are runs stacked end
+to end).
 """
 
 from __future__ import annotations
@@ -42,6 +45,11 @@ from dhdyn.model.bounds import EFFORT_LAG_AUTO, check_effort_lag
 
 AUTO_MAX_LAG = 0.1
 """The longest lag ``"auto"`` tries, seconds (100 ms: 20 samples at 200 Hz)."""
+LAG_SIGNIFICANCE = 2.0
+"""``"auto"`` keeps an effort's lag at 0 unless the best lag lowers its residual sum of squares
+by more than this many times sqrt(2 / n) of it (n states): the spread that noise alone gives
+it, so that an effort whose torque is at its noise (a lightly loaded wrist) gets no lag that
+the noise happened to favour."""
 EVEN_SAMPLING = 1e-3
 """Relative spread of the sample period a lagged run may have (as :func:`prepare`'s)."""
 
@@ -207,7 +215,7 @@ def choose_lags(
         {effort name: s}, whole samples.
     info : dict
         ``candidates`` (s), ``relative_residual`` {name: [per candidate]}, ``max_lag``,
-        ``choice_time`` (s).
+        ``significance`` (:data:`LAG_SIGNIFICANCE`), ``choice_time`` (s).
     """
     started = time.perf_counter()
     rates = [_even_rate(r) for r in runs]
@@ -223,6 +231,7 @@ def choose_lags(
     Rc = None  # per coordinate: [W_j | tau_j(0) .. tau_j(top)], masked as the fit
     Re: dict = {}  # per logged effort: [M_i W | e_i(0) .. e_i(top)], every state
     counts = np.zeros(dof, dtype=int)
+    states_of: dict = {}  # per logged effort, the states its residual is over
     for r in runs:
         states = len(r) - top - 2 * trim
         if states <= 0:
@@ -232,6 +241,8 @@ def choose_lags(
             )
         names, M = run_efforts(r, robot)
         logged = r.tau @ M.T
+        for name in names:
+            states_of[name] = states_of.get(name, 0) + states
         for start in range(trim, trim + states, CHUNK_SAMPLES):
             stop = min(start + CHUNK_SAMPLES, trim + states)
             sl = slice(start, stop)
@@ -262,11 +273,20 @@ def choose_lags(
             scale = float(np.sum(R[:, b + d] ** 2))
             rss = float(np.sum((R[:, cols] @ x) ** 2))
             residual[name].append(math.sqrt(rss / scale) if scale > 0 else 0.0)
-    lags = {name: int(np.argmin(v)) / float(rate) for name, v in residual.items()}
+    lags = {}
+    for name, v in residual.items():
+        v = np.asarray(v)
+        best = int(np.argmin(v))
+        # a lag is adopted only where it lowers the residual by more than noise could: the
+        # sum of squares of n residuals of noise alone varies by sqrt(2 / n) of itself
+        if v[0] ** 2 <= v[best] ** 2 * (1 + LAG_SIGNIFICANCE * math.sqrt(2 / states_of[name])):
+            best = 0
+        lags[name] = best / float(rate)
     info = {
         "candidates": [d / float(rate) for d in range(top + 1)],
         "relative_residual": residual,
         "max_lag": float(max_lag),
+        "significance": LAG_SIGNIFICANCE,
         "choice_time": time.perf_counter() - started,
     }
     return lags, info
@@ -275,6 +295,7 @@ def choose_lags(
 __all__ = [
     "AUTO_MAX_LAG",
     "EFFORT_LAG_AUTO",
+    "LAG_SIGNIFICANCE",
     "choose_lags",
     "lag_record",
     "lag_samples",
