@@ -20,7 +20,7 @@ import dhdyn
 from dhdyn.errors import RobotFileError
 from dhdyn.identification import identify, load_run
 from dhdyn.identification.fit import base_of
-from dhdyn.identification.lag import AUTO_MAX_LAG, shift_efforts
+from dhdyn.identification.lag import AUTO_MAX_LAG, MAX_CANDIDATES, shift_efforts
 from dhdyn.identification.report import md, validation_errors
 
 SAMPLES = 600  # over a 6 s period: 100 Hz, so a lag is a whole number of 10 ms samples
@@ -55,12 +55,14 @@ def coupled(tmp_path_factory):
     return dhdyn.load(path)
 
 
-def lagged_log(robot, path, lags: dict, seed: int, efforts=("m1", "m2"), noise=TORQUE_NOISE):
+def lagged_log(
+    robot, path, lags: dict, seed: int, efforts=("m1", "m2"), noise=TORQUE_NOISE, rate=RATE
+):
     """A CSV in dhdyn's columns whose effort column ``name`` is the torque of the state
     ``lags[name]`` seconds before its row (actuator efforts A^T tau, coordinate efforts tau),
     plus noise; returns the path and the noise-free efforts of the state of each row."""
     traj = trajectory(robot, seed=seed)
-    t = np.arange(SAMPLES) / RATE
+    t = np.arange(round(6.0 * rate)) / rate
     q, qd, qdd = traj.evaluate(t)
     A = robot.coordinates_from_actuators
     cols = {"t": t}
@@ -75,7 +77,7 @@ def lagged_log(robot, path, lags: dict, seed: int, efforts=("m1", "m2"), noise=T
             column = tau[:, robot.coordinates.index(name)]
         else:
             column = (tau @ A)[:, robot.actuators.index(name)]
-        cols[f"tau_{name}"] = column + rng.normal(0.0, noise, SAMPLES)
+        cols[f"tau_{name}"] = column + rng.normal(0.0, noise, len(t))
     data = np.column_stack(list(cols.values()))
     np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
     return path
@@ -142,6 +144,17 @@ def test_no_lag_gives_auto_zero(coupled, tmp_path):
     fit = identify(coupled, [path], method="wls", effort_lag="auto")
     assert fit.effort_lag == {"m1": 0.0, "m2": 0.0}
     assert within_uncertainty(fit, base_of(coupled).values())
+
+
+def test_at_a_high_rate_auto_tries_a_grid_of_lags(coupled, tmp_path):
+    """At 1 kHz the 101 whole-sample lags up to 0.1 s are tried on a grid of 5 samples
+    (MAX_CANDIDATES = 21 lags): the simulated 30 and 70 ms lie on it and are found."""
+    path = lagged_log(coupled, tmp_path / "fast.csv", LAGS, seed=17, rate=1000.0)
+    fit = identify(coupled, [path], method="wls", effort_lag="auto")
+    candidates = fit.info["effort_lag"]["candidates"]
+    assert len(candidates) == MAX_CANDIDATES
+    np.testing.assert_allclose(np.diff(candidates), 0.005, rtol=1e-12)
+    assert fit.effort_lag == pytest.approx(LAGS, abs=0.5e-3)
 
 
 def test_efforts_at_their_noise_get_no_lag(coupled, tmp_path):

@@ -16,7 +16,8 @@ max(n_i) samples (its states have no effort measured that late); a fit's ``trim`
 to the shortened run. A common lag of every effort is the same in any space.
 
 ``"auto"`` chooses each effort's lag on the fit's runs alone: for every whole-sample lag n = 0
-.. round(:data:`AUTO_MAX_LAG` * rate) the fit with every effort lagged by n, on the same
+.. N = floor(:data:`AUTO_MAX_LAG` * rate) (on a grid of ceil(N / 20) samples where N > 20,
+:data:`MAX_CANDIDATES`) the fit with every effort lagged by n, on the same
 states (each run shortened by the longest lag tried), and per effort the n whose fit leaves
 the smallest relative residual ||tau_i - tau_i,pred|| / ||tau_i|| of that effort, over every
 kept state (near-zero velocities included; ties: the smaller lag), where that lag lowers the
@@ -45,6 +46,10 @@ from dhdyn.model.bounds import EFFORT_LAG_AUTO, check_effort_lag
 
 AUTO_MAX_LAG = 0.1
 """The longest lag ``"auto"`` tries, seconds (100 ms: 20 samples at 200 Hz)."""
+MAX_CANDIDATES = 21
+"""``"auto"`` tries at most this many lags: every sample up to :data:`AUTO_MAX_LAG` at 200 Hz and
+below, a grid of ceil(N / 20) samples above (5 ms at 1 kHz), so the choice costs the same few
+fits at any rate."""
 LAG_SIGNIFICANCE = 2.0
 """``"auto"`` keeps an effort's lag at 0 unless the best lag lowers its residual sum of squares
 by more than this many times sqrt(2 / n) of it (n states): the spread that noise alone gives
@@ -226,10 +231,13 @@ def choose_lags(
         )
     rate = rates[0]
     top = int(math.floor(max_lag * rate + 1e-9))
+    step = max(1, math.ceil(top / (MAX_CANDIDATES - 1)))
+    grid = np.arange(0, top + 1, step)  # the lags tried, samples
+    top = int(grid[-1])
     dof = runs[0].dof
     width = None
-    Rc = None  # per coordinate: [W_j | tau_j(0) .. tau_j(top)], masked as the fit
-    Re: dict = {}  # per logged effort: [M_i W | e_i(0) .. e_i(top)], every state
+    Rc = None  # per coordinate: [W_j | tau_j(grid)], masked as the fit
+    Re: dict = {}  # per logged effort: [M_i W | e_i(grid)], every state
     counts = np.zeros(dof, dtype=int)
     states_of: dict = {}  # per logged effort, the states its residual is over
     for r in runs:
@@ -246,11 +254,11 @@ def choose_lags(
         for start in range(trim, trim + states, CHUNK_SAMPLES):
             stop = min(start + CHUNK_SAMPLES, trim + states)
             sl = slice(start, stop)
-            k = np.arange(start, stop)[:, None] + np.arange(top + 1)[None, :]  # (n, top + 1)
+            k = np.arange(start, stop)[:, None] + grid[None, :]  # (n, lags tried)
             W = base.regressor(r.q[sl], r.qd[sl], r.qdd[sl]).reshape(stop - start, dof, -1)
             b = W.shape[2]
             if Rc is None:
-                width = b + top + 1
+                width = b + len(grid)
                 Rc = np.zeros((dof, width, width))
             keep = np.abs(r.qd[sl]) >= float(min_velocity)
             counts += keep.sum(axis=0)
@@ -262,9 +270,9 @@ def choose_lags(
                 Z = np.concatenate([MW[:, i, :], logged[k, i]], axis=1)
                 prev = Re.get(name, np.zeros((width, width)))
                 Re[name] = _triangular(np.vstack([prev, Z]), width)
-    b = width - top - 1
+    b = width - len(grid)
     residual = {name: [] for name in Re}
-    for d in range(top + 1):
+    for d in range(len(grid)):
         cols = list(range(b)) + [b + d]
         stats = Statistics(np.stack([_triangular(Rj[:, cols], b + 1) for Rj in Rc]), counts)
         beta = estimate(stats)
@@ -281,9 +289,9 @@ def choose_lags(
         # sum of squares of n residuals of noise alone varies by sqrt(2 / n) of itself
         if v[0] ** 2 <= v[best] ** 2 * (1 + LAG_SIGNIFICANCE * math.sqrt(2 / states_of[name])):
             best = 0
-        lags[name] = best / float(rate)
+        lags[name] = int(grid[best]) / float(rate)
     info = {
-        "candidates": [d / float(rate) for d in range(top + 1)],
+        "candidates": [int(d) / float(rate) for d in grid],
         "relative_residual": residual,
         "max_lag": float(max_lag),
         "significance": LAG_SIGNIFICANCE,
@@ -296,6 +304,7 @@ __all__ = [
     "AUTO_MAX_LAG",
     "EFFORT_LAG_AUTO",
     "LAG_SIGNIFICANCE",
+    "MAX_CANDIDATES",
     "choose_lags",
     "lag_record",
     "lag_samples",
