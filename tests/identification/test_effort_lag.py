@@ -191,6 +191,16 @@ def test_a_mixed_log_lags_its_columns_as_logged(coupled, tmp_path):
         identify(coupled, [run], method="wls", effort_lag={"m1": 0.02})
 
 
+def test_auto_over_runs_logged_in_different_spaces(coupled, logs, tmp_path):
+    """One run logs both actuators, the other q1 and m2: m2's lag is chosen over both runs,
+    each run is shifted by the lags of its own columns."""
+    mixed = {"q1": 0.03, "m2": 0.07}
+    path = lagged_log(coupled, tmp_path / "mixed.csv", mixed, seed=19, efforts=("q1", "m2"))
+    fit = identify(coupled, [logs[0], path], method="wls", effort_lag="auto")
+    assert fit.effort_lag == pytest.approx({**LAGS, **mixed}, abs=0.5 / RATE)
+    assert within_uncertainty(fit, base_of(coupled).values())
+
+
 @pytest.mark.parametrize(
     ("value", "message"),
     [

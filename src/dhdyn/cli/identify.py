@@ -51,8 +51,8 @@ examples:
   dhdyn identify puma560 a.csv b.csv --method consistent --prior file --cutoff 20
   dhdyn identify dvrk-psm one_results.csv --layout wpi-psm --validate two_results.csv \\
       --cutoff 16.96 --filter-order 6 --trim 200 --method consistent --prior file
-  dhdyn identify dvrk-psm one_results.csv --layout wpi-psm --validate two_results.csv \
-      --cutoff 16.96 --filter-order 6 --trim 200 --method consistent --prior file \
+  dhdyn identify dvrk-psm one_results.csv --layout wpi-psm --validate two_results.csv \\
+      --cutoff 16.96 --filter-order 6 --trim 200 --method consistent --prior file \\
       --effort-lag m5=0.065,m6=0.045,m7=0.04
   dhdyn identify puma560 big/*.npz --dask                 tall-skinny QR on a local Dask cluster
   dhdyn identify puma560 big/*.npz --dask tcp://10.0.0.5:8786

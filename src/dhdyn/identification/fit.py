@@ -64,6 +64,7 @@ from dhdyn.identification.lag import (
     EFFORT_LAG_AUTO,
     choose_lags,
     lag_record,
+    own_lags,
     resolve_effort_lag,
     shift_efforts,
 )
@@ -469,14 +470,17 @@ def identify(
         if lag is not None:
             lag_info = {"given": "auto" if lag == EFFORT_LAG_AUTO else lag}
             lag_info["source"] = "robot file" if given_lag is None else "effort_lag"
-            if lag == EFFORT_LAG_AUTO:
+            auto = lag == EFFORT_LAG_AUTO
+            if auto:
                 estimate = estimator(robot, base, method, prior_vec, prior_weight, bounds)
                 lag, chosen = choose_lags(
                     robot, base, prepared, estimate, trim=trim, min_velocity=min_velocity
                 )
                 lag_info.update(chosen)
-            lag_info["lags"] = lag_record(prepared, robot, lag)
-            prepared = [shift_efforts(r, robot, lag) for r in prepared]
+            # auto chose for the efforts of every run: each run takes its own
+            per_run = [own_lags(r, robot, lag) if auto else lag for r in prepared]
+            lag_info["lags"] = lag_record(prepared, robot, per_run)
+            prepared = [shift_efforts(r, robot, d) for r, d in zip(prepared, per_run, strict=True)]
         samples = _stack(prepared, min_velocity=min_velocity, trim=trim)
         stats = statistics(base, samples)
         n_samples, names = samples.q.shape[0], samples.runs

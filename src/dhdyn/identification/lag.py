@@ -177,15 +177,24 @@ def shift_efforts(run: Run, robot, lags) -> Run:
     return replace(run, t=run.t[:size], q=run.q[:size], qd=cut(run.qd), qdd=cut(run.qdd), tau=tau)
 
 
+def own_lags(run: Run, robot, lags):
+    """``lags`` restricted to the efforts ``run`` logs (a float as it is): auto chooses lags
+    for the efforts of every run, and each run takes its own."""
+    if not isinstance(lags, Mapping):
+        return lags
+    names, _ = run_efforts(run, robot)
+    return {n: d for n, d in lags.items() if n in names}
+
+
 def lag_record(runs, robot, lags) -> dict:
-    """{effort name: s} of every logged effort of ``runs`` (lags rounded to whole samples)."""
+    """{effort name: s} of every logged effort of ``runs``, each run with its own entry of
+    ``lags`` (a sequence, one per run; lags rounded to whole samples)."""
     out = {}
-    for r in runs:
+    for r, own in zip(runs, lags, strict=True):
         names, _ = run_efforts(r, robot)
-        n = lag_samples(r, robot, lags)
-        rate = r.rate
+        n = lag_samples(r, robot, own)
         for name, k in zip(names, n, strict=True):
-            out.setdefault(name, float(k) / float(rate))
+            out.setdefault(name, float(k) / float(r.rate))
     return out
 
 
@@ -308,6 +317,7 @@ __all__ = [
     "choose_lags",
     "lag_record",
     "lag_samples",
+    "own_lags",
     "resolve_effort_lag",
     "shift_efforts",
 ]
