@@ -137,14 +137,7 @@ def register(subparsers):
         default=0,
         help="samples dropped at both ends of every run (the validation run's too)",
     )
-    parser.add_argument(
-        "--effort-lag",
-        metavar="auto|SECONDS|NAME=SECONDS,...",
-        help="the measured efforts lag the state by this (each effort paired with the state "
-        "that long before it): auto (chosen per effort on the fit's runs, 0-0.1 s), a number "
-        "of seconds for every effort, or per logged effort column NAME=SECONDS,...; 0: none "
-        "(default: the robot file's [identification] effort_lag, else none)",
-    )
+    _add_effort_lag_option(parser)
     parser.add_argument(
         "--dask",
         nargs="?",
@@ -162,6 +155,17 @@ def register(subparsers):
     parser.add_argument("-o", "--output", metavar="DIR", help="output folder")
     add_constants_option(parser)
     parser.set_defaults(func=run)
+
+
+def _add_effort_lag_option(parser) -> None:
+    parser.add_argument(
+        "--effort-lag",
+        metavar="auto|SECONDS|NAME=SECONDS,...",
+        help="the measured efforts lag the state by this (each effort paired with the state "
+        "that long before it): auto (chosen per effort on the fit's runs, 0-0.1 s), a number "
+        "of seconds for every effort, or per logged effort column NAME=SECONDS,...; 0: none "
+        "(default: the robot file's [identification] effort_lag, else none)",
+    )
 
 
 def run(args) -> int:

@@ -435,17 +435,10 @@ def identify(
         How run files given as paths are read (:func:`dhdyn.load_run`): ``"wpi-psm"``, a
         layout file or table.
     effort_lag : None, 0, float, mapping or "auto", optional
-        How long the measured efforts lag the measured state, seconds
-        (:mod:`dhdyn.identification.lag`): a number for every effort, {effort name: s} per
-        effort column as logged (a coordinate, or an actuator where the run logs actuators;
-        not named: 0), or ``"auto"``: each effort's lag in [0, 0.1 s]
-        (:data:`~dhdyn.identification.lag.AUTO_MAX_LAG`) chosen on these runs alone, the
-        lag whose fit leaves that effort the smallest residual. Effort i at sample k + n_i
-        (n_i = its lag in whole samples) is paired with the state at k; each run ends
-        max(n_i) samples earlier. None (default): the robot file's ``[identification]
-        effort_lag`` where it declares one, else none; 0: none. ``fit.effort_lag`` and
-        ``fit.info["effort_lag"]`` record what was applied; validation and :meth:`Fit.predict`
-        apply the same.
+        How long the measured efforts lag the state (:mod:`dhdyn.identification.lag`): s for
+        every effort, {effort column as logged: s}, or "auto" (each in [0, 0.1 s], chosen on
+        these runs). None: the robot file's ``[identification] effort_lag``; 0: none.
+        Recorded in ``fit.effort_lag``, applied to validation runs the same way.
 
     Returns
     -------
@@ -457,7 +450,6 @@ def identify(
     if isinstance(filter_order, bool) or not isinstance(filter_order, int) or filter_order < 1:
         raise ValueError(f"filter_order must be a positive integer, got {filter_order!r}")
     bounds = resolve_bounds(robot, bounds, method)
-    given_lag = effort_lag
     lag = resolve_effort_lag(robot, effort_lag)
     started = time.perf_counter()
     base = base_regressor_for(robot, backend)
@@ -468,27 +460,17 @@ def identify(
             runs = [runs]
         prepared = [as_run(r, robot, cutoff, layout, order=filter_order) for r in runs]
         if lag is not None:
-            lag_info = {"given": "auto" if lag == EFFORT_LAG_AUTO else lag}
-            lag_info["source"] = "robot file" if given_lag is None else "effort_lag"
-            auto = lag == EFFORT_LAG_AUTO
-            if auto:
-                estimate = estimator(robot, base, method, prior_vec, prior_weight, bounds)
-                lag, chosen = choose_lags(
-                    robot, base, prepared, estimate, trim=trim, min_velocity=min_velocity
-                )
-                lag_info.update(chosen)
-            # auto chose for the efforts of every run: each run takes its own
-            per_run = [own_lags(r, robot, lag) if auto else lag for r in prepared]
-            lag_info["lags"] = lag_record(prepared, robot, per_run)
-            prepared = [shift_efforts(r, robot, d) for r, d in zip(prepared, per_run, strict=True)]
+            estimate = estimator(robot, base, method, prior_vec, prior_weight, bounds)
+            options = {"trim": trim, "min_velocity": min_velocity}
+            prepared, lag, lag_info = _lagged(robot, base, prepared, lag, estimate, options)
+            lag_info["source"] = "robot file" if effort_lag is None else "effort_lag"
         samples = _stack(prepared, min_velocity=min_velocity, trim=trim)
         stats = statistics(base, samples)
         n_samples, names = samples.q.shape[0], samples.runs
-    else:
-        if lag is not None and given_lag is not None:
+    else:  # given statistics: the file's lag cannot apply, and a lag asked for is refused
+        if lag is not None and effort_lag is not None:
             raise ValueError("effort_lag needs the runs: it cannot apply to given statistics")
-        lag = None
-        stats, n_samples, names = statistics_
+        lag, (stats, n_samples, names) = None, statistics_
     t_stats = time.perf_counter() - started
     fit = fit_from_statistics(
         robot, base, stats, method, prior_vec, prior_weight, n_samples, names, t_stats, bounds
@@ -497,6 +479,21 @@ def identify(
     fit.effort_lag = None if lag_info is None else dict(lag_info["lags"])
     fit.info["effort_lag"] = lag_info  # its choice_time is within statistics_time
     return fit
+
+
+def _lagged(robot, base, prepared, lag, estimate, options):
+    """The runs with their efforts lagged (``lag`` resolved; "auto": chosen by ``estimate``'s
+    fits), the lag applied (s or {effort: s}) and ``fit.info["effort_lag"]``."""
+    auto = lag == EFFORT_LAG_AUTO
+    info = {"given": lag}
+    if auto:
+        lag, chosen = choose_lags(robot, base, prepared, estimate, **options)
+        info.update(chosen)
+    # auto chose for the efforts of every run: each run takes its own
+    per_run = [own_lags(r, robot, lag) if auto else lag for r in prepared]
+    info["lags"] = lag_record(prepared, robot, per_run)
+    shifted = [shift_efforts(r, robot, d) for r, d in zip(prepared, per_run, strict=True)]
+    return shifted, lag, info
 
 
 def estimator(robot, base, method, prior_vec, prior_weight, bounds):

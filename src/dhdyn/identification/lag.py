@@ -198,6 +198,50 @@ def lag_record(runs, robot, lags) -> dict:
     return out
 
 
+def _lag_statistics(robot, base, runs, grid, trim, min_velocity, max_lag):
+    """The R factors of every lag in ``grid`` at once: per coordinate [W_j | tau_j(grid)]
+    (masked as the fit), per logged effort [M_i W | e_i(grid)] (every state); the counts per
+    coordinate and the states per effort."""
+    top = int(grid[-1])
+    dof = runs[0].dof
+    width = None
+    Rc = None  # per coordinate: [W_j | tau_j(grid)], masked as the fit
+    Re: dict = {}  # per logged effort: [M_i W | e_i(grid)], every state
+    counts = np.zeros(dof, dtype=int)
+    states_of: dict = {}  # per logged effort, the states its residual is over
+    for r in runs:
+        states = len(r) - top - 2 * trim
+        if states <= 0:
+            raise ValueError(
+                f"{r.name}: {len(r)} samples are too few to try lags up to {max_lag:g} s "
+                f"({top} samples) with trim {trim} at each end"
+            )
+        names, M = run_efforts(r, robot)
+        logged = r.tau @ M.T
+        for name in names:
+            states_of[name] = states_of.get(name, 0) + states
+        for start in range(trim, trim + states, CHUNK_SAMPLES):
+            stop = min(start + CHUNK_SAMPLES, trim + states)
+            sl = slice(start, stop)
+            k = np.arange(start, stop)[:, None] + grid[None, :]  # (n, lags tried)
+            W = base.regressor(r.q[sl], r.qd[sl], r.qdd[sl]).reshape(stop - start, dof, -1)
+            b = W.shape[2]
+            if Rc is None:
+                width = b + len(grid)
+                Rc = np.zeros((dof, width, width))
+            keep = np.abs(r.qd[sl]) >= float(min_velocity)
+            counts += keep.sum(axis=0)
+            for j in range(dof):
+                Z = np.concatenate([W[:, j, :], r.tau[k, j]], axis=1) * keep[:, j, None]
+                Rc[j] = _triangular(np.vstack([Rc[j], Z]), width)
+            MW = np.einsum("ij,njb->nib", M, W)
+            for i, name in enumerate(names):
+                Z = np.concatenate([MW[:, i, :], logged[k, i]], axis=1)
+                prev = Re.get(name, np.zeros((width, width)))
+                Re[name] = _triangular(np.vstack([prev, Z]), width)
+    return Rc, Re, counts, states_of
+
+
 def choose_lags(
     robot,
     base,
@@ -242,43 +286,10 @@ def choose_lags(
     top = int(math.floor(max_lag * rate + 1e-9))
     step = max(1, math.ceil(top / (MAX_CANDIDATES - 1)))
     grid = np.arange(0, top + 1, step)  # the lags tried, samples
-    top = int(grid[-1])
-    dof = runs[0].dof
-    width = None
-    Rc = None  # per coordinate: [W_j | tau_j(grid)], masked as the fit
-    Re: dict = {}  # per logged effort: [M_i W | e_i(grid)], every state
-    counts = np.zeros(dof, dtype=int)
-    states_of: dict = {}  # per logged effort, the states its residual is over
-    for r in runs:
-        states = len(r) - top - 2 * trim
-        if states <= 0:
-            raise ValueError(
-                f"{r.name}: {len(r)} samples are too few to try lags up to {max_lag:g} s "
-                f"({top} samples) with trim {trim} at each end"
-            )
-        names, M = run_efforts(r, robot)
-        logged = r.tau @ M.T
-        for name in names:
-            states_of[name] = states_of.get(name, 0) + states
-        for start in range(trim, trim + states, CHUNK_SAMPLES):
-            stop = min(start + CHUNK_SAMPLES, trim + states)
-            sl = slice(start, stop)
-            k = np.arange(start, stop)[:, None] + grid[None, :]  # (n, lags tried)
-            W = base.regressor(r.q[sl], r.qd[sl], r.qdd[sl]).reshape(stop - start, dof, -1)
-            b = W.shape[2]
-            if Rc is None:
-                width = b + len(grid)
-                Rc = np.zeros((dof, width, width))
-            keep = np.abs(r.qd[sl]) >= float(min_velocity)
-            counts += keep.sum(axis=0)
-            for j in range(dof):
-                Z = np.concatenate([W[:, j, :], r.tau[k, j]], axis=1) * keep[:, j, None]
-                Rc[j] = _triangular(np.vstack([Rc[j], Z]), width)
-            MW = np.einsum("ij,njb->nib", M, W)
-            for i, name in enumerate(names):
-                Z = np.concatenate([MW[:, i, :], logged[k, i]], axis=1)
-                prev = Re.get(name, np.zeros((width, width)))
-                Re[name] = _triangular(np.vstack([prev, Z]), width)
+    Rc, Re, counts, states_of = _lag_statistics(
+        robot, base, runs, grid, trim, min_velocity, max_lag
+    )
+    width = Rc.shape[1]
     b = width - len(grid)
     residual = {name: [] for name in Re}
     for d in range(len(grid)):

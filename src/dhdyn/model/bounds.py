@@ -254,3 +254,44 @@ def _lag_seconds(value, error, field: str) -> float:
 
 def _kind_of(value) -> str:
     return "a table" if isinstance(value, Mapping) else type(value).__name__
+
+
+def read_identification(raw, model, error: Callable[[str, str], Exception]):
+    """A robot file's ``[identification]``: its ``bounds`` table, checked against the rows that
+    carry a body (the payload row included), the actuators and the friction directions
+    (:func:`check_bounds`), and its ``effort_lag`` (:func:`check_effort_lag`).
+
+    Parameters
+    ----------
+    raw : object
+        The table as read.
+    model : RobotModel
+    error : callable (message, field) -> Exception
+        ``field`` is the full key (``"identification.bounds.bodies.yaw.mass"``).
+
+    Returns
+    -------
+    (bounds or None, effort lag or None)
+    """
+    if not isinstance(raw, Mapping) or set(raw) - {"bounds", "effort_lag"}:
+        keys = sorted(raw) if isinstance(raw, Mapping) else type(raw).__name__
+        raise error(
+            f"[identification] takes [identification.bounds] and effort_lag; read {keys}",
+            "identification",
+        )
+    drives = model.drives
+    actuators = tuple(drives.actuators) if drives is not None else ()
+    names = tuple(model.coordinates) + tuple(a for a in actuators if a not in model.coordinates)
+
+    def under(prefix: str):
+        return lambda message, key: error(message, prefix + (f".{key}" if key else ""))
+
+    lag = check_effort_lag(raw.get("effort_lag"), names, under("identification.effort_lag"))
+    if "bounds" not in raw:
+        return None, lag
+    bodies = [j.name for j in model.joints if j.body]
+    frictions = [f.name for f in drives.frictions] if drives is not None else ()
+    bounds = check_bounds(
+        raw["bounds"], bodies, under("identification.bounds"), actuators, frictions
+    )
+    return bounds, lag

@@ -18,7 +18,7 @@ import numpy as np
 import sympy as sp
 
 from dhdyn.errors import RobotFileError, RobotFileWarning
-from dhdyn.model.bounds import check_bounds, check_effort_lag
+from dhdyn.model.bounds import read_identification
 from dhdyn.model.drives import EXTRA_TOP_KEYS
 from dhdyn.model.edits import add_drives
 from dhdyn.model.expressions import (
@@ -514,41 +514,13 @@ class _Reader(JointsReader):
         return number
 
     def identification(self, data, model: RobotModel) -> tuple[dict | None, object]:
-        """``[identification]``: its ``bounds`` table (:mod:`dhdyn.model.bounds`), checked
-        against the rows that carry a body (the payload row included), the actuators and the
-        friction directions; and its ``effort_lag`` (``"auto"``, seconds, or a table of
-        seconds per coordinate or actuator, :func:`dhdyn.model.bounds.check_effort_lag`).
-
-        Returns
-        -------
-        (bounds or None, effort lag or None)
-        """
-        raw = data["identification"]
-        if not isinstance(raw, Mapping) or set(raw) - {"bounds", "effort_lag"}:
-            keys = sorted(raw) if isinstance(raw, Mapping) else type(raw).__name__
-            raise self.error(
-                f"[identification] takes [identification.bounds] and effort_lag; read {keys}",
-                field="identification",
-            )
-        drives = model.drives
-        actuators = tuple(drives.actuators) if drives is not None else ()
-
-        def lag_error(message: str, key: str) -> RobotFileError:
-            where = "identification.effort_lag" + (f".{key}" if key else "")
-            return self.error(message, field=where)
-
-        names = tuple(model.coordinates) + tuple(a for a in actuators if a not in model.coordinates)
-        lag = check_effort_lag(raw.get("effort_lag"), names, lag_error)
-        if "bounds" not in raw:
-            return None, lag
-        bodies = [j.name for j in model.joints if j.body]
-        frictions = [f.name for f in drives.frictions] if drives is not None else ()
+        """``[identification]``: its checked ``bounds`` and ``effort_lag``
+        (:func:`dhdyn.model.bounds.read_identification`)."""
 
         def error(message: str, key: str) -> RobotFileError:
-            where = "identification.bounds" + (f".{key}" if key else "")
-            return self.error(message, field=where)
+            return self.error(message, field=key)
 
-        return check_bounds(raw["bounds"], bodies, error, actuators, frictions), lag
+        return read_identification(data["identification"], model, error)
 
     def ik(self, raw) -> str | None:
         """``[ik]``: ``closed_form`` names one of :data:`IK_CLOSED_FORMS` (or is absent)."""
