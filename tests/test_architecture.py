@@ -6,6 +6,7 @@ removed but is still listed (strike it from the list in the same commit)."""
 
 from __future__ import annotations
 
+import ast
 import importlib.util
 import sys
 from pathlib import Path
@@ -23,6 +24,14 @@ SRC = ROOT / "src"
 # (importer, imported): why it is still there. Each goes with the step of issue 19 named.
 KNOWN_VIOLATIONS: dict[tuple[str, str], str] = {}
 KNOWN_CYCLES: list[list[str]] = []
+# (importer, imported): imports inside functions without a comment giving the reason, in a
+# module that another branch is rewriting (issue 19: hoisted or explained there, then struck)
+KNOWN_SILENT: dict[tuple[str, str], str] = {
+    ("dhdyn.dynamics.straightline", "dhdyn.kinematics.forward"): "branch backward: import it "
+    "at the top (import dhdyn loads it)",
+    ("dhdyn.dynamics.straightline", "dhdyn.dynamics.drives"): "branch backward: import it at "
+    "the top (every dynamics call loads it)",
+}
 
 
 def test_every_module_has_a_layer():
@@ -90,6 +99,110 @@ def test_the_checker_finds_a_cycle_and_relative_imports(tmp_path):
     )
     assert layers.cycles(src) == [["dhdyn.dynamics.a", "dhdyn.dynamics.b"]]
     assert layers.violations(src) == []
+
+
+def test_a_lazy_declaration_is_an_import_under_the_same_rules(tmp_path):
+    """``x = lazy_module("dhdyn.x")`` (dhdyn.lazy) is read as an import of dhdyn.x: against the
+    layers it fails, and it closes a cycle like any import."""
+    src = _tree(
+        tmp_path,
+        {
+            "dhdyn/lazy.py": "def lazy_module(name):\n    return name\n",
+            "dhdyn/model/__init__.py": "",
+            "dhdyn/model/up.py": "from dhdyn.lazy import lazy_module\n"
+            "# start-up: the whole CLI\n"
+            "main = lazy_module('dhdyn.cli.main')\n",
+            "dhdyn/cli/__init__.py": "",
+            "dhdyn/cli/main.py": "",
+            "dhdyn/dynamics/__init__.py": "",
+            "dhdyn/dynamics/a.py": "import dhdyn.lazy\n"
+            "b = dhdyn.lazy.lazy_module('dhdyn.dynamics.b')  # start-up: b is big\n"
+            "pathlib = dhdyn.lazy.lazy_module('pathlib')  # not dhdyn's: not checked\n",
+            "dhdyn/dynamics/b.py": "from dhdyn.dynamics import a\n",
+        },
+    )
+    (bad,) = layers.violations(src)
+    assert (bad.source, bad.target, bad.line, bad.in_function, bad.lazy) == (
+        "dhdyn.model.up",
+        "dhdyn.cli.main",
+        3,
+        False,
+        True,
+    )
+    assert bad.reason == "start-up: the whole CLI"
+    assert layers.cycles(src) == [["dhdyn.dynamics.a", "dhdyn.dynamics.b"]]
+    lazy = {(i.source, i.target, i.reason) for i in layers.imports(src) if i.lazy}
+    assert lazy == {
+        ("dhdyn.model.up", "dhdyn.cli.main", "start-up: the whole CLI"),
+        ("dhdyn.dynamics.a", "dhdyn.dynamics.b", "start-up: b is big"),
+    }
+    assert layers.main([str(src)]) == 1
+
+
+@pytest.mark.parametrize(
+    ("declaration", "message"),
+    [
+        ("lazy_module(NAME)", "must name its module by one literal string"),
+        ("lazy_module('dhdyn.model', 'x')", "must name its module by one literal string"),
+        ("lazy_module('dhdyn.modle.x')", r"lazy_module\('dhdyn.modle.x'\) names no module"),
+    ],
+)
+def test_a_lazy_declaration_the_checker_cannot_read_is_named(tmp_path, declaration, message):
+    src = _tree(
+        tmp_path,
+        {
+            "dhdyn/model/__init__.py": "",
+            "dhdyn/model/m.py": f"from dhdyn.lazy import lazy_module\nx = {declaration}\n",
+        },
+    )
+    with pytest.raises(ValueError, match=f"dhdyn.model.m:2: .*{message}"):
+        layers.imports(src)
+
+
+def test_the_checker_reads_the_reason_of_an_import(tmp_path):
+    src = _tree(
+        tmp_path,
+        {
+            "dhdyn/errors.py": "",
+            "dhdyn/model/__init__.py": "",
+            "dhdyn/model/m.py": "def f():\n"
+            "    # start-up: big,\n"
+            "    # and slow\n"
+            "    from dhdyn.errors import E\n"
+            "def g():\n"
+            "    from dhdyn.errors import E  # noqa: F401\n"
+            "def h():\n"
+            "    from dhdyn.errors import E  # optional: a reason\n",
+        },
+    )
+    reasons = [(i.line, i.in_function, i.reason) for i in layers.imports(src)]
+    assert reasons == [
+        (4, True, "start-up: big, and slow"),
+        (6, True, ""),
+        (8, True, "optional: a reason"),
+    ]
+    assert len(layers.in_function_imports(src)) == 3
+    assert layers.main([str(src)]) == 1  # the one without a reason
+
+
+def test_few_imports_inside_functions_each_with_its_reason():
+    """A module imports what it uses at its top, or declares it lazily there (dhdyn.lazy) with
+    the reason in a comment; at most MAX_IN_FUNCTION imports stay inside functions outside the
+    CLI (issue 19), each with its reason (ARCHITECTURE.md, "Imports")."""
+    assert layers.MAX_IN_FUNCTION <= 5  # lower both as imports leave functions; never raise
+    inside = layers.in_function_imports(SRC)
+    assert len(inside) <= layers.MAX_IN_FUNCTION, "imports inside functions: " + "; ".join(
+        f"{i.source}:{i.line} imports {i.target}" for i in inside
+    )
+    lazy = [i for i in layers.imports(SRC) if i.lazy]
+    assert lazy, "no lazy declaration found: does tools/layers.py still read them?"
+    silent = {(i.source, i.target): i for i in inside + lazy if not i.reason}
+    new = sorted(set(silent) - set(KNOWN_SILENT))
+    gone = sorted(set(KNOWN_SILENT) - set(silent))
+    assert not new, "imports on use without a comment saying why: " + "; ".join(
+        f"{s}:{silent[s, t].line} imports {t}" for s, t in new
+    )
+    assert not gone, f"no longer there, strike them from KNOWN_SILENT: {gone}"
 
 
 def test_a_module_outside_every_layer_is_named(tmp_path):
@@ -183,3 +296,27 @@ def test_the_checker_finds_a_use_of_the_facades_private_attributes(tmp_path):
     texts = {u.text for u in layers.private_uses(src)}
     assert {"robot.model._world", "r._dynamics", "type(robot)._LOCK"} <= texts
     assert layers.main([str(src)]) == 1
+
+
+# --- sizes (ARCHITECTURE.md, "Sizes") ------------------------------------------------------
+MAX_MODULE_LINES = 600
+MAX_FUNCTION_LINES = 100
+LONG_FUNCTIONS = {("dhdyn/simulation/integrate.py", "simulate")}
+"""The functions over MAX_FUNCTION_LINES that ARCHITECTURE.md gives a reason for."""
+
+
+def test_no_module_over_600_lines_and_no_function_over_100():
+    """Counted with docstrings and comments; a new long module or function fails here, and so
+    does an exception that is no longer needed (strike it from LONG_FUNCTIONS and the page)."""
+    big, long = [], set()
+    for path in sorted((SRC / "dhdyn").rglob("*.py")):
+        text = path.read_text(encoding="utf-8")
+        rel = path.relative_to(SRC).as_posix()
+        if text.count("\n") > MAX_MODULE_LINES:
+            big.append(f"{rel}: {text.count(chr(10))} lines")
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                if node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES:
+                    long.add((rel, node.name))
+    assert not big, big
+    assert long == LONG_FUNCTIONS
