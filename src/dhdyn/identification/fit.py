@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -488,6 +489,8 @@ def _lagged(robot, base, prepared, lag, estimate, options):
     if auto:
         lag, chosen = choose_lags(robot, base, prepared, estimate, **options)
         info.update(chosen)
+        statuses = getattr(estimate, "statuses", [])
+        info["inaccurate_fits"] = sum(s != "optimal" for s in statuses)
     # auto chose for the efforts of every run: each run takes its own
     per_run = [own_lags(r, robot, lag) if auto else lag for r in prepared]
     info["lags"] = lag_record(prepared, robot, per_run)
@@ -503,15 +506,21 @@ def estimator(robot, base, method, prior_vec, prior_weight, bounds):
     K = base_map(robot, base) if K is None else np.asarray(K, dtype=float)
     chosen = method_named(method)
 
+    statuses: list = []
+
     def estimate(stats) -> np.ndarray:
         est = least_squares(stats, chosen.weighting)
         if not chosen.consistent:
             return est.values
-        pi, _ = consistent_parameters(
-            stats, est.weights, K, structure, prior_vec, prior_weight, bounds
-        )
+        with warnings.catch_warnings():  # a lag tried, not the fit: counted, not warned
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+            pi, solver = consistent_parameters(
+                stats, est.weights, K, structure, prior_vec, prior_weight, bounds
+            )
+        statuses.append(solver["status"])
         return K @ pi
 
+    estimate.statuses = statuses
     return estimate
 
 
