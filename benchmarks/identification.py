@@ -180,6 +180,17 @@ def section(info, name, robot, base, n, setup, rows, dask_row, repeats, quick) -
             f"| parameters differ by {diff:.1e} (relative) |"
         )
     verdict = "met" if consistent[1] < TARGET_S else "missed"
+    lag = consistent[6].info.get("effort_lag")
+    if lag is not None:
+        chosen = sorted({f"{1000 * d:g}" for d in consistent[6].effort_lag.values()})
+        lines += [
+            "",
+            f"Each fit is the model's default, so it includes the choice of the effort lag "
+            f'(`{name}` declares `[identification] effort_lag = "auto"`: '
+            f"{len(lag['candidates'])} fits of the method on the run, "
+            f"{lag['choice_time']:.1f} s of the consistent fit's last run); the simulated run "
+            f"has no lag, and the lags chosen are {', '.join(chosen)} ms.",
+        ]
     lines += [
         "",
         f"Target: the consistent fit on {N_SAMPLES} samples in < {TARGET_S:g} s (compiled "
