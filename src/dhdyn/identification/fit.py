@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,6 +61,14 @@ from dhdyn.identification.estimation import (  # noqa: F401 - re-exported
     consistent_parameters,
     least_squares,
     statistics,
+)
+from dhdyn.identification.lag import (
+    EFFORT_LAG_AUTO,
+    choose_lags,
+    lag_record,
+    own_lags,
+    resolve_effort_lag,
+    shift_efforts,
 )
 from dhdyn.identification.loading import load_run
 from dhdyn.identification.methods import (  # noqa: F401 - METHODS re-exported
@@ -233,8 +242,13 @@ class Fit:
     runs: tuple = ()
     info: dict = field(default_factory=dict)
     processing: Processing | None = None
-    """The filter, trim and layout of the fit's runs (:class:`Processing`): ``predict`` and the
-    validation apply the same to a run read from a file or given as a Run."""
+    """The filter, trim, layout and effort lag of the fit's runs (:class:`Processing`):
+    ``predict`` and the validation apply the same to a run read from a file or given as a
+    Run."""
+    effort_lag: dict | None = None
+    """{effort name: s}: the lag of each logged effort behind the state the fit applied
+    (:mod:`dhdyn.identification.lag`; chosen on the fit's runs with ``effort_lag="auto"``);
+    None: no lag."""
 
     @property
     def consistent(self) -> bool:
@@ -244,10 +258,15 @@ class Fit:
     def prepare(self, run) -> Run:
         """A run processed exactly as the fit's runs were: read with the fit's layout, low-pass
         filtered with its cutoff and order, rates differentiated from the filtered q where the
-        run has none (the trim is not applied: see :func:`~dhdyn.identification.report.
-        validation_errors`)."""
+        run has none, and with the fit's :attr:`effort_lag` each logged effort paired with the
+        state its lag earlier (the run then ends max(lag) earlier: see
+        :func:`dhdyn.identification.lag.shift_efforts`). The trim is not applied: see
+        :func:`~dhdyn.identification.report.validation_errors`."""
         p = self.processing or Processing()
-        return as_run(run, self.source, p.cutoff, p.layout, order=p.order)
+        r = as_run(run, self.source, p.cutoff, p.layout, order=p.order)
+        if p.effort_lag is not None:
+            r = shift_efforts(r, self.source, p.effort_lag)
+        return r
 
     @with_one_blas_thread
     def predict(self, run) -> np.ndarray:
@@ -256,12 +275,16 @@ class Fit:
         Parameters
         ----------
         run : Run, SimulationResult, path, or tuple (q, qd, qdd) of arrays of shape (T, dof)
-            A run is processed as the fit's runs were (:meth:`prepare`: filter, derivatives);
-            a tuple is taken as given.
+            A run is processed as the fit's runs were (:meth:`prepare`: filter, derivatives,
+            the effort lag); a tuple is taken as given.
 
         Returns
         -------
         ndarray, shape (T, dof)
+            The torque of the state at each sample. With an :attr:`effort_lag`, effort i of it
+            is the one measured lag_i later: a run's rows pair with ``fit.prepare(run).tau``
+            (T is then the run's length less the largest lag); for a tuple, compare row k of
+            logged effort i with the effort logged lag_i after state k.
         """
         if isinstance(run, tuple):
             q, qd, qdd = (np.atleast_2d(np.asarray(a, dtype=float)) for a in run)
@@ -370,6 +393,7 @@ def identify(
     backend: str | None = None,
     layout=None,
     bounds=None,
+    effort_lag=None,
     statistics_=None,
 ) -> Fit:
     """Identify a robot's base parameters from measured runs.
@@ -410,6 +434,11 @@ def identify(
     layout : str, path or Mapping, optional
         How run files given as paths are read (:func:`dhdyn.load_run`): ``"wpi-psm"``, a
         layout file or table.
+    effort_lag : None, 0, float, mapping or "auto", optional
+        How long the measured efforts lag the state (:mod:`dhdyn.identification.lag`): s for
+        every effort, {effort column as logged: s}, or "auto" (each in [0, 0.1 s], chosen on
+        these runs). None: the robot file's ``[identification] effort_lag``; 0: none.
+        Recorded in ``fit.effort_lag``, applied to validation runs the same way.
 
     Returns
     -------
@@ -421,24 +450,78 @@ def identify(
     if isinstance(filter_order, bool) or not isinstance(filter_order, int) or filter_order < 1:
         raise ValueError(f"filter_order must be a positive integer, got {filter_order!r}")
     bounds = resolve_bounds(robot, bounds, method)
+    lag = resolve_effort_lag(robot, effort_lag)
     started = time.perf_counter()
     base = base_regressor_for(robot, backend)
     prior_vec = resolve_prior(robot, prior)
+    lag_info = None
     if statistics_ is None:
         if isinstance(runs, (str, Path, Run)) or hasattr(runs, "tau"):
             runs = [runs]
         prepared = [as_run(r, robot, cutoff, layout, order=filter_order) for r in runs]
+        if lag is not None:
+            estimate = estimator(robot, base, method, prior_vec, prior_weight, bounds)
+            options = {"trim": trim, "min_velocity": min_velocity}
+            prepared, lag, lag_info = _lagged(robot, base, prepared, lag, estimate, options)
+            lag_info["source"] = "robot file" if effort_lag is None else "effort_lag"
         samples = _stack(prepared, min_velocity=min_velocity, trim=trim)
         stats = statistics(base, samples)
         n_samples, names = samples.q.shape[0], samples.runs
-    else:
-        stats, n_samples, names = statistics_
+    else:  # given statistics: the file's lag cannot apply, and a lag asked for is refused
+        if lag is not None and effort_lag is not None:
+            raise ValueError("effort_lag needs the runs: it cannot apply to given statistics")
+        lag, (stats, n_samples, names) = None, statistics_
     t_stats = time.perf_counter() - started
     fit = fit_from_statistics(
         robot, base, stats, method, prior_vec, prior_weight, n_samples, names, t_stats, bounds
     )
-    fit.processing = Processing(cutoff, filter_order, trim, min_velocity, layout)
+    fit.processing = Processing(cutoff, filter_order, trim, min_velocity, layout, lag)
+    fit.effort_lag = None if lag_info is None else dict(lag_info["lags"])
+    fit.info["effort_lag"] = lag_info  # its choice_time is within statistics_time
     return fit
+
+
+def _lagged(robot, base, prepared, lag, estimate, options):
+    """The runs with their efforts lagged (``lag`` resolved; "auto": chosen by ``estimate``'s
+    fits), the lag applied (s or {effort: s}) and ``fit.info["effort_lag"]``."""
+    auto = lag == EFFORT_LAG_AUTO
+    info = {"given": lag}
+    if auto:
+        lag, chosen = choose_lags(robot, base, prepared, estimate, **options)
+        info.update(chosen)
+        statuses = getattr(estimate, "statuses", [])
+        info["inaccurate_fits"] = sum(s != "optimal" for s in statuses)
+    # auto chose for the efforts of every run: each run takes its own
+    per_run = [own_lags(r, robot, lag) if auto else lag for r in prepared]
+    info["lags"] = lag_record(prepared, robot, per_run)
+    shifted = [shift_efforts(r, robot, d) for r, d in zip(prepared, per_run, strict=True)]
+    return shifted, lag, info
+
+
+def estimator(robot, base, method, prior_vec, prior_weight, bounds):
+    """The base parameters ``method`` gives from statistics, as a function (the lag choice
+    fits once per lag tried)."""
+    structure = parameter_structure(robot)
+    K = getattr(base, "combination", None)
+    K = base_map(robot, base) if K is None else np.asarray(K, dtype=float)
+    chosen = method_named(method)
+
+    statuses: list = []
+
+    def estimate(stats) -> np.ndarray:
+        est = least_squares(stats, chosen.weighting)
+        if not chosen.consistent:
+            return est.values
+        with warnings.catch_warnings():  # a lag tried, not the fit: counted, not warned
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+            pi, solver = consistent_parameters(
+                stats, est.weights, K, structure, prior_vec, prior_weight, bounds
+            )
+        statuses.append(solver["status"])
+        return K @ pi
+
+    estimate.statuses = statuses
+    return estimate
 
 
 @dataclass(frozen=True)
@@ -450,6 +533,8 @@ class Processing:
     trim: int = 0
     min_velocity: float = DEFAULT_MIN_VELOCITY
     layout: object = None
+    effort_lag: object = None
+    """None, a float (s, every effort) or {effort name: s}: the lags applied (auto's chosen)."""
 
 
 def fit_from_statistics(

@@ -18,7 +18,7 @@ import numpy as np
 import sympy as sp
 
 from dhdyn.errors import RobotFileError, RobotFileWarning
-from dhdyn.model.bounds import check_bounds
+from dhdyn.model.bounds import read_identification
 from dhdyn.model.drives import EXTRA_TOP_KEYS
 from dhdyn.model.edits import add_drives
 from dhdyn.model.expressions import (
@@ -234,7 +234,8 @@ class _Reader(JointsReader):
             model = _replace(model, poses=self.poses(data["poses"], model, csyms, values))
         model = add_drives(model, data, csyms, values, self.source)
         if "identification" in data:
-            model = _replace(model, identification_bounds=self.identification(data, model))
+            bounds, lag = self.identification(data, model)
+            model = _replace(model, identification_bounds=bounds, identification_effort_lag=lag)
         return model
 
     def transform(self, data, key: str, csyms, values) -> Transform | None:
@@ -512,29 +513,14 @@ class _Reader(JointsReader):
             raise self.error(f"{key} must be finite; read {_shown(raw)}", field=where)
         return number
 
-    def identification(self, data, model: RobotModel) -> dict | None:
-        """``[identification]``: its ``bounds`` table (:mod:`dhdyn.model.bounds`), checked
-        against the rows that carry a body (the payload row included), the actuators and the
-        friction directions."""
-        raw = data["identification"]
-        if not isinstance(raw, Mapping) or set(raw) - {"bounds"}:
-            keys = sorted(raw) if isinstance(raw, Mapping) else type(raw).__name__
-            raise self.error(
-                f"[identification] takes one table, [identification.bounds]; read {keys}",
-                field="identification",
-            )
-        if "bounds" not in raw:
-            return None
-        names = [j.name for j in model.joints if j.body]
-        drives = model.drives
-        actuators = drives.actuators if drives is not None else ()
-        frictions = [f.name for f in drives.frictions] if drives is not None else ()
+    def identification(self, data, model: RobotModel) -> tuple[dict | None, object]:
+        """``[identification]``: its checked ``bounds`` and ``effort_lag``
+        (:func:`dhdyn.model.bounds.read_identification`)."""
 
         def error(message: str, key: str) -> RobotFileError:
-            where = "identification.bounds" + (f".{key}" if key else "")
-            return self.error(message, field=where)
+            return self.error(message, field=key)
 
-        return check_bounds(raw["bounds"], names, error, actuators, frictions)
+        return read_identification(data["identification"], model, error)
 
     def ik(self, raw) -> str | None:
         """``[ik]``: ``closed_form`` names one of :data:`IK_CLOSED_FORMS` (or is absent)."""
