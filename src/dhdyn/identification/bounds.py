@@ -120,6 +120,12 @@ class Bounds:
                     out.append((index[name], name, lo, hi))
         return out
 
+    def clip_drives(self, pi, structure) -> None:
+        """Move the drive parameters of ``pi`` (in place) into their ranges: an interior-point
+        solution meets them to the solver's tolerance only (1e-5 as 9.99999999e-06, say)."""
+        for k, _, lo, hi in self._drive_ranges(structure):
+            pi[k] = min(max(pi[k], lo), hi)
+
     def _ellipsoid_value(self, b, m, h, diag):
         """tr(J Q) for Q = [[-W, W c], [c^T W, 1 - c^T W c]], W = diag(1 / r^2) (Wensing, Kim
         and Slotine 2017): >= 0 iff the second moments fit inside the ellipsoid (c, r)."""

@@ -228,6 +228,8 @@ def consistent_parameters(
     # inertia or friction of that size is zero, and the robot file's loader refuses negatives
     nonnegative = list(structure.nonnegative)
     pi[nonnegative] = np.maximum(pi[nonnegative], 0.0)
+    if bounds is not None:  # and a drive range's end the same way
+        bounds.clip_drives(pi, structure)
     return pi, {
         "status": problem.status,
         "solve_time": solve_time,
