@@ -24,14 +24,9 @@ SRC = ROOT / "src"
 # (importer, imported): why it is still there. Each goes with the step of issue 19 named.
 KNOWN_VIOLATIONS: dict[tuple[str, str], str] = {}
 KNOWN_CYCLES: list[list[str]] = []
-# (importer, imported): imports inside functions without a comment giving the reason, in a
-# module that another branch is rewriting (issue 19: hoisted or explained there, then struck)
-KNOWN_SILENT: dict[tuple[str, str], str] = {
-    ("dhdyn.dynamics.straightline", "dhdyn.kinematics.forward"): "branch backward: import it "
-    "at the top (import dhdyn loads it)",
-    ("dhdyn.dynamics.straightline", "dhdyn.dynamics.drives"): "branch backward: import it at "
-    "the top (every dynamics call loads it)",
-}
+# (importer, imported): imports inside functions without a comment giving the reason (none:
+# each says why; a new one fails the test below)
+KNOWN_SILENT: dict[tuple[str, str], str] = {}
 
 
 def test_every_module_has_a_layer():
@@ -189,7 +184,7 @@ def test_few_imports_inside_functions_each_with_its_reason():
     """A module imports what it uses at its top, or declares it lazily there (dhdyn.lazy) with
     the reason in a comment; at most MAX_IN_FUNCTION imports stay inside functions outside the
     CLI (issue 19), each with its reason (ARCHITECTURE.md, "Imports")."""
-    assert layers.MAX_IN_FUNCTION <= 5  # lower both as imports leave functions; never raise
+    assert layers.MAX_IN_FUNCTION <= 2  # lower both as imports leave functions; never raise
     inside = layers.in_function_imports(SRC)
     assert len(inside) <= layers.MAX_IN_FUNCTION, "imports inside functions: " + "; ".join(
         f"{i.source}:{i.line} imports {i.target}" for i in inside

@@ -82,7 +82,7 @@ class Import:
     reason: str = ""  # the comment on its line or the comment line above ("" without one)
 
 
-MAX_IN_FUNCTION = 5
+MAX_IN_FUNCTION = 2
 """The most dhdyn-internal imports inside functions outside ``cli/``: today's count, to be
 lowered as they leave and never raised (issue 19 asks for at most 15). The others are at the
 top of their modules, or declared lazily there (``dhdyn.lazy``)."""

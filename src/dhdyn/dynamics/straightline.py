@@ -34,6 +34,7 @@ from collections.abc import Callable, Sequence
 import sympy as sp
 from sympy.core.parameters import distribute
 
+from dhdyn.dynamics.drives import symbolic_drive_terms
 from dhdyn.dynamics.mass_matrix_program import mass_matrix_program
 from dhdyn.dynamics.newton_euler import BodyParameters, parameters_about_reference, rnea
 from dhdyn.dynamics.program import MAX_TEMPORARIES, Program
@@ -55,6 +56,7 @@ from dhdyn.dynamics.recording import (
 )
 from dhdyn.dynamics.shared_matrix import SharedMatrix
 from dhdyn.kinematics.dh import row_transform
+from dhdyn.kinematics.forward import tool_kinematics
 from dhdyn.model.parameters import symbolic_base_tool, symbolic_parameters
 from dhdyn.model.robot_model import RobotModel
 from dhdyn.ops import Dual, DualVector, SympyOps
@@ -171,8 +173,6 @@ def kinematics_program(setup: Setup) -> tuple[Program, list, list]:
     """Pose (4x4, row-major) and geometric Jacobian (6 x dof, [v; w], row-major) of the tool in
     the world (the last frame in frame 0 without ``[base]`` and ``[tool]``), with every
     frame's pose a temporary."""
-    from dhdyn.kinematics.forward import tool_kinematics
-
     model = setup.model
     program = Program()
     ops = RecordingOps(program)
@@ -291,8 +291,6 @@ def _drive_terms(model, numeric: bool, setup) -> dict | None:
     """What ``[drives]``, ``[transmission]`` and ``[springs]`` add to each function, as in
     :func:`dhdyn.dynamics.symbolic.symbolic_dynamics`: tau gains rotor inertia, friction and
     springs, B the reflected rotor inertia, g the springs; phi and C stay rigid-body."""
-    from dhdyn.dynamics.drives import symbolic_drive_terms
-
     zeros = [sp.Integer(0)] * model.dof
     full = symbolic_drive_terms(model, model.q, setup.qd, setup.qdd, numeric)
     if full is None:
