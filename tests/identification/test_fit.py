@@ -268,3 +268,48 @@ def test_from_positions_and_torques_alone(puma):
     stats = validation_statistics(fit, val_run, TORQUE_NOISE)
     lo, hi = chi2_interval(len(val_run.t), FALSE_ALARM / puma.dof)
     assert np.all((lo < stats) & (stats < hi)), (stats, lo, hi)
+
+
+def test_nearest_consistent_moves_a_body_onto_the_physical_set_by_the_least_change():
+    """A body whose pseudo-inertia has an eigenvalue of -eps (a thin plate past its limit) moves
+    onto J >= 0 by eps in the Frobenius norm of J, and its inertia about the centre of mass is
+    then one a robot file accepts; a body inside the physical set is left exactly as it is."""
+    from dhdyn.identification.estimation import nearest_consistent
+    from dhdyn.model.inertial import (
+        inertial_from_parameters,
+        parameters_from_inertial,
+        pseudo_inertia,
+    )
+
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        com = rng.uniform(-0.2, 0.2, 3)
+        a, b = rng.uniform(0.01, 0.3, 2)
+        moments = np.array([a, b, a + b])  # a thin plate: on the triangle inequality's edge
+        Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        Ic = Q @ np.diag(moments) @ Q.T
+        entries = (Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2])
+        pi = np.array(parameters_from_inertial(1.5, tuple(com), entries), dtype=float)
+        # on the edge: J's zero eigenvalue is one of rounding, moved by rounding at most
+        np.testing.assert_allclose(nearest_consistent(pi), pi, rtol=0, atol=1e-14)
+        inside = np.array(parameters_from_inertial(1.5, tuple(com), (a, b, 0.9 * (a + b), 0, 0, 0)))
+        np.testing.assert_array_equal(nearest_consistent(inside), inside)  # inside: unchanged
+        w, V = np.linalg.eigh(pseudo_inertia(pi))
+        w[0] = -1e-6  # past the edge
+        J = (V * w) @ V.T
+        sigma = J[:3, :3]
+        I = np.trace(sigma) * np.eye(3) - sigma
+        bad = np.array([J[3, 3], *J[:3, 3], I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]])
+        fixed = nearest_consistent(bad)
+        J_fixed = pseudo_inertia(fixed)
+        assert np.linalg.eigvalsh(J_fixed).min() > -1e-15
+        assert np.linalg.norm(J_fixed - J) == pytest.approx(1e-6, rel=1e-6)
+        mass, _, inertia = inertial_from_parameters(fixed)
+        tensor = np.array(
+            [
+                [inertia[0], inertia[3], inertia[4]],
+                [inertia[3], inertia[1], inertia[5]],
+                [inertia[4], inertia[5], inertia[2]],
+            ]
+        )
+        assert np.linalg.eigvalsh(tensor).min() > -1e-12 * max(1.0, float(mass))

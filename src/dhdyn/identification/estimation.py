@@ -18,6 +18,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.linalg
 
+from dhdyn.model.inertial import pseudo_inertia
+
 if TYPE_CHECKING:
     from dhdyn.identification.bounds import Bounds
     from dhdyn.identification.data import Samples
@@ -153,6 +155,19 @@ def least_squares(stats: Statistics, method: str = "ols") -> Estimate:
     return Estimate(beta_w, inv_Rw @ inv_Rw.T, sigma_j, cond, weights)
 
 
+def nearest_consistent(pi: np.ndarray) -> np.ndarray:
+    """A body's ten parameters with the negative eigenvalues of its pseudo-inertia set to 0
+    (the nearest positive semidefinite J in the Frobenius norm); ``pi`` itself, shape (10,),
+    when J is positive semidefinite already."""
+    w, V = np.linalg.eigh(pseudo_inertia(pi))
+    if w.min() >= 0:
+        return pi
+    J = (V * np.maximum(w, 0.0)) @ V.T
+    sigma = J[:3, :3]
+    I = np.trace(sigma) * np.eye(3) - sigma  # Sigma = tr(I)/2 E - I, inverted
+    return np.array([J[3, 3], *J[:3, 3], I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]])
+
+
 def consistent_parameters(
     stats: Statistics,
     weights: np.ndarray,
@@ -228,6 +243,10 @@ def consistent_parameters(
     # inertia or friction of that size is zero, and the robot file's loader refuses negatives
     nonnegative = list(structure.nonnegative)
     pi[nonnegative] = np.maximum(pi[nonnegative], 0.0)
+    # and a pseudo-inertia J >= 0 to it (a thin-rod body's smallest eigenvalue -1e-7, say,
+    # whose inertia about the centre of mass the robot-file writer would refuse)
+    for _, k in structure.bodies:
+        pi[k : k + 10] = nearest_consistent(pi[k : k + 10])
     if bounds is not None:  # and a drive range's end the same way
         bounds.clip_drives(pi, structure)
     return pi, {
