@@ -15,6 +15,29 @@ from dhdyn.identification.excitation import _random_start, basis, excitation_lim
 
 TORQUE_NOISE = 0.02
 
+COUPLED = """
+[transmission]
+actuators = ["m1", "m2"]
+coordinates_from_actuators = [[1, 0], [0.5, 0.8]]
+
+[drives.m1]
+viscous = "0.2"
+coulomb = "0.1"
+
+[drives.m2]
+viscous = "0.1"
+coulomb = "0.05"
+"""
+
+
+def coupled_robot_text(extra: str = "") -> str:
+    """planar-2r with a coupled transmission (q2 = 0.5 m1 + 0.8 m2) and actuator friction,
+    named ``coupled``, with ``extra`` TOML after it."""
+    from importlib.resources import files
+
+    text = (files("dhdyn") / "models" / "planar-2r.toml").read_text()
+    return text.replace('name = "planar-2r"', 'name = "coupled"') + COUPLED + extra
+
 
 def trajectory(robot, seed: int, period: float = 6.0, harmonics: int = 4, shrink: float = 1.0):
     """A random feasible Fourier trajectory inside the robot's (default) limits."""

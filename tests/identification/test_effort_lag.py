@@ -13,7 +13,7 @@ import json
 
 import numpy as np
 import pytest
-from identification_support import FALSE_ALARM, TORQUE_NOISE, trajectory
+from identification_support import FALSE_ALARM, TORQUE_NOISE, coupled_robot_text, trajectory
 from scipy.stats import chi2, norm
 
 import dhdyn
@@ -26,32 +26,11 @@ from dhdyn.identification.report import md, validation_errors
 SAMPLES = 600  # over a 6 s period: 100 Hz, so a lag is a whole number of 10 ms samples
 RATE = SAMPLES / 6.0
 
-COUPLED = """
-[transmission]
-actuators = ["m1", "m2"]
-coordinates_from_actuators = [[1, 0], [0.5, 0.8]]
-
-[drives.m1]
-viscous = "0.2"
-coulomb = "0.1"
-
-[drives.m2]
-viscous = "0.1"
-coulomb = "0.05"
-"""
-
-
-def robot_text(extra: str = "") -> str:
-    from importlib.resources import files
-
-    text = (files("dhdyn") / "models" / "planar-2r.toml").read_text()
-    return text.replace('name = "planar-2r"', 'name = "coupled"') + COUPLED + extra
-
 
 @pytest.fixture(scope="module")
 def coupled(tmp_path_factory):
     path = tmp_path_factory.mktemp("robots") / "coupled.toml"
-    path.write_text(robot_text())
+    path.write_text(coupled_robot_text())
     return dhdyn.load(path)
 
 
@@ -231,7 +210,7 @@ def test_bad_lags_are_one_clear_error(coupled, logs, value, message):
 )
 def test_robot_file_key_is_checked(tmp_path, entry, field, message):
     path = tmp_path / "bad.toml"
-    path.write_text(robot_text(f"\n[identification]\n{entry}\n"))
+    path.write_text(coupled_robot_text(f"\n[identification]\n{entry}\n"))
     with pytest.raises(RobotFileError, match=message) as info:
         dhdyn.load(path)
     assert info.value.field == field
@@ -239,7 +218,9 @@ def test_robot_file_key_is_checked(tmp_path, entry, field, message):
 
 def test_robot_file_lag_is_the_default(tmp_path, logs):
     path = tmp_path / "lagged.toml"
-    path.write_text(robot_text("\n[identification]\neffort_lag = { m1 = 0.03, m2 = 0.07 }\n"))
+    path.write_text(
+        coupled_robot_text("\n[identification]\neffort_lag = { m1 = 0.03, m2 = 0.07 }\n")
+    )
     robot = dhdyn.load(path)
     assert robot.model.identification_effort_lag == LAGS
     fit = identify(robot, [logs[0]], method="wls")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from identification_support import coupled_robot_text
 
 import dhdyn
 from dhdyn.identification import identify, load_run
@@ -86,29 +87,11 @@ def test_wpi_psm_log_reads_as_the_run_in_coordinates(psm, tmp_path):
         close(getattr(run, key), getattr(again, key))
 
 
-COUPLED = """
-[transmission]
-actuators = ["m1", "m2"]
-coordinates_from_actuators = [[1, 0], [0.5, 0.8]]
-
-[drives.m1]
-viscous = "0.2"
-coulomb = "0.1"
-
-[drives.m2]
-viscous = "0.1"
-coulomb = "0.05"
-"""
-
-
 @pytest.fixture(scope="module")
 def coupled(tmp_path_factory):
     """planar-2r with a coupled transmission (q2 = 0.5 m1 + 0.8 m2) and actuator friction."""
-    from importlib.resources import files
-
-    text = (files("dhdyn") / "models" / "planar-2r.toml").read_text()
     path = tmp_path_factory.mktemp("robots") / "coupled.toml"
-    path.write_text(text.replace('name = "planar-2r"', 'name = "coupled"') + COUPLED)
+    path.write_text(coupled_robot_text())
     return dhdyn.load(path)
 
 
