@@ -8,7 +8,6 @@ import pytest
 
 import dhdyn
 from dhdyn.kinematics.ik import Bounds
-from dhdyn.kinematics.rcm import sample_configurations
 from dhdyn.model.robot_model import DEFAULT_RANGES
 
 UNLIMITED = """
@@ -73,7 +72,7 @@ def test_every_sampler_draws_from_the_models_range(name):
     np.testing.assert_array_equal(bounds.sample_lower, lower)
     np.testing.assert_array_equal(bounds.sample_upper, upper)
     np.testing.assert_array_equal(bounds.lower, robot.limits.lower)
-    q = sample_configurations(robot, 500, np.random.default_rng(0))
+    q = robot.random_configuration(500, seed=np.random.default_rng(0))
     assert np.all(q >= lower) and np.all(q <= upper)
     # the kind is the one of the rows a coordinate drives (a prismatic row makes it a length)
     J = robot.model.coupling.J

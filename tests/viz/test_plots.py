@@ -9,7 +9,7 @@ from PIL import Image
 import dhdyn
 from dhdyn.simulation import ComputedTorque, Quintic
 from dhdyn.viz.animate import animate_run
-from dhdyn.viz.plots import coordinate_kinds, plot_rcm_error, plot_run, plot_tracking_error
+from dhdyn.viz.plots import plot_rcm_error, plot_run, plot_tracking_error
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +55,7 @@ def test_plots_that_do_not_apply_are_refused(robot, tmp_path):
 
 
 def test_coordinate_kinds(robot):
-    assert coordinate_kinds(robot) == ["revolute", "revolute", "prismatic"]
+    assert robot.model.coordinate_kinds == ("revolute", "revolute", "prismatic")
 
 
 def test_gif_animation(run, robot, tmp_path, picture):

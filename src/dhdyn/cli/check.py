@@ -21,7 +21,6 @@ from dhdyn.kinematics.ik import closed_form_for
 from dhdyn.kinematics.rcm import (
     pose_difference,
     rcm_error,
-    sample_configurations,
     symbolic_pose_difference,
     symbolic_rcm_residual,
 )
@@ -95,7 +94,7 @@ def run(args) -> int:
     if model.rcm is not None:
         with progress(f"RCM error over a grid sweep and {args.samples} random configurations"):
             grid = _grid(robot, 9)
-            q = np.vstack([grid, sample_configurations(robot, args.samples, rng)])
+            q = np.vstack([grid, robot.random_configuration(args.samples, seed=rng)])
             err = rcm_error(robot, q)
         ok = err.max() < TOLERANCE
         failed |= not ok
@@ -112,7 +111,7 @@ def run(args) -> int:
         with progress(
             f"tool pose vs {terminal_text(other.name)} over {args.samples} random configurations"
         ):
-            eq = pose_difference(robot, other, sample_configurations(robot, args.samples, rng))
+            eq = pose_difference(robot, other, robot.random_configuration(args.samples, seed=rng))
         ok = max(eq.max_position_error, eq.max_rotation_error) < TOLERANCE
         failed |= not ok
         rows.append(

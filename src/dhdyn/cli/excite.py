@@ -116,14 +116,12 @@ def plot_excitation(exc, robot, path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from dhdyn.viz.plots import coordinate_kinds
-
     traj = exc.trajectory
     t = np.linspace(0, traj.period, 800)
     q, qd, qdd = traj.evaluate(t)
     n = robot.dof
     fig, axes = plt.subplots(n, 3, figsize=(11, 1.0 + 1.6 * n), dpi=110, sharex=True, squeeze=False)
-    kinds = coordinate_kinds(robot)
+    kinds = robot.model.coordinate_kinds
     for k in range(n):
         lim = exc.limits[k]
         u = "m" if kinds[k] == "prismatic" else "rad"

@@ -191,10 +191,10 @@ def _add_output_options(parser):
 def default_goal(robot, q0: np.ndarray) -> np.ndarray:
     """A point-to-point goal inside the position limits: 70 % of the way to the upper limit,
     or +0.5 rad / +0.1 m where the file gives no limits."""
-    from dhdyn.viz.plots import coordinate_kinds
-
     goal = q0.copy()
-    for k, (c, kind) in enumerate(zip(robot.coordinates, coordinate_kinds(robot), strict=True)):
+    for k, (c, kind) in enumerate(
+        zip(robot.coordinates, robot.model.coordinate_kinds, strict=True)
+    ):
         spec = robot.model.limits.get(c)
         if spec is not None and spec.upper is not None:
             goal[k] = q0[k] + 0.7 * (spec.upper - q0[k])

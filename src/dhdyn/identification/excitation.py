@@ -29,7 +29,6 @@ from scipy.optimize import minimize
 from dhdyn.identification.blas import with_one_blas_thread
 from dhdyn.identification.fit import base_regressor_for
 from dhdyn.simulation.trajectories import Reference
-from dhdyn.viz.plots import coordinate_kinds
 
 # Limits used where the robot file gives none (per coordinate kind), and the share of each
 # position range kept clear of the limits.
@@ -188,7 +187,7 @@ def excitation_limits(robot, overrides=None) -> list[CoordinateLimits]:
     if unknown:
         raise ValueError(f"limits given for unknown coordinates: {', '.join(sorted(unknown))}")
     out = []
-    for name, kind in zip(robot.coordinates, coordinate_kinds(robot), strict=True):
+    for name, kind in zip(robot.coordinates, robot.model.coordinate_kinds, strict=True):
         spec = robot.model.limits.get(name)
         given = overrides.get(name, {})
         bad = set(given) - {"position", "velocity", "acceleration"}

@@ -23,7 +23,6 @@ import numpy as np  # noqa: E402
 
 from dhdyn.model.robot_model import UNITS  # noqa: E402
 from dhdyn.text import markdown_text  # noqa: E402
-from dhdyn.viz.plots import coordinate_kinds  # noqa: E402
 
 DPI = 110
 
@@ -257,7 +256,7 @@ def plot_validation(fit, errors, path) -> Path:
     n = robot.dof
     fig, axes = plt.subplots(n, 1, figsize=(8, 1.2 + 1.8 * n), dpi=DPI, sharex=True, squeeze=False)
     for k, (ax, c, kind) in enumerate(
-        zip(axes[:, 0], robot.coordinates, coordinate_kinds(robot), strict=True)
+        zip(axes[:, 0], robot.coordinates, robot.model.coordinate_kinds, strict=True)
     ):
         unit = UNITS[kind]["effort"]
         ax.plot(errors["t"], errors["measured"][:, k], color="#9e9e9e", lw=0.8, label="measured")

@@ -43,13 +43,6 @@ def rcm_error(robot, q) -> np.ndarray:
     return dist if batched else dist[0]
 
 
-def sample_configurations(robot, n: int, rng: np.random.Generator) -> np.ndarray:
-    """``n`` random configurations, shape (n, dof): within the file's limits when given,
-    else the default range of the coordinate's kind (``RobotModel.sampling_range``)."""
-    lower, upper = robot.model.sampling_range
-    return rng.uniform(lower, upper, size=(n, robot.dof))
-
-
 @dataclass
 class Equivalence:
     """Largest tool-pose difference of two robots over random configurations."""

@@ -26,12 +26,6 @@ PNG_COMPRESSION = 1  # zlib level: flat colours compress well even so, and 3x fa
 _SHARED_STACKS: ContextVar[dict | None] = ContextVar("shared_stacks", default=None)
 
 
-def coordinate_kinds(robot) -> list[str]:
-    """``"prismatic"`` or ``"revolute"`` per coordinate: the model's
-    (:attr:`dhdyn.model.RobotModel.coordinate_kinds`, the one rule)."""
-    return list(robot.model.coordinate_kinds)
-
-
 def _units(robot, quantity: str) -> list[str]:
     key = "effort" if quantity == "torque" else quantity
     return [UNITS[k][key] for k in robot.model.coordinate_kinds]
