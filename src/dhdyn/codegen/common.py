@@ -53,11 +53,15 @@ from dhdyn.codegen.expressions import (  # noqa: F401 - re-exported
     temporary_symbols,
 )
 from dhdyn.dynamics.inputs import GRAVITY_SYMBOLS, rate_symbols
-from dhdyn.dynamics.rnea_derivatives_program import derivative_programs
 from dhdyn.dynamics.straightline import FUNCTIONS as STRAIGHT_LINE_FUNCTIONS
 from dhdyn.dynamics.straightline import programs as straight_line_programs
+from dhdyn.lazy import lazy_module
 from dhdyn.model.drives import drives_key
 from dhdyn.text import identifier
+
+# start-up: a robot's first dynamics call loads this module; the derivative recursion is only
+# for builds that generate the derivatives
+rnea_derivatives = lazy_module("dhdyn.dynamics.rnea_derivatives_program")
 
 CONSTANT_MODES = ("symbolic", "numeric")
 
@@ -429,7 +433,7 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
     # symbolic constants: what reads only them is computed once per parameter set
     hoist = None if numeric else _Hoist(model.constant_symbols.values())
     wanted = [f for f in DERIVATIVE_FUNCTIONS if f in functions]
-    derivatives = derivative_programs(model, constants, progress) if wanted else {}
+    derivatives = rnea_derivatives.derivative_programs(model, constants, progress) if wanted else {}
     for name in EXPRESSION_FUNCTIONS + OPTIONAL_FUNCTIONS:
         if name == "regressor" and name in functions:
             generated[name] = _regressor(model, numeric, (q, qd, qdd))
