@@ -46,16 +46,12 @@ class Statistics:
         return self.R.shape[1] - 1
 
 
-def _triangular(stack: np.ndarray, width: int) -> np.ndarray:
+def triangular(stack: np.ndarray, width: int) -> np.ndarray:
     """The (width, width) R factor of a stack of rows (zero-padded when there are few)."""
     R = scipy.linalg.qr(stack, mode="r", check_finite=False)[0]
     out = np.zeros((width, width))
     out[: R.shape[0]] = R[:width]
     return out
-
-
-triangular = _triangular
-"""The R factor of a stack of rows, public (the effort-lag choice's column subsets)."""
 
 
 def chunk_rows(base_regressor, q, qd, qdd, tau, keep) -> np.ndarray:
@@ -84,7 +80,7 @@ def statistics(base, samples: Samples, chunk: int = CHUNK_SAMPLES) -> Statistics
         if R is None:
             R = np.zeros((dof, width, width))
         for j in range(dof):
-            R[j] = _triangular(np.vstack([R[j], Z[j]]), width)
+            R[j] = triangular(np.vstack([R[j], Z[j]]), width)
     return Statistics(R, samples.keep.sum(axis=0))
 
 
@@ -101,7 +97,7 @@ class Estimate:
 def _solve(Rs: np.ndarray, weights: np.ndarray):
     """Least squares from per-coordinate factors with row weights: beta, R11, r12, rss."""
     b = Rs.shape[1] - 1
-    R = _triangular(np.vstack([w * Rj for w, Rj in zip(weights, Rs, strict=True)]), b + 1)
+    R = triangular(np.vstack([w * Rj for w, Rj in zip(weights, Rs, strict=True)]), b + 1)
     R11, r12 = R[:b, :b], R[:b, b]
     d = np.abs(np.diag(R11))
     if d.min() <= 0:
@@ -194,7 +190,7 @@ def consistent_parameters(
 
     b = stats.n_params
     p = K.shape[1]
-    R = _triangular(np.vstack([w * Rj for w, Rj in zip(weights, stats.R, strict=True)]), b + 1)
+    R = triangular(np.vstack([w * Rj for w, Rj in zip(weights, stats.R, strict=True)]), b + 1)
     R11, r12 = R[:b, :b], R[:b, b]
     A = R11 @ K
     # the data term in the units of the noise (the weights are 1 / sigma_j: a change of the

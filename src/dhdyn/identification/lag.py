@@ -39,8 +39,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from dhdyn.identification.estimation import CHUNK_SAMPLES, Statistics
-from dhdyn.identification.estimation import triangular as _triangular
+from dhdyn.identification.estimation import CHUNK_SAMPLES, Statistics, triangular
 from dhdyn.identification.run import Run
 from dhdyn.model.bounds import EFFORT_LAG_AUTO, check_effort_lag
 
@@ -233,12 +232,12 @@ def _lag_statistics(robot, base, runs, grid, trim, min_velocity, max_lag):
             counts += keep.sum(axis=0)
             for j in range(dof):
                 Z = np.concatenate([W[:, j, :], r.tau[k, j]], axis=1) * keep[:, j, None]
-                Rc[j] = _triangular(np.vstack([Rc[j], Z]), width)
+                Rc[j] = triangular(np.vstack([Rc[j], Z]), width)
             MW = np.einsum("ij,njb->nib", M, W)
             for i, name in enumerate(names):
                 Z = np.concatenate([MW[:, i, :], logged[k, i]], axis=1)
                 prev = Re.get(name, np.zeros((width, width)))
-                Re[name] = _triangular(np.vstack([prev, Z]), width)
+                Re[name] = triangular(np.vstack([prev, Z]), width)
     return Rc, Re, counts, states_of
 
 
@@ -294,7 +293,7 @@ def choose_lags(
     residual = {name: [] for name in Re}
     for d in range(len(grid)):
         cols = list(range(b)) + [b + d]
-        stats = Statistics(np.stack([_triangular(Rj[:, cols], b + 1) for Rj in Rc]), counts)
+        stats = Statistics(np.stack([triangular(Rj[:, cols], b + 1) for Rj in Rc]), counts)
         beta = estimate(stats)
         x = np.append(beta, -1.0)
         for name, R in Re.items():
