@@ -150,6 +150,37 @@ def test_a_build_that_disagrees_is_never_used(auto_backend, monkeypatch, caplog)
     assert any("disagrees" in r.getMessage() for r in caplog.records)
 
 
+def test_background_builds_of_several_models_run_one_at_a_time(auto_backend, monkeypatch):
+    """Three models used at once start three background builds; their build processes run
+    one after the other (choice.BUILDS_AT_ONCE), each model on NumPy until its own is over."""
+    import threading
+    import time
+
+    running, most, ran = [0], [0], []
+    lock = threading.Lock()
+
+    def worker(robot, job, cache, t0):  # stands in for the build process
+        with lock:
+            running[0] += 1
+            most[0] = max(most[0], running[0])
+        time.sleep(0.2)
+        with lock:
+            running[0] -= 1
+            ran.append(robot.name)
+        return choice.Choice("numpy", "a stand-in build")
+
+    monkeypatch.setattr(choice, "_run_worker", worker)
+    robots = [dhdyn.load(name) for name in ("planar-2r", "polar", "puma560")]
+    for robot in robots:
+        robot.gravity_torques(np.zeros(robot.dof))
+        assert robot.backend.name == "numpy"
+    for robot in robots:
+        assert robot.backend.wait(WAIT)
+        assert robot.backend.reason == "a stand-in build", robot.backend
+    assert sorted(ran) == sorted(robot.name for robot in robots)
+    assert most[0] == choice.BUILDS_AT_ONCE == 1
+
+
 def test_spot_check_finds_each_wrong_method():
     robot = dhdyn.load("planar-2r")
 

@@ -282,6 +282,13 @@ class _Background:
 _BACKGROUND: dict[str, _Background] = {}
 _BACKGROUND_LOCK = threading.Lock()
 
+BUILDS_AT_ONCE = 1
+"""How many build processes a process runs at once: the others queue (on the NumPy path
+meanwhile), so a session that loads many models does not start a derivation and a compiler
+per model side by side."""
+
+_BUILD_SLOTS = threading.BoundedSemaphore(BUILDS_AT_ONCE)
+
 
 def _install(in_use: InUse, fast, choice: Choice, *, pending: bool, done) -> None:
     in_use.use(fast, Choice(choice.name, choice.reason, choice.build, pending, done))
@@ -411,18 +418,29 @@ def _build_in_background(robot_class, model, job: _Background, cache: Path) -> N
     then the compiled build it put in the cache, each after its spot check.
 
     Runs on a robot of its own of the same model (the callers' robots are only written to when
-    a build is ready), so nothing a caller holds is used from two threads."""
+    a build is ready), so nothing a caller holds is used from two threads. Waits for a free
+    slot first (:data:`BUILDS_AT_ONCE`); the seconds it reports count from its own start."""
+    robot = numpy_robot(robot_class, model)
+    final = None
+    try:
+        with _BUILD_SLOTS:
+            final = _run_worker(robot, job, cache, time.perf_counter())
+    finally:
+        job.finish(final)
+
+
+def _run_worker(robot, job: _Background, cache: Path, t0: float) -> Choice | None:
+    """Run the build process of ``robot``'s model and act on its messages; the Choice that
+    ends the build (None while one it offered stands)."""
     import pickle
     import subprocess
 
-    robot = numpy_robot(robot_class, model)
     final = None
-    t0 = time.perf_counter()
     try:
         command, env = _worker_command(cache)
         with subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                               stderr=subprocess.DEVNULL, env=env) as proc:  # fmt: skip
-            proc.stdin.write(pickle.dumps(model))
+            proc.stdin.write(pickle.dumps(robot.model))
             proc.stdin.close()
             for line in proc.stdout:
                 seconds = time.perf_counter() - t0
@@ -430,8 +448,7 @@ def _build_in_background(robot_class, model, job: _Background, cache: Path) -> N
     except Exception as exc:  # a background build never raises into the caller: it says why
         final = Choice("numpy", f"the background build failed ({type(exc).__name__}: {exc})")
         _note(robot, final, logging.WARNING)
-    finally:
-        job.finish(final)
+    return final
 
 
 def forget_background_builds() -> None:
