@@ -252,31 +252,31 @@ class _Background:
         self.final: Choice | None = None  # why none is used, once it is over without one
 
     def attach(self, in_use: InUse) -> None:
-        with self.lock:
+        with self.lock:  # not between a finish's installs and its end
             self.robots.add(in_use)
-            best = self.best
-        if best is not None:
-            _install(in_use, *best, pending=not self.done.is_set(), done=self.done)
+            if self.best is not None:
+                _install(in_use, *self.best, pending=not self.done.is_set(), done=self.done)
+            elif self.done.is_set() and self.final is not None:  # it ended meanwhile
+                _install(in_use, None, self.final, pending=False, done=self.done)
 
     def offer(self, fast, choice: Choice) -> None:
         with self.lock:
             self.best = (fast, choice)
-            robots = list(self.robots)
-        for in_use in robots:
-            _install(in_use, fast, choice, pending=not self.done.is_set(), done=self.done)
+            for in_use in list(self.robots):
+                _install(in_use, fast, choice, pending=not self.done.is_set(), done=self.done)
 
     def finish(self, final: Choice | None) -> None:
-        self.final = final
-        self.done.set()
+        # every robot gets its final choice before the build counts as done: a caller woken
+        # by ``robot.backend.wait()`` reads the final choice, never the one before it
         with self.lock:
-            robots = list(self.robots)
-            best = self.best
-        for in_use in robots:
-            current = in_use.choice
-            if best is not None:
-                _install(in_use, best[0], best[1], pending=False, done=self.done)
-            elif final is not None or current is not None:
-                _install(in_use, None, final or current, pending=False, done=self.done)
+            self.final = final
+            for in_use in list(self.robots):
+                current = in_use.choice
+                if self.best is not None:
+                    _install(in_use, *self.best, pending=False, done=self.done)
+                elif final is not None or current is not None:
+                    _install(in_use, None, final or current, pending=False, done=self.done)
+            self.done.set()
 
 
 _BACKGROUND: dict[str, _Background] = {}
