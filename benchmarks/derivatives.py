@@ -38,7 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from chains import random_chain  # noqa: E402
 
 import dhdyn  # noqa: E402
-from dhdyn.urdf import urdf_from_robot  # noqa: E402
+from dhdyn.io.urdf_write import urdf_from_robot  # noqa: E402
 
 DERIVATIVES = ("dtau_dq", "dtau_dqd")
 

@@ -124,7 +124,7 @@ def main(argv=None) -> int:
     parser.add_argument("--steady", type=int, default=2000)
     args = parser.parse_args(argv)
     import dhdyn
-    from dhdyn.urdf import urdf_from_robot
+    from dhdyn.io.urdf_write import urdf_from_robot
 
     results = {}
     with tempfile.TemporaryDirectory(prefix="dhdyn-first-calls-") as scratch:

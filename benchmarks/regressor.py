@@ -70,7 +70,7 @@ def evaluation(name: str, repeats: int, n_batch: int, target_s: float, rng):
     """Rows (peer, single s/state, batch s/state, note) for one robot."""
     import pinocchio as pin
 
-    from dhdyn.urdf import urdf_from_robot
+    from dhdyn.io.urdf_write import urdf_from_robot
 
     robot = dhdyn.load(name)
     p = len(robot.parameters)

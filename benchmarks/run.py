@@ -43,7 +43,7 @@ import numpy as np
 os.environ["DHDYN_BACKEND"] = "numpy"
 
 import dhdyn  # noqa: E402
-from dhdyn.urdf import urdf_from_robot
+from dhdyn.io.urdf_write import urdf_from_robot
 
 ROBOTS = ("puma560", "davinci-xi")
 QUICK_ROBOTS = ("planar-2r",)
@@ -113,7 +113,7 @@ class Projection:
 
 def projection(robot, doc) -> Projection:
     """URDF joint values of every moving row: a driver's is its coordinate, a mimic's its
-    DH variable (see :mod:`dhdyn.urdf`)."""
+    DH variable (see :mod:`dhdyn.io.urdf_write`)."""
     J = robot.coupling_jacobian()
     drivers = dict(zip(doc.coordinate_joints, range(robot.dof), strict=True))
     rows, offsets = [], []
@@ -294,8 +294,8 @@ def _toolbox_arm(rtb, robot):
     A driver's toolbox offset is the constant of its DH variable (value = coordinate); a
     mimic's is zero (value = its DH variable), as in :func:`projection`.
     """
+    from dhdyn.io.urdf_write import joint_motions
     from dhdyn.model.parameters import numeric_parameters
-    from dhdyn.urdf import joint_motions
 
     model = robot.model
     if model.convention.value != "standard" or not model.is_chain:

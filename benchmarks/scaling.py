@@ -39,7 +39,7 @@ from chains import random_chain  # noqa: E402
 
 import dhdyn  # noqa: E402
 from dhdyn.codegen import common, generate  # noqa: E402
-from dhdyn.urdf import urdf_from_robot  # noqa: E402
+from dhdyn.io.urdf_write import urdf_from_robot  # noqa: E402
 
 CHECK_RTOL = 1e-9
 

@@ -14,7 +14,7 @@ import pytest
 
 import dhdyn
 from dhdyn.cli.main import main
-from dhdyn.urdf import DEFAULT_EFFORT, urdf_from_robot
+from dhdyn.io.urdf_write import DEFAULT_EFFORT, urdf_from_robot
 
 pin = pytest.importorskip("pinocchio")
 
@@ -168,7 +168,7 @@ def _tangent(model, values: dict[str, float]) -> np.ndarray:
 def _urdf_joint_maps(robot, doc):
     """Per moving row: its URDF value u_i = sign_i * (variable_i - c_i) ... as du/dq and u(q).
 
-    A driver's URDF value is its coordinate; a mimic's is its DH variable (see dhdyn.urdf).
+    A driver's URDF value is its coordinate; a mimic's is its DH variable (see dhdyn.io.urdf_write).
     Returned: names of the moving rows, U = du/dq (rows x dof), and a function q -> u.
     """
     J = robot.coupling_jacobian()

@@ -8,7 +8,7 @@ import pytest
 from oracles.models import robot_file, robot_from_dict, with_random_drives
 
 import dhdyn
-from dhdyn.urdf import urdf_from_robot
+from dhdyn.io.urdf_write import urdf_from_robot
 
 pin = pytest.importorskip("pinocchio")
 

@@ -16,8 +16,8 @@ import pytest
 
 import dhdyn
 from dhdyn.errors import RobotFileError, RobotFileWarning
-from dhdyn.urdf import urdf_from_robot
-from dhdyn.urdf_import import UrdfError, import_urdf, toml_string, write_robot_file
+from dhdyn.io.urdf_import import UrdfError, import_urdf, toml_string, write_robot_file
+from dhdyn.io.urdf_write import urdf_from_robot
 
 DATA = Path(__file__).parent / "data" / "urdf"
 
@@ -380,7 +380,7 @@ def test_so101_exports_to_a_file_pinocchio_reads(tmp_path):
 
 
 def test_only_computed_angles_near_pi_multiples_become_expressions():
-    from dhdyn.urdf_import import _num
+    from dhdyn.io.urdf_import import _num
 
     assert _num(math.pi / 2, "angle") == "pi/2"
     assert _num(-3 * math.pi / 4 * (1 + 2e-16), "angle") == "-3*pi/4"  # rounding noise

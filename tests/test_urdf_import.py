@@ -16,7 +16,7 @@ import pytest
 
 import dhdyn
 from dhdyn.errors import RobotFileError
-from dhdyn.urdf_import import UrdfError, import_urdf
+from dhdyn.io.urdf_import import UrdfError, import_urdf
 
 pin = pytest.importorskip("pinocchio")
 
@@ -194,7 +194,7 @@ def test_mimic_joints_are_coupled_rows():
 def test_reexport_reads_to_the_same_numbers(urdf, rng, tmp_path):
     """import-urdf, then export-urdf of the robot file: Pinocchio on the export gives the
     imported robot's dynamics."""
-    from dhdyn.urdf import urdf_from_robot
+    from dhdyn.io.urdf_write import urdf_from_robot
 
     robot = dhdyn.load(urdf)
     text = import_urdf(urdf).text

@@ -21,8 +21,8 @@ import pytest
 
 import dhdyn
 from dhdyn.errors import RobotFileWarning
-from dhdyn.urdf import urdf_from_robot
-from dhdyn.urdf_import import UrdfError, _identifier, import_urdf
+from dhdyn.io.urdf_import import UrdfError, _identifier, import_urdf
+from dhdyn.io.urdf_write import urdf_from_robot
 
 pin = pytest.importorskip("pinocchio")
 

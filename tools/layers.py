@@ -58,7 +58,6 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
         (
             "dhdyn.codegen",
             "dhdyn.report",
-            "dhdyn.urdf",
             "dhdyn.io",
             "dhdyn.casadi_functions",
             "dhdyn.jax_functions",

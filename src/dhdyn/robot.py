@@ -29,7 +29,7 @@ numeric = lazy_module("dhdyn.dynamics.numeric")  # start-up: the dynamics, on th
 choice = lazy_module("dhdyn.codegen.choice")  # start-up: codegen, on the first dynamics call
 compiled = lazy_module("dhdyn.codegen.compiled")  # start-up: the C build, for robot.compile()
 symbolic = lazy_module("dhdyn.dynamics.symbolic")  # start-up: the symbolic derivation
-urdf_import = lazy_module("dhdyn.urdf_import")  # start-up: defusedxml and the URDF checks
+urdf_import = lazy_module("dhdyn.io.urdf_import")  # start-up: defusedxml and the URDF checks
 
 
 class Robot(KinematicsMethods, DynamicsMethods):
@@ -291,7 +291,7 @@ def load(name_or_path, constants: Mapping[str, float] | None = None, gravity=Non
     ----------
     name_or_path : str or path
         ``"davinci-xi"``, ``"puma560"``, ... (see ``dhdyn models``), a ``.toml`` file, or a
-        ``.urdf`` file (imported, see :mod:`dhdyn.urdf_import`).
+        ``.urdf`` file (imported, see :mod:`dhdyn.io.urdf_import`).
     constants : mapping of str to float, optional
         Overrides of the file's constants; unknown names are an error.
     gravity : sequence of 3 float, optional

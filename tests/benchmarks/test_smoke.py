@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import dhdyn
-from dhdyn.urdf import urdf_from_robot
+from dhdyn.io.urdf_write import urdf_from_robot
 
 # Pinocchio and the Robotics Toolbox are test dependencies: the peers are checked for real.
 

@@ -158,7 +158,7 @@ def test_count_does_not_depend_on_the_frames(name, tmp_path):
     parameters: they are a property of the mechanism."""
     import warnings
 
-    from dhdyn.urdf import urdf_from_robot
+    from dhdyn.io.urdf_write import urdf_from_robot
 
     robot = dhdyn.load(name)
     path = tmp_path / f"{name}.urdf"

@@ -274,7 +274,7 @@ def test_compiled_path_honours_base_and_tool(convention, rng, tmp_path):
 
 def test_pinocchio_through_the_urdf(arm, rng, tmp_path):
     pin = pytest.importorskip("pinocchio")
-    from dhdyn.urdf import urdf_from_robot
+    from dhdyn.io.urdf_write import urdf_from_robot
 
     robot, convention = arm
     doc = urdf_from_robot(robot)

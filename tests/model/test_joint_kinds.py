@@ -13,8 +13,8 @@ import pytest
 
 import dhdyn
 from dhdyn.codegen import generate
+from dhdyn.io.urdf_write import urdf_from_robot
 from dhdyn.model.robot_model import JOINT_KINDS, JointType
-from dhdyn.urdf import urdf_from_robot
 
 ROOT = Path(__file__).resolve().parents[2]
 FILES = [

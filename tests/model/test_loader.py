@@ -374,8 +374,8 @@ def test_with_constants_needs_a_file():
 
 
 def test_a_urdf_is_imported_by_load_not_read_as_a_robot_file(tmp_path):
+    from dhdyn.io.urdf_write import urdf_from_robot
     from dhdyn.model import load_model
-    from dhdyn.urdf import urdf_from_robot
 
     path = tmp_path / "planar.urdf"
     urdf_from_robot(dhdyn.load("planar-2r")).write(path)

@@ -63,7 +63,7 @@ def assert_urdf_matches_pinocchio(robot, rng, path, n=4):
     (URDF carries no coupled transmission and no springs)."""
     import pinocchio as pin
 
-    from dhdyn.urdf import urdf_from_robot
+    from dhdyn.io.urdf_write import urdf_from_robot
 
     doc = urdf_from_robot(robot)
     doc.write(path)

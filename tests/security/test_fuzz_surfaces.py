@@ -709,7 +709,7 @@ def test_an_inertial_rotation_that_is_not_finite_is_refused(tmp_path, monkeypatc
     """Found by the URDF fuzz: an inertial origin's rpy of inf (or 400 nines) loaded and gave
     NaN torques with NumPy's RuntimeWarning; nan ended in NumPy's LinAlgError naming no file.
     The tensor was checked before its rotation only."""
-    from dhdyn.urdf_import import UrdfError
+    from dhdyn.io.urdf_import import UrdfError
 
     monkeypatch.chdir(tmp_path)
     text = (CORPUS / "urdf-planar-2r.urdf").read_text(encoding="utf-8")
@@ -725,7 +725,7 @@ def test_an_inertial_rotation_that_is_not_finite_is_refused(tmp_path, monkeypatc
 def test_an_infinite_inertia_is_one_urdf_error_and_no_numpy_warning(tmp_path, monkeypatch):
     """Found by the URDF fuzz: ixx="inf" was refused, but only after NumPy's 'invalid value
     encountered in matmul' warning reached the user."""
-    from dhdyn.urdf_import import UrdfError
+    from dhdyn.io.urdf_import import UrdfError
 
     monkeypatch.chdir(tmp_path)
     text = (CORPUS / "urdf-planar-2r.urdf").read_text(encoding="utf-8")

@@ -258,7 +258,7 @@ def test_fmu_validates_and_simulates(hostile, tmp_path):
 
 
 def test_urdf_parses_back_with_the_names(hostile):
-    from dhdyn.urdf import urdf_from_robot
+    from dhdyn.io.urdf_write import urdf_from_robot
 
     robot, name, marker = hostile
     doc = urdf_from_robot(robot)

@@ -13,9 +13,9 @@ from dhdyn.cli.common import (
     parse_constants,
     table,
 )
+from dhdyn.io.urdf_write import DEFAULT_EFFORT, DEFAULT_VELOCITY, urdf_from_robot
 from dhdyn.robot import load
 from dhdyn.text import terminal_text
-from dhdyn.urdf import DEFAULT_EFFORT, DEFAULT_VELOCITY, urdf_from_robot
 
 
 def register(subparsers):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from dhdyn.urdf_import import write_robot_file
+from dhdyn.io.urdf_import import write_robot_file
 
 
 def register(subparsers):

@@ -107,7 +107,7 @@ def load_model(
     source = path.name
     if path.suffix.lower() == ".urdf":
         raise RobotFileError(
-            "a URDF is imported by dhdyn.load(path) (or dhdyn.urdf_import.load_urdf), "
+            "a URDF is imported by dhdyn.load(path) (or dhdyn.io.urdf_import.load_urdf), "
             "not read as a robot file",
             source=source,
         )

@@ -23,10 +23,8 @@ Numbers are written as the shortest float text (``repr``), except that values wi
 0 or of a multiple k pi / 12 are written exactly (``0``, ``"pi/2"``): the trigonometry of the
 construction leaves rounding noise there.
 
-URDF is untrusted input: the XML is parsed by ``defusedxml`` (no DTD, no entities, no external
-
 URDF is untrusted input: reading it (``defusedxml``, the limits on size, joints and numbers)
-is :mod:`dhdyn.urdf_read`; writing the robot file's text is :mod:`dhdyn.urdf_write`; every
+is :mod:`dhdyn.io.urdf_read`; writing the robot file's text is :mod:`dhdyn.io.urdf_tables`; every
 problem is one :class:`UrdfError` naming the file and the joint. Their names are importable
 from here too.
 """
@@ -41,9 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from dhdyn.errors import RobotFileError
-from dhdyn.model.expressions import BUILTIN_NAMES, FUNCTIONS
-from dhdyn.model.loader import model_from_dict
-from dhdyn.urdf_read import (
+from dhdyn.io.urdf_read import (
     MAX_BYTES,
     MAX_JOINTS,
     MAX_LIMIT,
@@ -58,7 +54,9 @@ from dhdyn.urdf_read import (
     listed,
     read_urdf,
 )
-from dhdyn.urdf_write import _num, robot_file_toml, toml_string  # noqa: F401  (_num: tests)
+from dhdyn.io.urdf_tables import _num, robot_file_toml, toml_string  # noqa: F401  (_num: tests)
+from dhdyn.model.expressions import BUILTIN_NAMES, FUNCTIONS
+from dhdyn.model.loader import model_from_dict
 
 __all__ = [
     "MAX_BYTES",

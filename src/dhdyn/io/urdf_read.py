@@ -5,7 +5,7 @@ references) and cut down to the elements that carry kinematics and dynamics befo
 ``urdf_parser_py`` reads the model; files over :data:`MAX_BYTES` or with more than
 :data:`MAX_JOINTS` joints are refused, and so is every number that is not finite or too large;
 every problem is one :class:`UrdfError` naming the file and the joint. The DH construction
-from what :func:`read_urdf` returns is :mod:`dhdyn.urdf_import`.
+from what :func:`read_urdf` returns is :mod:`dhdyn.io.urdf_import`.
 """
 
 from __future__ import annotations

@@ -45,7 +45,7 @@ import sympy as sp
 
 from dhdyn.model.parameters import numeric_base_tool, numeric_parameters
 from dhdyn.model.robot_model import Convention, RobotModel
-from dhdyn.model.transforms import rpy_from_matrix  # noqa: F401 (dhdyn.urdf.rpy_from_matrix)
+from dhdyn.model.transforms import rpy_from_matrix
 from dhdyn.text import xml_comment, xml_text
 
 DEFAULT_EFFORT = 1000.0

@@ -4,7 +4,7 @@ Numbers are written as the shortest float text (``repr``), except that values wi
 0 or of a multiple k pi / 12 are written exactly (``0``, ``"pi/2"``): the trigonometry of the
 construction leaves rounding noise there. Every name reaches the file as a TOML string
 (:func:`toml_string`), so any name reads back as itself. The construction is
-:mod:`dhdyn.urdf_import`.
+:mod:`dhdyn.io.urdf_import`.
 """
 
 from __future__ import annotations
