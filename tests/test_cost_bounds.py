@@ -12,15 +12,15 @@ import sympy as sp
 
 import dhdyn
 from dhdyn.errors import RobotFileError
-from dhdyn.model import loader
-from dhdyn.model.loader import shipped_models
+from dhdyn.io import robot_file_read
+from dhdyn.io.robot_file_read import shipped_models
 from dhdyn.simplify import EXPANDED_TERMS, NodeBudget, display_form, expanded_terms
 
 EXPONENT_THETA = "sqrt(theta1**2+1)**99 / (theta1**2+3)**99"  # 45 characters, issue 22
 
 
 def _polar_with(theta: str, tmp_path):
-    text = (loader.MODELS_DIR / "polar.toml").read_text()
+    text = (robot_file_read.MODELS_DIR / "polar.toml").read_text()
     path = tmp_path / "exp.toml"
     path.write_text(text.replace('theta = "theta1"', f'theta = "{theta}"'))
     return path
@@ -87,7 +87,7 @@ def _chain(rows: int) -> str:
 def test_a_3000_row_file_is_refused_with_one_message(tmp_path):
     path = tmp_path / "big.toml"
     path.write_text(_chain(3000))
-    assert 500_000 < path.stat().st_size < loader.MAX_FILE_BYTES  # the issue's 553 kB file
+    assert 500_000 < path.stat().st_size < robot_file_read.MAX_FILE_BYTES  # the issue's 553 kB file
     with pytest.raises(RobotFileError, match="3000 coordinates; robot files of at most 1000"):
         dhdyn.load(path)
     one = tmp_path / "rows.toml"  # many rows on few coordinates: the row cap
@@ -101,8 +101,8 @@ def test_a_3000_row_file_is_refused_with_one_message(tmp_path):
 
 def test_a_file_over_the_byte_cap_is_refused_before_it_is_read(tmp_path, monkeypatch):
     path = tmp_path / "arm.toml"
-    path.write_text((loader.MODELS_DIR / "polar.toml").read_text())
-    monkeypatch.setattr(loader, "MAX_FILE_BYTES", 100)
+    path.write_text((robot_file_read.MODELS_DIR / "polar.toml").read_text())
+    monkeypatch.setattr(robot_file_read, "MAX_FILE_BYTES", 100)
     with pytest.raises(RobotFileError, match=r"arm.toml: the file is \d+ bytes; robot files of"):
         dhdyn.load(path)
 

@@ -8,7 +8,7 @@ import sympy as sp
 
 import dhdyn
 from dhdyn.dynamics.summary import MAX_ENTRIES, SIMPLIFY_BUDGET, _entries
-from dhdyn.model.loader import model_from_dict
+from dhdyn.io.robot_file_read import model_from_dict
 from dhdyn.robot import Robot
 from dhdyn.simplify import NodeBudget
 from dhdyn.tables import expression_text

@@ -51,14 +51,14 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
         ),
     ),
     ("model", ("dhdyn.model",)),
+    ("io", ("dhdyn.io",)),
     ("kinematics", ("dhdyn.kinematics",)),
     ("dynamics", ("dhdyn.dynamics",)),
     (
-        "codegen and formats",
+        "codegen",
         (
             "dhdyn.codegen",
             "dhdyn.report",
-            "dhdyn.io",
             "dhdyn.casadi_functions",
             "dhdyn.jax_functions",
         ),

@@ -24,9 +24,9 @@ from dhdyn.errors import (
     RunFileWarning,
     SimulationError,
 )
+from dhdyn.io.robot_file_read import shipped_models
 from dhdyn.kinematics.ik import IKStatus
 from dhdyn.lazy import lazy_module
-from dhdyn.model.loader import shipped_models
 from dhdyn.robot import BaseMotion, Robot, load
 from dhdyn.version import __version__
 

@@ -13,11 +13,11 @@ from functools import cached_property
 
 import numpy as np
 
+from dhdyn.io.robot_file_read import load_model, resolve_model_path
 from dhdyn.kinematics.forward import NumericKinematics
 from dhdyn.lazy import lazy_module
 from dhdyn.model.drives import payload_fields
 from dhdyn.model.edits import carry_drives, with_payload_row, without_drives
-from dhdyn.model.loader import load_model, resolve_model_path
 from dhdyn.model.robot_model import CoordinateLimits, RobotModel  # noqa: F401 - re-exported
 from dhdyn.robot_dynamics import BaseMotion, DynamicsMethods  # noqa: F401 - re-exported
 from dhdyn.robot_kinematics import KinematicsMethods
@@ -274,7 +274,7 @@ class Robot(KinematicsMethods, DynamicsMethods):
         if not self.model.path:
             raise ValueError(
                 f"{self.name} was not read from a file; build it again with "
-                "dhdyn.model.model_from_dict(data, constants=...)"
+                "dhdyn.io.model_from_dict(data, constants=...)"
             )
         merged = {**self.model.constants, **values}
         fresh = load(self.model.path, constants=merged, gravity=self.world_gravity).model

@@ -11,7 +11,7 @@ import pytest
 
 import dhdyn
 from dhdyn.cli.main import main
-from dhdyn.model.loader import MODELS_DIR
+from dhdyn.io.robot_file_read import MODELS_DIR
 
 ROWS = (
     "mass matrix B symmetric",

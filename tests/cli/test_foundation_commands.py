@@ -53,7 +53,7 @@ def test_check_davinci_passes_all_checks(capsys):
 
 
 def test_check_fails_on_a_broken_parallelogram(capsys, tmp_path):
-    from dhdyn.model.loader import resolve_model_path
+    from dhdyn.io.robot_file_read import resolve_model_path
 
     text = resolve_model_path("davinci-xi").read_text().replace('a = "e"', 'a = "1.1*e"')
     path = tmp_path / "broken.toml"

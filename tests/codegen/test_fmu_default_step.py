@@ -11,7 +11,7 @@ from codegen_support import shipped_fmu
 
 import dhdyn
 from dhdyn.codegen.fmu import DEFAULT_MAX_STEP, STIFF_FRACTION, default_max_step
-from dhdyn.model.loader import shipped_models
+from dhdyn.io.robot_file_read import shipped_models
 
 fmpy = pytest.importorskip("fmpy")
 

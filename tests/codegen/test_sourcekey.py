@@ -49,13 +49,18 @@ def test_imports_inside_functions_and_relative_ones_are_followed(tmp_path):
         "import numpy\n"
         "from . import text\n"
         "def later():\n"
-        "    from dhdyn.model import loader\n"
+        "    from dhdyn.io import robot_file_read\n"
         "    import dhdyn.ops\n"
         "    from .dynamics.numeric import NumericDynamics\n"
         "symbolic = lazy_module('dhdyn.dynamics.symbolic')  # imported on use\n"
     )
     found = sourcekey._imports("dhdyn", path, module_level_only=False)
-    assert {"dhdyn.text", "dhdyn.model.loader", "dhdyn.ops", "dhdyn.dynamics.numeric"} <= found
+    assert {
+        "dhdyn.text",
+        "dhdyn.io.robot_file_read",
+        "dhdyn.ops",
+        "dhdyn.dynamics.numeric",
+    } <= found
     assert "dhdyn.dynamics.symbolic" in found  # a lazy declaration (dhdyn.lazy) is followed
     assert "numpy" not in found
     # importing the package runs its module-level imports, not its lazy declarations

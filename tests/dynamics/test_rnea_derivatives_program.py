@@ -22,7 +22,7 @@ from dhdyn.dynamics.rnea_derivatives_program import (
     rnea_derivatives_program,
 )
 from dhdyn.dynamics.straightline import programs, setup_for
-from dhdyn.model.model_files import shipped_models
+from dhdyn.io.model_files import shipped_models
 
 RTOL = 1e-10
 DATA = Path(__file__).resolve().parents[1] / "data"

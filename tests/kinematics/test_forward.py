@@ -6,8 +6,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import dhdyn
+from dhdyn.io.robot_file_read import model_from_dict
 from dhdyn.kinematics.symbolic import symbolic_frames
-from dhdyn.model import model_from_dict
 from dhdyn.robot import Robot
 
 FK_TOL = 1e-12

@@ -47,8 +47,7 @@ def test_the_rcm_is_not_trivially_satisfied():
     """Break the parallelogram (link 3 longer than e): the numeric and symbolic checks fail."""
     import tomllib
 
-    from dhdyn.model import model_from_dict
-    from dhdyn.model.loader import resolve_model_path
+    from dhdyn.io.robot_file_read import model_from_dict, resolve_model_path
     from dhdyn.robot import Robot
 
     data = tomllib.loads(resolve_model_path("davinci-xi").read_text())

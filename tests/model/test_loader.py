@@ -364,8 +364,7 @@ def test_with_constants_reloads_the_file():
 def test_with_constants_needs_a_file():
     import tomllib
 
-    from dhdyn.model import model_from_dict
-    from dhdyn.model.loader import resolve_model_path
+    from dhdyn.io.robot_file_read import model_from_dict, resolve_model_path
     from dhdyn.robot import Robot
 
     data = tomllib.loads(resolve_model_path("polar").read_text())
@@ -374,8 +373,8 @@ def test_with_constants_needs_a_file():
 
 
 def test_a_urdf_is_imported_by_load_not_read_as_a_robot_file(tmp_path):
+    from dhdyn.io.robot_file_read import load_model
     from dhdyn.io.urdf_write import urdf_from_robot
-    from dhdyn.model import load_model
 
     path = tmp_path / "planar.urdf"
     urdf_from_robot(dhdyn.load("planar-2r")).write(path)

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 import dhdyn
-from dhdyn.model import model_from_dict
+from dhdyn.io.robot_file_read import model_from_dict
 
 DATA = Path(__file__).resolve().parent.parent / "data"
 MODELS = Path(dhdyn.__file__).resolve().parent / "models"

@@ -23,7 +23,7 @@ import pytest
 import dhdyn
 from dhdyn.codegen import compiled, generate
 from dhdyn.errors import CompilerError
-from dhdyn.model.loader import model_from_dict
+from dhdyn.io.robot_file_read import model_from_dict
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 

@@ -13,7 +13,7 @@ import dhdyn
 from dhdyn.cli.common import OUTPUT_ROOT, default_file, default_output
 from dhdyn.cli.main import main
 from dhdyn.errors import RobotFileError
-from dhdyn.model.loader import resolve_equivalent
+from dhdyn.io.robot_file_read import resolve_equivalent
 from dhdyn.text import file_component
 
 MODELS = Path(dhdyn.__file__).parent / "models"

@@ -13,7 +13,7 @@ import dhdyn
 from dhdyn.cli.main import build_parser, main
 from dhdyn.cli.simulate import METHODS as CLI_METHODS
 from dhdyn.cli.simulate import summary_rows
-from dhdyn.model.loader import shipped_models
+from dhdyn.io.robot_file_read import shipped_models
 from dhdyn.simulation import METHODS, SimulationResult, default_start, simulate
 
 

@@ -17,6 +17,7 @@ from dhdyn.cli.common import (
     table,
     whole_number,
 )
+from dhdyn.io.robot_file_read import resolve_equivalent
 from dhdyn.kinematics.ik import closed_form_for
 from dhdyn.kinematics.rcm import (
     pose_difference,
@@ -24,7 +25,6 @@ from dhdyn.kinematics.rcm import (
     symbolic_pose_difference,
     symbolic_rcm_residual,
 )
-from dhdyn.model.loader import resolve_equivalent
 from dhdyn.robot import load
 from dhdyn.text import terminal_text
 

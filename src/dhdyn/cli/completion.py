@@ -104,7 +104,7 @@ def zsh_script(parser: argparse.ArgumentParser, models: list[str]) -> str:
 
 def run(args) -> int:
     from dhdyn.cli.main import build_parser
-    from dhdyn.model.loader import shipped_models
+    from dhdyn.io.robot_file_read import shipped_models
 
     make = bash_script if args.shell == "bash" else zsh_script
     print(make(build_parser(), shipped_models()), end="")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dhdyn.cli.common import table
-from dhdyn.model.loader import load_model, shipped_models
+from dhdyn.io.robot_file_read import load_model, shipped_models
 
 
 def register(subparsers):

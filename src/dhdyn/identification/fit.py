@@ -83,8 +83,8 @@ from dhdyn.identification.structure import (  # noqa: F401 - re-exported
     ParameterStructure,
     parameter_structure,
 )
+from dhdyn.io.robot_file_read import model_from_dict
 from dhdyn.model.inertial import inertial_from_parameters, pseudo_inertia
-from dhdyn.model.loader import model_from_dict
 from dhdyn.robot import Robot
 
 DEFAULT_FILTER_ORDER = 4

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from dhdyn.identification.structure import parameter_structure
+from dhdyn.io.robot_file_read import model_from_dict
 from dhdyn.model.inertial import inertial_from_parameters
-from dhdyn.model.loader import model_from_dict
 
 
 def identified_robot_data(fit) -> dict:

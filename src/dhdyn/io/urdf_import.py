@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from dhdyn.errors import RobotFileError
+from dhdyn.io.robot_file_read import model_from_dict
 from dhdyn.io.urdf_read import (
     MAX_BYTES,
     MAX_JOINTS,
@@ -56,7 +57,6 @@ from dhdyn.io.urdf_read import (
 )
 from dhdyn.io.urdf_tables import _num, robot_file_toml, toml_string  # noqa: F401  (_num: tests)
 from dhdyn.model.expressions import BUILTIN_NAMES, FUNCTIONS
-from dhdyn.model.loader import model_from_dict
 
 __all__ = [
     "MAX_BYTES",

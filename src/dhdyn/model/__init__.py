@@ -1,8 +1,9 @@
-"""Robot descriptions: the safe expression parser, the robot-file loader and the immutable model."""
+"""Robot descriptions: the safe expression parser and the immutable model.
+
+The model layer reads no file format: the robot-file reader is :mod:`dhdyn.io` (its
+``load_model`` and ``model_from_dict``), which builds the models defined here."""
 
 from dhdyn.model.expressions import ExpressionError, parse_expression
-from dhdyn.model.loader import load_model, model_from_dict
-from dhdyn.model.model_files import resolve_model_path, shipped_models
 from dhdyn.model.robot_model import (
     Convention,
     Coupling,
@@ -22,9 +23,5 @@ __all__ = [
     "Limits",
     "RcmSpec",
     "RobotModel",
-    "load_model",
-    "model_from_dict",
     "parse_expression",
-    "resolve_model_path",
-    "shipped_models",
 ]

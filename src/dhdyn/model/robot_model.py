@@ -74,7 +74,7 @@ JOINT_KINDS = {
     JointType.FIXED: JointKind(None, False, False, None, "fixed"),
 }
 """Every joint type and what it is: a new kind of joint is a row here, its reading
-(``model/joints_reader.py``) and its transform (``kinematics/dh.py``) (ARCHITECTURE.md)."""
+(``io/robot_file_joints.py``) and its transform (``kinematics/dh.py``) (ARCHITECTURE.md)."""
 
 UNITS = {
     "revolute": {

@@ -1,7 +1,7 @@
 """Reading a robot file's ``[[joints]]``: DH rows, the tree's order, bodies and their inertia.
 
 :class:`JointsReader` holds the methods of the robot-file reader (``_Reader`` of
-:mod:`dhdyn.model.loader`, which derives from it) that read and check the joint rows: their
+:mod:`dhdyn.io.robot_file_read`, which derives from it) that read and check the joint rows: their
 keys, kinds and DH fields, the parent tree in topological order, and each body's mass, centre
 of mass and inertia (positive semidefinite, the triangle inequality of its principal moments).
 They use the reader's ``error``, ``expression`` and ``real``.

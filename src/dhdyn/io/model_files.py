@@ -1,7 +1,7 @@
 """Finding robot files: the shipped models, a name or path resolved to a file, ``equivalent_to``.
 
 :func:`resolve_equivalent` confines the file a model's ``equivalent_to`` may name (a shipped
-model, or a ``.toml`` file inside the robot file's own folder). :mod:`dhdyn.model.loader`
+model, or a ``.toml`` file inside the robot file's own folder). :mod:`dhdyn.io.robot_file_read`
 reads the files and re-exports these names.
 """
 

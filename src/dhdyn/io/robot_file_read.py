@@ -1,7 +1,7 @@
 """Reading robot files (TOML, the format of DESIGN.md) into checked :class:`RobotModel` objects.
 
-The joint rows are read by :mod:`dhdyn.model.joints_reader` (a base class of the reader here);
-finding the files (shipped models, ``equivalent_to``) is :mod:`dhdyn.model.model_files`, whose
+The joint rows are read by :mod:`dhdyn.io.robot_file_joints` (a base class of the reader here);
+finding the files (shipped models, ``equivalent_to``) is :mod:`dhdyn.io.model_files`, whose
 names this module re-exports.
 """
 
@@ -18,6 +18,14 @@ import numpy as np
 import sympy as sp
 
 from dhdyn.errors import RobotFileError, RobotFileWarning
+from dhdyn.io.model_files import (  # noqa: F401 - re-exported
+    MODELS_DIR,
+    did_you_mean,
+    resolve_equivalent,
+    resolve_model_path,
+    shipped_models,
+)
+from dhdyn.io.robot_file_joints import JointsReader
 from dhdyn.model.bounds import read_identification
 from dhdyn.model.drives import EXTRA_TOP_KEYS
 from dhdyn.model.edits import add_drives
@@ -28,14 +36,6 @@ from dhdyn.model.expressions import (
     number_from_value,
     parse_expression,
     real_value,
-)
-from dhdyn.model.joints_reader import JointsReader
-from dhdyn.model.model_files import (  # noqa: F401 - re-exported
-    MODELS_DIR,
-    did_you_mean,
-    resolve_equivalent,
-    resolve_model_path,
-    shipped_models,
 )
 from dhdyn.model.robot_model import (
     IK_CLOSED_FORMS,
