@@ -16,7 +16,8 @@ import pytest
 
 import dhdyn
 from dhdyn.errors import RobotFileError, RobotFileWarning
-from dhdyn.io.urdf_import import UrdfError, import_urdf, toml_string, write_robot_file
+from dhdyn.io.robot_file_write import toml_string
+from dhdyn.io.urdf_import import UrdfError, import_urdf, write_robot_file
 from dhdyn.io.urdf_write import urdf_from_robot
 
 DATA = Path(__file__).parent / "data" / "urdf"

@@ -326,7 +326,7 @@ def test_identification_table_types(tmp_path, value, key, match):
     """Wrong types, written by the robot-file writer into a small arm's file."""
     import tomllib
 
-    from dhdyn.identification.robot_file import dumps
+    from dhdyn.io.robot_file_write import dumps
 
     data = tomllib.loads((PSM_FILE.parent / "planar-2r.toml").read_text())
     data["identification"] = value

@@ -76,7 +76,7 @@ from dhdyn.identification.methods import (  # noqa: F401 - METHODS re-exported
     METHODS,
     method_named,
 )
-from dhdyn.identification.robot_file import identified_robot_data, write_toml
+from dhdyn.identification.robot_file import identified_robot_data
 from dhdyn.identification.run import Run
 from dhdyn.identification.structure import (  # noqa: F401 - re-exported
     NONNEGATIVE_SUFFIXES,
@@ -84,6 +84,7 @@ from dhdyn.identification.structure import (  # noqa: F401 - re-exported
     parameter_structure,
 )
 from dhdyn.io.robot_file_read import model_from_dict
+from dhdyn.io.robot_file_write import write_toml
 from dhdyn.model.inertial import inertial_from_parameters, pseudo_inertia
 from dhdyn.robot import Robot
 

@@ -3,23 +3,20 @@
 Every row's ``mass``, ``com`` and ``inertia`` become the numbers of the fit's standard
 parameters (converted back to the centre of mass, :func:`dhdyn.model.inertial.
 inertial_from_parameters`); constants and gravity are the values the robot was loaded with.
-The writer handles the TOML subset robot files use (strings, numbers, booleans, arrays,
-tables, arrays of tables); strings are written escaped, so no text of the source file can
-change the structure of the written one.
+The tables are written by dhdyn's one robot-file writer, :func:`dhdyn.io.robot_file_write.
+write_toml` (every string escaped, so no text of the source file can change the structure of
+the written one).
 """
 
 from __future__ import annotations
 
 import copy
-import json
-import math
 import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from dhdyn.identification.structure import parameter_structure
-from dhdyn.io.robot_file_read import model_from_dict
 from dhdyn.model.inertial import inertial_from_parameters
 
 
@@ -109,76 +106,3 @@ def _clean(value: float) -> float:
     if value == 0 or abs(value) < 1e-15:
         return 0.0
     return float(f"{value:.12g}")
-
-
-# --- a TOML writer for the subset robot files use -------------------------------------------
-def _string(text: str) -> str:
-    out = json.dumps(text, ensure_ascii=False)
-    return out.replace("\x7f", "\\u007f")
-
-
-def _key(key: str) -> str:
-    if key and all(c.isalnum() or c in "_-" for c in key) and key.isascii():
-        return key
-    return _string(key)
-
-
-def _value(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if not math.isfinite(value):
-            raise ValueError(f"cannot write {value} into a robot file")
-        return repr(value)
-    if isinstance(value, str):
-        return _string(value)
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{" + ", ".join(f"{_key(k)} = {_value(v)}" for k, v in value.items()) + "}"
-    raise ValueError(f"cannot write a {type(value).__name__} into a robot file")
-
-
-def _is_table_array(value) -> bool:
-    return isinstance(value, list) and bool(value) and all(isinstance(v, dict) for v in value)
-
-
-def dumps(data: dict) -> str:
-    """TOML text of ``data``: plain keys first, then tables, then arrays of tables."""
-    lines: list[str] = []
-
-    def emit(table: dict, path: list[str]):
-        plain = {
-            k: v for k, v in table.items() if not isinstance(v, dict) and not _is_table_array(v)
-        }
-        for k, v in plain.items():
-            lines.append(f"{_key(k)} = {_value(v)}")
-        for k, v in table.items():
-            if isinstance(v, dict):
-                sub = path + [_key(k)]
-                lines.append("")
-                lines.append(f"[{'.'.join(sub)}]")
-                emit(v, sub)
-        for k, v in table.items():
-            if _is_table_array(v):
-                sub = path + [_key(k)]
-                for item in v:
-                    lines.append("")
-                    lines.append(f"[[{'.'.join(sub)}]]")
-                    emit(item, sub)
-
-    emit(data, [])
-    return "\n".join(lines).lstrip("\n") + "\n"
-
-
-def write_toml(data: dict, path) -> Path:
-    """Write ``data`` as TOML, once it reads back to the same tables and loads as a robot."""
-    path = Path(path)
-    text = "# written by dhdyn identify\n" + dumps(data)
-    if tomllib.loads(text) != data:
-        raise RuntimeError("the identified robot file does not read back to the same tables")
-    model_from_dict(tomllib.loads(text), source=str(path))
-    path.write_text(text)
-    return path

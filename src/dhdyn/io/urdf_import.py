@@ -24,7 +24,8 @@ Numbers are written as the shortest float text (``repr``), except that values wi
 construction leaves rounding noise there.
 
 URDF is untrusted input: reading it (``defusedxml``, the limits on size, joints and numbers)
-is :mod:`dhdyn.io.urdf_read`; writing the robot file's text is :mod:`dhdyn.io.urdf_tables`; every
+is :mod:`dhdyn.io.urdf_read`; the robot file's tables are :mod:`dhdyn.io.urdf_tables`, their
+text dhdyn's one robot-file writer (:mod:`dhdyn.io.robot_file_write`); every
 problem is one :class:`UrdfError` naming the file and the joint. Their names are importable
 from here too.
 """
@@ -40,6 +41,7 @@ import numpy as np
 
 from dhdyn.errors import RobotFileError
 from dhdyn.io.robot_file_read import model_from_dict
+from dhdyn.io.robot_file_write import dumps, write_text
 from dhdyn.io.urdf_read import (
     MAX_BYTES,
     MAX_JOINTS,
@@ -55,7 +57,7 @@ from dhdyn.io.urdf_read import (
     listed,
     read_urdf,
 )
-from dhdyn.io.urdf_tables import _num, robot_file_toml, toml_string  # noqa: F401  (_num: tests)
+from dhdyn.io.urdf_tables import _num, robot_file_tables  # noqa: F401  (_num: tests)
 from dhdyn.model.expressions import BUILTIN_NAMES, FUNCTIONS
 
 __all__ = [
@@ -72,7 +74,6 @@ __all__ = [
     "load_urdf",
     "read_urdf",
     "robot_file_text",
-    "toml_string",
     "write_robot_file",
 ]
 
@@ -194,7 +195,11 @@ def import_urdf(path) -> Imported:
             link_frames[j.child] = (names[j.name], np.eye(4))
         else:
             link_frames[j.child] = (names[j.name], _inv(X[j.child]))
-    text = robot_file_toml(name, source, base, tool, rows, coordinates, limits)
+    tables = robot_file_tables(name, source, base, tool, rows, coordinates, limits)
+    try:
+        text = dumps(tables)
+    except ValueError as exc:  # a bug in the construction, said as such
+        raise UrdfError(f"cannot write the imported robot file: {exc}", source=source) from None
     return Imported(text, link_frames)
 
 
@@ -422,21 +427,9 @@ def write_robot_file(path, output):
     RobotModel
         The model the written file loads to.
     """
-    import os
-    import tempfile
-
     text = robot_file_text(path)
     model = _model_of_text(text, path)
-    output = Path(output)
-    folder = output.parent if str(output.parent) else Path(".")
-    fd, temporary = tempfile.mkstemp(prefix=f".{output.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as stream:
-            stream.write(text)
-        os.replace(temporary, output)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    write_text(text, output)
     return model
 
 

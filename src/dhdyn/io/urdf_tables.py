@@ -1,10 +1,11 @@
-"""URDF import, writing: the robot file (TOML text) of the rows the DH construction made.
+"""URDF import: the robot file's tables of the rows the DH construction made.
 
-Numbers are written as the shortest float text (``repr``), except that values within 1e-15 of
-0 or of a multiple k pi / 12 are written exactly (``0``, ``"pi/2"``): the trigonometry of the
-construction leaves rounding noise there. Every name reaches the file as a TOML string
-(:func:`toml_string`), so any name reads back as itself. The construction is
-:mod:`dhdyn.io.urdf_import`.
+Numbers are kept as floats (the writer gives the shortest float text, ``repr``), except that
+values within 1e-15 of 0 or of a multiple k pi / 12 become exact (``0``, ``"pi/2"``): the
+trigonometry of the construction leaves rounding noise there. The text is written by dhdyn's
+one robot-file writer (:func:`dhdyn.io.robot_file_write.dumps`), through which every name
+reaches the file as an escaped TOML string, so any name reads back as itself. The
+construction is :mod:`dhdyn.io.urdf_import`.
 """
 
 from __future__ import annotations
@@ -48,29 +49,24 @@ def _num(v: float, kind: str = "length"):
     return v
 
 
-def _value(v, kind: str = "length") -> str:
-    v = _num(v, kind)
-    return f'"{v}"' if isinstance(v, str) else repr(v)
+def _vec(values, kind: str = "length") -> list:
+    return [_num(v, kind) for v in values]
 
 
-def _vec(values, kind: str = "length") -> str:
-    return "[" + ", ".join(_value(v, kind) for v in values) + "]"
-
-
-def _scaled(values) -> str:
+def _scaled(values) -> list[float]:
     """A vector or tensor's entries, those below 1e-15 of its largest written as 0 (rotation
     noise, relative to the quantity's own size)."""
     values = [float(v) for v in values]
     scale = max((abs(v) for v in values), default=0.0)
-    return "[" + ", ".join(repr(0.0 if abs(v) <= _EXACT * scale else v) for v in values) + "]"
+    return [0.0 if abs(v) <= _EXACT * scale else v for v in values]
 
 
 def _rpy(R) -> tuple[float, float, float]:
     return rpy_from_matrix(R)
 
 
-def _transform_text(T) -> str:
-    return f"{{ xyz = {_vec(T[:3, 3])}, rpy = {_vec(_rpy(T[:3, :3]), 'angle')} }}"
+def _transform(T) -> dict:
+    return {"xyz": _vec(T[:3, 3]), "rpy": _vec(_rpy(T[:3, :3]), "angle")}
 
 
 def _plus(variable: str, value, kind: str) -> str:
@@ -82,82 +78,50 @@ def _plus(variable: str, value, kind: str) -> str:
     return f"{variable} - {-value!r}" if value < 0 else f"{variable} + {value!r}"
 
 
-def toml_string(text: str) -> str:
-    """``text`` as a TOML basic string: quotes, backslashes and every control character
-    (line breaks included) escaped, so any name reads back as itself.
-
-    Parameters
-    ----------
-    text : str
-
-    Returns
-    -------
-    str
-        The quoted TOML string.
-    """
-    out = []
-    for ch in str(text):
-        if ch in '"\\':
-            out.append("\\" + ch)
-        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
-            out.append(f"\\u{ord(ch):04x}")
-        else:
-            out.append(ch)
-    return '"' + "".join(out) + '"'
-
-
-def robot_file_toml(name, source, base, tool, rows, coordinates, limits) -> str:
-    """The robot file as TOML text: ``rows`` are the construction's rows (name, type, parent,
-    ``origin`` or ``dh`` and ``variable``, mass, com, inertia), ``base`` and ``tool`` 4x4 or
-    None, ``limits`` by coordinate."""
-    q = toml_string
-    lines = [
-        f"name = {q(name)}",
-        f"description = {q('imported from the URDF ' + source)}",
-        f"source = {q('URDF ' + source + ' (dhdyn import-urdf)')}",
-        'convention = "modified"',
-        f"coordinates = [{', '.join(q(c) for c in coordinates)}]",
-        "gravity = [0.0, 0.0, -9.81]",
-        "",
-    ]
+def robot_file_tables(name, source, base, tool, rows, coordinates, limits) -> dict:
+    """The robot file's tables (for :func:`dhdyn.io.robot_file_write.dumps`): ``rows`` are the
+    construction's rows (name, type, parent, ``origin`` or ``dh`` and ``variable``, mass, com,
+    inertia), ``base`` and ``tool`` 4x4 or None, ``limits`` by coordinate."""
+    data = {
+        "name": str(name),
+        "description": f"imported from the URDF {source}",
+        "source": f"URDF {source} (dhdyn import-urdf)",
+        "convention": "modified",
+        "coordinates": [str(c) for c in coordinates],
+        "gravity": [0.0, 0.0, -9.81],
+    }
     for key, T in (("base", base), ("tool", tool)):
         if T is not None and not np.allclose(T, np.eye(4), rtol=0, atol=_EXACT):
-            lines += [
-                f"[{key}]",
-                f"xyz = {_vec(T[:3, 3])}",
-                f"rpy = {_vec(_rpy(T[:3, :3]), 'angle')}",
-                "",
-            ]
-    for coord, lim in limits.items():
-        lines.append(f"[limits.{coord}]")
-        for k, v in lim.items():  # the URDF's own numbers, as they are
-            lines.append(f"{k} = {_vec(v, 'exact') if isinstance(v, list) else repr(float(v))}")
-        lines.append("")
-    for row in rows:
-        lines += [
-            "[[joints]]",
-            f"name = {q(row.name)}",
-            f'type = "{row.type}"',
-            f"parent = {q(row.parent)}",
-        ]
-        if row.origin is not None:
-            lines.append(f"origin = {_transform_text(row.origin)}")
+            data[key] = _transform(T)
+    if limits:
+        data["limits"] = {  # the URDF's own numbers, as they are
+            str(coord): {
+                k: _vec(v, "exact") if isinstance(v, list) else float(v) for k, v in lim.items()
+            }
+            for coord, lim in limits.items()
+        }
+    data["joints"] = [_row(row) for row in rows]
+    return data
+
+
+def _row(row) -> dict:
+    out = {"name": str(row.name), "type": str(row.type), "parent": str(row.parent)}
+    if row.origin is not None:
+        out["origin"] = _transform(row.origin)
+    else:
+        dh = row.dh
+        variable = f"({row.variable})" if "*" in row.variable else row.variable
+        out["alpha"] = _num(dh["alpha"], "angle")
+        out["a"] = _num(dh["a"])
+        if row.type == "revolute":
+            out["theta"] = _plus(variable, dh["theta"], "angle")
+            out["d"] = _num(dh["d"])
         else:
-            dh = row.dh
-            variable = f"({row.variable})" if "*" in row.variable else row.variable
-            lines += [f"alpha = {_value(dh['alpha'], 'angle')}", f"a = {_value(dh['a'])}"]
-            if row.type == "revolute":
-                theta = _plus(variable, dh["theta"], "angle")
-                lines += [f"theta = {q(theta)}", f"d = {_value(dh['d'])}"]
-            else:
-                d = _plus(variable, dh["d"], "length")
-                lines += [f"theta = {_value(dh['theta'], 'angle')}", f"d = {q(d)}"]
-        if row.mass or np.any(row.inertia):
-            I = row.inertia
-            lines += [
-                f"mass = {float(row.mass)!r}",
-                f"com = {_scaled(row.com)}",
-                f"inertia = {_scaled([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]])}",
-            ]
-        lines.append("")
-    return "\n".join(lines)
+            out["theta"] = _num(dh["theta"], "angle")
+            out["d"] = _plus(variable, dh["d"], "length")
+    if row.mass or np.any(row.inertia):
+        I = row.inertia
+        out["mass"] = float(row.mass)
+        out["com"] = _scaled(row.com)
+        out["inertia"] = _scaled([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]])
+    return out
