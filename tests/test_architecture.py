@@ -200,6 +200,28 @@ def test_few_imports_inside_functions_each_with_its_reason():
     assert not gone, f"no longer there, strike them from KNOWN_SILENT: {gone}"
 
 
+def test_the_model_layer_imports_no_format(tmp_path):
+    """The robot-file reader and writer and URDF are the io layer, above the model: the model
+    layer importing one of them is an import against the layers (ARCHITECTURE.md)."""
+    assert layers.layer_of("dhdyn.model.robot_model") < layers.layer_of("dhdyn.io.formats")
+    assert layers.layer_of("dhdyn.io.urdf_write") < layers.layer_of("dhdyn.kinematics.dh")
+    found = [i for i in layers.imports(SRC) if i.source.startswith("dhdyn.model")]
+    assert found and not [i for i in found if i.target.startswith("dhdyn.io")]
+    src = _tree(
+        tmp_path,
+        {
+            "dhdyn/model/__init__.py": "",
+            "dhdyn/model/robot_model.py": "",
+            "dhdyn/model/m.py": "from dhdyn.io.robot_file_read import load_model\n",
+            "dhdyn/io/__init__.py": "",
+            "dhdyn/io/robot_file_read.py": "from dhdyn.model.robot_model import RobotModel\n",
+        },
+    )
+    (bad,) = layers.violations(src)
+    assert (bad.source, bad.target, bad.line) == ("dhdyn.model.m", "dhdyn.io.robot_file_read", 1)
+    assert layers.main([str(src)]) == 1
+
+
 def test_a_module_outside_every_layer_is_named(tmp_path):
     src = _tree(tmp_path, {"dhdyn/stray.py": ""})
     with pytest.raises(ValueError, match="dhdyn.stray belongs to no layer"):

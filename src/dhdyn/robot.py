@@ -13,7 +13,7 @@ from functools import cached_property
 
 import numpy as np
 
-from dhdyn.io.robot_file_read import load_model, resolve_model_path
+from dhdyn.io.formats import read_model
 from dhdyn.kinematics.forward import NumericKinematics
 from dhdyn.lazy import lazy_module
 from dhdyn.model.drives import payload_fields
@@ -29,7 +29,6 @@ numeric = lazy_module("dhdyn.dynamics.numeric")  # start-up: the dynamics, on th
 choice = lazy_module("dhdyn.codegen.choice")  # start-up: codegen, on the first dynamics call
 compiled = lazy_module("dhdyn.codegen.compiled")  # start-up: the C build, for robot.compile()
 symbolic = lazy_module("dhdyn.dynamics.symbolic")  # start-up: the symbolic derivation
-urdf_import = lazy_module("dhdyn.io.urdf_import")  # start-up: defusedxml and the URDF checks
 
 
 class Robot(KinematicsMethods, DynamicsMethods):
@@ -291,7 +290,8 @@ def load(name_or_path, constants: Mapping[str, float] | None = None, gravity=Non
     ----------
     name_or_path : str or path
         ``"davinci-xi"``, ``"puma560"``, ... (see ``dhdyn models``), a ``.toml`` file, or a
-        ``.urdf`` file (imported, see :mod:`dhdyn.io.urdf_import`).
+        ``.urdf`` file (imported, see :mod:`dhdyn.io.urdf_import`); the suffix picks the
+        reader (:data:`dhdyn.io.formats.READERS`).
     constants : mapping of str to float, optional
         Overrides of the file's constants; unknown names are an error.
     gravity : sequence of 3 float, optional
@@ -301,8 +301,11 @@ def load(name_or_path, constants: Mapping[str, float] | None = None, gravity=Non
     Returns
     -------
     Robot
+
+    Raises
+    ------
+    RobotFileError
+        For a name that is no shipped model or file, a suffix dhdyn reads no format of (the
+        message names the file and the suffixes read), or any problem of the file.
     """
-    path = resolve_model_path(name_or_path)
-    if path.suffix.lower() == ".urdf":
-        return Robot(urdf_import.load_urdf(path, constants=constants, gravity=gravity))
-    return Robot(load_model(path, constants=constants, gravity=gravity))
+    return Robot(read_model(name_or_path, constants=constants, gravity=gravity))
