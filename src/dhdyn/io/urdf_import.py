@@ -168,7 +168,25 @@ class Imported:
 
 
 def import_urdf(path) -> Imported:
-    """Import a URDF file: the construction of the module text."""
+    """Import a URDF file: the text of its dhdyn robot file (modified DH) and its link frames.
+
+    Parameters
+    ----------
+    path : str or Path
+        The URDF file (untrusted: read by :func:`dhdyn.io.urdf_read.read_urdf`).
+
+    Returns
+    -------
+    Imported
+        ``text``, the robot file (TOML, written by :func:`dhdyn.io.robot_file_write.dumps`),
+        and ``link_frames``, for each URDF link the row whose frame it moves with and the
+        transform from that frame to the link's.
+
+    Raises
+    ------
+    UrdfError
+        Naming the file and the joint, for any problem of the URDF.
+    """
     name, links, joints = read_urdf(path)
     source = Path(path).name
     tree = _Tree.of(links, joints, source)
@@ -459,5 +477,25 @@ def _model_of_text(text, path, constants=None, gravity=None):
 
 
 def load_urdf(path, constants=None, gravity=None):
-    """The :class:`~dhdyn.model.RobotModel` of a URDF file (read through its robot file)."""
+    """The :class:`~dhdyn.model.RobotModel` of a URDF file (read through its robot file); the
+    reader of ``.urdf`` in :data:`dhdyn.io.formats.READERS`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The URDF file.
+    constants : mapping of str to float, optional
+        Values overriding the imported file's constants.
+    gravity : sequence of 3 float, optional
+        Gravity (m/s^2); the import's default is (0, 0, -9.81).
+
+    Returns
+    -------
+    RobotModel
+
+    Raises
+    ------
+    UrdfError
+        Naming the file and the joint, for any problem of the URDF.
+    """
     return _model_of_text(robot_file_text(path), path, constants, gravity)
