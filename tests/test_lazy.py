@@ -151,7 +151,7 @@ def test_import_dhdyn_leaves_the_lazily_declared_modules_alone():
     ).stdout
     loaded = set(json.loads(out))
     heavy = ("scipy", "matplotlib", "dhdyn.codegen", "dhdyn.dynamics", "dhdyn.simulation")
-    heavy += ("dhdyn.identification", "dhdyn.io.urdf_import", "dhdyn.casadi_functions")
+    heavy += ("dhdyn.identification", "dhdyn.io.urdf", "dhdyn.casadi_functions")
     assert not [m for m in loaded if m.startswith(heavy)]
     lazy = [i for i in _layers().imports(ROOT / "src") if i.lazy and i.source in loaded]
     assert lazy, "import dhdyn loads no module with a lazy declaration"

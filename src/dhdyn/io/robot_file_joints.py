@@ -42,7 +42,7 @@ _TRIANGLE_TOL = 1e-9
 
 
 class JointsReader:
-    """The joint rows' part of the robot-file reader (a base class of ``loader._Reader``)."""
+    """The joint rows' part of the robot-file reader (a base of ``robot_file_read._Reader``)."""
 
     def joints(self, raw_joints, names, qset, csyms, values) -> tuple[Joint, ...]:
         seen: dict[str, int] = {}

@@ -55,7 +55,7 @@ the constants are put in: past it the dynamics overflow floats, and no arm is th
 MAX_FILE_BYTES = 2_000_000
 """Largest robot file read (a 1000-row file is about 200 kB); checked before reading."""
 MAX_JOINTS = 1000
-"""Most DH rows (and coordinates) of a robot file, as for a URDF (``urdf_import.MAX_JOINTS``):
+"""Most DH rows (and coordinates) of a robot file, as for a URDF (``urdf_read.MAX_JOINTS``):
 every step a row triggers is linear in the rows or more, so the cap bounds them all."""
 _TOP_KEYS = {
     "name",
