@@ -321,3 +321,20 @@ def test_cli_error_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1
     assert "joint 'elbow' depends on 2 coordinates" in err
+
+
+def test_export_urdf_from_python_reloads_to_the_same_dynamics(tmp_path, rng):
+    """dhdyn.export_urdf (DESIGN.md's Python name) writes the CLI's document; dhdyn.load of it
+    (the URDF import, which shares no code with the writer) gives the same dynamics."""
+    robot = dhdyn.load("puma560")
+    path = tmp_path / "nested" / "puma560.urdf"
+    doc = dhdyn.export_urdf(robot, path)
+    assert path.read_text(encoding="utf-8") == doc.text == urdf_from_robot(robot).text
+    with pytest.warns(dhdyn.RobotFileWarning):  # link 3's published inertia (docs/any-arm.md)
+        back = dhdyn.load(str(path))
+    q, qd, qdd = (rng.uniform(-1, 1, (4, robot.dof)) for _ in range(3))
+    np.testing.assert_allclose(
+        back.inverse_dynamics(q, qd, qdd), robot.inverse_dynamics(q, qd, qdd), atol=1e-9
+    )
+    with pytest.raises(ValueError, match="dhdyn.export_urdf takes a dhdyn.Robot, got str"):
+        dhdyn.export_urdf("puma560", path)

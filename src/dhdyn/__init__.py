@@ -16,6 +16,8 @@ runs both on sympy expressions and on batched NumPy arrays.
 (('theta1', 'theta2', 'd5'), 3)
 """
 
+from pathlib import Path
+
 from dhdyn.errors import (
     CompilerError,
     DhdynError,
@@ -35,6 +37,7 @@ _simulation = lazy_module("dhdyn.simulation")  # start-up: SciPy's integrators
 _identification = lazy_module("dhdyn.identification")  # start-up: SciPy, the readers, the fits
 _casadi_functions = lazy_module("dhdyn.casadi_functions")  # start-up: the programs; CasADi
 _jax_functions = lazy_module("dhdyn.jax_functions")  # start-up: the programs; JAX
+_urdf_write = lazy_module("dhdyn.io.urdf_write")  # start-up: the URDF writer and its XML
 
 
 def compile(robot: Robot, **kwargs):  # noqa: A001 - the public name of DESIGN.md
@@ -73,6 +76,32 @@ def excitation(robot: Robot, **kwargs):
     return _identification.excitation(robot, **kwargs)
 
 
+def export_urdf(robot: Robot, path):
+    """Write ``robot`` as a URDF file (coupled rows as ``<mimic>`` joints, unique names), as
+    ``dhdyn export-urdf`` does.
+
+    Parameters
+    ----------
+    robot : Robot
+    path : str or Path
+        The file to write (its folder is made if needed).
+
+    Returns
+    -------
+    dhdyn.io.urdf_write.Urdf
+        The document: its ``text``, which URDF joint carries each coordinate
+        (``coordinate_joints``), the ``mimics``, and the ``notes`` on defaults written where the
+        robot file gives none (effort and velocity limits).
+    """
+    if not isinstance(robot, Robot):
+        raise ValueError(f"dhdyn.export_urdf takes a dhdyn.Robot, got {type(robot).__name__}")
+    doc = _urdf_write.urdf_from_robot(robot)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    doc.write(path)
+    return doc
+
+
 def casadi(robot: Robot):
     """The model as ``casadi.Function`` s; see :func:`dhdyn.casadi_functions.casadi_functions`."""
     if not isinstance(robot, Robot):
@@ -101,6 +130,7 @@ __all__ = [
     "casadi",
     "compile",
     "excitation",
+    "export_urdf",
     "identify",
     "jax",
     "load",
