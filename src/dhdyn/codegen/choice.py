@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dhdyn.dynamics import catalogue
 from dhdyn.errors import CompilerError
 from dhdyn.lazy import lazy_module
 from dhdyn.text import escape_unicode
@@ -54,14 +55,7 @@ DEFAULT = "auto"
 SPOT_CHECK_TOL = 1e-8
 """Relative and absolute tolerance of the spot check of a build against the NumPy path."""
 
-DYNAMICS = (
-    "inverse_dynamics",
-    "mass_matrix",
-    "coriolis_matrix",
-    "velocity_torques",
-    "gravity_torques",
-    "forward_dynamics",
-)
+DYNAMICS = catalogue.names(single_state=True)
 """The methods a robot hands to a build (the rest stay on NumPy)."""
 
 logger = logging.getLogger("dhdyn")

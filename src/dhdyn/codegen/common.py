@@ -52,8 +52,8 @@ from dhdyn.codegen.expressions import (  # noqa: F401 - re-exported
     pythagoras,
     temporary_symbols,
 )
+from dhdyn.dynamics import catalogue
 from dhdyn.dynamics.inputs import GRAVITY_SYMBOLS, rate_symbols
-from dhdyn.dynamics.straightline import FUNCTIONS as STRAIGHT_LINE_FUNCTIONS
 from dhdyn.dynamics.straightline import programs as straight_line_programs
 from dhdyn.lazy import lazy_module
 from dhdyn.model.drives import drives_key
@@ -65,16 +65,20 @@ rnea_derivatives = lazy_module("dhdyn.dynamics.rnea_derivatives_program")
 
 CONSTANT_MODES = ("symbolic", "numeric")
 
-# The functions a backend generates from expressions, in the order files list them.
-EXPRESSION_FUNCTIONS = STRAIGHT_LINE_FUNCTIONS  # the straight-line programs derive them
+# The names come from the catalogue of generated functions (dhdyn.dynamics.catalogue), the one
+# place a generated function is declared.
+EXPRESSION_FUNCTIONS = catalogue.EXPRESSIONS
+"""The functions a backend generates from expressions, in the order files list them (the
+straight-line programs derive them)."""
 
-# Generated on request only (``collect(..., functions=...)``, ``dhdyn codegen --extra``).
-# dtau_dq, dtau_dqd: the derivatives of tau, by the analytical recursion of Carpentier and
-# Mansard as a straight-line program (dhdyn.dynamics.rnea_derivatives_program;
-# docs/derivatives.md); rnea_derivatives: the three of Pinocchio's computeRNEADerivatives
-# (dtau_dq, dtau_dqd, B) stacked, from one pass.
-OPTIONAL_FUNCTIONS = ("regressor", "dtau_dq", "dtau_dqd", "rnea_derivatives")
-DERIVATIVE_FUNCTIONS = ("dtau_dq", "dtau_dqd", "rnea_derivatives")
+OPTIONAL_FUNCTIONS = catalogue.OPTIONAL
+"""Generated on request only (``collect(..., functions=...)``, ``dhdyn codegen --extra``): the
+regressor, and d tau / dq, d tau / dqd by the analytical recursion of Carpentier and Mansard
+as a straight-line program (docs/derivatives.md), with ``rnea_derivatives`` the three of
+Pinocchio's computeRNEADerivatives (dtau_dq, dtau_dqd, B) stacked, from one pass."""
+
+DERIVATIVE_FUNCTIONS = catalogue.DERIVATIVES
+"""The optional functions of the derivative recursion."""
 
 # Names that no language may use as a struct field or a dictionary key of the parameters:
 # C99 keywords (C99 6.4.1), C99 library macros a field could shadow, MATLAB keywords, the
@@ -400,83 +404,39 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
     q = Argument("q", tuple(model.q))
     qd = Argument("qd", qd)
     qdd = Argument("qdd", qdd)
+    arguments = {"q": q, "qd": qd, "qdd": qdd}
     dof = model.dof
     placed = model.base is not None or model.tool is not None
-    where = "tool in the world" if placed else "last frame in frame 0"
-    plan = {
-        "inverse_dynamics": (
-            "generalized forces tau = B(q) qdd + C(q, qd) qd + g(q)",
-            (q, qd, qdd),
-            "tau",
-            (dof,),
-        ),
-        "mass_matrix": ("mass matrix B(q), full and symmetric", (q,), "B", (dof, dof)),
-        "coriolis_matrix": (
-            "Coriolis matrix C(q, qd) of the Christoffel symbols",
-            (q, qd),
-            "C",
-            (dof, dof),
-        ),
-        "velocity_torques": ("velocity torques phi(q, qd) = C(q, qd) qd", (q, qd), "phi", (dof,)),
-        "gravity_torques": ("gravity torques g(q)", (q,), "g", (dof,)),
-        "forward_kinematics": (f"pose T(q) of the {where}", (q,), "T", (4, 4)),
-        "jacobian": (
-            f"geometric Jacobian [v; w] of the {where.replace(' in ', ', in ')}",
-            (q,),
-            "J",
-            (6, dof),
-        ),
-    }
-    wanted = [f for f in functions if f in plan]
+    wanted = [f for f in functions if f in catalogue.STRAIGHT_LINE]
     programs = straight_line_programs(model, constants, "symbolic", wanted, progress)
     generated = {}
     # symbolic constants: what reads only them is computed once per parameter set
     hoist = None if numeric else _Hoist(model.constant_symbols.values())
     wanted = [f for f in DERIVATIVE_FUNCTIONS if f in functions]
     derivatives = rnea_derivatives.derivative_programs(model, constants, progress) if wanted else {}
-    for name in EXPRESSION_FUNCTIONS + OPTIONAL_FUNCTIONS:
-        if name == "regressor" and name in functions:
-            generated[name] = _regressor(model, numeric, (q, qd, qdd))
-        elif name in DERIVATIVE_FUNCTIONS and name in functions:
-            program, outputs = derivatives[name]
-            with distribute(not numeric):
-                temporaries, outs = _ordered(program.assignments, outputs)
-                if hoist is not None:
-                    temporaries, outs = hoist.program(temporaries, outs)
-            if name == "rnea_derivatives":
-                summary = "[d tau / dq; d tau / dqd; B] (q, qd, qdd), stacked rows"
-                shape = (3 * dof, dof)
-            else:
-                wrt = "q" if name == "dtau_dq" else "qd"
-                summary = f"d tau / d {wrt} (q, qd, qdd), entry (i, j) = d tau_i / d {wrt}_j"
-                shape = (dof, dof)
-            generated[name] = GeneratedFunction(
-                name=name,
-                summary=summary,
-                arguments=(q, qd, qdd),
-                output="D",
-                shape=shape,
-                temporaries=temporaries,
-                outputs=outs,
-                count=count_operations(temporaries, outs),
-            )
-        elif name in functions:
-            summary, args, output, shape = plan[name]
-            program, outputs = programs[name]
-            with distribute(not numeric):
-                temporaries, outs = _ordered(program.assignments, outputs)
-                if hoist is not None:
-                    temporaries, outs = hoist.program(temporaries, outs)
-            generated[name] = GeneratedFunction(
-                name=name,
-                summary=summary,
-                arguments=tuple(args),
-                output=output,
-                shape=shape,
-                temporaries=temporaries,
-                outputs=outs,
-                count=count_operations(temporaries, outs),
-            )
+    for entry in catalogue.CATALOGUE:
+        name = entry.name
+        if name not in functions:
+            continue
+        args = tuple(arguments[a] for a in entry.inputs)
+        if entry.program == "regressor":
+            generated[name] = _regressor(model, numeric, args, entry)
+            continue
+        program, outputs = (derivatives if entry.derivative else programs)[name]
+        with distribute(not numeric):
+            temporaries, outs = _ordered(program.assignments, outputs)
+            if hoist is not None:
+                temporaries, outs = hoist.program(temporaries, outs)
+        generated[name] = GeneratedFunction(
+            name=name,
+            summary=entry.summary_for(placed),
+            arguments=args,
+            output=entry.output,
+            shape=entry.sizes(dof),
+            temporaries=temporaries,
+            outputs=outs,
+            count=count_operations(temporaries, outs),
+        )
     return CodegenModel(
         name=model.name,
         prefix=prefix_from_name(model.name),
@@ -494,7 +454,7 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
     )
 
 
-def _regressor(model, numeric: bool, arguments) -> GeneratedFunction:
+def _regressor(model, numeric: bool, arguments, entry) -> GeneratedFunction:
     """The regressor Y (dof x p) as one CSE'd function of expression trees."""
     # start-up: the regressor (about 10 ms), only when it is generated, not on a first call
     from dhdyn.dynamics.regressor import symbolic_regressor
@@ -509,8 +469,8 @@ def _regressor(model, numeric: bool, arguments) -> GeneratedFunction:
     if Y is None:
         Y = symbolic_regressor(model, constants="symbolic", gravity="symbolic")[0]
         values = model.constant_values if numeric else None
-    summary = "regressor Y(q, qd, qdd): tau = Y pi, pi the standard parameters"
-    return _function("regressor", summary, arguments, "Y", Y, None, numeric, values)
+    summary = entry.summary_for(False)
+    return _function(entry.name, summary, arguments, entry.output, Y, None, numeric, values)
 
 
 def operation_counts(

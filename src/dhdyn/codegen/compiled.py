@@ -69,6 +69,7 @@ from dhdyn.codegen.compiled_robot import (  # noqa: F401 - re-exported
     batch_threads,
 )
 from dhdyn.codegen.sourcekey import source_hash
+from dhdyn.dynamics.catalogue import ENTRIES
 from dhdyn.errors import CompilerError
 from dhdyn.lazy import lazy_module
 from dhdyn.model.drives import drives_key
@@ -290,71 +291,55 @@ def _c_double(value: float) -> str:
     return text if any(ch in text for ch in ".eEn") else text + ".0"
 
 
-# One state of rnea_derivatives: the three (dof, dof) results as a tuple of arrays made here
-# (slicing in Python costs more than the C call); computed on the stack up to 32 kB.
-_RNEA_DERIVATIVES_SINGLE = """\
-#define RNEA_D_SIZE (3 * DOF * DOF)
-#define RNEA_D_STACK (RNEA_D_SIZE <= 4096 ? RNEA_D_SIZE : 1)
-static PyObject *py_rnea_derivatives(PyObject *self, PyObject *const *args, size_t nargsf,
-                                     PyObject *kwnames)
-{
-    double b[3][DOF > 0 ? DOF : 1], stack[RNEA_D_STACK], *y = stack;
-    const double *x[3] = {NULL, NULL, NULL};
-    Py_ssize_t i, nargs = PyVectorcall_NARGS(nargsf);
-    PyObject *parts;
-    (void)self;
-    if (kwnames || nargs != 3) return fallback(@K@, args, nargsf, kwnames);
-    for (i = 0; i < 3; ++i)
-        if (!(x[i] = state(args[i], b[i]))) return fallback(@K@, args, nargsf, kwnames);
-    if (RNEA_D_SIZE > RNEA_D_STACK && !(y = (double *)PyMem_Malloc(sizeof(double) * RNEA_D_SIZE)))
-        return PyErr_NoMemory();
-    @PREFIX@_rnea_derivatives(&P, x[0], x[1], x[2], y);
-    parts = PyTuple_New(3);
-    for (i = 0; parts && i < 3; ++i) {
-        PyObject *part = new_array(2, DOF, DOF, 0);
-        if (!part) {
-            Py_CLEAR(parts);
-            break;
-        }
-        memcpy(PyArray_DATA((PyArrayObject *)part), y + i * DOF * DOF, sizeof(double) * DOF * DOF);
-        PyTuple_SET_ITEM(parts, i, part);
-    }
-    if (y != stack) PyMem_Free(y);
-    return parts;
-}"""
+# One state of a method whose output is (dof, dof) parts stacked (rnea_derivatives): a tuple
+# of arrays made here (slicing in Python costs more than the C call); computed on the stack up
+# to 32 kB.
+PARTS_TEMPLATE = TEMPLATE.with_name("parts.c.tmpl")
 
 
-def _extra_methods(robot, prefix: str, functions) -> tuple[str, str]:
-    """C of the optional methods: their SINGLE / BATCH lines and their method table entries."""
-    code, defs = [], []
+def _method(entry, k: int, prefix: str, p: int) -> tuple[str, str, str, str]:
+    """C of one method of the catalogue, fallback ``k``: its single-state function, its batch
+    entry point and their two method-table lines."""
+    name, nin = entry.name, len(entry.inputs)
+    dims = [str(d) if isinstance(d, int) else d for d in entry.shape]
+    dims = [{"dof": "DOF", "3 dof": "3 * DOF", "p": str(p)}.get(d, d) for d in dims]
+    dims += ["0"] * (2 - len(dims))
+    x = ", ".join(f"x[{i}]" for i in range(nin))
+    call = f"{prefix}_{name}(&P, {x}, y)"
+    if entry.parts > 1:  # a tuple of (dof, dof) blocks, made here
+        text = PARTS_TEMPLATE.read_text().rstrip("\n")
+        single = fill_markers(text, {"K": str(k), "PREFIX": prefix, "NAME": name})
+    else:
+        single = f"SINGLE({k}, {name}, {nin}, {call}, {len(entry.shape)}, {', '.join(dims)})"
+    call = f"{prefix}_{name}_batch(&P, (long)n, {x}, y)"
+    batch = f"BATCH({name}, {nin}, {call}, {len(entry.shape) + 1}, {', '.join(dims)})"
+    doc = f"{name}({', '.join(entry.inputs)}) -> {entry.returns.format(p=p)}"
+    return single, batch, f'    FAST({name}, "{doc}"),', f"    BATCHDEF({name}),"
+
+
+def _methods(robot, prefix: str, functions) -> dict[str, str]:
+    """The template's markers of the methods: the standard ones of the catalogue (forward
+    dynamics, composed, is the template's own) and the optional ``functions`` after them."""
+    unknown = [f for f in functions if f not in OPTIONAL_METHODS]
+    if unknown:
+        raise ValueError(
+            f"no optional compiled method {unknown[0]!r}; choose from {OPTIONAL_METHODS}"
+        )
     p = len(robot.parameters)
-    for k, name in enumerate(functions, start=len(METHODS)):
-        if name in ("dtau_dq", "dtau_dqd"):
-            call = f"{prefix}_{name}(&P, x[0], x[1], x[2], y)"
-            code.append(f"SINGLE({k}, {name}, 3, {call}, 2, DOF, DOF)")
-            call = f"{prefix}_{name}_batch(&P, (long)n, x[0], x[1], x[2], y)"
-            code.append(f"BATCH({name}, 3, {call}, 3, DOF, DOF)")
-            doc = f"{name}(q, qd, qdd) -> d tau / d {name[5:]}, shape (dof, dof) or (N, dof, dof)"
-            defs += [f'    FAST({name}, "{doc}"),', f"    BATCHDEF({name}),"]
-            continue
-        if name == "rnea_derivatives":  # [dtau_dq; dtau_dqd; B], (3 dof, dof) per state
-            code.append(_RNEA_DERIVATIVES_SINGLE.replace("@K@", str(k)).replace("@PREFIX@", prefix))
-            call = f"{prefix}_{name}_batch(&P, (long)n, x[0], x[1], x[2], y)"
-            code.append(f"BATCH({name}, 3, {call}, 3, 3 * DOF, DOF)")
-            doc = f"{name}(q, qd, qdd) -> (dtau_dq, dtau_dqd, B), each (dof, dof) or (N, dof, dof)"
-            defs += [f'    FAST({name}, "{doc}"),', f"    BATCHDEF({name}),"]
-            continue
-        if name != "regressor":
-            raise ValueError(
-                f"no optional compiled method {name!r}; choose from {OPTIONAL_METHODS}"
-            )
-        call = f"{prefix}_regressor(&P, x[0], x[1], x[2], y)"
-        code.append(f"SINGLE({k}, regressor, 3, {call}, 2, DOF, {p})")
-        call = f"{prefix}_regressor_batch(&P, (long)n, x[0], x[1], x[2], y)"
-        code.append(f"BATCH(regressor, 3, {call}, 3, DOF, {p})")
-        doc = f"regressor(q, qd, qdd) -> Y, shape (dof, {p}) or (N * dof, {p})"
-        defs += [f'    FAST(regressor, "{doc}"),', "    BATCHDEF(regressor),"]
-    return "\n".join(code), "\n".join(defs)
+    names = [n for n, _ in METHODS] + list(functions)
+    code = {n: _method(ENTRIES[n], k, prefix, p) for k, n in enumerate(names)}
+    standard = [n for n, _ in METHODS if ENTRIES[n].program != "composed"]
+    return {
+        "SINGLE_FUNCTIONS": "\n".join(code[n][0] for n in standard),
+        "BATCH_FUNCTIONS": "\n".join(code[n][1] for n in standard),
+        "METHOD_DEFS": "\n".join(
+            [code[n][2] for n, _ in METHODS] + [code[n][3] for n, _ in METHODS]
+        ),
+        "FORWARD_DYNAMICS": str(names.index("forward_dynamics")),
+        "N_STANDARD": str(len(METHODS)),
+        "EXTRA_FUNCTIONS": "\n".join(line for n in functions for line in code[n][:2]),
+        "EXTRA_DEFS": "\n".join(line for n in functions for line in code[n][2:]),
+    }
 
 
 def fill_markers(text: str, values: dict[str, str]) -> str:
@@ -377,13 +362,11 @@ def wrapper_source(robot, sources: Sources, module: str, functions=()) -> str:
     set_params = [f"    P.{fields[n]} = {_c_double(v)};" for n, v in constants.items()]
     set_params += [f"    P.gravity[{k}] = {_c_double(v)};" for k, v in enumerate(robot.gravity)]
     values = "".join(f"{c_string(name)}, P.{fields[name]}, " for name in constants)
-    extra_code, extra_defs = _extra_methods(robot, sources.prefix, functions)
     return fill_markers(
         TEMPLATE.read_text(),
         {
             "N_METHODS": str(len(METHODS) + len(functions)),
-            "EXTRA_FUNCTIONS": extra_code,
-            "EXTRA_DEFS": extra_defs,
+            **_methods(robot, sources.prefix, functions),
             "SET_PARAMS": "\n".join(set_params),
             "PARAM_FORMAT": "sd" * len(constants),
             "PARAM_VALUES": values,

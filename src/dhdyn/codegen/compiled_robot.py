@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dhdyn.dynamics.catalogue import CATALOGUE, ENTRIES
 from dhdyn.errors import DhdynError
 from dhdyn.lazy import lazy_module
 from dhdyn.states import check_batch as _check_batch
@@ -25,27 +26,12 @@ from dhdyn.states import check_states
 block = lazy_module("dhdyn.codegen.c.block")
 
 # (method, its state arguments), in the order of the extension's fallback table
-METHODS = (
-    ("inverse_dynamics", ("q", "qd", "qdd")),
-    ("mass_matrix", ("q",)),
-    ("coriolis_matrix", ("q", "qd")),
-    ("velocity_torques", ("q", "qd")),
-    ("gravity_torques", ("q",)),
-    ("forward_kinematics", ("q",)),
-    ("jacobian", ("q",)),
-    ("forward_dynamics", ("q", "qd", "tau")),
-)
+METHODS = tuple((e.name, e.inputs) for e in CATALOGUE if not e.optional)
 
-# Methods built on request (dhdyn.compile(robot, functions=...)), after METHODS in the fallbacks
-OPTIONAL_METHODS = {
-    "regressor": ("q", "qd", "qdd"),
-    # d tau / dq and d tau / dqd (docs/derivatives.md), (dof, dof) per state
-    "dtau_dq": ("q", "qd", "qdd"),
-    "dtau_dqd": ("q", "qd", "qdd"),
-    # the three of inverse_dynamics_derivatives stacked, (3 dof, dof) per state: one C call
-    # and one pass (added to a build with both of the above)
-    "rnea_derivatives": ("q", "qd", "qdd"),
-}
+# Methods built on request (dhdyn.compile(robot, functions=...)), after METHODS in the fallbacks:
+# the regressor, d tau / dq and d tau / dqd (docs/derivatives.md), and rnea_derivatives, the
+# three of inverse_dynamics_derivatives stacked from one pass (added to a build with both)
+OPTIONAL_METHODS = {e.name: e.inputs for e in CATALOGUE if e.optional}
 
 
 @dataclass(frozen=True)
@@ -123,17 +109,13 @@ def _run_batch(batch, arrays: list[np.ndarray], returns_index: bool):
 def _fallback(module, name: str, args: tuple[str, ...], dof: int, model: str):
     """The validating path of one method: any input the C fast path does not take."""
     batch = getattr(module, f"_batch_{name}")
-    extra = {
-        "forward_kinematics": "frame",
-        "jacobian": "frame",
-        "inverse_dynamics": "base",
-        "regressor": "base",
-    }
+    entry = ENTRIES[name]
+    numpy_only = entry.numpy_keyword
 
     def method(*values, **named):
-        if extra.get(name) in named:
+        if numpy_only is not None and numpy_only in named:
             raise ValueError(
-                f"the compiled {name} has no '{extra[name]}' argument; "
+                f"the compiled {name} has no '{numpy_only}' argument; "
                 f"use the NumPy path (robot.{name}) for it"
             )
         if len(values) > len(args):
@@ -162,11 +144,11 @@ def _fallback(module, name: str, args: tuple[str, ...], dof: int, model: str):
             for a in args:
                 check_states(a, bound[a], dof)
             raise DhdynError(f"the compiled {name} found NaN or inf that the checks did not")
-        if name == "regressor" and batched:  # (N, dof, p) -> (N * dof, p), state by state
+        if entry.batch_rows and batched:  # (N, dof, p) -> (N * dof, p), state by state
             out = out.reshape(-1, out.shape[-1])
-        if name == "rnea_derivatives":  # (N, 3 dof, dof) -> its three (N, dof, dof)
-            parts = out.reshape(len(out), 3, dof, dof)
-            return tuple(parts[:, k] if batched else parts[0, k] for k in range(3))
+        if entry.parts > 1:  # (N, 3 dof, dof) -> its three (N, dof, dof)
+            parts = out.reshape(len(out), entry.parts, dof, dof)
+            return tuple(parts[:, k] if batched else parts[0, k] for k in range(entry.parts))
         if name == "forward_dynamics":
             out, bad = out
             if bad >= 0:

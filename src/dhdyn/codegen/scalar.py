@@ -21,9 +21,9 @@ import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
 from dhdyn.codegen.common import EXPRESSION_FUNCTIONS, CodegenModel, collect
+from dhdyn.dynamics.catalogue import CATALOGUE, ENTRIES
 
-METHODS = ("inverse_dynamics", "mass_matrix", "coriolis_matrix", "velocity_torques",
-           "gravity_torques")  # fmt: skip
+METHODS = tuple(e.name for e in CATALOGUE if e.single_state and e.program != "composed")
 """The generated functions used for single states (forward dynamics is built from two)."""
 
 
@@ -186,11 +186,8 @@ class ScalarRobot:
             method.__name__ = name
             return method
 
-        self.inverse_dynamics = vector("inverse_dynamics")
-        self.velocity_torques = vector("velocity_torques")
-        self.gravity_torques = vector("gravity_torques")
-        self.mass_matrix = matrix("mass_matrix")
-        self.coriolis_matrix = matrix("coriolis_matrix")
+        for name in METHODS:  # a vector (dof,) or a matrix (dof, dof) per state
+            setattr(self, name, (vector if len(ENTRIES[name].shape) == 1 else matrix)(name))
         tau_code, B_code = self._code["inverse_dynamics"], self._code["mass_matrix"]
         slow_fd = numpy_path["forward_dynamics"]
         zeros = [0.0] * dof

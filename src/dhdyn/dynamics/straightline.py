@@ -34,6 +34,7 @@ from collections.abc import Callable, Sequence
 import sympy as sp
 from sympy.core.parameters import distribute
 
+from dhdyn.dynamics import catalogue
 from dhdyn.dynamics.drives import symbolic_drive_terms
 from dhdyn.dynamics.mass_matrix_program import mass_matrix_program
 from dhdyn.dynamics.newton_euler import BodyParameters, parameters_about_reference, rnea
@@ -85,16 +86,9 @@ __all__ = [
     "timed",
 ]
 
-FUNCTIONS = (
-    "inverse_dynamics",
-    "mass_matrix",
-    "coriolis_matrix",
-    "velocity_torques",
-    "gravity_torques",
-    "forward_kinematics",
-    "jacobian",
-)
-"""The functions :func:`programs` derives."""
+FUNCTIONS = catalogue.STRAIGHT_LINE
+"""The functions :func:`programs` derives (the entries of
+:data:`dhdyn.dynamics.catalogue.CATALOGUE` whose program is ``straight-line``)."""
 
 
 def _project(program: Program, J: sp.Matrix, tau_joint) -> list[sp.Expr]:

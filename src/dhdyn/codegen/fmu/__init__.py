@@ -47,6 +47,7 @@ from dhdyn.codegen.compiled import (
     find_compiler,
     struct_fields,
 )
+from dhdyn.dynamics import catalogue
 from dhdyn.dynamics.drives import along_directions, inverse_transmission
 from dhdyn.errors import CompilerError, DhdynError
 from dhdyn.text import c_comment, c_string, xml_comment, xml_text
@@ -57,11 +58,11 @@ if TYPE_CHECKING:  # annotations only: codegen sits below the facade
 
 TEMPLATE = Path(__file__).with_name("templates") / "fmu.c"
 HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
-DERIVATIVE_FUNCTIONS = ("dtau_dq", "dtau_dqd")
-"""The optional generated functions the FMU compiles in: fmi2GetDirectionalDerivative's."""
-FMU_FUNCTIONS = ("inverse_dynamics", "mass_matrix", *DERIVATIVE_FUNCTIONS)
+FMU_FUNCTIONS = catalogue.names(fmu=True)
 """The generated functions ``fmu.c`` calls, directly or through ``PREFIX_forward_dynamics``
 (B and the bias tau(q, qd, 0)); :func:`fmu_sources` generates only these."""
+DERIVATIVE_FUNCTIONS = tuple(f for f in FMU_FUNCTIONS if catalogue.ENTRIES[f].optional)
+"""The optional generated functions the FMU compiles in: fmi2GetDirectionalDerivative's."""
 DEFAULT_MAX_STEP = 1e-3
 """The longest default internal step of co-simulation, s (models that are not stiff)."""
 STIFF_FRACTION = 0.25
