@@ -1,10 +1,11 @@
 """Code generation: the robot's kinematics and dynamics as C99, Python/NumPy or MATLAB/Octave.
 
 Each language is a self-contained subpackage (``dhdyn.codegen.c``, ``.python``, ``.matlab``):
-a printer for expressions and template files for the file structure. A subpackage is a
-backend when it defines ``LANGUAGE`` and ``render(codegen_model) -> {file name: text}``;
-:func:`languages` finds them by name, so adding a language means adding a folder.
-:mod:`dhdyn.codegen.common` derives and CSEs the expressions all backends print.
+a printer for expressions, template files for the file structure and ``BACKEND``, an instance
+of a :class:`~dhdyn.codegen.backend.Backend` (its name, file suffixes, naming, escaping and
+``render(codegen_model) -> {file name: text}``); :func:`languages` finds them by name, so
+adding a language means adding a folder. :mod:`dhdyn.codegen.common` derives and CSEs the
+expressions all backends print; ``src/dhdyn/codegen/README.md`` describes the steps.
 
 >>> import dhdyn
 >>> from dhdyn.codegen import generate
@@ -19,6 +20,7 @@ import importlib
 import pkgutil
 from pathlib import Path
 
+from dhdyn.codegen.backend import Backend
 from dhdyn.codegen.common import (
     EXPRESSION_FUNCTIONS,
     OPTIONAL_FUNCTIONS,
@@ -32,15 +34,15 @@ _HERE = Path(__file__).resolve().parent
 
 
 def languages() -> list[str]:
-    """Names of the available backends (subpackages with ``LANGUAGE`` and ``render``), sorted."""
+    """Names of the available backends (subpackages whose ``BACKEND`` is a
+    :class:`~dhdyn.codegen.backend.Backend` of their name), sorted."""
     found = []
     for info in pkgutil.iter_modules([str(_HERE)]):
         if not info.ispkg or not (_HERE / info.name / "templates").is_dir():
             continue
         module = importlib.import_module(f"{__name__}.{info.name}")
-        if getattr(module, "LANGUAGE", None) == info.name and callable(
-            getattr(module, "render", None)
-        ):
+        language = getattr(module, "BACKEND", None)
+        if isinstance(language, Backend) and language.language == info.name:
             found.append(info.name)
     return sorted(found)
 
@@ -80,13 +82,18 @@ def generate(
     dict of str to str
         File name -> text, byte-identical for the same robot.
     """
-    module = backend(language)
+    chosen = backend(language).BACKEND
     cmodel = model if model is not None else collect(robot, constants, functions=functions)
-    return module.render(cmodel)
+    files = chosen.render(cmodel)
+    stray = [name for name in files if not name.endswith(chosen.suffixes)]
+    if stray:
+        raise ValueError(f"the {language} backend wrote {stray}, not ending in {chosen.suffixes}")
+    return files
 
 
 __all__ = [
     "EXPRESSION_FUNCTIONS",
+    "Backend",
     "OPTIONAL_FUNCTIONS",
     "CodegenModel",
     "OperationCount",

@@ -80,17 +80,26 @@ Pinocchio's computeRNEADerivatives (dtau_dq, dtau_dqd, B) stacked, from one pass
 DERIVATIVE_FUNCTIONS = catalogue.DERIVATIVES
 """The optional functions of the derivative recursion."""
 
-# Names that no language may use as a struct field or a dictionary key of the parameters:
-# C99 keywords (C99 6.4.1), C99 library macros a field could shadow, MATLAB keywords, the
-# gravity and derived-constants fields themselves.
-RESERVED_NAMES = frozenset(
-    """auto break case char const continue default do double else enum extern float for goto
-    if inline int long register restrict return short signed sizeof static struct switch
-    typedef union unsigned void volatile while _Bool _Complex _Imaginary
-    NAN INFINITY HUGE_VAL errno assert
-    classdef elseif end endfunction function global otherwise parfor persistent spmd try catch
-    gravity derived""".split()
-) | frozenset(keyword.kwlist)
+# The reserved words of each language (RESERVED_WORDS[backend.language]: the backend's
+# ``reserved``): C99 keywords (C99 6.4.1) and the C99 library macros a field could shadow,
+# MATLAB keywords, Python keywords. A parameter has one name in every language's file, so no
+# field may use any of them (field_names adds a ``_``), nor the gravity and derived-constants
+# fields themselves.
+RESERVED_WORDS = {
+    "c": frozenset(
+        """auto break case char const continue default do double else enum extern float for
+        goto if inline int long register restrict return short signed sizeof static struct
+        switch typedef union unsigned void volatile while _Bool _Complex _Imaginary
+        NAN INFINITY HUGE_VAL errno assert""".split()
+    ),
+    "matlab": frozenset(
+        """break case catch classdef continue else elseif end endfunction for function global
+        if otherwise parfor persistent return spmd switch try while""".split()
+    ),
+    "python": frozenset(keyword.kwlist),
+}
+RESERVED_NAMES = frozenset({"gravity", "derived"}).union(*RESERVED_WORDS.values())
+"""Names no constant's field may have, in any language."""
 
 
 @dataclass(frozen=True)

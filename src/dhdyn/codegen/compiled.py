@@ -286,11 +286,6 @@ def struct_fields(robot) -> dict[str, str]:
     return c_generator.struct_fields(field_names(robot.constants))
 
 
-def _c_double(value: float) -> str:
-    text = repr(float(value))
-    return text if any(ch in text for ch in ".eEn") else text + ".0"
-
-
 # One state of a method whose output is (dof, dof) parts stacked (rnea_derivatives): a tuple
 # of arrays made here (slicing in Python costs more than the C call); computed on the stack up
 # to 32 kB.
@@ -359,8 +354,10 @@ def wrapper_source(robot, sources: Sources, module: str, functions=()) -> str:
     """
     constants = robot.constants
     fields = struct_fields(robot)
-    set_params = [f"    P.{fields[n]} = {_c_double(v)};" for n, v in constants.items()]
-    set_params += [f"    P.gravity[{k}] = {_c_double(v)};" for k, v in enumerate(robot.gravity)]
+    set_params = [f"    P.{fields[n]} = {c_generator.c_double(v)};" for n, v in constants.items()]
+    set_params += [
+        f"    P.gravity[{k}] = {c_generator.c_double(v)};" for k, v in enumerate(robot.gravity)
+    ]
     values = "".join(f"{c_string(name)}, P.{fields[name]}, " for name in constants)
     return fill_markers(
         TEMPLATE.read_text(),

@@ -52,6 +52,7 @@ from __future__ import annotations
 import re
 from collections.abc import Mapping
 
+from dhdyn.codegen.backend import Backend
 from dhdyn.codegen.c.block import (
     batch_function,
     block_helpers,
@@ -67,9 +68,7 @@ from dhdyn.codegen.common import (
     fill,
     template_text,
 )
-from dhdyn.text import c_comment
-
-LANGUAGE = "c"
+from dhdyn.text import c_comment, c_string
 
 VARIANTS = ("all", "scalar")
 """What :func:`render` prints of each function: ``all``, the scalar ``PREFIX_F`` and its
@@ -113,6 +112,46 @@ def macro_like(name: str) -> bool:
     )
 
 
+class CBackend(Backend):
+    """C99: ``PREFIX.h`` and ``PREFIX.c``; inputs through the ``const PREFIX_params *p``
+    struct, derived constants in ``p->derived``."""
+
+    language = "c"
+    suffixes = (".h", ".c")
+    title = "C"
+
+    def argument(self, name: str, index: int) -> str:
+        return f"{name}[{index}]"
+
+    def constant(self, field: str) -> str:
+        return f"p->{field}"
+
+    def gravity(self, index: int) -> str:
+        return f"p->gravity[{index}]"
+
+    def derived(self, symbol) -> str:
+        return f"p->derived[{derived_index(symbol)}]"
+
+    def renames_field(self, field: str) -> bool:
+        return super().renames_field(field) or macro_like(field)
+
+    def comment(self, text: str) -> str:
+        return c_comment(text)
+
+    def string(self, text: str) -> str:
+        return c_string(text)
+
+    def literal(self, value: float) -> str:
+        return c_double(value)
+
+    def render(self, cmodel: CodegenModel, *, variants: str = "all") -> dict[str, str]:
+        return render(cmodel, variants=variants)
+
+
+BACKEND = CBackend()
+LANGUAGE = BACKEND.language
+
+
 def struct_fields(field_names: Mapping[str, str]) -> dict[str, str]:
     """Constant name -> its field in the C parameter struct.
 
@@ -126,33 +165,7 @@ def struct_fields(field_names: Mapping[str, str]) -> dict[str, str]:
     ValueError
         When two constants would get the same field.
     """
-    out: dict[str, str] = {}
-    taken: dict[str, str] = {}
-    for const, name in field_names.items():
-        field = name + "_" if macro_like(name) else name
-        if field in taken:
-            raise ValueError(
-                f"constants '{taken[field]}' and '{const}' would both be called '{field}' in "
-                "generated C; rename one of them"
-            )
-        taken[field] = const
-        out[const] = field
-    return out
-
-
-def _names(cmodel: CodegenModel, function) -> dict:
-    names = {}
-    fields = struct_fields(cmodel.field_names)
-    for arg in function.arguments if function is not None else ():
-        for i, s in enumerate(arg.symbols):
-            names[s] = f"{arg.name}[{i}]"
-    for const, sym in cmodel.constant_symbols.items():
-        names[sym] = f"p->{fields[const]}"
-    for k, sym in enumerate(cmodel.gravity_symbols):
-        names[sym] = f"p->gravity[{k}]"
-    for sym, _ in cmodel.derived:
-        names[sym] = f"p->derived[{derived_index(sym)}]"
-    return names
+    return BACKEND.fields(field_names)
 
 
 PART_STATEMENTS = 500
@@ -182,7 +195,7 @@ def _body(cmodel: CodegenModel, function) -> tuple[str, str]:
     temporaries = function.temporaries
     if len(temporaries) > 2 * PART_STATEMENTS:
         return _split_body(cmodel, function)
-    printer = CPrinter(_names(cmodel, function))
+    printer = CPrinter(BACKEND.names(cmodel, function))
     lines = _void_lines(cmodel, function, function.free_symbols())
     for sym, expr in temporaries:
         lines.append(f"    const double {sym.name} = {printer.doprint(expr)};")
@@ -206,7 +219,7 @@ def _split_body(cmodel: CodegenModel, function) -> tuple[str, str]:
     for expr in function.outputs:
         shared.update(sym for sym in expr.free_symbols if sym in part_of)
     slots = {sym: k for k, sym in enumerate(s for s, _ in temporaries if s in shared)}
-    names = _names(cmodel, function)
+    names = BACKEND.names(cmodel, function)
     prefix, name = cmodel.prefix, function.name
     ins = [f"const double *{a.name}" for a in function.arguments]
     signature = ", ".join([f"const {prefix}_params *p", *ins, "double *s"])
@@ -266,9 +279,10 @@ def _prototypes_and_functions(
         single, batch, call = _signatures(prefix, function)
         parts, body = _body(cmodel, function)
         prototypes.append(f"/* {function.summary}; {function.output}: {_shape_text(function)}. */")
-        prototypes.append(f"void {prefix}_{function.name}({single});")
+        identifier = BACKEND.function_name(prefix, function.name)
+        prototypes.append(f"void {identifier}({single});")
         if batches:
-            prototypes.append(f"void {prefix}_{function.name}_batch({batch});")
+            prototypes.append(f"void {identifier}_batch({batch});")
         functions.append(
             fill(
                 function_tmpl,
@@ -281,7 +295,7 @@ def _prototypes_and_functions(
                 parts=parts,
                 body=body,
                 batch=(
-                    batch_function(prefix, function, _names(cmodel, function), batch, call)
+                    batch_function(prefix, function, BACKEND.names(cmodel, function), batch, call)
                     if batches
                     else ""
                 ),
@@ -308,17 +322,20 @@ def _params_parts(cmodel: CodegenModel) -> tuple[list[str], list[str], list[str]
     prefix = cmodel.prefix
     names = struct_fields(cmodel.field_names)
     fields = [
-        f"    double {names[name]}; /* {c_comment(name)}, default {c_double(value)} */"
+        f"    double {names[name]}; /* {BACKEND.comment(name)}, default {BACKEND.literal(value)} */"
         if names[name] != name
-        else f"    double {name}; /* default {c_double(value)} */"
+        else f"    double {name}; /* default {BACKEND.literal(value)} */"
         for name, value in cmodel.constants.items()
     ]
     defaults = [
-        f"    p->{names[name]} = {c_double(value)};" for name, value in cmodel.constants.items()
+        f"    p->{names[name]} = {BACKEND.literal(value)};"
+        for name, value in cmodel.constants.items()
     ]
-    defaults += [f"    p->gravity[{k}] = {c_double(v)};" for k, v in enumerate(cmodel.gravity)]
+    defaults += [
+        f"    p->gravity[{k}] = {BACKEND.literal(v)};" for k, v in enumerate(cmodel.gravity)
+    ]
     defaults.append(f"    {prefix}_update_params(p);")
-    printer = CPrinter(_names(cmodel, None))
+    printer = CPrinter(BACKEND.names(cmodel, None))
     updates = [
         f"    p->derived[{derived_index(sym)}] = {printer.doprint(expr)};"
         for sym, expr in cmodel.derived
@@ -356,8 +373,8 @@ def render(cmodel: CodegenModel, *, variants: str = "all") -> dict[str, str]:
     fields, defaults, updates = _params_parts(cmodel)
     common = {
         "prefix": prefix,
-        "name": c_comment(cmodel.name),
-        "source": c_comment(cmodel.source),
+        "name": BACKEND.comment(cmodel.name),
+        "source": BACKEND.comment(cmodel.source),
         "constants_mode": _mode_text(cmodel),
         "count_table": table,
     }
@@ -366,7 +383,7 @@ def render(cmodel: CodegenModel, *, variants: str = "all") -> dict[str, str]:
         **common,
         template=header_name,
         last=str(cmodel.dof - 1),
-        coordinates=c_comment(", ".join(cmodel.coordinates)),
+        coordinates=BACKEND.comment(", ".join(cmodel.coordinates)),
         guard=f"DHDYN_{prefix.upper()}_H",
         dof=str(cmodel.dof),
         n_constants=str(len(cmodel.constants)),

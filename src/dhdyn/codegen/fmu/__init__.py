@@ -37,12 +37,11 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import sympy as sp
 
-from dhdyn.codegen.c import render
+from dhdyn.codegen.c import c_double, render
 from dhdyn.codegen.c.printer import CPrinter
 from dhdyn.codegen.common import collect, prefix_from_name
 from dhdyn.codegen.compiled import (
     Sources,
-    _c_double,
     fill_markers,
     find_compiler,
     struct_fields,
@@ -297,9 +296,9 @@ def fmu_source(robot: Robot, sources: Sources, variables, guid: str, max_step: f
     fields = struct_fields(robot) | {f"gravity_{a}": f"gravity[{k}]" for k, a in enumerate("xyz")}
     cases = [f"    case {k}: return &m->p.{fields[v.name]};" for k, v in enumerate(params)]
     set_params = [
-        f"    m->p.{fields[name]} = {_c_double(value)};" for name, value in robot.constants.items()
+        f"    m->p.{fields[name]} = {c_double(value)};" for name, value in robot.constants.items()
     ]
-    set_params += [f"    m->p.gravity[{k}] = {_c_double(g)};" for k, g in enumerate(robot.gravity)]
+    set_params += [f"    m->p.gravity[{k}] = {c_double(g)};" for k, g in enumerate(robot.gravity)]
     names = ",\n    ".join(c_string(v.name) for v in variables)
     return fill_markers(
         TEMPLATE.read_text(),
@@ -310,7 +309,7 @@ def fmu_source(robot: Robot, sources: Sources, variables, guid: str, max_step: f
             "SET_PARAMS": "\n".join(set_params),
             "N_PARAMS": str(len(params)),
             "VARIABLE_NAMES": names,
-            "MAX_STEP": _c_double(max_step),
+            "MAX_STEP": c_double(max_step),
             "GUID": guid,
             "HEADER": sources.header,
             "PREFIX": sources.prefix,

@@ -14,36 +14,49 @@ the derived constants it reads (:attr:`dhdyn.codegen.common.CodegenModel.derived
 
 from __future__ import annotations
 
-from dhdyn.codegen.common import (
-    CodegenModel,
-    collect,
-    fill,
-    template_text,
-)
+from dhdyn.codegen.backend import Backend
+from dhdyn.codegen.common import CodegenModel, fill, template_text
 from dhdyn.codegen.expressions import count_operations
 from dhdyn.codegen.matlab.printer import MatlabPrinter
-from dhdyn.text import matlab_comment
+from dhdyn.text import escape_unicode, matlab_comment
 
-LANGUAGE = "matlab"
+
+class MatlabBackend(Backend):
+    """MATLAB/Octave: one ``PREFIX_F.m`` per function; the constants and gravity are fields of
+    the struct ``p``, the states column vectors indexed from 1."""
+
+    language = "matlab"
+    suffixes = (".m",)
+    title = "MATLAB"
+
+    def argument(self, name: str, index: int) -> str:
+        return f"{name}({index + 1})"
+
+    def constant(self, field: str) -> str:
+        return f"p.{field}"
+
+    def gravity(self, index: int) -> str:
+        return f"p.gravity({index + 1})"
+
+    def comment(self, text: str) -> str:
+        return matlab_comment(text)
+
+    def string(self, text: str) -> str:
+        return "'" + escape_unicode(text).replace("'", "''") + "'"
+
+    def render(self, cmodel: CodegenModel) -> dict[str, str]:
+        return render(cmodel)
+
+
+BACKEND = MatlabBackend()
+LANGUAGE = BACKEND.language
 
 _ARGUMENT_TEXT = {"q": "coordinates", "qd": "rates", "qdd": "accelerations"}
 
 
-def _names(cmodel: CodegenModel, function) -> dict:
-    names = {}
-    for arg in function.arguments:
-        for i, s in enumerate(arg.symbols):
-            names[s] = f"{arg.name}({i + 1})"
-    for const, sym in cmodel.constant_symbols.items():
-        names[sym] = f"p.{cmodel.field_names[const]}"
-    for k, sym in enumerate(cmodel.gravity_symbols):
-        names[sym] = f"p.gravity({k + 1})"
-    return names
-
-
 def _body(cmodel: CodegenModel, function) -> str:
     function = cmodel.with_derived_inlined(function)  # the derived constants, per call
-    printer = MatlabPrinter(_names(cmodel, function))
+    printer = MatlabPrinter(BACKEND.names(cmodel, function))
     lines = [f"{sym.name} = {printer.doprint(expr)};" for sym, expr in function.temporaries]
     shape = function.shape if len(function.shape) == 2 else (function.shape[0], 1)
     lines.append(f"{function.output} = zeros({shape[0]}, {shape[1]});")
@@ -52,10 +65,6 @@ def _body(cmodel: CodegenModel, function) -> str:
         index = f"{i + 1}, {j + 1}" if len(function.shape) == 2 else f"{i + 1}"
         lines.append(f"{function.output}({index}) = {printer.doprint(expr)};")
     return "\n".join(lines)
-
-
-def _literal(value: float) -> str:
-    return repr(float(value))
 
 
 def _mode_text(cmodel: CodegenModel) -> str:
@@ -78,11 +87,11 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
     prefix = cmodel.prefix
     files = {}
     function_tmpl, function_name = template_text(__file__, "function.m.tmpl")
-    coordinates = matlab_comment(", ".join(cmodel.coordinates))
+    coordinates = BACKEND.comment(", ".join(cmodel.coordinates))
     common = {
         "prefix": prefix,
-        "model": matlab_comment(cmodel.name),
-        "source": matlab_comment(cmodel.source),
+        "model": BACKEND.comment(cmodel.name),
+        "source": BACKEND.comment(cmodel.source),
     }
     for function in cmodel.functions.values():
         args = [a.name for a in function.arguments]
@@ -93,7 +102,7 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
             + f" of {coordinates});"
         )
         rows, cols = function.shape if len(function.shape) == 2 else (function.shape[0], 1)
-        files[f"{prefix}_{function.name}.m"] = fill(
+        files[f"{BACKEND.function_name(prefix, function.name)}.m"] = fill(
             function_tmpl,
             **common,
             output=function.output,
@@ -109,8 +118,11 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
             nargs=str(len(args) + 1),
             body=_body(cmodel, function),
         )
-    fields = [f"    '{cmodel.field_names[n]}', {_literal(v)}" for n, v in cmodel.constants.items()]
-    fields.append(f"    'gravity', [{'; '.join(_literal(v) for v in cmodel.gravity)}]")
+    fields = [
+        f"    {BACKEND.string(cmodel.field_names[n])}, {BACKEND.literal(v)}"
+        for n, v in cmodel.constants.items()
+    ]
+    fields.append(f"    'gravity', [{'; '.join(BACKEND.literal(v) for v in cmodel.gravity)}]")
     for stem, extra in (
         ("default_params", {"fields": ", ...\n".join(fields)}),
         ("forward_dynamics", {"dof": str(cmodel.dof), "coordinates": coordinates}),
@@ -123,6 +135,4 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
     return dict(sorted(files.items()))
 
 
-def generate(robot, constants: str = "symbolic") -> dict[str, str]:
-    """The ``.m`` files of ``robot``: file name -> text."""
-    return render(collect(robot, constants=constants))
+generate = BACKEND.generate

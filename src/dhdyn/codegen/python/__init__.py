@@ -13,28 +13,51 @@ per call, so a batch of N states pays for them once.
 
 from __future__ import annotations
 
-from dhdyn.codegen.common import CodegenModel, collect, count_table, fill, template_text
+import json
+
+from dhdyn.codegen.backend import Backend
+from dhdyn.codegen.common import CodegenModel, count_table, fill, template_text
 from dhdyn.codegen.python.printer import PythonPrinter
 from dhdyn.text import python_text
 
-LANGUAGE = "python"
+
+class PythonBackend(Backend):
+    """Python/NumPy: ``PREFIX.py``; the inputs as locals of each function (``q_0``,
+    ``c_m1``, ``gravity_2``) read from the state arrays and ``params``."""
+
+    language = "python"
+    suffixes = (".py",)
+    title = "Python"
+
+    def argument(self, name: str, index: int) -> str:
+        return f"{name}_{index}"
+
+    def constant(self, field: str) -> str:
+        return f"c_{field}"
+
+    def gravity(self, index: int) -> str:
+        return f"gravity_{index}"
+
+    def function_name(self, prefix: str, name: str) -> str:
+        return name  # a module of its own per model: the module is the prefix
+
+    def comment(self, text: str) -> str:
+        return python_text(text)
+
+    def string(self, text: str) -> str:
+        return json.dumps(text, ensure_ascii=False)
+
+    def render(self, cmodel: CodegenModel) -> dict[str, str]:
+        return render(cmodel)
 
 
-def _names(cmodel: CodegenModel, function) -> dict:
-    names = {}
-    for arg in function.arguments:
-        for i, s in enumerate(arg.symbols):
-            names[s] = f"{arg.name}_{i}"
-    for const, sym in cmodel.constant_symbols.items():
-        names[sym] = f"c_{cmodel.field_names[const]}"
-    for k, sym in enumerate(cmodel.gravity_symbols):
-        names[sym] = f"gravity_{k}"
-    return names
+BACKEND = PythonBackend()
+LANGUAGE = BACKEND.language
 
 
 def _body(cmodel: CodegenModel, function) -> list[str]:
     function = cmodel.with_derived_inlined(function)  # once per call, before the states
-    names = _names(cmodel, function)
+    names = BACKEND.names(cmodel, function)
     printer = PythonPrinter(names)
     used = function.free_symbols()
     lines = []
@@ -45,7 +68,8 @@ def _body(cmodel: CodegenModel, function) -> list[str]:
     for const, sym in cmodel.constant_symbols.items():
         if sym in used:
             field = cmodel.field_names[const]
-            lines.append(f'    {names[sym]} = numpy.asarray(p["{field}"], dtype=float)')
+            key = BACKEND.string(field)
+            lines.append(f"    {names[sym]} = numpy.asarray(p[{key}], dtype=float)")
     for k, sym in enumerate(cmodel.gravity_symbols):
         if sym in used:
             lines.append(f'    {names[sym]} = numpy.asarray(p["gravity"][{k}], dtype=float)')
@@ -63,10 +87,6 @@ def _shape(function) -> str:
     return repr(tuple(function.shape))
 
 
-def _literal(value: float) -> str:
-    return repr(float(value))
-
-
 def render(cmodel: CodegenModel) -> dict[str, str]:
     """``{"PREFIX.py": text}`` for a collected model."""
     module_tmpl, module_name = template_text(__file__, "module.py.tmpl")
@@ -77,7 +97,7 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
         functions.append(
             fill(
                 function_tmpl,
-                name=function.name,
+                name=BACKEND.function_name(cmodel.prefix, function.name),
                 signature=", ".join([*states, "params=None"]),
                 summary=function.summary[0].upper() + function.summary[1:],
                 shape=_shape(function),
@@ -88,9 +108,10 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
             )
         )
     defaults = [
-        f'    "{cmodel.field_names[name]}": {_literal(v)},' for name, v in cmodel.constants.items()
+        f"    {BACKEND.string(cmodel.field_names[name])}: {BACKEND.literal(v)},"
+        for name, v in cmodel.constants.items()
     ]
-    defaults.append(f'    "gravity": ({", ".join(_literal(v) for v in cmodel.gravity)}),')
+    defaults.append(f'    "gravity": ({", ".join(BACKEND.literal(v) for v in cmodel.gravity)}),')
     opcounts = [
         f'    "{name}": {{{", ".join(f"{k!r}: {v}" for k, v in f.count.as_dict().items())}}},'
         for name, f in cmodel.functions.items()
@@ -103,12 +124,12 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
     )
     text = fill(
         module_tmpl,
-        name=python_text(cmodel.name),
-        source=python_text(cmodel.source),
+        name=BACKEND.comment(cmodel.name),
+        source=BACKEND.comment(cmodel.source),
         template=f"{module_name} and\n{function_name}",
         constants_mode=mode,
         dof=str(cmodel.dof),
-        coordinates=python_text(", ".join(cmodel.coordinates)),
+        coordinates=BACKEND.comment(", ".join(cmodel.coordinates)),
         coordinate_tuple=repr(tuple(cmodel.coordinates)),
         count_table=count_table(cmodel, comment="    "),
         defaults="\n".join(defaults),
@@ -118,6 +139,4 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
     return {f"{cmodel.prefix}.py": text}
 
 
-def generate(robot, constants: str = "symbolic") -> dict[str, str]:
-    """The module of ``robot``: ``{"PREFIX.py": text}``."""
-    return render(collect(robot, constants=constants))
+generate = BACKEND.generate
