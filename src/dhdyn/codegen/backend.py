@@ -21,12 +21,19 @@ from collections.abc import Mapping
 
 import sympy as sp
 
-from dhdyn.codegen.common import RESERVED_WORDS, CodegenModel, GeneratedFunction, collect
+from dhdyn.codegen.common import (
+    RESERVED_WORDS,
+    CodegenModel,
+    GeneratedFunction,
+    collect,
+    derived_index,
+)
 
 
 class Backend:
-    """A language of the generated code. Subclasses set the attributes and implement the
-    hooks; :meth:`render` is theirs alone.
+    """A language of the generated code. Subclasses set the attributes (the patterns of
+    names are ``str.format`` patterns) and the hooks they change; :meth:`render` is theirs
+    alone.
 
     Attributes
     ----------
@@ -39,24 +46,36 @@ class Backend:
 
     language: str = ""
     suffixes: tuple[str, ...] = ()
+    argument_pattern: str = ""
+    """Entry ``index`` (from 0; ``number`` from 1) of the state array ``name``: ``{name}[{index}]``
+    gives ``q[0]``."""
+    constant_pattern: str = ""
+    """The constant whose parameter field is ``field``: ``p->{field}``."""
+    gravity_pattern: str = ""
+    """Gravity component ``index`` (``number``) of the parameters: ``p->gravity[{index}]``."""
+    derived_pattern: str | None = None
+    """Where derived constant ``index`` is read (``p->derived[{index}]``), or None where each
+    function computes those it reads as its first temporaries (under their own names)."""
 
     # --- hooks -------------------------------------------------------------------------------
     def argument(self, name: str, index: int) -> str:
         """Entry ``index`` (from 0) of the state array ``name`` (``q[0]``, ``q_0``, ``q(1)``)."""
-        raise NotImplementedError
+        return self.argument_pattern.format(name=name, index=index, number=index + 1)
 
     def constant(self, field: str) -> str:
         """The constant whose parameter field is ``field`` (``p->m1``, ``p.m1``)."""
-        raise NotImplementedError
+        return self.constant_pattern.format(field=field)
 
     def gravity(self, index: int) -> str:
         """Gravity component ``index`` (from 0) of the parameters."""
-        raise NotImplementedError
+        return self.gravity_pattern.format(index=index, number=index + 1)
 
     def derived(self, symbol: sp.Symbol) -> str | None:
-        """Where the derived constant ``symbol`` is read, or None where every function
-        computes those it reads as its first temporaries (their own names)."""
-        return None
+        """Where the derived constant ``symbol`` (``dk_``) is read, or None (see
+        :attr:`derived_pattern`)."""
+        if self.derived_pattern is None:
+            return None
+        return self.derived_pattern.format(index=derived_index(symbol))
 
     @property
     def reserved(self) -> frozenset[str]:

@@ -116,33 +116,17 @@ class CBackend(Backend):
     """C99: ``PREFIX.h`` and ``PREFIX.c``; inputs through the ``const PREFIX_params *p``
     struct, derived constants in ``p->derived``."""
 
-    language = "c"
-    suffixes = (".h", ".c")
-    title = "C"
-
-    def argument(self, name: str, index: int) -> str:
-        return f"{name}[{index}]"
-
-    def constant(self, field: str) -> str:
-        return f"p->{field}"
-
-    def gravity(self, index: int) -> str:
-        return f"p->gravity[{index}]"
-
-    def derived(self, symbol) -> str:
-        return f"p->derived[{derived_index(symbol)}]"
+    language, title, suffixes = "c", "C", (".h", ".c")
+    argument_pattern = "{name}[{index}]"
+    constant_pattern = "p->{field}"
+    gravity_pattern = "p->gravity[{index}]"
+    derived_pattern = "p->derived[{index}]"
+    comment = staticmethod(c_comment)
+    string = staticmethod(c_string)
+    literal = staticmethod(c_double)
 
     def renames_field(self, field: str) -> bool:
         return super().renames_field(field) or macro_like(field)
-
-    def comment(self, text: str) -> str:
-        return c_comment(text)
-
-    def string(self, text: str) -> str:
-        return c_string(text)
-
-    def literal(self, value: float) -> str:
-        return c_double(value)
 
     def render(self, cmodel: CodegenModel, *, variants: str = "all") -> dict[str, str]:
         return render(cmodel, variants=variants)

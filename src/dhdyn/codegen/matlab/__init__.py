@@ -25,21 +25,11 @@ class MatlabBackend(Backend):
     """MATLAB/Octave: one ``PREFIX_F.m`` per function; the constants and gravity are fields of
     the struct ``p``, the states column vectors indexed from 1."""
 
-    language = "matlab"
-    suffixes = (".m",)
-    title = "MATLAB"
-
-    def argument(self, name: str, index: int) -> str:
-        return f"{name}({index + 1})"
-
-    def constant(self, field: str) -> str:
-        return f"p.{field}"
-
-    def gravity(self, index: int) -> str:
-        return f"p.gravity({index + 1})"
-
-    def comment(self, text: str) -> str:
-        return matlab_comment(text)
+    language, title, suffixes = "matlab", "MATLAB", (".m",)
+    argument_pattern = "{name}({number})"
+    constant_pattern = "p.{field}"
+    gravity_pattern = "p.gravity({number})"
+    comment = staticmethod(matlab_comment)
 
     def string(self, text: str) -> str:
         return "'" + escape_unicode(text).replace("'", "''") + "'"

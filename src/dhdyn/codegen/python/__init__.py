@@ -25,27 +25,17 @@ class PythonBackend(Backend):
     """Python/NumPy: ``PREFIX.py``; the inputs as locals of each function (``q_0``,
     ``c_m1``, ``gravity_2``) read from the state arrays and ``params``."""
 
-    language = "python"
-    suffixes = (".py",)
-    title = "Python"
-
-    def argument(self, name: str, index: int) -> str:
-        return f"{name}_{index}"
-
-    def constant(self, field: str) -> str:
-        return f"c_{field}"
-
-    def gravity(self, index: int) -> str:
-        return f"gravity_{index}"
-
-    def function_name(self, prefix: str, name: str) -> str:
-        return name  # a module of its own per model: the module is the prefix
-
-    def comment(self, text: str) -> str:
-        return python_text(text)
+    language, title, suffixes = "python", "Python", (".py",)
+    argument_pattern = "{name}_{index}"
+    constant_pattern = "c_{field}"
+    gravity_pattern = "gravity_{index}"
+    comment = staticmethod(python_text)
 
     def string(self, text: str) -> str:
         return json.dumps(text, ensure_ascii=False)
+
+    def function_name(self, prefix: str, name: str) -> str:
+        return name  # a module of its own per model: the module is the prefix
 
     def render(self, cmodel: CodegenModel) -> dict[str, str]:
         return render(cmodel)
