@@ -95,6 +95,9 @@ def test_compiled_method_table_is_the_catalogue(planar):
     assert [n for n, _, _ in fast] == [e.name for e in CATALOGUE]
     for name, doc_name, args in fast:  # the docstring names the method and its inputs
         assert doc_name == name and tuple(args.split(", ")) == ENTRIES[name].inputs
+    docs = dict(re.findall(r"^    FAST\((\w+), \"(.*)\"\),", text, flags=re.M))
+    for name, wrt in (("dtau_dq", "dq"), ("dtau_dqd", "dqd")):  # not "d tau / d dq"
+        assert f"-> d tau / {wrt}, shape (dof, dof)" in docs[name]
     batches = re.findall(r"^    BATCHDEF\((\w+)\),", text, flags=re.M)
     assert sorted(batches) == sorted(e.name for e in CATALOGUE)
 
