@@ -12,10 +12,18 @@ import ast
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import dhdyn
-from dhdyn.codegen import EXPRESSION_FUNCTIONS, OPTIONAL_FUNCTIONS, backend, compiled, languages
+from dhdyn.codegen import (
+    EXPRESSION_FUNCTIONS,
+    OPTIONAL_FUNCTIONS,
+    backend,
+    choice,
+    compiled,
+    languages,
+)
 from dhdyn.codegen import scalar as scalar_path
 from dhdyn.codegen.backend import Backend
 from dhdyn.codegen.choice import DYNAMICS
@@ -119,6 +127,21 @@ def test_scalar_robot_has_the_single_state_methods():
     for name in DYNAMICS:
         assert callable(getattr(built, name))
     assert set(built._code) == {n for n in DYNAMICS if n not in COMPOSED}
+
+
+def test_spot_check_reads_the_catalogue():
+    """The chooser's check of a build finds a wrong regressor (an optional method) as it does
+    the single-state ones, and refuses what it cannot compare."""
+    robot = dhdyn.load("planar-2r")
+
+    class Wrong:
+        def regressor(self, *states):
+            return np.asarray(robot.regressor(*states)) * 1.001
+
+    assert "regressor disagrees" in choice.spot_check(robot, Wrong(), methods=("regressor",))
+    assert choice.spot_check(robot, robot, methods=("regressor",)) is None
+    with pytest.raises(ValueError, match="not \\['dtau_dq'\\]"):
+        choice.spot_check(robot, robot, methods=("dtau_dq",))
 
 
 def test_every_language_is_a_backend():

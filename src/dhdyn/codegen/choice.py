@@ -136,31 +136,36 @@ class InUse:
 
 def spot_check(robot, fast, methods=DYNAMICS) -> str | None:
     """None when ``fast`` agrees with the NumPy path of ``robot`` at seeded random states (one
-    state and a batch of two), else what differs. Methods ``fast`` lacks are skipped."""
+    state and a batch of two), else what differs. Methods ``fast`` lacks are skipped.
+
+    ``methods`` are names of the catalogue (:mod:`dhdyn.dynamics.catalogue`) that compute
+    what the robot's method of the same name does (not the derivatives, parts of
+    ``inverse_dynamics_derivatives``: a ValueError)."""
+    other = [m for m in methods if catalogue.ENTRIES[m].method != m]
+    if other:
+        raise ValueError(
+            f"spot_check compares methods with the robot's of the same name, not {other}"
+        )
     rng = np.random.default_rng(0)
     q, qd, qdd = (rng.uniform(-1.0, 1.0, (2, robot.dof)) for _ in range(3))
     numpy_path = robot.numeric_dynamics
-    args = {"q": (q,), "qd": (q, qd), "qdd": (q, qd, qdd)}
     try:
         tau = numpy_path.inverse_dynamics(q, qd, qdd)
-        wanted = {
-            "inverse_dynamics": (args["qdd"], lambda: tau),
-            "mass_matrix": (args["q"], lambda: numpy_path.mass_matrix(q)),
-            "coriolis_matrix": (args["qd"], lambda: numpy_path.coriolis_matrix(q, qd)),
-            "velocity_torques": (args["qd"], lambda: numpy_path.velocity_torques(q, qd)),
-            "gravity_torques": (args["q"], lambda: numpy_path.gravity_torques(q)),
-            "forward_dynamics": ((q, qd, tau), lambda: qdd),
-            "regressor": (args["qdd"], lambda: robot.regressor(q, qd, qdd)),
-        }
+        states = {"q": q, "qd": qd, "qdd": qdd, "tau": tau}
         for name in methods:
             method = getattr(fast, name, None)
             if method is None:
                 continue
-            inputs, want = wanted[name]
-            want = want()
+            entry = catalogue.ENTRIES[name]
+            inputs = [states[a] for a in entry.inputs]
+            if name == "forward_dynamics":  # the accelerations tau was made from
+                want = qdd
+            else:  # the NumPy path's own method (the regressor: the robot's)
+                reference = getattr(numpy_path, entry.method, None) or getattr(robot, entry.method)
+                want = reference(*inputs)
             got = np.asarray(method(*inputs))
             one = np.asarray(method(*(a[0] for a in inputs)))
-            first = want[: robot.dof] if name == "regressor" else want[0]
+            first = want[: robot.dof] if entry.batch_rows else want[0]
             if not (
                 np.allclose(got, want, rtol=SPOT_CHECK_TOL, atol=SPOT_CHECK_TOL)
                 and np.allclose(one, first, rtol=SPOT_CHECK_TOL, atol=SPOT_CHECK_TOL)
