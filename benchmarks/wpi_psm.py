@@ -40,6 +40,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 import dhdyn
 from dhdyn.identification import identify
@@ -73,22 +74,32 @@ def wpi_space(robot, tau):
 
 
 def lag_samples(fit):
-    """The fit's effort lag per WPI effort, whole samples (0 without a lag)."""
+    """The fit's effort lag per WPI effort, samples (a fraction of one where the library's
+    choice lies between samples; 0 without a lag)."""
     lags = fit.effort_lag or {}
-    return tuple(int(round(lags.get(name, 0.0) * RATE)) for name in WPI_EFFORTS)
+    return tuple(lags.get(name, 0.0) * RATE for name in WPI_EFFORTS)
 
 
 def relative_errors(robot, fit, run):
     """WPI's metric on the first period of the filtered ``run``; with the fit's effort lag,
     effort j is predicted from the state lags[j] samples before it (the measured window stays
-    the same)."""
+    the same): the prediction of every sample's state, at sample m - lags[j] (between samples:
+    the cubic spline through the predictions, as the library shifts a measured effort)."""
     lags = lag_samples(fit)
     test = prepare(run, CUTOFF, order=ORDER)
-    top = max(lags)
-    states = slice(TRIM - top, TRIM + PERIOD)
-    predicted = wpi_space(robot, fit.predict((test.q[states], test.qd[states], test.qdd[states])))
+    predicted = wpi_space(robot, fit.predict((test.q, test.qd, test.qdd)))
     meas = wpi_space(robot, test.tau[TRIM : TRIM + PERIOD])
-    pred = np.stack([predicted[top - d : top - d + PERIOD, j] for j, d in enumerate(lags)], axis=1)
+    window = np.arange(TRIM, TRIM + PERIOD)
+    samples = np.arange(len(test.t))
+    pred = np.stack(
+        [
+            predicted[window - int(d), j]
+            if d == int(d)
+            else CubicSpline(samples, predicted[:, j])(window - d)
+            for j, d in enumerate(lags)
+        ],
+        axis=1,
+    )
     return np.linalg.norm(meas - pred, axis=0) / np.linalg.norm(meas, axis=0)
 
 
@@ -167,7 +178,7 @@ def main(argv=None) -> int:
         how = "chosen on the fit run" if lag["given"] == "auto" else "as given"
         print(
             f"effort lag ({how}, {lag['source']}): "
-            + ", ".join(f"{name} {1000 * d:.0f} ms" for name, d in fit.effort_lag.items())
+            + ", ".join(f"{name} {1000 * d:.1f} ms" for name, d in fit.effort_lag.items())
         )
     if args.method == "consistent":
         used = fit.info.get("bounds")
@@ -177,7 +188,7 @@ def main(argv=None) -> int:
     print(f"{'joint':<24}{'lag (ms)':>9}{'dhdyn':>8}{'WPI SDP':>10}")
     for name, d, ours, theirs in zip(JOINTS, lag_samples(fit), errors, WPI_SDP, strict=True):
         mark = "" if ours <= theirs else "  (above)"
-        print(f"{name:<24}{1000 * d / RATE:9.0f}{ours:8.4f}{theirs:10.4f}{mark}")
+        print(f"{name:<24}{1000 * d / RATE:9.1f}{ours:8.4f}{theirs:10.4f}{mark}")
     print(f"at or below WPI on {int(np.sum(errors <= np.array(WPI_SDP)))} of 7 joints")
     heaviest = max(masses, key=masses.get)
     print(

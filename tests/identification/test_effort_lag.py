@@ -10,6 +10,8 @@ known independently of dhdyn's lag code: the lags simulated and the robot file's
 from __future__ import annotations
 
 import json
+import math
+import re
 
 import numpy as np
 import pytest
@@ -104,7 +106,8 @@ def test_auto_recovers_each_efforts_lag_and_the_parameters(coupled, logs):
     # the validation run is paired the same way: its actuator-space error is the noise
     errors = validation_errors(fit, val_path)
     measured = load_run(val_path, coupled)
-    assert len(errors["t"]) == len(measured.t) - round(max(LAGS.values()) * RATE)
+    # the run ends the longest lag earlier: whole samples, rounded up where it lies between
+    assert len(errors["t"]) == len(measured.t) - math.ceil(max(fit.effort_lag.values()) * RATE)
     A = coupled.coordinates_from_actuators
     rms = np.sqrt(np.mean(((errors["predicted"] - errors["measured"]) @ A) ** 2, axis=0))
     assert np.all(rms < 1.3 * TORQUE_NOISE), rms
@@ -116,6 +119,49 @@ def test_consistent_auto_finds_the_same_lags(coupled, logs):
     fit = identify(coupled, [logs[0]], method="consistent", prior="file", effort_lag="auto")
     assert fit.effort_lag == pytest.approx(LAGS, abs=0.5 / RATE)
     assert fit.consistent
+
+
+def test_a_lag_between_samples_is_paired_by_interpolation(coupled, tmp_path):
+    """Noise-free, m1's effort logged 3.4 samples after its state: the shifted run's m1 effort
+    at row k is the torque of row k's state (the analytic trajectory's), to the spline's
+    accuracy; whole samples would leave it 0.4 of a sample (4 ms) off."""
+    path = lagged_log(coupled, tmp_path / "frac.csv", {"m1": 0.034}, seed=23, noise=0.0)
+    run = load_run(path, coupled)
+    shifted = shift_efforts(run, coupled, {"m1": 0.034})
+    assert len(shifted.t) == SAMPLES - 4
+    A = coupled.coordinates_from_actuators
+    truth = coupled.inverse_dynamics(shifted.q, shifted.qd, shifted.qdd) @ A
+    # away from m1's reversals, where its Coulomb friction jumps between two samples
+    md = np.linalg.solve(A, shifted.qd.T).T[:, 0]
+    smooth = np.array([len(set(np.sign(md[max(k - 4, 0) : k + 5]))) == 1 for k in range(len(md))])
+    assert smooth.mean() > 0.9
+    scale = np.abs(truth[:, 0]).max()
+    error = np.abs((shifted.tau @ A)[:, 0] - truth[:, 0])[smooth]
+    assert error.max() < 1e-4 * scale, error.max() / scale
+    rounded = shift_efforts(run, coupled, {"m1": 0.03})
+    off = np.abs((rounded.tau @ A)[: len(truth), 0] - truth[:, 0])[smooth]
+    assert off.max() > 10 * error.max()
+
+
+@pytest.mark.parametrize("lag", [0.0345, 0.004])
+def test_auto_finds_lags_between_samples(tmp_path, lag):
+    """m1 3.45 or 0.4 of a sample late (as the dVRK's yaw), m2 not: auto refines its
+    whole-sample choice between the lags tried (within 0.1 of a sample; rounding would leave
+    0.45 and 0.4), keeps m2 at 0, and the parameters are the truth's within their
+    uncertainty. The drives have no Coulomb friction here: its jump at each reversal makes an
+    unfiltered effort's residual V-shaped within a sample, not the parabola the refinement
+    fits (a filtered run, as the dVRK's, is smooth)."""
+    path = tmp_path / "smooth.toml"
+    path.write_text(re.sub(r'coulomb = "[0-9.]+"', 'coulomb = "0"', coupled_robot_text()))
+    smooth = dhdyn.load(path)
+    lags = {"m1": lag, "m2": 0.0}
+    log = lagged_log(smooth, tmp_path / "frac.csv", lags, seed=29)
+    fit = identify(smooth, [log], method="wls", effort_lag="auto")
+    assert fit.effort_lag["m1"] == pytest.approx(lag, abs=0.1 / RATE)
+    assert fit.effort_lag["m2"] == 0.0
+    assert within_uncertainty(fit, base_of(smooth).values())
+    refined = fit.info["effort_lag"]["refinement"]["m1"]
+    assert refined["lags"][0] <= fit.effort_lag["m1"] <= refined["lags"][-1]
 
 
 def test_no_lag_gives_auto_zero(coupled, tmp_path):

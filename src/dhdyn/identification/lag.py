@@ -38,6 +38,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import replace
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from dhdyn.identification.estimation import CHUNK_SAMPLES, Statistics, triangular
 from dhdyn.identification.run import Run
@@ -54,6 +55,12 @@ LAG_SIGNIFICANCE = 2.0
 by more than this many times sqrt(2 / n) of it (n states): the spread that noise alone gives
 it, so that an effort whose torque is at its noise (a lightly loaded wrist) gets no lag that
 the noise happened to favour."""
+SUBSAMPLE_SIGNIFICANCE = 3.0
+"""``"auto"`` moves an effort's lag off 0 by less than a grid step only where the lag's estimate
+lies more than this many of its standard deviations from 0 (:func:`_refined`)."""
+WHOLE_SAMPLE = 1e-6
+"""A lag within this many samples of a whole number of samples is that whole number (0.065 s
+at 200 Hz is 13.000000000000002 samples in floating point)."""
 EVEN_SAMPLING = 1e-3
 """Relative spread of the sample period a lagged run may have (as :func:`prepare`'s)."""
 
@@ -99,9 +106,10 @@ def run_efforts(run: Run, robot) -> tuple[tuple, np.ndarray]:
 
 
 def lag_samples(run: Run, robot, lags) -> np.ndarray:
-    """Per logged effort of ``run``, its lag in whole samples, shape (dof,) of int.
+    """Per logged effort of ``run``, its lag in samples, shape (dof,) of float.
 
-    ``lags`` is a float (every effort) or {name: s} (an effort not named: 0).
+    ``lags`` is a float (every effort) or {name: s} (an effort not named: 0). A lag within
+    :data:`WHOLE_SAMPLE` of a whole number of samples is that whole number.
 
     Raises
     ------
@@ -122,12 +130,14 @@ def lag_samples(run: Run, robot, lags) -> np.ndarray:
     else:
         seconds = np.full(len(names), float(lags))
     rate = _even_rate(run)
-    n = np.rint(seconds * rate).astype(int)
-    if n.max(initial=0) >= len(run) - 1:
+    n = seconds * rate
+    whole = np.rint(n)
+    n = np.where(np.abs(n - whole) < WHOLE_SAMPLE, whole, n)
+    if math.ceil(n.max(initial=0)) >= len(run) - 1:
         k = int(np.argmax(n))
         raise ValueError(
-            f"{run.name}: the lag of {names[k]} ({seconds[k]:g} s, {n[k]} samples) is as long as "
-            f"the run ({len(run)} samples at {rate:g} Hz)"
+            f"{run.name}: the lag of {names[k]} ({seconds[k]:g} s, {n[k]:g} samples) is as long "
+            f"as the run ({len(run)} samples at {rate:g} Hz)"
         )
     return n
 
@@ -150,24 +160,33 @@ def shift_efforts(run: Run, robot, lags) -> Run:
     run : Run
         Prepared (qd, qdd set) or not.
     robot : dhdyn.Robot
-    lags : float or mapping {effort name: s}, or ndarray of int (samples per logged effort)
+    lags : float or mapping {effort name: s}, or ndarray (samples per logged effort)
 
     Returns
     -------
     Run
-        ``t``, ``q``, ``qd``, ``qdd`` of samples 0 .. T - max(n) - 1; ``tau`` in coordinates
-        from the logged effort i at sample k + n_i (the run itself where every lag is 0).
+        ``t``, ``q``, ``qd``, ``qdd`` of samples 0 .. T - ceil(max(n)) - 1; ``tau`` in
+        coordinates from the logged effort i at sample k + n_i: the sample itself where n_i is
+        whole, else the cubic spline through the effort's samples (scipy's ``CubicSpline``,
+        not-a-knot) at k + n_i (the run itself where every lag is 0).
     """
-    if isinstance(lags, np.ndarray) and lags.dtype.kind == "i":
-        n = lags
+    if isinstance(lags, np.ndarray):
+        n = lags.astype(float)
     else:
         n = lag_samples(run, robot, lags)
     if not n.any():
         return run
     _, M = run_efforts(run, robot)
-    size = len(run) - int(n.max())
+    size = len(run) - math.ceil(n.max())
     logged = run.tau @ M.T
-    shifted = np.stack([logged[d : d + size, i] for i, d in enumerate(n)], axis=1)
+    k = np.arange(size)
+    columns = []
+    for i, d in enumerate(n):
+        if d == int(d):
+            columns.append(logged[int(d) : int(d) + size, i])
+        else:
+            columns.append(CubicSpline(np.arange(len(run)), logged[:, i])(k + d))
+    shifted = np.stack(columns, axis=1)
     tau = np.linalg.solve(M, shifted.T).T if run.effort_rows is not None else shifted
 
     def cut(a):
@@ -187,7 +206,7 @@ def own_lags(run: Run, robot, lags):
 
 def lag_record(runs, robot, lags) -> dict:
     """{effort name: s} of every logged effort of ``runs``, each run with its own entry of
-    ``lags`` (a sequence, one per run; lags rounded to whole samples)."""
+    ``lags`` (a sequence, one per run)."""
     out = {}
     for r, own in zip(runs, lags, strict=True):
         names, _ = run_efforts(r, robot)
@@ -197,15 +216,17 @@ def lag_record(runs, robot, lags) -> dict:
     return out
 
 
-def _lag_statistics(robot, base, runs, grid, trim, min_velocity, max_lag):
-    """The R factors of every lag in ``grid`` at once: per coordinate [W_j | tau_j(grid)]
-    (masked as the fit), per logged effort [M_i W | e_i(grid)] (every state); the counts per
-    coordinate and the states per effort."""
-    top = int(grid[-1])
+def _lag_statistics(robot, base, runs, candidates, trim, min_velocity, max_lag):
+    """The R factors of every candidate at once. ``candidates`` is {effort name: (C,) int}:
+    candidate c lags effort ``name`` by ``candidates[name][c]`` samples (an effort not named:
+    0). Per coordinate [W_j | tau_j(c = 0 .. C - 1)] (masked as the fit), per logged effort
+    [M_i W | e_i(c)] (every state); the counts per coordinate and the states per effort."""
+    top = max(int(np.max(v)) for v in candidates.values())
+    count = len(next(iter(candidates.values())))
     dof = runs[0].dof
     width = None
-    Rc = None  # per coordinate: [W_j | tau_j(grid)], masked as the fit
-    Re: dict = {}  # per logged effort: [M_i W | e_i(grid)], every state
+    Rc = None  # per coordinate: [W_j | tau_j(candidates)], masked as the fit
+    Re: dict = {}  # per logged effort: [M_i W | e_i(candidates)], every state
     counts = np.zeros(dof, dtype=int)
     states_of: dict = {}  # per logged effort, the states its residual is over
     for r in runs:
@@ -217,28 +238,49 @@ def _lag_statistics(robot, base, runs, grid, trim, min_velocity, max_lag):
             )
         names, M = run_efforts(r, robot)
         logged = r.tau @ M.T
+        shifts = np.stack([candidates.get(n, np.zeros(count, dtype=int)) for n in names], 1)
+        to_coordinates = np.linalg.inv(M).T if r.effort_rows is not None else None
         for name in names:
             states_of[name] = states_of.get(name, 0) + states
         for start in range(trim, trim + states, CHUNK_SAMPLES):
             stop = min(start + CHUNK_SAMPLES, trim + states)
             sl = slice(start, stop)
-            k = np.arange(start, stop)[:, None] + grid[None, :]  # (n, lags tried)
+            k = np.arange(start, stop)[:, None, None] + shifts[None]  # (n, C, efforts)
+            efforts = logged[k, np.arange(dof)]  # (n, C, efforts): effort i at k + shift
+            tau = efforts if to_coordinates is None else efforts @ to_coordinates
             W = base.regressor(r.q[sl], r.qd[sl], r.qdd[sl]).reshape(stop - start, dof, -1)
             b = W.shape[2]
             if Rc is None:
-                width = b + len(grid)
+                width = b + count
                 Rc = np.zeros((dof, width, width))
             keep = np.abs(r.qd[sl]) >= float(min_velocity)
             counts += keep.sum(axis=0)
             for j in range(dof):
-                Z = np.concatenate([W[:, j, :], r.tau[k, j]], axis=1) * keep[:, j, None]
+                Z = np.concatenate([W[:, j, :], tau[:, :, j]], axis=1) * keep[:, j, None]
                 Rc[j] = triangular(np.vstack([Rc[j], Z]), width)
             MW = np.einsum("ij,njb->nib", M, W)
             for i, name in enumerate(names):
-                Z = np.concatenate([MW[:, i, :], logged[k, i]], axis=1)
+                Z = np.concatenate([MW[:, i, :], efforts[:, :, i]], axis=1)
                 prev = Re.get(name, np.zeros((width, width)))
                 Re[name] = triangular(np.vstack([prev, Z]), width)
     return Rc, Re, counts, states_of
+
+
+def _residuals(estimate, Rc, Re, counts, count):
+    """Per logged effort, its relative residual under each candidate's fit, (C,) each."""
+    width = Rc.shape[1]
+    b = width - count
+    residual = {name: [] for name in Re}
+    for d in range(count):
+        cols = list(range(b)) + [b + d]
+        stats = Statistics(np.stack([triangular(Rj[:, cols], b + 1) for Rj in Rc]), counts)
+        beta = estimate(stats)
+        x = np.append(beta, -1.0)
+        for name, R in Re.items():
+            scale = float(np.sum(R[:, b + d] ** 2))
+            rss = float(np.sum((R[:, cols] @ x) ** 2))
+            residual[name].append(math.sqrt(rss / scale) if scale > 0 else 0.0)
+    return {name: np.asarray(v) for name, v in residual.items()}
 
 
 def choose_lags(
@@ -269,10 +311,14 @@ def choose_lags(
     Returns
     -------
     lags : dict
-        {effort name: s}, whole samples.
+        {effort name: s}: the best of the lags tried, then refined between them (each
+        effort's own residual at its lag tried and the two beside it, the others at theirs:
+        :func:`_refined`).
     info : dict
-        ``candidates`` (s), ``relative_residual`` {name: [per candidate]}, ``max_lag``,
-        ``significance`` (:data:`LAG_SIGNIFICANCE`), ``choice_time`` (s).
+        ``candidates`` (s), ``relative_residual`` {name: [per candidate]}, ``refinement``
+        {name: {"lags": [3 s], "relative_residual": [3]}}, ``max_lag``, ``significance``
+        (:data:`LAG_SIGNIFICANCE`), ``subsample_significance``
+        (:data:`SUBSAMPLE_SIGNIFICANCE`), ``choice_time`` (s).
     """
     started = time.perf_counter()
     rates = [_even_rate(r) for r in runs]
@@ -285,38 +331,86 @@ def choose_lags(
     top = int(math.floor(max_lag * rate + 1e-9))
     step = max(1, math.ceil(top / (MAX_CANDIDATES - 1)))
     grid = np.arange(0, top + 1, step)  # the lags tried, samples
-    Rc, Re, counts, states_of = _lag_statistics(
-        robot, base, runs, grid, trim, min_velocity, max_lag
-    )
-    width = Rc.shape[1]
-    b = width - len(grid)
-    residual = {name: [] for name in Re}
-    for d in range(len(grid)):
-        cols = list(range(b)) + [b + d]
-        stats = Statistics(np.stack([triangular(Rj[:, cols], b + 1) for Rj in Rc]), counts)
-        beta = estimate(stats)
-        x = np.append(beta, -1.0)
-        for name, R in Re.items():
-            scale = float(np.sum(R[:, b + d] ** 2))
-            rss = float(np.sum((R[:, cols] @ x) ** 2))
-            residual[name].append(math.sqrt(rss / scale) if scale > 0 else 0.0)
-    lags = {}
+    names = list(dict.fromkeys(n for r in runs for n in run_efforts(r, robot)[0]))
+    shared = dict.fromkeys(names, grid)  # candidate d: every effort lagged by grid[d]
+    stats = _lag_statistics(robot, base, runs, shared, trim, min_velocity, max_lag)
+    states_of = stats[3]
+    residual = _residuals(estimate, *stats[:3], len(grid))
+    chosen = {}
     for name, v in residual.items():
-        v = np.asarray(v)
         best = int(np.argmin(v))
         # a lag is adopted only where it lowers the residual by more than noise could: the
         # sum of squares of n residuals of noise alone varies by sqrt(2 / n) of itself
         if v[0] ** 2 <= v[best] ** 2 * (1 + LAG_SIGNIFICANCE * math.sqrt(2 / states_of[name])):
             best = 0
-        lags[name] = int(grid[best]) / float(rate)
+        chosen[name] = best
+    lags = {name: float(grid[best]) for name, best in chosen.items()}
+    refinement = {}
+    if len(grid) >= 3:
+        # each effort's own residual at its lag tried and the two beside it (at an end of
+        # the grid, the next two), every other effort at its choice: candidate 0 is the
+        # choice itself, then two per effort
+        around = {n: min(max(best - 1, 0), len(grid) - 3) for n, best in chosen.items()}
+        columns = {n: [0] for n in names}
+        vectors = [[int(grid[chosen[n]]) for n in names]]
+        for i, name in enumerate(names):
+            columns[name] = []
+            for g in range(around[name], around[name] + 3):
+                if g == chosen[name]:
+                    columns[name].append(0)
+                    continue
+                vector = list(vectors[0])
+                vector[i] = int(grid[g])
+                columns[name].append(len(vectors))
+                vectors.append(vector)
+        matrix = np.array(vectors)
+        own = {n: matrix[:, i] for i, n in enumerate(names)}
+        stats = _lag_statistics(robot, base, runs, own, trim, min_velocity, max_lag)
+        profile = _residuals(estimate, *stats[:3], len(vectors))
+        for name in names:
+            x = grid[around[name] : around[name] + 3]
+            v = profile[name][columns[name]]
+            refinement[name] = {
+                "lags": [int(d) / float(rate) for d in x],
+                "relative_residual": [float(e) for e in v],
+            }
+            lags[name] = _refined(x, v**2, float(grid[chosen[name]]), step / 2, states_of[name])
     info = {
         "candidates": [int(d) / float(rate) for d in grid],
-        "relative_residual": residual,
+        "relative_residual": {name: [float(e) for e in v] for name, v in residual.items()},
+        "refinement": refinement,
         "max_lag": float(max_lag),
         "significance": LAG_SIGNIFICANCE,
+        "subsample_significance": SUBSAMPLE_SIGNIFICANCE,
         "choice_time": time.perf_counter() - started,
     }
-    return lags, info
+    return {name: d / float(rate) for name, d in lags.items()}, info
+
+
+def _refined(x: np.ndarray, rss: np.ndarray, chosen: float, half: float, states: int) -> float:
+    """The lag (samples) at the minimum of the parabola through an effort's relative residual
+    sums of squares ``rss`` at the three lags ``x`` (its lag tried ``chosen`` and the two
+    beside it, the other efforts at their choices), kept within ``half`` (half a grid step) of
+    ``chosen`` and at 0 or above.
+
+    Near its minimum a fit's residual sum of squares is quadratic in the lag (the effort of
+    the state at t - d is, to first order, linear in d), so the vertex estimates the lag
+    between the lags tried (sub-sample: on WPI's PSM runs, yaw's effort trails its state by
+    about 2 ms, 0.4 of a sample). The choice 0 moves only where the lag's estimate d lies
+    more than :data:`SUBSAMPLE_SIGNIFICANCE` of its standard deviation from 0: with rss(d) =
+    a (d - d*)^2 + r over n states, var(d*) = (r / n) / a (Gauss-Newton), so an effort that
+    the noise leaves flat in the lag keeps 0. A curve that is not convex there keeps
+    ``chosen``.
+    """
+    a, b, c = np.polyfit(np.asarray(x, dtype=float), rss, 2)
+    if not a > 0:
+        return chosen
+    d = float(np.clip(-b / (2 * a), max(chosen - half, 0.0), chosen + half))
+    if chosen == 0:
+        floor = max(float(np.polyval([a, b, c], d)), 0.0)
+        if floor == 0 or d * math.sqrt(a * states / floor) <= SUBSAMPLE_SIGNIFICANCE:
+            return 0.0
+    return d
 
 
 __all__ = [
@@ -324,6 +418,7 @@ __all__ = [
     "EFFORT_LAG_AUTO",
     "LAG_SIGNIFICANCE",
     "MAX_CANDIDATES",
+    "SUBSAMPLE_SIGNIFICANCE",
     "choose_lags",
     "lag_record",
     "lag_samples",
