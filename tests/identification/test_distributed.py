@@ -82,6 +82,41 @@ def test_npz_runs_are_read_lazily(data, tmp_path, client):
     )
 
 
+def test_an_effort_lag_is_applied_run_by_run(data, tmp_path, client):
+    """Lags given in seconds (a whole and a fractional number of samples) pair each NPZ run's
+    efforts with its own earlier states, as in memory: the same parameters and equations
+    (shifting the stacked arrays as one would pair the first run's last states with the
+    second run's efforts, and fit other numbers)."""
+    robot, runs = data
+    rate = runs[0].rate
+    lag = {"q2": 2 / rate, "q3": 1.5 / rate}
+    paths = [r.save(tmp_path / f"r{k}.npz", robot.coordinates) for k, r in enumerate(runs)]
+    arrays = runs_as_dask(paths, robot.coordinates, chunk=64)
+    fit = identify_dask(robot, *arrays, "wls", client=client, effort_lag=lag, rate=rate)
+    memory = identify(robot, paths, method="wls", effort_lag=lag)
+    scale = np.abs(memory.values).max()
+    np.testing.assert_allclose(fit.values, memory.values, rtol=0, atol=SAME * scale)
+    assert fit.equations == memory.equations
+    assert fit.samples == memory.samples == sum(len(r.t) - 2 for r in runs)  # 2: ceil(1.5)
+    assert fit.effort_lag == pytest.approx({**dict.fromkeys(robot.coordinates, 0.0), **lag})
+    assert fit.info["effort_lag"]["source"] == "effort_lag"
+    plain = identify_dask(robot, *arrays, "wls", client=client)
+    assert plain.effort_lag is None
+    assert np.abs(plain.values - fit.values).max() > 1e3 * SAME * scale
+    # a validation run is paired the same way
+    predicted = fit.predict(runs[0])
+    assert predicted.shape == (len(runs[0].t) - 2, robot.dof)
+
+
+def test_the_dask_path_takes_lags_in_seconds_only(data):
+    robot, runs = data
+    r = runs[0]
+    with pytest.raises(ValueError, match="'auto' is not available on the Dask path"):
+        identify_dask(robot, r.q, r.qd, r.qdd, r.tau, effort_lag="auto")
+    with pytest.raises(ValueError, match=r"needs the arrays' sample rate \(rate=, Hz\)"):
+        identify_dask(robot, r.q, r.qd, r.qdd, r.tau, effort_lag=0.01)
+
+
 def test_a_local_cluster_is_started_when_no_client_is_given(data):
     robot, runs = data
     r = runs[0]

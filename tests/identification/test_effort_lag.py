@@ -303,10 +303,18 @@ def test_cli_effort_lag_round_trips_into_the_report(coupled, logs, tmp_path, cap
     assert "--effort-lag m1: 'soon' is not a number of seconds" in capsys.readouterr().err
 
 
-def test_the_dask_path_refuses_a_lag(coupled):
+def test_the_dask_path_lags_the_coordinates_efforts(coupled, tmp_path):
+    """The Dask path's arrays log the coordinates' efforts: a lag named for an actuator is
+    refused; the robot file's "auto" is not applied there, and it says so."""
     pytest.importorskip("dask")
     from dhdyn.identification.distributed import identify_dask
 
     q = np.zeros((10, 2))
-    with pytest.raises(ValueError, match="effort_lag is not applied on the Dask path"):
-        identify_dask(coupled, q, q, q, q, effort_lag=0.01)
+    with pytest.raises(ValueError, match="the Dask path's efforts are the coordinates'"):
+        identify_dask(coupled, q, q, q, q, effort_lag={"m1": 0.01}, rate=RATE)
+    path = tmp_path / "auto.toml"
+    path.write_text(coupled_robot_text('\n[identification]\neffort_lag = "auto"\n'))
+    run = load_run(lagged_log(coupled, tmp_path / "log.csv", {}, seed=31), coupled)
+    fit = identify_dask(dhdyn.load(path), run.q, run.qd, run.qdd, run.tau, "ols")
+    assert fit.effort_lag is None
+    assert "does not choose lags" in fit.info["effort_lag_not_applied"]

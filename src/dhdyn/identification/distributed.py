@@ -18,8 +18,10 @@ must have dhdyn installed.
 from __future__ import annotations
 
 import contextlib
+import math
 import threading
 import time
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -28,12 +30,19 @@ from dhdyn.identification.blas import with_one_blas_thread
 from dhdyn.identification.data import DEFAULT_MIN_VELOCITY
 from dhdyn.identification.fit import (
     DEFAULT_PRIOR_WEIGHT,
+    Processing,
     Statistics,
     base_of,
     base_regressor_for,
     fit_from_statistics,
     resolve_bounds,
     resolve_prior,
+)
+from dhdyn.identification.lag import (
+    EFFORT_LAG_AUTO,
+    WHOLE_SAMPLE,
+    resolve_effort_lag,
+    shifted_column,
 )
 from dhdyn.identification.methods import DEFAULT_METHOD, method_named
 from dhdyn.identification.readers import npy_header, read_npz, shown_path
@@ -159,13 +168,17 @@ def dask_statistics(
     min_velocity=DEFAULT_MIN_VELOCITY,
     chunk=DEFAULT_CHUNK,
     backend=None,
+    lags=None,
 ):
     """The per-coordinate R factors of [W_j | tau_j] as a lazy Dask computation.
 
+    ``lags`` (samples per coordinate's effort, shape (dof,), or None) pairs each run's
+    effort j with its state lags[j] earlier, run by run (:func:`lagged`).
+
     Returns
     -------
-    list of dask arrays, shape (b + 1, b + 1) each, and the count of kept equations per
-    coordinate (a dask array of shape (dof,))
+    list of dask arrays, shape (b + 1, b + 1) each, the count of kept equations per
+    coordinate (a dask array of shape (dof,)), and the number of samples fitted
     """
     import dask.array as da
 
@@ -181,6 +194,8 @@ def dask_statistics(
         raise ValueError("q, qd, qdd and tau must have the same number of samples")
     qd, qdd, tau = (a.rechunk(q.chunks) for a in (qd, qdd, tau))
     sources = tuple(sources or (("the samples", 0, q.shape[0]),))
+    if lags is not None and np.any(lags):
+        q, qd, qdd, tau, sources = lagged(q, qd, qdd, tau, sources, lags, chunk)
     width = len(base_of(robot).names) + 1
     if len(q.chunks[0]) > 1 and min(q.chunks[0][:-1]) < width:
         raise ValueError(
@@ -208,7 +223,42 @@ def dask_statistics(
         Zj = Z[:, j * width : (j + 1) * width]
         factors.append(da.linalg.tsqr(Zj)[1])
     counts = (da.absolute(qd) >= min_velocity).sum(axis=0)
-    return factors, counts
+    return factors, counts, int(q.shape[0])
+
+
+def lagged(q, qd, qdd, tau, sources, lags, chunk):
+    """Each run (``sources``: name, first, stop) with effort j paired with the state lags[j]
+    samples earlier, as :func:`dhdyn.identification.lag.shift_efforts` pairs a run in memory
+    (the same :func:`~dhdyn.identification.lag.shifted_column`): the run's states lose their
+    last ceil(max(lags)) samples; the runs stacked again, and their new ``sources``."""
+    import dask
+    import dask.array as da
+
+    cut = math.ceil(float(np.max(lags)))
+    parts = {k: [] for k in ("q", "qd", "qdd", "tau")}
+    out_sources, start = [], 0
+    for name, first, stop in sources:
+        size = stop - first - cut
+        if size <= 0:
+            raise ValueError(
+                f"{name}: its {stop - first} samples are too few for an effort lag of {cut} samples"
+            )
+        for key, arr in (("q", q), ("qd", qd), ("qdd", qdd)):
+            parts[key].append(arr[first : first + size])
+        columns = [
+            da.from_delayed(
+                dask.delayed(shifted_column)(tau[first:stop, j], float(d), size),
+                (size,),
+                dtype=float,
+            )
+            for j, d in enumerate(lags)
+        ]
+        parts["tau"].append(da.stack(columns, axis=1))
+        out_sources.append((name, start, start + size))
+        start += size
+    dof = q.shape[1]
+    arrays = [da.concatenate(parts[k]).rechunk((chunk, dof)) for k in ("q", "qd", "qdd", "tau")]
+    return (*arrays, tuple(out_sources))
 
 
 @with_one_blas_thread
@@ -229,6 +279,7 @@ def identify_dask(
     client=None,
     bounds=None,
     effort_lag=None,
+    rate: float | None = None,
 ):
     """:func:`dhdyn.identify` on Dask arrays, on a local cluster or a scheduler's.
 
@@ -247,13 +298,18 @@ def identify_dask(
     backend : {"auto", "numpy", "compiled"}, optional
         The workers' regressor (see :func:`dhdyn.identify`; a compiled build is per machine,
         in its cache).
-    effort_lag : None or 0
-        The Dask path takes no effort lag (its arrays are runs stacked end to end, so a shift
-        would pair one run's efforts with another's states): a lag raises ValueError, and a
-        robot file's ``[identification] effort_lag`` is not applied
-        (``fit.info["effort_lag_not_applied"]`` says so). Shift the efforts before
-        (:func:`dhdyn.identification.lag.shift_efforts`, per run) or use
-        :func:`dhdyn.identify`.
+    effort_lag : None, 0, float or mapping {coordinate: s}
+        The lag of the measured efforts behind the state (:mod:`dhdyn.identification.lag`),
+        applied to each run of the arrays (those of :func:`runs_as_dask`; arrays given
+        otherwise are one run): its effort j paired with the state lag_j earlier, the run's
+        last ceil(max lag * rate) states dropped, as :func:`dhdyn.identify` does in memory.
+        The arrays' efforts are the coordinates', so a mapping names coordinates. None: the
+        robot file's ``[identification] effort_lag`` where it gives seconds; its ``"auto"``
+        is not applied (the choice fits every lag tried on the runs: choose the lags in
+        memory, on one run, and give them here), ``fit.info["effort_lag_not_applied"]``
+        says so; ``"auto"`` given here is refused. 0: none.
+    rate : float, optional
+        Samples per second of the arrays: needed with a lag.
 
     Returns
     -------
@@ -262,19 +318,30 @@ def identify_dask(
     import dask
 
     method_named(method)  # a ValueError naming the choices
-    if effort_lag is not None and effort_lag is not False and effort_lag != 0:
+    if effort_lag == EFFORT_LAG_AUTO:
         raise ValueError(
-            "effort_lag is not applied on the Dask path (its arrays are runs stacked end to "
-            "end): shift each run's efforts first (dhdyn.identification.lag.shift_efforts) "
-            "or use dhdyn.identify"
+            "effort_lag='auto' is not available on the Dask path (it fits every lag tried): "
+            "choose the lags with dhdyn.identify on a run and give them in seconds"
         )
     file_lag = getattr(robot.model, "identification_effort_lag", None)
+    lag = resolve_effort_lag(robot, effort_lag)
+    not_applied = lag == EFFORT_LAG_AUTO
+    lags = None if lag is None or not_applied else _coordinate_lags(robot, lag, rate)
+    if lags is not None and not np.any(lags):
+        lags = None
     bounds = resolve_bounds(robot, bounds, method)
     started = time.perf_counter()
-    factors, counts = dask_statistics(
-        robot, q, qd, qdd, tau, min_velocity=min_velocity, chunk=chunk, backend=backend
+    factors, counts, n = dask_statistics(
+        robot,
+        q,
+        qd,
+        qdd,
+        tau,
+        min_velocity=min_velocity,
+        chunk=chunk,
+        backend=backend,
+        lags=lags,
     )
-    n = int(np.shape(q)[0])
     ctx = contextlib.nullcontext(client) if client is not None else client_for(address)
     with ctx as c:
         computed = (
@@ -301,12 +368,44 @@ def identify_dask(
         t_stats,
         bounds,
     )
-    if file_lag is not None and effort_lag is None:
+    if not_applied:
         fit.info["effort_lag_not_applied"] = (
             f"the robot file's [identification] effort_lag ({file_lag!r}): the Dask path "
-            "takes no lag"
+            "does not choose lags (give them in seconds)"
         )
+    if lags is not None:
+        coords = robot.coordinates
+        fit.effort_lag = {c: float(d) / float(rate) for c, d in zip(coords, lags, strict=True)}
+        fit.processing = Processing(min_velocity=min_velocity, effort_lag=fit.effort_lag)
+        fit.info["effort_lag"] = {
+            "given": effort_lag if effort_lag is not None else file_lag,
+            "source": "effort_lag" if effort_lag is not None else "robot file",
+            "lags": dict(fit.effort_lag),
+        }
     return fit
+
+
+def _coordinate_lags(robot, lag, rate) -> np.ndarray:
+    """A resolved lag (s, or {name: s}) as samples per coordinate's effort, shape (dof,)."""
+    if rate is None or not (math.isfinite(rate) and rate > 0):
+        raise ValueError(
+            f"an effort lag on the Dask path needs the arrays' sample rate (rate=, Hz), got "
+            f"{rate!r}"
+        )
+    coords = tuple(robot.coordinates)
+    if isinstance(lag, Mapping):
+        other = [n for n, d in lag.items() if d > 0 and n not in coords]
+        if other:
+            raise ValueError(
+                f"effort_lag names {', '.join(other)}, but the Dask path's efforts are the "
+                f"coordinates' ({', '.join(coords)}): give the lag of each coordinate's effort"
+            )
+        seconds = np.array([float(lag.get(c, 0.0)) for c in coords])
+    else:
+        seconds = np.full(len(coords), float(lag))
+    n = seconds * float(rate)
+    whole = np.rint(n)
+    return np.where(np.abs(n - whole) < WHOLE_SAMPLE, whole, n)
 
 
 def runs_as_dask(paths, coordinates, chunk: int = DEFAULT_CHUNK):

@@ -10,10 +10,11 @@ The lag applies to the run's effort columns **as logged** (:attr:`Run.efforts`):
 own effort, or an actuator's where the layout gives actuators (tau_m = A^T tau), before the
 transmission maps them to coordinates; a run without names (an NPZ, a simulation) logs the
 coordinates. Each effort i with lag d_i is paired with the state d_i earlier: the state at
-sample k with the effort at sample k + n_i, n_i = round(d_i * rate) (whole samples: a lag is
-rounded to the run's sample period; the run must be evenly sampled). The run loses its last
-max(n_i) samples (its states have no effort measured that late); a fit's ``trim`` then applies
-to the shortened run. A common lag of every effort is the same in any space.
+sample k with the effort at k + n_i, n_i = d_i * rate samples (the run must be evenly
+sampled): the effort's own sample where n_i is whole, else the cubic spline through its
+samples at k + n_i (:func:`shifted_column`). The run loses its last ceil(max(n_i)) samples
+(its states have no effort measured that late); a fit's ``trim`` then applies to the
+shortened run. A common lag of every effort is the same in any space.
 
 ``"auto"`` chooses each effort's lag on the fit's runs alone: for every whole-sample lag n = 0
 .. N = floor(:data:`AUTO_MAX_LAG` * rate) (on a grid of ceil(N / 20) samples where N > 20,
@@ -25,9 +26,14 @@ effort's residual sum of squares by more than :data:`LAG_SIGNIFICANCE` sqrt(2 / 
 against no lag (n states: noise alone moves it by about sqrt(2 / n)); else 0. The regressor
 is evaluated once: the sufficient statistics of [W | tau(n = 0) | ... | tau(n = N)] give each
 candidate's statistics exactly (the R factor of a column subset is the R factor of the same
-columns of R). The fit that is returned is then the ordinary fit with the chosen lags (the
-same as giving them as numbers). The Dask path takes no lag (its arrays are runs stacked end
-to end).
+columns of R). Each effort's choice is then refined between the lags tried: its own residual
+at its choice and the two lags tried beside it, every other effort at its choice (2 more
+fits per effort, one more statistics pass), and the vertex of the parabola through them,
+within half a grid step (:func:`_refined`: a choice of 0 moves only where the lag is
+resolved, :data:`SUBSAMPLE_SIGNIFICANCE`). The fit that is returned is then the ordinary fit
+with the chosen lags (the same as giving them as numbers). The Dask path
+(:func:`dhdyn.identification.distributed.identify_dask`) applies lags given in seconds to
+each of its runs, not ``"auto"``.
 """
 
 from __future__ import annotations
@@ -179,20 +185,22 @@ def shift_efforts(run: Run, robot, lags) -> Run:
     _, M = run_efforts(run, robot)
     size = len(run) - math.ceil(n.max())
     logged = run.tau @ M.T
-    k = np.arange(size)
-    columns = []
-    for i, d in enumerate(n):
-        if d == int(d):
-            columns.append(logged[int(d) : int(d) + size, i])
-        else:
-            columns.append(CubicSpline(np.arange(len(run)), logged[:, i])(k + d))
-    shifted = np.stack(columns, axis=1)
+    shifted = np.stack([shifted_column(logged[:, i], d, size) for i, d in enumerate(n)], axis=1)
     tau = np.linalg.solve(M, shifted.T).T if run.effort_rows is not None else shifted
 
     def cut(a):
         return None if a is None else a[:size]
 
     return replace(run, t=run.t[:size], q=run.q[:size], qd=cut(run.qd), qdd=cut(run.qdd), tau=tau)
+
+
+def shifted_column(column: np.ndarray, lag: float, size: int) -> np.ndarray:
+    """Samples k + ``lag`` of ``column`` for k = 0 .. ``size`` - 1: the samples themselves
+    where ``lag`` is whole, else the cubic spline through ``column`` (scipy's
+    ``CubicSpline``, not-a-knot) there; shape (size,). ``size`` + ceil(lag) <= len(column)."""
+    if lag == int(lag):
+        return column[int(lag) : int(lag) + size]
+    return CubicSpline(np.arange(len(column)), column)(np.arange(size) + lag)
 
 
 def own_lags(run: Run, robot, lags):
@@ -266,15 +274,23 @@ def _lag_statistics(robot, base, runs, candidates, trim, min_velocity, max_lag):
     return Rc, Re, counts, states_of
 
 
-def _residuals(estimate, Rc, Re, counts, count):
-    """Per logged effort, its relative residual under each candidate's fit, (C,) each."""
+def _residuals(estimate, Rc, Re, counts, count, *, tolerant=False):
+    """Per logged effort, its relative residual under each candidate's fit, (C,) each;
+    ``tolerant``: NaN for a candidate whose fit fails in the solver (else it raises)."""
     width = Rc.shape[1]
     b = width - count
     residual = {name: [] for name in Re}
     for d in range(count):
         cols = list(range(b)) + [b + d]
         stats = Statistics(np.stack([triangular(Rj[:, cols], b + 1) for Rj in Rc]), counts)
-        beta = estimate(stats)
+        try:
+            beta = estimate(stats)
+        except RuntimeError:
+            if not tolerant:
+                raise
+            for name in Re:
+                residual[name].append(math.nan)
+            continue
         x = np.append(beta, -1.0)
         for name, R in Re.items():
             scale = float(np.sum(R[:, b + d] ** 2))
@@ -366,7 +382,8 @@ def choose_lags(
         matrix = np.array(vectors)
         own = {n: matrix[:, i] for i, n in enumerate(names)}
         stats = _lag_statistics(robot, base, runs, own, trim, min_velocity, max_lag)
-        profile = _residuals(estimate, *stats[:3], len(vectors))
+        # a refinement whose fit fails in the solver keeps the choice (NaN: no parabola)
+        profile = _residuals(estimate, *stats[:3], len(vectors), tolerant=True)
         for name in names:
             x = grid[around[name] : around[name] + 3]
             v = profile[name][columns[name]]
@@ -400,8 +417,10 @@ def _refined(x: np.ndarray, rss: np.ndarray, chosen: float, half: float, states:
     more than :data:`SUBSAMPLE_SIGNIFICANCE` of its standard deviation from 0: with rss(d) =
     a (d - d*)^2 + r over n states, var(d*) = (r / n) / a (Gauss-Newton), so an effort that
     the noise leaves flat in the lag keeps 0. A curve that is not convex there keeps
-    ``chosen``.
+    ``chosen``, as does one with a fit that failed (NaN).
     """
+    if not np.all(np.isfinite(rss)):
+        return chosen
     a, b, c = np.polyfit(np.asarray(x, dtype=float), rss, 2)
     if not a > 0:
         return chosen
@@ -425,4 +444,5 @@ __all__ = [
     "own_lags",
     "resolve_effort_lag",
     "shift_efforts",
+    "shifted_column",
 ]
