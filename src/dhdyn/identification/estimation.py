@@ -164,6 +164,42 @@ def nearest_consistent(pi: np.ndarray) -> np.ndarray:
     return np.array([J[3, 3], *J[:3, 3], I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]])
 
 
+class ConsistentProblem:
+    """The consistent fit's semidefinite program for one model (``K``, ``structure``,
+    ``bounds``, ``b`` base parameters), its data as cvxpy parameters: min ||D x - d||^2 over
+    the constraints, D = [R11 K; sqrt(lambda) I], d = [r12; sqrt(lambda) pi_0]. cvxpy
+    canonicalises it once (its parameters are DPP) and each solve only sets D and d: the lag
+    choice solves it once per lag tried, where rebuilding it each time cost 1.3 s of the
+    1.4 s of a solve."""
+
+    def __init__(self, K: np.ndarray, structure: ParameterStructure, bounds, b: int):
+        import cvxpy as cp
+
+        p = K.shape[1]
+        self.key = (K.shape, b)
+        self.x = x = cp.Variable(p)
+        self.D = cp.Parameter((b + p, p))
+        self.d = cp.Parameter(b + p)
+        constraints = []
+        for _, k in structure.bodies:
+            m, hx, hy, hz, xx, yy, zz, xy, xz, yz = (x[k + i] for i in range(10))
+            half = (xx + yy + zz) / 2
+            J = cp.bmat(
+                [
+                    [half - xx, -xy, -xz, hx],
+                    [-xy, half - yy, -yz, hy],
+                    [-xz, -yz, half - zz, hz],
+                    [hx, hy, hz, m],
+                ]
+            )
+            constraints.append(J >> 0)
+        if structure.nonnegative:
+            constraints.append(x[list(structure.nonnegative)] >= 0)
+        if bounds is not None:
+            constraints += bounds.constraints(x, structure)
+        self.problem = cp.Problem(cp.Minimize(cp.sum_squares(self.D @ x - self.d)), constraints)
+
+
 def consistent_parameters(
     stats: Statistics,
     weights: np.ndarray,
@@ -172,6 +208,7 @@ def consistent_parameters(
     prior: np.ndarray | None,
     prior_weight: float = DEFAULT_PRIOR_WEIGHT,
     bounds: Bounds | None = None,
+    problem: ConsistentProblem | None = None,
 ) -> tuple[np.ndarray, dict]:
     """The physically consistent standard parameters, a semidefinite program (cvxpy, Clarabel).
 
@@ -179,6 +216,8 @@ def consistent_parameters(
     mass in a box (lo m <= m c <= hi m), the mass inside a bounding ellipsoid (tr(J Q) >= 0,
     the density realisability condition of Wensing, Kim and Slotine 2017, linear in J), the
     total mass at most a limit: all linear in the parameters, so the problem stays convex.
+    ``problem``: a :class:`ConsistentProblem` of the same K, structure and bounds to solve
+    (built here when None).
 
     Returns
     -------
@@ -198,34 +237,20 @@ def consistent_parameters(
     # (1e-8) lie far below what the data resolve. Scaled to ||R11|| = 1 instead, the optimum's
     # excess residual is ~1e-8 itself on a long run, and the solver stops a few per cent of it
     # short of the optimum (a 5599-sample PSM run: 2 % above its minimum).
-    scale = 1.0
-    A_s, c_s = A / scale, r12 / scale
-    eig_min = float(np.linalg.svd(R11 / scale, compute_uv=False)[-1] ** 2)
+    eig_min = float(np.linalg.svd(R11, compute_uv=False)[-1] ** 2)
     lam = prior_weight * eig_min
-    x = cp.Variable(p)
-    objective = cp.sum_squares(A_s @ x - c_s)
-    if prior is not None:
-        objective = objective + lam * cp.sum_squares(x - prior)
+    if problem is None:
+        problem = ConsistentProblem(K, structure, bounds, b)
+    if problem.key != (K.shape, b):
+        raise ValueError(f"the problem is of {problem.key}, the statistics of {(K.shape, b)}")
+    x = problem.x
+    if prior is not None:  # lambda ||x - prior||^2
+        pull, target = math.sqrt(lam), math.sqrt(lam) * np.asarray(prior, dtype=float)
     else:  # a tiny pull towards zero only makes the null-space directions unique
-        objective = objective + 1e-6 * lam * cp.sum_squares(x)
-    constraints = []
-    for _, k in structure.bodies:
-        m, hx, hy, hz, xx, yy, zz, xy, xz, yz = (x[k + i] for i in range(10))
-        half = (xx + yy + zz) / 2
-        J = cp.bmat(
-            [
-                [half - xx, -xy, -xz, hx],
-                [-xy, half - yy, -yz, hy],
-                [-xz, -yz, half - zz, hz],
-                [hx, hy, hz, m],
-            ]
-        )
-        constraints.append(J >> 0)
-    if structure.nonnegative:
-        constraints.append(x[list(structure.nonnegative)] >= 0)
-    if bounds is not None:
-        constraints += bounds.constraints(x, structure)
-    problem = cp.Problem(cp.Minimize(objective), constraints)
+        pull, target = math.sqrt(1e-6 * lam), np.zeros(p)
+    problem.D.value = np.vstack([A, pull * np.eye(p)])
+    problem.d.value = np.concatenate([r12, target])
+    problem = problem.problem
     started = time.perf_counter()
     try:
         problem.solve(solver=cp.CLARABEL)
@@ -248,6 +273,6 @@ def consistent_parameters(
     return pi, {
         "status": problem.status,
         "solve_time": solve_time,
-        "objective": float(problem.value) * scale**2,
-        "lambda": lam * scale**2,
+        "objective": float(problem.value),
+        "lambda": lam,
     }

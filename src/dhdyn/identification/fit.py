@@ -55,6 +55,7 @@ from dhdyn.identification.estimation import (  # noqa: F401 - re-exported
     DEFAULT_PRIOR_WEIGHT,
     MAX_CONDITION,
     WLS_ITERATIONS,
+    ConsistentProblem,
     Estimate,
     Statistics,
     chunk_rows,
@@ -455,7 +456,7 @@ def identify(
     started = time.perf_counter()
     base = base_regressor_for(robot, backend)
     prior_vec = resolve_prior(robot, prior)
-    lag_info = None
+    lag_info, problem = None, None
     if statistics_ is None:
         if isinstance(runs, (str, Path, Run)) or hasattr(runs, "tau"):
             runs = [runs]
@@ -465,6 +466,7 @@ def identify(
             options = {"trim": trim, "min_velocity": min_velocity}
             prepared, lag, lag_info = _lagged(robot, base, prepared, lag, estimate, options)
             lag_info["source"] = "robot file" if effort_lag is None else "effort_lag"
+            problem = estimate.problem[0] if estimate.problem else None  # the same program
         samples = _stack(prepared, min_velocity=min_velocity, trim=trim)
         stats = statistics(base, samples)
         n_samples, names = samples.q.shape[0], samples.runs
@@ -474,7 +476,17 @@ def identify(
         lag, (stats, n_samples, names) = None, statistics_
     t_stats = time.perf_counter() - started
     fit = fit_from_statistics(
-        robot, base, stats, method, prior_vec, prior_weight, n_samples, names, t_stats, bounds
+        robot,
+        base,
+        stats,
+        method,
+        prior_vec,
+        prior_weight,
+        n_samples,
+        names,
+        t_stats,
+        bounds,
+        problem=problem,
     )
     fit.processing = Processing(cutoff, filter_order, trim, min_velocity, layout, lag)
     fit.effort_lag = None if lag_info is None else dict(lag_info["lags"])
@@ -508,20 +520,24 @@ def estimator(robot, base, method, prior_vec, prior_weight, bounds):
     chosen = method_named(method)
 
     statuses: list = []
+    problem: list = []  # the semidefinite program, built at the first lag tried, then reused
 
     def estimate(stats) -> np.ndarray:
         est = least_squares(stats, chosen.weighting)
         if not chosen.consistent:
             return est.values
+        if not problem:
+            problem.append(ConsistentProblem(K, structure, bounds, stats.n_params))
         with warnings.catch_warnings():  # a lag tried, not the fit: counted, not warned
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
             pi, solver = consistent_parameters(
-                stats, est.weights, K, structure, prior_vec, prior_weight, bounds
+                stats, est.weights, K, structure, prior_vec, prior_weight, bounds, problem[0]
             )
         statuses.append(solver["status"])
         return K @ pi
 
     estimate.statuses = statuses
+    estimate.problem = problem
     return estimate
 
 
@@ -549,8 +565,10 @@ def fit_from_statistics(
     run_names,
     t_stats=0.0,
     bounds=None,
+    problem=None,
 ) -> Fit:
-    """Shared by the in-memory and the Dask paths: estimates from the R factors."""
+    """Shared by the in-memory and the Dask paths: estimates from the R factors (``problem``:
+    the consistent fit's :class:`ConsistentProblem` of this model where one is built)."""
     started = time.perf_counter()
     structure = parameter_structure(robot)
     K = getattr(base, "combination", None)
@@ -560,7 +578,7 @@ def fit_from_statistics(
     info = {"statistics_time": t_stats}
     if chosen.consistent:
         pi, solver = consistent_parameters(
-            stats, est.weights, K, structure, prior_vec, prior_weight, bounds
+            stats, est.weights, K, structure, prior_vec, prior_weight, bounds, problem
         )
         solver["bounds"] = None if bounds is None else bounds.as_dict()
         if bounds is not None:
