@@ -164,6 +164,31 @@ def nearest_consistent(pi: np.ndarray) -> np.ndarray:
     return np.array([J[3, 3], *J[:3, 3], I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]])
 
 
+def consistency_constraints(x, structure: ParameterStructure, bounds) -> list:
+    """The cvxpy constraints of the consistent fit on the standard parameters ``x``: every
+    body's pseudo-inertia positive semidefinite, the non-negative terms, the bounds."""
+    import cvxpy as cp
+
+    constraints = []
+    for _, k in structure.bodies:
+        m, hx, hy, hz, xx, yy, zz, xy, xz, yz = (x[k + i] for i in range(10))
+        half = (xx + yy + zz) / 2
+        J = cp.bmat(
+            [
+                [half - xx, -xy, -xz, hx],
+                [-xy, half - yy, -yz, hy],
+                [-xz, -yz, half - zz, hz],
+                [hx, hy, hz, m],
+            ]
+        )
+        constraints.append(J >> 0)
+    if structure.nonnegative:
+        constraints.append(x[list(structure.nonnegative)] >= 0)
+    if bounds is not None:
+        constraints += bounds.constraints(x, structure)
+    return constraints
+
+
 class ConsistentProblem:
     """The consistent fit's semidefinite program for one model (``K``, ``structure``,
     ``bounds``, ``b`` base parameters), its data as cvxpy parameters: min ||D x - d||^2 over
@@ -180,23 +205,7 @@ class ConsistentProblem:
         self.x = x = cp.Variable(p)
         self.D = cp.Parameter((b + p, p))
         self.d = cp.Parameter(b + p)
-        constraints = []
-        for _, k in structure.bodies:
-            m, hx, hy, hz, xx, yy, zz, xy, xz, yz = (x[k + i] for i in range(10))
-            half = (xx + yy + zz) / 2
-            J = cp.bmat(
-                [
-                    [half - xx, -xy, -xz, hx],
-                    [-xy, half - yy, -yz, hy],
-                    [-xz, -yz, half - zz, hz],
-                    [hx, hy, hz, m],
-                ]
-            )
-            constraints.append(J >> 0)
-        if structure.nonnegative:
-            constraints.append(x[list(structure.nonnegative)] >= 0)
-        if bounds is not None:
-            constraints += bounds.constraints(x, structure)
+        constraints = consistency_constraints(x, structure, bounds)
         self.problem = cp.Problem(cp.Minimize(cp.sum_squares(self.D @ x - self.d)), constraints)
 
 
@@ -217,7 +226,7 @@ def consistent_parameters(
     the density realisability condition of Wensing, Kim and Slotine 2017, linear in J), the
     total mass at most a limit: all linear in the parameters, so the problem stays convex.
     ``problem``: a :class:`ConsistentProblem` of the same K, structure and bounds to solve
-    (built here when None).
+    (the lag choice's repeated fits); None builds the program with the data as constants.
 
     Returns
     -------
@@ -239,18 +248,26 @@ def consistent_parameters(
     # short of the optimum (a 5599-sample PSM run: 2 % above its minimum).
     eig_min = float(np.linalg.svd(R11, compute_uv=False)[-1] ** 2)
     lam = prior_weight * eig_min
-    if problem is None:
-        problem = ConsistentProblem(K, structure, bounds, b)
-    if problem.key != (K.shape, b):
-        raise ValueError(f"the problem is of {problem.key}, the statistics of {(K.shape, b)}")
-    x = problem.x
-    if prior is not None:  # lambda ||x - prior||^2
-        pull, target = math.sqrt(lam), math.sqrt(lam) * np.asarray(prior, dtype=float)
-    else:  # a tiny pull towards zero only makes the null-space directions unique
-        pull, target = math.sqrt(1e-6 * lam), np.zeros(p)
-    problem.D.value = np.vstack([A, pull * np.eye(p)])
-    problem.d.value = np.concatenate([r12, target])
-    problem = problem.problem
+    if problem is None:  # one solve: the data as constants (cvxpy's direct path is faster)
+        x = cp.Variable(p)
+        objective = cp.sum_squares(A @ x - r12)
+        if prior is not None:
+            objective = objective + lam * cp.sum_squares(x - prior)
+        else:  # a tiny pull towards zero only makes the null-space directions unique
+            objective = objective + 1e-6 * lam * cp.sum_squares(x)
+        constraints = consistency_constraints(x, structure, bounds)
+        problem = cp.Problem(cp.Minimize(objective), constraints)
+    else:  # the same objective, lambda ||x - prior||^2 as rows of D and d
+        if problem.key != (K.shape, b):
+            raise ValueError(f"the problem is of {problem.key}, the statistics of {(K.shape, b)}")
+        x = problem.x
+        if prior is not None:
+            pull, target = math.sqrt(lam), math.sqrt(lam) * np.asarray(prior, dtype=float)
+        else:
+            pull, target = math.sqrt(1e-6 * lam), np.zeros(p)
+        problem.D.value = np.vstack([A, pull * np.eye(p)])
+        problem.d.value = np.concatenate([r12, target])
+        problem = problem.problem
     started = time.perf_counter()
     try:
         problem.solve(solver=cp.CLARABEL)

@@ -456,7 +456,7 @@ def identify(
     started = time.perf_counter()
     base = base_regressor_for(robot, backend)
     prior_vec = resolve_prior(robot, prior)
-    lag_info, problem = None, None
+    lag_info = None
     if statistics_ is None:
         if isinstance(runs, (str, Path, Run)) or hasattr(runs, "tau"):
             runs = [runs]
@@ -466,7 +466,6 @@ def identify(
             options = {"trim": trim, "min_velocity": min_velocity}
             prepared, lag, lag_info = _lagged(robot, base, prepared, lag, estimate, options)
             lag_info["source"] = "robot file" if effort_lag is None else "effort_lag"
-            problem = estimate.problem[0] if estimate.problem else None  # the same program
         samples = _stack(prepared, min_velocity=min_velocity, trim=trim)
         stats = statistics(base, samples)
         n_samples, names = samples.q.shape[0], samples.runs
@@ -486,7 +485,6 @@ def identify(
         names,
         t_stats,
         bounds,
-        problem=problem,
     )
     fit.processing = Processing(cutoff, filter_order, trim, min_velocity, layout, lag)
     fit.effort_lag = None if lag_info is None else dict(lag_info["lags"])
@@ -537,7 +535,6 @@ def estimator(robot, base, method, prior_vec, prior_weight, bounds):
         return K @ pi
 
     estimate.statuses = statuses
-    estimate.problem = problem
     return estimate
 
 
@@ -565,10 +562,8 @@ def fit_from_statistics(
     run_names,
     t_stats=0.0,
     bounds=None,
-    problem=None,
 ) -> Fit:
-    """Shared by the in-memory and the Dask paths: estimates from the R factors (``problem``:
-    the consistent fit's :class:`ConsistentProblem` of this model where one is built)."""
+    """Shared by the in-memory and the Dask paths: estimates from the R factors."""
     started = time.perf_counter()
     structure = parameter_structure(robot)
     K = getattr(base, "combination", None)
@@ -578,7 +573,7 @@ def fit_from_statistics(
     info = {"statistics_time": t_stats}
     if chosen.consistent:
         pi, solver = consistent_parameters(
-            stats, est.weights, K, structure, prior_vec, prior_weight, bounds, problem
+            stats, est.weights, K, structure, prior_vec, prior_weight, bounds
         )
         solver["bounds"] = None if bounds is None else bounds.as_dict()
         if bounds is not None:
