@@ -16,9 +16,9 @@ samples cut at each end; the metric is WPI's, ||tau - tau_pred|| / ||tau|| per j
 first period (1111 samples) of the filtered test run, in WPI's coordinates: yaw, pitch,
 insertion, roll as joints and the wrist pitch, wrist yaw and jaw as the instrument's disks
 (actuator space, m5..m7). Prints both rows, the identified arm's masses and largest principal
-inertia, and the fit time. The consistent fit is dhdyn's default: with the model's own
-``[identification.bounds]`` (the shipped dvrk-psm has them); ``--bounds FILE`` replaces them,
-``--no-bounds`` drops them.
+inertia, and the fit time (wall and the process's CPU time). The consistent fit is dhdyn's
+default: with the model's own ``[identification.bounds]`` (the shipped dvrk-psm has them);
+``--bounds FILE`` replaces them, ``--no-bounds`` drops them.
 
 The default fit is dhdyn's default for the model: the shipped dvrk-psm declares
 ``[identification] effort_lag = "auto"``, so each of WPI's seven efforts (its layout's
@@ -165,9 +165,9 @@ def main(argv=None) -> int:
         )
 
     prepared = prepare(train, CUTOFF, order=ORDER)
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     fit = fit_one(prepared)
-    elapsed = time.perf_counter() - started
+    elapsed, cpu = time.perf_counter() - started, time.process_time() - cpu
     errors = relative_errors(robot, fit, test)
     masses, moments = plausibility(fit)
     print(f"dVRK PSM, WPI's runs, model {args.model}, method {args.method}")
@@ -200,7 +200,8 @@ def main(argv=None) -> int:
     print(
         f"fit time {elapsed:.1f} s ({fit.samples} samples, {len(fit.names)} base parameters"
         + (f"; {chosen:.1f} s of it choosing the lags" if chosen is not None else "")
-        + ")"
+        + f"); the process's CPU time in it {cpu:.1f} s (on a shared machine the wall time "
+        "grows with the load, the CPU time much less)"
     )
     if args.write:
         fit.write_robot(args.write)
