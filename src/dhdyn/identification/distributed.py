@@ -318,17 +318,8 @@ def identify_dask(
     import dask
 
     method_named(method)  # a ValueError naming the choices
-    if effort_lag == EFFORT_LAG_AUTO:
-        raise ValueError(
-            "effort_lag='auto' is not available on the Dask path (it fits every lag tried): "
-            "choose the lags with dhdyn.identify on a run and give them in seconds"
-        )
+    lags, not_applied = _dask_lags(robot, effort_lag, rate)
     file_lag = getattr(robot.model, "identification_effort_lag", None)
-    lag = resolve_effort_lag(robot, effort_lag)
-    not_applied = lag == EFFORT_LAG_AUTO
-    lags = None if lag is None or not_applied else _coordinate_lags(robot, lag, rate)
-    if lags is not None and not np.any(lags):
-        lags = None
     bounds = resolve_bounds(robot, bounds, method)
     started = time.perf_counter()
     factors, counts, n = dask_statistics(
@@ -368,21 +359,43 @@ def identify_dask(
         t_stats,
         bounds,
     )
+    _record_lag(fit, robot, effort_lag, file_lag, lags, rate, not_applied, min_velocity)
+    return fit
+
+
+def _dask_lags(robot, effort_lag, rate):
+    """The lag the Dask path applies, samples per coordinate's effort (None: none), and
+    whether the robot file's ``"auto"`` goes unapplied."""
+    if effort_lag == EFFORT_LAG_AUTO:
+        raise ValueError(
+            "effort_lag='auto' is not available on the Dask path (it fits every lag tried): "
+            "choose the lags with dhdyn.identify on a run and give them in seconds"
+        )
+    lag = resolve_effort_lag(robot, effort_lag)
+    if lag == EFFORT_LAG_AUTO:
+        return None, True
+    lags = None if lag is None else _coordinate_lags(robot, lag, rate)
+    return (lags if lags is not None and np.any(lags) else None), False
+
+
+def _record_lag(fit, robot, effort_lag, file_lag, lags, rate, not_applied, min_velocity):
+    """``fit.effort_lag``, its processing and ``fit.info``'s record of the lag applied (or of
+    the robot file's ``"auto"``, not applied)."""
     if not_applied:
         fit.info["effort_lag_not_applied"] = (
             f"the robot file's [identification] effort_lag ({file_lag!r}): the Dask path "
             "does not choose lags (give them in seconds)"
         )
-    if lags is not None:
-        coords = robot.coordinates
-        fit.effort_lag = {c: float(d) / float(rate) for c, d in zip(coords, lags, strict=True)}
-        fit.processing = Processing(min_velocity=min_velocity, effort_lag=fit.effort_lag)
-        fit.info["effort_lag"] = {
-            "given": effort_lag if effort_lag is not None else file_lag,
-            "source": "effort_lag" if effort_lag is not None else "robot file",
-            "lags": dict(fit.effort_lag),
-        }
-    return fit
+    if lags is None:
+        return
+    coords = robot.coordinates
+    fit.effort_lag = {c: float(d) / float(rate) for c, d in zip(coords, lags, strict=True)}
+    fit.processing = Processing(min_velocity=min_velocity, effort_lag=fit.effort_lag)
+    fit.info["effort_lag"] = {
+        "given": effort_lag if effort_lag is not None else file_lag,
+        "source": "effort_lag" if effort_lag is not None else "robot file",
+        "lags": dict(fit.effort_lag),
+    }
 
 
 def _coordinate_lags(robot, lag, rate) -> np.ndarray:

@@ -475,16 +475,7 @@ def identify(
         lag, (stats, n_samples, names) = None, statistics_
     t_stats = time.perf_counter() - started
     fit = fit_from_statistics(
-        robot,
-        base,
-        stats,
-        method,
-        prior_vec,
-        prior_weight,
-        n_samples,
-        names,
-        t_stats,
-        bounds,
+        robot, base, stats, method, prior_vec, prior_weight, n_samples, names, t_stats, bounds
     )
     fit.processing = Processing(cutoff, filter_order, trim, min_velocity, layout, lag)
     fit.effort_lag = None if lag_info is None else dict(lag_info["lags"])

@@ -363,35 +363,8 @@ def choose_lags(
     lags = {name: float(grid[best]) for name, best in chosen.items()}
     refinement = {}
     if len(grid) >= 3:
-        # each effort's own residual at its lag tried and the two beside it (at an end of
-        # the grid, the next two), every other effort at its choice: candidate 0 is the
-        # choice itself, then two per effort
-        around = {n: min(max(best - 1, 0), len(grid) - 3) for n, best in chosen.items()}
-        columns = {n: [0] for n in names}
-        vectors = [[int(grid[chosen[n]]) for n in names]]
-        for i, name in enumerate(names):
-            columns[name] = []
-            for g in range(around[name], around[name] + 3):
-                if g == chosen[name]:
-                    columns[name].append(0)
-                    continue
-                vector = list(vectors[0])
-                vector[i] = int(grid[g])
-                columns[name].append(len(vectors))
-                vectors.append(vector)
-        matrix = np.array(vectors)
-        own = {n: matrix[:, i] for i, n in enumerate(names)}
-        stats = _lag_statistics(robot, base, runs, own, trim, min_velocity, max_lag)
-        # a refinement whose fit fails in the solver keeps the choice (NaN: no parabola)
-        profile = _residuals(estimate, *stats[:3], len(vectors), tolerant=True)
-        for name in names:
-            x = grid[around[name] : around[name] + 3]
-            v = profile[name][columns[name]]
-            refinement[name] = {
-                "lags": [int(d) / float(rate) for d in x],
-                "relative_residual": [float(e) for e in v],
-            }
-            lags[name] = _refined(x, v**2, float(grid[chosen[name]]), step / 2, states_of[name])
+        options = (trim, min_velocity, max_lag)
+        refinement = _refine(robot, base, runs, estimate, grid, chosen, states_of, lags, options)
     info = {
         "candidates": [int(d) / float(rate) for d in grid],
         "relative_residual": {name: [float(e) for e in v] for name, v in residual.items()},
@@ -402,6 +375,46 @@ def choose_lags(
         "choice_time": time.perf_counter() - started,
     }
     return {name: d / float(rate) for name, d in lags.items()}, info
+
+
+def _refine(robot, base, runs, estimate, grid, chosen, states_of, lags, options) -> dict:
+    """Each effort's lag refined between the lags tried, in ``lags`` (samples, in place):
+    each effort's own residual at its choice ``grid[chosen[name]]`` and the two lags tried
+    beside it (at an end of the grid, the next two), every other effort at its choice
+    (candidate 0 is the choice itself, then two per effort), and :func:`_refined` of them.
+    Returns {name: {"lags": [3 s], "relative_residual": [3]}}."""
+    trim, min_velocity, max_lag = options
+    rate = float(runs[0].rate)
+    names = list(chosen)
+    refinement = {}
+    step = int(grid[1] - grid[0])
+    around = {n: min(max(best - 1, 0), len(grid) - 3) for n, best in chosen.items()}
+    columns = {n: [0] for n in names}
+    vectors = [[int(grid[chosen[n]]) for n in names]]
+    for i, name in enumerate(names):
+        columns[name] = []
+        for g in range(around[name], around[name] + 3):
+            if g == chosen[name]:
+                columns[name].append(0)
+                continue
+            vector = list(vectors[0])
+            vector[i] = int(grid[g])
+            columns[name].append(len(vectors))
+            vectors.append(vector)
+    matrix = np.array(vectors)
+    own = {n: matrix[:, i] for i, n in enumerate(names)}
+    stats = _lag_statistics(robot, base, runs, own, trim, min_velocity, max_lag)
+    # a refinement whose fit fails in the solver keeps the choice (NaN: no parabola)
+    profile = _residuals(estimate, *stats[:3], len(vectors), tolerant=True)
+    for name in names:
+        x = grid[around[name] : around[name] + 3]
+        v = profile[name][columns[name]]
+        refinement[name] = {
+            "lags": [int(d) / float(rate) for d in x],
+            "relative_residual": [float(e) for e in v],
+        }
+        lags[name] = _refined(x, v**2, float(grid[chosen[name]]), step / 2, states_of[name])
+    return refinement
 
 
 def _refined(x: np.ndarray, rss: np.ndarray, chosen: float, half: float, states: int) -> float:
