@@ -202,6 +202,9 @@ class CompiledRobot:
         # the extension's functions themselves: one state costs a single C call
         for name, _ in methods:
             setattr(self, name, getattr(module, name))
+        if "rnea_derivatives" in functions:
+            # the same C function, not a method that calls it: 0.2 us of a 1.5 us call
+            self.inverse_dynamics_derivatives = module.rnea_derivatives
 
     @property
     def name(self) -> str:
