@@ -53,13 +53,16 @@ from sympy.core.parameters import distribute
 
 from dhdyn.dynamics.drives import symbolic_drive_terms
 from dhdyn.dynamics.inputs import rate_symbols
+from dhdyn.dynamics.newton_euler import BodyParameters, parameters_about_reference
 from dhdyn.dynamics.program import Program
 from dhdyn.dynamics.program_derivatives import differentiate, expression_derivative
 from dhdyn.dynamics.program_setup import Setup, is_identity, joint_coupling, setup_for, timed
-from dhdyn.dynamics.recording import ZERO, Mat, RecordingOps, Vec
+from dhdyn.dynamics.recording import ZERO, Mat, RecordingOps, Vec, inertia_matrix
 from dhdyn.dynamics.straightline import body_parameters, programs
 from dhdyn.kinematics.dh import row_transform
+from dhdyn.model.parameters import symbolic_parameters
 from dhdyn.model.robot_model import Convention, RobotModel
+from dhdyn.ops import SympyOps
 
 __all__ = ["forward_mode_derivatives", "rnea_derivatives_program"]
 
@@ -200,16 +203,55 @@ def _rotate(R: Mat, v) -> tuple:
     return tuple(sp.Add(*(R[r, k] * v[k] for k in range(3))) for r in range(3))
 
 
+def _number(value):
+    """A number that is not rational (sin of a constant twist alpha, sqrt(2) / 2) as a Float
+    of 20 digits, else ``value``: left as sin(0.31...), a constant angle stays a library
+    call per use in a block kernel, and its products cannot fold with their neighbours'."""
+    if isinstance(value, sp.Basic) and value.is_number and not value.is_Rational:
+        return sp.Float(value.evalf(25), 20)
+    return value
+
+
+class _NumericOps(RecordingOps):
+    """RecordingOps whose sin and cos of a number are that number (:func:`_number`)."""
+
+    def _trig(self, f, x):
+        return _number(f(x)) if x.is_number else super()._trig(f, x)
+
+
+def _bodies(model: RobotModel, program: Program, substitute: bool):
+    """:func:`dhdyn.dynamics.straightline.body_parameters`, the constants' trig evaluated
+    (:func:`_number`) when they are substituted."""
+    if not substitute:
+        return body_parameters(model, program, substitute)
+    params = symbolic_parameters(model, substitute=True)
+    about = parameters_about_reference(model, params, SympyOps(), sp.Integer(0))
+    out = []
+    for row, (at_parent, pi) in zip(params, about, strict=True):
+        m, hx, hy, hz, xx, yy, zz, xy, xz, yz = (program.bind(_fold(v)) for v in pi)
+        inertia = inertia_matrix((xx, yy, zz, xy, xz, yz))
+        out.append((row, BodyParameters(m, Vec((hx, hy, hz)), inertia, at_parent)))
+    return out
+
+
+def _fold(expr):
+    """``expr`` with its sin and cos of numbers evaluated (:func:`_number`)."""
+    expr = sp.sympify(expr)
+    if expr.is_number:
+        return _number(expr)
+    return expr.replace(lambda e: isinstance(e, (sp.sin, sp.cos)) and e.args[0].is_number, _number)
+
+
 def _forward_pass(setup: Setup, program: Program, values, qd_joint, qdd_joint, base):
     """Base to tip, per row in frame 0: the joint motion S (None for a fixed row), velocity
     v, acceleration a, inertia Y about origin 0, the body's wrench f, linear momentum P and
     the matrix A of BY (module text)."""
     model = setup.model
-    ops = RecordingOps(program)
+    ops = _NumericOps(program) if setup.substitute else RecordingOps(program)
     sv = _Spatial(program)
     named = sv.named
     n = model.n_joints
-    bodies = body_parameters(model, program, setup.substitute)
+    bodies = _bodies(model, program, setup.substitute)
     standard = model.convention is Convention.STANDARD
     R0, o0, S, v, a, Y, f, P, A = ([None] * n for _ in range(9))
     for i, (joint, (row, body)) in enumerate(zip(model.joints, bodies, strict=True)):
