@@ -234,3 +234,29 @@ def test_batch_writes_into_a_given_output(tmp_path):
                 np.zeros((N_STATES, 4))[:, ::2], frozen, [[0.0] * 2] * N_STATES):  # fmt: skip
         with pytest.raises(ValueError, match="batch output must be"):
             fast._module._batch_inverse_dynamics(q, qd, qdd, bad)
+
+
+@pytest.mark.parametrize("key", ["puma560", "coupled"])
+def test_parted_block_kernel_equals_the_scalar_path(key, tmp_path, monkeypatch):
+    """A block kernel printed in parts (block.PARTED_BLOCKS: rnea_derivatives above
+    BLOCK_MAX_STATEMENTS), here with bounds small enough that puma560's (about 600
+    statements) and a coupled model's (asin inside sin and cos: the calls computed state by
+    state) have several parts: each state of the batch equals the scalar function's."""
+    from dhdyn.codegen.c import block
+
+    monkeypatch.setattr(block, "BLOCK_MAX_STATEMENTS", 50)
+    monkeypatch.setattr(block, "BLOCK_PART_REFERENCES", 300)
+    robot = dhdyn.load(MODELS[key])
+    fast = compile_robot(robot, cache=tmp_path, functions=("rnea_derivatives",))
+    sources = (fast.build.path / "sources").glob("*.c")
+    source = "".join(p.read_text() for p in sources if p.name != "module.c")
+    assert "_rnea_derivatives_block_part2(" in source, key
+    assert "_inverse_dynamics_block(" not in source, key  # the bound itself still holds
+    values = _states(robot, seed=25)
+    args = (values["q"], values["qd"], values["qdd"])
+    batch = fast._module._batch_rnea_derivatives(*args)
+    rows = [fast._module.rnea_derivatives(*(a[k] for a in args)) for k in range(N_STATES)]
+    single = np.array([np.concatenate(r) for r in rows])  # [dtau_dq; dtau_dqd; B]
+    batch = np.asarray(batch).reshape(single.shape)
+    scale = np.max(np.abs(single))
+    np.testing.assert_allclose(batch, single, rtol=BLOCK_RTOL, atol=BLOCK_RTOL * scale)

@@ -16,6 +16,9 @@ state l) and has three parts:
    (one SIMD lane per state; gcc does at -O2 from version 12, or -O3);
 3. the outputs copied back state by state.
 
+A long function of :data:`PARTED_BLOCKS` has step 2 in parts: static functions, each one
+such loop, the values that later parts read kept in a scratch array (one row of W lanes each).
+
 Each state is computed by the same expressions, printed the same way and in the same order
 as in the scalar function. Without floating-point contraction (``-ffp-contract=off``: gcc's
 default in ISO C modes, ``-std=c99``) block and scalar results differ only through sin and
@@ -47,9 +50,33 @@ allocation). The same bound as where the scalar function is printed in parts
 (``dhdyn.codegen.c.PART_STATEMENTS``, twice it)."""
 
 
+PARTED_BLOCKS = {"rnea_derivatives": 4000}
+"""Functions whose block kernel may have more statements than :data:`BLOCK_MAX_STATEMENTS`,
+up to this many, printed as parts (:data:`BLOCK_PART_REFERENCES`): static functions, each
+one vectorisable loop over the block, passing the values later parts read through a scratch
+array of W lanes per value. The analytical derivatives of a random 12-joint chain have 1,600
+statements: with the scalar batch they ran 2.1 x faster per state than Pinocchio's single
+call, with the block in 22 parts 5.4 to 5.8 x (one machine's load); gcc 12 -O2 took 50 s for
+that chain's source instead of 39 s, 350 MB instead of 305 (the same load). Only the function
+``inverse_dynamics_derivatives`` calls: its single-output siblings ``dtau_dq`` and
+``dtau_dqd`` share its program and keep the scalar batch (compile time)."""
+
+BLOCK_PART_REFERENCES = 600
+"""Array references (reads of the inputs and of values computed in other parts, writes of
+shared values and outputs) per part of a parted block kernel (:data:`PARTED_BLOCKS`): gcc 12
+vectorises no loop of more than 1,000 (``--param loop-max-datarefs-for-datadeps``); parts
+of 500 statements had up to 1,500 and half of them stayed scalar."""
+
+
+def block_limit(function) -> int:
+    """The most statements ``function`` may have and get a block kernel."""
+    return max(BLOCK_MAX_STATEMENTS, PARTED_BLOCKS.get(function.name, 0))
+
+
 def has_block(function) -> bool:
-    """Whether ``function`` gets a block kernel (:data:`BLOCK_MAX_STATEMENTS`)."""
-    return len(function.temporaries) <= BLOCK_MAX_STATEMENTS
+    """Whether ``function`` gets a block kernel (:data:`BLOCK_MAX_STATEMENTS`,
+    :data:`PARTED_BLOCKS`)."""
+    return len(function.temporaries) <= block_limit(function)
 
 
 class _BlockPrinter(CPrinter):
@@ -287,18 +314,101 @@ def block_kernel(prefix: str, function, names: Mapping[sp.Symbol, str]) -> str:
             printer.calls[call] = f"f_T[{m}][l]"
         lines.append("    }")
 
-    lines.append(f"    for (l = 0; l < {prefix}_BLOCK; ++l) {{")
-    for k in _needed(outputs, temporaries, printer.calls, temps):
-        sym, expr = temporaries[k]
-        lines.append(f"        const double {sym.name} = {printer.doprint(expr)};")
-    for k, expr in enumerate(outputs):
-        lines.append(f"        {out}_T[{k}][l] = {printer.doprint(expr)};")
-    lines.append("    }")
+    needed = _needed(outputs, temporaries, printer.calls, temps)
+    parts = ""
+    if len(needed) > BLOCK_MAX_STATEMENTS:
+        arrays = [f"{a.name}_T" for a in arguments]
+        if trig is not None:
+            arrays += ["s_T", "c_T"]
+        elif calls:
+            arrays.append("f_T")
+        parts, part_lines = _parted(prefix, function, needed, printer, arrays)
+        lines += part_lines
+    else:
+        lines.append(f"    for (l = 0; l < {prefix}_BLOCK; ++l) {{")
+        for k in needed:
+            sym, expr = temporaries[k]
+            lines.append(f"        const double {sym.name} = {printer.doprint(expr)};")
+        for k, expr in enumerate(outputs):
+            lines.append(f"        {out}_T[{k}][l] = {printer.doprint(expr)};")
+        lines.append("    }")
     lines.append(f"    for (l = 0; l < {prefix}_BLOCK; ++l) {{")
     lines.append(f"        for (i = 0; i < {size}; ++i) {{")
     lines.append(f"            {out}[l * {size} + i] = {out}_T[i][l];")
     lines += ["        }", "    }", "}"]
-    return "\n".join(lines)
+    return parts + "\n".join(lines)
+
+
+def _chunks(items, temps) -> list[list]:
+    """``items`` (symbol or None, expression) cut into runs of at most
+    :data:`BLOCK_PART_REFERENCES` array references each (a read of anything not computed in
+    the run, a write per item)."""
+    chunks, own, refs = [[]], set(), 0
+    for item in items:
+        sym, expr = item
+        cost = 1 + len([s for s in expr.free_symbols if s not in own or s not in temps])
+        if chunks[-1] and refs + cost > BLOCK_PART_REFERENCES:
+            chunks.append([])
+            own, refs = set(), 0
+            cost = 1 + len(expr.free_symbols)
+        chunks[-1].append(item)
+        refs += cost
+        if sym is not None:
+            own.add(sym)
+    return chunks
+
+
+def _parted(prefix: str, function, needed, printer, arrays) -> tuple[str, list[str]]:
+    """The part functions of a long block kernel (:data:`PARTED_BLOCKS`) and the kernel's
+    lines that call them: each part one loop over the block's lanes (temporaries, then the
+    outputs, in order), the values that later parts read kept in ``x_T`` (one row of W lanes
+    per value)."""
+    temporaries, out = function.temporaries, function.output
+    w = f"{prefix}_BLOCK"
+    temps = {s for s, _ in temporaries}
+    items = [temporaries[k] for k in needed]
+    items += [(None, expr) for expr in function.outputs]
+    chunks = _chunks(items, temps)
+    part_of = {sym: n for n, chunk in enumerate(chunks) for sym, _ in chunk if sym is not None}
+    shared: set = set()
+    for n, chunk in enumerate(chunks):
+        for _, expr in chunk:
+            shared.update(s for s in expr.free_symbols if part_of.get(s, n) != n)
+    order = [temporaries[k][0] for k in needed]
+    slots = {s: i for i, s in enumerate(s for s in order if s in shared)}
+    params = [f"const {prefix}_params *restrict p"]
+    params += [f"double (*restrict {a})[{w}]" for a in (*arrays, "x_T", f"{out}_T")]
+    signature = ", ".join(params)
+    call_args = ", ".join(["p", *arrays, "x_T", f"{out}_T"])
+    texts = []
+    lines = [f"    {{\n        double x_T[{max(1, len(slots))}][{w}]; /* values the parts share */"]
+    k = 0  # the next output
+    for n, chunk in enumerate(chunks):
+        own = {sym for sym, _ in chunk if sym is not None}
+        names = dict(printer._names)
+        names.update((s, f"x_T[{i}][l]") for s, i in slots.items() if s not in own)
+        part_printer = _BlockPrinter(names)
+        part_printer.calls = printer.calls
+        body = [f"    (void){name};" for name in ("p", *arrays, "x_T", f"{out}_T")]
+        body += ["    int l;", f"    for (l = 0; l < {w}; ++l) {{"]
+        for sym, expr in chunk:
+            text = part_printer.doprint(expr)
+            if sym is None:
+                body.append(f"        {out}_T[{k}][l] = {text};")
+                k += 1
+                continue
+            body.append(f"        const double {sym.name} = {text};")
+            if sym in slots:
+                body.append(f"        x_T[{slots[sym]}][l] = {sym.name};")
+        body.append("    }")
+        name = f"{prefix}_{function.name}_block_part{n}"
+        texts.append(
+            f"/* {prefix}_{function.name}_block, part {n} of {len(chunks)}. */\n"
+            f"static void {name}({signature})\n{{\n" + "\n".join(body) + "\n}\n\n"
+        )
+        lines.append(f"        {name}({call_args});")
+    lines.append("    }")
+    return "".join(texts), lines
 
 
 def block_loop(prefix: str, function, call: str) -> str:
