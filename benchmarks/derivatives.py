@@ -24,6 +24,7 @@ export, and the script checks that both give the same derivatives before timing 
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import statistics
 import sys
@@ -94,6 +95,9 @@ def row(robot, folder: Path, batch: int, repeats: int) -> dict:
         return -B_inv @ dq, -B_inv @ dqd, B_inv
 
     out = {"name": robot.name, "dof": dof, "agree_pin": agree, "agree_numpy": agree_numpy}
+    out["build_s"] = fast.build.seconds  # a fresh cache folder: always built here
+    counts = dhdyn.codegen.operation_counts(robot, "numeric", ["rnea_derivatives"])
+    out["operations"] = counts["rnea_derivatives"]["total"]
     out["pin_rnea_d"] = median_time(
         lambda: pin.computeRNEADerivatives(model, data, q, qd, qdd), repeats
     )
@@ -132,13 +136,14 @@ def us(seconds: float) -> str:
     return f"{1e6 * seconds:.2f}"
 
 
-def report(rows, batch: int) -> str:
+def report(rows, batch: int, load) -> str:
     lines = [
         "# Derivatives of the dynamics: dhdyn against Pinocchio",
         "",
         f"`python benchmarks/derivatives.py --batch {batch}` on {platform.machine()}, "
         f"Python {platform.python_version()}, one run, medians of timeit repeats, microseconds.",
-        "The machine is shared (two cores): ratios within a row are the meaningful numbers.",
+        "The machine is shared (two cores): ratios within a row are the meaningful numbers. "
+        f"Load average (1 minute) {load[0]:.1f} at the start, {load[1]:.1f} at the end.",
         "",
         "## Inverse dynamics derivatives (d tau / dq, d tau / dqd, B)",
         "",
@@ -158,6 +163,11 @@ def report(rows, batch: int) -> str:
         "",
         "Targets of issue 24: at most 0.3 x Pinocchio per call (ratio column), at least 5 x "
         "faster per state in batches (pin / per state column).",
+        "",
+        "| model | operations of rnea_derivatives (numeric constants) | build of the compiled "
+        "model, s (all functions, the derivatives included) |",
+        "| --- | --- | --- |",
+        *(f"| {r['name']} | {r['operations']} | {r['build_s']:.0f} |" for r in rows),
         "",
         "## Forward dynamics derivatives (d qdd / dq, d qdd / dqd, B^-1)",
         "",
@@ -195,13 +205,14 @@ def main(argv=None) -> int:
     parser.add_argument("--models", nargs="+", default=["puma560", "panda", "chain-12"])
     args = parser.parse_args(argv)
     folder = Path(tempfile.mkdtemp(prefix="dhdyn-derivatives-"))
+    start = os.getloadavg()[0]
     rows = []
     for name in args.models:
         robot = random_chain(12, seed=12, folder=folder) if name == "chain-12" else None
         robot = robot or dhdyn.load(name)
         print(f"{robot.name} ...", file=sys.stderr, flush=True)
         rows.append(row(robot, folder, args.batch, args.repeats))
-    text = report(rows, args.batch)
+    text = report(rows, args.batch, (start, os.getloadavg()[0]))
     print(text)
     if args.out is not None:
         args.out.write_text(text, encoding="utf-8")
