@@ -185,13 +185,18 @@ def _gyro_matrix(bind, Y, v, momentum_angular_part):
         return sp.Add(*(Wx[a, k] * inertia[k, b] for k in range(3)))
 
     skew_iw = _skew(IW)
-    hv = bind(sp.Add(*(a * b for a, b in zip(h, V, strict=True))))
+    V2 = tuple(bind(2 * e) for e in V)  # 2 V, named: read nine times
+    hv = bind(sp.Add(*(a * b for a, b in zip(h, V2, strict=True))))  # 2 (h . V)
+    # [W]I - I[W] = [W]I + ([W]I)^T (I symmetric, [W] skew): symmetric, named once per pair
+    symmetric = {}
+    for a in range(3):
+        for b in range(a, 3):
+            symmetric[a, b] = symmetric[b, a] = bind(wi(a, b) + wi(b, a))
     entries = []
     for a in range(3):
         for b in range(3):
-            # [W]I - I[W] = [W]I + ([W]I)^T (I symmetric, [W] skew)
-            e = wi(a, b) + wi(b, a) - skew_iw[a, b] - 2 * V[a] * h[b]
-            entries.append(bind(e + 2 * hv if a == b else e))
+            e = symmetric[a, b] - skew_iw[a, b] - V2[a] * h[b]
+            entries.append(bind(e + hv if a == b else e))
     return Mat(entries)
 
 
@@ -322,8 +327,10 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
     S, v, a, Y, f, P, A = _forward_pass(setup, program, values, qd_joint, qdd_joint, base)
     Yc, F, Pc, Ac = _composites(model, program, Y, f, P, A)
 
+    Pc2 = [ops._vec(2 * e for e in p) for p in Pc]  # 2 Pc_i, named: read by each BYc_i
+
     def by(i, x):  # BYc_i x, unnamed
-        return (_rotate(Ac[i], x[0]), tuple(2 * e for e in _cross(x[0], Pc[i])))
+        return (_rotate(Ac[i], x[0]), _cross(x[0], Pc2[i]))
 
     zero = sp.Integer(0)
     Dq, Dqd, M = ([[zero] * n for _ in range(n)] for _ in range(3))
@@ -333,7 +340,7 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
     for i in moving:
         u[i] = named(sv.inertia(Yc[i], S[i]))
         Ac_t = Mat(Ac[i][c, r] for r in range(3) for c in range(3))
-        twice = tuple(2 * e for e in _cross(Pc[i], S[i][1]))
+        twice = _cross(Pc2[i], S[i][1])
         w[i] = ops._vec(_plus(_rotate(Ac_t, S[i][0]), twice))
         tau[i] = sv.pair(S[i], F[i])
     ancestors = [[] for _ in range(n)]
@@ -344,18 +351,19 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
         parent = model.joints[j].parent
         v_p, a_p = (v[parent], a[parent]) if parent >= 0 else base
         dV = named(sv.cross(v_p, S[j]))
+        dV2 = named(sv.scale(2, dV))
         c = named(sv.add(sv.cross(a_p, S[j]), sv.cross(v_p, dV)))
         for i in (i for i in moving if i == j or j in ancestors[i]):  # the subtree of j
             # unnamed: an entry is read once, by the output (or the coupling's products)
             w_dv = sp.Add(*(x * y for x, y in zip(w[i], dV[0], strict=True)))
             w_s = sp.Add(*(x * y for x, y in zip(w[i], S[j][0], strict=True)))
             Dq[i][j] = sv.power(c, u[i]) + w_dv
-            Dqd[i][j] = w_s + 2 * sv.power(dV, u[i])
+            Dqd[i][j] = w_s + sv.power(dV2, u[i])
             M[i][j] = M[j][i] = sv.pair(S[j], u[i])  # named: read twice
         above = [i for i in ancestors[j] if S[i] is not None]
         if above:
             phi = named(sv.add(sv.cross_force(S[j], F[j]), sv.inertia(Yc[j], c), by(j, dV)))
-            psi = named(sv.add(by(j, S[j]), sv.scale(2, sv.inertia(Yc[j], dV))))
+            psi = named(sv.add(by(j, S[j]), sv.inertia(Yc[j], dV2)))
             for i in above:
                 Dq[i][j] = sv.power(S[i], phi)
                 Dqd[i][j] = sv.power(S[i], psi)
