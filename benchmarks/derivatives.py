@@ -17,8 +17,10 @@ benchmarks/chains.py):
   against CasADi's AD of dhdyn's own tau (``casadi.jacobian``), both as SX functions evaluated
   by CasADi's virtual machine (pinocchio.casadi is not installed here).
 
-Timings are medians of repeated timeit runs; the Pinocchio model is built from dhdyn's URDF
-export, and the script checks that both give the same derivatives before timing them.
+Timings are medians of repeated timeit runs (Pinocchio's computeRNEADerivatives, the compiled
+call and the compiled batch in turn, 2 * repeats + 1 runs each); the Pinocchio model is built
+from dhdyn's URDF export, and the script checks that both give the same derivatives before
+timing them.
 """
 
 from __future__ import annotations
@@ -50,6 +52,23 @@ def median_time(fn, repeats: int = 7, target_s: float = 0.2) -> float:
     while timeit.timeit(fn, number=number) < target_s / 10:
         number *= 4
     return statistics.median(timeit.timeit(fn, number=number) / number for _ in range(repeats))
+
+
+def interleaved_times(fns: dict, repeats: int, target_s: float = 0.2) -> dict:
+    """Median seconds per call of each of ``fns`` (name -> callable), their timeit runs
+    taken in turn (A B C A B C ...): on a shared machine whose load changes within seconds,
+    timing one function's repeats and then the other's gave ratios off by up to 2 x."""
+    numbers = {}
+    for name, fn in fns.items():
+        number = 1
+        while timeit.timeit(fn, number=number) < target_s / 10:
+            number *= 4
+        numbers[name] = number
+    runs = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            runs[name].append(timeit.timeit(fn, number=numbers[name]) / numbers[name])
+    return {name: statistics.median(values) for name, values in runs.items()}
 
 
 def pinocchio_model(robot, folder: Path):
@@ -98,14 +117,20 @@ def row(robot, folder: Path, batch: int, repeats: int) -> dict:
     out["build_s"] = fast.build.seconds  # a fresh cache folder: always built here
     counts = dhdyn.codegen.operation_counts(robot, "numeric", ["rnea_derivatives"])
     out["operations"] = counts["rnea_derivatives"]["total"]
-    out["pin_rnea_d"] = median_time(
-        lambda: pin.computeRNEADerivatives(model, data, q, qd, qdd), repeats
+    out.update(
+        interleaved_times(
+            {
+                "pin_rnea_d": lambda: pin.computeRNEADerivatives(model, data, q, qd, qdd),
+                "compiled_call": compiled_call,
+                "compiled_batch": compiled_batch,
+            },
+            2 * repeats + 1,
+        )
     )
+    out["compiled_state"] = out.pop("compiled_batch") / batch
     out["pin_aba_d"] = median_time(
         lambda: pin.computeABADerivatives(model, data, q, qd, tau), repeats
     )
-    out["compiled_call"] = median_time(compiled_call, repeats)
-    out["compiled_state"] = median_time(compiled_batch, repeats) / batch
     out["compiled_fd_state"] = median_time(compiled_fd_batch, repeats) / batch
     small = 16  # the NumPy path is slow: a short batch
     out["numpy_call"] = median_time(lambda: robot.inverse_dynamics_derivatives(q, qd, qdd), 3, 0.05)
