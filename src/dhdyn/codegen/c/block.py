@@ -54,10 +54,11 @@ PARTED_BLOCKS = {"rnea_derivatives": 4000}
 """Functions whose block kernel may have more statements than :data:`BLOCK_MAX_STATEMENTS`,
 up to this many, printed as parts (:data:`BLOCK_PART_REFERENCES`): static functions, each
 one vectorisable loop over the block, passing the values later parts read through a scratch
-array of W lanes per value. The analytical derivatives of a random 12-joint chain have 1,600
-statements: with the scalar batch they ran 2.1 x faster per state than Pinocchio's single
-call, with the block in 22 parts 5.4 to 5.8 x (one machine's load); gcc 12 -O2 took 50 s for
-that chain's source instead of 39 s, 350 MB instead of 305 (the same load). Only the function
+array of W lanes per value. The analytical derivatives of a random 12-joint chain have 1,800
+statements: with the scalar batch they ran 2.0 to 2.3 x faster per state than Pinocchio's
+single call, with the block in 23 parts 5.6 to 7.5 x (three runs each, load 4 to 6; the
+scratch array is 1,410 x W doubles, 45 kB); the chain's whole build (every function, the
+three derivative ones included) took 76 s instead of 66 s at that load. Only the function
 ``inverse_dynamics_derivatives`` calls: its single-output siblings ``dtau_dq`` and
 ``dtau_dqd`` share its program and keep the scalar batch (compile time)."""
 
