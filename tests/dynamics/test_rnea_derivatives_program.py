@@ -151,3 +151,18 @@ def test_random_trees(convention, seed, tmp_path):
     parents = [j.parent for j in model.joints]
     assert len(set(parents)) < len(parents), "a tree: some row has a sibling"
     _check(model, "numeric", seed)
+
+
+def test_constant_angles_are_numbers(tmp_path):
+    """With the constants substituted, no sin or cos of a number is left in the program (a
+    random tree's twists alpha are not special angles: sympy keeps sin(0.31...) unevaluated),
+    while the joints' own sin and cos stay; the values are checked by test_random_trees."""
+    path = tmp_path / "tree.toml"
+    path.write_text(_random_tree_toml(6, "standard", 3))
+    model = dhdyn.load(str(path)).model
+    program, dq, dqd, B = rnea_derivatives_program(setup_for(model, "numeric", "symbolic"))
+    calls = set()
+    for _, expr in program.needed(dq + dqd + B):
+        calls |= sp.sympify(expr).atoms(sp.sin, sp.cos)
+    assert calls, "the joints' angles"
+    assert all(not c.args[0].is_number for c in calls), sorted(map(str, calls))
