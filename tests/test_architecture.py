@@ -318,22 +318,50 @@ def test_the_checker_finds_a_use_of_the_facades_private_attributes(tmp_path):
 # --- sizes (ARCHITECTURE.md, "Sizes") ------------------------------------------------------
 MAX_MODULE_LINES = 600
 MAX_FUNCTION_LINES = 100
-LONG_FUNCTIONS = {("dhdyn/simulation/integrate.py", "simulate")}
-"""The functions over MAX_FUNCTION_LINES that ARCHITECTURE.md gives a reason for."""
+LONG_FUNCTIONS: set[tuple[str, str]] = set()
+"""The functions over MAX_FUNCTION_LINES that ARCHITECTURE.md gives a reason for (none now)."""
 
 
-def test_no_module_over_600_lines_and_no_function_over_100():
-    """Counted with docstrings and comments; a new long module or function fails here, and so
-    does an exception that is no longer needed (strike it from LONG_FUNCTIONS and the page)."""
+def _sizes(src: Path) -> tuple[list[str], set[tuple[str, str]]]:
+    """The modules under ``src/dhdyn`` over MAX_MODULE_LINES and the (module, function) pairs
+    over MAX_FUNCTION_LINES, counted with docstrings and comments."""
     big, long = [], set()
-    for path in sorted((SRC / "dhdyn").rglob("*.py")):
+    for path in sorted((src / "dhdyn").rglob("*.py")):
         text = path.read_text(encoding="utf-8")
-        rel = path.relative_to(SRC).as_posix()
+        rel = path.relative_to(src).as_posix()
         if text.count("\n") > MAX_MODULE_LINES:
             big.append(f"{rel}: {text.count(chr(10))} lines")
         for node in ast.walk(ast.parse(text)):
             if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
                 if node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES:
                     long.add((rel, node.name))
+    return big, long
+
+
+def test_no_module_over_600_lines_and_no_function_over_100():
+    """A new long module or function fails here, and so does an exception that is no longer
+    needed (strike it from LONG_FUNCTIONS and the page)."""
+    big, long = _sizes(SRC)
     assert not big, big
     assert long == LONG_FUNCTIONS
+
+
+def test_the_size_check_finds_a_long_function_and_a_long_module(tmp_path):
+    """101 lines of a function (its docstring counted, nested or a method too) and 601 lines
+    of a module are over; 100 and 600 are not."""
+    body = "    x = 1\n"
+    short = "def short():\n" + body * 99  # 100 lines
+    longer = "def longer():\n" + '    """Doc."""\n' + body * 99  # 101 lines
+    method = "class C:\n    async def method(self):\n" + "        pass\n" * 100  # 101 lines
+    src = _tree(
+        tmp_path,
+        {
+            "dhdyn/ok.py": short + "\n" * (600 - 100),
+            "dhdyn/sub/__init__.py": "",
+            "dhdyn/sub/long.py": short + longer + method,
+            "dhdyn/big.py": "x = 1\n" * 601,
+        },
+    )
+    big, long = _sizes(src)
+    assert big == ["dhdyn/big.py: 601 lines"]
+    assert long == {("dhdyn/sub/long.py", "longer"), ("dhdyn/sub/long.py", "method")}

@@ -245,50 +245,32 @@ def simulate(
     >>> res.q.shape, bool(abs(res.q - [0.3, -0.2]).max() < 1e-9)
     ((11, 2), True)
     """
-    started = time.perf_counter()
-    controller, name, reference = _resolve_controller(robot, controller, reference)
-    try:
-        options = _check_options(
-            robot, controller, t_final, dt, method, saturation, on_joint_limit, max_steps
-        )
-        q0, qd0 = _initial_state(robot, reference, q0, qd0)
-        fd, note = forward_dynamics_backend(robot, backend)
-    except CompilerError:
-        raise  # backend="compiled" was asked for and cannot be had: say so as it is
-    except ValueError as exc:
-        result = _empty_result(robot, name, method, backend or "auto", str(exc))
-        raise SimulationError(f"{robot.name}: {exc}", result) from exc
-
-    dof = robot.dof
-    effort = robot.limits.effort if saturation == "effort" else np.full(dof, np.inf)
-    lower, upper = robot.limits.lower, robot.limits.upper
-    torque = _torque_function(controller, name, dof, effort)
-    problem = Problem(
-        rhs=_right_hand_side(torque, robot.numeric_dynamics.drives, fd, dof),
-        x0=np.concatenate([q0, qd0, [0.0, 0.0]]),
-        grid=np.linspace(0.0, options.t_final, options.samples),
-        t_final=options.t_final,
-        dt=options.dt,
-        rtol=rtol,
-        atol=atol,
-        dof=dof,
-        lower=lower,
-        upper=upper,
-        stop_at_limit=on_joint_limit == "stop",
-        progress=progress,
+    setup = _setup(robot, controller, reference)
+    options, x0, fd, note = _checked(
+        setup, t_final, dt, method, saturation, on_joint_limit, max_steps, q0, qd0, backend
     )
-    if method == "rk4":
-        run = run_rk4(problem)
-    else:
-        run = run_adaptive(problem, method, options.max_steps, options.budget_given)
-    return _result(
-        robot, name, controller, reference, run, note, fd.name, started, problem, effort, torque
-    )
+    torque = _torque_function(setup.controller, setup.name, robot.dof, options.effort)
+    problem = _problem(setup, options, x0, torque, fd, rtol, atol, progress)
+    run = _step(problem, method, options)
+    return _result(setup, run, note, fd.name, problem, options.effort, torque)
 
 
-def _resolve_controller(robot, controller, reference):
+# --- the options --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Setup:
+    """What one run is of: the robot, its controller and their names, fixed before any check."""
+
+    robot: object
+    controller: object
+    name: str
+    reference: object
+    started: float  # time.perf_counter() when simulate() was called
+
+
+def _setup(robot, controller, reference) -> _Setup:
     """The controller (a built-in one by name, free motion for None), its name, and the
-    reference (the controller's own when none is given)."""
+    reference (the controller's own when none is given); the clock starts here."""
+    started = time.perf_counter()
     if isinstance(controller, str):  # a built-in controller by name, as on the command line
         controller = make_controller(controller, robot, reference=reference)
     name = getattr(controller, "name", None) or getattr(controller, "__name__", "custom")
@@ -296,7 +278,7 @@ def _resolve_controller(robot, controller, reference):
         controller, name = FreeMotion(robot), "free"
     if reference is None:
         reference = getattr(controller, "reference", None)
-    return controller, name, reference
+    return _Setup(robot, controller, name, reference, started)
 
 
 @dataclass(frozen=True)
@@ -308,6 +290,27 @@ class _Options:
     samples: int
     max_steps: int
     budget_given: bool  # max_steps was given (no budget of its own at the stiff handover)
+    effort: np.ndarray  # the torque limits, shape (dof,): the file's, or inf (no saturation)
+    stop_at_limit: bool
+
+
+def _checked(setup, t_final, dt, method, saturation, on_joint_limit, max_steps, q0, qd0, backend):
+    """The options, the initial state x0 = (q0, qd0, 0, 0) and the forward dynamics with the
+    note on their choice; a bad option or initial state is a SimulationError holding an
+    empty result (a compiled backend that cannot be had is the CompilerError as it is)."""
+    robot = setup.robot
+    try:
+        options = _check_options(
+            robot, setup.controller, t_final, dt, method, saturation, on_joint_limit, max_steps
+        )
+        q0, qd0 = _initial_state(robot, setup.reference, q0, qd0)
+        fd, note = forward_dynamics_backend(robot, backend)
+    except CompilerError:
+        raise  # backend="compiled" was asked for and cannot be had: say so as it is
+    except ValueError as exc:
+        result = _empty_result(robot, setup.name, method, backend or "auto", str(exc))
+        raise SimulationError(f"{robot.name}: {exc}", result) from exc
+    return options, np.concatenate([q0, qd0, [0.0, 0.0]]), fd, note
 
 
 def _check_options(
@@ -343,7 +346,9 @@ def _check_options(
         raise ValueError(f"max_steps must be a whole number, got {max_steps!r}")
     if max_steps < 1:
         raise ValueError(f"max_steps must be at least 1, got {max_steps}")
-    return _Options(t_final, dt, samples, max_steps, budget_given)
+    effort = robot.limits.effort if saturation == "effort" else np.full(robot.dof, np.inf)
+    stop = on_joint_limit == "stop"
+    return _Options(t_final, dt, samples, max_steps, budget_given, effort, stop)
 
 
 def _initial_state(robot, reference, q0, qd0):
@@ -356,6 +361,33 @@ def _initial_state(robot, reference, q0, qd0):
     q0 = _check_initial("q0", r_q if q0 is None else q0, dof)
     qd0 = _check_initial("qd0", r_qd if qd0 is None else qd0, dof)
     return q0, qd0
+
+
+# --- the problem and its stepper ----------------------------------------------------------
+def _problem(setup, options, x0, torque, fd, rtol, atol, progress) -> Problem:
+    """What the stepper integrates: the right-hand side from x0, sampled every ``dt``."""
+    robot = setup.robot
+    return Problem(
+        rhs=_right_hand_side(torque, robot.numeric_dynamics.drives, fd, robot.dof),
+        x0=x0,
+        grid=np.linspace(0.0, options.t_final, options.samples),
+        t_final=options.t_final,
+        dt=options.dt,
+        rtol=rtol,
+        atol=atol,
+        dof=robot.dof,
+        lower=robot.limits.lower,
+        upper=robot.limits.upper,
+        stop_at_limit=options.stop_at_limit,
+        progress=progress,
+    )
+
+
+def _step(problem, method, options) -> Run:
+    """``problem`` run by the fixed-step RK4 loop, or by the adaptive solver ``method``."""
+    if method == "rk4":
+        return run_rk4(problem)
+    return run_adaptive(problem, method, options.max_steps, options.budget_given)
 
 
 def _torque_function(controller, name, dof, effort):
@@ -403,11 +435,11 @@ def _right_hand_side(torque, drives, fd, dof):
     return rhs
 
 
-def _result(
-    robot, name, controller, reference, run: Run, note, backend, started, problem, effort, torque
-) -> SimulationResult:
+# --- the result ---------------------------------------------------------------------------
+def _result(setup, run: Run, note, backend, problem, effort, torque) -> SimulationResult:
     """The result of ``run``, its status and message; SimulationError holding it for a run
     that failed."""
+    robot = setup.robot
     status, message = "success", run.message
     if run.limit_hit is not None:
         status = "joint-limit"
@@ -419,24 +451,7 @@ def _result(
         message = message or "integration finished"
 
     with np.errstate(over="ignore", invalid="ignore"):  # a diverged run's last samples
-        result = _assemble(
-            robot,
-            name,
-            controller,
-            reference,
-            np.array(run.t),
-            np.array(run.x),
-            run.method,
-            backend,
-            run.nfev,
-            started,
-            status,
-            message,
-            problem.lower,
-            problem.upper,
-            effort,
-            torque,
-        )
+        result = _assemble(setup, run, backend, status, message, problem, effort, torque)
     if run.failure is not None:
         result.status = "failed"
         result.message = (
@@ -447,68 +462,26 @@ def _result(
     return result
 
 
-def _assemble(
-    robot,
-    name,
-    controller,
-    reference,
-    t,
-    x,
-    method,
-    backend,
-    nfev,
-    started,
-    status,
-    message,
-    lower,
-    upper,
-    effort,
-    torque,
-) -> SimulationResult:
+def _assemble(setup, run: Run, backend, status, message, problem, effort, torque):
+    """The samples of ``run`` with the torques, accelerations, poses, energies, reference and
+    limit events at each."""
+    robot = setup.robot
     dof = robot.dof
-    x = x.reshape(-1, 2 * dof + 2)
+    t, x = np.array(run.t), np.array(run.x).reshape(-1, 2 * dof + 2)
     q, qd, work, dissipated = x[:, :dof], x[:, dof : 2 * dof], x[:, -2], x[:, -1]
     drives = robot.numeric_dynamics.drives
-    tau = None
-    batch = getattr(controller, "batch", None)
-    if batch is not None and t.shape[0]:
-        try:
-            tau = np.clip(
-                np.asarray(batch(t, q, qd), dtype=float).reshape(q.shape), -effort, effort
-            )
-        except Exception:  # rebuilt sample by sample below, where failures are kept as NaN
-            tau = None
-    if tau is None:
-        tau = np.full_like(q, np.nan)
-        for k in range(t.shape[0]):
-            try:
-                tau[k] = torque(t[k], q[k], qd[k])
-            except StepError:
-                break  # samples after a failing controller call keep NaN torques
-    good = np.all(np.isfinite(tau), axis=1)
-    qdd = np.full_like(q, np.nan)
-    if good.any():
-        try:
-            correction = _smooth_coulomb(drives, qd[good])[0]
-            qdd[good] = robot.forward_dynamics(q[good], qd[good], tau[good] + correction)
-        except DhdynError:
-            pass  # a singular mass matrix was reported by the integration; keep NaN here
+    tau = _torques(setup.controller, torque, t, q, qd, effort)
+    qdd = _accelerations(robot, q, qd, tau)
     refs = (None, None, None)
-    if reference is not None and t.shape[0]:
-        refs = tuple(np.asarray(a, dtype=float) for a in reference.evaluate(t))
+    if setup.reference is not None and t.shape[0]:
+        refs = tuple(np.asarray(a, dtype=float) for a in setup.reference.evaluate(t))
     rcm = None
     if robot.model.rcm is not None and t.shape[0]:
         rcm = rcm_error(robot, q)
     empty = t.shape[0] == 0
-    events = []
-    for k, c in enumerate(robot.coordinates):
-        for side, hit in (("lower", q[:, k] < lower[k]), ("upper", q[:, k] > upper[k])):
-            if hit.any():
-                events.append((float(t[np.argmax(hit)]), c, side))
-    events.sort()
     return SimulationResult(
         model=robot.name,
-        controller=name,
+        controller=setup.name,
         coordinates=robot.coordinates,
         t=t,
         q=q,
@@ -526,9 +499,54 @@ def _assemble(
         rcm_error=rcm,
         status=status,
         message=message,
-        method=method,
+        method=run.method,
         backend=backend,
-        nfev=int(nfev),
-        wall_time=time.perf_counter() - started,
-        limit_events=events,
+        nfev=int(run.nfev),
+        wall_time=time.perf_counter() - setup.started,
+        limit_events=_limit_events(robot.coordinates, t, q, problem.lower, problem.upper),
     )
+
+
+def _torques(controller, torque, t, q, qd, effort) -> np.ndarray:
+    """The controller's torques at the samples, shape (N, dof): in one batch where the
+    controller has one, else sample by sample, NaN from the first failing call on."""
+    batch = getattr(controller, "batch", None)
+    if batch is not None and t.shape[0]:
+        try:
+            return np.clip(
+                np.asarray(batch(t, q, qd), dtype=float).reshape(q.shape), -effort, effort
+            )
+        except Exception:  # rebuilt sample by sample below, where failures are kept as NaN
+            pass
+    tau = np.full_like(q, np.nan)
+    for k in range(t.shape[0]):
+        try:
+            tau[k] = torque(t[k], q[k], qd[k])
+        except StepError:
+            break  # samples after a failing controller call keep NaN torques
+    return tau
+
+
+def _accelerations(robot, q, qd, tau) -> np.ndarray:
+    """qdd at the samples, shape (N, dof), with the smoothed friction of the integration;
+    NaN where tau is not finite or the mass matrix is singular."""
+    good = np.all(np.isfinite(tau), axis=1)
+    qdd = np.full_like(q, np.nan)
+    if good.any():
+        try:
+            correction = _smooth_coulomb(robot.numeric_dynamics.drives, qd[good])[0]
+            qdd[good] = robot.forward_dynamics(q[good], qd[good], tau[good] + correction)
+        except DhdynError:
+            pass  # a singular mass matrix was reported by the integration; keep NaN here
+    return qdd
+
+
+def _limit_events(coordinates, t, q, lower, upper) -> list:
+    """(t, coordinate, side) of the first sample outside each position limit, in time order."""
+    events = []
+    for k, c in enumerate(coordinates):
+        for side, hit in (("lower", q[:, k] < lower[k]), ("upper", q[:, k] > upper[k])):
+            if hit.any():
+                events.append((float(t[np.argmax(hit)]), c, side))
+    events.sort()
+    return events
