@@ -13,6 +13,7 @@ import pytest
 
 import dhdyn
 from dhdyn.codegen import generate
+from dhdyn.io.urdf_read import urdf_joint_types
 from dhdyn.io.urdf_write import urdf_from_robot
 from dhdyn.model.robot_model import JOINT_KINDS, JointType
 
@@ -91,3 +92,64 @@ def test_no_module_names_a_joint_type_but_the_table():
             ):
                 found.append(f"{rel}:{node.lineno} JointType.{node.attr}")
     assert not found, found
+
+
+SPELLINGS = {"revolute", "continuous", "prismatic", "fixed"}
+
+
+def _type_comparisons(tree: ast.AST) -> list[tuple[int, str]]:
+    """(line, spelling) of each comparison of anything with a joint type's spelling (or a
+    tuple, list or set of them)."""
+    found = []
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.Compare):
+            continue
+        for side in (node.left, *node.comparators):
+            items = side.elts if isinstance(side, ast.Tuple | ast.List | ast.Set) else [side]
+            for item in items:
+                if isinstance(item, ast.Constant) and item.value in SPELLINGS:
+                    found.append((node.lineno, item.value))
+    return found
+
+
+def test_the_finder_of_comparisons_with_a_spelling_finds_them():
+    tree = ast.parse(
+        'a = j.type == "fixed"\n'
+        'b = j.type in ("revolute", "continuous")\n'
+        'c = "prismatic" != kind\n'
+        'd = row(type="fixed")\n'  # a spelling written, not compared
+        'e = j.type == "spherical"\n'
+    )
+    assert _type_comparisons(tree) == [
+        (1, "fixed"),
+        (2, "revolute"),
+        (2, "continuous"),
+        (3, "prismatic"),
+    ]
+
+
+def test_no_io_module_compares_a_joint_type_with_its_spelling():
+    """The readers and writers of io/ (URDF in and out) branch on a joint's kind and read the
+    URDF spellings from the table (``urdf``, ``urdf_unlimited``), never a spelling of their
+    own: a URDF type is told apart by ``urdf_read.urdf_joint_types``."""
+    found = []
+    for path in sorted((ROOT / "src" / "dhdyn" / "io").rglob("*.py")):
+        rel = path.relative_to(ROOT / "src").as_posix()
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        found += [f"{rel}:{line} {value!r}" for line, value in _type_comparisons(tree)]
+    assert not found, found
+
+
+def test_the_urdf_types_read_are_the_tables_spellings():
+    """Every row's ``urdf`` spelling, and ``continuous`` as a revolute joint (its kind's
+    ``urdf_unlimited``), in the table's order (the order of the error message)."""
+    types = urdf_joint_types()
+    assert list(types) == ["revolute", "continuous", "prismatic", "fixed"]
+    assert {t: str(j) for t, j in types.items()} == {
+        "revolute": "revolute",
+        "continuous": "revolute",
+        "prismatic": "prismatic",
+        "fixed": "fixed",
+    }
+    for kind in JOINT_KINDS.values():
+        assert types[kind.urdf].kind is kind

@@ -206,13 +206,13 @@ def import_urdf(path) -> Imported:
     rows, coordinates, limits = _rows(tree, names, X, frame_of)
     # the tool: the URDF frame of the last row's link (a fixed row's frame already is it)
     last = tree.order[-1]
-    tool = None if last.type == "fixed" else _inv(X[last.child])
+    tool = _inv(X[last.child]) if last.moves else None
     link_frames = {tree.root: frame_of(tree.root)}
     for j in tree.order:
-        if j.type == "fixed":
-            link_frames[j.child] = (names[j.name], np.eye(4))
-        else:
+        if j.moves:
             link_frames[j.child] = (names[j.name], _inv(X[j.child]))
+        else:
+            link_frames[j.child] = (names[j.name], np.eye(4))
     tables = robot_file_tables(name, source, base, tool, rows, coordinates, limits)
     try:
         text = dumps(tables)
@@ -271,7 +271,7 @@ class _Tree:
                 stack.append(j.child)
         if len(order) != len(joints):
             raise UrdfError("the joints form a cycle", source=source)
-        moving = [j for j in order if j.type != "fixed"]
+        moving = [j for j in order if j.moves]
         if not moving:
             raise UrdfError("no revolute, continuous or prismatic joint", source=source)
         # world (root link) pose of every link at q = 0
@@ -285,7 +285,7 @@ class _Tree:
         T = np.eye(4)
         while link != self.root:
             j = self.by_child[link]
-            if j.type != "fixed":
+            if j.moves:
                 return j, T
             T = j.origin @ T
             link = j.parent
@@ -296,7 +296,7 @@ class _Tree:
         stack = list(self.children[j.child])
         while stack:
             k = stack.pop(0)
-            if k.type != "fixed":
+            if k.moves:
                 return k
             stack.extend(self.children[k.child])
         return None
@@ -364,15 +364,15 @@ def _rows(tree: _Tree, names: dict, X: dict, frame_of):
     limits = {}
     for j in tree.order:
         link = tree.links[j.child]
-        if j.type == "fixed":
+        if not j.moves:
             parent_row, T_parent = frame_of(j.parent)
-            row = _Row(names[j.name], "fixed", parent_row, origin=T_parent @ j.origin)
+            row = _Row(names[j.name], str(j.joint_type), parent_row, origin=T_parent @ j.origin)
             row.mass, row.com, row.inertia = link.mass, link.com, link.inertia
             rows.append(row)
             continue
         parent_row, T_parent = frame_of(j.parent)
         C = T_parent @ j.origin @ X[j.child]  # parent row frame -> this DH frame at q = 0
-        kind = "revolute" if j.type in ("revolute", "continuous") else "prismatic"
+        kind = str(j.joint_type)  # the robot file's type: continuous is revolute
         variable = _variable(j, names)
         if j.mimic is None:
             coordinates.append(names[j.name])

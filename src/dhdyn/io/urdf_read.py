@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from dhdyn.errors import RobotFileError, RobotFileWarning
+from dhdyn.model.robot_model import JOINT_KINDS, JointType
 from dhdyn.model.transforms import rpy_matrix_numeric
 
 MAX_BYTES = 20_000_000
@@ -45,6 +46,28 @@ class UrdfJoint:
     effort: float | None = None
     velocity: float | None = None
     mimic: tuple[str, float, float] | None = None
+
+    @property
+    def joint_type(self) -> JointType:
+        """The robot file's type of this joint (:func:`urdf_joint_types`)."""
+        return urdf_joint_types()[self.type]
+
+    @property
+    def moves(self) -> bool:
+        """Whether the joint has a variable (its kind's ``moves``): not a fixed joint."""
+        return self.joint_type.kind.moves
+
+
+def urdf_joint_types() -> dict[str, JointType]:
+    """The URDF joint types that are read, each with its joint type: the ``urdf`` and
+    ``urdf_unlimited`` spellings of :data:`dhdyn.model.robot_model.JOINT_KINDS`
+    (``continuous`` is a revolute joint without position limits)."""
+    return {
+        spelling: joint_type
+        for joint_type, kind in JOINT_KINDS.items()
+        for spelling in (kind.urdf, kind.urdf_unlimited)
+        if spelling is not None
+    }
 
 
 @dataclass
@@ -166,22 +189,26 @@ def _links(model, source: str) -> dict[str, UrdfLink]:
 def _joints(model, source: str) -> list[UrdfJoint]:
     """Each joint's type, links, origin, axis, limits and mimic, checked."""
     joints = []
+    types = urdf_joint_types()
     for j in model.joints:
-        if j.type not in ("revolute", "continuous", "prismatic", "fixed"):
+        if j.type not in types:
             raise UrdfError(
-                f"joint type {j.type!r} is not supported (revolute, continuous, prismatic, fixed)",
+                f"joint type {j.type!r} is not supported ({', '.join(types)})",
                 source=source,
                 joint=cut(j.name),
             )
+        kind = types[j.type].kind
         R, p = _pose(j.origin)
         axis = np.array(j.axis if j.axis is not None else [1.0, 0.0, 0.0], dtype=float)
-        if j.type != "fixed" and (not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-9):
+        if kind.moves and (not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-9):
             raise UrdfError("the axis is zero or not finite", source=source, joint=cut(j.name))
         entry = UrdfJoint(j.name, j.type, j.parent, j.child, homogeneous(R, p), axis)
-        if j.limit is not None and j.type != "fixed":
+        if j.limit is not None and kind.moves:
             lim = j.limit
-            # URDF: lower = upper (both 0 by default) and effort/velocity 0 mean "none"
-            if j.type != "continuous" and lim.lower is not None and lim.upper is not None:
+            # URDF: lower = upper (both 0 by default) and effort/velocity 0 mean "none"; the
+            # unlimited spelling (continuous) has no position limits whatever it gives
+            unlimited = j.type == kind.urdf_unlimited
+            if not unlimited and lim.lower is not None and lim.upper is not None:
                 if float(lim.lower) < float(lim.upper):
                     entry.lower, entry.upper = float(lim.lower), float(lim.upper)
             if lim.effort and float(lim.effort) > 0:

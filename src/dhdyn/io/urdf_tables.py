@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from dhdyn.model.robot_model import JointType
 from dhdyn.model.transforms import rpy_from_matrix
 
 _EXACT = 1e-15
@@ -113,7 +114,7 @@ def _row(row) -> dict:
         variable = f"({row.variable})" if "*" in row.variable else row.variable
         out["alpha"] = _num(dh["alpha"], "angle")
         out["a"] = _num(dh["a"])
-        if row.type == "revolute":
+        if JointType(row.type).kind.variable == "theta":
             out["theta"] = _plus(variable, dh["theta"], "angle")
             out["d"] = _num(dh["d"])
         else:

@@ -380,9 +380,10 @@ def _limits(model, joint, motion, mimic, notes):
     velocity = DEFAULT_VELOCITY * scale if velocity is None else velocity * scale
     attrs = {"effort": _num(effort), "velocity": _num(velocity)}
     if lim is None or lim.lower is None:
-        if joint.type.kind.rotates:
-            notes.append(f"{joint.name}: a continuous joint (no position limits)")
-            return "continuous", attrs
+        unlimited = joint.type.kind.urdf_unlimited
+        if unlimited is not None:
+            notes.append(f"{joint.name}: a {unlimited} joint (no position limits)")
+            return unlimited, attrs
         notes.append(f"{joint.name}: lower = upper = 0, URDF's default (no position limits)")
         return joint.type.kind.urdf, attrs
     lower, upper = lim.lower, lim.upper

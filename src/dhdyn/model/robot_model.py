@@ -41,8 +41,11 @@ class JointKind:
         ``"prismatic"`` (m, m/s, N) (:attr:`RobotModel.coordinate_kinds`,
         :data:`DEFAULT_RANGES`, :data:`UNITS`); None for a fixed row.
     urdf : str
-        The URDF joint type it is written as (``continuous`` for a revolute joint without
-        position limits).
+        The URDF joint type it is written as, and read from.
+    urdf_unlimited : str or None
+        The URDF joint type of such a joint without position limits, written as that and read
+        without limits (``continuous`` for a revolute joint); None where URDF has none (such
+        a joint is written as ``urdf`` with no limits).
     """
 
     variable: str | None
@@ -50,6 +53,7 @@ class JointKind:
     slides: bool
     coordinate_kind: str | None
     urdf: str
+    urdf_unlimited: str | None = None
 
     @property
     def moves(self) -> bool:
@@ -69,7 +73,7 @@ class JointType(enum.StrEnum):
 
 
 JOINT_KINDS = {
-    JointType.REVOLUTE: JointKind("theta", True, False, "revolute", "revolute"),
+    JointType.REVOLUTE: JointKind("theta", True, False, "revolute", "revolute", "continuous"),
     JointType.PRISMATIC: JointKind("d", False, True, "prismatic", "prismatic"),
     JointType.FIXED: JointKind(None, False, False, None, "fixed"),
 }
