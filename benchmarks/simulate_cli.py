@@ -39,20 +39,28 @@ PHASES = {
 HEADING = "## dhdyn simulate end to end (SCARA)"
 
 
-def run_once(src: Path) -> dict[str, float]:
+def timed_run(command: list[str], src: Path) -> tuple[subprocess.CompletedProcess, float, float]:
+    """``python COMMAND -o TMPDIR`` with ``src`` on ``PYTHONPATH`` and plots off screen: the
+    finished process, its wall time and the CPU time it used (s), its children's included.
+    A command that fails ends the benchmark with its output (``SystemExit``)."""
     env = dict(os.environ, PYTHONPATH=str(src), MPLBACKEND="Agg")
     with tempfile.TemporaryDirectory() as out:
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         proc = subprocess.run(
-            [sys.executable, *COMMAND, "-o", out], env=env, capture_output=True, text=True
+            [sys.executable, *command, "-o", out], env=env, capture_output=True, text=True
         )
         wall = time.perf_counter() - t0
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    text = proc.stdout + proc.stderr
     if proc.returncode != 0:
-        raise SystemExit(f"dhdyn simulate failed with {src}:\n{text}")
+        raise SystemExit(f"dhdyn simulate failed with {src}:\n{proc.stdout + proc.stderr}")
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return proc, wall, cpu
+
+
+def run_once(src: Path) -> dict[str, float]:
+    proc, wall, cpu = timed_run(COMMAND, src)
+    text = proc.stdout + proc.stderr
     times = {"end to end": wall, "end to end, CPU": cpu}
     for name, pattern in PHASES.items():
         m = pattern.search(text)

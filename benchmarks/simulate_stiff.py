@@ -17,12 +17,11 @@ import argparse
 import os
 import platform
 import re
-import resource
-import subprocess
 import sys
-import tempfile
-import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from simulate_cli import timed_run  # noqa: E402  (the one timed run of a dhdyn command)
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMAND = [
@@ -44,19 +43,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks")
     args = parser.parse_args()
-    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"), MPLBACKEND="Agg")
-    with tempfile.TemporaryDirectory() as out:
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t0 = time.perf_counter()
-        proc = subprocess.run(
-            [sys.executable, *COMMAND, "-o", out], env=env, capture_output=True, text=True
-        )
-        wall = time.perf_counter() - t0
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    text = proc.stdout + proc.stderr
-    if proc.returncode != 0:
-        raise SystemExit(f"dhdyn simulate failed:\n{text}")
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    proc, wall, cpu = timed_run(COMMAND, ROOT / "src")
     values = {}
     for name, pattern in ROWS.items():
         m = re.search(pattern, proc.stdout, re.M)
