@@ -148,6 +148,29 @@ def test_identify_on_a_local_dask_cluster(workflow, capsys):
     assert (out / "identification.md").is_file()
 
 
+def test_identify_on_dask_with_an_effort_lag_reads_the_rate_from_the_run(workflow, capsys):
+    """--dask --effort-lag: the lag in samples comes from the run's own t (100 Hz here), the
+    fit equal to identify_dask given that rate by hand."""
+    import json
+
+    from dhdyn.identification.distributed import identify_dask, runs_as_dask
+
+    out = workflow / "ident-dask-lag"
+    run = workflow / "run1" / "run.npz"
+    args = ["identify", MODEL, str(run), "--dask", "--effort-lag", "0.02", "--method", "ols"]
+    assert main([*args, "-o", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "effort lag (ms)" in printed and "20" in printed
+    robot = dhdyn.load(MODEL)
+    fit = identify_dask(robot, *runs_as_dask([run], robot.coordinates), "ols", effort_lag=0.02,
+                        rate=100.0)  # fmt: skip
+    data = json.loads((out / "identification.json").read_text())
+    n = len(load_run(run, robot).t)
+    assert data["samples"] == fit.samples == n - 2  # 0.02 s at 100 Hz: 2 samples dropped
+    values = [p["value"] for p in data["parameters"]]
+    np.testing.assert_allclose(values, fit.values, rtol=1e-9, atol=1e-12)
+
+
 def test_identify_processes_the_validation_run_like_the_fit(workflow, capsys):
     """--cutoff, --filter-order and --trim reach the validation run: the JSON's errors are
     those of the run filtered, differentiated and trimmed by hand (scipy's filter, the fit)."""

@@ -8,7 +8,12 @@ from identification_support import simulated_run, trajectory
 
 import dhdyn
 from dhdyn.identification import identify
-from dhdyn.identification.distributed import client_for, identify_dask, runs_as_dask
+from dhdyn.identification.distributed import (
+    client_for,
+    identify_dask,
+    runs_as_dask,
+    runs_rate,
+)
 
 pytest.importorskip("dask.distributed")
 SAME = 1e-9  # relative agreement of the least-squares parameters
@@ -115,6 +120,28 @@ def test_the_dask_path_takes_lags_in_seconds_only(data):
         identify_dask(robot, r.q, r.qd, r.qdd, r.tau, effort_lag="auto")
     with pytest.raises(ValueError, match=r"needs the arrays' sample rate \(rate=, Hz\)"):
         identify_dask(robot, r.q, r.qd, r.qdd, r.tau, effort_lag=0.01)
+
+
+def test_the_runs_rate_comes_from_their_t(data, tmp_path):
+    """runs_rate reads each NPZ run's t: the rate the in-memory Run has, None without t, and
+    one message naming the run for uneven, mixed or missing sampling."""
+    robot, runs = data
+    paths = [r.save(tmp_path / f"r{k}.npz", robot.coordinates) for k, r in enumerate(runs)]
+    assert runs_rate(paths) == pytest.approx(runs[0].rate, rel=1e-12)
+    r = runs[0]
+    arrays = {"q": r.q, "qd": r.qd, "qdd": r.qdd, "tau": r.tau}
+    np.savez(tmp_path / "no_t.npz", **arrays)
+    assert runs_rate([tmp_path / "no_t.npz"]) is None
+    with pytest.raises(ValueError, match=r"no_t.npz: no t, so no sample rate"):
+        runs_rate([paths[0], tmp_path / "no_t.npz"])
+    uneven = r.t.copy()
+    uneven[5:] += 0.5 / r.rate
+    np.savez(tmp_path / "uneven.npz", t=uneven, **arrays)
+    with pytest.raises(ValueError, match=r"uneven.npz: samples are not evenly spaced"):
+        runs_rate([tmp_path / "uneven.npz"])
+    np.savez(tmp_path / "slow.npz", t=2 * r.t, **arrays)
+    with pytest.raises(ValueError, match=r"slow.npz: sampled at .* Hz, .*r0.npz at"):
+        runs_rate([paths[0], tmp_path / "slow.npz"])
 
 
 def test_a_local_cluster_is_started_when_no_client_is_given(data):

@@ -252,7 +252,8 @@ def _seconds(text: str, what: str) -> float:
 
 def _fit_dask(args, robot, prior, bounds, effort_lag):
     """The fit on a Dask cluster (--dask): NPZ runs, no filter, no layout."""
-    from dhdyn.identification.distributed import identify_dask, runs_as_dask
+    from dhdyn.identification.distributed import identify_dask, runs_as_dask, runs_rate
+    from dhdyn.identification.lag import EFFORT_LAG_AUTO, resolve_effort_lag
 
     if args.cutoff is not None:
         raise ValueError("--cutoff is not applied on the Dask path: filter the runs first")
@@ -262,6 +263,8 @@ def _fit_dask(args, robot, prior, bounds, effort_lag):
     where = "a local Dask cluster" if address is None else address
     with progress(f"regressor and tall-skinny QR on {where}"):
         arrays = runs_as_dask(args.runs, robot.coordinates)
+        lag = resolve_effort_lag(robot, effort_lag)  # a lag in seconds needs the runs' rate
+        rate = runs_rate(args.runs) if lag not in (None, 0, EFFORT_LAG_AUTO) else None
         return identify_dask(
             robot,
             *arrays,
@@ -272,6 +275,7 @@ def _fit_dask(args, robot, prior, bounds, effort_lag):
             backend=args.backend,
             bounds=bounds,
             effort_lag=effort_lag,
+            rate=rate,
         )
 
 

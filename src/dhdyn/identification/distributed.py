@@ -40,6 +40,7 @@ from dhdyn.identification.fit import (
 )
 from dhdyn.identification.lag import (
     EFFORT_LAG_AUTO,
+    EVEN_SAMPLING,
     WHOLE_SAMPLE,
     resolve_effort_lag,
     shifted_column,
@@ -419,6 +420,59 @@ def _coordinate_lags(robot, lag, rate) -> np.ndarray:
     n = seconds * float(rate)
     whole = np.rint(n)
     return np.where(np.abs(n - whole) < WHOLE_SAMPLE, whole, n)
+
+
+def runs_rate(paths) -> float | None:
+    """The one sample rate of NPZ runs, from their ``t`` (what ``rate=`` of
+    :func:`identify_dask` needs with an effort lag).
+
+    Parameters
+    ----------
+    paths : sequence of str or Path
+        The runs of :func:`runs_as_dask`.
+
+    Returns
+    -------
+    float or None
+        Samples per second; None when no run holds ``t``.
+
+    Raises
+    ------
+    ValueError
+        When only some runs hold ``t``, a run's samples are not evenly spaced, or the runs'
+        rates differ (the message names the run).
+    """
+    rates = {}
+    for path in paths:
+        shown = shown_path(path)
+        t = read_npz(Path(path), shown, (), ("t",))[0].get("t")
+        if t is None:
+            rates[shown] = None
+            continue
+        t = np.ravel(t)
+        dt = np.diff(t)
+        if len(t) < 2 or not np.all(dt > 0):
+            raise ValueError(f"{shown}: t must increase, with at least 2 samples")
+        if not np.allclose(dt, dt.mean(), rtol=EVEN_SAMPLING, atol=0):
+            raise ValueError(
+                f"{shown}: samples are not evenly spaced; an effort lag needs one sample rate "
+                "(resample the run first)"
+            )
+        rates[shown] = (len(t) - 1) / float(t[-1] - t[0])
+    known = {k: r for k, r in rates.items() if r is not None}
+    if not known:
+        return None
+    if len(known) < len(rates):
+        missing = ", ".join(k for k, r in rates.items() if r is None)
+        raise ValueError(f"{missing}: no t, so no sample rate (the other runs hold t)")
+    first, rate = next(iter(known.items()))
+    for shown, other in known.items():
+        if not math.isclose(other, rate, rel_tol=EVEN_SAMPLING):
+            raise ValueError(
+                f"{shown}: sampled at {other:g} Hz, {first} at {rate:g} Hz: an effort lag on "
+                "the Dask path needs runs of one sample rate"
+            )
+    return rate
 
 
 def runs_as_dask(paths, coordinates, chunk: int = DEFAULT_CHUNK):
