@@ -152,7 +152,7 @@ def _even_rate(run: Run) -> float:
     dt = np.diff(run.t)
     if not np.allclose(dt, dt.mean(), rtol=EVEN_SAMPLING, atol=0):
         raise ValueError(
-            f"{run.name}: samples are not evenly spaced; an effort lag shifts whole samples "
+            f"{run.name}: samples are not evenly spaced; an effort lag needs one sample rate "
             "(resample the run first)"
         )
     return run.rate
