@@ -16,6 +16,7 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
 import sympy as sp
+from sympy.core.basic import _args_sortkey
 from sympy.core.parameters import distribute
 
 TRIG_FUNCTIONS = (sp.sin, sp.cos, sp.tan, sp.asin, sp.acos, sp.atan, sp.atan2)
@@ -279,10 +280,33 @@ def _ordered(assignments: Mapping, outputs) -> tuple[tuple, tuple]:
     for expr in outputs:
         place(expr)
     rename = dict(zip(order, temporary_symbols(), strict=False))  # endless names
-    with distribute(False):
-        code = tuple((rename[s], assignments[s].xreplace(rename)) for s in order)
-        outs = tuple(e.xreplace(rename) for e in outputs)
+    code = tuple((rename[s], _renamed(assignments[s], rename)) for s in order)
+    outs = tuple(_renamed(e, rename) for e in outputs)
     return code, outs
+
+
+def _renamed(expr, rename: Mapping):
+    """``expr.xreplace(rename)`` (distribution off) for a one-to-one renaming of symbols.
+
+    Renaming merges no terms and no factors of an expression already in canonical form, so
+    a sum or product only needs its arguments put back in sympy's order (the number first,
+    the rest by ``Basic.compare``, as ``Add.flatten`` and ``Mul.flatten`` leave them): its
+    constructor's search for like terms, which is most of the time of code generation's last
+    renaming, is skipped."""
+    if expr.is_Atom:
+        return rename.get(expr, expr)
+    args = expr.args
+    new = tuple(_renamed(a, rename) for a in args)
+    if new == args:
+        return expr
+    if expr.is_Add or expr.is_Mul:
+        rest = [a for a in new if not a.is_Number]
+        rest.sort(key=_args_sortkey)
+        if len(rest) < len(new):
+            rest.insert(0, new[0])  # the one number, first in a canonical sum or product
+        return expr.func._from_args(rest, expr.is_commutative)
+    with distribute(False):
+        return expr.func(*new)
 
 
 class _Hoist:
