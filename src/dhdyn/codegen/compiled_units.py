@@ -1,7 +1,7 @@
 """A large generated C file as several translation units, for a build in parallel.
 
 gcc compiles one translation unit on one core, and the C of a long chain is one file of
-megabytes (3.1 MB for a random 48-joint chain, most of it the static parts of the Coriolis
+megabytes (3.1 MB for a random 24-joint chain, most of it the static parts of the Coriolis
 matrix, :data:`dhdyn.codegen.c.PART_STATEMENTS`). :func:`split_source` cuts such a file at its
 top-level functions into ``units`` files of about equal size, each with the file's preamble
 (the includes and macros); the build (:func:`dhdyn.codegen.compiled.build_extension`) compiles
