@@ -13,10 +13,92 @@ runs too.
 from __future__ import annotations
 
 import sympy as sp
+from sympy.core.basic import _args_sortkey
 from sympy.core.parameters import distribute
 
 from dhdyn.dynamics.program import Program
 from dhdyn.ops import Dual, DualVector, SympyOps
+
+_SYMBOLS = frozenset({sp.Symbol, sp.Dummy})
+_ZERO, _ONE = sp.S.Zero, sp.S.One
+
+
+def _signed(x):
+    """(rational, symbol or None) of a symbol, a rational, or a rational times a symbol;
+    None for anything else."""
+    cls = x.__class__
+    if cls in _SYMBOLS:
+        return (_ONE, x) if x.is_commutative else None
+    if x.is_Rational:
+        return (x, None)
+    if cls is sp.Mul and len(x.args) == 2:
+        c, y = x.args
+        if c.is_Rational and y.__class__ in _SYMBOLS and y.is_commutative:
+            return (c, y)
+    return None
+
+
+def _mul(a, b):
+    """``sp.Mul(a, b)``. Most products the recursions record are of two temporaries, of a
+    temporary and a rational (-1 among them) or zero: their canonical product is made
+    directly, without ``Mul.flatten``'s search for powers to combine (anything else goes to
+    sympy)."""
+    sa, sb = _signed(a), _signed(b)
+    if sa is None or sb is None or (sa[1] is not None and sa[1] == sb[1]):
+        return sp.Mul(a, b)
+    coeff = sa[0] * sb[0]
+    factors = [f for f in (sa[1], sb[1]) if f is not None]
+    if coeff is _ZERO:
+        if any(f.is_finite is False for f in factors):
+            return sp.Mul(a, b)
+        return _ZERO
+    if not factors:
+        return coeff
+    factors.sort(key=_args_sortkey)
+    if coeff is not _ONE:
+        factors.insert(0, coeff)
+    elif len(factors) == 1:
+        return factors[0]
+    return sp.Mul._from_args(factors, True)
+
+
+def _term(x):
+    """What ``Add.flatten`` collects ``x`` under (its factors without a rational in front),
+    or None where ``x`` is neither a symbol nor a product of commutative factors led by
+    anything but a number other than a rational."""
+    cls = x.__class__
+    if cls in _SYMBOLS:
+        return (x,) if x.is_commutative else None
+    if cls is sp.Mul and x.is_commutative:
+        args = x.args
+        if args[0].is_Rational:
+            return args[1:]
+        if not args[0].is_Number:
+            return args
+    return None
+
+
+def _add(*terms):
+    """``sp.Add(*terms)``: where, with nested sums opened and zeros dropped, the terms are
+    symbols or products of them (each with a rational or no number in front) and no two are
+    alike, their canonical sum is made directly (``Add.flatten`` would look for like terms
+    and find none); anything else goes to sympy."""
+    flat = []
+    for t in terms:
+        if t.__class__ is sp.Add:
+            flat.extend(t.args)
+        elif t is not _ZERO:
+            flat.append(t)
+    if len(flat) < 2:
+        return flat[0] if flat else _ZERO
+    keys = set()
+    for t in flat:
+        key = _term(t)
+        if key is None or key in keys:
+            return sp.Add(*terms)
+        keys.add(key)
+    flat.sort(key=_args_sortkey)
+    return sp.Add._from_args(flat, True)
 
 
 class Vec(tuple):
@@ -26,15 +108,15 @@ class Vec(tuple):
     __slots__ = ()
 
     def __add__(self, other):
-        return Vec(sp.Add(a, b) for a, b in zip(self, other, strict=True))
+        return Vec(_add(a, b) for a, b in zip(self, other, strict=True))
 
     __radd__ = __add__
 
     def __sub__(self, other):
-        return Vec(sp.Add(a, -b) for a, b in zip(self, other, strict=True))
+        return Vec(_add(a, -b) for a, b in zip(self, other, strict=True))
 
     def __rsub__(self, other):
-        return Vec(sp.Add(b, -a) for a, b in zip(self, other, strict=True))
+        return Vec(_add(b, -a) for a, b in zip(self, other, strict=True))
 
     def __neg__(self):
         return Vec(-a for a in self)
@@ -109,7 +191,7 @@ class RecordingOps(SympyOps):
         v = self._vec(v)
         bind = self.program.bind
         return self._vec(
-            sp.Add(*(sp.Mul(bind(U[i][j]), v[j]) for j in range(3) if v[j] != 0)) for i in range(3)
+            _add(*(_mul(bind(U[i][j]), v[j]) for j in range(3) if v[j] != 0)) for i in range(3)
         )
 
     def _products(self, w):
@@ -163,12 +245,12 @@ class RecordingOps(SympyOps):
 
     def scale(self, s, v):
         s = self.program.bind(s)
-        return self._vec(sp.Mul(s, e) for e in self._vec(v))
+        return self._vec(_mul(s, e) for e in self._vec(v))
 
     def cross(self, a, b):
         a0, a1, a2 = self._vec(a)
         b0, b1, b2 = self._vec(b)
-        M, A = sp.Mul, sp.Add
+        M, A = _mul, _add
         return self._vec(
             (
                 A(M(a1, b2), -M(a2, b1)),
@@ -179,20 +261,20 @@ class RecordingOps(SympyOps):
 
     def dot(self, a, b):
         a, b = self._vec(a), self._vec(b)
-        return self.program.bind(sp.Add(*(sp.Mul(x, y) for x, y in zip(a, b, strict=True))))
+        return self.program.bind(_add(*(_mul(x, y) for x, y in zip(a, b, strict=True))))
 
     def rotate(self, R, v):
         v0, v1, v2 = self._vec(v)
-        M, A = sp.Mul, sp.Add
+        M, A = _mul, _add
         return self._vec(A(M(R[i, 0], v0), M(R[i, 1], v1), M(R[i, 2], v2)) for i in range(3))
 
     def rotate_back(self, R, v):
         v0, v1, v2 = self._vec(v)
-        M, A = sp.Mul, sp.Add
+        M, A = _mul, _add
         return self._vec(A(M(R[0, i], v0), M(R[1, i], v1), M(R[2, i], v2)) for i in range(3))
 
     def compose(self, R1, R2):
-        M, A, bind = sp.Mul, sp.Add, self.program.bind
+        M, A, bind = _mul, _add, self.program.bind
         return Mat(
             bind(A(*(M(R1[i, k], R2[k, j]) for k in range(3)))) for i in range(3) for j in range(3)
         )
