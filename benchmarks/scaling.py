@@ -3,6 +3,7 @@
     python benchmarks/scaling.py [--joints 3 6 12 24 48] [--budget 600] [--out benchmarks/]
     python benchmarks/scaling.py --only counts    # only the puma560 operation counts
     python benchmarks/scaling.py --only batches   # only the batch table and its targets
+    python benchmarks/scaling.py --only build --joints 24 48   # code generation and the C build
 
 For seeded random-geometry chains (:mod:`chains`: nothing folds) of each size, in one process:
 the time of the complete symbolic model (``robot.symbolic(constants="numeric")``: tau, B, C,
@@ -22,6 +23,7 @@ Writes ``SCALING.md`` into ``--out``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 import sys
@@ -525,6 +527,152 @@ def replace_symbolic(text: str, section: str) -> str:
     return text.rstrip("\n") + "\n\n" + section
 
 
+BUILD_HEADING = "## Code generation and the first build (issue 25)"
+
+
+@contextlib.contextmanager
+def stock_sympy():
+    """Code generation as before issue 25's light paths: every recorded sum and product
+    through sympy's constructors (``Add``/``Mul.flatten``), the last renaming through
+    ``xreplace`` and the C printer's sums and products sympy's own. The files are the same."""
+    import sympy as sp
+    from sympy.core.parameters import distribute
+    from sympy.printing.c import C99CodePrinter
+
+    from dhdyn.codegen import expressions
+    from dhdyn.codegen.c import printer
+    from dhdyn.dynamics import recording
+
+    def renamed(expr, rename):
+        with distribute(False):
+            return expr.xreplace(rename)
+
+    saved = [
+        (recording, "_mul", sp.Mul),
+        (recording, "_add", sp.Add),
+        (expressions, "_renamed", renamed),
+        *(
+            (printer.CPrinter, name, getattr(C99CodePrinter, name))
+            for name in ("parenthesize", "_print_Add", "_print_Mul")
+        ),
+    ]
+    old = [(obj, name, getattr(obj, name)) for obj, name, _ in saved]
+    try:
+        for obj, name, value in saved:
+            setattr(obj, name, value)
+        yield
+    finally:
+        for obj, name, value in old:
+            setattr(obj, name, value)
+
+
+def build_rows(joints) -> list[dict]:
+    """For each chain size: the C generation (``generate(robot, 'c', constants='numeric')``,
+    empty caches), with the stock sympy paths (:func:`stock_sympy`) and with the light ones,
+    and the build of its sources, whole (one compiler command, as before) and cut into one
+    translation unit per core (:mod:`dhdyn.codegen.compiled_units`), one after the other in
+    this process, each into an empty cache; wall and CPU seconds (the compiler's CPU is that
+    of the child processes)."""
+    import resource
+
+    from sympy.core.cache import clear_cache
+
+    from dhdyn.codegen import compiled
+
+    def children() -> float:
+        use = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return use.ru_utime + use.ru_stime
+
+    def codegen(robot):
+        common._CACHE.clear()
+        clear_cache()
+        t0, c0 = time.perf_counter(), time.process_time()
+        files = generate(robot, "c", constants="numeric")
+        return files, (time.perf_counter() - t0, time.process_time() - c0)
+
+    rows = []
+    jobs = compiled.build_jobs()
+    default_jobs = compiled.build_jobs
+    with tempfile.TemporaryDirectory(prefix="dhdyn-build-") as tmp:
+        folder = Path(tmp)
+        for n in joints:
+            row = {"n": n}
+            with stock_sympy():
+                stock, row["codegen_sympy"] = codegen(random_chain(n, seed=n, folder=folder))
+            robot = random_chain(n, seed=n, folder=folder)
+            files, row["codegen"] = codegen(robot)
+            assert files == stock, "the light paths changed the generated code"
+            prefix = common.prefix_from_name(robot.name)
+            row["c_mb"] = len(files[f"{prefix}.c"].encode()) / 1e6
+            sources = compiled.Sources(prefix=prefix, header=f"{prefix}.h", files=files)
+            for label, k in (("whole", 1), ("units", jobs)):
+                compiled.build_jobs = lambda k=k: k
+                try:
+                    t0, c0 = time.perf_counter(), children()
+                    compiled.compile_robot(robot, cache=folder / label, sources=sources)
+                    row[label] = (time.perf_counter() - t0, children() - c0)
+                finally:
+                    compiled.build_jobs = default_jobs
+            row["jobs"] = jobs
+            rows.append(row)
+            print(row, flush=True)
+    return rows
+
+
+def build_section(rows, load: str) -> str:
+    def pair(v):
+        return f"{v[0]:.1f} / {v[1]:.1f}"
+
+    jobs = rows[0]["jobs"] if rows else 1
+    lines = [
+        BUILD_HEADING,
+        "",
+        f"`python benchmarks/scaling.py --only build --joints {' '.join(str(r['n']) for r in rows)}"
+        f"`, dhdyn at commit {_commit()}, {os.cpu_count()} cores; load average at the start: "
+        f"{load}. Wall / CPU seconds, one run. Code generation: `generate(robot, 'c', "
+        "constants='numeric')` (CPU: this process), with sympy's own constructors and printer "
+        "throughout (the code before; `stock_sympy` in this script) and with the light paths "
+        "(sums and products of temporaries made in canonical form directly, the last renaming "
+        "and the C printer's signs without sympy's flatten), the same files. Build: the C "
+        "sources to the loaded "
+        "extension, whole (one compiler command, the build before issue 25's split) and in "
+        f"{jobs} translation units compiled at once (`dhdyn.codegen.compiled_units`, sources "
+        "over 400 kB; CPU: the compiler processes). First compile = code generation + build in "
+        "units.",
+        "",
+        "| joints | C file MB | codegen, sympy s | codegen s | build whole s | build in units s "
+        "| first compile s |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        first = r["codegen"][0] + r["units"][0]
+        lines.append(
+            f"| {r['n']} | {r['c_mb']:.1f} | {pair(r['codegen_sympy'])} | {pair(r['codegen'])} | "
+            f"{pair(r['whole'])} | "
+            f"{pair(r['units'])} | {first:.1f} |"
+        )
+    for r in rows:
+        if r["n"] == 48:
+            first = r["codegen"][0] + r["units"][0]
+            verdict = "met" if first < 60 else "not met"
+            lines += [
+                "",
+                f"- 48 joints, code generation + first build < 60 s: {first:.1f} s: {verdict}",
+            ]
+    return "\n".join(lines) + "\n"
+
+
+def replace_section(text: str, heading: str, section: str) -> str:
+    """``text`` with the section under ``heading`` replaced by ``section`` (appended when
+    missing)."""
+    head, found, tail = text.partition(heading)
+    if found:
+        rest = tail.split("\n## ", 1)
+        after = "\n## " + rest[1] if len(rest) > 1 else ""
+        return head + section + after
+    return text.rstrip("\n") + "\n\n" + section
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--joints", type=int, nargs="+", default=[3, 6, 12, 24, 48])
@@ -536,11 +684,12 @@ def main(argv=None) -> int:
     )
     parser.add_argument(
         "--only",
-        choices=("counts", "batches", "symbolic"),
+        choices=("counts", "batches", "symbolic", "build"),
         help="counts: redo only the puma560 operation counts of the existing SCALING.md "
         "(seconds; the timed rows stay those of the last full run); batches: time only the "
         "batches and replace their table and targets there; symbolic: time the symbolic "
-        "answers (issue 25) and replace their section",
+        "answers (issue 25) and replace their section; build: time code generation and the C "
+        "build, whole and in units, of the --joints chains and replace their section",
     )
     parser.add_argument(
         "--timeout", type=float, default=600.0, help="seconds per symbolic step (--only symbolic)"
@@ -557,6 +706,13 @@ def main(argv=None) -> int:
         section = symbolic_section(symbolic_rows(args.timeout), load)
         path = args.out / "SCALING.md"
         path.write_text(replace_symbolic(path.read_text(), section))
+        print(section)
+        return 0
+    if args.only == "build":
+        load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+        section = build_section(build_rows(args.joints), load)
+        path = args.out / "SCALING.md"
+        path.write_text(replace_section(path.read_text(), BUILD_HEADING, section))
         print(section)
         return 0
     rows, skipped, batches = [], [], []
