@@ -577,7 +577,7 @@ def build_rows(joints) -> list[dict]:
 
     from sympy.core.cache import clear_cache
 
-    from dhdyn.codegen import compiled
+    from dhdyn.codegen import compiled, compiled_units
 
     def children() -> float:
         use = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -591,8 +591,8 @@ def build_rows(joints) -> list[dict]:
         return files, (time.perf_counter() - t0, time.process_time() - c0)
 
     rows = []
-    jobs = compiled.build_jobs()
-    default_jobs = compiled.build_jobs
+    jobs = compiled_units.build_jobs()
+    default_jobs = compiled_units.build_jobs
     with tempfile.TemporaryDirectory(prefix="dhdyn-build-") as tmp:
         folder = Path(tmp)
         for n in joints:
@@ -606,13 +606,13 @@ def build_rows(joints) -> list[dict]:
             row["c_mb"] = len(files[f"{prefix}.c"].encode()) / 1e6
             sources = compiled.Sources(prefix=prefix, header=f"{prefix}.h", files=files)
             for label, k in (("whole", 1), ("units", jobs)):
-                compiled.build_jobs = lambda k=k: k
+                compiled_units.build_jobs = lambda k=k: k
                 try:
                     t0, c0 = time.perf_counter(), children()
                     compiled.compile_robot(robot, cache=folder / label, sources=sources)
                     row[label] = (time.perf_counter() - t0, children() - c0)
                 finally:
-                    compiled.build_jobs = default_jobs
+                    compiled_units.build_jobs = default_jobs
             row["jobs"] = jobs
             rows.append(row)
             print(row, flush=True)

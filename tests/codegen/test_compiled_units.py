@@ -10,7 +10,7 @@ import pytest
 
 import dhdyn
 from dhdyn.codegen import c as c_generator
-from dhdyn.codegen import compiled, compiled_units, generate
+from dhdyn.codegen import compiled_units, generate
 from dhdyn.codegen.compiled import compile_robot
 
 DEFINITION = re.compile(r"^(?:static )?(?:void|int) (\w+)\(.*\)$", re.MULTILINE)
@@ -43,7 +43,7 @@ def test_units_define_every_function_once(monkeypatch):
 def test_a_build_in_units_computes_what_numpy_does(monkeypatch, tmp_path, rng):
     monkeypatch.setattr(compiled_units, "SPLIT_BYTES", 0)
     monkeypatch.setattr(c_generator, "PART_STATEMENTS", 40)
-    monkeypatch.setattr(compiled, "build_jobs", lambda: 3)
+    monkeypatch.setattr(compiled_units, "build_jobs", lambda: 3)
     made = []
     split = compiled_units.split_source
     monkeypatch.setattr(
@@ -64,7 +64,7 @@ def test_a_build_in_units_computes_what_numpy_does(monkeypatch, tmp_path, rng):
 
 def test_a_unit_that_fails_names_the_model(monkeypatch, tmp_path):
     monkeypatch.setattr(compiled_units, "SPLIT_BYTES", 0)
-    monkeypatch.setattr(compiled, "build_jobs", lambda: 2)
+    monkeypatch.setattr(compiled_units, "build_jobs", lambda: 2)
     monkeypatch.setattr(
         compiled_units, "split_source", lambda text, n: [text, text.replace("{", "{ @", 1)]
     )

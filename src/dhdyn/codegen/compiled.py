@@ -40,7 +40,6 @@ import sysconfig
 import tempfile
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -382,55 +381,8 @@ def _include_dirs() -> list[str]:
     return sorted({paths["include"], paths["platinclude"], np.get_include()})
 
 
-def build_jobs() -> int:
-    """Compiler processes a build may run at once: the cores this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
-
-
-def _units(src: Path, sources: Sources, jobs: int) -> list[str] | None:
-    """The translation units ``PREFIX.c`` is compiled as, written next to it (None: it is
-    compiled whole, :func:`dhdyn.codegen.compiled_units.split_source`)."""
-    name = sources.prefix + ".c"
-    if name not in sources.files:
-        return None
-    texts = compiled_units.split_source(sources.files[name], jobs)
-    if len(texts) < 2:
-        return None
-    paths = []
-    for k, text in enumerate(texts):
-        path = src.parent / "units" / f"{sources.prefix}_unit{k}.c"
-        path.parent.mkdir(exist_ok=True)
-        path.write_text(text)
-        paths.append(str(path))
-    return paths
-
-
 def _shown(robot) -> str:
     return escape_unicode(robot.name, ascii_only=False)
-
-
-def _run_compiler(robot, commands: list[list[str]], jobs: int) -> None:
-    """Run the compiler ``commands``, ``jobs`` at a time; the first that fails is a
-    :class:`~dhdyn.CompilerError` with the compiler's first lines."""
-
-    def run(cmd):
-        return subprocess.run(cmd, capture_output=True, text=True)
-
-    if jobs > 1 and len(commands) > 1:
-        with ThreadPoolExecutor(max_workers=jobs) as pool:
-            runs = list(pool.map(run, commands))
-    else:
-        runs = [run(cmd) for cmd in commands]
-    for done in runs:
-        if done.returncode != 0:
-            lines = (done.stderr or done.stdout).strip().splitlines()
-            detail = "; ".join(lines[:3]) if lines else f"exit code {done.returncode}"
-            raise CompilerError(
-                f"building the compiled module of '{_shown(robot)}' failed: {detail}"
-            )
 
 
 def build_extension(
@@ -460,30 +412,15 @@ def build_extension(
         out = tmp / library_name
         includes = [f"-I{src}", *(f"-I{d}" for d in _include_dirs())]
         link = ["-undefined", "dynamic_lookup"] if sys.platform == "darwin" else []
-        flags = [*OPT_FLAGS, *target_flags(compiler)[0]]
-        units = _units(src, sources, build_jobs())
-        if units is None:  # one command, as every small model is built
-            cmd = [compiler, *flags, "-shared", "-fPIC", "-o", str(out), *c_files, *includes]
-            _run_compiler(robot, [cmd + [*link, "-lm"]], 1)
-        else:
-            objects = tmp / "objects"
-            objects.mkdir()
-            # the long units first: module.c takes a second, on the core that is free first
-            c_files = units + [f for f in c_files if Path(f).name != sources.prefix + ".c"]
-            objs = [str(objects / f"{Path(f).stem}.o") for f in c_files]
-            _run_compiler(
-                robot,
-                [
-                    [compiler, *flags, "-fPIC", "-c", f, "-o", o, *includes]
-                    for f, o in zip(c_files, objs, strict=True)
-                ],
-                build_jobs(),
-            )
-            _run_compiler(
-                robot,
-                [[compiler, *flags, "-shared", "-fPIC", "-o", str(out), *objs, *link, "-lm"]],
-                1,
-            )
+        compiled_units.build(
+            _shown(robot),
+            [compiler, *OPT_FLAGS, *target_flags(compiler)[0]],
+            c_files,
+            out,
+            includes=includes,
+            link=[*link, "-lm"],
+            sources=(sources.prefix, sources.files),
+        )
         if not out.is_file():
             name = _shown(robot)
             raise CompilerError(f"building the compiled module of '{name}' failed: no library made")

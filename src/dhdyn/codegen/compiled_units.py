@@ -16,7 +16,13 @@ calls them, where the compiler can inline them as before.
 
 from __future__ import annotations
 
+import os
 import re
+import subprocess
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from dhdyn.errors import CompilerError
 
 SPLIT_BYTES = 400_000
 """Sources shorter than this are compiled whole: the build of every shipped arm stays one
@@ -130,3 +136,97 @@ def _helpers_needed(text: str, helpers: list[tuple[str, str]]) -> set[str]:
                 needed.add(name)
                 frontier.append(helper)
     return needed
+
+
+def build_jobs() -> int:
+    """Compiler processes a build may run at once: the cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def write_units(folder: Path, prefix: str, files: dict[str, str], jobs: int) -> list[str] | None:
+    """The paths of the translation units ``PREFIX.c`` of ``files`` is compiled as, written
+    into ``folder``; None where it is compiled whole (:func:`split_source`)."""
+    name = prefix + ".c"
+    if name not in files:
+        return None
+    texts = split_source(files[name], jobs)
+    if len(texts) < 2:
+        return None
+    folder.mkdir(exist_ok=True)
+    paths = []
+    for k, text in enumerate(texts):
+        path = folder / f"{prefix}_unit{k}.c"
+        path.write_text(text)
+        paths.append(str(path))
+    return paths
+
+
+def run_compiler(model: str, commands: list[list[str]], jobs: int) -> None:
+    """Run the compiler ``commands``, ``jobs`` at a time; the first that failed is a
+    :class:`~dhdyn.CompilerError` naming ``model`` (as shown) with the compiler's first lines."""
+
+    def run(cmd):
+        return subprocess.run(cmd, capture_output=True, text=True)
+
+    if jobs > 1 and len(commands) > 1:
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            runs = list(pool.map(run, commands))
+    else:
+        runs = [run(cmd) for cmd in commands]
+    for done in runs:
+        if done.returncode != 0:
+            lines = (done.stderr or done.stdout).strip().splitlines()
+            detail = "; ".join(lines[:3]) if lines else f"exit code {done.returncode}"
+            raise CompilerError(f"building the compiled module of '{model}' failed: {detail}")
+
+
+def build(
+    model: str,
+    compile_cmd: list[str],
+    c_files: list[str],
+    out: Path,
+    *,
+    includes: list[str],
+    link: list[str],
+    sources: tuple[str, dict[str, str]],
+) -> None:
+    """Build the shared library ``out`` from ``c_files``: with one compiler command (every
+    small model), or, where ``PREFIX.c`` is long (:func:`split_source`), as its translation
+    units and the other files compiled at once (:func:`build_jobs`) and linked.
+
+    Parameters
+    ----------
+    model : str
+        The model's name as error messages show it.
+    compile_cmd : list of str
+        The compiler and its flags.
+    c_files : list of str
+        The C files, ``PREFIX.c`` among them.
+    out : Path
+        The library to write.
+    includes, link : list of str
+        The ``-I`` flags; the link flags and libraries.
+    sources : (str, dict of str to str)
+        The prefix and the generated files (``PREFIX.c`` is read from them).
+    """
+    prefix, files = sources
+    jobs = build_jobs()
+    units = write_units(out.parent / "units", prefix, files, jobs)
+    if units is None:
+        cmd = [*compile_cmd, "-shared", "-fPIC", "-o", str(out), *c_files, *includes, *link]
+        run_compiler(model, [cmd], 1)
+        return
+    objects = out.parent / "objects"
+    objects.mkdir(exist_ok=True)
+    # the long units first: module.c takes a second, on the core that is free first
+    c_files = units + [f for f in c_files if Path(f).name != prefix + ".c"]
+    objs = [str(objects / f"{Path(f).stem}.o") for f in c_files]
+    commands = [
+        [*compile_cmd, "-fPIC", "-c", f, "-o", o, *includes]
+        for f, o in zip(c_files, objs, strict=True)
+    ]
+    run_compiler(model, commands, jobs)
+    run_compiler(model, [[*compile_cmd, "-shared", "-fPIC", "-o", str(out), *objs, *link]], 1)
