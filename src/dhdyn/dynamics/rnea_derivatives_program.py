@@ -117,11 +117,13 @@ class _Spatial:
         return sp.Add(*terms)
 
     @staticmethod
-    def inertia(Y, x):
-        """Y x for Y = (m, h, I): (I x.w + h x x.v, m x.v - h x x.w)."""
+    def inertia(Y, x, Iw=None):
+        """Y x for Y = (m, h, I): (I x.w + h x x.v, m x.v - h x x.w); ``Iw``, when given, is
+        I x.w already named."""
         m, h, inertia = Y
         w, v = x
-        Iw = tuple(sp.Add(*(inertia[r, k] * w[k] for k in range(3))) for r in range(3))
+        if Iw is None:
+            Iw = tuple(sp.Add(*(inertia[r, k] * w[k] for k in range(3))) for r in range(3))
         return (_plus(Iw, _cross(h, v)), _plus(tuple(m * e for e in v), _cross(w, h)))
 
 
@@ -155,11 +157,12 @@ def _world_inertia(program, R: Mat, q_point, body):
     RI = _matmul(bind, R, body.inertia)
     q = ops._vec(q_point)
     # about origin 0: I_O = R I_Q R^T + m (|q|^2 1 - q q^T) + 2 (q . h_Q) 1 - q h_Q^T - h_Q q^T
+    # with h = h_Q + m q (about origin 0): m q q^T + q h_Q^T + h_Q q^T = q h^T + h_Q q^T and
+    # m |q|^2 + 2 q . h_Q = q . h + q . h_Q
+    h = ops._vec(_plus(h_q, tuple(m * e for e in q)))
     diagonal = 0
     if not _is_zero(q):
-        qq = sp.Add(*(e * e for e in q))
-        qh = sp.Add(*(a * b for a, b in zip(q, h_q, strict=True)))
-        diagonal = bind(m * qq + 2 * qh)
+        diagonal = bind(sp.Add(*(a * (b + c) for a, b, c in zip(q, h, h_q, strict=True))))
     entries = []
     for a in range(3):
         for b in range(3):
@@ -167,9 +170,8 @@ def _world_inertia(program, R: Mat, q_point, body):
                 entries.append(entries[3 * b + a])
                 continue
             e = sp.Add(*(RI[a, k] * R[b, k] for k in range(3)))
-            e = e - m * q[a] * q[b] - q[a] * h_q[b] - h_q[a] * q[b]
+            e = e - q[a] * h[b] - h_q[a] * q[b]
             entries.append(bind(e + diagonal if a == b else e))
-    h = ops._vec(_plus(h_q, tuple(m * e for e in q)))
     return m, h, Mat(entries)
 
 
@@ -248,9 +250,9 @@ def _fold(expr):
 
 
 def _forward_pass(setup: Setup, program: Program, values, qd_joint, qdd_joint, base):
-    """Base to tip, per row in frame 0: the joint motion S (None for a fixed row), velocity
-    v, acceleration a, inertia Y about origin 0, the body's wrench f, linear momentum P and
-    the matrix A of BY (module text)."""
+    """Base to tip, per row in frame 0: the joint motion S and dV = v_p x S (None for a fixed
+    row), velocity v, acceleration a, inertia Y about origin 0, the body's wrench f, linear
+    momentum P and the matrix A of BY (module text)."""
     model = setup.model
     ops = _NumericOps(program) if setup.substitute else RecordingOps(program)
     sv = _Spatial(program)
@@ -258,7 +260,7 @@ def _forward_pass(setup: Setup, program: Program, values, qd_joint, qdd_joint, b
     n = model.n_joints
     bodies = _bodies(model, program, setup.substitute)
     standard = model.convention is Convention.STANDARD
-    R0, o0, S, v, a, Y, f, P, A = ([None] * n for _ in range(9))
+    R0, o0, S, dV, v, a, Y, f, P, A = ([None] * n for _ in range(10))
     for i, (joint, (row, body)) in enumerate(zip(model.joints, bodies, strict=True)):
         R, p = row_transform(row, values[i], model.convention, ops)
         parent = joint.parent
@@ -280,21 +282,18 @@ def _forward_pass(setup: Setup, program: Program, values, qd_joint, qdd_joint, b
             z = ops._vec(z)
             S[i] = (z, ops._vec(_cross(o, z))) if joint.type.kind.rotates else (ZERO, z)
             v[i] = named(sv.add(v_p, sv.scale(qd_joint[i], S[i])))
-            a[i] = named(
-                sv.add(
-                    a_p,
-                    sv.scale(qdd_joint[i], S[i]),
-                    sv.scale(qd_joint[i], sv.cross(v[i], S[i])),
-                )
-            )
+            # v_i x S_i = v_p x S_i (S_i x S_i = 0): dV_i of the derivatives, named once
+            dV[i] = named(sv.cross(v_p, S[i]))
+            a[i] = named(sv.add(a_p, sv.scale(qdd_joint[i], S[i]), sv.scale(qd_joint[i], dV[i])))
         else:
             v[i], a[i] = v_p, a_p
         Y[i] = _world_inertia(program, R0[i], op if body.at_parent_origin else o0[i], body)
-        momentum = named(sv.inertia(Y[i], v[i]))
+        Iw = ops._vec(_rotate(Y[i][2], v[i][0]))  # read by the momentum and by A
+        momentum = named(sv.inertia(Y[i], v[i], Iw))
         P[i] = momentum[1]
         f[i] = named(sv.add(sv.inertia(Y[i], a[i]), sv.cross_force(v[i], momentum)))
-        A[i] = _gyro_matrix(program.bind, Y[i], v[i], ops._vec(_rotate(Y[i][2], v[i][0])))
-    return S, v, a, Y, f, P, A
+        A[i] = _gyro_matrix(program.bind, Y[i], v[i], Iw)
+    return S, dV, v, a, Y, f, P, A
 
 
 def _composites(model, program: Program, Y, f, P, A):
@@ -324,7 +323,7 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
     named = sv.named
     n = model.n_joints
     base = ((ZERO, ZERO), (ZERO, ops._vec(-Vec(gravity))))  # v_0, a_0 = (0, -g)
-    S, v, a, Y, f, P, A = _forward_pass(setup, program, values, qd_joint, qdd_joint, base)
+    S, dVs, v, a, Y, f, P, A = _forward_pass(setup, program, values, qd_joint, qdd_joint, base)
     Yc, F, Pc, Ac = _composites(model, program, Y, f, P, A)
 
     Pc2 = [ops._vec(2 * e for e in p) for p in Pc]  # 2 Pc_i, named: read by each BYc_i
@@ -350,7 +349,7 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
     for j in moving:
         parent = model.joints[j].parent
         v_p, a_p = (v[parent], a[parent]) if parent >= 0 else base
-        dV = named(sv.cross(v_p, S[j]))
+        dV = dVs[j]
         dV2 = named(sv.scale(2, dV))
         c = named(sv.add(sv.cross(a_p, S[j]), sv.cross(v_p, dV)))
         for i in (i for i in moving if i == j or j in ancestors[i]):  # the subtree of j
