@@ -40,7 +40,8 @@ The model has no part this path does not handle (DH rows of both conventions, re
 prismatic and fixed rows, trees, couplings, drives); :func:`forward_mode_derivatives`, the
 forward-mode tangents of tau's program, stays as the reference it is tested against. The
 program grows as the number of ancestor pairs (dof^2 / 2 entries of a few products each) plus
-about 500 operations per row, where the forward-mode tangents grow as dof times tau's program.
+some 400 to 650 operations per row (benchmarks/DERIVATIVES.md), where the forward-mode
+tangents grow as dof times tau's program.
 Each entry of a spatial vector is one temporary, a sum of products of earlier ones (not one
 temporary per operation): a generated function's statements, which decide whether the C
 backend gives it a SIMD block kernel, stay few.
