@@ -26,5 +26,7 @@ def test_derivative_benchmark_row(tmp_path, monkeypatch):
     row = module.row(dhdyn.load("planar-2r"), tmp_path, batch=8, repeats=1)
     assert row["agree_pin"] < 1e-9  # compiled derivatives = computeRNEADerivatives
     assert row["agree_numpy"] < 1e-9  # compiled = the NumPy dual-number path
-    text = module.report([row], 8)
+    text = module.report([row], 8, (1.3, 0.5))  # the load average at the start and the end
     assert "| planar-2r | 2 |" in text
+    assert "Load average (1 minute) 1.3 at the start, 0.5 at the end." in text
+    assert row["operations"] > 0 and f"| planar-2r | {row['operations']} | " in text
