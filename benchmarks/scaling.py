@@ -517,16 +517,6 @@ def symbolic_section(rows, load: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def replace_symbolic(text: str, section: str) -> str:
-    """``text`` with its symbolic section replaced by ``section`` (appended when missing)."""
-    head, found, tail = text.partition(SYMBOLIC_HEADING)
-    if found:
-        rest = tail.split("\n## ", 1)
-        after = "\n## " + rest[1] if len(rest) > 1 else ""
-        return head + section + after
-    return text.rstrip("\n") + "\n\n" + section
-
-
 BUILD_HEADING = "## Code generation and the first build (issue 25)"
 
 
@@ -705,7 +695,7 @@ def main(argv=None) -> int:
         load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
         section = symbolic_section(symbolic_rows(args.timeout), load)
         path = args.out / "SCALING.md"
-        path.write_text(replace_symbolic(path.read_text(), section))
+        path.write_text(replace_section(path.read_text(), SYMBOLIC_HEADING, section))
         print(section)
         return 0
     if args.only == "build":
@@ -758,9 +748,8 @@ def main(argv=None) -> int:
     text = report(rows, skipped, batches, machine, puma_counts())
     path = args.out / "SCALING.md"
     if path.is_file() and SYMBOLIC_HEADING in path.read_text():  # kept: rerun with --only symbolic
-        text = replace_symbolic(
-            text, SYMBOLIC_HEADING + path.read_text().split(SYMBOLIC_HEADING)[1]
-        )
+        kept = SYMBOLIC_HEADING + path.read_text().split(SYMBOLIC_HEADING)[1]
+        text = replace_section(text, SYMBOLIC_HEADING, kept)
     path.write_text(text)
     print((args.out / "SCALING.md").read_text())
     return 0

@@ -41,8 +41,9 @@ from dhdyn.identification.fit import (
 from dhdyn.identification.lag import (
     EFFORT_LAG_AUTO,
     EVEN_SAMPLING,
-    WHOLE_SAMPLE,
+    even_rate,
     resolve_effort_lag,
+    samples_of,
     shifted_column,
 )
 from dhdyn.identification.methods import DEFAULT_METHOD, method_named
@@ -417,9 +418,7 @@ def _coordinate_lags(robot, lag, rate) -> np.ndarray:
         seconds = np.array([float(lag.get(c, 0.0)) for c in coords])
     else:
         seconds = np.full(len(coords), float(lag))
-    n = seconds * float(rate)
-    whole = np.rint(n)
-    return np.where(np.abs(n - whole) < WHOLE_SAMPLE, whole, n)
+    return samples_of(seconds, rate)
 
 
 def runs_rate(paths) -> float | None:
@@ -450,15 +449,9 @@ def runs_rate(paths) -> float | None:
             rates[shown] = None
             continue
         t = np.ravel(t)
-        dt = np.diff(t)
-        if len(t) < 2 or not np.all(dt > 0):
+        if len(t) < 2 or not np.all(np.diff(t) > 0):
             raise ValueError(f"{shown}: t must increase, with at least 2 samples")
-        if not np.allclose(dt, dt.mean(), rtol=EVEN_SAMPLING, atol=0):
-            raise ValueError(
-                f"{shown}: samples are not evenly spaced; an effort lag needs one sample rate "
-                "(resample the run first)"
-            )
-        rates[shown] = (len(t) - 1) / float(t[-1] - t[0])
+        rates[shown] = even_rate(t, shown)
     known = {k: r for k, r in rates.items() if r is not None}
     if not known:
         return None

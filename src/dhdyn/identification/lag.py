@@ -136,9 +136,7 @@ def lag_samples(run: Run, robot, lags) -> np.ndarray:
     else:
         seconds = np.full(len(names), float(lags))
     rate = _even_rate(run)
-    n = seconds * rate
-    whole = np.rint(n)
-    n = np.where(np.abs(n - whole) < WHOLE_SAMPLE, whole, n)
+    n = samples_of(seconds, rate)
     if math.ceil(n.max(initial=0)) >= len(run) - 1:
         k = int(np.argmax(n))
         raise ValueError(
@@ -148,14 +146,28 @@ def lag_samples(run: Run, robot, lags) -> np.ndarray:
     return n
 
 
-def _even_rate(run: Run) -> float:
-    dt = np.diff(run.t)
+def samples_of(seconds: np.ndarray, rate: float) -> np.ndarray:
+    """Lags in seconds as samples at ``rate`` (Hz), each within :data:`WHOLE_SAMPLE` of a whole
+    number of samples made that whole number; same shape."""
+    n = np.asarray(seconds, dtype=float) * float(rate)
+    whole = np.rint(n)
+    return np.where(np.abs(n - whole) < WHOLE_SAMPLE, whole, n)
+
+
+def even_rate(t: np.ndarray, name: str) -> float:
+    """The sample rate (Hz) of the times ``t`` (increasing), which must be evenly spaced
+    within :data:`EVEN_SAMPLING`; else a ValueError naming ``name``."""
+    dt = np.diff(t)
     if not np.allclose(dt, dt.mean(), rtol=EVEN_SAMPLING, atol=0):
         raise ValueError(
-            f"{run.name}: samples are not evenly spaced; an effort lag needs one sample rate "
+            f"{name}: samples are not evenly spaced; an effort lag needs one sample rate "
             "(resample the run first)"
         )
-    return run.rate
+    return (len(t) - 1) / float(t[-1] - t[0])
+
+
+def _even_rate(run: Run) -> float:
+    return even_rate(run.t, run.name)
 
 
 def shift_efforts(run: Run, robot, lags) -> Run:
