@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dhdyn.codegen.compiled_units import available_cores
 from dhdyn.dynamics.catalogue import CATALOGUE, ENTRIES
 from dhdyn.errors import DhdynError
 from dhdyn.lazy import lazy_module
@@ -64,10 +65,7 @@ def batch_threads() -> int:
         if threads < 1:
             raise ValueError(f"DHDYN_THREADS must be at least 1, not {threads}")
         return threads
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
+    return available_cores()
 
 
 def _run_batch(batch, arrays: list[np.ndarray], returns_index: bool):

@@ -138,12 +138,17 @@ def _helpers_needed(text: str, helpers: list[tuple[str, str]]) -> set[str]:
     return needed
 
 
-def build_jobs() -> int:
-    """Compiler processes a build may run at once: the cores this process may use."""
+def available_cores() -> int:
+    """The cores this process may use (its CPU affinity where the system has one)."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not on Linux
         return max(1, os.cpu_count() or 1)
+
+
+def build_jobs() -> int:
+    """Compiler processes a build may run at once: :func:`available_cores`."""
+    return available_cores()
 
 
 def write_units(folder: Path, prefix: str, files: dict[str, str], jobs: int) -> list[str] | None:
