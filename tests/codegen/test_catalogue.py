@@ -49,7 +49,9 @@ def test_the_lists_come_from_the_catalogue():
     standard = ("inverse_dynamics", "mass_matrix", "coriolis_matrix", "velocity_torques",
                 "gravity_torques", "forward_kinematics", "jacobian")  # fmt: skip
     assert EXPRESSION_FUNCTIONS == standard
-    assert OPTIONAL_FUNCTIONS == ("regressor", "dtau_dq", "dtau_dqd", "rnea_derivatives")
+    optional = ("regressor", "dtau_dq", "dtau_dqd", "rnea_derivatives")
+    assert OPTIONAL_FUNCTIONS == (*optional, "forward_dynamics_derivatives")
+    assert catalogue.COMPOSED == ("forward_dynamics", "forward_dynamics_derivatives")
     assert tuple(n for n, _ in compiled.METHODS) == (*standard, "forward_dynamics")
     assert tuple(compiled.OPTIONAL_METHODS) == OPTIONAL_FUNCTIONS
     assert DYNAMICS == (*standard[:5], "forward_dynamics")
@@ -64,8 +66,28 @@ def test_entries_are_checked():
         GeneratedEntry("x", ("q",), "x", ("n",), "x", "straight-line", "x", "x")
     with pytest.raises(ValueError, match="no attribute"):
         catalogue.names(colour="red")
+    with pytest.raises(ValueError, match="composed_of"):
+        GeneratedEntry("x", ("q",), "x", ("dof",), "x", "composed", "x", "x")
+    with pytest.raises(ValueError, match="composed_of"):
+        GeneratedEntry("x", ("q",), "x", ("dof",), "x", "straight-line", "x", "x",
+                       composed_of=("mass_matrix",))  # fmt: skip
     assert ENTRIES["rnea_derivatives"].sizes(4) == (12, 4)
     assert ENTRIES["regressor"].sizes(2, 20) == (2, 20)
+
+
+def test_a_composed_function_brings_its_parts():
+    """Asking for forward_dynamics_derivatives brings what it is written from; a backend
+    writes it where those are, and only there."""
+    parts = catalogue.with_parts(("forward_dynamics_derivatives",))
+    assert parts == ("forward_dynamics_derivatives", "inverse_dynamics", "mass_matrix",
+                     "rnea_derivatives")  # fmt: skip
+    assert catalogue.composed_in(EXPRESSION_FUNCTIONS) == ()
+    assert catalogue.composed_in(parts[1:]) == ("forward_dynamics_derivatives",)
+    robot = dhdyn.load("planar-2r")
+    alone = collect(robot, "numeric", functions=("forward_dynamics_derivatives",))
+    assert set(alone.functions) == set(parts[1:])
+    header = backend("c").render(collect(robot, "numeric"))["planar_2r.h"]
+    assert "forward_dynamics_derivatives" not in header
 
 
 def test_c_header_declares_exactly_the_catalogue(planar):

@@ -184,3 +184,218 @@ def test_derivative_programs_are_the_same_in_every_process():
         assert run.returncode == 0, run.stderr
         texts.append(run.stdout)
     assert texts[0] == texts[1]
+
+
+# --- the forward dynamics' derivatives (composed: forward dynamics, rnea_derivatives, solves) --
+FDD = "forward_dynamics_derivatives"
+FD_RTOL = 1e-6
+FD_STEP = 1e-4
+
+
+def _fd_states(robot, n=4, seed=7):
+    rng = np.random.default_rng(seed)
+    q, qd = rng.uniform(-1.0, 1.0, size=(2, n, robot.dof))
+    return q, qd, 5.0 * rng.uniform(-1.0, 1.0, size=(n, robot.dof))
+
+
+def _stacked(parts):
+    return np.concatenate(parts, axis=-2)  # the three (.., dof, dof) as (.., 3 dof, dof)
+
+
+def _central(f, x, h=FD_STEP):
+    """d f / d x by five-point central differences, f: (N, dof) -> (N, m); (N, m, dof)."""
+    cols = []
+    for e in np.eye(x.shape[1]):
+        d1 = f(x + h * e) - f(x - h * e)
+        d2 = f(x + 2 * h * e) - f(x - 2 * h * e)
+        cols.append((8 * d1 - d2) / (12 * h))
+    return np.stack(cols, axis=-1)
+
+
+def _relative(actual, expected, rtol, what):
+    """Each state's matrix relative to its largest entry (as tests/dynamics/test_derivatives)."""
+    scale = np.maximum(np.abs(expected).max(axis=(-2, -1), keepdims=True), 1e-3)
+    err = np.abs(actual - expected) / scale
+    assert err.max() <= rtol, f"{what}: relative error {err.max():.2e}"
+
+
+@pytest.mark.parametrize(
+    ("name", "constants"), [("dvrk-psm-si-gc", "symbolic"), ("puma560-drives", "numeric")]
+)
+def test_python_forward_dynamics_derivatives(name, constants, tmp_path):
+    """Coupled (symbolic constants), drives: asking for the composed function brings tau, B
+    and rnea_derivatives into the module."""
+    robot = dhdyn.load(name)
+    files = generate(robot, "python", constants=constants, functions=(FDD,))
+    ((file_name, text),) = files.items()
+    (tmp_path / file_name).write_text(text)
+    module = _load_module(tmp_path / file_name)
+    q, qd, tau = _fd_states(robot)
+    want = _stacked(robot.forward_dynamics_derivatives(q, qd, tau))
+    got = module.forward_dynamics_derivatives(q, qd, tau)
+    assert got.shape == (len(q), 3 * robot.dof, robot.dof)
+    _relative(got, want, TOL, name)
+    _relative(module.forward_dynamics_derivatives(q[1], qd[1], tau[1])[None], want[1:2], TOL, name)
+
+
+@pytest.mark.skipif(OCTAVE is None, reason="GNU Octave not installed")
+def test_octave_forward_dynamics_derivatives(tmp_path):
+    robot = dhdyn.load("polar")
+    for file_name, text in generate(robot, "matlab", functions=(FDD,)).items():
+        (tmp_path / file_name).write_text(text)
+    q, qd, tau = (s[0] for s in _fd_states(robot))
+
+    def vector(x):
+        return "[" + "; ".join(repr(float(v)) for v in x) + "]"
+
+    script = (
+        f"D = polar_{FDD}({vector(q)}, {vector(qd)}, {vector(tau)}); D = D.';\n"
+        "dlmwrite('D.txt', D(:).', 'precision', '%.17g');\n"
+    )
+    (tmp_path / "run.m").write_text(script)
+    result = subprocess.run(
+        [OCTAVE, "--no-gui", "--quiet", "--norc", "run.m"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 0, result.stderr + result.stdout
+    got = np.loadtxt(tmp_path / "D.txt", delimiter=",").reshape(3 * robot.dof, robot.dof)
+    want = _stacked(robot.forward_dynamics_derivatives(q, qd, tau))
+    _relative(got[None], want[None], TOL, "polar")
+
+
+@pytest.mark.parametrize("name", ["dvrk-psm", "puma560-drives"])
+def test_compiled_forward_dynamics_derivatives(name, tmp_path):
+    """dvrk-psm: coupled, with drives (friction, rotor inertia, a transmission). Against the
+    NumPy path and five-point central differences of the compiled forward dynamics; the
+    batch (blocks of 4 and a remainder) against single calls."""
+    robot = dhdyn.load(name)
+    fast = compile_robot(robot, cache=tmp_path, functions=DERIVATIVES)
+    n = 13  # three blocks and one state through the scalar function
+    q, qd, tau = _fd_states(robot, n=n)
+    got = fast.forward_dynamics_derivatives(q, qd, tau)
+    assert [g.shape for g in got] == [(n, robot.dof, robot.dof)] * 3
+    want = robot.forward_dynamics_derivatives(q, qd, tau)
+    for g, w, what in zip(got, want, ("dqdd/dq", "dqdd/dqd", "dqdd/dtau"), strict=True):
+        _relative(g, w, TOL, f"{name} {what} against NumPy")
+    fd = fast.forward_dynamics
+    central = (
+        _central(lambda x: fd(x, qd, tau), q),
+        _central(lambda x: fd(q, x, tau), qd),
+        _central(lambda x: fd(q, qd, x), tau),
+    )
+    for g, c, what in zip(got, central, ("dqdd/dq", "dqdd/dqd", "dqdd/dtau"), strict=True):
+        _relative(g, c, FD_RTOL, f"{name} {what} against central differences")
+    singles = [fast.forward_dynamics_derivatives(q[k], qd[k], tau[k]) for k in range(n)]
+    for part in range(3):
+        single = np.array([s[part] for s in singles])
+        # the remainder runs the scalar function itself: the same bits; the blocks differ
+        # only through their sin and cos (bit for bit with the C library's: the test below)
+        np.testing.assert_array_equal(got[part][-1], single[-1])
+        _relative(got[part], single, 1e-12, f"{name} batch against single calls")
+
+
+@pytest.mark.parametrize("name", ["puma560", "panda"])
+def test_compiled_forward_dynamics_derivatives_equal_pinocchio(name, tmp_path):
+    pin = pytest.importorskip("pinocchio")
+    from oracles.pinocchio_dh import pinocchio_from_dh
+
+    robot = dhdyn.load(name)
+    fast = compile_robot(robot, cache=tmp_path, functions=DERIVATIVES)
+    pm, moving = pinocchio_from_dh(robot.model)
+    assert moving == list(range(robot.dof))
+    data = pm.createData()
+    for q, qd, tau in zip(*_fd_states(robot, n=3), strict=True):
+        qj = robot.joint_values(q)  # shipped offsets: q_joint = q + offset, J = 1
+        fq, fv, ft = (np.array(m) for m in pin.computeABADerivatives(pm, data, qj, qd, tau))
+        ft = np.triu(ft) + np.triu(ft, 1).T  # Pinocchio fills the upper triangle of B^-1
+        scale = max(1.0, np.abs(fq).max(), np.abs(fv).max(), np.abs(ft).max())
+        for got, want in zip(fast.forward_dynamics_derivatives(q, qd, tau), (fq, fv, ft),
+                             strict=True):  # fmt: skip
+            np.testing.assert_allclose(got, want, atol=1e-9 * scale)
+
+
+def test_compiled_forward_dynamics_derivatives_errors(tmp_path):
+    """Bad shapes, NaN and a singular mass matrix: the messages of the other compiled methods
+    (and of forward_dynamics), in single calls and batches."""
+    robot = dhdyn.load("planar-2r", constants={"m1": 0.0, "I2zz": 0.0})  # B singular at q2 = 0
+    fast = compile_robot(robot, cache=tmp_path, functions=DERIVATIVES)
+    z = np.zeros(2)
+    method = fast.forward_dynamics_derivatives
+    with pytest.raises(ValueError, match=r"tau must have shape \(2,\) or \(N, 2\)"):
+        method(z + 0.5, z, np.zeros(3))
+    with pytest.raises(ValueError, match=r"qd must have shape \(2,\) or \(N, 2\)"):
+        method(np.full((5, 2), 0.5), np.zeros((5, 3)), np.zeros((5, 2)))
+    with pytest.raises(ValueError, match="batch sizes differ"):
+        method(np.full((5, 2), 0.5), np.zeros((4, 2)), np.zeros((5, 2)))
+    with pytest.raises(ValueError, match=r"q contains NaN or inf"):
+        method([np.nan, 0.5], z, z)
+    with pytest.raises(TypeError, match="takes 3 arguments"):
+        method(z, z, z, z)
+    with pytest.raises(dhdyn.DhdynError, match="not positive definite at this state$"):
+        method(z, z, z)
+    q = np.full((9, 2), 0.5)
+    q[6, 1] = 0.0  # in the second block
+    with pytest.raises(
+        dhdyn.DhdynError, match=r"not positive definite at this state \(batch index 6\)"
+    ):
+        method(q, np.zeros_like(q), np.zeros_like(q))
+    # the same errors as the forward dynamics
+    with pytest.raises(dhdyn.DhdynError, match=r"\(batch index 6\)"):
+        fast.forward_dynamics(q, np.zeros_like(q), np.zeros_like(q))
+    (dq, dqd, dtau) = method(q[:6], np.zeros((6, 2)), np.zeros((6, 2)))
+    assert dq.shape == (6, 2, 2)
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+def test_forward_dynamics_derivatives_batch_is_bit_for_bit_with_libm_trig(tmp_path):
+    """The generated C alone (davinci-xi: coupled, block kernels for B, tau and the
+    derivatives), built with the compiled path's flags and PREFIX_LIBM_TRIG: every state of
+    the batch (three blocks of 4 and a remainder) equals the single call bit for bit, and
+    both equal the NumPy path."""
+    from dhdyn.codegen import c as c_backend
+    from dhdyn.codegen.compiled import OPT_FLAGS, find_compiler, target_flags
+
+    robot = dhdyn.load("davinci-xi")
+    cmodel = dhdyn.codegen.collect(
+        robot, "numeric", functions=(*dhdyn.codegen.EXPRESSION_FUNCTIONS, FDD)
+    )
+    files = c_backend.render(cmodel)
+    p = cmodel.prefix
+    assert f"{p}_rnea_derivatives_block(" in files[f"{p}.c"]
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    n, dof = 13, robot.dof
+    q, qd, tau = _fd_states(robot, n=n, seed=8)
+    values = ", ".join(repr(float(v)) for v in np.concatenate([q, qd, tau]).ravel())
+    (tmp_path / "driver.c").write_text(
+        "#include <stdio.h>\n#include <string.h>\n"
+        f'#include "{p}.h"\n'
+        f"static const double x[3 * {n} * {dof}] = {{{values}}};\n"
+        f"static double batch[{n} * 3 * {dof} * {dof}], single[{n} * 3 * {dof} * {dof}];\n"
+        "int main(void) {\n"
+        f"    {p}_params p;\n    int k, i;\n    {p}_default_params(&p);\n"
+        f"    if ({p}_{FDD}_batch(&p, {n}, x, x + {n * dof}, x + {2 * n * dof}, batch) != 0)"
+        " return 2;\n"
+        f"    for (k = 0; k < {n}; ++k)\n"
+        f"        if ({p}_{FDD}(&p, x + k * {dof}, x + {n * dof} + k * {dof}, "
+        f"x + {2 * n * dof} + k * {dof}, single + k * 3 * {dof} * {dof}) != 0) return 3;\n"
+        f'    printf("%d\\n", memcmp(batch, single, sizeof batch) == 0);\n'
+        f'    for (i = 0; i < {n} * 3 * {dof} * {dof}; ++i) printf("%.17g\\n", batch[i]);\n'
+        "    return 0;\n}\n"
+    )
+    exe = tmp_path / "driver"
+    cc = find_compiler()
+    flags = [*OPT_FLAGS, *target_flags(cc)[0], "-std=c99", "-Wall", "-Wextra", "-Werror"]
+    command = [cc, *flags, f"-D{p}_LIBM_TRIG", "-o", str(exe), str(tmp_path / f"{p}.c"),
+               str(tmp_path / "driver.c"), "-lm"]  # fmt: skip
+    build = subprocess.run(command, capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr
+    run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stderr
+    lines = run.stdout.split()
+    assert lines[0] == "1", "the batch differs from the single calls"
+    got = np.array(lines[1:], dtype=float).reshape(n, 3 * dof, dof)
+    _relative(got, _stacked(robot.forward_dynamics_derivatives(q, qd, tau)), TOL, "davinci-xi")

@@ -75,7 +75,9 @@ OPTIONAL_FUNCTIONS = catalogue.OPTIONAL
 """Generated on request only (``collect(..., functions=...)``, ``dhdyn codegen --extra``): the
 regressor, and d tau / dq, d tau / dqd by the analytical recursion of Carpentier and Mansard
 as a straight-line program (docs/derivatives.md), with ``rnea_derivatives`` the three of
-Pinocchio's computeRNEADerivatives (dtau_dq, dtau_dqd, B) stacked, from one pass."""
+Pinocchio's computeRNEADerivatives (dtau_dq, dtau_dqd, B) stacked, from one pass, and
+``forward_dynamics_derivatives`` (d qdd / dq, d qdd / dqd, B^-1 stacked), which each backend
+writes from the forward dynamics and ``rnea_derivatives`` (asking for it brings them)."""
 
 DERIVATIVE_FUNCTIONS = catalogue.DERIVATIVES
 """The optional functions of the derivative recursion."""
@@ -344,7 +346,10 @@ def collect(
     functions : sequence of str, optional
         A subset of :data:`EXPRESSION_FUNCTIONS` (default: all) and of
         :data:`OPTIONAL_FUNCTIONS` (the regressor Y, (dof, p), of
-        :mod:`dhdyn.dynamics.regressor`).
+        :mod:`dhdyn.dynamics.regressor`, the derivatives). A composed one
+        (``forward_dynamics_derivatives``) brings the functions it is written from
+        (:func:`dhdyn.dynamics.catalogue.with_parts`) and has no function of its own in the
+        result: the backends write it where those are (:func:`composed_functions`).
     progress : callable, optional
         Called with one line of text per derived function and per column of B and C.
 
@@ -364,6 +369,7 @@ def collect(
     unknown = [f for f in functions if f not in known]
     if unknown:
         raise ValueError(f"unknown function(s) {unknown}; choose from {known}")
+    functions = catalogue.with_parts(functions)
     key = _cache_key(robot.model, constants, functions)
     with _COLLECT_LOCK:
         if key is not None and key in _CACHE:
@@ -425,8 +431,8 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
     derivatives = rnea_derivatives.derivative_programs(model, constants, progress) if wanted else {}
     for entry in catalogue.CATALOGUE:
         name = entry.name
-        if name not in functions:
-            continue
+        if name not in functions or entry.program == "composed":
+            continue  # a composed one: each backend writes it from the others
         args = tuple(arguments[a] for a in entry.inputs)
         if entry.program == "regressor":
             generated[name] = _regressor(model, numeric, args, entry)
@@ -461,6 +467,13 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
         functions=generated,
         derived=tuple(hoist.assignments) if hoist is not None else (),
     )
+
+
+def composed_functions(cmodel: CodegenModel) -> tuple[str, ...]:
+    """The optional composed functions a backend writes for ``cmodel`` besides its own
+    (``forward_dynamics_derivatives`` where ``rnea_derivatives``, tau and B are), in
+    catalogue order."""
+    return catalogue.composed_in(cmodel.functions)
 
 
 def _regressor(model, numeric: bool, arguments, entry) -> GeneratedFunction:

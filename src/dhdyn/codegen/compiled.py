@@ -69,7 +69,7 @@ from dhdyn.codegen.compiled_robot import (  # noqa: F401 - re-exported
     batch_threads,
 )
 from dhdyn.codegen.sourcekey import source_hash
-from dhdyn.dynamics.catalogue import ENTRIES
+from dhdyn.dynamics.catalogue import ENTRIES, composed_in, with_parts
 from dhdyn.errors import CompilerError
 from dhdyn.lazy import lazy_module
 from dhdyn.model.drives import drives_key
@@ -303,11 +303,16 @@ def _method(entry, k: int, prefix: str, p: int) -> tuple[str, str, str, str]:
     call = f"{prefix}_{name}(&P, {x}, y)"
     if entry.parts > 1:  # a tuple of (dof, dof) blocks, made here
         text = PARTS_TEMPLATE.read_text().rstrip("\n")
-        single = fill_markers(text, {"K": str(k), "PREFIX": prefix, "NAME": name})
+        # a function that solves with B's Cholesky factor says whether B was definite
+        failed = f"{call} != 0" if entry.cholesky else f"({call}, 0)"
+        single = fill_markers(text, {"K": str(k), "NAME": name, "FAILED": failed})
     else:
         single = f"SINGLE({k}, {name}, {nin}, {call}, {len(entry.shape)}, {', '.join(dims)})"
-    call = f"{prefix}_{name}_batch(&P, (long)n, {x}, y)"
-    batch = f"BATCH({name}, {nin}, {call}, {len(entry.shape) + 1}, {', '.join(dims)})"
+    if entry.cholesky:  # (output, first singular state)
+        batch = f"BATCH_SOLVE({name}, {len(entry.shape) + 1}, {', '.join(dims)})"
+    else:
+        call = f"{prefix}_{name}_batch(&P, (long)n, {x}, y)"
+        batch = f"BATCH({name}, {nin}, {call}, {len(entry.shape) + 1}, {', '.join(dims)})"
     doc = f"{name}({', '.join(entry.inputs)}) -> {entry.returns.format(p=p)}"
     return single, batch, f'    FAST({name}, "{doc}"),', f"    BATCHDEF({name}),"
 
@@ -460,7 +465,11 @@ def _checked_arguments(robot, constants: str, functions) -> tuple[str, ...]:
             f"unknown compiled function(s) {unknown}; "
             f"the optional ones are {tuple(OPTIONAL_METHODS)}"
         )
-    return functions
+    # what a composed one is written from, and the composed ones written from what is there
+    # (forward_dynamics_derivatives with rnea_derivatives): the C has them, so the module
+    functions = tuple(f for f in with_parts(functions) if f in OPTIONAL_METHODS)
+    everything = (*EXPRESSION_FUNCTIONS, *functions)
+    return tuple(dict.fromkeys((*functions, *composed_in(everything))))
 
 
 def _entry_key(robot, sources: Sources, wrapper: str, cc: str) -> str:
@@ -510,7 +519,8 @@ def compile_robot(
         ``regressor(q, qd, qdd)`` (Y, as ``robot.regressor``; a longer derivation);
         ``("dtau_dq", "dtau_dqd")`` add the derivatives of tau and, with them,
         ``rnea_derivatives`` (the two and B stacked, from one pass: what
-        ``inverse_dynamics_derivatives`` calls; docs/derivatives.md).
+        ``inverse_dynamics_derivatives`` calls) and ``forward_dynamics_derivatives``
+        (d qdd / dq, d qdd / dqd, B^-1 from it; docs/derivatives.md).
     build : bool
         Build when the cache has no entry (the default), or return None then: a look-up that
         never runs the generator or the compiler.

@@ -30,8 +30,9 @@ block = lazy_module("dhdyn.codegen.c.block")
 METHODS = tuple((e.name, e.inputs) for e in CATALOGUE if not e.optional)
 
 # Methods built on request (dhdyn.compile(robot, functions=...)), after METHODS in the fallbacks:
-# the regressor, d tau / dq and d tau / dqd (docs/derivatives.md), and rnea_derivatives, the
-# three of inverse_dynamics_derivatives stacked from one pass (added to a build with both)
+# the regressor, d tau / dq and d tau / dqd (docs/derivatives.md), rnea_derivatives, the
+# three of inverse_dynamics_derivatives stacked from one pass (added to a build with both),
+# and forward_dynamics_derivatives, composed from it (added to a build with rnea_derivatives)
 OPTIONAL_METHODS = {e.name: e.inputs for e in CATALOGUE if e.optional}
 
 
@@ -137,23 +138,23 @@ def _fallback(module, name: str, args: tuple[str, ...], dof: int, model: str):
             arrays, batched = [a for a, _ in checked.values()], False
         # the C side reads aligned, C-contiguous native doubles: copy anything else
         arrays = [np.require(a, np.float64, ("C_CONTIGUOUS", "ALIGNED")) for a in arrays]
-        out = _run_batch(batch, arrays, name == "forward_dynamics")
+        out = _run_batch(batch, arrays, entry.cholesky)
         if out is None:
             for a in args:
                 check_states(a, bound[a], dof)
             raise DhdynError(f"the compiled {name} found NaN or inf that the checks did not")
-        if entry.batch_rows and batched:  # (N, dof, p) -> (N * dof, p), state by state
-            out = out.reshape(-1, out.shape[-1])
-        if entry.parts > 1:  # (N, 3 dof, dof) -> its three (N, dof, dof)
-            parts = out.reshape(len(out), entry.parts, dof, dof)
-            return tuple(parts[:, k] if batched else parts[0, k] for k in range(entry.parts))
-        if name == "forward_dynamics":
+        if entry.cholesky:  # (output, the first state whose B is not positive definite)
             out, bad = out
             if bad >= 0:
                 where = f" (batch index {bad})" if batched else ""
                 raise DhdynError(
                     f"{model}: the mass matrix is not positive definite at this state{where}"
                 )
+        if entry.batch_rows and batched:  # (N, dof, p) -> (N * dof, p), state by state
+            out = out.reshape(-1, out.shape[-1])
+        if entry.parts > 1:  # (N, 3 dof, dof) -> its three (N, dof, dof)
+            parts = out.reshape(len(out), entry.parts, dof, dof)
+            return tuple(parts[:, k] if batched else parts[0, k] for k in range(entry.parts))
         return out if batched else out[0]
 
     method.__name__ = name
@@ -181,6 +182,10 @@ class CompiledRobot:
       ``rnea_derivatives(q, qd, qdd)`` -> (dtau_dq, dtau_dqd, B) from one pass, and
       ``inverse_dynamics_derivatives(q, qd, qdd)`` (the same), when compiled with
       ``functions=("dtau_dq", "dtau_dqd")`` (docs/derivatives.md)
+    - ``forward_dynamics_derivatives(q, qd, tau)`` -> (dqdd_dq, dqdd_dqd, dqdd_dtau = B^-1),
+      each (dof, dof) or (N, dof, dof), at qdd = forward_dynamics(q, qd, tau): one forward
+      dynamics, one ``rnea_derivatives`` pass at its qdd and solves with the one Cholesky
+      factor of B, in one C call; in every build with ``rnea_derivatives``
 
     Attributes
     ----------

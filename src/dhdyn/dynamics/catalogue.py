@@ -12,7 +12,8 @@ here and its program (``src/dhdyn/codegen/README.md`` gives the steps).
 
 :data:`CATALOGUE` is in the order files and method tables list the functions: the standard
 ones, ``forward_dynamics`` (composed by each backend from tau and B, no program of its own),
-then the optional ones.
+then the optional ones; the last, ``forward_dynamics_derivatives``, is composed too (from the
+forward dynamics and ``rnea_derivatives``), and generated wherever its parts are.
 """
 
 from __future__ import annotations
@@ -23,7 +24,9 @@ PROGRAMS = ("straight-line", "regressor", "derivatives", "composed")
 """How an entry is derived: a program of :func:`dhdyn.dynamics.straightline.programs`, the
 regressor of :mod:`dhdyn.dynamics.regressor`, a program of
 :mod:`dhdyn.dynamics.rnea_derivatives_program`, or composed by each backend from other
-functions (forward dynamics: a Cholesky solve of B against tau - phi - g)."""
+functions, those of its :attr:`GeneratedEntry.composed_of` (forward dynamics: a Cholesky
+solve of B against tau - phi - g; its derivatives: -B^-1 d tau / dq, -B^-1 d tau / dqd and
+B^-1 from ``rnea_derivatives`` at qdd = forward_dynamics)."""
 
 DIMENSIONS = ("dof", "3 dof", "p")
 """The symbolic sizes a shape may hold besides whole numbers: the coordinates, three blocks of
@@ -71,6 +74,9 @@ class GeneratedEntry:
         A batch stacks each state's rows, (N * rows, cols), as ``robot.regressor`` does.
     parts : int
         The output is this many (dof, dof) blocks stacked, returned as a tuple of them.
+    composed_of : tuple of str
+        For a ``composed`` entry, the entries it is written from: a backend writes it where
+        it generates them (:func:`with_parts` adds them to a request).
     """
 
     name: str
@@ -87,12 +93,15 @@ class GeneratedEntry:
     numpy_keyword: str | None = None
     batch_rows: bool = False
     parts: int = 1
+    composed_of: tuple[str, ...] = ()
 
     def __post_init__(self):
         if self.program not in PROGRAMS:
             raise ValueError(
                 f"{self.name}: program must be one of {PROGRAMS}, not {self.program!r}"
             )
+        if bool(self.composed_of) != (self.program == "composed"):
+            raise ValueError(f"{self.name}: composed_of is for (and needed by) composed entries")
         bad = [d for d in self.shape if not isinstance(d, int) and d not in DIMENSIONS]
         if bad:
             raise ValueError(f"{self.name}: shape dimensions {bad} are not in {DIMENSIONS}")
@@ -101,6 +110,12 @@ class GeneratedEntry:
     def derivative(self) -> bool:
         """Derived by the analytical derivative recursion (d tau / dq, d tau / dqd)."""
         return self.program == "derivatives"
+
+    @property
+    def cholesky(self) -> bool:
+        """Solves with the Cholesky factor of B (the composed ones: the forward dynamics and
+        its derivatives): the C says where B is not positive definite."""
+        return self.program == "composed"
 
     def sizes(self, dof: int, parameters: int = 0) -> tuple[int, ...]:
         """The shape for ``dof`` coordinates and ``parameters`` standard parameters."""
@@ -206,6 +221,7 @@ CATALOGUE = (
         method="forward_dynamics",
         returns="qdd, shape (dof,) or (N, dof)",
         single_state=True,
+        composed_of=("inverse_dynamics", "mass_matrix"),
     ),
     GeneratedEntry(
         name="regressor",
@@ -257,6 +273,22 @@ CATALOGUE = (
         optional=True,
         parts=3,
     ),
+    # Pinocchio's computeABADerivatives: one forward dynamics, one rnea_derivatives pass at its
+    # qdd (B its third block) and solves with the Cholesky factor of B
+    GeneratedEntry(
+        name="forward_dynamics_derivatives",
+        inputs=("q", "qd", "tau"),
+        output="D",
+        shape=("3 dof", "dof"),
+        summary="[d qdd / dq; d qdd / dqd; B^-1] (q, qd, tau) at qdd = forward_dynamics, "
+        "stacked rows",
+        program="composed",
+        method="forward_dynamics_derivatives",
+        returns="(dqdd_dq, dqdd_dqd, dqdd_dtau), each (dof, dof) or (N, dof, dof)",
+        optional=True,
+        parts=3,
+        composed_of=("inverse_dynamics", "mass_matrix", "rnea_derivatives"),
+    ),
 )
 """Every generated function, in the order files and method tables list them."""
 
@@ -273,7 +305,7 @@ def names(**where) -> tuple[str, ...]:
     ValueError
         For an attribute no entry has.
     """
-    fields = GeneratedEntry.__dataclass_fields__.keys() | {"derivative"}
+    fields = GeneratedEntry.__dataclass_fields__.keys() | {"derivative", "cholesky"}
     unknown = sorted(set(where) - fields)
     if unknown:
         raise ValueError(f"catalogue entries have no attribute(s) {unknown}")
@@ -291,3 +323,28 @@ OPTIONAL = names(optional=True)
 
 DERIVATIVES = names(derivative=True)
 """The optional functions of the derivative recursion."""
+
+COMPOSED = names(program="composed")
+"""The functions each backend writes from others (:attr:`GeneratedEntry.composed_of`)."""
+
+
+def with_parts(functions) -> tuple[str, ...]:
+    """``functions`` and, after them, the entries its composed ones are written from that it
+    lacks (``forward_dynamics_derivatives`` brings ``rnea_derivatives``), each once."""
+    out = dict.fromkeys(functions)
+    for name in tuple(out):
+        entry = ENTRIES.get(name)
+        if entry is not None:
+            out.update(dict.fromkeys(entry.composed_of))
+    return tuple(out)
+
+
+def composed_in(generated) -> tuple[str, ...]:
+    """The optional composed entries whose parts are all among ``generated`` (names of the
+    functions a backend prints): the ones it writes besides them."""
+    have = set(generated)
+    return tuple(
+        e.name
+        for e in CATALOGUE
+        if e.program == "composed" and e.optional and have.issuperset(e.composed_of)
+    )

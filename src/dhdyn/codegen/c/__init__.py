@@ -24,6 +24,9 @@ as an identifier (``davinci_xi``)::
     void PREFIX_jacobian(const PREFIX_params *p, const double *q, double *J);
     int  PREFIX_forward_dynamics(const PREFIX_params *p, const double *q, const double *qd,
                                  const double *tau, double *qdd);  /* 0, or -1: B not PD */
+    /* with rnea_derivatives (optional): [dqdd/dq; dqdd/dqd; B^-1], 3 dof x dof (c/composed.py) */
+    int  PREFIX_forward_dynamics_derivatives(const PREFIX_params *p, const double *q,
+                                 const double *qd, const double *tau, double *D);
     /* and PREFIX_F_batch(p, long n, <the same arrays, n states each>) for each F */
 
 Matrices are row-major (B, C: dof*dof; T: 4*4; J: 6*dof). Nothing allocates; there are no
@@ -53,6 +56,7 @@ import re
 from collections.abc import Mapping
 
 from dhdyn.codegen.backend import Backend
+from dhdyn.codegen.c import composed
 from dhdyn.codegen.c.block import (
     batch_function,
     block_helpers,
@@ -63,6 +67,7 @@ from dhdyn.codegen.c.printer import CPrinter
 from dhdyn.codegen.common import (
     CodegenModel,
     collect,
+    composed_functions,
     count_table,
     derived_index,
     fill,
@@ -298,6 +303,7 @@ def _prototypes_and_functions(
         prototypes.append(
             f"int {prefix}_forward_dynamics_batch(const {prefix}_params *p, long n, {fd_args});"
         )
+    prototypes += composed.prototypes(prefix, composed_functions(cmodel), batches)
     return prototypes, functions
 
 
@@ -388,6 +394,7 @@ def render(cmodel: CodegenModel, *, variants: str = "all") -> dict[str, str]:
         batch_forward_dynamics=(
             forward_dynamics_batch(prefix, cmodel.functions) if batches else ""
         ),
+        composed=composed.functions(prefix, composed_functions(cmodel), cmodel.functions, batches),
     )
     return {f"{prefix}.h": header, f"{prefix}.c": source}
 

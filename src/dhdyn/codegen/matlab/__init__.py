@@ -15,7 +15,7 @@ the derived constants it reads (:attr:`dhdyn.codegen.common.CodegenModel.derived
 from __future__ import annotations
 
 from dhdyn.codegen.backend import Backend
-from dhdyn.codegen.common import CodegenModel, fill, template_text
+from dhdyn.codegen.common import CodegenModel, composed_functions, fill, template_text
 from dhdyn.codegen.expressions import count_operations
 from dhdyn.codegen.matlab.printer import MatlabPrinter
 from dhdyn.text import escape_unicode, matlab_comment
@@ -121,6 +121,17 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
         text, name = template_text(__file__, f"{stem}.m.tmpl")
         files[f"{prefix}_{stem}.m"] = fill(
             text, **common, **extra, upper_name=f"{prefix}_{stem}".upper(), template=name
+        )
+    for stem in composed_functions(cmodel):  # written from the functions above
+        text, name = template_text(__file__, f"{stem}.m.tmpl")
+        files[f"{prefix}_{stem}.m"] = fill(
+            text,
+            **common,
+            dof=str(cmodel.dof),
+            rows=str(3 * cmodel.dof),
+            coordinates=coordinates,
+            upper_name=f"{prefix}_{stem}".upper(),
+            template=name,
         )
     return dict(sorted(files.items()))
 

@@ -4,7 +4,8 @@
 ``inverse_dynamics(q, qd, qdd, params=None)``, ``mass_matrix(q, params=None)``,
 ``coriolis_matrix``, ``velocity_torques``, ``gravity_torques``, ``forward_kinematics``,
 ``jacobian`` and ``forward_dynamics(q, qd, tau, params=None)``; states have shape (dof,) or
-(N, dof).
+(N, dof). With ``rnea_derivatives`` also ``forward_dynamics_derivatives(q, qd, tau,
+params=None)``, the three derivatives of qdd stacked (3 dof, dof).
 
 The module keeps no state: with symbolic constants each function first computes the derived
 constants it reads (:attr:`dhdyn.codegen.common.CodegenModel.derived`) from ``params``, once
@@ -16,7 +17,13 @@ from __future__ import annotations
 import json
 
 from dhdyn.codegen.backend import Backend
-from dhdyn.codegen.common import CodegenModel, count_table, fill, template_text
+from dhdyn.codegen.common import (
+    CodegenModel,
+    composed_functions,
+    count_table,
+    fill,
+    template_text,
+)
 from dhdyn.codegen.python.printer import PythonPrinter
 from dhdyn.text import python_text
 
@@ -125,8 +132,18 @@ def render(cmodel: CodegenModel) -> dict[str, str]:
         defaults="\n".join(defaults),
         opcounts="\n".join(opcounts),
         functions="".join(functions),
+        composed="".join(_composed(cmodel)),
     )
     return {f"{cmodel.prefix}.py": text}
+
+
+def _composed(cmodel: CodegenModel) -> list[str]:
+    """The functions written from the others (after ``forward_dynamics``)."""
+    texts = []
+    for name in composed_functions(cmodel):
+        text, _ = template_text(__file__, f"{name}.py.tmpl")
+        texts.append(fill(text, dof=str(cmodel.dof), rows=str(3 * cmodel.dof)))
+    return texts
 
 
 generate = BACKEND.generate
