@@ -11,16 +11,18 @@ benchmarks/chains.py):
   dual-number path (``robot.inverse_dynamics_derivatives``) beside it;
 - per state in a batch of N: the compiled batches against Pinocchio's per-call time (it has no
   batched derivatives);
-- forward dynamics: ``pin.computeABADerivatives`` against the compiled pieces plus a batched
-  NumPy solve (dqdd/dq = -B^-1 dtau/dq, ...), and the NumPy path;
+- forward dynamics: ``pin.computeABADerivatives`` against the compiled
+  ``forward_dynamics_derivatives`` (one C call: the forward dynamics, one ``rnea_derivatives``
+  pass at its qdd and the solves with the one Cholesky factor of B) per call and per state in
+  batches, timed in turn as the first table is, and the NumPy path per call;
 - CasADi: ``dhdyn.casadi(robot).inverse_dynamics_derivatives`` (dhdyn's forward-mode graph)
   against CasADi's AD of dhdyn's own tau (``casadi.jacobian``), both as SX functions evaluated
   by CasADi's virtual machine (pinocchio.casadi is not installed here).
 
-Timings are medians of repeated timeit runs (Pinocchio's computeRNEADerivatives, the compiled
-call and the compiled batch in turn, 2 * repeats + 1 runs each); the Pinocchio model is built
-from dhdyn's URDF export, and the script checks that both give the same derivatives before
-timing them.
+Timings are medians of repeated timeit runs (Pinocchio's call, the compiled call and the
+compiled batch in turn, 2 * repeats + 1 runs each, for each of the two tables); the Pinocchio
+model is built from dhdyn's URDF export, and the script checks that both give the same
+derivatives before timing them.
 """
 
 from __future__ import annotations
@@ -101,6 +103,14 @@ def row(robot, folder: Path, batch: int, repeats: int) -> dict:
     )
     numpy_path = robot.inverse_dynamics_derivatives(q, qd, qdd)
     agree_numpy = max(float(np.abs(a - b).max()) for a, b in zip(mine, numpy_path, strict=True))
+    mine_fd = fast.forward_dynamics_derivatives(q, qd, tau)
+    theirs_fd = [np.asarray(m) for m in pin.computeABADerivatives(model, data, q, qd, tau)]
+    theirs_fd[2] = np.triu(theirs_fd[2]) + np.triu(theirs_fd[2], 1).T  # its upper triangle
+    agree_fd = max(
+        float(np.abs(a - b).max()) / max(1.0, float(np.abs(b).max()))
+        for a, b in zip(mine_fd, theirs_fd, strict=True)
+    )
+    TAU = robot.inverse_dynamics(Q, QD, QDD)
 
     def compiled_call():
         fast.inverse_dynamics_derivatives(q, qd, qdd)
@@ -108,12 +118,14 @@ def row(robot, folder: Path, batch: int, repeats: int) -> dict:
     def compiled_batch():
         fast.inverse_dynamics_derivatives(Q, QD, QDD)
 
+    def compiled_fd_call():
+        fast.forward_dynamics_derivatives(q, qd, tau)
+
     def compiled_fd_batch():
-        dq, dqd, B = fast.inverse_dynamics_derivatives(Q, QD, QDD)
-        B_inv = np.linalg.inv(B)
-        return -B_inv @ dq, -B_inv @ dqd, B_inv
+        fast.forward_dynamics_derivatives(Q, QD, TAU)
 
     out = {"name": robot.name, "dof": dof, "agree_pin": agree, "agree_numpy": agree_numpy}
+    out["agree_pin_fd"] = agree_fd
     out["build_s"] = fast.build.seconds  # a fresh cache folder: always built here
     counts = dhdyn.codegen.operation_counts(robot, "numeric", ["rnea_derivatives"])
     out["operations"] = counts["rnea_derivatives"]["total"]
@@ -128,10 +140,17 @@ def row(robot, folder: Path, batch: int, repeats: int) -> dict:
         )
     )
     out["compiled_state"] = out.pop("compiled_batch") / batch
-    out["pin_aba_d"] = median_time(
-        lambda: pin.computeABADerivatives(model, data, q, qd, tau), repeats
+    out.update(
+        interleaved_times(
+            {
+                "pin_aba_d": lambda: pin.computeABADerivatives(model, data, q, qd, tau),
+                "compiled_fd_call": compiled_fd_call,
+                "compiled_fd_batch": compiled_fd_batch,
+            },
+            2 * repeats + 1,
+        )
     )
-    out["compiled_fd_state"] = median_time(compiled_fd_batch, repeats) / batch
+    out["compiled_fd_state"] = out.pop("compiled_fd_batch") / batch
     small = 16  # the NumPy path is slow: a short batch
     out["numpy_call"] = median_time(lambda: robot.inverse_dynamics_derivatives(q, qd, qdd), 3, 0.05)
     out["numpy_state"] = (
@@ -196,15 +215,24 @@ def report(rows, batch: int, load) -> str:
         "",
         "## Forward dynamics derivatives (d qdd / dq, d qdd / dqd, B^-1)",
         "",
-        "| model | pin.computeABADerivatives per call | compiled pieces + NumPy inv, per state "
-        "| pin / per state | NumPy path per call |",
-        "| --- | --- | --- | --- | --- |",
+        "| model | dof | pin.computeABADerivatives per call | compiled per call | ratio "
+        "| compiled per state, batch | pin / per state | NumPy path per call "
+        "| max diff vs pin (relative) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in rows:
         lines.append(
-            f"| {r['name']} | {us(r['pin_aba_d'])} | {us(r['compiled_fd_state'])} | "
-            f"{r['pin_aba_d'] / r['compiled_fd_state']:.1f}x | {us(r['numpy_fd_call'])} |"
+            f"| {r['name']} | {r['dof']} | {us(r['pin_aba_d'])} | {us(r['compiled_fd_call'])} | "
+            f"{r['compiled_fd_call'] / r['pin_aba_d']:.2f}x | {us(r['compiled_fd_state'])} | "
+            f"{r['pin_aba_d'] / r['compiled_fd_state']:.1f}x | {us(r['numpy_fd_call'])} | "
+            f"{r['agree_pin_fd']:.1e} |"
         )
+    lines += [
+        "",
+        "The compiled `forward_dynamics_derivatives`: B and the bias, a Cholesky solve for qdd, "
+        "one `rnea_derivatives` pass at that qdd, then B^-1 from the same factor and the two "
+        "products, in one C call (the batch through the block kernels).",
+    ]
     lines += [
         "",
         "## CasADi: dhdyn's derivative graph against CasADi's AD of dhdyn's tau",

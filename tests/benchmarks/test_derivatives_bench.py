@@ -26,7 +26,9 @@ def test_derivative_benchmark_row(tmp_path, monkeypatch):
     row = module.row(dhdyn.load("planar-2r"), tmp_path, batch=8, repeats=1)
     assert row["agree_pin"] < 1e-9  # compiled derivatives = computeRNEADerivatives
     assert row["agree_numpy"] < 1e-9  # compiled = the NumPy dual-number path
+    assert row["agree_pin_fd"] < 1e-9  # compiled forward_dynamics_derivatives = ABA's
+    assert row["compiled_fd_call"] > 0 and row["compiled_fd_state"] > 0
     text = module.report([row], 8, (1.3, 0.5))  # the load average at the start and the end
-    assert "| planar-2r | 2 |" in text
+    assert text.count("| planar-2r | 2 |") == 2  # both derivative tables
     assert "Load average (1 minute) 1.3 at the start, 0.5 at the end." in text
     assert row["operations"] > 0 and f"| planar-2r | {row['operations']} | " in text

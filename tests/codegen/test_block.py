@@ -105,11 +105,15 @@ glibc's (correctly rounded nearly always) on 8 million arguments up to 9e4."""
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
-def test_block_sincos_is_within_an_ulp_and_a_half_of_exact(tmp_path):
+@pytest.mark.parametrize("flags", ["-O2", "build"])
+def test_block_sincos_is_within_an_ulp_and_a_half_of_exact(tmp_path, flags):
     """PREFIX_sincos (the block kernels' sin and cos) against mpmath at 40 digits, on lanes
     of small, large and near-multiple-of-pi/2 arguments; a block with a lane past 1e5, inf
-    or NaN takes the C library's values."""
+    or NaN takes the C library's values. At -O2 alone and with the compiled path's flags
+    (-march=native: the loop vectorised)."""
     import mpmath
+
+    from dhdyn.codegen.compiled import OPT_FLAGS, target_flags
 
     files = c_backend.render(dhdyn.codegen.collect(dhdyn.load("polar")))
     assert "static void polar_sincos(" in files["polar.c"]
@@ -143,7 +147,11 @@ def test_block_sincos_is_within_an_ulp_and_a_half_of_exact(tmp_path):
         "    }\n}\n"
     )
     exe = tmp_path / "driver"
-    flags = ["-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off"]
+    build_flags = [*OPT_FLAGS, *target_flags(shutil.which("gcc"))[0]]
+    flags = [
+        *(build_flags if flags == "build" else ["-O2", "-ffp-contract=off"]),
+        *("-std=c99", "-Wall", "-Wextra", "-Werror"),
+    ]
     build = subprocess.run(
         ["gcc", *flags, "-o", str(exe), str(driver), "-lm"], capture_output=True, text=True
     )
@@ -169,21 +177,28 @@ def test_block_sincos_is_within_an_ulp_and_a_half_of_exact(tmp_path):
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
-@pytest.mark.parametrize("vectorise", ["-O1", "-O3"])
+@pytest.mark.parametrize("vectorise", ["-O1", "-O3", "build"])
 def test_libm_trig_makes_blocks_bit_equal(tmp_path, vectorise):
     """With PREFIX_LIBM_TRIG defined the blocks call sin() and cos() like the scalar
-    functions: every batch output equals the one-state output bit for bit (13 states)."""
+    functions: every batch output equals the one-state output bit for bit (13 states), and
+    with the compiled path's flags and numeric constants, as it builds them. (With
+    -ffp-contract=fast the numeric build's batched forward dynamics differed in the last
+    bits: gcc contracts the block loop and the scalar function differently.)"""
     from codegen_support import random_states
     from test_c import CALLS, driver_source, run_driver
 
+    from dhdyn.codegen.compiled import OPT_FLAGS, target_flags
+
     robot = dhdyn.load("davinci-xi")
-    cmodel = dhdyn.codegen.collect(robot)
+    cmodel = dhdyn.codegen.collect(robot, "numeric" if vectorise == "build" else "symbolic")
     files = c_backend.render(cmodel)
     for name, text in files.items():
         (tmp_path / name).write_text(text)
     (tmp_path / "driver.c").write_text(driver_source(cmodel, None, None))
     exe = tmp_path / "driver"
     flags = ["-std=c99", "-Wall", "-Wextra", "-Werror", vectorise, "-ffp-contract=off"]
+    if vectorise == "build":
+        flags = [*flags[:4], *OPT_FLAGS, *target_flags(shutil.which("gcc"))[0]]
     sources = [str(tmp_path / f"{cmodel.prefix}.c"), str(tmp_path / "driver.c")]
     command = ["gcc", *flags, f"-D{cmodel.prefix}_LIBM_TRIG", "-o", str(exe), *sources, "-lm"]
     build = subprocess.run(command, capture_output=True, text=True)

@@ -61,7 +61,9 @@ def register(subparsers):
         choices=OPTIONAL_FUNCTIONS,
         help="also generate this function: regressor (Y with tau = Y pi, docs/identification.md), "
         "dtau_dq, dtau_dqd (derivatives of tau, docs/derivatives.md), rnea_derivatives (the "
-        "two and B stacked, from one pass)",
+        "two and B stacked, from one pass), forward_dynamics_derivatives (d qdd / dq, "
+        "d qdd / dqd, B^-1 stacked, from the forward dynamics and rnea_derivatives, which it "
+        "brings; written wherever rnea_derivatives is)",
     )
     add_constants_option(parser)
     parser.set_defaults(func=run)
@@ -69,7 +71,7 @@ def register(subparsers):
 
 def run(args) -> int:
     from dhdyn.codegen import EXPRESSION_FUNCTIONS, collect, generate
-    from dhdyn.codegen.common import DERIVED_ROW
+    from dhdyn.codegen.common import DERIVED_ROW, composed_functions
 
     robot = load(args.model, constants=parse_constants(args.set))
     out = Path(args.output)
@@ -108,6 +110,11 @@ def run(args) -> int:
     print(table(("function", *COLUMNS), rows, "l" + "r" * len(COLUMNS)))
     print()
     print("forward_dynamics = mass_matrix + inverse_dynamics(qdd = 0) + a Cholesky solve")
+    if composed_functions(cmodel):
+        print(
+            "forward_dynamics_derivatives = forward_dynamics + rnea_derivatives at its qdd + "
+            "solves with the same Cholesky factor"
+        )
     if cmodel.derived:
         print(
             f"counts per state; '{DERIVED_ROW}': the {len(cmodel.derived)} derived constants "

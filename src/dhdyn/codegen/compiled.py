@@ -173,7 +173,12 @@ def _compiler_identity(path: str) -> str:
 OPT_FLAGS = ("-O2", "-fno-math-errno", "-ffp-contract=off")
 """Optimisation flags of every build. gcc 12 and clang vectorise the block kernels of the
 batch functions at -O2; no contraction into FMA keeps the block and the scalar paths bit for
-bit equal (no -ffast-math: it changes results)."""
+bit equal (no -ffast-math: it changes results). ``-ffp-contract=fast`` made puma560's
+``rnea_derivatives`` 8 to 18 % faster, but gcc 12 then contracts a block kernel's loop and
+the scalar function differently with numeric constants: with ``PREFIX_LIBM_TRIG`` the
+davinci-xi's batched forward dynamics differed from its single calls in the last bits in 5
+of 13 states, its forward_dynamics_derivatives in all 12 states of the blocks (not with
+symbolic constants), so it is not taken."""
 
 
 @cache
@@ -287,8 +292,10 @@ def struct_fields(robot) -> dict[str, str]:
 
 
 # One state of a method whose output is (dof, dof) parts stacked (rnea_derivatives): a tuple
-# of arrays made here (slicing in Python costs more than the C call); computed on the stack up
-# to 32 kB.
+# of three views of the one array the C writes, made here (slicing in Python costs more than
+# the C call). It used to compute on the stack and copy into three new arrays: the views are
+# 0.01 to 0.03 us cheaper per call for puma560 (1.56 against 1.55 us, 2.38 against 2.36 us for
+# forward_dynamics_derivatives, minima of 61 interleaved runs at load 2.6).
 PARTS_TEMPLATE = TEMPLATE.with_name("parts.c.tmpl")
 
 
