@@ -350,14 +350,23 @@ def test_compiled_forward_dynamics_derivatives_errors(tmp_path):
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
-def test_forward_dynamics_derivatives_batch_is_bit_for_bit_with_libm_trig(tmp_path):
-    """The generated C alone (davinci-xi: coupled, block kernels for B, tau and the
-    derivatives), built with the compiled path's flags and PREFIX_LIBM_TRIG: every state of
-    the batch (three blocks of 4 and a remainder) equals the single call bit for bit, and
-    both equal the NumPy path."""
+@pytest.mark.parametrize("kernels", ["all", "derivatives only"])
+def test_forward_dynamics_derivatives_batch_is_bit_for_bit_with_libm_trig(
+    kernels, tmp_path, monkeypatch
+):
+    """The generated C alone (davinci-xi: coupled), built with the compiled path's flags and
+    PREFIX_LIBM_TRIG: every state of the batch (three blocks of 4 and a remainder) equals the
+    single call bit for bit, and both equal the NumPy path. With block kernels for B, tau
+    and the derivatives, and (bounds lowered, as a 12-joint chain has them) for the
+    derivatives alone, in parts: B and tau of a block then come from their scalar
+    functions."""
     from dhdyn.codegen import c as c_backend
+    from dhdyn.codegen.c import block
     from dhdyn.codegen.compiled import OPT_FLAGS, find_compiler, target_flags
 
+    if kernels != "all":
+        monkeypatch.setattr(block, "BLOCK_MAX_STATEMENTS", 50)
+        monkeypatch.setattr(block, "BLOCK_PART_REFERENCES", 300)
     robot = dhdyn.load("davinci-xi")
     cmodel = dhdyn.codegen.collect(
         robot, "numeric", functions=(*dhdyn.codegen.EXPRESSION_FUNCTIONS, FDD)
@@ -365,6 +374,7 @@ def test_forward_dynamics_derivatives_batch_is_bit_for_bit_with_libm_trig(tmp_pa
     files = c_backend.render(cmodel)
     p = cmodel.prefix
     assert f"{p}_rnea_derivatives_block(" in files[f"{p}.c"]
+    assert (f"{p}_mass_matrix_block(" in files[f"{p}.c"]) == (kernels == "all")
     for name, text in files.items():
         (tmp_path / name).write_text(text)
     n, dof = 13, robot.dof

@@ -151,6 +151,93 @@ int ${prefix}_forward_dynamics_derivatives(const ${prefix}_params *p, const doub
 """
 
 _BATCH = """
+/* ${prefix}_derivative_solves of ${prefix}_BLOCK states (L and D of each one after the other)
+ * as structure of arrays, in a loop over the states a compiler vectorises: each state
+ * computed by the same operations in the same order as the scalar function. */
+static void ${prefix}_derivative_solves_block(const double *restrict L, double *restrict D)
+{
+    enum { n = ${prefix}_DOF, m = ${prefix}_DOF * ${prefix}_DOF, w = ${prefix}_BLOCK };
+    double Lt[m][w], Li[m][w], Bi[m][w], X[2 * m][w], r[n][w], row[2][n][w];
+    int i, j, k, l;
+
+    for (l = 0; l < w; ++l) {
+        for (i = 0; i < m; ++i) {
+            Lt[i][l] = L[l * m + i];
+        }
+        for (i = 0; i < 2 * m; ++i) {
+            X[i][l] = D[l * 3 * m + i];
+        }
+    }
+    for (i = 0; i < n; ++i) {
+        for (l = 0; l < w; ++l) {
+            r[i][l] = 1.0 / Lt[i * n + i][l];
+        }
+    }
+    for (i = 0; i < n; ++i) {
+        for (j = 0; j < n; ++j) {
+            for (l = 0; l < w; ++l) {
+                row[0][j][l] = 0.0;
+            }
+        }
+        for (k = 0; k < i; ++k) {
+            for (j = 0; j < n; ++j) {
+                for (l = 0; l < w; ++l) {
+                    row[0][j][l] -= Lt[i * n + k][l] * Li[k * n + j][l];
+                }
+            }
+        }
+        for (l = 0; l < w; ++l) {
+            row[0][i][l] += 1.0;
+        }
+        for (j = 0; j < n; ++j) {
+            for (l = 0; l < w; ++l) {
+                Li[i * n + j][l] = row[0][j][l] * r[i][l];
+            }
+        }
+    }
+    for (i = 0; i < m; ++i) {
+        for (l = 0; l < w; ++l) {
+            Bi[i][l] = 0.0;
+        }
+    }
+    for (k = 0; k < n; ++k) {
+        for (i = 0; i <= k; ++i) {
+            for (j = 0; j < n; ++j) {
+                for (l = 0; l < w; ++l) {
+                    Bi[i * n + j][l] += Li[k * n + i][l] * Li[k * n + j][l];
+                }
+            }
+        }
+    }
+    for (i = 0; i < n; ++i) {
+        for (j = 0; j < n; ++j) {
+            for (l = 0; l < w; ++l) {
+                row[0][j][l] = 0.0;
+                row[1][j][l] = 0.0;
+            }
+        }
+        for (k = 0; k < n; ++k) {
+            for (j = 0; j < n; ++j) {
+                for (l = 0; l < w; ++l) {
+                    row[0][j][l] -= Bi[i * n + k][l] * X[k * n + j][l];
+                    row[1][j][l] -= Bi[i * n + k][l] * X[m + k * n + j][l];
+                }
+            }
+        }
+        for (j = 0; j < n; ++j) {
+            for (l = 0; l < w; ++l) {
+                D[l * 3 * m + i * n + j] = row[0][j][l];
+                D[l * 3 * m + m + i * n + j] = row[1][j][l];
+            }
+        }
+    }
+    for (l = 0; l < w; ++l) {
+        for (i = 0; i < m; ++i) {
+            D[l * 3 * m + 2 * m + i] = Bi[i][l];
+        }
+    }
+}
+
 /* Returns 0, or the index + 1 of the first state whose mass matrix is not positive definite
  * (the states after it are not computed). */
 int ${prefix}_forward_dynamics_derivatives_batch(const ${prefix}_params *p, long n,
@@ -170,13 +257,24 @@ ${blocks}    for (; k < n; ++k) {
 
 
 def _blocks(prefix: str, generated) -> str:
-    """The block loop of the batch: B, the bias and the derivatives of W states from the
-    block kernels, the solves state by state (empty where one of the three has no kernel)."""
-    if not all(has_block(generated[f]) for f in ("mass_matrix", "inverse_dynamics")):
-        return ""
+    """The block loop of the batch (empty where ``rnea_derivatives`` has no block kernel):
+    B and the bias of W states from their block kernels where both have one, else state by
+    state; qdd state by state; the derivatives from the block kernel; B^-1 and the products
+    across the W states (``PREFIX_derivative_solves_block``)."""
     if not has_block(generated["rnea_derivatives"]):
         return ""
     dof, w = f"{prefix}_DOF", f"{prefix}_BLOCK"
+    if all(has_block(generated[f]) for f in ("mass_matrix", "inverse_dynamics")):
+        pieces = f"""        {prefix}_mass_matrix_block(p, q + o, L);
+        {prefix}_inverse_dynamics_block(p, q + o, qd + o, zero, bias); /* phi + g */
+"""
+    else:  # a long B or tau (a 12-joint chain): their scalar functions
+        pieces = f"""        for (i = 0; i < {w}; ++i) {{
+            const long s = o + i * {dof};
+            {prefix}_mass_matrix(p, q + s, L + i * {dof} * {dof});
+            {prefix}_inverse_dynamics(p, q + s, qd + s, zero, bias + i * {dof}); /* phi + g */
+        }}
+"""
     return f"""    for (; k + {w} <= n; k += {w}) {{
         const double zero[{w} * {dof}] = {{0.0}};
         double L[{w} * {dof} * {dof}];
@@ -184,17 +282,13 @@ def _blocks(prefix: str, generated) -> str:
         double qdd[{w} * {dof}];
         const long o = k * {dof};
         int i;
-        {prefix}_mass_matrix_block(p, q + o, L);
-        {prefix}_inverse_dynamics_block(p, q + o, qd + o, zero, bias); /* phi + g */
-        for (i = 0; i < {w}; ++i) {{
+{pieces}        for (i = 0; i < {w}; ++i) {{
             const long s = i * {dof};
             if ({prefix}_solve(L + s * {dof}, bias + s, tau + o + s, qdd + s) != 0) {{
                 return (int)(k + i + 1);
             }}
         }}
         {prefix}_rnea_derivatives_block(p, q + o, qd + o, qdd, D + k * size);
-        for (i = 0; i < {w}; ++i) {{
-            {prefix}_derivative_solves(L + i * {dof} * {dof}, D + (k + i) * size);
-        }}
+        {prefix}_derivative_solves_block(L, D + k * size);
     }}
 """
