@@ -5,60 +5,27 @@ Every generated function is straight-line code: temporaries ``t0_``, ``t1_``, ..
 before CSE; ``_cse`` runs ``sympy.cse``; ``_substitute`` folds numeric constants in and CSEs
 again; ``_ordered`` puts the assignments in first-use order; ``_Hoist`` turns what reads only
 the model's constants into derived constants ``d0_``, ``d1_``, ...; :func:`count_operations`
-counts the arithmetic of the printed code (:class:`OperationCount`). :mod:`dhdyn.codegen.common`
-runs them over a model and re-exports these names.
+counts the arithmetic of the printed code (:class:`OperationCount`; both are defined in
+:mod:`dhdyn.dynamics.program`, whose programs choose between two recordings by it).
+:mod:`dhdyn.codegen.common` runs them over a model and re-exports these names.
 """
 
 from __future__ import annotations
 
 import itertools
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass
 
 import sympy as sp
 from sympy.core.basic import _args_sortkey
 from sympy.core.parameters import distribute
 
-TRIG_FUNCTIONS = (sp.sin, sp.cos, sp.tan, sp.asin, sp.acos, sp.atan, sp.atan2)
+from dhdyn.dynamics.program import (  # noqa: F401 - re-exported
+    TRIG_FUNCTIONS,
+    OperationCount,
+    count_operations,
+)
 
-
-@dataclass(frozen=True)
-class OperationCount:
-    """Arithmetic of one generated function, as the printed code performs it.
-
-    Attributes
-    ----------
-    adds : int
-        Additions and subtractions.
-    mults : int
-        Multiplications (an integer power x**n counts n - 1; a sign change counts nothing).
-    divs : int
-        Divisions.
-    trig : int
-        Calls of sin, cos, tan and their inverses.
-    other : int
-        Other function calls (sqrt, exp, non-integer powers).
-    """
-
-    adds: int = 0
-    mults: int = 0
-    divs: int = 0
-    trig: int = 0
-    other: int = 0
-
-    @property
-    def total(self) -> int:
-        return self.adds + self.mults + self.divs + self.trig + self.other
-
-    def as_dict(self) -> dict[str, int]:
-        return {
-            "adds": self.adds,
-            "mults": self.mults,
-            "divs": self.divs,
-            "trig": self.trig,
-            "other": self.other,
-            "total": self.total,
-        }
+# the counts are those of straight-line code, which the programs' own choices use too
 
 
 def temporary_symbols() -> Iterator[sp.Symbol]:
@@ -67,74 +34,6 @@ def temporary_symbols() -> Iterator[sp.Symbol]:
     while True:
         yield sp.Symbol(f"t{k}_")
         k += 1
-
-
-# --- operation counts ----------------------------------------------------------------------
-def _count(expr: sp.Expr, tally: dict[str, int]) -> None:
-    if expr.is_Atom:
-        return
-    if isinstance(expr, sp.Add):
-        tally["adds"] += len(expr.args) - 1
-        for arg in expr.args:
-            _count(arg, tally)
-        return
-    if isinstance(expr, sp.Mul):
-        coeff, factors = expr.as_coeff_mul()
-        numer = [f for f in factors if not (f.is_Pow and f.exp.is_negative)]
-        denom = [f.base ** (-f.exp) for f in factors if f.is_Pow and f.exp.is_negative]
-        # a coefficient of +-1 is a sign (folded into an add); p/q is one constant factor
-        n_factors = len(numer) + (0 if coeff in (1, -1) else 1)
-        if not numer:
-            n_factors += 1  # 1/x: the numerator is the constant
-        tally["mults"] += max(n_factors - 1, 0) + max(len(denom) - 1, 0)
-        tally["divs"] += 1 if denom else 0
-        for f in numer + denom:
-            _count(f, tally)
-        return
-    if isinstance(expr, sp.Pow):
-        exp = expr.exp
-        if exp.is_Integer and exp > 0:
-            tally["mults"] += int(exp) - 1
-        elif exp.is_Integer:
-            tally["divs"] += 1
-            tally["mults"] += int(-exp) - 1
-        else:
-            tally["other"] += 1
-        _count(expr.base, tally)
-        return
-    if isinstance(expr, TRIG_FUNCTIONS):
-        tally["trig"] += 1
-    elif isinstance(expr, sp.Function):
-        tally["other"] += 1
-    for arg in expr.args:
-        _count(arg, tally)
-
-
-def count_operations(temporaries, outputs) -> OperationCount:
-    """Operations of straight-line code: the temporaries' right-hand sides and the outputs.
-
-    Parameters
-    ----------
-    temporaries : sequence of (sympy.Symbol, sympy.Expr)
-    outputs : sequence of sympy.Expr
-
-    Returns
-    -------
-    OperationCount
-
-    Examples
-    --------
-    >>> import sympy as sp
-    >>> x, y = sp.symbols("x y")
-    >>> count_operations([(sp.Symbol("t0_"), sp.sin(x))], [x * y - 2 * x / y])
-    OperationCount(adds=1, mults=2, divs=1, trig=1, other=0)
-    """
-    tally = dict.fromkeys(("adds", "mults", "divs", "trig", "other"), 0)
-    for _, expr in temporaries:
-        _count(sp.sympify(expr), tally)
-    for expr in outputs:
-        _count(sp.sympify(expr), tally)
-    return OperationCount(**tally)
 
 
 # --- collecting the expressions ------------------------------------------------------------

@@ -5,12 +5,18 @@ A :class:`Program` names the result of every operation the recordings of
 inputs and earlier temporaries; identical definitions get one temporary (hash-consing). It is
 a DAG: :meth:`Program.expand` rebuilds sympy expressions from it. The programs of the
 generated functions are those of :mod:`dhdyn.dynamics.straightline`.
+
+:func:`count_operations` counts the arithmetic of straight-line code
+(:class:`OperationCount`): code generation reports it for every generated function
+(:mod:`dhdyn.codegen.expressions` re-exports both), and a program recorded in two ways keeps
+the one of fewer operations (:meth:`Program.operations`).
 """
 
 from __future__ import annotations
 
 import itertools
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import sympy as sp
 
@@ -20,6 +26,116 @@ MAX_TEMPORARIES = 2_000_000
 """A derivation that would record more temporaries than this stops with a clear error
 (each takes about 1 kB of memory in sympy): see
 :func:`dhdyn.dynamics.straightline.estimate_temporaries`."""
+
+
+TRIG_FUNCTIONS = (sp.sin, sp.cos, sp.tan, sp.asin, sp.acos, sp.atan, sp.atan2)
+
+
+@dataclass(frozen=True)
+class OperationCount:
+    """Arithmetic of one generated function, as the printed code performs it.
+
+    Attributes
+    ----------
+    adds : int
+        Additions and subtractions.
+    mults : int
+        Multiplications (an integer power x**n counts n - 1; a sign change counts nothing).
+    divs : int
+        Divisions.
+    trig : int
+        Calls of sin, cos, tan and their inverses.
+    other : int
+        Other function calls (sqrt, exp, non-integer powers).
+    """
+
+    adds: int = 0
+    mults: int = 0
+    divs: int = 0
+    trig: int = 0
+    other: int = 0
+
+    @property
+    def total(self) -> int:
+        return self.adds + self.mults + self.divs + self.trig + self.other
+
+    def as_dict(self) -> dict[str, int]:
+        return {
+            "adds": self.adds,
+            "mults": self.mults,
+            "divs": self.divs,
+            "trig": self.trig,
+            "other": self.other,
+            "total": self.total,
+        }
+
+
+# --- operation counts ----------------------------------------------------------------------
+def _count(expr: sp.Expr, tally: dict[str, int]) -> None:
+    if expr.is_Atom:
+        return
+    if isinstance(expr, sp.Add):
+        tally["adds"] += len(expr.args) - 1
+        for arg in expr.args:
+            _count(arg, tally)
+        return
+    if isinstance(expr, sp.Mul):
+        coeff, factors = expr.as_coeff_mul()
+        numer = [f for f in factors if not (f.is_Pow and f.exp.is_negative)]
+        denom = [f.base ** (-f.exp) for f in factors if f.is_Pow and f.exp.is_negative]
+        # a coefficient of +-1 is a sign (folded into an add); p/q is one constant factor
+        n_factors = len(numer) + (0 if coeff in (1, -1) else 1)
+        if not numer:
+            n_factors += 1  # 1/x: the numerator is the constant
+        tally["mults"] += max(n_factors - 1, 0) + max(len(denom) - 1, 0)
+        tally["divs"] += 1 if denom else 0
+        for f in numer + denom:
+            _count(f, tally)
+        return
+    if isinstance(expr, sp.Pow):
+        exp = expr.exp
+        if exp.is_Integer and exp > 0:
+            tally["mults"] += int(exp) - 1
+        elif exp.is_Integer:
+            tally["divs"] += 1
+            tally["mults"] += int(-exp) - 1
+        else:
+            tally["other"] += 1
+        _count(expr.base, tally)
+        return
+    if isinstance(expr, TRIG_FUNCTIONS):
+        tally["trig"] += 1
+    elif isinstance(expr, sp.Function):
+        tally["other"] += 1
+    for arg in expr.args:
+        _count(arg, tally)
+
+
+def count_operations(temporaries, outputs) -> OperationCount:
+    """Operations of straight-line code: the temporaries' right-hand sides and the outputs.
+
+    Parameters
+    ----------
+    temporaries : sequence of (sympy.Symbol, sympy.Expr)
+    outputs : sequence of sympy.Expr
+
+    Returns
+    -------
+    OperationCount
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> x, y = sp.symbols("x y")
+    >>> count_operations([(sp.Symbol("t0_"), sp.sin(x))], [x * y - 2 * x / y])
+    OperationCount(adds=1, mults=2, divs=1, trig=1, other=0)
+    """
+    tally = dict.fromkeys(("adds", "mults", "divs", "trig", "other"), 0)
+    for _, expr in temporaries:
+        _count(sp.sympify(expr), tally)
+    for expr in outputs:
+        _count(sp.sympify(expr), tally)
+    return OperationCount(**tally)
 
 
 def _leads_negative(expr) -> bool:
@@ -109,6 +225,13 @@ class Program:
             if s in needed:
                 values[s] = e.xreplace(values)
         return [sp.sympify(e).xreplace(values) for e in exprs]
+
+    def operations(self, outputs: Sequence[sp.Expr]) -> OperationCount:
+        """The arithmetic of the straight-line code of ``outputs``: the definitions they read
+        and the outputs (:func:`count_operations`): the generated function's count with
+        numeric constants, and an upper bound with symbolic ones (code generation hoists
+        what reads only constants)."""
+        return count_operations(self.needed(outputs), outputs)
 
     def needed(self, exprs: Sequence[sp.Expr]) -> list[tuple[sp.Symbol, sp.Expr]]:
         """The definitions ``exprs`` read, directly or through others, in order."""
