@@ -14,8 +14,10 @@ import pytest
 import sympy as sp
 
 import dhdyn
+from dhdyn.codegen import common
 from dhdyn.codegen.compiled import compile_robot
 from dhdyn.dynamics import straightline as sl
+from dhdyn.dynamics.rnea_derivatives_program import coriolis_from_derivatives
 from dhdyn.errors import DhdynError
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -83,4 +85,57 @@ def test_progress_is_reported_per_column():
         "B column 2/2",
         "C column 1/2",
         "C column 2/2",
+        "C from d tau / d qd",  # a small model's C is recorded both ways
     ]
+
+
+@pytest.mark.parametrize("constants", ["numeric", "symbolic"])
+def test_coriolis_program_keeps_the_recording_of_fewer_operations(constants):
+    """puma560's kind geometry folds in the DH frames of the tangents; panda's (modified DH)
+    gives the derivatives in frame 0 fewer operations: each keeps its smaller count."""
+    kept = {}
+    for name in ("puma560", "panda"):
+        model = dhdyn.load(name).model
+        counts = {}
+        for method in ("tangents", "derivatives"):
+            program, C = sl.coriolis_program(sl.setup_for(model, constants), method)
+            counts[method] = program.operations(C).total
+        program, C = sl.coriolis_program(sl.setup_for(model, constants))
+        assert program.operations(C).total == min(counts.values()), (name, counts)
+        kept[name] = min(counts, key=counts.get)
+    assert kept == {"puma560": "tangents", "panda": "derivatives"}
+
+
+def test_coriolis_program_above_the_threshold_records_the_derivatives_alone(monkeypatch):
+    def refused(setup):
+        raise AssertionError("the tangents were recorded")
+
+    monkeypatch.setattr(sl, "TANGENTS_MAX_DOF", 1)
+    monkeypatch.setattr(sl, "_tangents_coriolis", refused)
+    model = dhdyn.load("planar-2r").model
+    program, C = sl.coriolis_program(sl.setup_for(model, "numeric"))
+    reference, rC = coriolis_from_derivatives(sl.setup_for(model, "numeric"))
+    assert program.operations(C) == reference.operations(rC)
+
+
+def test_coriolis_program_names_its_methods():
+    setup = sl.setup_for(dhdyn.load("planar-2r").model, "numeric")
+    with pytest.raises(ValueError, match="method must be one of fewer, tangents, derivatives"):
+        sl.coriolis_program(setup, "reverse")
+
+
+@pytest.mark.parametrize("name", ["nonlinear-coupling", "tree-two-branches"])
+def test_generated_coriolis_of_the_derivatives_matches_numpy(name, tmp_path, monkeypatch):
+    """The compiled C of C = (1/2) d tau / d qd (chosen for every model here) against the
+    NumPy path; test_generated_functions_match_numpy's models all keep the tangents."""
+    monkeypatch.setattr(sl, "TANGENTS_MAX_DOF", 0)
+    monkeypatch.setattr(common, "_CACHE", {})  # a model collected with the tangents
+    robot = dhdyn.load(str(DATA / f"{name}.toml"))
+    collected = common.collect(robot, "numeric", ("coriolis_matrix",))
+    count = collected.functions["coriolis_matrix"].count.total
+    program, C = coriolis_from_derivatives(sl.setup_for(robot.model, "numeric", "symbolic"))
+    assert count == program.operations(C).total
+    fast = compile_robot(robot, cache=tmp_path)
+    states = np.random.default_rng(8).uniform(-1.0, 1.0, (2, 4, robot.dof))
+    want = robot.coriolis_matrix(*states)
+    np.testing.assert_allclose(fast.coriolis_matrix(*states), want, rtol=RTOL, atol=RTOL)

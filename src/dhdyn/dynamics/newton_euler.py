@@ -33,7 +33,7 @@ Two backward passes share the forward recursion:
   code, the compiled build and ``robot.symbolic()`` (:mod:`dhdyn.dynamics.straightline`).
   Each link's inertia is taken about a point Q on its joint axis (:class:`BodyParameters`,
   built once per model: :func:`numeric_bodies`, or bound into a program by
-  :func:`dhdyn.dynamics.straightline.body_parameters`), so no centre-of-mass acceleration
+  :func:`dhdyn.dynamics.program_setup.body_parameters`), so no centre-of-mass acceleration
   and no moment arm to the centre of mass is computed per call.
 - :func:`newton_euler`, the centre-of-mass form above (eqs. 7.111-7.112), keeps every
   intermediate of the notes (:class:`NewtonEulerTrace`) for the worked solution of the
@@ -313,7 +313,7 @@ def rnea(model: RobotModel, bodies, q_joint, qd_joint, qdd_joint, omega0, omegad
     model : RobotModel
     bodies : sequence of (RowParameters, BodyParameters)
         One per row: :func:`numeric_bodies`, or
-        :func:`dhdyn.dynamics.straightline.body_parameters` (bound into a program).
+        :func:`dhdyn.dynamics.program_setup.body_parameters` (bound into a program).
     q_joint, qd_joint, qdd_joint, omega0, omegadot0, pdd0, ops
         As for :func:`newton_euler`; ``ops`` any table of :class:`dhdyn.ops.Ops`.
 

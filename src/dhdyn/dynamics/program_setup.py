@@ -1,8 +1,9 @@
 """What every straight-line program of one model starts from (:class:`Setup`).
 
-The rate symbols and gravity shared by the programs of :mod:`dhdyn.dynamics.straightline`
-and :mod:`dhdyn.dynamics.mass_matrix_program`, the joint coupling named in a program, the
-timing of each build and the progress lines.
+The rate symbols and gravity shared by the programs of :mod:`dhdyn.dynamics.straightline`,
+:mod:`dhdyn.dynamics.mass_matrix_program` and :mod:`dhdyn.dynamics.rnea_derivatives_program`,
+the joint coupling and the body parameters named in a program, the timing of each build and
+the progress lines.
 """
 
 from __future__ import annotations
@@ -15,8 +16,12 @@ import sympy as sp
 from sympy.core.parameters import distribute
 
 from dhdyn.dynamics.inputs import GRAVITY_SYMBOLS, exact_gravity, rate_symbols
+from dhdyn.dynamics.newton_euler import BodyParameters, parameters_about_reference
 from dhdyn.dynamics.program import Program
+from dhdyn.dynamics.recording import Vec, inertia_matrix
+from dhdyn.model.parameters import symbolic_parameters
 from dhdyn.model.robot_model import RobotModel
+from dhdyn.ops import SympyOps
 
 
 @dataclass
@@ -77,4 +82,19 @@ def timed(setup: Setup, key: str, build: Callable[[], tuple]):
     t0 = time.perf_counter()
     out = build()
     setup.timings[key] = out[0].seconds = time.perf_counter() - t0
+    return out
+
+
+def body_parameters(model: RobotModel, program: Program, substitute: bool):
+    """Per row: the row's parameters and its :class:`BodyParameters` (named in ``program``:
+    with symbolic constants these temporaries read only constants), from the standard
+    parameters about Q of :func:`dhdyn.dynamics.newton_euler.parameters_about_reference`
+    (the numeric path's are :func:`dhdyn.dynamics.newton_euler.numeric_bodies`)."""
+    params = symbolic_parameters(model, substitute=substitute)
+    about = parameters_about_reference(model, params, SympyOps(), sp.Integer(0))
+    out = []
+    for row, (at_parent, pi) in zip(params, about, strict=True):
+        m, hx, hy, hz, xx, yy, zz, xy, xz, yz = (program.bind(v) for v in pi)
+        inertia = inertia_matrix((xx, yy, zz, xy, xz, yz))
+        out.append((row, BodyParameters(m, Vec((hx, hy, hz)), inertia, at_parent)))
     return out

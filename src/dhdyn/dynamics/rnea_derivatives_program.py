@@ -36,12 +36,21 @@ so are the drive terms of ``[drives]``, ``[transmission]`` and ``[springs]`` (pe
 rotor inertia, friction, springs; the derivative of sign is 0 away from 0, as in
 :mod:`dhdyn.dynamics.program_derivatives`).
 
+The d / d qd entries alone give the Coriolis matrix of the Christoffel symbols
+(:func:`coriolis_from_derivatives`): phi = C qd is quadratic in qd with symbols symmetric in
+their last two indices, so C = (1/2) d phi / d qd of the rigid bodies, qdd and gravity out
+(they do not enter d tau / d qd), and that is linear in qd: the pass runs at the rates qd / 2.
+It records S, dV, v, Y, P, A, the composites Yc, Pc, Ac and u, w, psi, not a, f, F, c or
+d / dq; a coupling that is not affine adds M d (Jdot qd) / d qd in the chain rule.
+
 The model has no part this path does not handle (DH rows of both conventions, revolute,
-prismatic and fixed rows, trees, couplings, drives); :func:`forward_mode_derivatives`, the
-forward-mode tangents of tau's program, stays as the reference it is tested against. The
-program grows as the number of ancestor pairs (dof^2 / 2 entries of a few products each) plus
-some 400 to 650 operations per row (benchmarks/DERIVATIVES.md), where the forward-mode
-tangents grow as dof times tau's program.
+prismatic and fixed rows, trees, couplings, drives);
+:func:`dhdyn.dynamics.straightline.forward_mode_derivatives`, the forward-mode tangents of
+tau's program, stays as the reference it is tested against (and the per-coordinate tangents
+of :func:`dhdyn.dynamics.straightline.coriolis_program` for C). The program grows as the
+number of ancestor pairs (dof^2 / 2 entries of a few products each) plus some 400 to 650
+operations per row (benchmarks/DERIVATIVES.md), where the forward-mode tangents grow as dof
+times tau's program; C's, about 400 per row and 15 to 20 per entry.
 Each entry of a spatial vector is one temporary, a sum of products of earlier ones (not one
 temporary per operation): a generated function's statements, which decide whether the C
 backend gives it a SIMD block kernel, stay few.
@@ -53,19 +62,25 @@ import sympy as sp
 from sympy.core.parameters import distribute
 
 from dhdyn.dynamics.drives import symbolic_drive_terms
-from dhdyn.dynamics.inputs import rate_symbols
 from dhdyn.dynamics.newton_euler import BodyParameters, parameters_about_reference
 from dhdyn.dynamics.program import Program
-from dhdyn.dynamics.program_derivatives import differentiate, expression_derivative
-from dhdyn.dynamics.program_setup import Setup, is_identity, joint_coupling, setup_for, timed
+from dhdyn.dynamics.program_derivatives import expression_derivative
+from dhdyn.dynamics.program_setup import (
+    Setup,
+    body_parameters,
+    is_identity,
+    joint_coupling,
+    report,
+    setup_for,
+    timed,
+)
 from dhdyn.dynamics.recording import ZERO, Mat, RecordingOps, Vec, inertia_matrix
-from dhdyn.dynamics.straightline import body_parameters, programs
 from dhdyn.kinematics.dh import row_transform
 from dhdyn.model.parameters import symbolic_parameters
 from dhdyn.model.robot_model import Convention, RobotModel
 from dhdyn.ops import SympyOps
 
-__all__ = ["forward_mode_derivatives", "rnea_derivatives_program"]
+__all__ = ["coriolis_from_derivatives", "derivative_programs", "rnea_derivatives_program"]
 
 
 def _cross(a, b) -> tuple:
@@ -253,7 +268,8 @@ def _fold(expr):
 def _forward_pass(setup: Setup, program: Program, values, qd_joint, qdd_joint, base):
     """Base to tip, per row in frame 0: the joint motion S and dV = v_p x S (None for a fixed
     row), velocity v, acceleration a, inertia Y about origin 0, the body's wrench f, linear
-    momentum P and the matrix A of BY (module text)."""
+    momentum P and the matrix A of BY (module text); ``base`` is (v_0, a_0). Without
+    accelerations (``qdd_joint`` and a_0 None) the velocity part alone: a and f are None."""
     model = setup.model
     ops = _NumericOps(program) if setup.substitute else RecordingOps(program)
     sv = _Spatial(program)
@@ -285,31 +301,40 @@ def _forward_pass(setup: Setup, program: Program, values, qd_joint, qdd_joint, b
             v[i] = named(sv.add(v_p, sv.scale(qd_joint[i], S[i])))
             # v_i x S_i = v_p x S_i (S_i x S_i = 0): dV_i of the derivatives, named once
             dV[i] = named(sv.cross(v_p, S[i]))
-            a[i] = named(sv.add(a_p, sv.scale(qdd_joint[i], S[i]), sv.scale(qd_joint[i], dV[i])))
+            if qdd_joint is not None:
+                acc = (a_p, sv.scale(qdd_joint[i], S[i]), sv.scale(qd_joint[i], dV[i]))
+                a[i] = named(sv.add(*acc))
         else:
             v[i], a[i] = v_p, a_p
         Y[i] = _world_inertia(program, R0[i], op if body.at_parent_origin else o0[i], body)
         Iw = ops._vec(_rotate(Y[i][2], v[i][0]))  # read by the momentum and by A
-        momentum = named(sv.inertia(Y[i], v[i], Iw))
-        P[i] = momentum[1]
-        f[i] = named(sv.add(sv.inertia(Y[i], a[i]), sv.cross_force(v[i], momentum)))
+        momentum = sv.inertia(Y[i], v[i], Iw)
+        if qdd_joint is None:  # BY reads the linear momentum alone
+            P[i] = ops._vec(momentum[1])
+        else:
+            momentum = named(momentum)
+            P[i] = momentum[1]
+            f[i] = named(sv.add(sv.inertia(Y[i], a[i]), sv.cross_force(v[i], momentum)))
         A[i] = _gyro_matrix(program.bind, Y[i], v[i], Iw)
     return S, dV, v, a, Y, f, P, A
 
 
 def _composites(model, program: Program, Y, f, P, A):
-    """Tip to base: each subtree's inertia Yc, wrench F, momentum Pc and Ac (sums)."""
+    """Tip to base: each subtree's inertia Yc, wrench F (None without the bodies' wrenches
+    f), momentum Pc and Ac (sums)."""
     ops = RecordingOps(program)
     sv = _Spatial(program)
     bind = program.bind
     Yc, F, Pc, Ac = list(Y), list(f), list(P), list(A)
+    wrenches = f[0] is not None
     for i in reversed(range(model.n_joints)):
         parent = model.joints[i].parent
         if parent >= 0:
             m1, h1, I1 = Yc[parent]
             m2, h2, I2 = Yc[i]
             Yc[parent] = (bind(m1 + m2), ops._vec(_plus(h1, h2)), _add_mat(bind, I1, I2))
-            F[parent] = sv.named(sv.add(F[parent], F[i]))
+            if wrenches:
+                F[parent] = sv.named(sv.add(F[parent], F[i]))
             Pc[parent] = ops._vec(_plus(Pc[parent], Pc[i]))
             Ac[parent] = _add_mat(bind, Ac[parent], Ac[i])
     return Yc, F, Pc, Ac
@@ -317,13 +342,17 @@ def _composites(model, program: Program, Y, f, P, A):
 
 def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joint, gravity):
     """Per row (joints x joints lists, zero rows and columns for fixed rows): d tau_joint /
-    d q_joint, d tau_joint / d qd_joint, the joints' mass matrix and tau_joint itself."""
+    d q_joint, d tau_joint / d qd_joint, the joints' mass matrix and tau_joint itself.
+    Without accelerations (``qdd_joint`` and ``gravity`` None: tau_joint is then the
+    velocity terms phi_joint) d tau_joint / d qd_joint and the mass matrix alone, the
+    others None: the pass records no acceleration, wrench or d / d q_joint."""
     model = setup.model
     ops = RecordingOps(program)
     sv = _Spatial(program)
     named = sv.named
     n = model.n_joints
-    base = ((ZERO, ZERO), (ZERO, ops._vec(-Vec(gravity))))  # v_0, a_0 = (0, -g)
+    full = qdd_joint is not None
+    base = ((ZERO, ZERO), (ZERO, ops._vec(-Vec(gravity))) if full else None)  # v_0, a_0
     S, dVs, v, a, Y, f, P, A = _forward_pass(setup, program, values, qd_joint, qdd_joint, base)
     Yc, F, Pc, Ac = _composites(model, program, Y, f, P, A)
 
@@ -342,7 +371,8 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
         Ac_t = Mat(Ac[i][c, r] for r in range(3) for c in range(3))
         twice = _cross(Pc2[i], S[i][1])
         w[i] = ops._vec(_plus(_rotate(Ac_t, S[i][0]), twice))
-        tau[i] = sv.pair(S[i], F[i])
+        if full:
+            tau[i] = sv.pair(S[i], F[i])
     ancestors = [[] for _ in range(n)]
     for i, joint in enumerate(model.joints):
         if joint.parent >= 0:
@@ -352,22 +382,26 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
         v_p, a_p = (v[parent], a[parent]) if parent >= 0 else base
         dV = dVs[j]
         dV2 = named(sv.scale(2, dV))
-        c = named(sv.add(sv.cross(a_p, S[j]), sv.cross(v_p, dV)))
+        if full:
+            c = named(sv.add(sv.cross(a_p, S[j]), sv.cross(v_p, dV)))
         for i in (i for i in moving if i == j or j in ancestors[i]):  # the subtree of j
             # unnamed: an entry is read once, by the output (or the coupling's products)
-            w_dv = sp.Add(*(x * y for x, y in zip(w[i], dV[0], strict=True)))
             w_s = sp.Add(*(x * y for x, y in zip(w[i], S[j][0], strict=True)))
-            Dq[i][j] = sv.power(c, u[i]) + w_dv
+            if full:
+                w_dv = sp.Add(*(x * y for x, y in zip(w[i], dV[0], strict=True)))
+                Dq[i][j] = sv.power(c, u[i]) + w_dv
             Dqd[i][j] = w_s + sv.power(dV2, u[i])
             M[i][j] = M[j][i] = sv.pair(S[j], u[i])  # named: read twice
         above = [i for i in ancestors[j] if S[i] is not None]
         if above:
-            phi = named(sv.add(sv.cross_force(S[j], F[j]), sv.inertia(Yc[j], c), by(j, dV)))
+            if full:
+                phi = named(sv.add(sv.cross_force(S[j], F[j]), sv.inertia(Yc[j], c), by(j, dV)))
             psi = named(sv.add(by(j, S[j]), sv.inertia(Yc[j], dV2)))
             for i in above:
-                Dq[i][j] = sv.power(S[i], phi)
+                if full:
+                    Dq[i][j] = sv.power(S[i], phi)
                 Dqd[i][j] = sv.power(S[i], psi)
-    return Dq, Dqd, M, tau
+    return (Dq, Dqd, M, tau) if full else (None, Dqd, M, None)
 
 
 def _product(bind, A, B) -> list[list]:
@@ -413,7 +447,7 @@ def rnea_derivatives_program(
         Dq, Dqd, M, tau = _joint_derivatives(
             setup, program, list(values), list(qd_joint), list(qdd_joint), setup.gravity
         )
-        outputs = _chain_rule(setup, program, (values, J, qd_joint, qdd_joint), Dq, Dqd, M, tau)
+        outputs = _chain_rule(setup, program, J, setup.qd, Dq, Dqd, M, tau)
         drives = _drive_derivatives(setup)
         if drives is not None:
             for out, terms in zip(outputs, drives, strict=True):
@@ -423,17 +457,52 @@ def rnea_derivatives_program(
     return program, *outputs
 
 
-def _chain_rule(setup, program, joint, Dq, Dqd, M, tau):
+def coriolis_from_derivatives(setup: Setup) -> tuple[Program, list[sp.Expr]]:
+    """C(q, qd) of the Christoffel symbols as (1/2) d phi / d qd, by the analytical recursion
+    (module text).
+
+    phi = C qd is quadratic in qd with Christoffel symbols symmetric in their last two
+    indices, so d phi_i / d qd_j = 2 C_ij; and d phi / d qd is linear in qd, so the recursion
+    runs at the rates qd / 2 and its d tau / d qd is C. It runs the velocity part alone (no
+    acceleration, gravity, wrench or d / d q_joint) for the rigid bodies alone (C has no
+    drive terms); a coupling's chain rule adds M d (Jdot qd) / d qd (:func:`_chain_rule`).
+
+    Parameters
+    ----------
+    setup : Setup
+        The model, its constants mode and rate symbols
+        (:func:`dhdyn.dynamics.straightline.setup_for`).
+
+    Returns
+    -------
+    program : Program
+    C : list of sympy.Expr, length dof * dof
+        Row-major: entry ``i * dof + j`` is C_ij, as
+        :func:`dhdyn.dynamics.straightline.coriolis_program` returns it.
+    """
+    program = Program()
+    with distribute(not setup.substitute):
+        half = [program.bind(e / 2) for e in setup.qd]
+        values, J, _ = joint_coupling(setup, program, half)
+        qd_joint = list(program.bind_matrix(J * sp.Matrix(half)))
+        _, Dqd, M, _ = _joint_derivatives(setup, program, list(values), qd_joint, None, None)
+        _, C, _ = _chain_rule(setup, program, J, half, None, Dqd, M, None)
+    report(setup, "C from d tau / d qd", len(program.assignments))
+    return program, C
+
+
+def _chain_rule(setup, program, J, qd, Dq, Dqd, M, tau):
     """d tau / dq, d tau / dqd and d tau / dqdd (each row-major) of tau = J^T tau_joint from
-    the rows' own."""
+    the rows' own, the recursion run at coordinate rates ``qd``; without d tau_joint /
+    d q_joint (``Dq`` None) d tau / dqd alone, the others None."""
     model = setup.model
     bind = program.bind
     dof, n = model.dof, model.n_joints
     coupling = model.coupling
-    values, J, qd_joint, qdd_joint = joint
+    full = Dq is not None
     q = list(model.q)
     subs = model.constant_values if setup.substitute else {}
-    rates = dict(zip(coupling.qd, setup.qd, strict=True))
+    rates = dict(zip(coupling.qd, qd, strict=True))
 
     def named(expr):
         expr = expr.xreplace(subs) if subs else expr
@@ -444,40 +513,40 @@ def _chain_rule(setup, program, joint, Dq, Dqd, M, tau):
     if is_identity(J):
         dq, dqd, dqdd = Dq, Dqd, M
     elif coupling.is_affine:
-        dq = _product(bind, JT, _product(bind, Dq, Jl))
+        dq = _product(bind, JT, _product(bind, Dq, Jl)) if full else None
         dqd = _product(bind, JT, _product(bind, Dqd, Jl))
-        dqdd = _product(bind, JT, _product(bind, M, Jl))
+        dqdd = _product(bind, JT, _product(bind, M, Jl)) if full else None
     else:
         # d q_joint / dq = J; d (J qd) / dq and d (J qdd + Jdot qd) / dq, d (Jdot qd) / dqd
         # from the coupling's sympy expressions (a few terms per row)
-        qd = sp.Matrix(coupling.qd)
-        qdd = sp.Matrix(setup.qdd)
-        Jqd = coupling.J * qd
-        acc = coupling.J * qdd + coupling.Jdot_qd
-        dqd_joint_dq = [[named(Jqd[i].diff(s).xreplace(rates)) for s in q] for i in range(n)]
-        dqdd_joint_dq = [[named(acc[i].diff(s).xreplace(rates)) for s in q] for i in range(n)]
+        if full:
+            Jqd = coupling.J * sp.Matrix(coupling.qd)
+            acc = coupling.J * sp.Matrix(setup.qdd) + coupling.Jdot_qd
+            dqd_joint_dq = [[named(Jqd[i].diff(s).xreplace(rates)) for s in q] for i in range(n)]
+            dqdd_joint_dq = [[named(acc[i].diff(s).xreplace(rates)) for s in q] for i in range(n)]
         dqdd_joint_dqd = [
             [named(coupling.Jdot_qd[i].diff(s).xreplace(rates)) for s in coupling.qd]
             for i in range(n)
         ]
-        inner_q = [
-            [bind(a + b + c) for a, b, c in zip(*rows, strict=True)]
-            for rows in zip(
-                _product(bind, Dq, Jl),
-                _product(bind, Dqd, dqd_joint_dq),
-                _product(bind, M, dqdd_joint_dq),
-                strict=True,
-            )
-        ]
+        if full:
+            inner_q = [
+                [bind(a + b + c) for a, b, c in zip(*rows, strict=True)]
+                for rows in zip(
+                    _product(bind, Dq, Jl),
+                    _product(bind, Dqd, dqd_joint_dq),
+                    _product(bind, M, dqdd_joint_dq),
+                    strict=True,
+                )
+            ]
         inner_qd = [
             [bind(a + b) for a, b in zip(*rows, strict=True)]
             for rows in zip(_product(bind, Dqd, Jl), _product(bind, M, dqdd_joint_dqd), strict=True)
         ]
-        dq = _product(bind, JT, inner_q)
+        dq = _product(bind, JT, inner_q) if full else None
         dqd = _product(bind, JT, inner_qd)
-        dqdd = _product(bind, JT, _product(bind, M, Jl))
+        dqdd = _product(bind, JT, _product(bind, M, Jl)) if full else None
         # (d J^T / dq_l) tau_joint
-        for k in range(dof):
+        for k in range(dof if full else 0):
             for l_, s in enumerate(q):
                 terms = [
                     named(coupling.J[i, k].diff(s)) * tau[i]
@@ -486,7 +555,7 @@ def _chain_rule(setup, program, joint, Dq, Dqd, M, tau):
                 ]
                 if terms:
                     dq[k][l_] = bind(dq[k][l_] + sp.Add(*terms))
-    return [[e for r in d for e in r] for d in (dq, dqd, dqdd)]
+    return [None if d is None else [e for r in d for e in r] for d in (dq, dqd, dqdd)]
 
 
 def _drive_derivatives(setup: Setup):
@@ -501,22 +570,6 @@ def _drive_derivatives(setup: Setup):
     dqd = [expression_derivative(total[i], s) for i in range(model.dof) for s in setup.qd]
     dqdd = [expression_derivative(total[i], s) for i in range(model.dof) for s in setup.qdd]
     return dq, dqd, dqdd
-
-
-def forward_mode_derivatives(
-    model: RobotModel, constants: str = "symbolic", gravity: str = "symbolic"
-) -> tuple[Program, list[sp.Expr], list[sp.Expr]]:
-    """The reference: d tau / dq and d tau / dqd as the forward-mode tangents of tau's own
-    program (:func:`dhdyn.dynamics.program_derivatives.differentiate`), drive terms included;
-    outputs as :func:`rnea_derivatives_program`."""
-    dof = model.dof
-    qd, _ = rate_symbols(model)
-    program, tau = programs(model, constants, gravity, ("inverse_dynamics",))["inverse_dynamics"]
-    with distribute(constants != "numeric"):
-        rows = differentiate(program, tau, list(model.q) + list(qd))
-    dq = [rows[i][k] for i in range(dof) for k in range(dof)]
-    dqd = [rows[i][dof + k] for i in range(dof) for k in range(dof)]
-    return program, dq, dqd
 
 
 def derivative_programs(model: RobotModel, constants: str = "symbolic", progress=None) -> dict:

@@ -10,7 +10,11 @@ temporary of a :class:`Program`: each definition is a few operations on earlier 
 identical definitions are shared (hash-consing), and numbers fold where they are made (a zero
 DH angle drops its terms). The cost of the code is then linear in the joints for tau, g and
 phi, and quadratic for the mass matrix (a composite-rigid-body pass, :func:`mass_matrix_program`)
-and the Coriolis matrix (one forward-mode derivative pass per coordinate).
+and the Coriolis matrix (:func:`coriolis_program`), recorded in one of two ways: one
+forward-mode derivative pass of the Newton-Euler recursion per coordinate, which folds a kind
+geometry's zeros in the DH frames, or (1/2) d tau / d qd of the analytical derivatives'
+recursion in frame 0 (:mod:`dhdyn.dynamics.rnea_derivatives_program`), a smaller constant
+per entry; each model keeps the one of fewer operations.
 
 A :class:`Program` is a DAG; :meth:`Program.expand` rebuilds ordinary sympy expressions from it
 (shared subexpressions stay shared as Python objects), which is what ``robot.symbolic()`` returns.
@@ -18,9 +22,11 @@ A :class:`Program` is a DAG; :meth:`Program.expand` rebuilds ordinary sympy expr
 The pieces: :mod:`dhdyn.dynamics.program` (the :class:`Program`),
 :mod:`dhdyn.dynamics.recording` (the recording operations), :mod:`dhdyn.dynamics.shared_matrix`
 (the :class:`SharedMatrix` ``robot.symbolic()`` returns), :mod:`dhdyn.dynamics.program_setup`
-(what every program starts from) and :mod:`dhdyn.dynamics.mass_matrix_program` (B); this
-module holds the Newton-Euler programs (tau, g, phi, C), the pose and Jacobian, and
-:func:`programs`, which builds those asked for. The names of the pieces are importable from
+(what every program starts from, the body parameters among it) and
+:mod:`dhdyn.dynamics.mass_matrix_program` (B); this module holds the Newton-Euler programs
+(tau, g, phi, C), the forward-mode reference of d tau / dq and d tau / dqd
+(:func:`forward_mode_derivatives`), the pose and Jacobian, and :func:`programs`, which builds
+those asked for. The names of the pieces are importable from
 here too. The backward pass these programs record, :func:`~dhdyn.dynamics.newton_euler.rnea`
 (barycentric: each link's inertia about a point on its joint axis), is the one the NumPy path
 runs (:mod:`dhdyn.dynamics.newton_euler`); here only its body parameters are bound into the
@@ -36,11 +42,14 @@ from sympy.core.parameters import distribute
 
 from dhdyn.dynamics import catalogue
 from dhdyn.dynamics.drives import symbolic_drive_terms
+from dhdyn.dynamics.inputs import rate_symbols
 from dhdyn.dynamics.mass_matrix_program import mass_matrix_program
-from dhdyn.dynamics.newton_euler import BodyParameters, parameters_about_reference, rnea
+from dhdyn.dynamics.newton_euler import BodyParameters, rnea
 from dhdyn.dynamics.program import MAX_TEMPORARIES, Program
+from dhdyn.dynamics.program_derivatives import differentiate
 from dhdyn.dynamics.program_setup import (
     Setup,
+    body_parameters,
     is_identity,
     joint_coupling,
     report,
@@ -53,18 +62,20 @@ from dhdyn.dynamics.recording import (
     Mat,
     RecordingOps,
     Vec,
-    inertia_matrix,
 )
+from dhdyn.dynamics.rnea_derivatives_program import coriolis_from_derivatives
 from dhdyn.dynamics.shared_matrix import SharedMatrix
 from dhdyn.kinematics.dh import row_transform
 from dhdyn.kinematics.forward import tool_kinematics
 from dhdyn.model.parameters import symbolic_base_tool, symbolic_parameters
 from dhdyn.model.robot_model import RobotModel
-from dhdyn.ops import Dual, DualVector, SympyOps
+from dhdyn.ops import Dual, DualVector
 
 __all__ = [
+    "CORIOLIS_METHODS",
     "FUNCTIONS",
     "MAX_TEMPORARIES",
+    "TANGENTS_MAX_DOF",
     "BodyParameters",
     "DualRecordingOps",
     "Mat",
@@ -77,6 +88,7 @@ __all__ = [
     "body_parameters",
     "coriolis_program",
     "estimate_temporaries",
+    "forward_mode_derivatives",
     "inverse_dynamics_program",
     "kinematics_program",
     "mass_matrix_program",
@@ -85,6 +97,16 @@ __all__ = [
     "setup_for",
     "timed",
 ]
+
+CORIOLIS_METHODS = ("fewer", "tangents", "derivatives")
+"""The ways :func:`coriolis_program` records C."""
+
+TANGENTS_MAX_DOF = 16
+"""Up to this many coordinates :func:`coriolis_program` records C both ways and keeps the
+one of fewer operations; above it the derivatives alone. Of the chains measured (random
+geometry; twists of 0 and +-pi/2 with half the lengths zero; planar), the tangents took fewer
+operations on some up to 12 joints, the derivatives 20 % to 70 % fewer at 16 joints on all
+and more above; the tangents' recording was most of a long chain's code generation."""
 
 FUNCTIONS = catalogue.STRAIGHT_LINE
 """The functions :func:`programs` derives (the entries of
@@ -96,21 +118,6 @@ def _project(program: Program, J: sp.Matrix, tau_joint) -> list[sp.Expr]:
     out = []
     for k in range(J.cols):
         out.append(sp.Add(*(J[i, k] * tau_joint[i] for i in range(J.rows) if J[i, k] != 0)))
-    return out
-
-
-def body_parameters(model: RobotModel, program: Program, substitute: bool):
-    """Per row: the row's parameters and its :class:`BodyParameters` (named in ``program``:
-    with symbolic constants these temporaries read only constants), from the standard
-    parameters about Q of :func:`dhdyn.dynamics.newton_euler.parameters_about_reference`
-    (the numeric path's are :func:`dhdyn.dynamics.newton_euler.numeric_bodies`)."""
-    params = symbolic_parameters(model, substitute=substitute)
-    about = parameters_about_reference(model, params, SympyOps(), sp.Integer(0))
-    out = []
-    for row, (at_parent, pi) in zip(params, about, strict=True):
-        m, hx, hy, hz, xx, yy, zz, xy, xz, yz = (program.bind(v) for v in pi)
-        inertia = inertia_matrix((xx, yy, zz, xy, xz, yz))
-        out.append((row, BodyParameters(m, Vec((hx, hy, hz)), inertia, at_parent)))
     return out
 
 
@@ -134,7 +141,43 @@ def inverse_dynamics_program(
     return program, _project(program, J, tau)
 
 
-def coriolis_program(setup: Setup) -> tuple[Program, list[sp.Expr]]:
+def coriolis_program(setup: Setup, method: str = "fewer") -> tuple[Program, list[sp.Expr]]:
+    """C(q, qd) of the Christoffel symbols, recorded in one of two ways.
+
+    Parameters
+    ----------
+    setup : Setup
+    method : {"fewer", "tangents", "derivatives"}
+        ``"tangents"``: column j is (1/2) d phi / d qd_j, one forward-mode derivative pass
+        of the Newton-Euler recursion per coordinate, in the DH frames (a kind geometry's
+        zeros and ones fold: puma560's is 1413 operations with numeric constants, against
+        2055 the other way). ``"derivatives"``: (1/2) d tau / d qd by the analytical
+        recursion of Carpentier and Mansard in frame 0
+        (:func:`dhdyn.dynamics.rnea_derivatives_program.coriolis_from_derivatives`): about
+        400 operations per row and 15 to 20 per entry, against the tangents' 150 per entry
+        of a random-geometry chain. ``"fewer"``: up to
+        :data:`TANGENTS_MAX_DOF` coordinates both, keeping the one of fewer operations
+        (:meth:`Program.operations`; a tie keeps the tangents), above it the derivatives.
+
+    Returns
+    -------
+    program : Program
+    C : list of sympy.Expr, length dof * dof
+        Row-major: entry ``i * dof + j`` is C_ij.
+    """
+    if method not in CORIOLIS_METHODS:
+        raise ValueError(f"method must be one of {', '.join(CORIOLIS_METHODS)}, not {method!r}")
+    if method == "derivatives" or (method == "fewer" and setup.model.dof > TANGENTS_MAX_DOF):
+        return coriolis_from_derivatives(setup)
+    tangents = _tangents_coriolis(setup)
+    if method == "tangents":
+        return tangents
+    derivatives = coriolis_from_derivatives(setup)
+    counts = [program.operations(C).total for program, C in (tangents, derivatives)]
+    return derivatives if counts[1] < counts[0] else tangents
+
+
+def _tangents_coriolis(setup: Setup) -> tuple[Program, list[sp.Expr]]:
     """C(q, qd) of the Christoffel symbols, row-major: column j is (1/2) d phi / d qd_j,
     one forward-mode derivative pass per coordinate (the value parts are shared)."""
     model = setup.model
@@ -161,6 +204,23 @@ def coriolis_program(setup: Setup) -> tuple[Program, list[sp.Expr]]:
         report(setup, f"C column {j + 1}/{model.dof}", len(program.assignments))
     dof = model.dof
     return program, [columns[j][i] for i in range(dof) for j in range(dof)]
+
+
+def forward_mode_derivatives(
+    model: RobotModel, constants: str = "symbolic", gravity: str = "symbolic"
+) -> tuple[Program, list[sp.Expr], list[sp.Expr]]:
+    """The reference: d tau / dq and d tau / dqd as the forward-mode tangents of tau's own
+    program (:func:`dhdyn.dynamics.program_derivatives.differentiate`), drive terms included;
+    outputs as :func:`dhdyn.dynamics.rnea_derivatives_program.rnea_derivatives_program`,
+    which is tested against it."""
+    dof = model.dof
+    qd, _ = rate_symbols(model)
+    program, tau = programs(model, constants, gravity, ("inverse_dynamics",))["inverse_dynamics"]
+    with distribute(constants != "numeric"):
+        rows = differentiate(program, tau, list(model.q) + list(qd))
+    dq = [rows[i][k] for i in range(dof) for k in range(dof)]
+    dqd = [rows[i][dof + k] for i in range(dof) for k in range(dof)]
+    return program, dq, dqd
 
 
 def kinematics_program(setup: Setup) -> tuple[Program, list, list]:
@@ -198,14 +258,17 @@ def kinematics_program(setup: Setup) -> tuple[Program, list, list]:
 
 def estimate_temporaries(model: RobotModel, functions: Sequence[str]) -> int:
     """A rough upper bound on the temporaries the programs of ``functions`` record: about 60
-    per row and pass for tau, g and phi, twice that per coordinate for C, 30 per pair of rows
-    for B (counted on random geometry; zeros and shared definitions only lower it)."""
+    per row and pass for tau, g and phi, 30 per pair of rows for B; for C 150 per row and one
+    per pair of rows by the derivatives, and up to :data:`TANGENTS_MAX_DOF` coordinates twice
+    tau's per coordinate by the tangents as well (counted on random geometry; zeros and shared
+    definitions only lower it)."""
     n, dof = model.n_joints, model.dof
+    coriolis = 150 * n + n * n + (120 * n * (dof + 1) if dof <= TANGENTS_MAX_DOF else 0)
     per = {
         "inverse_dynamics": 60 * n,
         "gravity_torques": 60 * n,
         "velocity_torques": 60 * n,
-        "coriolis_matrix": 120 * n * (dof + 1),
+        "coriolis_matrix": coriolis,
         "mass_matrix": 30 * n * n + 60 * n,
         "forward_kinematics": 40 * n,
         "jacobian": 40 * n,
