@@ -61,6 +61,7 @@ from __future__ import annotations
 import sympy as sp
 from sympy.core.parameters import distribute
 
+from dhdyn.dynamics import recording
 from dhdyn.dynamics.drives import symbolic_drive_terms
 from dhdyn.dynamics.newton_euler import BodyParameters, parameters_about_reference
 from dhdyn.dynamics.program import Program
@@ -83,14 +84,20 @@ from dhdyn.ops import SympyOps
 __all__ = ["coriolis_from_derivatives", "derivative_programs", "rnea_derivatives_program"]
 
 
+def _dot(a, b):
+    """sum a_k b_k, by the recording's canonical sums and products
+    (:func:`dhdyn.dynamics.recording._add`; they are sympy's)."""
+    return recording._add(*(recording._mul(x, y) for x, y in zip(a, b, strict=True)))
+
+
 def _cross(a, b) -> tuple:
     a0, a1, a2 = a
     b0, b1, b2 = b
-    return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+    return (_dot((a1, -a2), (b2, b1)), _dot((a2, -a0), (b0, b2)), _dot((a0, -a1), (b1, b0)))
 
 
 def _plus(*vectors) -> tuple:
-    return tuple(sp.Add(*parts) for parts in zip(*vectors, strict=True))
+    return tuple(recording._add(*parts) for parts in zip(*vectors, strict=True))
 
 
 class _Spatial:
@@ -129,8 +136,7 @@ class _Spatial:
 
     @staticmethod
     def power(m, f):
-        terms = [a * b for a, b in zip((*m[0], *m[1]), (*f[0], *f[1]), strict=True)]
-        return sp.Add(*terms)
+        return _dot((*m[0], *m[1]), (*f[0], *f[1]))
 
     @staticmethod
     def inertia(Y, x, Iw=None):
@@ -223,7 +229,7 @@ def _add_mat(bind, A: Mat, B: Mat) -> Mat:
 
 
 def _rotate(R: Mat, v) -> tuple:
-    return tuple(sp.Add(*(R[r, k] * v[k] for k in range(3))) for r in range(3))
+    return tuple(_dot((R[r, 0], R[r, 1], R[r, 2]), v) for r in range(3))
 
 
 def _number(value):
@@ -386,9 +392,9 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
             c = named(sv.add(sv.cross(a_p, S[j]), sv.cross(v_p, dV)))
         for i in (i for i in moving if i == j or j in ancestors[i]):  # the subtree of j
             # unnamed: an entry is read once, by the output (or the coupling's products)
-            w_s = sp.Add(*(x * y for x, y in zip(w[i], S[j][0], strict=True)))
+            w_s = _dot(w[i], S[j][0])
             if full:
-                w_dv = sp.Add(*(x * y for x, y in zip(w[i], dV[0], strict=True)))
+                w_dv = _dot(w[i], dV[0])
                 Dq[i][j] = sv.power(c, u[i]) + w_dv
             Dqd[i][j] = w_s + sv.power(dV2, u[i])
             M[i][j] = M[j][i] = sv.pair(S[j], u[i])  # named: read twice
