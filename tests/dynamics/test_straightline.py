@@ -83,9 +83,9 @@ def test_progress_is_reported_per_column():
     assert [ln.split(": ")[1].split(" (")[0] for ln in lines] == [
         "B column 1/2",
         "B column 2/2",
+        "C from d tau / d qd",  # a small model's C is recorded both ways
         "C column 1/2",
         "C column 2/2",
-        "C from d tau / d qd",  # a small model's C is recorded both ways
     ]
 
 

@@ -226,20 +226,28 @@ class Program:
                 values[s] = e.xreplace(values)
         return [sp.sympify(e).xreplace(values) for e in exprs]
 
-    def operations(self, outputs: Sequence[sp.Expr]) -> OperationCount:
+    def operations(self, outputs: Sequence[sp.Expr], counted: set | None = None) -> OperationCount:
         """The arithmetic of the straight-line code of ``outputs``: the definitions they read
         and the outputs (:func:`count_operations`): the generated function's count with
         numeric constants, and an upper bound with symbolic ones (code generation hoists
-        what reads only constants)."""
-        return count_operations(self.needed(outputs), outputs)
+        what reads only constants). Definitions in ``counted`` are left out and those
+        counted added to it: calls for parts of the outputs, one set shared, sum to the
+        count of the whole."""
+        needed = self.needed(outputs, counted)
+        if counted is not None:
+            counted.update(s for s, _ in needed)
+        return count_operations(needed, outputs)
 
-    def needed(self, exprs: Sequence[sp.Expr]) -> list[tuple[sp.Symbol, sp.Expr]]:
-        """The definitions ``exprs`` read, directly or through others, in order."""
+    def needed(
+        self, exprs: Sequence[sp.Expr], known: set | None = None
+    ) -> list[tuple[sp.Symbol, sp.Expr]]:
+        """The definitions ``exprs`` read, directly or through others, in order; those in
+        ``known`` and what only they read are left out."""
         needed = set()
         stack = [s for e in exprs for s in sp.sympify(e).free_symbols if s in self.assignments]
         while stack:
             s = stack.pop()
-            if s in needed:
+            if s in needed or (known is not None and s in known):
                 continue
             needed.add(s)
             stack.extend(t for t in self.assignments[s].free_symbols if t in self.assignments)

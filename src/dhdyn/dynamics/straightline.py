@@ -157,7 +157,8 @@ def coriolis_program(setup: Setup, method: str = "fewer") -> tuple[Program, list
         400 operations per row and 15 to 20 per entry, against the tangents' 150 per entry
         of a random-geometry chain. ``"fewer"``: up to
         :data:`TANGENTS_MAX_DOF` coordinates both, keeping the one of fewer operations
-        (:meth:`Program.operations`; a tie keeps the tangents), above it the derivatives.
+        (:meth:`Program.operations`; a tie keeps the tangents; the tangents' recording stops
+        at the column where it passes the derivatives' count), above it the derivatives.
 
     Returns
     -------
@@ -169,17 +170,18 @@ def coriolis_program(setup: Setup, method: str = "fewer") -> tuple[Program, list
         raise ValueError(f"method must be one of {', '.join(CORIOLIS_METHODS)}, not {method!r}")
     if method == "derivatives" or (method == "fewer" and setup.model.dof > TANGENTS_MAX_DOF):
         return coriolis_from_derivatives(setup)
-    tangents = _tangents_coriolis(setup)
     if method == "tangents":
-        return tangents
+        return _tangents_coriolis(setup)
     derivatives = coriolis_from_derivatives(setup)
-    counts = [program.operations(C).total for program, C in (tangents, derivatives)]
-    return derivatives if counts[1] < counts[0] else tangents
+    tangents = _tangents_coriolis(setup, budget=derivatives[0].operations(derivatives[1]).total)
+    return derivatives if tangents is None else tangents
 
 
-def _tangents_coriolis(setup: Setup) -> tuple[Program, list[sp.Expr]]:
+def _tangents_coriolis(setup: Setup, budget: int | None = None) -> tuple[Program, list] | None:
     """C(q, qd) of the Christoffel symbols, row-major: column j is (1/2) d phi / d qd_j,
-    one forward-mode derivative pass per coordinate (the value parts are shared)."""
+    one forward-mode derivative pass per coordinate (the value parts are shared). With a
+    ``budget``, None as soon as the columns so far take more operations than that (their
+    count only grows with the columns)."""
     model = setup.model
     program = Program()
     ops = DualRecordingOps(program)
@@ -193,6 +195,7 @@ def _tangents_coriolis(setup: Setup) -> tuple[Program, list[sp.Expr]]:
     Jdot_qd = program.bind_matrix(Jdot_qd.xreplace(subs) if subs else Jdot_qd)
     zero = DualVector(ZERO, ZERO)
     columns = []
+    spent, counted = 0, set()
     for j in range(model.dof):
         dJdot = coupling.Jdot_qd.diff(coupling.qd[j]).xreplace(rates)
         dJdot = program.bind_matrix(dJdot.xreplace(subs) if subs else dJdot)
@@ -202,6 +205,10 @@ def _tangents_coriolis(setup: Setup) -> tuple[Program, list[sp.Expr]]:
         tangent = [t.tangent if isinstance(t, Dual) else 0 for t in tau]
         columns.append([e / 2 for e in _project(program, J, tangent)])
         report(setup, f"C column {j + 1}/{model.dof}", len(program.assignments))
+        if budget is not None:
+            spent += program.operations(columns[-1], counted).total
+            if spent > budget:
+                return None
     dof = model.dof
     return program, [columns[j][i] for i in range(dof) for j in range(dof)]
 
