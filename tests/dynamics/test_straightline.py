@@ -139,3 +139,26 @@ def test_generated_coriolis_of_the_derivatives_matches_numpy(name, tmp_path, mon
     states = np.random.default_rng(8).uniform(-1.0, 1.0, (2, 4, robot.dof))
     want = robot.coriolis_matrix(*states)
     np.testing.assert_allclose(fast.coriolis_matrix(*states), want, rtol=RTOL, atol=RTOL)
+
+
+def test_operations_of_parts_sum_to_the_whole():
+    x, y = sp.symbols("x y")
+    program = sl.Program()
+    a = program.bind(x * y + 1)  # 1 multiplication, 1 addition
+    b = program.bind(a * x + y)  # the same
+    outputs = [2 * a, b + a, b * y]  # one operation each
+    assert program.operations(outputs).total == 7
+    counted = set()
+    assert program.operations(outputs[:1], counted).total == 3  # a, 2 a
+    assert program.operations(outputs[1:], counted).total == 4  # b, b + a, b y; a counted
+
+
+def test_the_tangents_stop_where_they_pass_the_derivatives():
+    """panda's C takes fewer operations by the derivatives: the tangents' recording stops
+    before its last column."""
+    lines = []
+    model = dhdyn.load("panda").model
+    sl.coriolis_program(sl.setup_for(model, "numeric", progress=lines.append))
+    columns = [ln for ln in lines if ": C column " in ln]
+    assert lines[0].split(": ")[1].startswith("C from d tau / d qd")
+    assert 1 <= len(columns) < model.dof, columns
