@@ -314,3 +314,45 @@ def test_functions_split_into_parts_compute_the_same(name, tmp_path, monkeypatch
     got = run_driver(exe, *states, robot.dof)
     for key, value in reference(robot, *states).items():
         np.testing.assert_allclose(got[key], value, rtol=RTOL, atol=ATOL, err_msg=key)
+
+
+def test_printer_shortcuts_print_what_sympys_printer_does():
+    """CPrinter skips sympy's passes that change nothing for its expressions (the search for
+    re, the layout of one line, the walk of the MRO for each node, sympy's comparisons for
+    signs and precedence): every temporary and output of an arm's functions, and expressions
+    with what those passes are for, print as sympy's own printer prints them."""
+    import sympy as sp
+    from sympy.printing.c import C99CodePrinter
+
+    from dhdyn.codegen.c.printer import CPrinter
+
+    class Stock(CPrinter):  # sympy's, but for the names, powers and number symbols
+        doprint = C99CodePrinter.doprint
+        _print = C99CodePrinter._print
+        parenthesize = C99CodePrinter.parenthesize
+        _print_Add = C99CodePrinter._print_Add  # noqa: N815 - sympy's dispatch name
+        _print_Mul = C99CodePrinter._print_Mul  # noqa: N815
+
+    x, y = sp.symbols("x y", real=True)
+    odd = [sp.re(x) + 1, sp.pi * x, -x / (2 * y), sp.Float(-0.0) * x, sp.UnevaluatedExpr(x) * y]
+    cmodel = collected("dvrk-psm")
+    for function in cmodel.functions.values():
+        names = c_backend.BACKEND.names(cmodel, function)
+        exprs = [e for _, e in function.temporaries] + list(function.outputs)
+        for expr in exprs + odd:
+            assert CPrinter(names).doprint(expr) == Stock(names).doprint(expr), expr
+
+
+def test_block_reads_are_those_of_the_expression_with_the_calls_replaced():
+    import sympy as sp
+
+    from dhdyn.codegen.c import block
+
+    t = sp.symbols("t0:6")
+    q = sp.Symbol("q")
+    expr = t[0] * sp.sin(t[1] + q) + sp.cos(t[2]) * t[3] + sp.sin(sp.cos(t[4]) * t[5])
+    temps = set(t)
+    for calls in ({}, {sp.sin(t[1] + q): "s"}, {sp.cos(t[4]): "c", sp.cos(t[2]): "d"}):
+        expected = expr.xreplace({c: sp.Dummy() for c in calls}).free_symbols & temps
+        assert block._reads(expr, calls, temps) == expected
+    assert block._reads(sp.sin(t[1] + q), {sp.sin(t[1] + q): "s"}, temps) == set()

@@ -146,6 +146,14 @@ def _ordered(assignments: Mapping, outputs) -> tuple[tuple, tuple]:
             outputs = [e.xreplace(aliases) for e in outputs]
     order: list[sp.Symbol] = []
     placed: set[sp.Symbol] = set()
+    keys: dict[sp.Symbol, tuple] = {}
+
+    def key(sym):
+        # sympy's default_sort_key, once per symbol (it builds the key anew on every call)
+        found = keys.get(sym)
+        if found is None:
+            found = keys[sym] = sp.default_sort_key(sym)
+        return found
 
     def place(expr):
         stack = [(expr, False)]
@@ -158,7 +166,7 @@ def _ordered(assignments: Mapping, outputs) -> tuple[tuple, tuple]:
                 continue
             deps = sorted(
                 (s for s in node.free_symbols if s in assignments and s not in placed),
-                key=sp.default_sort_key,
+                key=key,
                 reverse=True,
             )
             if isinstance(node, sp.Symbol) and node in assignments:
@@ -171,7 +179,7 @@ def _ordered(assignments: Mapping, outputs) -> tuple[tuple, tuple]:
                         for s in assignments[node].free_symbols
                         if s in assignments and s not in placed
                     ),
-                    key=sp.default_sort_key,
+                    key=key,
                     reverse=True,
                 )
             stack.extend((d, False) for d in deps)
@@ -200,12 +208,24 @@ def _renamed(expr, rename: Mapping):
         return expr
     if expr.is_Add or expr.is_Mul:
         rest = [a for a in new if not a.is_Number]
-        rest.sort(key=_args_sortkey)
+        rest.sort(key=_symbol_name if _plain_symbols(rest) else _args_sortkey)
         if len(rest) < len(new):
             rest.insert(0, new[0])  # the one number, first in a canonical sum or product
         return expr.func._from_args(rest, expr.is_commutative)
     with distribute(False):
         return expr.func(*new)
+
+
+def _symbol_name(sym: sp.Symbol) -> str:
+    return sym.name
+
+
+def _plain_symbols(items) -> bool:
+    """Whether ``items`` are all ``Symbol``s with the same assumptions: then ``Basic.compare``
+    orders them by name (their hashable content is the name and the assumptions), and a
+    sort by name is the same order without its comparisons of sympy objects."""
+    first = items[0] if items else None
+    return all(type(a) is sp.Symbol and a._assumptions0 == first._assumptions0 for a in items)
 
 
 class _Hoist:

@@ -103,10 +103,26 @@ def _calls_in_order(temporaries, outputs) -> list[sp.Expr]:
 
 
 def _reads(expr, calls, temps) -> set[sp.Symbol]:
-    """Temporaries ``expr`` reads, the calls in ``calls`` taken as already computed."""
-    if calls:
-        expr = expr.xreplace({c: sp.Dummy() for c in calls if expr.has(c)})
-    return expr.free_symbols & temps
+    """Temporaries ``expr`` reads, the calls in ``calls`` taken as already computed: the
+    symbols of its tree, not below a call of ``calls`` (what ``expr.xreplace`` of each call
+    by a new symbol leaves, without building that expression: a search of every call in
+    every expression was a tenth of the time of generating a long chain's code)."""
+    if not calls:
+        return expr.free_symbols & temps
+    found: set[sp.Symbol] = set()
+    seen: set = set()
+    stack = [expr]
+    while stack:
+        node = stack.pop()
+        if node in calls or node in seen:
+            continue
+        seen.add(node)
+        if node.is_Symbol:
+            if node in temps:
+                found.add(node)
+        else:
+            stack.extend(node.args)
+    return found
 
 
 def _needed(roots, temporaries, calls, temps) -> list[int]:

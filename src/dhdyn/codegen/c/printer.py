@@ -6,33 +6,103 @@ import math
 from collections.abc import Mapping
 
 import sympy as sp
-from sympy.core.function import Function
+from sympy.core.function import AppliedUndef, Function, UndefinedFunction
 from sympy.core.mul import _keep_coeff
 from sympy.printing.c import C99CodePrinter
-from sympy.printing.precedence import PRECEDENCE, precedence
+from sympy.printing.precedence import (
+    PRECEDENCE,
+    PRECEDENCE_FUNCTIONS,
+    PRECEDENCE_VALUES,
+    precedence,
+)
 
 _ADD, _MUL, _POW = PRECEDENCE["Add"], PRECEDENCE["Mul"], PRECEDENCE["Pow"]
+
+
+def _negative(c) -> bool | None:
+    """``c < 0`` for a sympy number ``c``, read from its value (sympy's comparison sympifies
+    and dispatches); None for oo, zoo and nan."""
+    if c.is_Rational:
+        return c.p < 0
+    if c.is_Float and math.isfinite(float(c)):
+        sign, mantissa = c._mpf_[:2]
+        return sign == 1 and mantissa != 0
+    return None
+
+
+_TYPE_PRECEDENCE: dict[type, int | None] = {}
+
+
+def _type_precedence(kind: type) -> int | None:
+    """sympy's ``precedence`` of every expression of type ``kind``, once per type: the value
+    of the first class of its MRO in sympy's table, or None where it depends on the
+    expression (a number's sign, a product's, a ``precedence`` attribute)."""
+    if kind in _TYPE_PRECEDENCE:
+        return _TYPE_PRECEDENCE[kind]
+    value = None
+    if not hasattr(kind, "precedence"):
+        value = PRECEDENCE["Atom"]
+        for cls in kind.mro():
+            if cls.__name__ in PRECEDENCE_FUNCTIONS:
+                value = None
+                break
+            if cls.__name__ in PRECEDENCE_VALUES:
+                value = PRECEDENCE_VALUES[cls.__name__]
+                break
+    _TYPE_PRECEDENCE[kind] = value
+    return value
 
 
 def _precedence(item) -> int:
     """sympy's ``precedence(item)``, read from a product's leading number: sympy asks
     ``Mul.could_extract_minus_sign``, which builds ``-item`` to compare (twice for each term
-    a sum prints, a third of the time of printing a long chain's code)."""
+    a sum prints, a third of the time of printing a long chain's code); for other types,
+    looked up once per type where it is the same for all (:func:`_type_precedence`)."""
     if type(item) is not sp.Mul:
-        return precedence(item)
+        value = _type_precedence(type(item))
+        return value if value is not None else precedence(item)
     c = item.args[0]
     if not c.is_Number:
         return _MUL  # precedence_Mul: a product with no number in front has no sign
-    if c.is_Rational:
-        negative = c.p < 0
-    elif c.is_Float and math.isfinite(float(c)):
-        sign, mantissa = c._mpf_[:2]
-        negative = sign == 1 and mantissa != 0
-    else:
+    negative = _negative(c)
+    if negative is None:
         return precedence(item)  # oo, zoo, nan: sympy's own rules
     if any(isinstance(a, Function) and getattr(a, "precedence", _MUL) < _MUL for a in item.args):
         return _MUL
     return _ADD if negative else _MUL
+
+
+_METHODS: dict[tuple[type, type], object] = {}
+
+
+def _method_of(printer: type, kind: type):
+    """The function ``Printer._print`` of sympy (1.14) calls for an expression of type
+    ``kind`` (its ``_print_<class>`` of the first class of the type's MRO the printer has,
+    with sympy's rules for functions), or None where sympy's own dispatch is to run: a type
+    with its own printing method (``_ccode``) or an undefined function."""
+    key = (printer, kind)
+    if key in _METHODS:
+        return _METHODS[key]
+    classes = kind.__mro__
+    method = None
+    if not hasattr(kind, printer.printmethod) and AppliedUndef not in classes:
+        if UndefinedFunction not in classes:
+            if Function in classes:
+                i = classes.index(Function)
+                classes = (
+                    tuple(
+                        c
+                        for c in classes[:i]
+                        if c.__name__ == classes[0].__name__ or c.__name__.endswith("Base")
+                    )
+                    + classes[i:]
+                )
+            for cls in classes:
+                method = getattr(printer, "_print_" + cls.__name__, None)
+                if method is not None:
+                    break
+    _METHODS[key] = method
+    return method
 
 
 class CPrinter(C99CodePrinter):
@@ -49,6 +119,33 @@ class CPrinter(C99CodePrinter):
         # no math macros: M_PI_2 and friends are POSIX, not C99 (numbers print as values)
         super().__init__({"strict": False, "math_macros": {}, "order": "none"})
         self._names = dict(names)
+
+    def doprint(self, expr, assign_to=None):
+        """sympy's ``CodePrinter.doprint`` for one expression, without its passes that change
+        nothing here: the search for ``re`` of ``UnevaluatedExpr`` (a walk of the whole tree,
+        a fifth of the time of printing a long chain's code) and the layout of one line. An
+        expression with anything those are for (a function C lacks, ``re`` among them; a
+        number constant to declare; several lines) is printed again by sympy's own."""
+        if assign_to is not None or not isinstance(expr, sp.Basic):
+            return super().doprint(expr, assign_to)
+        self._not_supported, self._number_symbols = set(), set()
+        text = self._print(expr)
+        if self._not_supported or self._number_symbols or "\n" in text:
+            return super().doprint(expr)
+        return text.lstrip(" \t")  # C99CodePrinter.indent_code of one line
+
+    def _print(self, expr, **kwargs):
+        # sympy's Printer._print finds the method of a type by walking its classes on every
+        # call; the answer is the same for every expression of a type without its own printing
+        # method, so it is looked up once per printer class and type
+        method = _method_of(type(self), type(expr))
+        if method is None:
+            return super()._print(expr, **kwargs)
+        self._print_level += 1
+        try:
+            return method(self, expr, **kwargs)
+        finally:
+            self._print_level -= 1
 
     # sympy's StrPrinter.parenthesize, StrPrinter._print_Add and CodePrinter._print_Mul (sympy
     # 1.14) with _precedence for sympy's precedence: the same text
@@ -80,7 +177,8 @@ class CPrinter(C99CodePrinter):
             return super()._print_Mul(expr)
         prec = _precedence(expr)
         c, e = expr.as_coeff_Mul()
-        if c < 0:
+        negative = _negative(c)
+        if negative if negative is not None else c < 0:
             expr = _keep_coeff(-c, e)
             sign = "-"
         else:
