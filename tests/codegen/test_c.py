@@ -301,14 +301,18 @@ def test_numeric_constants_compiled_match_numpy(name, tmp_path):
 @pytest.mark.parametrize("name", ["puma560", "davinci-xi"])
 def test_functions_split_into_parts_compute_the_same(name, tmp_path, monkeypatch):
     """Long bodies are printed as static parts sharing a scratch array: with parts of 25
-    statements every function of these arms is split (many values cross parts), compiles
-    with -Wall -Wextra -Werror -pedantic and gives the NumPy path's numbers."""
+    statements every function of these arms is split (many values cross parts), and the
+    outputs of B and C (dof^2 > 25 of them) are written by parts too; it compiles with
+    -Wall -Wextra -Werror -pedantic and gives the NumPy path's numbers."""
     monkeypatch.setattr(c_backend, "PART_STATEMENTS", 25)
     robot = dhdyn.load(name)
     cmodel = collected(name)
     files = c_backend.render(cmodel)
     source = files[f"{cmodel.prefix}.c"]
     assert f"static void {cmodel.prefix}_coriolis_matrix_part2(" in source
+    if robot.dof**2 > 25:  # C's outputs: 0 to 24 in the first part, the rest in the second
+        assert f"static void {cmodel.prefix}_coriolis_matrix_outputs_part1(" in source
+        assert f"{cmodel.prefix}_coriolis_matrix_outputs_part2(" not in source
     exe = build(tmp_path, files, driver_source(cmodel, None, None))
     states = random_states(robot, seed=12)
     got = run_driver(exe, *states, robot.dof)

@@ -162,7 +162,10 @@ PART_STATEMENTS = 500
 function grow faster than its length: the 40,000 statements of a random 24-joint chain's
 Coriolis matrix took 59 s and 1.9 GB at -O2 as one function, 9.5 s and 340 MB as parts of 500
 (and ran 10% faster). A body of more than twice this many statements is printed as static
-parts that pass the values later parts read through a scratch array on the caller's stack."""
+parts that pass the values later parts read through a scratch array on the caller's stack;
+where it has more than this many outputs, they are written by parts of this many too
+(``PREFIX_F_outputs_partK``, reading the scratch array): the 2,304 outputs of a 48-joint
+chain's C, one after the other in the function, took gcc 10 s at -O2 (1.8 s as parts)."""
 
 
 def _void_lines(cmodel: CodegenModel, function, used) -> list[str]:
@@ -236,8 +239,31 @@ def _split_body(cmodel: CodegenModel, function) -> tuple[str, str]:
     names.update((sym, f"s[{i}]") for sym, i in slots.items())
     printer = CPrinter(names)
     lines = [f"    double s[{max(1, len(slots))}]; /* values the parts share */", *calls]
-    for k, expr in enumerate(function.outputs):
-        lines.append(f"    {function.output}[{k}] = {printer.doprint(expr)};")
+    outputs = [
+        f"    {function.output}[{k}] = {printer.doprint(expr)};"
+        for k, expr in enumerate(function.outputs)
+    ]
+    if len(outputs) <= PART_STATEMENTS:
+        return "".join(texts), "\n".join(lines + outputs)
+    # many outputs (B and C: dof^2) as parts too: gcc takes time quadratic in the stores of
+    # one function that reads a scratch array its address escaped from (10 s at -O2 for the
+    # 2304 outputs of a 48-joint chain's C, 1.8 s as parts of 500)
+    out = function.output
+    signature = ", ".join([f"const {prefix}_params *p", *ins, "const double *s", f"double *{out}"])
+    args = ", ".join(["p", *(a.name for a in function.arguments), "s", out])
+    for k in range(0, len(outputs), PART_STATEMENTS):
+        chunk = function.outputs[k : k + PART_STATEMENTS]
+        used = set().union(*(expr.free_symbols for expr in chunk))
+        body = _void_lines(cmodel, function, used)
+        if not used.intersection(slots):
+            body.append("    (void)s;")
+        body += outputs[k : k + PART_STATEMENTS]
+        part = f"{prefix}_{name}_outputs_part{k // PART_STATEMENTS}"
+        texts.append(
+            f"/* {name}, outputs {k} to {k + len(chunk) - 1}. */\n"
+            f"static void {part}({signature})\n{{\n" + "\n".join(body) + "\n}\n\n"
+        )
+        lines.append(f"    {part}({args});")
     return "".join(texts), "\n".join(lines)
 
 
