@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -318,3 +319,28 @@ def test_the_cpu_target_is_part_of_the_cache_key(monkeypatch, tmp_path):
         np.testing.assert_allclose(generic.mass_matrix(q), native.mass_matrix(q), rtol=1e-14)
     finally:
         compiled.target_flags.cache_clear()
+
+
+def test_the_compiler_flags_are_part_of_the_cache_key(monkeypatch, tmp_path):
+    """Other optimisation flags never load a build made with the old ones: the index's
+    fingerprint and the entry's key both hold them (the sources are the same)."""
+    robot = dhdyn.load("planar-2r")
+    first = compile_robot(robot, cache=tmp_path)
+    monkeypatch.setattr(compiled, "optimisation_level", lambda path: ("-O3",))
+    assert compiled.compile_flags(compiled.find_compiler())[0] == "-O3"
+    other = compile_robot(robot, cache=tmp_path)
+    assert other.build.built and other.build.key != first.build.key
+    assert len(list((tmp_path / "index").iterdir())) == 2
+    q = np.array([[0.3, -0.2]] * 5)
+    np.testing.assert_allclose(other.mass_matrix(q), first.mass_matrix(q), rtol=1e-14)
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+def test_gcc_builds_at_o1_with_the_loop_vectoriser_and_other_compilers_at_o2(tmp_path):
+    gcc = shutil.which("gcc")
+    assert compiled.optimisation_level(gcc) == compiled.OPT_LEVEL
+    assert compiled.compile_flags(gcc)[:2] == ("-O1", "-ftree-loop-vectorize")
+    fake = tmp_path / "cc"  # a compiler that is not gcc: it defines __clang__
+    fake.write_text(f'#!/bin/sh\nexec {gcc} -D__clang__=1 "$@"\n')
+    fake.chmod(0o755)
+    assert compiled.optimisation_level(str(fake)) == compiled.OPT_LEVEL_FALLBACK == ("-O2",)

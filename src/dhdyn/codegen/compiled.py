@@ -170,15 +170,50 @@ def _compiler_identity(path: str) -> str:
     return f"{path} {first[0] if first else '?'}"
 
 
-OPT_FLAGS = ("-O2", "-fno-math-errno", "-ffp-contract=off")
-"""Optimisation flags of every build. gcc 12 and clang vectorise the block kernels of the
-batch functions at -O2; no contraction into FMA keeps the block and the scalar paths bit for
-bit equal (no -ffast-math: it changes results). ``-ffp-contract=fast`` made puma560's
-``rnea_derivatives`` 8 to 18 % faster, but gcc 12 then contracts a block kernel's loop and
-the scalar function differently with numeric constants: with ``PREFIX_LIBM_TRIG`` the
-davinci-xi's batched forward dynamics differed from its single calls in the last bits in 5
-of 13 states, its forward_dynamics_derivatives in all 12 states of the blocks (not with
-symbolic constants), so it is not taken."""
+OPT_FLAGS = ("-fno-math-errno", "-ffp-contract=off")
+"""Flags of every build besides the optimisation level (:func:`optimisation_level`): no
+contraction into FMA keeps the block and the scalar paths bit for bit equal (no -ffast-math:
+it changes results). ``-ffp-contract=fast`` made puma560's ``rnea_derivatives`` 8 to 18 %
+faster, but gcc 12 then contracts a block kernel's loop and the scalar function differently
+with numeric constants: with ``PREFIX_LIBM_TRIG`` the davinci-xi's batched forward dynamics
+differed from its single calls in the last bits in 5 of 13 states, its
+forward_dynamics_derivatives in all 12 states of the blocks (not with symbolic constants), so
+it is not taken."""
+
+OPT_LEVEL = ("-O1", "-ftree-loop-vectorize")
+"""The optimisation level of a build with gcc: -O1 and gcc's loop vectoriser (which -O2 turns
+on), for the block kernels of the batch functions (:mod:`dhdyn.codegen.c.block`). The
+generated code is straight-line arithmetic, which -O2's further passes (scheduling, PRE, the
+SLP vectoriser, ...) do not make faster: gcc 12, -march=native, single calls and batches
+of the same speed as at -O2 (puma560; random 12-, 24- and 48-joint chains, rnea_derivatives
+of 12 joints with its parted block kernel: within the noise of a few per cent, per function),
+35 to 40% less compiler time (48 joints: 43 s of CPU against 74 s; 24: 12.4 against 17.3).
+Without the vectoriser (-O1 alone) the batches of the block kernels are 2 to 3 times slower."""
+
+OPT_LEVEL_FALLBACK = ("-O2",)
+"""The optimisation level with a compiler other than gcc (clang vectorises loops from -O2 and
+has no -ftree-loop-vectorize), or one that refuses :data:`OPT_LEVEL`."""
+
+
+@cache
+def optimisation_level(path: str) -> tuple[str, ...]:
+    """:data:`OPT_LEVEL` where the compiler at ``path`` is gcc and compiles an empty file
+    with it without a warning, else :data:`OPT_LEVEL_FALLBACK`."""
+    try:
+        macros = subprocess.run(
+            [path, "-dM", "-E", "-x", "c", os.devnull], capture_output=True, text=True, timeout=30
+        )
+        probe = subprocess.run(
+            [path, *OPT_LEVEL, "-Werror", "-S", "-x", "c", "-o", os.devnull, os.devnull],
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return OPT_LEVEL_FALLBACK
+    gcc = "__GNUC__" in macros.stdout and "__clang__" not in macros.stdout
+    accepted = gcc and macros.returncode == 0 and probe.returncode == 0
+    return OPT_LEVEL if accepted else OPT_LEVEL_FALLBACK
 
 
 @cache
@@ -206,6 +241,13 @@ def target_flags(path: str) -> tuple[tuple[str, ...], str]:
     options = re.sub(r"/tmp\S*|\S*\.(?:s|o|i)\b", "", driver.stderr)
     text = "\n".join(sorted(macros.stdout.splitlines())) + "\n" + options
     return flags, "native " + hashlib.sha256(text.encode()).hexdigest()
+
+
+def compile_flags(path: str) -> tuple[str, ...]:
+    """The flags of every compiler command of a build with the compiler at ``path``:
+    :func:`optimisation_level`, :data:`OPT_FLAGS` and :func:`target_flags`. They are part of
+    the cache's keys (the index's fingerprint and the entry's key)."""
+    return (*optimisation_level(path), *OPT_FLAGS, *target_flags(path)[0])
 
 
 def _dhdyn_source_hash() -> str:
@@ -265,7 +307,7 @@ def model_key(robot) -> str:
 def _model_fingerprint(robot, compiler: str, constants: str, functions=()) -> str:
     parts = _model_parts(robot, constants, functions)
     parts += [_dhdyn_source_hash(), _compiler_identity(compiler), _platform_identity(),
-              target_flags(compiler)[1]]  # fmt: skip
+              target_flags(compiler)[1], repr(compile_flags(compiler))]  # fmt: skip
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 
 
@@ -426,7 +468,7 @@ def build_extension(
         link = ["-undefined", "dynamic_lookup"] if sys.platform == "darwin" else []
         compiled_units.build(
             _shown(robot),
-            [compiler, *OPT_FLAGS, *target_flags(compiler)[0]],
+            [compiler, *compile_flags(compiler)],
             c_files,
             out,
             includes=includes,
@@ -481,7 +523,9 @@ def _checked_arguments(robot, constants: str, functions) -> tuple[str, ...]:
 
 def _entry_key(robot, sources: Sources, wrapper: str, cc: str) -> str:
     """The cache entry's key: the generated and wrapper sources, the constants and gravity,
-    the compiler, the platform and the target flags."""
+    the compiler, the platform, the target and the compiler's flags (a change of
+    :data:`OPT_FLAGS` alone builds anew: the fingerprint of the index changes with dhdyn's
+    source, but the entry it then finds is keyed by what the build reads)."""
     digest = hashlib.sha256()
     for part in (
         repr(sorted(sources.files.items())),
@@ -491,6 +535,7 @@ def _entry_key(robot, sources: Sources, wrapper: str, cc: str) -> str:
         _compiler_identity(cc),
         _platform_identity(),
         target_flags(cc)[1],
+        repr(compile_flags(cc)),
     ):
         digest.update(part.encode())
         digest.update(b"\0")
