@@ -1,8 +1,8 @@
 """Block kernels of the batch functions (dhdyn.codegen.c.block) against the scalar functions.
 
-The compiled module is built with the flags of every ``dhdyn.compile`` (``-O2
--ffp-contract=off``, ``-march=native`` where the compiler takes it: the block loops are
-vectorised there). A batch of 13 states runs three blocks of 4 and one state through the
+The compiled module is built with the flags of every ``dhdyn.compile`` (gcc: ``-O1
+-ftree-loop-vectorize -ffp-contract=off``, ``-march=native`` where the compiler takes it: the
+block loops are vectorised there). A batch of 13 states runs three blocks of 4 and one state through the
 scalar function; each state of it must equal the scalar function's result for that state.
 """
 

@@ -12,8 +12,9 @@ The build is cached on disk, in ``$DHDYN_CACHE_DIR`` or ``~/.cache/dhdyn/``:
   itself), the compiler and the Python and NumPy versions, so that a warm start skips the symbolic
   derivation.
 - ``<key>/`` is the entry: the extension, ``manifest.json`` and the sources it was built from.
-  ``key`` hashes the generated and wrapper sources, the constants, the compiler and the Python
-  version.
+  ``key`` hashes the generated and wrapper sources, the constants, the compiler, its flags
+  (:func:`compile_flags`: gcc's -O1 with the loop vectoriser, :data:`OPT_LEVEL`, or -O2) and
+  the Python version; the fingerprint holds the flags too.
 - The manifest (size and SHA-256 of the extension, written by dhdyn after the build, also kept
   in the index file) is checked before every load, and on ELF platforms the file's headers and
   segments must lie inside it: a truncated or swapped extension is rebuilt, never loaded (a

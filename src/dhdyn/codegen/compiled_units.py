@@ -6,7 +6,8 @@ matrix, :data:`dhdyn.codegen.c.PART_STATEMENTS`). :func:`split_source` cuts such
 top-level functions into ``units`` files of about equal size, each with the file's preamble
 (the includes and macros); the build (:func:`dhdyn.codegen.compiled.build_extension`) compiles
 them at once and links the objects. The generated file itself is not changed: the split is
-made from its text, and a text whose layout it does not recognise is compiled whole.
+made from its text, and a text whose layout it does not recognise is compiled whole. Every
+unit is compiled with the same flags (:func:`dhdyn.codegen.compiled.compile_flags`).
 
 The big static functions (the parts, the block kernels) are given external linkage and a
 prototype in every unit, so that a unit may call one defined in another; the small static
