@@ -524,7 +524,8 @@ BUILD_HEADING = "## Code generation and the first build (issue 25)"
 def stock_sympy():
     """Code generation as before issue 25's light paths: every recorded sum and product
     through sympy's constructors (``Add``/``Mul.flatten``), the last renaming through
-    ``xreplace`` and the C printer's sums and products sympy's own. The files are the same."""
+    ``xreplace`` and the C printer's sums, products, ``doprint`` and dispatch sympy's own.
+    The files are the same."""
     import sympy as sp
     from sympy.core.parameters import distribute
     from sympy.printing.c import C99CodePrinter
@@ -543,7 +544,7 @@ def stock_sympy():
         (expressions, "_renamed", renamed),
         *(
             (printer.CPrinter, name, getattr(C99CodePrinter, name))
-            for name in ("parenthesize", "_print_Add", "_print_Mul")
+            for name in ("parenthesize", "_print_Add", "_print_Mul", "doprint", "_print")
         ),
     ]
     old = [(obj, name, getattr(obj, name)) for obj, name, _ in saved]
