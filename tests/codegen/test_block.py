@@ -2,8 +2,9 @@
 
 The compiled module is built with the flags of every ``dhdyn.compile`` (gcc: ``-O1
 -ftree-loop-vectorize -ffp-contract=off``, ``-march=native`` where the compiler takes it: the
-block loops are vectorised there). A batch of 13 states runs three blocks of 4 and one state through the
-scalar function; each state of it must equal the scalar function's result for that state.
+block loops are vectorised there). A batch of 13 states runs three blocks of 4 and one state
+through the scalar function; each state of it must equal the scalar function's result for
+that state.
 """
 
 from __future__ import annotations

@@ -34,15 +34,12 @@ from __future__ import annotations
 import hashlib
 import os
 import re
-import shutil
-import subprocess
 import sys
 import sysconfig
 import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -70,6 +67,16 @@ from dhdyn.codegen.compiled_robot import (  # noqa: F401 - re-exported
     batch_threads,
 )
 from dhdyn.codegen.sourcekey import source_hash
+from dhdyn.codegen.toolchain import (  # noqa: F401 - re-exported
+    OPT_FLAGS,
+    OPT_LEVEL,
+    OPT_LEVEL_FALLBACK,
+    NoCompilerError,
+    _compiler_identity,
+    find_compiler,
+    optimisation_level,
+    target_flags,
+)
 from dhdyn.dynamics.catalogue import ENTRIES, composed_in, with_parts
 from dhdyn.errors import CompilerError
 from dhdyn.lazy import lazy_module
@@ -133,115 +140,6 @@ def _expand(text: str | os.PathLike, what: str) -> Path:
             f"{what}={os.fspath(text)!r}: {exc} (no such user, or no home folder); "
             "give the compiled cache as a full path"
         ) from None
-
-
-class NoCompilerError(CompilerError):
-    """No C compiler was found (the straight-line Python path still works)."""
-
-
-def find_compiler(compiler: str | None = None) -> str:
-    """Path of the C compiler: ``compiler``, else ``$CC``, else ``cc`` or ``gcc`` on the PATH.
-
-    Raises
-    ------
-    CompilerError
-        When none is found.
-    """
-    names = (
-        [compiler] if compiler else [os.environ["CC"]] if os.environ.get("CC") else ["cc", "gcc"]
-    )
-    for name in names:
-        path = shutil.which(name)
-        if path:
-            return path
-    tried = ", ".join(repr(n) for n in names)
-    raise NoCompilerError(
-        f"no C compiler found (tried {tried}): install gcc or clang, or set CC; "
-        "the NumPy methods of the robot (robot.inverse_dynamics, ...) work without one"
-    )
-
-
-@cache
-def _compiler_identity(path: str) -> str:
-    try:
-        run = subprocess.run([path, "--version"], capture_output=True, text=True, timeout=30)
-        first = (run.stdout or run.stderr).strip().splitlines()[:1]
-    except (OSError, subprocess.SubprocessError):
-        first = []
-    return f"{path} {first[0] if first else '?'}"
-
-
-OPT_FLAGS = ("-fno-math-errno", "-ffp-contract=off")
-"""Flags of every build besides the optimisation level (:func:`optimisation_level`): no
-contraction into FMA keeps the block and the scalar paths bit for bit equal (no -ffast-math:
-it changes results). ``-ffp-contract=fast`` made puma560's ``rnea_derivatives`` 8 to 18 %
-faster, but gcc 12 then contracts a block kernel's loop and the scalar function differently
-with numeric constants: with ``PREFIX_LIBM_TRIG`` the davinci-xi's batched forward dynamics
-differed from its single calls in the last bits in 5 of 13 states, its
-forward_dynamics_derivatives in all 12 states of the blocks (not with symbolic constants), so
-it is not taken."""
-
-OPT_LEVEL = ("-O1", "-ftree-loop-vectorize")
-"""The optimisation level of a build with gcc: -O1 and gcc's loop vectoriser (which -O2 turns
-on), for the block kernels of the batch functions (:mod:`dhdyn.codegen.c.block`). The
-generated code is straight-line arithmetic, which -O2's further passes (scheduling, PRE, the
-SLP vectoriser, ...) do not make faster: gcc 12, -march=native, single calls and batches
-of the same speed as at -O2 (puma560; random 12-, 24- and 48-joint chains, rnea_derivatives
-of 12 joints with its parted block kernel: within the noise of a few per cent, per function),
-35 to 40% less compiler time (48 joints: 43 s of CPU against 74 s; 24: 12.4 against 17.3).
-Without the vectoriser (-O1 alone) the batches of the block kernels are 2 to 3 times slower."""
-
-OPT_LEVEL_FALLBACK = ("-O2",)
-"""The optimisation level with a compiler other than gcc (clang vectorises loops from -O2 and
-has no -ftree-loop-vectorize), or one that refuses :data:`OPT_LEVEL`."""
-
-
-@cache
-def optimisation_level(path: str) -> tuple[str, ...]:
-    """:data:`OPT_LEVEL` where the compiler at ``path`` is gcc and compiles an empty file
-    with it without a warning, else :data:`OPT_LEVEL_FALLBACK`."""
-    try:
-        macros = subprocess.run(
-            [path, "-dM", "-E", "-x", "c", os.devnull], capture_output=True, text=True, timeout=30
-        )
-        probe = subprocess.run(
-            [path, *OPT_LEVEL, "-Werror", "-S", "-x", "c", "-o", os.devnull, os.devnull],
-            capture_output=True,
-            text=True,
-            timeout=30,
-        )
-    except (OSError, subprocess.SubprocessError):
-        return OPT_LEVEL_FALLBACK
-    gcc = "__GNUC__" in macros.stdout and "__clang__" not in macros.stdout
-    accepted = gcc and macros.returncode == 0 and probe.returncode == 0
-    return OPT_LEVEL if accepted else OPT_LEVEL_FALLBACK
-
-
-@cache
-def target_flags(path: str) -> tuple[tuple[str, ...], str]:
-    """Flags for this CPU's instruction set and a text identifying it, for the cache keys.
-
-    ``-march=native`` where the compiler takes it (gcc, clang), else nothing. The text holds
-    what the compiler makes of the flag (its predefined macros and, with ``-###``, the
-    target options it passes on), so a cache shared between machines never loads code built
-    for instructions another CPU lacks. ``DHDYN_NATIVE=0`` builds for the compiler's
-    default target instead.
-    """
-    if os.environ.get("DHDYN_NATIVE", "").strip() == "0":
-        return (), "generic"
-    flags = ("-march=native",)
-    try:
-        probe = [path, *flags, "-E", "-x", "c", os.devnull]
-        macros = subprocess.run([*probe, "-dM"], capture_output=True, text=True, timeout=30)
-        driver = subprocess.run([*probe, "-###"], capture_output=True, text=True, timeout=30)
-    except (OSError, subprocess.SubprocessError):
-        return (), "generic"
-    if macros.returncode != 0 or driver.returncode != 0:
-        return (), "generic"
-    # the driver's commands name the temporary files it would write: keep the options only
-    options = re.sub(r"/tmp\S*|\S*\.(?:s|o|i)\b", "", driver.stderr)
-    text = "\n".join(sorted(macros.stdout.splitlines())) + "\n" + options
-    return flags, "native " + hashlib.sha256(text.encode()).hexdigest()
 
 
 def compile_flags(path: str) -> tuple[str, ...]:

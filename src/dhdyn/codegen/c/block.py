@@ -15,7 +15,7 @@ state l) and has three parts:
    from step 1: no call, branch or aliasing in it, so a compiler vectorises it across states
    (one SIMD lane per state; gcc does at -O2 from version 12, or -O3, or with
    -ftree-loop-vectorize: ``dhdyn.compile`` builds at -O1 with it,
-   :data:`dhdyn.codegen.compiled.OPT_LEVEL`);
+   :data:`dhdyn.codegen.toolchain.OPT_LEVEL`);
 3. the outputs copied back state by state.
 
 A long function of :data:`PARTED_BLOCKS` has step 2 in parts: static functions, each one
