@@ -23,7 +23,6 @@ Writes ``SCALING.md`` into ``--out``.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import statistics
 import sys
@@ -40,7 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from chains import random_chain  # noqa: E402
 
 import dhdyn  # noqa: E402
-from dhdyn.codegen import common, generate  # noqa: E402
+from dhdyn.codegen import common, generate, sympy_path  # noqa: E402
 from dhdyn.io.urdf_write import urdf_from_robot  # noqa: E402
 
 CHECK_RTOL = 1e-9
@@ -83,7 +82,7 @@ def chain_row(n: int, folder: Path) -> dict:
     for name in ("tau", "B", "C", "phi", "g"):  # each program is recorded on first use
         getattr(sym, name)
     row["symbolic_s"] = time.perf_counter() - t0
-    common._CACHE.clear()
+    common.forget_derivations()
     t0 = time.perf_counter()
     generate(robot, "c", constants="numeric")
     row["codegen_s"] = time.perf_counter() - t0
@@ -95,7 +94,7 @@ def chain_row(n: int, folder: Path) -> dict:
         "C": counts["coriolis_matrix"],
         "FD": counts["mass_matrix"] + counts["inverse_dynamics"] + cholesky_ops(n),
     }
-    common._CACHE.clear()
+    common.forget_derivations()
     t0 = time.perf_counter()
     fast = dhdyn.compile(robot, cache=folder / "cache")
     row["compile_s"] = time.perf_counter() - t0
@@ -520,50 +519,13 @@ def symbolic_section(rows, load: str) -> str:
 BUILD_HEADING = "## Code generation and the first build (issue 25)"
 
 
-@contextlib.contextmanager
-def stock_sympy():
-    """Code generation as before issue 25's light paths: every recorded sum and product
-    through sympy's constructors (``Add``/``Mul.flatten``), the last renaming through
-    ``xreplace`` and the C printer's sums, products, ``doprint`` and dispatch sympy's own.
-    The files are the same."""
-    import sympy as sp
-    from sympy.core.parameters import distribute
-    from sympy.printing.c import C99CodePrinter
-
-    from dhdyn.codegen import expressions
-    from dhdyn.codegen.c import printer
-    from dhdyn.dynamics import recording
-
-    def renamed(expr, rename):
-        with distribute(False):
-            return expr.xreplace(rename)
-
-    saved = [
-        (recording, "_mul", sp.Mul),
-        (recording, "_add", sp.Add),
-        (expressions, "_renamed", renamed),
-        *(
-            (printer.CPrinter, name, getattr(C99CodePrinter, name))
-            for name in ("parenthesize", "_print_Add", "_print_Mul", "doprint", "_print")
-        ),
-    ]
-    old = [(obj, name, getattr(obj, name)) for obj, name, _ in saved]
-    try:
-        for obj, name, value in saved:
-            setattr(obj, name, value)
-        yield
-    finally:
-        for obj, name, value in old:
-            setattr(obj, name, value)
-
-
 def build_rows(joints) -> list[dict]:
     """For each chain size: the C generation (``generate(robot, 'c', constants='numeric')``,
-    empty caches), with the stock sympy paths (:func:`stock_sympy`) and with the light ones,
-    and the build of its sources, whole (one compiler command, as before) and cut into one
-    translation unit per core (:mod:`dhdyn.codegen.compiled_units`), one after the other in
-    this process, each into an empty cache; wall and CPU seconds (the compiler's CPU is that
-    of the child processes)."""
+    empty caches), with the stock sympy paths (:func:`dhdyn.codegen.sympy_path`) and with the
+    light ones, and the build of its sources, whole (one compiler command, as before) and cut
+    into one translation unit per core (:mod:`dhdyn.codegen.compiled_units`), one after the
+    other in this process, each into an empty cache; wall and CPU seconds (the compiler's CPU
+    is that of the child processes)."""
     import resource
 
     from sympy.core.cache import clear_cache
@@ -575,7 +537,7 @@ def build_rows(joints) -> list[dict]:
         return use.ru_utime + use.ru_stime
 
     def codegen(robot):
-        common._CACHE.clear()
+        common.forget_derivations()
         clear_cache()
         t0, c0 = time.perf_counter(), time.process_time()
         files = generate(robot, "c", constants="numeric")
@@ -588,7 +550,7 @@ def build_rows(joints) -> list[dict]:
         folder = Path(tmp)
         for n in joints:
             row = {"n": n}
-            with stock_sympy():
+            with sympy_path():
                 stock, row["codegen_sympy"] = codegen(random_chain(n, seed=n, folder=folder))
             robot = random_chain(n, seed=n, folder=folder)
             files, row["codegen"] = codegen(robot)
@@ -622,7 +584,7 @@ def build_section(rows, load: str) -> str:
         f"`, dhdyn at commit {_commit()}, {os.cpu_count()} cores; load average at the start: "
         f"{load}. Wall / CPU seconds, one run. Code generation: `generate(robot, 'c', "
         "constants='numeric')` (CPU: this process), with sympy's own constructors and printer "
-        "throughout (the code before; `stock_sympy` in this script) and with the light paths "
+        "throughout (the code before; `dhdyn.codegen.sympy_path()`) and with the light paths "
         "(sums and products of temporaries made in canonical form directly, the last renaming "
         "and the C printer's signs without sympy's flatten), the same files. Build: the C "
         "sources to the loaded "

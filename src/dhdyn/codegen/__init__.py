@@ -29,6 +29,7 @@ from dhdyn.codegen.common import (
     operation_counts,
 )
 from dhdyn.codegen.expressions import OperationCount, count_operations
+from dhdyn.codegen.sympy_path import sympy_path
 
 _HERE = Path(__file__).resolve().parent
 
@@ -103,4 +104,5 @@ __all__ = [
     "generate",
     "languages",
     "operation_counts",
+    "sympy_path",
 ]

@@ -382,6 +382,13 @@ def collect(
     return result
 
 
+def forget_derivations() -> None:
+    """Drop the derivations :func:`collect` keeps for this process (the next call of each
+    model records its programs again)."""
+    with _COLLECT_LOCK:
+        _CACHE.clear()
+
+
 # Callers in one process (the CLI, dhdyn.compile, the FMU export, tests) often ask for the same
 # model again. The key is everything the expressions depend on: the robot file's text, the
 # constants, gravity and the functions (a model built without a file is not cached).
