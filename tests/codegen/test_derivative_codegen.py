@@ -12,6 +12,7 @@ import sys
 
 import numpy as np
 import pytest
+from oracles.differences import central
 
 import dhdyn
 from dhdyn.codegen import generate
@@ -74,6 +75,24 @@ def test_python_friction_along_a_transmission_of_constants(tmp_path):
     _close(module.dtau_dqd(q, qd, qdd), dqd)
 
 
+def _octave_vector(x) -> str:
+    return "[" + "; ".join(repr(float(v)) for v in x) + "]"
+
+
+def _octave(folder, script: str) -> np.ndarray:
+    """Run ``script`` (which writes D.txt) with Octave in ``folder``; D.txt's numbers."""
+    (folder / "run.m").write_text(script)
+    result = subprocess.run(
+        [OCTAVE, "--no-gui", "--quiet", "--norc", "run.m"],
+        cwd=folder,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 0, result.stderr + result.stdout
+    return np.loadtxt(folder / "D.txt", delimiter=",")
+
+
 @pytest.mark.skipif(OCTAVE is None, reason="GNU Octave not installed")
 def test_octave(tmp_path):
     robot = dhdyn.load("polar")
@@ -81,26 +100,14 @@ def test_octave(tmp_path):
         (tmp_path / file_name).write_text(text)
     q, qd, qdd = (s[0] for s in _states(robot))
 
-    def vector(x):
-        return "[" + "; ".join(repr(float(v)) for v in x) + "]"
-
-    args = f"{vector(q)}, {vector(qd)}, {vector(qdd)}, p"
+    args = f"{_octave_vector(q)}, {_octave_vector(qd)}, {_octave_vector(qdd)}, p"
     script = (
         "p = polar_default_params();\n"
         f"A = polar_dtau_dq({args}); A = A.';\n"
         f"B = polar_dtau_dqd({args}); B = B.';\n"
         "dlmwrite('D.txt', [A(:).', B(:).'], 'precision', '%.17g');\n"
     )
-    (tmp_path / "run.m").write_text(script)
-    result = subprocess.run(
-        [OCTAVE, "--no-gui", "--quiet", "--norc", "run.m"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert result.returncode == 0, result.stderr + result.stdout
-    got = np.loadtxt(tmp_path / "D.txt", delimiter=",")
+    got = _octave(tmp_path, script)
     dq, dqd, _ = robot.inverse_dynamics_derivatives(q, qd, qdd)
     _close(got, np.concatenate([dq.reshape(-1), dqd.reshape(-1)]))
 
@@ -202,16 +209,6 @@ def _stacked(parts):
     return np.concatenate(parts, axis=-2)  # the three (.., dof, dof) as (.., 3 dof, dof)
 
 
-def _central(f, x, h=FD_STEP):
-    """d f / d x by five-point central differences, f: (N, dof) -> (N, m); (N, m, dof)."""
-    cols = []
-    for e in np.eye(x.shape[1]):
-        d1 = f(x + h * e) - f(x - h * e)
-        d2 = f(x + 2 * h * e) - f(x - 2 * h * e)
-        cols.append((8 * d1 - d2) / (12 * h))
-    return np.stack(cols, axis=-1)
-
-
 def _relative(actual, expected, rtol, what):
     """Each state's matrix relative to its largest entry (as tests/dynamics/test_derivatives)."""
     scale = np.maximum(np.abs(expected).max(axis=(-2, -1), keepdims=True), 1e-3)
@@ -245,23 +242,11 @@ def test_octave_forward_dynamics_derivatives(tmp_path):
         (tmp_path / file_name).write_text(text)
     q, qd, tau = (s[0] for s in _fd_states(robot))
 
-    def vector(x):
-        return "[" + "; ".join(repr(float(v)) for v in x) + "]"
-
     script = (
-        f"D = polar_{FDD}({vector(q)}, {vector(qd)}, {vector(tau)}); D = D.';\n"
+        f"D = polar_{FDD}({', '.join(_octave_vector(x) for x in (q, qd, tau))}); D = D.';\n"
         "dlmwrite('D.txt', D(:).', 'precision', '%.17g');\n"
     )
-    (tmp_path / "run.m").write_text(script)
-    result = subprocess.run(
-        [OCTAVE, "--no-gui", "--quiet", "--norc", "run.m"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert result.returncode == 0, result.stderr + result.stdout
-    got = np.loadtxt(tmp_path / "D.txt", delimiter=",").reshape(3 * robot.dof, robot.dof)
+    got = _octave(tmp_path, script).reshape(3 * robot.dof, robot.dof)
     want = _stacked(robot.forward_dynamics_derivatives(q, qd, tau))
     _relative(got[None], want[None], TOL, "polar")
 
@@ -281,12 +266,12 @@ def test_compiled_forward_dynamics_derivatives(name, tmp_path):
     for g, w, what in zip(got, want, ("dqdd/dq", "dqdd/dqd", "dqdd/dtau"), strict=True):
         _relative(g, w, TOL, f"{name} {what} against NumPy")
     fd = fast.forward_dynamics
-    central = (
-        _central(lambda x: fd(x, qd, tau), q),
-        _central(lambda x: fd(q, x, tau), qd),
-        _central(lambda x: fd(q, qd, x), tau),
+    differences = (
+        central(lambda x: fd(x, qd, tau), q, FD_STEP),
+        central(lambda x: fd(q, x, tau), qd, FD_STEP),
+        central(lambda x: fd(q, qd, x), tau, FD_STEP),
     )
-    for g, c, what in zip(got, central, ("dqdd/dq", "dqdd/dqd", "dqdd/dtau"), strict=True):
+    for g, c, what in zip(got, differences, ("dqdd/dq", "dqdd/dqd", "dqdd/dtau"), strict=True):
         _relative(g, c, FD_RTOL, f"{name} {what} against central differences")
     singles = [fast.forward_dynamics_derivatives(q[k], qd[k], tau[k]) for k in range(n)]
     for part in range(3):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracles import differences
 from oracles.models import (
     moves_mass,
     random_davinci_constants,
@@ -29,14 +30,8 @@ N_STATES = 3
 
 
 def central(f, x, h=STEP):
-    """d f / d x by five-point central differences: f maps (N, dof) -> (N, m); returns
-    (N, m, dof)."""
-    cols = []
-    for e in np.eye(x.shape[1]):
-        d1 = f(x + h * e) - f(x - h * e)
-        d2 = f(x + 2 * h * e) - f(x - 2 * h * e)
-        cols.append((8 * d1 - d2) / (12 * h))
-    return np.stack(cols, axis=-1)
+    """d f / d x by five-point central differences (:func:`oracles.differences.central`)."""
+    return differences.central(f, x, h)
 
 
 def assert_close(actual, expected, rtol=FD_RTOL, what=""):
