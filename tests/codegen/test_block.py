@@ -24,7 +24,9 @@ from dhdyn.codegen.compiled import METHODS, compile_robot
 DATA = Path(__file__).parents[1] / "data"
 N_STATES = 13  # not a multiple of the block: blocks and the scalar remainder
 BLOCK_RTOL = 1e-14
-"""Brief's bound; with the build's flags the two paths give the same bits (checked too)."""
+"""Brief's bound: the block kernels' own vectorised sin and cos differ from libm's in the last
+bits; with ``PREFIX_LIBM_TRIG`` and the build's flags the two paths give the same bits
+(:func:`test_libm_trig_makes_blocks_bit_equal`)."""
 
 MODELS = {
     "puma560": "puma560",
