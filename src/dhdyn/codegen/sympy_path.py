@@ -17,18 +17,19 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
+import sympy as sp
+from sympy.core.parameters import distribute
+from sympy.printing.c import C99CodePrinter
+
+from dhdyn.codegen import common, expressions
+from dhdyn.codegen.c import printer
+from dhdyn.dynamics import recording
+
 _LOCK = threading.Lock()
 
 
 def _stock(rename_pass):
     """(object, attribute, sympy's own) for every shortcut."""
-    import sympy as sp
-    from sympy.printing.c import C99CodePrinter
-
-    from dhdyn.codegen import expressions
-    from dhdyn.codegen.c import printer
-    from dhdyn.dynamics import recording
-
     return [
         (recording, "_mul", sp.Mul),
         (recording, "_add", sp.Add),
@@ -41,8 +42,6 @@ def _stock(rename_pass):
 
 
 def _renamed_by_xreplace(expr, rename):
-    from sympy.core.parameters import distribute
-
     with distribute(False):
         return expr.xreplace(rename)
 
@@ -70,8 +69,6 @@ def sympy_path() -> Iterator[None]:
     >>> slow == generate(robot, "c", constants="numeric")
     True
     """
-    from dhdyn.codegen import common
-
     with _LOCK:
         stock = _stock(_renamed_by_xreplace)
         saved = [(obj, name, getattr(obj, name)) for obj, name, _ in stock]
