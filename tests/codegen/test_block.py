@@ -90,13 +90,14 @@ def test_a_singular_state_inside_a_block_is_named(tmp_path):
 
 
 def test_large_functions_batch_through_the_scalar_function(monkeypatch):
-    """Above BLOCK_MAX_STATEMENTS a function gets no block kernel; its batch loops the scalar one,
-    and forward dynamics then solves state by state too."""
+    """Above BLOCK_MAX_STATEMENTS (and PARTED_BLOCKS' bound) a function gets no block kernel;
+    its batch loops the scalar one, and forward dynamics then solves state by state too."""
     from dhdyn.codegen import c as c_backend
     from dhdyn.codegen.c import block
 
     cmodel = dhdyn.codegen.collect(dhdyn.load("polar"))
     monkeypatch.setattr(block, "BLOCK_MAX_STATEMENTS", 0)
+    monkeypatch.setattr(block, "PARTED_BLOCKS", {})
     source = c_backend.render(cmodel)["polar.c"]
     assert "_block(" not in source
     assert "polar_inverse_dynamics(p, q + k * polar_DOF" in source
@@ -180,21 +181,31 @@ def test_block_sincos_is_within_an_ulp_and_a_half_of_exact(tmp_path, flags):
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
-@pytest.mark.parametrize("vectorise", ["-O1", "-O3", "build"])
-def test_libm_trig_makes_blocks_bit_equal(tmp_path, vectorise):
+@pytest.mark.parametrize("vectorise", ["-O1", "-O3", "build", "parted"])
+def test_libm_trig_makes_blocks_bit_equal(tmp_path, vectorise, monkeypatch):
     """With PREFIX_LIBM_TRIG defined the blocks call sin() and cos() like the scalar
     functions: every batch output equals the one-state output bit for bit (13 states), and
-    with the compiled path's flags and numeric constants, as it builds them. (With
-    -ffp-contract=fast the numeric build's batched forward dynamics differed in the last
-    bits: gcc contracts the block loop and the scalar function differently.)"""
+    with the compiled path's flags and numeric constants, as it builds them; ``parted``: so
+    too, bounds lowered, with tau's and B's kernels in parts (block.PARTED_BLOCKS) and the
+    other functions batched through their scalar ones. (With -ffp-contract=fast the numeric
+    build's batched forward dynamics differed in the last bits: gcc contracts the block
+    loop and the scalar function differently.)"""
     from codegen_support import random_states
     from test_c import CALLS, driver_source, run_driver
 
+    from dhdyn.codegen.c import block
     from dhdyn.codegen.compiled import OPT_FLAGS, target_flags
 
+    parted = vectorise == "parted"
+    if parted:
+        monkeypatch.setattr(block, "BLOCK_MAX_STATEMENTS", 50)
+        monkeypatch.setattr(block, "BLOCK_PART_REFERENCES", 100)
+        vectorise = "build"
     robot = dhdyn.load("davinci-xi")
     cmodel = dhdyn.codegen.collect(robot, "numeric" if vectorise == "build" else "symbolic")
     files = c_backend.render(cmodel)
+    for name in ("inverse_dynamics", "mass_matrix"):
+        assert (f"_{name}_block_part1(" in files[f"{cmodel.prefix}.c"]) == parted, name
     for name, text in files.items():
         (tmp_path / name).write_text(text)
     (tmp_path / "driver.c").write_text(driver_source(cmodel, None, None))
@@ -254,22 +265,52 @@ def test_batch_writes_into_a_given_output(tmp_path):
             fast._module._batch_inverse_dynamics(q, qd, qdd, bad)
 
 
+def _sources(fast) -> str:
+    paths = (fast.build.path / "sources").glob("*.c")
+    return "".join(p.read_text() for p in paths if p.name != "module.c")
+
+
+def _batches_equal_single_calls(key, fast, values, names):
+    """Each state of the batches of ``names`` (compiled methods, forward dynamics and its
+    derivatives included) equals the single call's result to BLOCK_RTOL."""
+    inputs = dict(METHODS) | {"forward_dynamics_derivatives": ("q", "qd", "tau")}
+    for name in names:
+        method = getattr(fast, name)
+        args = [values[a] for a in inputs[name]]
+        batch = method(*args)
+        rows = [method(*(a[k] for a in args)) for k in range(N_STATES)]
+        if isinstance(batch, tuple):  # the three derivatives of forward dynamics
+            batch = np.concatenate(batch, axis=1)
+            rows = [np.concatenate(r) for r in rows]
+        single = np.array(rows)
+        assert batch.shape == single.shape, name
+        scale = np.max(np.abs(single))
+        np.testing.assert_allclose(
+            batch, single, rtol=BLOCK_RTOL, atol=BLOCK_RTOL * scale, err_msg=f"{key} {name}"
+        )
+
+
 @pytest.mark.parametrize("key", ["puma560", "coupled"])
 def test_parted_block_kernel_equals_the_scalar_path(key, tmp_path, monkeypatch):
-    """A block kernel printed in parts (block.PARTED_BLOCKS: rnea_derivatives above
-    BLOCK_MAX_STATEMENTS), here with bounds small enough that puma560's (about 600
-    statements) and a coupled model's (asin inside sin and cos: the calls computed state by
-    state) have several parts: each state of the batch equals the scalar function's."""
+    """Block kernels printed in parts (block.PARTED_BLOCKS: rnea_derivatives, tau and B above
+    BLOCK_MAX_STATEMENTS), here with bounds small enough that puma560's (about 660, 240 and
+    135 statements) and a coupled model's (asin inside sin and cos: the calls computed state
+    by state) are parts, several for the derivatives and tau: each state of the batch equals
+    the scalar function's, and so does each state of the forward dynamics and its
+    derivatives, composed from the three kernels."""
     from dhdyn.codegen.c import block
 
     monkeypatch.setattr(block, "BLOCK_MAX_STATEMENTS", 50)
-    monkeypatch.setattr(block, "BLOCK_PART_REFERENCES", 300)
+    monkeypatch.setattr(block, "BLOCK_PART_REFERENCES", 100)
     robot = dhdyn.load(MODELS[key])
     fast = compile_robot(robot, cache=tmp_path, functions=("rnea_derivatives",))
-    sources = (fast.build.path / "sources").glob("*.c")
-    source = "".join(p.read_text() for p in sources if p.name != "module.c")
+    source = _sources(fast)
+    for name in ("rnea_derivatives", "inverse_dynamics", "mass_matrix"):
+        assert f"_{name}_block_part0(" in source, (key, name)
     assert "_rnea_derivatives_block_part2(" in source, key
-    assert "_inverse_dynamics_block(" not in source, key  # the bound itself still holds
+    assert "_inverse_dynamics_block_part2(" in source, key
+    assert "_coriolis_matrix_block(" not in source, key  # the bound itself still holds
+    assert "_mass_matrix_block(p, q + o, L);" in source  # forward dynamics (+ derivatives)
     values = _states(robot, seed=25)
     args = (values["q"], values["qd"], values["qdd"])
     batch = fast._module._batch_rnea_derivatives(*args)
@@ -278,3 +319,31 @@ def test_parted_block_kernel_equals_the_scalar_path(key, tmp_path, monkeypatch):
     batch = np.asarray(batch).reshape(single.shape)
     scale = np.max(np.abs(single))
     np.testing.assert_allclose(batch, single, rtol=BLOCK_RTOL, atol=BLOCK_RTOL * scale)
+    values["tau"] = fast.inverse_dynamics(*args) + 0.1
+    names = ("inverse_dynamics", "mass_matrix", "forward_dynamics")
+    _batches_equal_single_calls(key, fast, values, (*names, "forward_dynamics_derivatives"))
+
+
+def test_forward_dynamics_blocks_mix_kernels_and_scalar_functions(tmp_path, monkeypatch):
+    """tau with a block kernel (in parts) and B without one, as where only B passes its
+    bound (a 48-joint chain's B): the blocks of the forward dynamics and of its derivatives
+    take the bias from tau's kernel and B state by state, and each state equals the single
+    call's result."""
+    from dhdyn.codegen.c import block
+
+    monkeypatch.setattr(block, "BLOCK_MAX_STATEMENTS", 50)
+    monkeypatch.setattr(block, "BLOCK_PART_REFERENCES", 100)
+    bounds = {"rnea_derivatives": 10**6, "inverse_dynamics": 10**6}  # none for B
+    monkeypatch.setattr(block, "PARTED_BLOCKS", bounds)
+    robot = dhdyn.load("puma560")
+    fast = compile_robot(robot, cache=tmp_path, functions=("rnea_derivatives",))
+    source = _sources(fast)
+    assert "_inverse_dynamics_block_part1(" in source
+    assert "_mass_matrix_block(" not in source
+    blocks = source.count("puma560_inverse_dynamics_block(p, q + o, qd + o, zero, bias);")
+    scalar_b = source.count("puma560_mass_matrix(p, q + s, L + i * puma560_DOF * puma560_DOF);")
+    assert blocks == scalar_b == 2  # forward dynamics and its derivatives
+    values = _states(robot, seed=27)
+    values["tau"] = fast.inverse_dynamics(values["q"], values["qd"], values["qdd"]) - 0.2
+    names = ("inverse_dynamics", "forward_dynamics", "forward_dynamics_derivatives")
+    _batches_equal_single_calls("puma560", fast, values, names)

@@ -335,23 +335,25 @@ def test_compiled_forward_dynamics_derivatives_errors(tmp_path):
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
-@pytest.mark.parametrize("kernels", ["all", "derivatives only"])
+@pytest.mark.parametrize("kernels", ["all", "parted", "derivatives only"])
 def test_forward_dynamics_derivatives_batch_is_bit_for_bit_with_libm_trig(
     kernels, tmp_path, monkeypatch
 ):
     """The generated C alone (davinci-xi: coupled), built with the compiled path's flags and
     PREFIX_LIBM_TRIG: every state of the batch (three blocks of 4 and a remainder) equals the
     single call bit for bit, and both equal the NumPy path. With block kernels for B, tau
-    and the derivatives, and (bounds lowered, as a 12-joint chain has them) for the
-    derivatives alone, in parts: B and tau of a block then come from their scalar
-    functions."""
+    and the derivatives; (bounds lowered, as a 12-joint chain has them) with the three in
+    parts (block.PARTED_BLOCKS); and for the derivatives alone, in parts: B and tau of a
+    block then come from their scalar functions."""
     from dhdyn.codegen import c as c_backend
     from dhdyn.codegen.c import block
     from dhdyn.codegen.compiled import OPT_FLAGS, find_compiler, target_flags
 
-    if kernels != "all":
+    if kernels != "all":  # tau and B (196 and 98 statements) in parts of 100 references
         monkeypatch.setattr(block, "BLOCK_MAX_STATEMENTS", 50)
-        monkeypatch.setattr(block, "BLOCK_PART_REFERENCES", 300)
+        monkeypatch.setattr(block, "BLOCK_PART_REFERENCES", 100 if kernels == "parted" else 300)
+    if kernels == "derivatives only":
+        monkeypatch.setattr(block, "PARTED_BLOCKS", {"rnea_derivatives": 4000})
     robot = dhdyn.load("davinci-xi")
     cmodel = dhdyn.codegen.collect(
         robot, "numeric", functions=(*dhdyn.codegen.EXPRESSION_FUNCTIONS, FDD)
@@ -359,7 +361,9 @@ def test_forward_dynamics_derivatives_batch_is_bit_for_bit_with_libm_trig(
     files = c_backend.render(cmodel)
     p = cmodel.prefix
     assert f"{p}_rnea_derivatives_block(" in files[f"{p}.c"]
-    assert (f"{p}_mass_matrix_block(" in files[f"{p}.c"]) == (kernels == "all")
+    assert (f"{p}_mass_matrix_block(" in files[f"{p}.c"]) == (kernels != "derivatives only")
+    assert (f"{p}_mass_matrix_block_part1(" in files[f"{p}.c"]) == (kernels == "parted")
+    assert (f"{p}_inverse_dynamics_block_part1(" in files[f"{p}.c"]) == (kernels == "parted")
     for name, text in files.items():
         (tmp_path / name).write_text(text)
     n, dof = 13, robot.dof
@@ -394,3 +398,4 @@ def test_forward_dynamics_derivatives_batch_is_bit_for_bit_with_libm_trig(
     assert lines[0] == "1", "the batch differs from the single calls"
     got = np.array(lines[1:], dtype=float).reshape(n, 3 * dof, dof)
     _relative(got, _stacked(robot.forward_dynamics_derivatives(q, qd, tau)), TOL, "davinci-xi")
+

@@ -44,25 +44,39 @@ state at -O3, 0.068 against 0.067 at -O2, libm sin and cos)."""
 
 
 BLOCK_MAX_STATEMENTS = 1000
-"""Functions of more statements get no block kernel (their batch runs the scalar function):
-compilers spend several times longer on a vectorised loop of straight-line code than on the
-same code once, and superlinearly in its length (gcc 12 -O2, a random 12-joint chain: 6.7 s
-for its scalar functions, 22 s with block kernels for all of them, most in register
-allocation). The same bound as where the scalar function is printed in parts
-(``dhdyn.codegen.c.PART_STATEMENTS``, twice it)."""
+"""Functions of more statements get no block kernel (their batch runs the scalar function),
+unless :data:`PARTED_BLOCKS` gives them a higher bound: compilers spend several times longer
+on a vectorised loop of straight-line code than on the same code once, and superlinearly in
+its length (gcc 12 -O2, a random 12-joint chain: 6.7 s for its scalar functions, 22 s with
+block kernels for all of them, most in register allocation). The same bound as where the
+scalar function is printed in parts (``dhdyn.codegen.c.PART_STATEMENTS``, twice it)."""
 
 
-PARTED_BLOCKS = {"rnea_derivatives": 4000}
+PARTED_BLOCKS = {"rnea_derivatives": 4000, "inverse_dynamics": 8000, "mass_matrix": 5000}
 """Functions whose block kernel may have more statements than :data:`BLOCK_MAX_STATEMENTS`,
 up to this many, printed as parts (:data:`BLOCK_PART_REFERENCES`): static functions, each
 one vectorisable loop over the block, passing the values later parts read through a scratch
-array of W lanes per value. The analytical derivatives of a random 12-joint chain have 1,800
-statements: with the scalar batch they ran 2.0 to 2.3 x faster per state than Pinocchio's
-single call, with the block in 23 parts 5.6 to 7.5 x (three runs each, load 4 to 6; the
-scratch array is 1,410 x W doubles, 45 kB); the chain's whole build (every function, the
-three derivative ones included) took 76 s instead of 66 s at that load. Only the function
-``inverse_dynamics_derivatives`` calls: its single-output siblings ``dtau_dq`` and
-``dtau_dqd`` share its program and keep the scalar batch (compile time)."""
+array of W lanes per value. Parts cost far less compiler time than one loop of the same
+statements, but still some: the bounds are where that time was measured to stay small.
+
+- ``rnea_derivatives``: a random 12-joint chain's have 1,800 statements: with the scalar
+  batch they ran 2.0 to 2.3 x faster per state than Pinocchio's single call, with the block
+  in 23 parts 5.6 to 7.5 x (three runs each, load 4 to 6; the scratch array is 1,410 x W
+  doubles, 45 kB); the chain's whole build took 76 s instead of 66 s at that load. Only
+  the function ``inverse_dynamics_derivatives`` calls: its single-output siblings
+  ``dtau_dq`` and ``dtau_dqd`` share its program and keep the scalar batch (compile time).
+- ``inverse_dynamics`` and ``mass_matrix``, the functions the forward dynamics and its
+  derivatives are composed from (:func:`mass_and_bias`): random chains of 12, 24 and 48
+  joints have 1,090, 2,240 and 4,550 statements in tau and 1,410, 4,440 and 15,260 in B.
+  With their kernels (``DHDYN_THREADS=1``, batches of 1000, gcc 12 at the build's flags,
+  load 1.5 to 2.6 with another job on one of the two cores) tau ran 2.2 to 2.4 x and B
+  2.4 to 2.7 x faster per state (24 joints: 1.45 against 0.60 us, 3.63 against 1.36 us),
+  the forward dynamics 1.8 to 2.1 x and its derivatives 1.3 to 1.4 x (12 joints: 4.6
+  against 3.2 us). The first build with the derivatives took 13.5 s instead of 11.5 s (12
+  joints) and 36.6 s instead of 27.8 s (24 joints); the 48-joint chain's (tau in 15 parts,
+  B above its bound) 29.9 s instead of 26.2 s. B of 48 joints in 75 parts would have made
+  it 43.0 s (13 s more compiler time) for 16.5 against 6.2 us per state: B's bound keeps
+  it out, tau's (8,000: some 80 joints) keeps tau of 48 joints in."""
 
 BLOCK_PART_REFERENCES = 600
 """Array references (reads of the inputs and of values computed in other parts, writes of
@@ -491,20 +505,20 @@ int {prefix}_forward_dynamics_batch(const {prefix}_params *p, long n, {fd_args})
 
 
 def forward_dynamics_blocks(prefix: str, functions) -> str:
-    """The block loop of ``PREFIX_forward_dynamics_batch``: B and the bias of W states from
-    the block kernels (the scalar function's numbers), then one Cholesky solve per state."""
-    if not all(has_block(functions[f]) for f in ("mass_matrix", "inverse_dynamics")):
+    """The block loop of ``PREFIX_forward_dynamics_batch`` (empty where neither B nor tau has
+    a block kernel): B and the bias of W states (:func:`mass_and_bias`, the scalar
+    function's numbers), then one Cholesky solve per state."""
+    if not any(has_block(functions[f]) for f in ("mass_matrix", "inverse_dynamics")):
         return ""
     dof, w = f"{prefix}_DOF", f"{prefix}_BLOCK"
+    pieces = mass_and_bias(prefix, functions)
     return f"""    for (; k + {w} <= n; k += {w}) {{
         const double zero[{w} * {dof}] = {{0.0}};
         double L[{w} * {dof} * {dof}];
         double bias[{w} * {dof}];
         const long o = k * {dof};
         int i;
-        {prefix}_mass_matrix_block(p, q + o, L);
-        {prefix}_inverse_dynamics_block(p, q + o, qd + o, zero, bias); /* phi + g */
-        for (i = 0; i < {w}; ++i) {{
+{pieces}        for (i = 0; i < {w}; ++i) {{
             const long s = o + i * {dof};
             if ({prefix}_solve(L + i * {dof} * {dof}, bias + i * {dof}, tau + s, qdd + s) != 0) {{
                 return (int)(k + i + 1);
@@ -512,3 +526,31 @@ def forward_dynamics_blocks(prefix: str, functions) -> str:
         }}
     }}
 """
+
+
+def mass_and_bias(prefix: str, functions) -> str:
+    """The lines of a block loop (at state ``k``, ``o = k * DOF``; ``zero``, ``L``, ``bias``
+    and ``i`` declared) that write B of the W states into ``L`` and the bias phi + g (tau at
+    qdd = 0) into ``bias``: each from its block kernel where it has one (:func:`has_block`),
+    else state by state through the scalar function (a function above its
+    :func:`block_limit`: B of a 48-joint chain)."""
+    dof, w = f"{prefix}_DOF", f"{prefix}_BLOCK"
+    lines, scalar = [], []
+    if has_block(functions["mass_matrix"]):
+        lines.append(f"        {prefix}_mass_matrix_block(p, q + o, L);")
+    else:
+        scalar.append(f"{prefix}_mass_matrix(p, q + s, L + i * {dof} * {dof});")
+    if has_block(functions["inverse_dynamics"]):
+        lines.append(
+            f"        {prefix}_inverse_dynamics_block(p, q + o, qd + o, zero, bias); /* phi + g */"
+        )
+    else:
+        scalar.append(
+            f"{prefix}_inverse_dynamics(p, q + s, qd + s, zero, bias + i * {dof}); /* phi + g */"
+        )
+    if scalar:
+        lines.append(f"        for (i = 0; i < {w}; ++i) {{")
+        lines.append(f"            const long s = o + i * {dof};")
+        lines += [f"            {line}" for line in scalar]
+        lines.append("        }")
+    return "\n".join(lines) + "\n"

@@ -11,14 +11,14 @@ qdd (``PREFIX_solve``, as ``PREFIX_forward_dynamics``), one ``PREFIX_rnea_deriva
 at (q, qd, qdd) (its third block, B, is replaced), then B^-1 from that one factor and the
 two products (``PREFIX_derivative_solves``). It returns 0, or -1 where B is not positive
 definite (D is then not written). Its batch runs blocks of ``PREFIX_BLOCK`` states through
-the block kernels of B, tau and ``rnea_derivatives`` where all three have one
-(:func:`dhdyn.codegen.c.block.has_block`) and the solves state by state, the rest through
-the scalar function.
+the block kernel of ``rnea_derivatives`` where it has one
+(:func:`dhdyn.codegen.c.block.has_block`), with B and tau from theirs where they have them
+(else state by state) and the solves state by state, the rest through the scalar function.
 """
 
 from __future__ import annotations
 
-from dhdyn.codegen.c.block import has_block
+from dhdyn.codegen.c.block import has_block, mass_and_bias
 
 FDD_ARGS = "const double *q, const double *qd, const double *tau, double *D"
 
@@ -258,23 +258,13 @@ ${blocks}    for (; k < n; ++k) {
 
 def _blocks(prefix: str, generated) -> str:
     """The block loop of the batch (empty where ``rnea_derivatives`` has no block kernel):
-    B and the bias of W states from their block kernels where both have one, else state by
-    state; qdd state by state; the derivatives from the block kernel; B^-1 and the products
-    across the W states (``PREFIX_derivative_solves_block``)."""
+    B and the bias of W states (:func:`dhdyn.codegen.c.block.mass_and_bias`: from their
+    block kernels where they have them, else state by state), qdd state by state, the
+    derivatives from the block kernel, B^-1 and the products across the W states
+    (``PREFIX_derivative_solves_block``)."""
     if not has_block(generated["rnea_derivatives"]):
         return ""
     dof, w = f"{prefix}_DOF", f"{prefix}_BLOCK"
-    if all(has_block(generated[f]) for f in ("mass_matrix", "inverse_dynamics")):
-        pieces = f"""        {prefix}_mass_matrix_block(p, q + o, L);
-        {prefix}_inverse_dynamics_block(p, q + o, qd + o, zero, bias); /* phi + g */
-"""
-    else:  # a long B or tau (a 12-joint chain): their scalar functions
-        pieces = f"""        for (i = 0; i < {w}; ++i) {{
-            const long s = o + i * {dof};
-            {prefix}_mass_matrix(p, q + s, L + i * {dof} * {dof});
-            {prefix}_inverse_dynamics(p, q + s, qd + s, zero, bias + i * {dof}); /* phi + g */
-        }}
-"""
     return f"""    for (; k + {w} <= n; k += {w}) {{
         const double zero[{w} * {dof}] = {{0.0}};
         double L[{w} * {dof} * {dof}];
@@ -282,7 +272,7 @@ def _blocks(prefix: str, generated) -> str:
         double qdd[{w} * {dof}];
         const long o = k * {dof};
         int i;
-{pieces}        for (i = 0; i < {w}; ++i) {{
+{mass_and_bias(prefix, generated)}        for (i = 0; i < {w}; ++i) {{
             const long s = i * {dof};
             if ({prefix}_solve(L + s * {dof}, bias + s, tau + o + s, qdd + s) != 0) {{
                 return (int)(k + i + 1);
