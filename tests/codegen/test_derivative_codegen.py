@@ -399,3 +399,23 @@ def test_forward_dynamics_derivatives_batch_is_bit_for_bit_with_libm_trig(
     got = np.array(lines[1:], dtype=float).reshape(n, 3 * dof, dof)
     _relative(got, _stacked(robot.forward_dynamics_derivatives(q, qd, tau)), TOL, "davinci-xi")
 
+
+def test_a_long_source_with_the_derivatives_is_built_in_units(monkeypatch):
+    """The forward dynamics' derivatives have one-line signatures, as the build's split into
+    translation units reads a file's functions (dhdyn.codegen.compiled_units): a long source
+    with them is cut into units that define each function once. (Their two-line signatures
+    had the file compiled whole, on one core: every build with the derivatives.)"""
+    from dhdyn.codegen import c as c_backend
+    from dhdyn.codegen import compiled_units
+
+    cmodel = dhdyn.codegen.collect(
+        dhdyn.load("puma560"), "numeric", functions=(*dhdyn.codegen.EXPRESSION_FUNCTIONS, FDD)
+    )
+    text = c_backend.render(cmodel)["puma560.c"]
+    monkeypatch.setattr(compiled_units, "SPLIT_BYTES", 0)  # puma560's file is short
+    units = compiled_units.split_source(text, 2)
+    assert len(units) == 2
+    for name in (FDD, f"{FDD}_batch", "rnea_derivatives_batch", "forward_dynamics_batch"):
+        definition = f"int puma560_{name}(" if "forward" in name else f"void puma560_{name}("
+        starts = [line for u in units for line in u.split("\n") if line.startswith(definition)]
+        assert len(starts) == 1 and not starts[0].endswith(";"), (name, starts)

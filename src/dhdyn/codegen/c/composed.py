@@ -51,10 +51,12 @@ def functions(prefix: str, names, generated, batches: bool) -> str:
     ``generated``: the model's functions (name -> GeneratedFunction), for the block kernels."""
     if "forward_dynamics_derivatives" not in names:
         return ""
-    text = _SCALAR.replace("${prefix}", prefix)
+    text = _SCALAR
     if batches:
-        text += _BATCH.replace("${blocks}", _blocks(prefix, generated)).replace("${prefix}", prefix)
-    return text
+        text += _BATCH.replace("${blocks}", _blocks(prefix, generated))
+    # each signature on one line: the build's split into units reads the file's functions
+    # by their first lines (dhdyn.codegen.compiled_units; it compiles a file whole otherwise)
+    return text.replace("${args}", FDD_ARGS).replace("${prefix}", prefix)
 
 
 _SCALAR = """
@@ -126,8 +128,7 @@ static void ${prefix}_derivative_solves(const double *restrict L, double *restri
 /* D = [d qdd / dq; d qdd / dqd; d qdd / dtau] at qdd = forward_dynamics(q, qd, tau): one
  * rnea_derivatives pass at qdd, then -B^-1, -B^-1 and B^-1 from the Cholesky factor of the
  * forward dynamics. */
-int ${prefix}_forward_dynamics_derivatives(const ${prefix}_params *p, const double *q,
-    const double *qd, const double *tau, double *D)
+int ${prefix}_forward_dynamics_derivatives(const ${prefix}_params *p, ${args})
 {
     enum { n = ${prefix}_DOF };
     double L[n * n];
@@ -240,8 +241,7 @@ static void ${prefix}_derivative_solves_block(const double *restrict L, double *
 
 /* Returns 0, or the index + 1 of the first state whose mass matrix is not positive definite
  * (the states after it are not computed). */
-int ${prefix}_forward_dynamics_derivatives_batch(const ${prefix}_params *p, long n,
-    const double *q, const double *qd, const double *tau, double *D)
+int ${prefix}_forward_dynamics_derivatives_batch(const ${prefix}_params *p, long n, ${args})
 {
     enum { size = 3 * ${prefix}_DOF * ${prefix}_DOF };
     long k = 0;
