@@ -72,11 +72,14 @@ statements, but still some: the bounds are where that time was measured to stay 
   load 1.5 to 2.6 with another job on one of the two cores) tau ran 2.2 to 2.4 x and B
   2.4 to 2.7 x faster per state (24 joints: 1.45 against 0.60 us, 3.63 against 1.36 us),
   the forward dynamics 1.8 to 2.1 x and its derivatives 1.3 to 1.4 x (12 joints: 4.6
-  against 3.2 us). The first build with the derivatives took 13.5 s instead of 11.5 s (12
-  joints) and 36.6 s instead of 27.8 s (24 joints); the 48-joint chain's (tau in 15 parts,
-  B above its bound) 29.9 s instead of 26.2 s. B of 48 joints in 75 parts would have made
-  it 43.0 s (13 s more compiler time) for 16.5 against 6.2 us per state: B's bound keeps
-  it out, tau's (8,000: some 80 joints) keeps tau of 48 joints in."""
+  against 3.2 to 3.5 us). The first build with the derivatives took 13.5 to 13.6 s instead
+  of 12.0 s (12 joints) and 28.3 to 30.8 s instead of 29.1 to 31.1 s (24 joints: the
+  build in units, now with the derivatives too, makes up for the kernels); the 48-joint
+  chain's first compile (tau in 15 parts, B above its bound) 27.5 to 34.4 s instead of
+  26.3 to 27.9 s, for tau 2.3 x faster per state (3.2 against 1.4 us); two runs each.
+  B of 48 joints in 75 parts made it 43.0 s (13 s more compiler time) for 16.5 against
+  6.2 us per state: B's bound keeps it out, tau's (8,000: some 80 joints) keeps tau of 48
+  joints in."""
 
 BLOCK_PART_REFERENCES = 600
 """Array references (reads of the inputs and of values computed in other parts, writes of
