@@ -85,16 +85,21 @@ def timed(setup: Setup, key: str, build: Callable[[], tuple]):
     return out
 
 
-def body_parameters(model: RobotModel, program: Program, substitute: bool):
+def body_parameters(
+    model: RobotModel, program: Program, substitute: bool, fold: Callable | None = None
+):
     """Per row: the row's parameters and its :class:`BodyParameters` (named in ``program``:
     with symbolic constants these temporaries read only constants), from the standard
     parameters about Q of :func:`dhdyn.dynamics.newton_euler.parameters_about_reference`
-    (the numeric path's are :func:`dhdyn.dynamics.newton_euler.numeric_bodies`)."""
+    (the numeric path's are :func:`dhdyn.dynamics.newton_euler.numeric_bodies`); ``fold``,
+    when given, maps each parameter's expression before it is named."""
     params = symbolic_parameters(model, substitute=substitute)
     about = parameters_about_reference(model, params, SympyOps(), sp.Integer(0))
     out = []
     for row, (at_parent, pi) in zip(params, about, strict=True):
-        m, hx, hy, hz, xx, yy, zz, xy, xz, yz = (program.bind(v) for v in pi)
+        m, hx, hy, hz, xx, yy, zz, xy, xz, yz = (
+            program.bind(v if fold is None else fold(v)) for v in pi
+        )
         inertia = inertia_matrix((xx, yy, zz, xy, xz, yz))
         out.append((row, BodyParameters(m, Vec((hx, hy, hz)), inertia, at_parent)))
     return out

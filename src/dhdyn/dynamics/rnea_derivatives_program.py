@@ -63,7 +63,6 @@ from sympy.core.parameters import distribute
 
 from dhdyn.dynamics import recording
 from dhdyn.dynamics.drives import symbolic_drive_terms
-from dhdyn.dynamics.newton_euler import BodyParameters, parameters_about_reference
 from dhdyn.dynamics.program import Program
 from dhdyn.dynamics.program_derivatives import expression_derivative
 from dhdyn.dynamics.program_setup import (
@@ -75,11 +74,9 @@ from dhdyn.dynamics.program_setup import (
     setup_for,
     timed,
 )
-from dhdyn.dynamics.recording import ZERO, Mat, RecordingOps, Vec, inertia_matrix
+from dhdyn.dynamics.recording import ZERO, Mat, RecordingOps, Vec
 from dhdyn.kinematics.dh import row_transform
-from dhdyn.model.parameters import symbolic_parameters
 from dhdyn.model.robot_model import Convention, RobotModel
-from dhdyn.ops import SympyOps
 
 __all__ = ["coriolis_from_derivatives", "derivative_programs", "rnea_derivatives_program"]
 
@@ -248,21 +245,6 @@ class _NumericOps(RecordingOps):
         return _number(f(x)) if x.is_number else super()._trig(f, x)
 
 
-def _bodies(model: RobotModel, program: Program, substitute: bool):
-    """:func:`dhdyn.dynamics.straightline.body_parameters`, the constants' trig evaluated
-    (:func:`_number`) when they are substituted."""
-    if not substitute:
-        return body_parameters(model, program, substitute)
-    params = symbolic_parameters(model, substitute=True)
-    about = parameters_about_reference(model, params, SympyOps(), sp.Integer(0))
-    out = []
-    for row, (at_parent, pi) in zip(params, about, strict=True):
-        m, hx, hy, hz, xx, yy, zz, xy, xz, yz = (program.bind(_fold(v)) for v in pi)
-        inertia = inertia_matrix((xx, yy, zz, xy, xz, yz))
-        out.append((row, BodyParameters(m, Vec((hx, hy, hz)), inertia, at_parent)))
-    return out
-
-
 def _fold(expr):
     """``expr`` with its sin and cos of numbers evaluated (:func:`_number`)."""
     expr = sp.sympify(expr)
@@ -281,7 +263,8 @@ def _forward_pass(setup: Setup, program: Program, values, qd_joint, qdd_joint, b
     sv = _Spatial(program)
     named = sv.named
     n = model.n_joints
-    bodies = _bodies(model, program, setup.substitute)
+    # with the constants substituted, their trig evaluated (:func:`_number`)
+    bodies = body_parameters(model, program, setup.substitute, _fold if setup.substitute else None)
     standard = model.convention is Convention.STANDARD
     R0, o0, S, dV, v, a, Y, f, P, A = ([None] * n for _ in range(10))
     for i, (joint, (row, body)) in enumerate(zip(model.joints, bodies, strict=True)):
