@@ -509,25 +509,35 @@ int {prefix}_forward_dynamics_batch(const {prefix}_params *p, long n, {fd_args})
 
 def forward_dynamics_blocks(prefix: str, functions) -> str:
     """The block loop of ``PREFIX_forward_dynamics_batch`` (empty where neither B nor tau has
-    a block kernel): B and the bias of W states (:func:`mass_and_bias`, the scalar
-    function's numbers), then one Cholesky solve per state."""
+    a block kernel): :func:`solved_blocks`, qdd into the output."""
     if not any(has_block(functions[f]) for f in ("mass_matrix", "inverse_dynamics")):
         return ""
+    return solved_blocks(prefix, functions)
+
+
+def solved_blocks(
+    prefix: str, functions, qdd: str = "qdd + s", declare: str = "", then: str = ""
+) -> str:
+    """A block loop of a batch that solves with B (the forward dynamics and its derivatives):
+    B and the bias of W states (:func:`mass_and_bias`, the scalar function's numbers), then
+    one Cholesky solve per state into ``qdd`` (at ``s = o + i * DOF``, the state's offset in
+    the batch), returning the index + 1 of a state whose B is not positive definite; the
+    lines ``declare`` before and ``then`` after that, in the loop."""
     dof, w = f"{prefix}_DOF", f"{prefix}_BLOCK"
     pieces = mass_and_bias(prefix, functions)
     return f"""    for (; k + {w} <= n; k += {w}) {{
         const double zero[{w} * {dof}] = {{0.0}};
         double L[{w} * {dof} * {dof}];
         double bias[{w} * {dof}];
-        const long o = k * {dof};
+{declare}        const long o = k * {dof};
         int i;
 {pieces}        for (i = 0; i < {w}; ++i) {{
             const long s = o + i * {dof};
-            if ({prefix}_solve(L + i * {dof} * {dof}, bias + i * {dof}, tau + s, qdd + s) != 0) {{
+            if ({prefix}_solve(L + i * {dof} * {dof}, bias + i * {dof}, tau + s, {qdd}) != 0) {{
                 return (int)(k + i + 1);
             }}
         }}
-    }}
+{then}    }}
 """
 
 

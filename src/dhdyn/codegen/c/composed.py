@@ -18,7 +18,7 @@ the block kernel of ``rnea_derivatives`` where it has one
 
 from __future__ import annotations
 
-from dhdyn.codegen.c.block import has_block, mass_and_bias
+from dhdyn.codegen.c.block import has_block, solved_blocks
 
 FDD_ARGS = "const double *q, const double *qd, const double *tau, double *D"
 
@@ -258,27 +258,21 @@ ${blocks}    for (; k < n; ++k) {
 
 def _blocks(prefix: str, generated) -> str:
     """The block loop of the batch (empty where ``rnea_derivatives`` has no block kernel):
-    B and the bias of W states (:func:`dhdyn.codegen.c.block.mass_and_bias`: from their
-    block kernels where they have them, else state by state), qdd state by state, the
-    derivatives from the block kernel, B^-1 and the products across the W states
+    B, the bias and qdd of W states (:func:`dhdyn.codegen.c.block.solved_blocks`: B and the
+    bias from their block kernels where they have them, else state by state; qdd state by
+    state), the derivatives from the block kernel, B^-1 and the products across the W states
     (``PREFIX_derivative_solves_block``)."""
     if not has_block(generated["rnea_derivatives"]):
         return ""
     dof, w = f"{prefix}_DOF", f"{prefix}_BLOCK"
-    return f"""    for (; k + {w} <= n; k += {w}) {{
-        const double zero[{w} * {dof}] = {{0.0}};
-        double L[{w} * {dof} * {dof}];
-        double bias[{w} * {dof}];
-        double qdd[{w} * {dof}];
-        const long o = k * {dof};
-        int i;
-{mass_and_bias(prefix, generated)}        for (i = 0; i < {w}; ++i) {{
-            const long s = i * {dof};
-            if ({prefix}_solve(L + s * {dof}, bias + s, tau + o + s, qdd + s) != 0) {{
-                return (int)(k + i + 1);
-            }}
-        }}
-        {prefix}_rnea_derivatives_block(p, q + o, qd + o, qdd, D + k * size);
-        {prefix}_derivative_solves_block(L, D + k * size);
-    }}
-"""
+    then = (
+        f"        {prefix}_rnea_derivatives_block(p, q + o, qd + o, qdd, D + k * size);\n"
+        f"        {prefix}_derivative_solves_block(L, D + k * size);\n"
+    )
+    return solved_blocks(
+        prefix,
+        generated,
+        qdd=f"qdd + i * {dof}",
+        declare=f"        double qdd[{w} * {dof}];\n",
+        then=then,
+    )
