@@ -25,8 +25,6 @@ from dhdyn.dynamics.program import (  # noqa: F401 - re-exported
     count_operations,
 )
 
-# the counts are those of straight-line code, which the programs' own choices use too
-
 
 def temporary_symbols() -> Iterator[sp.Symbol]:
     """``t0_``, ``t1_``, ...: temporaries no constant or argument is ever named after."""
