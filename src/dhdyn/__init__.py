@@ -43,8 +43,10 @@ _urdf_write = lazy_module("dhdyn.io.urdf_write")  # start-up: the URDF writer an
 def compile(robot: Robot, **kwargs):  # noqa: A001 - the public name of DESIGN.md
     """Generate, build and cache C for ``robot``: an object with the same numeric methods.
 
-    After it, ``robot``'s own dynamics methods use the build too, and so does every robot of the
-    same model in later processes (the cache is on disk).
+    After it, ``robot``'s own dynamics methods use the build too (with ``functions=`` that add
+    the derivatives, its derivative methods and ``linearize`` without a base motion and with
+    sign Coulomb friction; docs/derivatives.md), and so does every robot of the same model in
+    later processes (the cache is on disk).
     See :func:`dhdyn.codegen.compiled.compile_robot` for the options.
     """
     if not isinstance(robot, Robot):

@@ -254,10 +254,16 @@ class Robot(KinematicsMethods, DynamicsMethods):
     def compile(self, **kwargs):
         """The compiled fast path (generated C); see :func:`dhdyn.compile`."""
         fast = compiled.compile_robot(self, **kwargs)
-        if fast is not None and not kwargs and choice.backend_from(None) != "numpy":
-            problem = choice.spot_check(self, fast)  # the default build: the methods use it now
+        if (
+            fast is not None
+            and kwargs.keys() <= _INSTALLED
+            and choice.backend_from(None) != "numpy"
+        ):
+            # a build of the robot's own numbers: the methods use it now (the derivatives too,
+            # where it has them)
+            problem = choice.spot_check(self, fast) or choice.spot_check_derivatives(self, fast)
             if problem is None:
-                chosen = choice.Choice("compiled", "dhdyn.compile(robot) was called", fast.build)
+                chosen = choice.Choice("compiled", choice.EXPLICIT, fast.build)
                 in_use = self.__dict__.setdefault("_in_use", choice.InUse())  # one atomic step
                 in_use.use(fast, chosen)  # a background build's record too: it may update it
         return fast
@@ -281,6 +287,10 @@ class Robot(KinematicsMethods, DynamicsMethods):
 
 
 _CHOICE_LOCK = threading.RLock()
+
+_INSTALLED = frozenset(("functions", "cache", "compiler", "constants"))
+"""The options of ``robot.compile`` after which the robot's methods use the build: those that
+change what is built or where, not what it computes (not ``sources`` or ``build``)."""
 
 
 def load(name_or_path, constants: Mapping[str, float] | None = None, gravity=None) -> Robot:

@@ -246,7 +246,17 @@ class DynamicsMethods:
         dtau_dq, dtau_dqd, dtau_dqdd : ndarray, shape (dof, dof) or (N, dof, dof)
             Entry (i, j) is d tau_i / d q_j (the layout of Pinocchio's
             ``computeRNEADerivatives``).
+
+        Notes
+        -----
+        After ``robot.compile(functions=("rnea_derivatives",))`` the compiled C computes it
+        where it computes the same (no ``base``, sign Coulomb friction); docs/derivatives.md.
         """
+        fast = self._compiled_derivatives("rnea_derivatives", base, coulomb)
+        if fast is not None:  # it checks its arguments as below
+            A = self._space(space)
+            out = fast(q, qd, qdd)
+            return out if A is None else tuple(A.T @ d @ A for d in out)
         (q, qd, qdd), (w0, wd0, a0), batched = self._with_base(base, dict(q=q, qd=qd, qdd=qdd))
         _, *out = self._derivatives.inverse_dynamics(q, qd, qdd, w0, wd0, a0, coulomb)
         A = self._space(space)
@@ -273,14 +283,43 @@ class DynamicsMethods:
         Returns
         -------
         dqdd_dq, dqdd_dqd, dqdd_dtau : ndarray, shape (dof, dof) or (N, dof, dof)
+
+        Notes
+        -----
+        Compiled where :meth:`inverse_dynamics_derivatives` is.
         """
-        (q, qd, tau), (w0, wd0, a0), batched = self._with_base(base, dict(q=q, qd=qd, tau=tau))
-        _, *out = self._derivatives.forward_dynamics(q, qd, tau, w0, wd0, a0, coulomb)
-        A = self._space(space)
+        fast = self._compiled_derivatives("forward_dynamics_derivatives", base, coulomb)
+        if fast is not None:  # it checks its arguments as below
+            A, out, batched = self._space(space), fast(q, qd, tau), None
+        else:
+            (q, qd, tau), (w0, wd0, a0), batched = self._with_base(base, dict(q=q, qd=qd, tau=tau))
+            _, *out = self._derivatives.forward_dynamics(q, qd, tau, w0, wd0, a0, coulomb)
+            A = self._space(space)
         if A is not None:
             A_inv = np.linalg.inv(A)
             out = [A_inv @ out[0] @ A, A_inv @ out[1] @ A, A_inv @ out[2] @ A_inv.T]
-        return tuple(self._out(d, batched) for d in out)
+        return tuple(out) if batched is None else tuple(self._out(d, batched) for d in out)
+
+    def _compiled_derivatives(self, name: str, base, coulomb: str):
+        """The build's ``name`` (``rnea_derivatives`` or ``forward_dynamics_derivatives``)
+        where the robot's methods use a build that has it (``robot.compile(functions=
+        ("rnea_derivatives",))``) and it computes what the NumPy path would here: no base
+        motion, sign Coulomb friction (or ``smooth`` on a model without Coulomb friction,
+        where the two agree); else None. It starts no build."""
+        in_use = self.__dict__.get("_in_use")
+        fast = None if in_use is None else in_use.fast
+        if fast is None or base is not None:
+            return None
+        if coulomb != "sign" and not (coulomb == "smooth" and not self._has_coulomb):
+            return None
+        return getattr(fast, name, None)
+
+    @cached_property
+    def _has_coulomb(self) -> bool:
+        drives = self._dynamics.drives
+        return drives is not None and bool(
+            np.any(drives.coulomb != 0) or np.any(drives.along_coulomb != 0)
+        )
 
     def _space(self, space: str):
         """A of q = A m for ``space="actuators"`` (None for coordinates)."""
@@ -312,6 +351,11 @@ class DynamicsMethods:
         -------
         A : ndarray, shape (2 dof, 2 dof) or (N, 2 dof, 2 dof)
         B : ndarray, shape (2 dof, dof) or (N, 2 dof, dof)
+
+        Notes
+        -----
+        Compiled where :meth:`forward_dynamics_derivatives` is (``coulomb="sign"``, or a model
+        without Coulomb friction).
         """
         dq, dqd, dtau = self.forward_dynamics_derivatives(q, qd, tau, coulomb=coulomb)
         A, B = derivatives.state_space(dq, dqd, dtau)

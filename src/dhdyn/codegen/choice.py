@@ -45,6 +45,8 @@ from dhdyn.text import escape_unicode
 # compiled build (or the background build's straight-line Python) is looked for or used
 compiled = lazy_module("dhdyn.codegen.compiled")  # start-up: the C build, its cache and loader
 scalar = lazy_module("dhdyn.codegen.scalar")  # start-up: the straight-line Python's robot
+# start-up: the NumPy derivatives, for the spot check of a build that has them
+derivatives = lazy_module("dhdyn.dynamics.derivatives")
 
 BACKENDS = ("auto", "numpy", "compiled")
 """The backend names, everywhere (``backend=`` arguments, ``--backend``, ``$DHDYN_BACKEND``)."""
@@ -176,6 +178,45 @@ def spot_check(robot, fast, methods=DYNAMICS) -> str | None:
     return None
 
 
+DERIVATIVES = ("rnea_derivatives", "forward_dynamics_derivatives")
+"""The derivatives a robot hands to a build that has them (``dhdyn.compile(robot,
+functions=("rnea_derivatives",))``): its ``inverse_dynamics_derivatives``,
+``forward_dynamics_derivatives`` and ``linearize`` without a base motion, with sign Coulomb
+friction (or none in the model)."""
+
+
+def spot_check_derivatives(robot, fast) -> str | None:
+    """None when the derivatives ``fast`` has of :data:`DERIVATIVES` agree with the NumPy
+    path's (:class:`dhdyn.dynamics.derivatives.DynamicsDerivatives`, sign Coulomb friction,
+    coordinates) at seeded random states (one state and a batch of two), else what differs.
+    A build without them passes."""
+    present = [name for name in DERIVATIVES if getattr(fast, name, None) is not None]
+    if not present:
+        return None
+    rng = np.random.default_rng(1)
+    q, qd, qdd = (rng.uniform(-1.0, 1.0, (2, robot.dof)) for _ in range(3))
+    reference = derivatives.DynamicsDerivatives(robot.numeric_dynamics)
+    try:
+        tau, *want = reference.inverse_dynamics(q, qd, qdd)
+        for name in present:
+            args = (q, qd, qdd)
+            if name == "forward_dynamics_derivatives":
+                args = (q, qd, tau)
+                _, *want = reference.forward_dynamics(q, qd, tau)
+            method = getattr(fast, name)
+            got, one = method(*args), method(*(a[0] for a in args))
+            for w, g, o in zip(want, got, one, strict=True):
+                scale = max(1.0, float(np.abs(w).max()))
+                if not (
+                    np.allclose(g, w, rtol=SPOT_CHECK_TOL, atol=SPOT_CHECK_TOL * scale)
+                    and np.allclose(o, w[0], rtol=SPOT_CHECK_TOL, atol=SPOT_CHECK_TOL * scale)
+                ):
+                    return f"its {name} disagrees with the NumPy path"
+    except (ValueError, ArithmeticError, TypeError) as exc:  # e.g. a singular mass matrix
+        return f"its spot check of the derivatives failed ({type(exc).__name__}: {exc})"
+    return None
+
+
 def _describe(fast) -> str:
     build = getattr(fast, "build", None)
     if build is None:
@@ -289,7 +330,14 @@ per model side by side."""
 _BUILD_SLOTS = threading.BoundedSemaphore(BUILDS_AT_ONCE)
 
 
+EXPLICIT = "dhdyn.compile(robot) was called"
+"""The reason of a build installed by ``robot.compile``: a background build never replaces
+it (it may have more functions, the derivatives, than the background's default build)."""
+
+
 def _install(in_use: InUse, fast, choice: Choice, *, pending: bool, done) -> None:
+    if in_use.fast is not None and in_use.choice is not None and in_use.choice.reason == EXPLICIT:
+        return
     in_use.use(fast, Choice(choice.name, choice.reason, choice.build, pending, done))
 
 
