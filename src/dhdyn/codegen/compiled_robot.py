@@ -69,17 +69,18 @@ def batch_threads() -> int:
     return available_cores()
 
 
-def _run_batch(batch, arrays: list[np.ndarray], returns_index: bool):
+def _run_batch(batch, arrays: list[np.ndarray], returns_index: bool, out=None):
     """One C batch call, or one per contiguous slice of rows on a thread pool.
 
     The generated functions are pure (no globals, no allocation), so slices can run at once;
     the extension releases the GIL while the C loop runs. Each slice is whole blocks of
-    states for the block kernels (:mod:`dhdyn.codegen.c.block`).
+    states for the block kernels (:mod:`dhdyn.codegen.c.block`). ``out``, when given, is the
+    C-contiguous float64 array of the batch's output shape (N, ...) that the C writes.
     """
     n = arrays[0].shape[0]
     threads = min(batch_threads(), n // (PARALLEL_MIN_STATES // 2) or 1)  # >= 4096 each
     if n < PARALLEL_MIN_STATES or threads < 2:
-        return batch(*arrays)
+        return batch(*arrays) if out is None else batch(*arrays, out)
     pool = _POOLS.get(threads)
     if pool is None:  # the calling thread runs the first slice itself
         pool = _POOLS[threads] = concurrent.futures.ThreadPoolExecutor(max_workers=threads - 1)
@@ -89,8 +90,9 @@ def _run_batch(batch, arrays: list[np.ndarray], returns_index: bool):
     slices = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
 
     # the threads write their slices of one output array (the C takes it after the inputs)
-    empty = batch(*(a[:0] for a in arrays))
-    out = np.empty((n, *(empty[0] if returns_index else empty).shape[1:]))
+    if out is None:
+        empty = batch(*(a[:0] for a in arrays))
+        out = np.empty((n, *(empty[0] if returns_index else empty).shape[1:]))
 
     def run(sl):
         return batch(*(a[sl] for a in arrays), out[sl])
@@ -105,13 +107,71 @@ def _run_batch(batch, arrays: list[np.ndarray], returns_index: bool):
     return out, bad
 
 
-def _fallback(module, name: str, args: tuple[str, ...], dof: int, model: str):
+def _out_problem(out, shape: tuple[int, ...], inputs: dict) -> str | None:
+    """What keeps ``out`` from being written as a result of ``shape`` (``"an array of shape
+    (6,), dtype float32"``), or None: the C writes an ndarray of native float64, C-contiguous,
+    aligned and writeable, sharing no memory with an input (``inputs``: name -> the value
+    given)."""
+    if not isinstance(out, np.ndarray):
+        return f"an object of type {type(out).__name__}"
+    flaws = [
+        text
+        for text, flaw in (
+            ("not C-contiguous", not out.flags.c_contiguous),
+            ("not aligned", not out.flags.aligned),
+            ("read-only", not out.flags.writeable),
+        )
+        if flaw
+    ]
+    shared = [a for a, v in inputs.items() if np.may_share_memory(out, v)]
+    if shared:
+        flaws.append(f"sharing memory with {', '.join(shared)}")
+    if out.shape == shape and out.dtype == np.float64 and not flaws:
+        return None
+    return ", ".join([f"an array of shape {out.shape}", f"dtype {out.dtype}", *flaws])
+
+
+def _checked_out(out, name: str, model: str, shape: tuple[int, ...], parts: int, inputs: dict):
+    """``out`` of one call, checked: an array of ``shape``, or for a method of ``parts`` > 1
+    outputs a tuple of that many (from a tuple or list). Raises ValueError naming the method,
+    the shape it writes and what ``out`` is."""
+    need = f"a C-contiguous, aligned, writeable float64 ndarray of shape {shape}"
+    if parts == 1:
+        problem = _out_problem(out, shape, inputs)
+        if problem is not None:
+            raise ValueError(
+                f"{model}: out of the compiled {name} must be {need} sharing no memory with "
+                f"the inputs; got {problem}"
+            )
+        return out
+    if not isinstance(out, (tuple, list)) or len(out) != parts:
+        got = f"an object of type {type(out).__name__}"
+        if isinstance(out, (tuple, list)):
+            got = f"a {type(out).__name__} of {len(out)}"
+        raise ValueError(
+            f"{model}: out of the compiled {name} must be a tuple of {parts} arrays, each {need}; "
+            f"got {got}"
+        )
+    for k, part in enumerate(out):
+        others = {f"out[{j}]": o for j, o in enumerate(out[:k])}
+        problem = _out_problem(part, shape, {**inputs, **others})
+        if problem is not None:
+            raise ValueError(
+                f"{model}: out[{k}] of the compiled {name} must be {need} sharing no memory with "
+                f"the inputs or the other outputs; got {problem}"
+            )
+    return tuple(out)
+
+
+def _fallback(module, name: str, args: tuple[str, ...], dof: int, model: str, p: int):
     """The validating path of one method: any input the C fast path does not take."""
     batch = getattr(module, f"_batch_{name}")
     entry = ENTRIES[name]
     numpy_only = entry.numpy_keyword
+    state_shape = entry.sizes(dof, p)  # of one state's output, as the C batch writes it
+    part_shape = (state_shape[0] // entry.parts, *state_shape[1:])  # each of a tuple's
 
-    def method(*values, **named):
+    def method(*values, out=None, **named):
         if numpy_only is not None and numpy_only in named:
             raise ValueError(
                 f"the compiled {name} has no '{numpy_only}' argument; "
@@ -138,7 +198,17 @@ def _fallback(module, name: str, args: tuple[str, ...], dof: int, model: str):
             arrays, batched = [a for a, _ in checked.values()], False
         # the C side reads aligned, C-contiguous native doubles: copy anything else
         arrays = [np.require(a, np.float64, ("C_CONTIGUOUS", "ALIGNED")) for a in arrays]
-        out = _run_batch(batch, arrays, entry.cholesky)
+        n = len(arrays[0])
+        target = given = None
+        if out is not None:
+            shape = part_shape
+            if batched:
+                rows = (n * part_shape[0], *part_shape[1:]) if entry.batch_rows else None
+                shape = rows or (n, *part_shape)
+            given = _checked_out(out, name, model, shape, entry.parts, bound)
+            if entry.parts == 1:  # the C writes the caller's array: (n, ...) of its memory
+                target = given.reshape(n, *state_shape)
+        out = _run_batch(batch, arrays, entry.cholesky, target)
         if out is None:
             for a in args:
                 check_states(a, bound[a], dof)
@@ -150,11 +220,18 @@ def _fallback(module, name: str, args: tuple[str, ...], dof: int, model: str):
                 raise DhdynError(
                     f"{model}: the mass matrix is not positive definite at this state{where}"
                 )
+        if given is not None and entry.parts == 1:
+            return given
         if entry.batch_rows and batched:  # (N, dof, p) -> (N * dof, p), state by state
             out = out.reshape(-1, out.shape[-1])
         if entry.parts > 1:  # (N, 3 dof, dof) -> its three (N, dof, dof)
             parts = out.reshape(len(out), entry.parts, dof, dof)
-            return tuple(parts[:, k] if batched else parts[0, k] for k in range(entry.parts))
+            parts = tuple(parts[:, k] if batched else parts[0, k] for k in range(entry.parts))
+            if given is None:
+                return parts
+            for dest, part in zip(given, parts, strict=True):
+                np.copyto(dest, part)
+            return given  # the tuple given (tuple() of a tuple is itself), or one of a list
         return out if batched else out[0]
 
     method.__name__ = name
@@ -187,6 +264,17 @@ class CompiledRobot:
       dynamics, one ``rnea_derivatives`` pass at its qdd and solves with the one Cholesky
       factor of B, in one C call; in every build with ``rnea_derivatives``
 
+    Every method takes the keyword ``out=``, as NumPy's functions do: an ndarray of exactly the
+    result's shape (one state's or the batch's, the regressor's (N * dof, p)), float64,
+    C-contiguous, aligned and writeable, sharing no memory with an input; the method writes
+    the result there and returns ``out`` itself. The three-output methods take a tuple (or
+    list) of three such arrays and return them as a tuple (the one given, if a tuple). A
+    single state then costs no allocation at all (puma560's ``rnea_derivatives`` per call:
+    1.19 us against 1.53 us allocating). Any other ``out`` is a ValueError naming the method,
+    the shape it writes and what ``out`` is. Where the mass matrix is not positive definite
+    (forward dynamics and its derivatives) the error is raised as without ``out``, which may
+    then have been partly written.
+
     Attributes
     ----------
     robot : Robot
@@ -199,8 +287,9 @@ class CompiledRobot:
         self.build = build
         self._module = module
         methods = METHODS + tuple((f, OPTIONAL_METHODS[f]) for f in functions)
+        p = len(robot.parameters) if "regressor" in functions else 0  # the regressor's columns
         module._set_fallbacks(
-            tuple(_fallback(module, n, a, robot.dof, robot.name) for n, a in methods)
+            tuple(_fallback(module, n, a, robot.dof, robot.name, p) for n, a in methods)
         )
         # the extension's functions themselves: one state costs a single C call
         for name, _ in methods:
@@ -225,18 +314,19 @@ class CompiledRobot:
         """The constants and gravity compiled in, as the C side sees them."""
         return self._module.params()
 
-    def inverse_dynamics_derivatives(self, q, qd, qdd):
+    def inverse_dynamics_derivatives(self, q, qd, qdd, *, out=None):
         """(d tau / dq, d tau / dqd, d tau / dqdd = B), as ``robot.inverse_dynamics_derivatives``
         (sign Coulomb friction), each (dof, dof) or (N, dof, dof); needs a build with
         ``functions=("dtau_dq", "dtau_dqd")`` (or ``("rnea_derivatives",)``): one C call of
-        ``rnea_derivatives``, the three from one pass (views of one array)."""
+        ``rnea_derivatives``, the three from one pass (views of one array), or written into
+        ``out``, a tuple of three arrays."""
         stacked = getattr(self, "rnea_derivatives", None)
         if stacked is None:
             raise ValueError(
                 f"{self.name}: compiled without derivatives; "
                 'dhdyn.compile(robot, functions=("dtau_dq", "dtau_dqd"))'
             )
-        return stacked(q, qd, qdd)
+        return stacked(q, qd, qdd) if out is None else stacked(q, qd, qdd, out=out)
 
     def __repr__(self) -> str:
         return f"<CompiledRobot '{self.name}': {self.dof} coordinates, cache {self.build.path}>"
