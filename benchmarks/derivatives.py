@@ -8,19 +8,22 @@ benchmarks/chains.py):
 - per call, one state: dhdyn's compiled ``inverse_dynamics_derivatives`` (one C call of
   ``rnea_derivatives``: dtau_dq, dtau_dqd and B, all of computeRNEADerivatives' outputs, from one
   pass of the analytical recursion) against ``pin.computeRNEADerivatives``; the NumPy
-  dual-number path (``robot.inverse_dynamics_derivatives``) beside it;
+  dual-number path (``robot.inverse_dynamics_derivatives``) beside it; and the compiled call
+  with ``out=`` (three preallocated arrays, as Pinocchio writes its ``data``: no allocation);
 - per state in a batch of N: the compiled batches against Pinocchio's per-call time (it has no
   batched derivatives);
 - forward dynamics: ``pin.computeABADerivatives`` against the compiled
   ``forward_dynamics_derivatives`` (one C call: the forward dynamics, one ``rnea_derivatives``
-  pass at its qdd and the solves with the one Cholesky factor of B) per call and per state in
-  batches, timed in turn as the first table is, and the NumPy path per call;
+  pass at its qdd and the solves with the one Cholesky factor of B) per call (with and without
+  ``out=``) and per state in batches, timed in turn as the first table is, and the NumPy path
+  per call;
 - CasADi: ``dhdyn.casadi(robot).inverse_dynamics_derivatives`` (dhdyn's forward-mode graph)
   against CasADi's AD of dhdyn's own tau (``casadi.jacobian``), both as SX functions evaluated
   by CasADi's virtual machine (pinocchio.casadi is not installed here).
 
-Timings are medians of repeated timeit runs (Pinocchio's call, the compiled call and the
-compiled batch in turn, 2 * repeats + 1 runs each, for each of the two tables); the Pinocchio
+Timings are medians of repeated timeit runs (Pinocchio's call, the compiled call, the compiled
+call with ``out=`` and the compiled batch in turn, 2 * repeats + 1 runs each, for each of the two
+tables); the Pinocchio
 model is built from dhdyn's URDF export, and the script checks that both give the same
 derivatives before timing them.
 """
@@ -111,15 +114,28 @@ def row(robot, folder: Path, batch: int, repeats: int) -> dict:
         for a, b in zip(mine_fd, theirs_fd, strict=True)
     )
     TAU = robot.inverse_dynamics(Q, QD, QDD)
+    # out=: three preallocated (dof, dof) arrays, written by the C call (the same bits)
+    parts = tuple(np.empty((dof, dof)) for _ in range(3))
+    parts_fd = tuple(np.empty((dof, dof)) for _ in range(3))
+    fast.inverse_dynamics_derivatives(q, qd, qdd, out=parts)
+    fast.forward_dynamics_derivatives(q, qd, tau, out=parts_fd)
+    for got, want in zip((*parts, *parts_fd), (*mine, *mine_fd), strict=True):
+        np.testing.assert_array_equal(got, want)
 
     def compiled_call():
         fast.inverse_dynamics_derivatives(q, qd, qdd)
+
+    def compiled_out():
+        fast.inverse_dynamics_derivatives(q, qd, qdd, out=parts)
 
     def compiled_batch():
         fast.inverse_dynamics_derivatives(Q, QD, QDD)
 
     def compiled_fd_call():
         fast.forward_dynamics_derivatives(q, qd, tau)
+
+    def compiled_fd_out():
+        fast.forward_dynamics_derivatives(q, qd, tau, out=parts_fd)
 
     def compiled_fd_batch():
         fast.forward_dynamics_derivatives(Q, QD, TAU)
@@ -134,6 +150,7 @@ def row(robot, folder: Path, batch: int, repeats: int) -> dict:
             {
                 "pin_rnea_d": lambda: pin.computeRNEADerivatives(model, data, q, qd, qdd),
                 "compiled_call": compiled_call,
+                "compiled_out": compiled_out,
                 "compiled_batch": compiled_batch,
             },
             2 * repeats + 1,
@@ -145,6 +162,7 @@ def row(robot, folder: Path, batch: int, repeats: int) -> dict:
             {
                 "pin_aba_d": lambda: pin.computeABADerivatives(model, data, q, qd, tau),
                 "compiled_fd_call": compiled_fd_call,
+                "compiled_fd_out": compiled_fd_out,
                 "compiled_fd_batch": compiled_fd_batch,
             },
             2 * repeats + 1,
@@ -192,21 +210,24 @@ def report(rows, batch: int, load) -> str:
         "## Inverse dynamics derivatives (d tau / dq, d tau / dqd, B)",
         "",
         "| model | dof | pin.computeRNEADerivatives per call | compiled per call | ratio "
+        "| compiled per call, out= | ratio "
         "| compiled per state, batch | pin / per state | NumPy per call | NumPy per state (16) "
         "| max diff vs pin |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in rows:
         lines.append(
             f"| {r['name']} | {r['dof']} | {us(r['pin_rnea_d'])} | {us(r['compiled_call'])} | "
-            f"{r['compiled_call'] / r['pin_rnea_d']:.2f}x | {us(r['compiled_state'])} | "
+            f"{r['compiled_call'] / r['pin_rnea_d']:.2f}x | {us(r['compiled_out'])} | "
+            f"{r['compiled_out'] / r['pin_rnea_d']:.2f}x | {us(r['compiled_state'])} | "
             f"{r['pin_rnea_d'] / r['compiled_state']:.1f}x | {us(r['numpy_call'])} | "
             f"{us(r['numpy_state'])} | {r['agree_pin']:.1e} |"
         )
     lines += [
         "",
-        "Targets of issue 24: at most 0.3 x Pinocchio per call (ratio column), at least 5 x "
-        "faster per state in batches (pin / per state column).",
+        "Targets of issue 24: at most 0.3 x Pinocchio per call (ratio columns), at least 5 x "
+        "faster per state in batches (pin / per state column). The `out=` column writes the "
+        "three into preallocated arrays, as Pinocchio writes its `data`: no allocation.",
         "",
         "| model | operations of rnea_derivatives (numeric constants) | build of the compiled "
         "model, s (all functions, the derivatives included) |",
@@ -216,14 +237,16 @@ def report(rows, batch: int, load) -> str:
         "## Forward dynamics derivatives (d qdd / dq, d qdd / dqd, B^-1)",
         "",
         "| model | dof | pin.computeABADerivatives per call | compiled per call | ratio "
+        "| compiled per call, out= | ratio "
         "| compiled per state, batch | pin / per state | NumPy path per call "
         "| max diff vs pin (relative) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in rows:
         lines.append(
             f"| {r['name']} | {r['dof']} | {us(r['pin_aba_d'])} | {us(r['compiled_fd_call'])} | "
-            f"{r['compiled_fd_call'] / r['pin_aba_d']:.2f}x | {us(r['compiled_fd_state'])} | "
+            f"{r['compiled_fd_call'] / r['pin_aba_d']:.2f}x | {us(r['compiled_fd_out'])} | "
+            f"{r['compiled_fd_out'] / r['pin_aba_d']:.2f}x | {us(r['compiled_fd_state'])} | "
             f"{r['pin_aba_d'] / r['compiled_fd_state']:.1f}x | {us(r['numpy_fd_call'])} | "
             f"{r['agree_pin_fd']:.1e} |"
         )

@@ -65,6 +65,7 @@ def test_the_methods_tested_are_those_of_the_build(puma):
     built = [n for n, _ in compiled_robot.METHODS] + list(compiled_robot.OPTIONAL_METHODS)
     assert set(METHODS) == {*built, "inverse_dynamics_derivatives"}
     assert all(callable(getattr(puma, n)) for n in METHODS)
+    assert puma.mass_matrix.__doc__.startswith("mass_matrix(q, *, out=None) -> B")
 
 
 @pytest.mark.parametrize("n", [None, N_BATCH], ids=["single", "batch"])

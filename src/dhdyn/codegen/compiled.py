@@ -261,7 +261,7 @@ def _method(entry, k: int, prefix: str, p: int) -> tuple[str, str, str, str]:
     else:
         call = f"{prefix}_{name}_batch(&P, (long)n, {x}, y)"
         batch = f"BATCH({name}, {nin}, {call}, {len(entry.shape) + 1}, {', '.join(dims)})"
-    doc = f"{name}({', '.join(entry.inputs)}) -> {entry.returns.format(p=p)}"
+    doc = f"{name}({', '.join(entry.inputs)}, *, out=None) -> {entry.returns.format(p=p)}"
     return single, batch, f'    FAST({name}, "{doc}"),', f"    BATCHDEF({name}),"
 
 

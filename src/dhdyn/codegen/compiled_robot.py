@@ -1,8 +1,9 @@
 """The Python side of a compiled model: :class:`CompiledRobot`, its method tables, its batches.
 
 A :class:`CompiledRobot` wraps the extension module that :func:`dhdyn.codegen.compiled.
-compile_robot` built: a single state goes straight to C; a batch (N, dof) is validated here and
-computed in one C call, split over threads from :data:`PARALLEL_MIN_STATES` states on. The
+compile_robot` built: a single state goes straight to C (into ``out=`` where it is given and the
+C can write it); a batch (N, dof), or an ``out`` to explain, is validated here and computed in
+one C call, split over threads from :data:`PARALLEL_MIN_STATES` states on. The
 tables of the methods (:data:`METHODS`, :data:`OPTIONAL_METHODS`) are the order of the
 extension's fallback table. :mod:`dhdyn.codegen.compiled` re-exports these names.
 """
