@@ -123,8 +123,9 @@ def test_compiled_method_table_is_the_catalogue(planar):
     text = compiled.wrapper_source(robot, sources, "m", OPTIONAL_FUNCTIONS)
     fast = re.findall(r"^    FAST\((\w+), \"(\w+)\((.*?)\) -> ", text, flags=re.M)
     assert [n for n, _, _ in fast] == [e.name for e in CATALOGUE]
-    for name, doc_name, args in fast:  # the docstring names the method and its inputs
-        assert doc_name == name and tuple(args.split(", ")) == ENTRIES[name].inputs
+    for name, doc_name, args in fast:  # the docstring names the method, its inputs and out=
+        expected = (*ENTRIES[name].inputs, "*", "out=None")
+        assert doc_name == name and tuple(args.split(", ")) == expected
     docs = dict(re.findall(r"^    FAST\((\w+), \"(.*)\"\),", text, flags=re.M))
     for name, wrt in (("dtau_dq", "dq"), ("dtau_dqd", "dqd")):  # not "d tau / d dq"
         assert f"-> d tau / {wrt}, shape (dof, dof)" in docs[name]

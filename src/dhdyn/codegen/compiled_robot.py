@@ -271,7 +271,7 @@ class CompiledRobot:
     the result there and returns ``out`` itself. The three-output methods take a tuple (or
     list) of three such arrays and return them as a tuple (the one given, if a tuple). A
     single state then costs no allocation at all (puma560's ``rnea_derivatives`` per call:
-    1.19 us against 1.53 us allocating). Any other ``out`` is a ValueError naming the method,
+    1.23 us against 1.49 us allocating). Any other ``out`` is a ValueError naming the method,
     the shape it writes and what ``out`` is. Where the mass matrix is not positive definite
     (forward dynamics and its derivatives) the error is raised as without ``out``, which may
     then have been partly written.
