@@ -51,80 +51,167 @@ def functions(prefix: str, names, generated, batches: bool) -> str:
     ``generated``: the model's functions (name -> GeneratedFunction), for the block kernels."""
     if "forward_dynamics_derivatives" not in names:
         return ""
-    text = _SCALAR
+    dof = generated["mass_matrix"].shape[0]
+    text = _SCALAR.replace("${derivative_solves}", derivative_solves(dof, lanes=False))
     if batches:
-        text += _BATCH.replace("${blocks}", _blocks(prefix, generated))
+        block = derivative_solves(dof, lanes=True)
+        text += _BATCH.replace("${derivative_solves_block}", block)
+        text = text.replace("${blocks}", _blocks(prefix, generated))
     # each signature on one line: the build's split into units reads the file's functions
     # by their first lines (dhdyn.codegen.compiled_units; it compiles a file whole otherwise)
     return text.replace("${args}", FDD_ARGS).replace("${prefix}", prefix)
 
 
+COLUMNS = 4
+"""Columns of a row that ``PREFIX_derivative_solves`` sums at once (:func:`derivative_solves`):
+one accumulator each, kept in a register across the sum (two each in the products, one for
+dtau/dq and one for dtau/dqd: eight registers of W lanes, besides the row of B^-1 and the loads;
+AVX2 has sixteen)."""
+
+
+def _columns(dof: int) -> list[range]:
+    """The columns 0 .. dof - 1 in runs of :data:`COLUMNS` (the last one shorter)."""
+    return [range(j, min(j + COLUMNS, dof)) for j in range(0, dof, COLUMNS)]
+
+
+def derivative_solves(dof: int, lanes: bool) -> str:
+    """The C of ``PREFIX_derivative_solves`` (``lanes`` False: one state) or of
+    ``PREFIX_derivative_solves_block`` (``PREFIX_BLOCK`` states, L and D of each one after the
+    other): the same text but for the number of lanes W (1 or PREFIX_BLOCK), so that a block
+    computes each of its states by the same operations in the same order as the single call.
+
+    From L, the Cholesky factor of B (its lower triangle, as ``PREFIX_solve`` leaves it), and
+    D = [dtau/dq; dtau/dqd; B] (3 dof x dof, row-major), it writes D = [-B^-1 dtau/dq;
+    -B^-1 dtau/dqd; B^-1]: L^-1 row by row, B^-1 = L^-T L^-1 (its upper triangle, mirrored:
+    symmetric to the last bit), then the two products. Every entry is one sum, taken over k
+    in increasing order by ``PREFIX_FMA`` (a fused multiply-add, rounded once in scalar and
+    vector code alike, where the target has one: ``FP_FAST_FMA``; else a * b + c), the
+    :data:`COLUMNS` sums of a run of columns at once in registers, for each lane: the loop over
+    the lanes has the sums inside it (gcc vectorises it as an outer loop, -O1
+    -ftree-loop-vectorize) and writes what it computes to an array the sums do not read (which
+    lets gcc tell the lanes apart). A sum may start below the triangle's edge: those terms
+    are exact zeros (the zeroed upper triangle of L^-1) and leave it unchanged.
+    """
+    w = "PREFIX_BLOCK" if lanes else "1"
+    name = "PREFIX_derivative_solves_block" if lanes else "PREFIX_derivative_solves"
+    runs = _columns(dof)
+    lines = [
+        f"static void {name}(const double *restrict L, double *restrict D)",
+        "{",
+        "#if defined(FP_FAST_FMA) || defined(__FP_FAST_FMA)",
+        "#define PREFIX_FMA(a, b, c) fma(a, b, c)",
+        "#else",
+        "#define PREFIX_FMA(a, b, c) ((a) * (b) + (c)) /* a software fma() is slow */",
+        "#endif",
+        f"    enum {{ n = PREFIX_DOF, m = PREFIX_DOF * PREFIX_DOF, w = {w} }};",
+        "    double Lt[m][w], Li[m][w], Bi[m][w], X[2 * m][w], r[n][w];",
+        "    int i, k, l;",
+        "",
+        "    for (l = 0; l < w; ++l) {",
+        "        for (i = 0; i < m; ++i) {",
+        "            Lt[i][l] = L[l * m + i];",
+        "            Li[i][l] = 0.0;",
+        "        }",
+        "        for (i = 0; i < 2 * m; ++i) {",
+        "            X[i][l] = D[l * 3 * m + i];",
+        "        }",
+        "    }",
+        "    for (i = 0; i < n; ++i) {",
+        "        for (l = 0; l < w; ++l) {",
+        "            r[i][l] = 1.0 / Lt[i * n + i][l];",
+        "        }",
+        "    }",
+        "    for (i = 0; i < n; ++i) { /* L^-1 row i: (e_i - sum of L_ik row k, k < i) / L_ii */",
+    ]
+    for run in runs:
+        j0, count = run[0], len(run)
+        acc = ", ".join(f"a{t} = 0.0" for t in range(count))
+        ones = ", ".join(f"e{t} = i == {j} ? 1.0 : 0.0" for t, j in enumerate(run))
+        lines += [
+            f"        if (i > {j0}) {{",
+            f"            const double {ones};",
+            f"            double t[{count}][w];",
+            "            for (l = 0; l < w; ++l) {",
+            f"                double {acc};",
+            f"                for (k = {j0}; k < i; ++k) {{",
+            "                    const double c = -Lt[i * n + k][l];",
+        ]
+        lines += [
+            f"                    a{t} = PREFIX_FMA(c, Li[k * n + {j}][l], a{t});"
+            for t, j in enumerate(run)
+        ]
+        lines += ["                }"]
+        lines += [f"                t[{t}][l] = (a{t} + e{t}) * r[i][l];" for t in range(count)]
+        lines += ["            }", "            for (l = 0; l < w; ++l) {"]
+        lines += [f"                Li[i * n + {j}][l] = t[{t}][l];" for t, j in enumerate(run)]
+        lines += [
+            "            }",
+            f"        }} else if (i == {j0}) {{",
+            "            for (l = 0; l < w; ++l) {",
+            "                Li[i * n + i][l] = r[i][l];",
+            "            }",
+            "        }",
+        ]
+    lines += ["    }", "    for (i = 0; i < n; ++i) { /* B^-1 = L^-T L^-1: row i, from column i */"]
+    for run in runs:
+        j0, count = run[0], len(run)
+        acc = ", ".join(f"a{t} = 0.0" for t in range(count))
+        lines += [
+            f"        if (i <= {run[-1]}) {{",
+            f"            double t[{count}][w];",
+            "            for (l = 0; l < w; ++l) {",
+            f"                double {acc};",
+            f"                for (k = {j0}; k < n; ++k) {{",
+            "                    const double c = Li[k * n + i][l];",
+        ]
+        lines += [
+            f"                    a{t} = PREFIX_FMA(c, Li[k * n + {j}][l], a{t});"
+            for t, j in enumerate(run)
+        ]
+        lines += ["                }"]
+        lines += [f"                t[{t}][l] = a{t};" for t in range(count)]
+        lines += ["            }", "            for (l = 0; l < w; ++l) {"]
+        for t, j in enumerate(run):
+            lines.append(f"                Bi[i * n + {j}][l] = t[{t}][l];")
+            lines.append(f"                Bi[{j} * n + i][l] = t[{t}][l];")
+        lines += ["            }", "        }"]
+    lines += [
+        "    }",
+        "    for (i = 0; i < n; ++i) { /* row i of -B^-1 dtau/dq and of -B^-1 dtau/dqd */",
+    ]
+    for run in runs:
+        acc = ", ".join(
+            [f"a{t} = 0.0" for t in range(len(run))] + [f"b{t} = 0.0" for t in range(len(run))]
+        )
+        lines += [
+            "        for (l = 0; l < w; ++l) {",
+            f"            double {acc};",
+            "            for (k = 0; k < n; ++k) {",
+            "                const double c = -Bi[i * n + k][l];",
+        ]
+        for t, j in enumerate(run):
+            lines.append(f"                a{t} = PREFIX_FMA(c, X[k * n + {j}][l], a{t});")
+            lines.append(f"                b{t} = PREFIX_FMA(c, X[m + k * n + {j}][l], b{t});")
+        lines += ["            }"]
+        for t, j in enumerate(run):
+            lines.append(f"            D[l * 3 * m + i * n + {j}] = a{t};")
+            lines.append(f"            D[l * 3 * m + m + i * n + {j}] = b{t};")
+        lines += ["        }"]
+    lines += [
+        "    }",
+        "    for (l = 0; l < w; ++l) {",
+        "        for (i = 0; i < m; ++i) {",
+        "            D[l * 3 * m + 2 * m + i] = Bi[i][l];",
+        "        }",
+        "    }",
+        "#undef PREFIX_FMA",
+        "}",
+    ]
+    return "\n".join(lines).replace("PREFIX", "${prefix}") + "\n"
+
+
 _SCALAR = """
-/* D = [dtau/dq; dtau/dqd; B] (3 dof x dof, row-major) := [-B^-1 dtau/dq; -B^-1 dtau/dqd; B^-1],
- * L the Cholesky factor of B (its lower triangle, as PREFIX_solve leaves it): L^-1 row by
- * row, B^-1 = L^-T L^-1 (symmetric to the last bit), then the two products. Five times
- * faster than solving the blocks in place (puma560: 0.37 against 1.8 us), whose rows the
- * compiler could not tell apart. */
-static void ${prefix}_derivative_solves(const double *restrict L, double *restrict D)
-{
-    enum { n = ${prefix}_DOF };
-    double Li[n * n], X[2 * n * n], r[n];
-    double *restrict Bi = D + 2 * n * n;
-    int i, j, k;
-
-    for (i = 0; i < n; ++i) {
-        r[i] = 1.0 / L[i * n + i];
-    }
-    for (i = 0; i < n; ++i) { /* row i of L^-1: (e_i - sum over k < i of L_ik row k) / L_ii */
-        double row[n];
-        for (j = 0; j < n; ++j) {
-            row[j] = 0.0;
-        }
-        for (k = 0; k < i; ++k) {
-            const double l = L[i * n + k];
-            for (j = 0; j < n; ++j) {
-                row[j] -= l * Li[k * n + j];
-            }
-        }
-        row[i] += 1.0;
-        for (j = 0; j < n; ++j) {
-            Li[i * n + j] = row[j] * r[i];
-        }
-    }
-    for (i = 0; i < n * n; ++i) {
-        Bi[i] = 0.0;
-    }
-    for (k = 0; k < n; ++k) { /* B^-1 = L^-T L^-1 */
-        for (i = 0; i <= k; ++i) {
-            const double a = Li[k * n + i];
-            for (j = 0; j < n; ++j) {
-                Bi[i * n + j] += a * Li[k * n + j];
-            }
-        }
-    }
-    for (i = 0; i < 2 * n * n; ++i) {
-        X[i] = D[i];
-    }
-    for (i = 0; i < n; ++i) { /* row i of -B^-1 dtau/dq and of -B^-1 dtau/dqd */
-        double row[2][n];
-        for (j = 0; j < n; ++j) {
-            row[0][j] = 0.0;
-            row[1][j] = 0.0;
-        }
-        for (k = 0; k < n; ++k) {
-            const double a = Bi[i * n + k];
-            for (j = 0; j < n; ++j) {
-                row[0][j] -= a * X[k * n + j];
-                row[1][j] -= a * X[n * n + k * n + j];
-            }
-        }
-        for (j = 0; j < n; ++j) {
-            D[i * n + j] = row[0][j];
-            D[n * n + i * n + j] = row[1][j];
-        }
-    }
-}
-
+${derivative_solves}
 /* D = [d qdd / dq; d qdd / dqd; d qdd / dtau] at qdd = forward_dynamics(q, qd, tau): one
  * rnea_derivatives pass at qdd, then -B^-1, -B^-1 and B^-1 from the Cholesky factor of the
  * forward dynamics. */
@@ -152,93 +239,7 @@ int ${prefix}_forward_dynamics_derivatives(const ${prefix}_params *p, ${args})
 """
 
 _BATCH = """
-/* ${prefix}_derivative_solves of ${prefix}_BLOCK states (L and D of each one after the other)
- * as structure of arrays, in a loop over the states a compiler vectorises: each state
- * computed by the same operations in the same order as the scalar function. */
-static void ${prefix}_derivative_solves_block(const double *restrict L, double *restrict D)
-{
-    enum { n = ${prefix}_DOF, m = ${prefix}_DOF * ${prefix}_DOF, w = ${prefix}_BLOCK };
-    double Lt[m][w], Li[m][w], Bi[m][w], X[2 * m][w], r[n][w], row[2][n][w];
-    int i, j, k, l;
-
-    for (l = 0; l < w; ++l) {
-        for (i = 0; i < m; ++i) {
-            Lt[i][l] = L[l * m + i];
-        }
-        for (i = 0; i < 2 * m; ++i) {
-            X[i][l] = D[l * 3 * m + i];
-        }
-    }
-    for (i = 0; i < n; ++i) {
-        for (l = 0; l < w; ++l) {
-            r[i][l] = 1.0 / Lt[i * n + i][l];
-        }
-    }
-    for (i = 0; i < n; ++i) {
-        for (j = 0; j < n; ++j) {
-            for (l = 0; l < w; ++l) {
-                row[0][j][l] = 0.0;
-            }
-        }
-        for (k = 0; k < i; ++k) {
-            for (j = 0; j < n; ++j) {
-                for (l = 0; l < w; ++l) {
-                    row[0][j][l] -= Lt[i * n + k][l] * Li[k * n + j][l];
-                }
-            }
-        }
-        for (l = 0; l < w; ++l) {
-            row[0][i][l] += 1.0;
-        }
-        for (j = 0; j < n; ++j) {
-            for (l = 0; l < w; ++l) {
-                Li[i * n + j][l] = row[0][j][l] * r[i][l];
-            }
-        }
-    }
-    for (i = 0; i < m; ++i) {
-        for (l = 0; l < w; ++l) {
-            Bi[i][l] = 0.0;
-        }
-    }
-    for (k = 0; k < n; ++k) {
-        for (i = 0; i <= k; ++i) {
-            for (j = 0; j < n; ++j) {
-                for (l = 0; l < w; ++l) {
-                    Bi[i * n + j][l] += Li[k * n + i][l] * Li[k * n + j][l];
-                }
-            }
-        }
-    }
-    for (i = 0; i < n; ++i) {
-        for (j = 0; j < n; ++j) {
-            for (l = 0; l < w; ++l) {
-                row[0][j][l] = 0.0;
-                row[1][j][l] = 0.0;
-            }
-        }
-        for (k = 0; k < n; ++k) {
-            for (j = 0; j < n; ++j) {
-                for (l = 0; l < w; ++l) {
-                    row[0][j][l] -= Bi[i * n + k][l] * X[k * n + j][l];
-                    row[1][j][l] -= Bi[i * n + k][l] * X[m + k * n + j][l];
-                }
-            }
-        }
-        for (j = 0; j < n; ++j) {
-            for (l = 0; l < w; ++l) {
-                D[l * 3 * m + i * n + j] = row[0][j][l];
-                D[l * 3 * m + m + i * n + j] = row[1][j][l];
-            }
-        }
-    }
-    for (l = 0; l < w; ++l) {
-        for (i = 0; i < m; ++i) {
-            D[l * 3 * m + 2 * m + i] = Bi[i][l];
-        }
-    }
-}
-
+${derivative_solves_block}
 /* Returns 0, or the index + 1 of the first state whose mass matrix is not positive definite
  * (the states after it are not computed). */
 int ${prefix}_forward_dynamics_derivatives_batch(const ${prefix}_params *p, long n, ${args})
