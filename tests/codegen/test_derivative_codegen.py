@@ -330,6 +330,12 @@ def test_compiled_forward_dynamics_derivatives_errors(tmp_path):
     # the same errors as the forward dynamics
     with pytest.raises(dhdyn.DhdynError, match=r"\(batch index 6\)"):
         fast.forward_dynamics(q, np.zeros_like(q), np.zeros_like(q))
+    # the block's solve finds some state of the block bad; the first one is named
+    for bad in ([5, 7], [4, 6, 7], [7]):
+        q = np.full((9, 2), 0.5)
+        q[bad, 1] = 0.0
+        with pytest.raises(dhdyn.DhdynError, match=rf"\(batch index {bad[0]}\)"):
+            method(q, np.zeros_like(q), np.zeros_like(q))
     (dq, dqd, dtau) = method(q[:6], np.zeros((6, 2)), np.zeros((6, 2)))
     assert dq.shape == (6, 2, 2)
 

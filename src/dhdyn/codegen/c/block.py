@@ -516,28 +516,43 @@ def forward_dynamics_blocks(prefix: str, functions) -> str:
 
 
 def solved_blocks(
-    prefix: str, functions, qdd: str = "qdd + s", declare: str = "", then: str = ""
+    prefix: str,
+    functions,
+    qdd: str = "qdd + s",
+    declare: str = "",
+    then: str = "",
+    block_qdd: str | None = None,
 ) -> str:
     """A block loop of a batch that solves with B (the forward dynamics and its derivatives):
     B and the bias of W states (:func:`mass_and_bias`, the scalar function's numbers), then
     one Cholesky solve per state into ``qdd`` (at ``s = o + i * DOF``, the state's offset in
     the batch), returning the index + 1 of a state whose B is not positive definite; the
-    lines ``declare`` before and ``then`` after that, in the loop."""
+    lines ``declare`` before and ``then`` after that, in the loop. With ``block_qdd`` (where
+    qdd of the block's first state goes) the W states are solved at once by
+    ``PREFIX_solve_block`` (which the caller defines: :func:`dhdyn.codegen.c.composed.solve_block`)
+    and one by one only where it finds a B that is not positive definite."""
     dof, w = f"{prefix}_DOF", f"{prefix}_BLOCK"
     pieces = mass_and_bias(prefix, functions)
+    solve = f"""        for (i = 0; i < {w}; ++i) {{
+            const long s = o + i * {dof};
+            if ({prefix}_solve(L + i * {dof} * {dof}, bias + i * {dof}, tau + s, {qdd}) != 0) {{
+                return (int)(k + i + 1);
+            }}
+        }}
+"""
+    if block_qdd is not None:
+        solve = (
+            f"        if ({prefix}_solve_block(L, bias, tau + o, {block_qdd}) != 0) {{\n"
+            + "".join(f"    {line}\n" for line in solve.splitlines())
+            + "        }\n"
+        )
     return f"""    for (; k + {w} <= n; k += {w}) {{
         const double zero[{w} * {dof}] = {{0.0}};
         double L[{w} * {dof} * {dof}];
         double bias[{w} * {dof}];
 {declare}        const long o = k * {dof};
         int i;
-{pieces}        for (i = 0; i < {w}; ++i) {{
-            const long s = o + i * {dof};
-            if ({prefix}_solve(L + i * {dof} * {dof}, bias + i * {dof}, tau + s, {qdd}) != 0) {{
-                return (int)(k + i + 1);
-            }}
-        }}
-{then}    }}
+{pieces}{solve}{then}    }}
 """
 
 

@@ -55,6 +55,7 @@ def functions(prefix: str, names, generated, batches: bool) -> str:
     text = _SCALAR.replace("${derivative_solves}", derivative_solves(dof, lanes=False))
     if batches:
         block = derivative_solves(dof, lanes=True)
+        block += "\n" + solve_block(dof)
         text += _BATCH.replace("${derivative_solves_block}", block)
         text = text.replace("${blocks}", _blocks(prefix, generated))
     # each signature on one line: the build's split into units reads the file's functions
@@ -210,6 +211,143 @@ def derivative_solves(dof: int, lanes: bool) -> str:
     return "\n".join(lines).replace("PREFIX", "${prefix}") + "\n"
 
 
+def _factor_column(dof: int, first: bool) -> list[str]:
+    """The lines of :func:`solve_block` that factor column j (``first``: j = 0, no sums)."""
+    pad = "            "
+    lines = [f"{pad}for (l = 0; l < w; ++l) {{", f"{pad}    double s = A[j * n + j][l];"]
+    if not first:
+        lines += [
+            f"{pad}    k = 0;",
+            f"{pad}    do {{",
+            f"{pad}        s -= A[j * n + k][l] * A[j * n + k][l];",
+            f"{pad}    }} while (++k < j);",
+        ]
+    lines += [
+        f"{pad}    d[l] = s;",
+        f"{pad}}}",
+        f"{pad}for (l = 0; l < w; ++l) {{",
+        f"{pad}    bad |= !(d[l] > 1e-13 * A[j * n + j][l]);",
+        f"{pad}}}",
+        f"{pad}if (bad) {{",
+        f"{pad}    return -1;",
+        f"{pad}}}",
+        f"{pad}for (l = 0; l < w; ++l) {{",
+        f"{pad}    d[l] = sqrt(d[l]);",
+        f"{pad}    A[j * n + j][l] = d[l];",
+        f"{pad}}}",
+    ]
+    for run in _columns(dof):
+        if first and run[-1] == 0:
+            continue
+        count = len(run)
+        sums = ", ".join(f"s{t} = A[{i} * n + j][l]" for t, i in enumerate(run))
+        lines += [f"{pad}{{" if first else f"{pad}if (j < {run[-1]}) {{"]
+        lines[-1] += f" /* rows {run[0]} .. {run[-1]} */"
+        lines += [
+            f"{pad}    double t[{count}][w];",
+            f"{pad}    for (l = 0; l < w; ++l) {{",
+            f"{pad}        double {sums};",
+        ]
+        if not first:
+            lines += [f"{pad}        k = 0;", f"{pad}        do {{"]
+            lines += [f"{pad}            const double c = A[j * n + k][l];"]
+            lines += [f"{pad}            s{t} -= A[{i} * n + k][l] * c;" for t, i in enumerate(run)]
+            lines += [f"{pad}        }} while (++k < j);"]
+        lines += [f"{pad}        t[{t}][l] = s{t} / d[l];" for t in range(count)]
+        lines += [f"{pad}    }}"]
+        for t, i in enumerate(run):
+            if first and i == 0:
+                continue
+            copy = [
+                f"{pad}        for (l = 0; l < w; ++l) {{",
+                f"{pad}            A[{i} * n + j][l] = t[{t}][l];",
+                f"{pad}        }}",
+            ]
+            if first:
+                lines += [line[4:] for line in copy]
+            else:
+                lines += [f"{pad}    if (j < {i}) {{", *copy, f"{pad}    }}"]
+        lines += [f"{pad}}}"]
+    return lines
+
+
+def solve_block(dof: int) -> str:
+    """The C of ``PREFIX_solve_block(L, bias, tau, qdd)``: ``PREFIX_solve`` of ``PREFIX_BLOCK``
+    states (L, bias, tau and qdd of each one after the other), each by the same operations in
+    the same order as ``PREFIX_solve`` (no fused multiply-add: it is the forward dynamics'
+    solve). It returns 0, or -1 where B of any of the states is not positive definite, and
+    then writes nothing (the caller solves the states one by one to find the first one).
+
+    The Cholesky factor column by column (left-looking: each entry one sum over k in
+    increasing order, as ``PREFIX_solve``), the sums of :data:`COLUMNS` rows of a column at
+    once in registers, the loop over the lanes outside them (vectorised as an outer loop, as
+    in :func:`derivative_solves`); a run of rows that reaches above the column computes those
+    rows too and does not keep them.
+    """
+    head = [
+        "static int PREFIX_solve_block(double *restrict L, const double *restrict bias, "
+        "const double *restrict tau, double *restrict qdd)",
+        "{",
+        "    enum { n = PREFIX_DOF, m = PREFIX_DOF * PREFIX_DOF, w = PREFIX_BLOCK };",
+        "    double A[m][w], y[n][w], d[w];",
+        "    int i, j, k, l, bad = 0;",
+        "",
+        "    for (l = 0; l < w; ++l) {",
+        "        for (i = 0; i < m; ++i) {",
+        "            A[i][l] = L[l * m + i];",
+        "        }",
+        "        for (i = 0; i < n; ++i) {",
+        "            y[i][l] = tau[l * n + i] - bias[l * n + i];",
+        "        }",
+        "    }",
+        # the first column (and row, below) apart and the sums as do-while loops: gcc
+        # vectorises no outer loop whose inner loop may run no times
+        "    for (j = 0; j < n; ++j) { /* column j of L */",
+        "        if (j == 0) {",
+        *_factor_column(dof, first=True),
+        "        } else {",
+        *_factor_column(dof, first=False),
+        "        }",
+        "    }",
+    ]
+    solves = []
+    for lower in (True, False):
+        first, rest = ("0", "i = 1; i < n; ++i") if lower else ("n - 1", "i = n - 2; i >= 0; --i")
+        what = "L y = tau - bias" if lower else "L^T qdd = y"
+        solves += [
+            f"    for (l = 0; l < w; ++l) {{ /* {what} */",
+            f"        y[{first}][l] /= A[({first}) * n + {first}][l];",
+            "    }",
+            f"    for ({rest}) {{",
+            "        for (l = 0; l < w; ++l) {",
+            "            double s = y[i][l];",
+            f"            k = {'0' if lower else 'i + 1'};",
+            "            do {",
+            f"                s -= A[{'i * n + k' if lower else 'k * n + i'}][l] * y[k][l];",
+            f"            }} while (++k < {'i' if lower else 'n'});",
+            "            d[l] = s / A[i * n + i][l];",
+            "        }",
+            "        for (l = 0; l < w; ++l) {",
+            "            y[i][l] = d[l];",
+            "        }",
+            "    }",
+        ]
+    tail = [
+        "    for (l = 0; l < w; ++l) {",
+        "        for (i = 0; i < m; ++i) {",
+        "            L[l * m + i] = A[i][l];",
+        "        }",
+        "        for (i = 0; i < n; ++i) {",
+        "            qdd[l * n + i] = y[i][l];",
+        "        }",
+        "    }",
+        "    return 0;",
+        "}",
+    ]
+    lines = head + solves + tail
+    return "\n".join(lines).replace("PREFIX", "${prefix}") + "\n"
+
+
 _SCALAR = """
 ${derivative_solves}
 /* D = [d qdd / dq; d qdd / dqd; d qdd / dtau] at qdd = forward_dynamics(q, qd, tau): one
@@ -276,4 +414,5 @@ def _blocks(prefix: str, generated) -> str:
         qdd=f"qdd + i * {dof}",
         declare=f"        double qdd[{w} * {dof}];\n",
         then=then,
+        block_qdd="qdd",
     )
