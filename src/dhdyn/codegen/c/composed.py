@@ -82,9 +82,10 @@ def derivative_solves(dof: int, lanes: bool) -> str:
     computes each of its states by the same operations in the same order as the single call.
 
     From L, the Cholesky factor of B (its lower triangle, as ``PREFIX_solve`` leaves it), and
-    D = [dtau/dq; dtau/dqd; B] (3 dof x dof, row-major), it writes D = [-B^-1 dtau/dq;
-    -B^-1 dtau/dqd; B^-1]: L^-1 row by row, B^-1 = L^-T L^-1 (its upper triangle, mirrored:
-    symmetric to the last bit), then the two products. Every entry is one sum, taken over k
+    ``dtau`` = [dtau/dq; dtau/dqd; B] (3 dof x dof, row-major; read before D is written, which
+    may be the same array) it writes D = [-B^-1 dtau/dq; -B^-1 dtau/dqd; B^-1]: L^-1 row by
+    row, B^-1 = L^-T L^-1 (its upper triangle, mirrored: symmetric to the last bit), then the
+    two products. Every entry is one sum, taken over k
     in increasing order by ``PREFIX_FMA`` (a fused multiply-add, rounded once in scalar and
     vector code alike, where the target has one: ``FP_FAST_FMA``; else a * b + c), the
     :data:`COLUMNS` sums of a run of columns at once in registers, for each lane: the loop over
@@ -97,7 +98,7 @@ def derivative_solves(dof: int, lanes: bool) -> str:
     name = "PREFIX_derivative_solves_block" if lanes else "PREFIX_derivative_solves"
     runs = _columns(dof)
     lines = [
-        f"static void {name}(const double *restrict L, double *restrict D)",
+        f"static void {name}(const double *restrict L, const double *dtau, double *D)",
         "{",
         "#if defined(FP_FAST_FMA) || defined(__FP_FAST_FMA)",
         "#define PREFIX_FMA(a, b, c) fma(a, b, c)",
@@ -114,7 +115,7 @@ def derivative_solves(dof: int, lanes: bool) -> str:
         "            Li[i][l] = 0.0;",
         "        }",
         "        for (i = 0; i < 2 * m; ++i) {",
-        "            X[i][l] = D[l * 3 * m + i];",
+        "            X[i][l] = dtau[l * 3 * m + i];",
         "        }",
         "    }",
         "    for (i = 0; i < n; ++i) {",
@@ -371,7 +372,7 @@ int ${prefix}_forward_dynamics_derivatives(const ${prefix}_params *p, ${args})
         return -1;
     }
     ${prefix}_rnea_derivatives(p, q, qd, qdd, D);
-    ${prefix}_derivative_solves(L, D);
+    ${prefix}_derivative_solves(L, D, D);
     return 0;
 }
 """
@@ -405,14 +406,14 @@ def _blocks(prefix: str, generated) -> str:
         return ""
     dof, w = f"{prefix}_DOF", f"{prefix}_BLOCK"
     then = (
-        f"        {prefix}_rnea_derivatives_block(p, q + o, qd + o, qdd, D + k * size);\n"
-        f"        {prefix}_derivative_solves_block(L, D + k * size);\n"
+        f"        {prefix}_rnea_derivatives_block(p, q + o, qd + o, qdd, dtau);\n"
+        f"        {prefix}_derivative_solves_block(L, dtau, D + k * size);\n"
     )
     return solved_blocks(
         prefix,
         generated,
         qdd=f"qdd + i * {dof}",
-        declare=f"        double qdd[{w} * {dof}];\n",
+        declare=f"        double qdd[{w} * {dof}];\n        double dtau[{w} * size];\n",
         then=then,
         block_qdd="qdd",
     )
