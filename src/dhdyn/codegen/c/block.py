@@ -521,16 +521,16 @@ def solved_blocks(
     qdd: str = "qdd + s",
     declare: str = "",
     then: str = "",
-    block_qdd: str | None = None,
+    block_solve: str | None = None,
 ) -> str:
     """A block loop of a batch that solves with B (the forward dynamics and its derivatives):
     B and the bias of W states (:func:`mass_and_bias`, the scalar function's numbers), then
     one Cholesky solve per state into ``qdd`` (at ``s = o + i * DOF``, the state's offset in
     the batch), returning the index + 1 of a state whose B is not positive definite; the
-    lines ``declare`` before and ``then`` after that, in the loop. With ``block_qdd`` (where
-    qdd of the block's first state goes) the W states are solved at once by
-    ``PREFIX_solve_block`` (which the caller defines: :func:`dhdyn.codegen.c.composed.solve_block`)
-    and one by one only where it finds a B that is not positive definite."""
+    lines ``declare`` before and ``then`` after that, in the loop. With ``block_solve`` (the
+    arguments after L, bias and tau) the W states are solved at once by ``PREFIX_solve_block``
+    (which the caller defines: :func:`dhdyn.codegen.c.composed.solve_block`), and one by one
+    only where it finds a B that is not positive definite."""
     dof, w = f"{prefix}_DOF", f"{prefix}_BLOCK"
     pieces = mass_and_bias(prefix, functions)
     solve = f"""        for (i = 0; i < {w}; ++i) {{
@@ -540,9 +540,9 @@ def solved_blocks(
             }}
         }}
 """
-    if block_qdd is not None:
+    if block_solve is not None:
         solve = (
-            f"        if ({prefix}_solve_block(L, bias, tau + o, {block_qdd}) != 0) {{\n"
+            f"        if ({prefix}_solve_block(L, bias, tau + o, {block_solve}) != 0) {{\n"
             + "".join(f"    {line}\n" for line in solve.splitlines())
             + "        }\n"
         )

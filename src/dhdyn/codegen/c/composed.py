@@ -98,7 +98,7 @@ def derivative_solves(dof: int, lanes: bool) -> str:
     name = "PREFIX_derivative_solves_block" if lanes else "PREFIX_derivative_solves"
     runs = _columns(dof)
     lines = [
-        f"static void {name}(const double *restrict L, const double *dtau, double *D)",
+        f"static void {name}(const double (*restrict Lt)[{w}], const double *dtau, double *D)",
         "{",
         "#if defined(FP_FAST_FMA) || defined(__FP_FAST_FMA)",
         "#define PREFIX_FMA(a, b, c) fma(a, b, c)",
@@ -106,14 +106,15 @@ def derivative_solves(dof: int, lanes: bool) -> str:
         "#define PREFIX_FMA(a, b, c) ((a) * (b) + (c)) /* a software fma() is slow */",
         "#endif",
         f"    enum {{ n = PREFIX_DOF, m = PREFIX_DOF * PREFIX_DOF, w = {w} }};",
-        "    double Lt[m][w], Li[m][w], Bi[m][w], X[2 * m][w], r[n][w];",
+        "    double Li[m][w], Bi[m][w], X[2 * m][w], r[n][w];",
         "    int i, k, l;",
         "",
-        "    for (l = 0; l < w; ++l) {",
-        "        for (i = 0; i < m; ++i) {",
-        "            Lt[i][l] = L[l * m + i];",
+        "    for (i = 0; i < m; ++i) {",
+        "        for (l = 0; l < w; ++l) {",
         "            Li[i][l] = 0.0;",
         "        }",
+        "    }",
+        "    for (l = 0; l < w; ++l) {",
         "        for (i = 0; i < 2 * m; ++i) {",
         "            X[i][l] = dtau[l * 3 * m + i];",
         "        }",
@@ -273,11 +274,13 @@ def _factor_column(dof: int, first: bool) -> list[str]:
 
 
 def solve_block(dof: int) -> str:
-    """The C of ``PREFIX_solve_block(L, bias, tau, qdd)``: ``PREFIX_solve`` of ``PREFIX_BLOCK``
-    states (L, bias, tau and qdd of each one after the other), each by the same operations in
-    the same order as ``PREFIX_solve`` (no fused multiply-add: it is the forward dynamics'
-    solve). It returns 0, or -1 where B of any of the states is not positive definite, and
-    then writes nothing (the caller solves the states one by one to find the first one).
+    """The C of ``PREFIX_solve_block(L, bias, tau, qdd, F)``: ``PREFIX_solve`` of
+    ``PREFIX_BLOCK`` states (L = B, bias, tau and qdd of each one after the other), each by the
+    same operations in the same order as ``PREFIX_solve`` (no fused multiply-add: it is the
+    forward dynamics' solve), the Cholesky factors into ``F`` lane by lane (``F[i][l]``: entry i
+    of state l, as :func:`derivative_solves` reads them; L is not changed). It returns 0, or -1
+    where B of any of the states is not positive definite, and then writes nothing (the caller
+    solves the states one by one to find the first one).
 
     The Cholesky factor column by column (left-looking: each entry one sum over k in
     increasing order, as ``PREFIX_solve``), the sums of :data:`COLUMNS` rows of a column at
@@ -286,8 +289,8 @@ def solve_block(dof: int) -> str:
     rows too and does not keep them.
     """
     head = [
-        "static int PREFIX_solve_block(double *restrict L, const double *restrict bias, "
-        "const double *restrict tau, double *restrict qdd)",
+        "static int PREFIX_solve_block(const double *restrict L, const double *restrict bias, "
+        "const double *restrict tau, double *restrict qdd, double (*restrict F)[PREFIX_BLOCK])",
         "{",
         "    enum { n = PREFIX_DOF, m = PREFIX_DOF * PREFIX_DOF, w = PREFIX_BLOCK };",
         "    double A[m][w], y[n][w], d[w];",
@@ -334,10 +337,12 @@ def solve_block(dof: int) -> str:
             "    }",
         ]
     tail = [
-        "    for (l = 0; l < w; ++l) {",
-        "        for (i = 0; i < m; ++i) {",
-        "            L[l * m + i] = A[i][l];",
+        "    for (i = 0; i < m; ++i) {",
+        "        for (l = 0; l < w; ++l) {",
+        "            F[i][l] = A[i][l];",
         "        }",
+        "    }",
+        "    for (l = 0; l < w; ++l) {",
         "        for (i = 0; i < n; ++i) {",
         "            qdd[l * n + i] = y[i][l];",
         "        }",
@@ -372,7 +377,7 @@ int ${prefix}_forward_dynamics_derivatives(const ${prefix}_params *p, ${args})
         return -1;
     }
     ${prefix}_rnea_derivatives(p, q, qd, qdd, D);
-    ${prefix}_derivative_solves(L, D, D);
+    ${prefix}_derivative_solves((const double (*)[1])L, D, D);
     return 0;
 }
 """
@@ -407,13 +412,17 @@ def _blocks(prefix: str, generated) -> str:
     dof, w = f"{prefix}_DOF", f"{prefix}_BLOCK"
     then = (
         f"        {prefix}_rnea_derivatives_block(p, q + o, qd + o, qdd, dtau);\n"
-        f"        {prefix}_derivative_solves_block(L, dtau, D + k * size);\n"
+        f"        {prefix}_derivative_solves_block((const double (*)[{w}])F, dtau, D + k * size);\n"
     )
     return solved_blocks(
         prefix,
         generated,
         qdd=f"qdd + i * {dof}",
-        declare=f"        double qdd[{w} * {dof}];\n        double dtau[{w} * size];\n",
+        declare=(
+            f"        double qdd[{w} * {dof}];\n"
+            f"        double F[{dof} * {dof}][{w}]; /* the Cholesky factors, lane by lane */\n"
+            f"        double dtau[{w} * size];\n"
+        ),
         then=then,
-        block_qdd="qdd",
+        block_solve="qdd, F",
     )
