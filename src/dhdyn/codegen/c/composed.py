@@ -13,7 +13,11 @@ two products (``PREFIX_derivative_solves``). It returns 0, or -1 where B is not 
 definite (D is then not written). Its batch runs blocks of ``PREFIX_BLOCK`` states through
 the block kernel of ``rnea_derivatives`` where it has one
 (:func:`dhdyn.codegen.c.block.has_block`), with B and tau from theirs where they have them
-(else state by state) and the solves state by state, the rest through the scalar function.
+(else state by state), the Cholesky solve across the block (:func:`solve_block`) and the
+derivative solves too (:func:`derivative_solves`), the rest through the scalar function.
+Each state of a block is computed by the same operations in the same order as the single
+call, so that they agree bit for bit (with ``PREFIX_LIBM_TRIG``: the block kernels' sin and
+cos are otherwise the only difference).
 """
 
 from __future__ import annotations
@@ -85,14 +89,19 @@ def derivative_solves(dof: int, lanes: bool) -> str:
     ``dtau`` = [dtau/dq; dtau/dqd; B] (3 dof x dof, row-major; read before D is written, which
     may be the same array) it writes D = [-B^-1 dtau/dq; -B^-1 dtau/dqd; B^-1]: L^-1 row by
     row, B^-1 = L^-T L^-1 (its upper triangle, mirrored: symmetric to the last bit), then the
-    two products. Every entry is one sum, taken over k
-    in increasing order by ``PREFIX_FMA`` (a fused multiply-add, rounded once in scalar and
-    vector code alike, where the target has one: ``FP_FAST_FMA``; else a * b + c), the
-    :data:`COLUMNS` sums of a run of columns at once in registers, for each lane: the loop over
-    the lanes has the sums inside it (gcc vectorises it as an outer loop, -O1
-    -ftree-loop-vectorize) and writes what it computes to an array the sums do not read (which
-    lets gcc tell the lanes apart). A sum may start below the triangle's edge: those terms
-    are exact zeros (the zeroed upper triangle of L^-1) and leave it unchanged.
+    two products. Every entry is one sum, taken over k in increasing order by ``PREFIX_FMA``
+    (a fused multiply-add, rounded once in scalar and vector code alike, where the target has
+    one: ``FP_FAST_FMA``; else a * b + c: a software fma() is slow), the :data:`COLUMNS` sums
+    of a run of columns at once in registers, for each lane: the loop over the lanes has the
+    sums inside it (gcc vectorises it as an outer loop, -O1 -ftree-loop-vectorize) and writes
+    what it computes to an array the sums do not read (which lets gcc tell the lanes apart).
+    A sum may start above the triangle's edge: those terms are exact zeros (the zeroed upper
+    triangle of L^-1) and leave it unchanged. L comes lane by lane (``L[i][l]``: entry i of
+    state l; for one state the row-major matrix itself).
+
+    For the 12-joint chain of ``benchmarks/chains.py`` (gcc 12, -march=native: AVX2 and FMA)
+    the block took 0.6 against 1.1 us per state, the single call 1.0 against 1.0; for 6 and 7
+    joints the single call 0.16 against 0.24 and 0.24 against 0.35 us.
     """
     w = "PREFIX_BLOCK" if lanes else "1"
     name = "PREFIX_derivative_solves_block" if lanes else "PREFIX_derivative_solves"
