@@ -290,6 +290,7 @@ def _prototypes_and_functions(
     """The header's prototype lines and the source's function definitions."""
     prefix = cmodel.prefix
     prototypes, functions = [], []
+    lanes = composed.lane_kernels(composed_functions(cmodel))
     for function in cmodel.functions.values():
         single, batch, call = _signatures(prefix, function)
         parts, body = _body(cmodel, function)
@@ -310,7 +311,14 @@ def _prototypes_and_functions(
                 parts=parts,
                 body=body,
                 batch=(
-                    batch_function(prefix, function, BACKEND.names(cmodel, function), batch, call)
+                    batch_function(
+                        prefix,
+                        function,
+                        BACKEND.names(cmodel, function),
+                        batch,
+                        call,
+                        lanes=function.name in lanes,
+                    )
                     if batches
                     else ""
                 ),

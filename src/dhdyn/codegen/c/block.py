@@ -284,7 +284,7 @@ def block_helpers(prefix: str, kernels: str) -> str:
     return SINCOS.replace("${prefix}", prefix)
 
 
-def block_kernel(prefix: str, function, names: Mapping[sp.Symbol, str]) -> str:
+def block_kernel(prefix: str, function, names: Mapping[sp.Symbol, str], lanes: bool = False) -> str:
     """The C of ``static void PREFIX_F_block(...)``: ``function`` over PREFIX_BLOCK states.
 
     Parameters
@@ -294,6 +294,10 @@ def block_kernel(prefix: str, function, names: Mapping[sp.Symbol, str]) -> str:
     names : mapping of sympy.Symbol to str
         How the scalar function prints its inputs (``q[0]``, ``p->m1``); the arguments'
         entries are renamed here to the block's arrays.
+    lanes : bool
+        Write ``PREFIX_F_block_lanes`` instead, whose output is lane by lane
+        (``double (*D_T)[PREFIX_BLOCK]``, ``D_T[i][l]``: entry i of state l), not copied state
+        by state (:func:`batch_function` with ``lanes``).
     """
     dof, size, out = f"{prefix}_DOF", function.size, function.output
     used = function.free_symbols()
@@ -308,10 +312,12 @@ def block_kernel(prefix: str, function, names: Mapping[sp.Symbol, str]) -> str:
     calls = _calls_in_order(temporaries, outputs)
 
     ins = [f"const double *restrict {a.name}" for a in function.arguments]
-    signature = ", ".join([f"const {prefix}_params *restrict p", *ins, f"double *restrict {out}"])
+    output = f"double (*restrict {out}_T)[{prefix}_BLOCK]" if lanes else f"double *restrict {out}"
+    signature = ", ".join([f"const {prefix}_params *restrict p", *ins, output])
+    name = f"{prefix}_{function.name}_block" + ("_lanes" if lanes else "")
     lines = [
         f"/* {prefix}_{function.name} of {prefix}_BLOCK states, as structure of arrays. */",
-        f"static void {prefix}_{function.name}_block({signature})",
+        f"static void {name}({signature})",
         "{",
     ]
     for arg in arguments:
@@ -321,8 +327,9 @@ def block_kernel(prefix: str, function, names: Mapping[sp.Symbol, str]) -> str:
         lines += _trig_declarations(prefix, trig, names)
     elif calls:
         lines.append(f"    double f_T[{len(calls)}][{prefix}_BLOCK];")
-    lines.append(f"    double {out}_T[{size}][{prefix}_BLOCK];")
-    lines.append("    int i, l;")
+    if not lanes:
+        lines.append(f"    double {out}_T[{size}][{prefix}_BLOCK];")
+    lines.append("    int i, l;" if arguments or not lanes else "    int l;")
     if not used.difference(temps, *(a.symbols for a in function.arguments)):
         lines.append("    (void)p;")
     for arg in function.arguments:
@@ -368,10 +375,12 @@ def block_kernel(prefix: str, function, names: Mapping[sp.Symbol, str]) -> str:
         for k, expr in enumerate(outputs):
             lines.append(f"        {out}_T[{k}][l] = {printer.doprint(expr)};")
         lines.append("    }")
-    lines.append(f"    for (l = 0; l < {prefix}_BLOCK; ++l) {{")
-    lines.append(f"        for (i = 0; i < {size}; ++i) {{")
-    lines.append(f"            {out}[l * {size} + i] = {out}_T[i][l];")
-    lines += ["        }", "    }", "}"]
+    if not lanes:
+        lines.append(f"    for (l = 0; l < {prefix}_BLOCK; ++l) {{")
+        lines.append(f"        for (i = 0; i < {size}; ++i) {{")
+        lines.append(f"            {out}[l * {size} + i] = {out}_T[i][l];")
+        lines += ["        }", "    }"]
+    lines.append("}")
     return parts + "\n".join(lines)
 
 
@@ -469,13 +478,46 @@ def block_macro(prefix: str) -> str:
 """
 
 
+def _lanes_copy(prefix: str, function) -> str:
+    """``PREFIX_F_block``: ``PREFIX_F_block_lanes``, its output copied state by state."""
+    out, size, w = function.output, function.size, f"{prefix}_BLOCK"
+    ins = [f"const double *restrict {a.name}" for a in function.arguments]
+    signature = ", ".join([f"const {prefix}_params *restrict p", *ins, f"double *restrict {out}"])
+    call = ", ".join(["p", *(a.name for a in function.arguments), f"{out}_T"])
+    return f"""/* {prefix}_{function.name} of {w} states, as structure of arrays. */
+static void {prefix}_{function.name}_block({signature})
+{{
+    double {out}_T[{size}][{w}];
+    int i, l;
+    {prefix}_{function.name}_block_lanes({call});
+    for (l = 0; l < {w}; ++l) {{
+        for (i = 0; i < {size}; ++i) {{
+            {out}[l * {size} + i] = {out}_T[i][l];
+        }}
+    }}
+}}"""
+
+
 def batch_function(
-    prefix: str, function, names: Mapping[sp.Symbol, str], signature: str, call: str
+    prefix: str,
+    function,
+    names: Mapping[sp.Symbol, str],
+    signature: str,
+    call: str,
+    lanes: bool = False,
 ) -> str:
     """The C of ``PREFIX_F_batch`` of ``function`` (after its scalar ``PREFIX_F``): the block
     kernel where it has one (:func:`has_block`), whole blocks through it and the rest through
-    ``PREFIX_F``. ``signature``: its parameters; ``call``: PREFIX_F's arguments for state k."""
-    kernel = "\n" + block_kernel(prefix, function, names) + "\n" if has_block(function) else ""
+    ``PREFIX_F``. ``signature``: its parameters; ``call``: PREFIX_F's arguments for state k.
+    With ``lanes`` the kernel is ``PREFIX_F_block_lanes`` (:func:`block_kernel`), for a
+    composed function that reads its output lane by lane, and ``PREFIX_F_block`` calls it and
+    copies the output state by state."""
+    kernel = ""
+    if has_block(function) and lanes:
+        kernel = "\n" + block_kernel(prefix, function, names, lanes=True) + "\n"
+        kernel += "\n" + _lanes_copy(prefix, function) + "\n"
+    elif has_block(function):
+        kernel = "\n" + block_kernel(prefix, function, names) + "\n"
     return f"""{kernel}
 void {prefix}_{function.name}_batch({signature})
 {{

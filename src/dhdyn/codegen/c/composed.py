@@ -50,6 +50,12 @@ def prototypes(prefix: str, names, batches: bool) -> list[str]:
     return lines
 
 
+def lane_kernels(names) -> set[str]:
+    """The functions whose block kernels the composed functions ``names`` read lane by lane
+    (``PREFIX_F_block_lanes``: :func:`dhdyn.codegen.c.block.batch_function` with ``lanes``)."""
+    return {"rnea_derivatives"} if "forward_dynamics_derivatives" in names else set()
+
+
 def functions(prefix: str, names, generated, batches: bool) -> str:
     """The C of the composed functions ``names`` (after ``PREFIX_forward_dynamics``);
     ``generated``: the model's functions (name -> GeneratedFunction), for the block kernels."""
@@ -80,34 +86,35 @@ def _columns(dof: int) -> list[range]:
 
 
 def derivative_solves(dof: int, lanes: bool) -> str:
-    """The C of ``PREFIX_derivative_solves`` (``lanes`` False: one state) or of
-    ``PREFIX_derivative_solves_block`` (``PREFIX_BLOCK`` states, L and D of each one after the
-    other): the same text but for the number of lanes W (1 or PREFIX_BLOCK), so that a block
-    computes each of its states by the same operations in the same order as the single call.
+    """The C of ``PREFIX_derivative_solves(Lt, X, D)`` (``lanes`` False: one state) or of
+    ``PREFIX_derivative_solves_block`` (``PREFIX_BLOCK`` states): the same text but for the
+    number of lanes W (1 or PREFIX_BLOCK), so that a block computes each of its states by the
+    same operations in the same order as the single call.
 
-    From L, the Cholesky factor of B (its lower triangle, as ``PREFIX_solve`` leaves it), and
-    ``dtau`` = [dtau/dq; dtau/dqd; B] (3 dof x dof, row-major; read before D is written, which
-    may be the same array) it writes D = [-B^-1 dtau/dq; -B^-1 dtau/dqd; B^-1]: L^-1 row by
-    row, B^-1 = L^-T L^-1 (its upper triangle, mirrored: symmetric to the last bit), then the
-    two products. Every entry is one sum, taken over k in increasing order by ``PREFIX_FMA``
-    (a fused multiply-add, rounded once in scalar and vector code alike, where the target has
-    one: ``FP_FAST_FMA``; else a * b + c: a software fma() is slow), the :data:`COLUMNS` sums
-    of a run of columns at once in registers, for each lane: the loop over the lanes has the
-    sums inside it (gcc vectorises it as an outer loop, -O1 -ftree-loop-vectorize) and writes
-    what it computes to an array the sums do not read (which lets gcc tell the lanes apart).
-    A sum may start above the triangle's edge: those terms are exact zeros (the zeroed upper
-    triangle of L^-1) and leave it unchanged. L comes lane by lane (``L[i][l]``: entry i of
-    state l; for one state the row-major matrix itself).
+    From ``Lt``, the Cholesky factor of B (its lower triangle, as ``PREFIX_solve`` leaves it),
+    and ``X`` = [dtau/dq; dtau/dqd; B] (3 dof x dof, row-major), both lane by lane
+    (``X[i][l]``: entry i of state l; for one state the row-major matrix itself), it writes D
+    = [-B^-1 dtau/dq; -B^-1 dtau/dqd; B^-1] (3 dof x dof, row-major, state after state): L^-1
+    row by row, B^-1 = L^-T L^-1 (its upper triangle, mirrored: symmetric to the last bit),
+    then the two products. Every entry is one sum, taken over k in increasing order by
+    ``PREFIX_FMA`` (a fused multiply-add, rounded once in scalar and vector code alike, where
+    the target has one: ``FP_FAST_FMA``; else a * b + c: a software fma() is slow), the
+    :data:`COLUMNS` sums of a run of columns at once in registers, for each lane: the loop over
+    the lanes has the sums inside it (gcc vectorises it as an outer loop, -O1
+    -ftree-loop-vectorize) and writes what it computes to an array the sums do not read (which
+    lets gcc tell the lanes apart). A sum may start above the triangle's edge: those terms are
+    exact zeros (the zeroed upper triangle of L^-1) and leave it unchanged.
 
     For the 12-joint chain of ``benchmarks/chains.py`` (gcc 12, -march=native: AVX2 and FMA)
-    the block took 0.6 against 1.1 us per state, the single call 1.0 against 1.0; for 6 and 7
-    joints the single call 0.16 against 0.24 and 0.24 against 0.35 us.
+    the block took 0.6 against 1.1 us per state before, the single call 1.0 against 1.0; for 6
+    and 7 joints the single call 0.16 against 0.24 and 0.24 against 0.35 us.
     """
     w = "PREFIX_BLOCK" if lanes else "1"
     name = "PREFIX_derivative_solves_block" if lanes else "PREFIX_derivative_solves"
     runs = _columns(dof)
     lines = [
-        f"static void {name}(const double (*restrict Lt)[{w}], const double *dtau, double *D)",
+        f"static void {name}(const double (*restrict Lt)[{w}], "
+        f"const double (*restrict X)[{w}], double *restrict D)",
         "{",
         "#if defined(FP_FAST_FMA) || defined(__FP_FAST_FMA)",
         "#define PREFIX_FMA(a, b, c) fma(a, b, c)",
@@ -115,17 +122,12 @@ def derivative_solves(dof: int, lanes: bool) -> str:
         "#define PREFIX_FMA(a, b, c) ((a) * (b) + (c)) /* a software fma() is slow */",
         "#endif",
         f"    enum {{ n = PREFIX_DOF, m = PREFIX_DOF * PREFIX_DOF, w = {w} }};",
-        "    double Li[m][w], Bi[m][w], X[2 * m][w], r[n][w];",
+        "    double Li[m][w], Bi[m][w], r[n][w];",
         "    int i, k, l;",
         "",
         "    for (i = 0; i < m; ++i) {",
         "        for (l = 0; l < w; ++l) {",
         "            Li[i][l] = 0.0;",
-        "        }",
-        "    }",
-        "    for (l = 0; l < w; ++l) {",
-        "        for (i = 0; i < 2 * m; ++i) {",
-        "            X[i][l] = dtau[l * 3 * m + i];",
         "        }",
         "    }",
         "    for (i = 0; i < n; ++i) {",
@@ -375,6 +377,7 @@ int ${prefix}_forward_dynamics_derivatives(const ${prefix}_params *p, ${args})
     double bias[n];
     double zero[n];
     double qdd[n];
+    double dtau[3 * n * n];
     int i;
 
     for (i = 0; i < n; ++i) {
@@ -385,8 +388,8 @@ int ${prefix}_forward_dynamics_derivatives(const ${prefix}_params *p, ${args})
     if (${prefix}_solve(L, bias, tau, qdd) != 0) {
         return -1;
     }
-    ${prefix}_rnea_derivatives(p, q, qd, qdd, D);
-    ${prefix}_derivative_solves((const double (*)[1])L, D, D);
+    ${prefix}_rnea_derivatives(p, q, qd, qdd, dtau);
+    ${prefix}_derivative_solves((const double (*)[1])L, (const double (*)[1])dtau, D);
     return 0;
 }
 """
@@ -412,16 +415,21 @@ ${blocks}    for (; k < n; ++k) {
 
 def _blocks(prefix: str, generated) -> str:
     """The block loop of the batch (empty where ``rnea_derivatives`` has no block kernel):
-    B, the bias and qdd of W states (:func:`dhdyn.codegen.c.block.solved_blocks`: B and the
-    bias from their block kernels where they have them, else state by state; qdd state by
-    state), the derivatives from the block kernel, B^-1 and the products across the W states
-    (``PREFIX_derivative_solves_block``)."""
+    B and the bias of W states (:func:`dhdyn.codegen.c.block.solved_blocks`: B and the
+    bias from their block kernels where they have them, else state by state), the Cholesky
+    factors and qdd across the block (:func:`solve_block`; state by state where it finds a B
+    that is not positive definite), the derivatives of tau from the block kernel lane by lane
+    (``PREFIX_rnea_derivatives_block_lanes``, :func:`lane_kernels`), B^-1 and the products
+    across the W states (``PREFIX_derivative_solves_block``) into D: the only writes to D.
+    The lane-by-lane arrays between them spare the transposes to and from the states' own
+    layout (the 12-joint chain: 2.49 to 2.55 against 2.70 to 3.02 us per state)."""
     if not has_block(generated["rnea_derivatives"]):
         return ""
     dof, w = f"{prefix}_DOF", f"{prefix}_BLOCK"
     then = (
-        f"        {prefix}_rnea_derivatives_block(p, q + o, qd + o, qdd, dtau);\n"
-        f"        {prefix}_derivative_solves_block((const double (*)[{w}])F, dtau, D + k * size);\n"
+        f"        {prefix}_rnea_derivatives_block_lanes(p, q + o, qd + o, qdd, dtau);\n"
+        f"        {prefix}_derivative_solves_block(\n"
+        f"            (const double (*)[{w}])F, (const double (*)[{w}])dtau, D + k * size);\n"
     )
     return solved_blocks(
         prefix,
@@ -430,7 +438,7 @@ def _blocks(prefix: str, generated) -> str:
         declare=(
             f"        double qdd[{w} * {dof}];\n"
             f"        double F[{dof} * {dof}][{w}]; /* the Cholesky factors, lane by lane */\n"
-            f"        double dtau[{w} * size];\n"
+            f"        double dtau[size][{w}]; /* the derivatives of tau, lane by lane */\n"
         ),
         then=then,
         block_solve="qdd, F",
