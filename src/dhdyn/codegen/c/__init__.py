@@ -57,13 +57,9 @@ from collections.abc import Mapping
 
 from dhdyn.codegen.backend import Backend
 from dhdyn.codegen.c import composed
-from dhdyn.codegen.c.block import (
-    batch_function,
-    block_helpers,
-    block_macro,
-    forward_dynamics_batch,
-)
+from dhdyn.codegen.c.block import batch_function, block_helpers, block_macro
 from dhdyn.codegen.c.printer import CPrinter
+from dhdyn.codegen.c.solved import forward_dynamics_batch
 from dhdyn.codegen.common import (
     CodegenModel,
     collect,

@@ -22,7 +22,8 @@ cos are otherwise the only difference).
 
 from __future__ import annotations
 
-from dhdyn.codegen.c.block import has_block, solved_blocks
+from dhdyn.codegen.c.block import has_block
+from dhdyn.codegen.c.solved import solved_blocks
 
 FDD_ARGS = "const double *q, const double *qd, const double *tau, double *D"
 
@@ -137,6 +138,30 @@ def derivative_solves(dof: int, lanes: bool) -> str:
         "    }",
         "    for (i = 0; i < n; ++i) { /* L^-1 row i: (e_i - sum of L_ik row k, k < i) / L_ii */",
     ]
+    lines += _inverse_rows(runs)
+    lines += ["    }", "    for (i = 0; i < n; ++i) { /* B^-1 = L^-T L^-1: row i, from column i */"]
+    lines += _inverse_product(runs)
+    lines += [
+        "    }",
+        "    for (i = 0; i < n; ++i) { /* row i of -B^-1 dtau/dq and of -B^-1 dtau/dqd */",
+    ]
+    lines += _products(runs)
+    lines += [
+        "    }",
+        "    for (l = 0; l < w; ++l) {",
+        "        for (i = 0; i < m; ++i) {",
+        "            D[l * 3 * m + 2 * m + i] = Bi[i][l];",
+        "        }",
+        "    }",
+        "#undef PREFIX_FMA",
+        "}",
+    ]
+    return "\n".join(lines).replace("PREFIX", "${prefix}") + "\n"
+
+
+def _inverse_rows(runs) -> list[str]:
+    """The lines of :func:`derivative_solves` that write row i of L^-1."""
+    lines = []
     for run in runs:
         j0, count = run[0], len(run)
         acc = ", ".join(f"a{t} = 0.0" for t in range(count))
@@ -166,7 +191,12 @@ def derivative_solves(dof: int, lanes: bool) -> str:
             "            }",
             "        }",
         ]
-    lines += ["    }", "    for (i = 0; i < n; ++i) { /* B^-1 = L^-T L^-1: row i, from column i */"]
+    return lines
+
+
+def _inverse_product(runs) -> list[str]:
+    """The lines of :func:`derivative_solves` that write row i of B^-1 = L^-T L^-1."""
+    lines = []
     for run in runs:
         j0, count = run[0], len(run)
         acc = ", ".join(f"a{t} = 0.0" for t in range(count))
@@ -189,10 +219,12 @@ def derivative_solves(dof: int, lanes: bool) -> str:
             lines.append(f"                Bi[i * n + {j}][l] = t[{t}][l];")
             lines.append(f"                Bi[{j} * n + i][l] = t[{t}][l];")
         lines += ["            }", "        }"]
-    lines += [
-        "    }",
-        "    for (i = 0; i < n; ++i) { /* row i of -B^-1 dtau/dq and of -B^-1 dtau/dqd */",
-    ]
+    return lines
+
+
+def _products(runs) -> list[str]:
+    """The lines of :func:`derivative_solves` that write row i of the two products."""
+    lines = []
     for run in runs:
         acc = ", ".join(
             [f"a{t} = 0.0" for t in range(len(run))] + [f"b{t} = 0.0" for t in range(len(run))]
@@ -211,17 +243,7 @@ def derivative_solves(dof: int, lanes: bool) -> str:
             lines.append(f"            D[l * 3 * m + i * n + {j}] = a{t};")
             lines.append(f"            D[l * 3 * m + m + i * n + {j}] = b{t};")
         lines += ["        }"]
-    lines += [
-        "    }",
-        "    for (l = 0; l < w; ++l) {",
-        "        for (i = 0; i < m; ++i) {",
-        "            D[l * 3 * m + 2 * m + i] = Bi[i][l];",
-        "        }",
-        "    }",
-        "#undef PREFIX_FMA",
-        "}",
-    ]
-    return "\n".join(lines).replace("PREFIX", "${prefix}") + "\n"
+    return lines
 
 
 def _factor_column(dof: int, first: bool) -> list[str]:
@@ -415,7 +437,7 @@ ${blocks}    for (; k < n; ++k) {
 
 def _blocks(prefix: str, generated) -> str:
     """The block loop of the batch (empty where ``rnea_derivatives`` has no block kernel):
-    B and the bias of W states (:func:`dhdyn.codegen.c.block.solved_blocks`: B and the
+    B and the bias of W states (:func:`dhdyn.codegen.c.solved.solved_blocks`: B and the
     bias from their block kernels where they have them, else state by state), the Cholesky
     factors and qdd across the block (:func:`solve_block`; state by state where it finds a B
     that is not positive definite), the derivatives of tau from the block kernel lane by lane
