@@ -280,6 +280,9 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="write the Markdown table here")
     parser.add_argument("--models", nargs="+", default=["puma560", "panda", "chain-12"])
     args = parser.parse_args(argv)
+    # the robot's own methods are the NumPy path the NumPy columns name (dhdyn.compile would
+    # hand them the build, docs/derivatives.md), and no background build runs beside the timing
+    os.environ["DHDYN_BACKEND"] = "numpy"
     folder = Path(tempfile.mkdtemp(prefix="dhdyn-derivatives-"))
     start = os.getloadavg()[0]
     rows = []
