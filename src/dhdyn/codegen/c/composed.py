@@ -159,27 +159,37 @@ def derivative_solves(dof: int, lanes: bool) -> str:
     return "\n".join(lines).replace("PREFIX", "${prefix}") + "\n"
 
 
+def _sums(
+    pad: str, start: str, stop: str, factor: str, operands: dict[str, str], declared=None
+) -> list[str]:
+    """The loop of :func:`derivative_solves` over one lane's sums: each accumulator of
+    ``operands`` (name -> the operand read at k, updated in that order) starts at 0 and takes
+    ``factor`` * operand for k from ``start`` to ``stop`` - 1, in that order, by
+    ``PREFIX_FMA``; declared in the order of ``declared`` (default: ``operands``')."""
+    acc = ", ".join(f"{a} = 0.0" for a in declared or operands)
+    lines = [
+        f"{pad}double {acc};",
+        f"{pad}for (k = {start}; k < {stop}; ++k) {{",
+        f"{pad}    const double c = {factor};",
+    ]
+    lines += [f"{pad}    {a} = PREFIX_FMA(c, {x}, {a});" for a, x in operands.items()]
+    return [*lines, f"{pad}}}"]
+
+
 def _inverse_rows(runs) -> list[str]:
     """The lines of :func:`derivative_solves` that write row i of L^-1."""
     lines = []
     for run in runs:
         j0, count = run[0], len(run)
-        acc = ", ".join(f"a{t} = 0.0" for t in range(count))
         ones = ", ".join(f"e{t} = i == {j} ? 1.0 : 0.0" for t, j in enumerate(run))
+        operands = {f"a{t}": f"Li[k * n + {j}][l]" for t, j in enumerate(run)}
         lines += [
             f"        if (i > {j0}) {{",
             f"            const double {ones};",
             f"            double t[{count}][w];",
             "            for (l = 0; l < w; ++l) {",
-            f"                double {acc};",
-            f"                for (k = {j0}; k < i; ++k) {{",
-            "                    const double c = -Lt[i * n + k][l];",
+            *_sums("                ", str(j0), "i", "-Lt[i * n + k][l]", operands),
         ]
-        lines += [
-            f"                    a{t} = PREFIX_FMA(c, Li[k * n + {j}][l], a{t});"
-            for t, j in enumerate(run)
-        ]
-        lines += ["                }"]
         lines += [f"                t[{t}][l] = (a{t} + e{t}) * r[i][l];" for t in range(count)]
         lines += ["            }", "            for (l = 0; l < w; ++l) {"]
         lines += [f"                Li[i * n + {j}][l] = t[{t}][l];" for t, j in enumerate(run)]
@@ -199,20 +209,13 @@ def _inverse_product(runs) -> list[str]:
     lines = []
     for run in runs:
         j0, count = run[0], len(run)
-        acc = ", ".join(f"a{t} = 0.0" for t in range(count))
+        operands = {f"a{t}": f"Li[k * n + {j}][l]" for t, j in enumerate(run)}
         lines += [
             f"        if (i <= {run[-1]}) {{",
             f"            double t[{count}][w];",
             "            for (l = 0; l < w; ++l) {",
-            f"                double {acc};",
-            f"                for (k = {j0}; k < n; ++k) {{",
-            "                    const double c = Li[k * n + i][l];",
+            *_sums("                ", str(j0), "n", "Li[k * n + i][l]", operands),
         ]
-        lines += [
-            f"                    a{t} = PREFIX_FMA(c, Li[k * n + {j}][l], a{t});"
-            for t, j in enumerate(run)
-        ]
-        lines += ["                }"]
         lines += [f"                t[{t}][l] = a{t};" for t in range(count)]
         lines += ["            }", "            for (l = 0; l < w; ++l) {"]
         for t, j in enumerate(run):
@@ -226,19 +229,14 @@ def _products(runs) -> list[str]:
     """The lines of :func:`derivative_solves` that write row i of the two products."""
     lines = []
     for run in runs:
-        acc = ", ".join(
-            [f"a{t} = 0.0" for t in range(len(run))] + [f"b{t} = 0.0" for t in range(len(run))]
-        )
-        lines += [
-            "        for (l = 0; l < w; ++l) {",
-            f"            double {acc};",
-            "            for (k = 0; k < n; ++k) {",
-            "                const double c = -Bi[i * n + k][l];",
-        ]
+        # a_t and b_t, declared a's first, updated in pairs: the order of the text before
+        operands = {}
         for t, j in enumerate(run):
-            lines.append(f"                a{t} = PREFIX_FMA(c, X[k * n + {j}][l], a{t});")
-            lines.append(f"                b{t} = PREFIX_FMA(c, X[m + k * n + {j}][l], b{t});")
-        lines += ["            }"]
+            operands[f"a{t}"] = f"X[k * n + {j}][l]"
+            operands[f"b{t}"] = f"X[m + k * n + {j}][l]"
+        declared = [f"{x}{t}" for x in "ab" for t in range(len(run))]
+        sums = _sums("            ", "0", "n", "-Bi[i * n + k][l]", operands, declared)
+        lines += ["        for (l = 0; l < w; ++l) {", *sums]
         for t, j in enumerate(run):
             lines.append(f"            D[l * 3 * m + i * n + {j}] = a{t};")
             lines.append(f"            D[l * 3 * m + m + i * n + {j}] = b{t};")
