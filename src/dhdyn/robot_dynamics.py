@@ -253,16 +253,11 @@ class DynamicsMethods:
         where it computes the same (no ``base``, sign Coulomb friction); docs/derivatives.md.
         """
         fast = self._compiled_derivatives("rnea_derivatives", base, coulomb)
-        if fast is not None:  # it checks its arguments as below
-            A = self._space(space)
-            out = fast(q, qd, qdd)
-            return out if A is None else tuple(A.T @ d @ A for d in out)
+        if fast is not None:  # it checks its arguments as below; shaped as they were given
+            return self._in_space(space, fast(q, qd, qdd), forward=False)
         (q, qd, qdd), (w0, wd0, a0), batched = self._with_base(base, dict(q=q, qd=qd, qdd=qdd))
         _, *out = self._derivatives.inverse_dynamics(q, qd, qdd, w0, wd0, a0, coulomb)
-        A = self._space(space)
-        if A is not None:
-            out = [A.T @ d @ A for d in out]
-        return tuple(self._out(d, batched) for d in out)
+        return tuple(self._out(d, batched) for d in self._in_space(space, out, forward=False))
 
     def forward_dynamics_derivatives(
         self, q, qd, tau, base: BaseMotion | None = None, coulomb: str = "sign", space="coordinates"
@@ -289,16 +284,23 @@ class DynamicsMethods:
         Compiled where :meth:`inverse_dynamics_derivatives` is.
         """
         fast = self._compiled_derivatives("forward_dynamics_derivatives", base, coulomb)
-        if fast is not None:  # it checks its arguments as below
-            A, out, batched = self._space(space), fast(q, qd, tau), None
-        else:
-            (q, qd, tau), (w0, wd0, a0), batched = self._with_base(base, dict(q=q, qd=qd, tau=tau))
-            _, *out = self._derivatives.forward_dynamics(q, qd, tau, w0, wd0, a0, coulomb)
-            A = self._space(space)
-        if A is not None:
-            A_inv = np.linalg.inv(A)
-            out = [A_inv @ out[0] @ A, A_inv @ out[1] @ A, A_inv @ out[2] @ A_inv.T]
-        return tuple(out) if batched is None else tuple(self._out(d, batched) for d in out)
+        if fast is not None:  # it checks its arguments as below; shaped as they were given
+            return self._in_space(space, fast(q, qd, tau), forward=True)
+        (q, qd, tau), (w0, wd0, a0), batched = self._with_base(base, dict(q=q, qd=qd, tau=tau))
+        _, *out = self._derivatives.forward_dynamics(q, qd, tau, w0, wd0, a0, coulomb)
+        return tuple(self._out(d, batched) for d in self._in_space(space, out, forward=True))
+
+    def _in_space(self, space: str, out, forward: bool) -> tuple:
+        """The three derivatives ``out`` in ``space``: as they are in coordinates; in actuator
+        space (q = A m) A^T D A of tau's (``forward`` False), A^-1 D A, A^-1 D A and
+        A^-1 D A^-T of qdd's."""
+        A = self._space(space)
+        if A is None:
+            return tuple(out)
+        if not forward:
+            return tuple(A.T @ d @ A for d in out)
+        A_inv = np.linalg.inv(A)
+        return (A_inv @ out[0] @ A, A_inv @ out[1] @ A, A_inv @ out[2] @ A_inv.T)
 
     def _compiled_derivatives(self, name: str, base, coulomb: str):
         """The build's ``name`` (``rnea_derivatives`` or ``forward_dynamics_derivatives``)
