@@ -265,7 +265,7 @@ class Robot(KinematicsMethods, DynamicsMethods):
             if problem is None:
                 chosen = choice.Choice("compiled", choice.EXPLICIT, fast.build)
                 in_use = self.__dict__.setdefault("_in_use", choice.InUse())  # one atomic step
-                in_use.use(fast, chosen)  # a background build's record too: it may update it
+                in_use.use(fast, chosen, explicit=True)  # a background build leaves it
         return fast
 
     def with_constants(self, **values) -> Robot:

@@ -122,7 +122,8 @@ def test_a_background_build_never_replaces_an_explicit_one():
     """A background build has the default functions: installing it over the build of
     ``robot.compile(functions=...)`` would drop the derivatives."""
     explicit, background = object(), object()
-    in_use = choice.InUse(explicit, choice.Choice("compiled", choice.EXPLICIT))
+    in_use = choice.InUse()
+    in_use.use(explicit, choice.Choice("compiled", choice.EXPLICIT), explicit=True)
     choice._install(
         in_use, background, choice.Choice("compiled", "background"), pending=False, done=None
     )

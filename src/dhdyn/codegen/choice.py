@@ -122,18 +122,24 @@ class InUse:
         The build its dynamics methods call (None: the NumPy path).
     choice : Choice
         What ``robot.backend`` answers.
+    explicit : bool
+        ``fast`` came from ``robot.compile``: a background build never replaces it (it may
+        have more functions, the derivatives, than the background's default build).
     """
 
-    __slots__ = ("choice", "fast", "__weakref__")
+    __slots__ = ("choice", "explicit", "fast", "__weakref__")
 
     def __init__(self, fast=None, choice: Choice | None = None):
         self.choice = choice
         self.fast = fast
+        self.explicit = False
 
-    def use(self, fast, choice: Choice) -> None:
-        """Compute with ``fast`` from now on, for the reason ``choice`` gives."""
+    def use(self, fast, choice: Choice, explicit: bool = False) -> None:
+        """Compute with ``fast`` from now on, for the reason ``choice`` gives (``explicit``:
+        a build of ``robot.compile``)."""
         self.choice = choice  # the choice first: a reader of ``fast`` may look at it next
         self.fast = fast
+        self.explicit = explicit
 
 
 def spot_check(robot, fast, methods=DYNAMICS) -> str | None:
@@ -331,12 +337,11 @@ _BUILD_SLOTS = threading.BoundedSemaphore(BUILDS_AT_ONCE)
 
 
 EXPLICIT = "dhdyn.compile(robot) was called"
-"""The reason of a build installed by ``robot.compile``: a background build never replaces
-it (it may have more functions, the derivatives, than the background's default build)."""
+"""The reason of a build installed by ``robot.compile`` (``InUse.explicit``)."""
 
 
 def _install(in_use: InUse, fast, choice: Choice, *, pending: bool, done) -> None:
-    if in_use.fast is not None and in_use.choice is not None and in_use.choice.reason == EXPLICIT:
+    if in_use.explicit:  # robot.compile's build stays
         return
     in_use.use(fast, Choice(choice.name, choice.reason, choice.build, pending, done))
 
