@@ -360,3 +360,93 @@ def test_block_reads_are_those_of_the_expression_with_the_calls_replaced():
         expected = expr.xreplace({c: sp.Dummy() for c in calls}).free_symbols & temps
         assert block._reads(expr, calls, temps) == expected
     assert block._reads(sp.sin(t[1] + q), {sp.sin(t[1] + q): "s"}, temps) == set()
+
+
+_SOLVE_DRIVER = """#include <math.h>
+#include <stdio.h>
+#define a_DOF {n}
+#define b_DOF {n}
+{straight}
+{loops}
+int main(void)
+{{
+    enum {{ n = {n} }};
+    int count, s, i;
+    if (scanf("%d", &count) != 1) {{
+        return 1;
+    }}
+    for (s = 0; s < count; ++s) {{
+        double La[n * n], Lb[n * n], bias[n], tau[n], qa[n] = {{0.0}}, qb[n] = {{0.0}};
+        for (i = 0; i < n * n; ++i) {{
+            if (scanf("%lf", &La[i]) != 1) {{
+                return 1;
+            }}
+            Lb[i] = La[i];
+        }}
+        for (i = 0; i < n; ++i) {{
+            if (scanf("%lf %lf", &bias[i], &tau[i]) != 2) {{
+                return 1;
+            }}
+        }}
+        printf("%d %d\\n", a_solve(La, bias, tau, qa), b_solve(Lb, bias, tau, qb));
+        for (i = 0; i < n; ++i) {{
+            printf("%a %a ", qa[i], qb[i]);
+        }}
+        for (i = 0; i < n * n; ++i) {{
+            printf("%a %a ", La[i], Lb[i]);
+        }}
+        printf("\\n");
+    }}
+    return 0;
+}}
+"""
+
+
+@needs_gcc
+@pytest.mark.parametrize("n", [1, 6, 12])
+def test_straight_line_solve_is_the_loops_to_the_last_bit(n, tmp_path, monkeypatch):
+    """PREFIX_solve straight-line (up to SOLVE_STRAIGHT_DOF coordinates) and as loops (above
+    it): the same qdd and Cholesky factor bit for bit, both numpy.linalg.solve's and
+    numpy.linalg.cholesky's to 1e-12, and -1 from both for a B that is not positive definite."""
+    from dhdyn.codegen.c import solved
+
+    straight = solved.solve_function("a", n)
+    monkeypatch.setattr(solved, "SOLVE_STRAIGHT_DOF", 0)
+    loops = solved.solve_function("b", n)
+    assert "for (" not in straight and "for (" in loops
+    rng = np.random.default_rng(n)
+    cases = []
+    for _ in range(5):
+        X = rng.normal(size=(n, n))
+        cases.append((X @ X.T + 0.1 * np.eye(n), rng.normal(size=n), rng.normal(size=n)))
+    indefinite = np.eye(n)
+    indefinite[-1, -1] = -1.0
+    cases.append((indefinite, np.zeros(n), np.ones(n)))
+    stdin = f"{len(cases)}\n" + "\n".join(
+        " ".join(repr(float(v)) for v in [*B.ravel(), *np.column_stack([b, t]).ravel()])
+        for B, b, t in cases
+    )
+    source = _SOLVE_DRIVER.format(n=n, straight=straight, loops=loops)
+    (tmp_path / "solve.c").write_text(source)
+    exe = tmp_path / "solve"
+    built = subprocess.run(
+        [GCC, *CFLAGS, "-o", str(exe), str(tmp_path / "solve.c"), "-lm"],
+        capture_output=True,
+        text=True,
+    )
+    assert built.returncode == 0, built.stderr
+    run = subprocess.run([str(exe)], input=stdin, capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stderr
+    lines = run.stdout.splitlines()
+    for k, (B, bias, tau) in enumerate(cases):
+        codes = [int(c) for c in lines[2 * k].split()]
+        values = [float.fromhex(v) for v in lines[2 * k + 1].split()]
+        a, b = np.array(values[0::2]), np.array(values[1::2])
+        if k == len(cases) - 1:
+            assert codes == [-1, -1]
+            continue
+        assert codes == [0, 0]
+        assert a.tobytes() == b.tobytes()
+        qdd, factor = a[:n], a[n:].reshape(n, n)
+        np.testing.assert_allclose(qdd, np.linalg.solve(B, tau - bias), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(np.tril(factor), np.linalg.cholesky(B), rtol=1e-12, atol=1e-12)

@@ -59,7 +59,7 @@ from dhdyn.codegen.backend import Backend
 from dhdyn.codegen.c import composed
 from dhdyn.codegen.c.block import batch_function, block_helpers, block_macro
 from dhdyn.codegen.c.printer import CPrinter
-from dhdyn.codegen.c.solved import forward_dynamics_batch
+from dhdyn.codegen.c.solved import forward_dynamics_batch, solve_function
 from dhdyn.codegen.common import (
     CodegenModel,
     collect,
@@ -421,6 +421,7 @@ def render(cmodel: CodegenModel, *, variants: str = "all") -> dict[str, str]:
         block_macro=block_macro(prefix) if batches else "",
         block_helpers=block_helpers(prefix, "".join(functions)),
         functions="".join(functions),
+        solve=solve_function(prefix, cmodel.dof),
         batch_forward_dynamics=(
             forward_dynamics_batch(prefix, cmodel.functions) if batches else ""
         ),

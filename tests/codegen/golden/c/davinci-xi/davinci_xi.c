@@ -2989,43 +2989,63 @@ void davinci_xi_jacobian_batch(const davinci_xi_params *p, long n, const double 
  * not positive definite. */
 static int davinci_xi_solve(double *L, const double *bias, const double *tau, double *qdd)
 {
-    enum { n = davinci_xi_DOF };
-    double y[n];
-    int i, j, k;
-
-    for (j = 0; j < n; ++j) {
-        const double bjj = L[j * n + j];
-        double d = bjj;
-        for (k = 0; k < j; ++k) {
-            d -= L[j * n + k] * L[j * n + k];
-        }
-        if (!(d > 1e-13 * bjj)) {
-            return -1; /* B is not positive definite to working precision (or NaN) */
-        }
-        d = sqrt(d);
-        L[j * n + j] = d;
-        for (i = j + 1; i < n; ++i) {
-            double s = L[i * n + j];
-            for (k = 0; k < j; ++k) {
-                s -= L[i * n + k] * L[j * n + k];
-            }
-            L[i * n + j] = s / d;
-        }
+    const double b0 = L[0];
+    double d0 = b0;
+    if (!(d0 > 1e-13 * b0)) {
+        return -1; /* B is not positive definite to working precision (or NaN) */
     }
-    for (i = 0; i < n; ++i) { /* L y = tau - bias */
-        double s = tau[i] - bias[i];
-        for (k = 0; k < i; ++k) {
-            s -= L[i * n + k] * y[k];
-        }
-        y[i] = s / L[i * n + i];
+    d0 = sqrt(d0);
+    L[0] = d0;
+    double l1_0 = L[3];
+    l1_0 /= d0;
+    L[3] = l1_0;
+    double l2_0 = L[6];
+    l2_0 /= d0;
+    L[6] = l2_0;
+    const double b1 = L[4];
+    double d1 = b1;
+    d1 -= l1_0 * l1_0;
+    if (!(d1 > 1e-13 * b1)) {
+        return -1; /* B is not positive definite to working precision (or NaN) */
     }
-    for (i = n - 1; i >= 0; --i) { /* L^T qdd = y */
-        double s = y[i];
-        for (k = i + 1; k < n; ++k) {
-            s -= L[k * n + i] * qdd[k];
-        }
-        qdd[i] = s / L[i * n + i];
+    d1 = sqrt(d1);
+    L[4] = d1;
+    double l2_1 = L[7];
+    l2_1 -= l2_0 * l1_0;
+    l2_1 /= d1;
+    L[7] = l2_1;
+    const double b2 = L[8];
+    double d2 = b2;
+    d2 -= l2_0 * l2_0;
+    d2 -= l2_1 * l2_1;
+    if (!(d2 > 1e-13 * b2)) {
+        return -1; /* B is not positive definite to working precision (or NaN) */
     }
+    d2 = sqrt(d2);
+    L[8] = d2;
+    /* L y = tau - bias */
+    double y0 = tau[0] - bias[0];
+    y0 /= d0;
+    double y1 = tau[1] - bias[1];
+    y1 -= l1_0 * y0;
+    y1 /= d1;
+    double y2 = tau[2] - bias[2];
+    y2 -= l2_0 * y0;
+    y2 -= l2_1 * y1;
+    y2 /= d2;
+    /* L^T qdd = y */
+    double x2 = y2;
+    x2 /= d2;
+    qdd[2] = x2;
+    double x1 = y1;
+    x1 -= l2_1 * x2;
+    x1 /= d1;
+    qdd[1] = x1;
+    double x0 = y0;
+    x0 -= l1_0 * x1;
+    x0 -= l2_0 * x2;
+    x0 /= d0;
+    qdd[0] = x0;
     return 0;
 }
 

@@ -620,43 +620,38 @@ void polar_jacobian_batch(const polar_params *p, long n, const double *q, double
  * not positive definite. */
 static int polar_solve(double *L, const double *bias, const double *tau, double *qdd)
 {
-    enum { n = polar_DOF };
-    double y[n];
-    int i, j, k;
-
-    for (j = 0; j < n; ++j) {
-        const double bjj = L[j * n + j];
-        double d = bjj;
-        for (k = 0; k < j; ++k) {
-            d -= L[j * n + k] * L[j * n + k];
-        }
-        if (!(d > 1e-13 * bjj)) {
-            return -1; /* B is not positive definite to working precision (or NaN) */
-        }
-        d = sqrt(d);
-        L[j * n + j] = d;
-        for (i = j + 1; i < n; ++i) {
-            double s = L[i * n + j];
-            for (k = 0; k < j; ++k) {
-                s -= L[i * n + k] * L[j * n + k];
-            }
-            L[i * n + j] = s / d;
-        }
+    const double b0 = L[0];
+    double d0 = b0;
+    if (!(d0 > 1e-13 * b0)) {
+        return -1; /* B is not positive definite to working precision (or NaN) */
     }
-    for (i = 0; i < n; ++i) { /* L y = tau - bias */
-        double s = tau[i] - bias[i];
-        for (k = 0; k < i; ++k) {
-            s -= L[i * n + k] * y[k];
-        }
-        y[i] = s / L[i * n + i];
+    d0 = sqrt(d0);
+    L[0] = d0;
+    double l1_0 = L[2];
+    l1_0 /= d0;
+    L[2] = l1_0;
+    const double b1 = L[3];
+    double d1 = b1;
+    d1 -= l1_0 * l1_0;
+    if (!(d1 > 1e-13 * b1)) {
+        return -1; /* B is not positive definite to working precision (or NaN) */
     }
-    for (i = n - 1; i >= 0; --i) { /* L^T qdd = y */
-        double s = y[i];
-        for (k = i + 1; k < n; ++k) {
-            s -= L[k * n + i] * qdd[k];
-        }
-        qdd[i] = s / L[i * n + i];
-    }
+    d1 = sqrt(d1);
+    L[3] = d1;
+    /* L y = tau - bias */
+    double y0 = tau[0] - bias[0];
+    y0 /= d0;
+    double y1 = tau[1] - bias[1];
+    y1 -= l1_0 * y0;
+    y1 /= d1;
+    /* L^T qdd = y */
+    double x1 = y1;
+    x1 /= d1;
+    qdd[1] = x1;
+    double x0 = y0;
+    x0 -= l1_0 * x1;
+    x0 /= d0;
+    qdd[0] = x0;
     return 0;
 }
 
