@@ -450,3 +450,81 @@ def test_straight_line_solve_is_the_loops_to_the_last_bit(n, tmp_path, monkeypat
         qdd, factor = a[:n], a[n:].reshape(n, n)
         np.testing.assert_allclose(qdd, np.linalg.solve(B, tau - bias), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(np.tril(factor), np.linalg.cholesky(B), rtol=1e-12, atol=1e-12)
+
+
+def _exact_fma(a, b, c):
+    """a * b + c rounded once (math.fma is Python 3.13's)."""
+    from fractions import Fraction
+
+    return float(Fraction(a) * Fraction(b) + Fraction(c))
+
+
+@needs_gcc
+def test_fused_sums_are_the_sums_rounded_once_per_product(tmp_path):
+    """With ``fma=`` a sum prints as fused multiply-adds, one per product after its first term,
+    taken from the left: the C (fma() of the C library) gives the bits of that evaluation
+    done in exact arithmetic and rounded once per step (Fraction), within two ulps of the exact
+    sum; products whose last factor is a division, and bare terms, are added, not fused. The
+    temporaries of an arm's rnea_derivatives print so too."""
+    import sympy as sp
+
+    from dhdyn.codegen.c.printer import CPrinter
+
+    a, b, c, d, e = sp.symbols("a b c d e", real=True)
+    exprs = [
+        a * b + c * d + e,
+        a * b - c * d,
+        a - b * c,
+        2 * a * b + sp.Rational(3, 7) * c - d / e,
+        -a * b * c + d * e - sp.Float(0.1) * a,
+        a * b * c * d + e * a + b,
+        (a * b + c * d) * e + a,
+        sp.sin(a) * b + c * sp.cos(d),
+    ]
+    printer = CPrinter({}, fma="F")
+    texts = [printer.doprint(x) for x in exprs]
+    assert "F(" in texts[0] and "/e" in texts[3] and "F(d, 1.0/e" not in texts[3]
+    rng = np.random.default_rng(3)
+    values = rng.uniform(-2.0, 2.0, size=(20, 5))
+    lines = "\n".join(f'        printf("%a\\n", {t});' for t in texts)
+    source = f"""#include <math.h>
+#include <stdio.h>
+#define F(x, y, z) fma(x, y, z)
+int main(void)
+{{
+    double a, b, c, d, e;
+    while (scanf("%lf %lf %lf %lf %lf", &a, &b, &c, &d, &e) == 5) {{
+{lines}
+    }}
+    return 0;
+}}
+"""
+    (tmp_path / "fused.c").write_text(source)
+    exe = tmp_path / "fused"
+    flags = [*CFLAGS, "-ffp-contract=off"]
+    built = subprocess.run(
+        [GCC, *flags, "-o", str(exe), str(tmp_path / "fused.c"), "-lm"],
+        capture_output=True,
+        text=True,
+    )
+    assert built.returncode == 0, built.stderr
+    stdin = "\n".join(" ".join(repr(float(v)) for v in row) for row in values)
+    run = subprocess.run([str(exe)], input=stdin, capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stderr
+    got = iter(float.fromhex(v) for v in run.stdout.split())
+    import math
+
+    for row in values:
+        env = {"F": _exact_fma, "sin": math.sin, "cos": math.cos}
+        env.update(zip("abcde", map(float, row), strict=True))
+        for x, text in zip(exprs, texts, strict=True):
+            value = next(got)
+            assert value == eval(text, env), text  # noqa: S307 - the printer's own text
+            exact = float(x.subs(dict(zip((a, b, c, d, e), row, strict=True))).evalf(40))
+            scale = max(abs(exact), float(np.abs(row).max()) ** 4)
+            assert abs(value - exact) <= 4 * np.spacing(scale), text
+    cmodel = collected("puma560")
+    function = cmodel.functions["mass_matrix"]
+    names = c_backend.BACKEND.names(cmodel, function)
+    fused = [CPrinter(names, fma="F").doprint(x) for _, x in function.temporaries]
+    assert sum("F(" in t for t in fused) > len(fused) / 4

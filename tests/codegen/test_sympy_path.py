@@ -29,11 +29,11 @@ def test_the_light_paths_print_what_sympy_prints(name, constants):
 
 
 def test_the_switch_takes_effect_and_is_undone_on_error():
-    light_add, light_print = recording._add, printer.CPrinter._print_Add
+    light_add, light_print = recording._add, printer.CPrinter._print_sum
     assert light_add is not sp.Add
     with pytest.raises(RuntimeError, match="inside"), sympy_path():
         assert recording._add is sp.Add and recording._mul is sp.Mul
-        assert printer.CPrinter._print_Add is not light_print
+        assert printer.CPrinter._print_sum is not light_print
         raise RuntimeError("inside")
     assert recording._add is light_add
-    assert printer.CPrinter._print_Add is light_print
+    assert printer.CPrinter._print_sum is light_print

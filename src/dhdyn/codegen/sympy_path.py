@@ -36,8 +36,10 @@ def _stock(rename_pass):
         (expressions, "_renamed", rename_pass),
         *(
             (printer.CPrinter, name, getattr(C99CodePrinter, name))
-            for name in ("parenthesize", "_print_Add", "_print_Mul", "doprint", "_print")
+            for name in ("parenthesize", "_print_Mul", "doprint", "_print")
         ),
+        # the sums: sympy's, but written as fused multiply-adds where the printer has them
+        (printer.CPrinter, "_print_sum", C99CodePrinter._print_Add),
     ]
 
 

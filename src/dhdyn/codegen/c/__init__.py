@@ -30,7 +30,9 @@ as an identifier (``davinci_xi``)::
     /* and PREFIX_F_batch(p, long n, <the same arrays, n states each>) for each F */
 
 Matrices are row-major (B, C: dof*dof; T: 4*4; J: 6*dof). Nothing allocates; there are no
-globals.
+globals. The functions take each product of a sum after its first term by ``PREFIX_FMA(a, b,
+c)``, a macro of ``PREFIX.c``: ``fma()``, rounded once, where the target has a fused
+multiply-add (``FP_FAST_FMA``: -mfma, or -march of a processor with one), else a * b + c.
 
 Derived constants: with symbolic constants, whatever reads only the constants (the barycentric
 parameters m c and the inertia about each frame's origin, products of DH lengths, ...) is
@@ -183,7 +185,7 @@ def _body(cmodel: CodegenModel, function) -> tuple[str, str]:
     temporaries = function.temporaries
     if len(temporaries) > 2 * PART_STATEMENTS:
         return _split_body(cmodel, function)
-    printer = CPrinter(BACKEND.names(cmodel, function))
+    printer = CPrinter(BACKEND.names(cmodel, function), fma=f"{cmodel.prefix}_FMA")
     lines = _void_lines(cmodel, function, function.free_symbols())
     for sym, expr in temporaries:
         lines.append(f"    const double {sym.name} = {printer.doprint(expr)};")
@@ -217,7 +219,7 @@ def _split_body(cmodel: CodegenModel, function) -> tuple[str, str]:
         own = {sym for sym, _ in part}
         part_names = dict(names)
         part_names.update((sym, f"s[{i}]") for sym, i in slots.items() if sym not in own)
-        printer = CPrinter(part_names)
+        printer = CPrinter(part_names, fma=f"{prefix}_FMA")
         used = set()
         for _, expr in part:
             used |= expr.free_symbols
@@ -233,7 +235,7 @@ def _split_body(cmodel: CodegenModel, function) -> tuple[str, str]:
         )
         calls.append(f"    {prefix}_{name}_part{k}({args});")
     names.update((sym, f"s[{i}]") for sym, i in slots.items())
-    printer = CPrinter(names)
+    printer = CPrinter(names, fma=f"{prefix}_FMA")
     lines = [f"    double s[{max(1, len(slots))}]; /* values the parts share */", *calls]
     outputs = [
         f"    {function.output}[{k}] = {printer.doprint(expr)};"

@@ -23,7 +23,9 @@ A long function of :data:`PARTED_BLOCKS` has step 2 in parts: static functions, 
 such loop, the values that later parts read kept in a scratch array (one row of W lanes each).
 
 Each state is computed by the same expressions, printed the same way and in the same order
-as in the scalar function. Without floating-point contraction (``-ffp-contract=off``: gcc's
+as in the scalar function, their fused multiply-adds included (``PREFIX_FMA``: ``fma()``
+where the target has one, rounded once in a vector lane as in a scalar register). Without
+floating-point contraction (``-ffp-contract=off``: gcc's
 default in ISO C modes, ``-std=c99``) block and scalar results differ only through sin and
 cos (1e-14 relative, tests/codegen/test_block.py); defining ``PREFIX_LIBM_TRIG`` when
 compiling takes the C library's sin and cos in the blocks too, and then they agree bit for
@@ -104,8 +106,8 @@ def has_block(function) -> bool:
 class _BlockPrinter(CPrinter):
     """A :class:`CPrinter` that prints the library calls already computed as array reads."""
 
-    def __init__(self, names: Mapping[sp.Symbol, str]):
-        super().__init__(names)
+    def __init__(self, names: Mapping[sp.Symbol, str], fma: str | None = None):
+        super().__init__(names, fma)
         self.calls: dict[sp.Expr, str] = {}
 
     def _print(self, expr, **settings):
@@ -310,7 +312,7 @@ def block_kernel(prefix: str, function, names: Mapping[sp.Symbol, str], lanes: b
             names[s] = f"{arg.name}_T[{i}][l]"
     temporaries, outputs = function.temporaries, function.outputs
     temps = {s for s, _ in temporaries}
-    printer = _BlockPrinter(names)
+    printer = _BlockPrinter(names, f"{prefix}_FMA")
     calls = _calls_in_order(temporaries, outputs)
 
     ins = [f"const double *restrict {a.name}" for a in function.arguments]
@@ -434,7 +436,7 @@ def _parted(prefix: str, function, needed, printer, arrays) -> tuple[str, list[s
         own = {sym for sym, _ in chunk if sym is not None}
         names = dict(printer._names)
         names.update((s, f"x_T[{i}][l]") for s, i in slots.items() if s not in own)
-        part_printer = _BlockPrinter(names)
+        part_printer = _BlockPrinter(names, f"{prefix}_FMA")
         part_printer.calls = printer.calls
         body = [f"    (void){name};" for name in ("p", *arrays, "x_T", f"{out}_T")]
         body += ["    int l;", f"    for (l = 0; l < {w}; ++l) {{"]

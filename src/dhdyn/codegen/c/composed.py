@@ -98,8 +98,8 @@ def derivative_solves(dof: int, lanes: bool) -> str:
     = [-B^-1 dtau/dq; -B^-1 dtau/dqd; B^-1] (3 dof x dof, row-major, state after state): L^-1
     row by row, B^-1 = L^-T L^-1 (its upper triangle, mirrored: symmetric to the last bit),
     then the two products. Every entry is one sum, taken over k in increasing order by
-    ``PREFIX_FMA`` (a fused multiply-add, rounded once in scalar and vector code alike, where
-    the target has one: ``FP_FAST_FMA``; else a * b + c: a software fma() is slow), the
+    ``PREFIX_FMA`` (the macro of ``PREFIX.c``: a fused multiply-add, rounded once in scalar
+    and vector code alike, where the target has one: ``FP_FAST_FMA``; else a * b + c), the
     :data:`COLUMNS` sums of a run of columns at once in registers, for each lane: the loop over
     the lanes has the sums inside it (gcc vectorises it as an outer loop, -O1
     -ftree-loop-vectorize) and writes what it computes to an array the sums do not read (which
@@ -117,11 +117,6 @@ def derivative_solves(dof: int, lanes: bool) -> str:
         f"static void {name}(const double (*restrict Lt)[{w}], "
         f"const double (*restrict X)[{w}], double *restrict D)",
         "{",
-        "#if defined(FP_FAST_FMA) || defined(__FP_FAST_FMA)",
-        "#define PREFIX_FMA(a, b, c) fma(a, b, c)",
-        "#else",
-        "#define PREFIX_FMA(a, b, c) ((a) * (b) + (c)) /* a software fma() is slow */",
-        "#endif",
         f"    enum {{ n = PREFIX_DOF, m = PREFIX_DOF * PREFIX_DOF, w = {w} }};",
         "    double Li[m][w], Bi[m][w], r[n][w];",
         "    int i, k, l;",
@@ -153,7 +148,6 @@ def derivative_solves(dof: int, lanes: bool) -> str:
         "            D[l * 3 * m + 2 * m + i] = Bi[i][l];",
         "        }",
         "    }",
-        "#undef PREFIX_FMA",
         "}",
     ]
     return "\n".join(lines).replace("PREFIX", "${prefix}") + "\n"

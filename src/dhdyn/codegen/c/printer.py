@@ -113,12 +113,17 @@ class CPrinter(C99CodePrinter):
     names : mapping of sympy.Symbol to str
         How inputs print (``q[0]``, ``p->m1``, ``p->gravity[2]``); temporaries print as their
         own names (``t0_``).
+    fma : str, optional
+        The name of a function-like macro ``fma(a, b, c)`` = a * b + c: a sum then prints as
+        those, one per product after its first term, in the order the sum is taken (see
+        :meth:`_print_Add`); without it, as sympy prints it.
     """
 
-    def __init__(self, names: Mapping[sp.Symbol, str]):
+    def __init__(self, names: Mapping[sp.Symbol, str], fma: str | None = None):
         # no math macros: M_PI_2 and friends are POSIX, not C99 (numbers print as values)
         super().__init__({"strict": False, "math_macros": {}, "order": "none"})
         self._names = dict(names)
+        self._fma = fma
 
     def doprint(self, expr, assign_to=None):
         """sympy's ``CodePrinter.doprint`` for one expression, without its passes that change
@@ -156,6 +161,13 @@ class CPrinter(C99CodePrinter):
         return self._print(item)
 
     def _print_Add(self, expr, order=None):
+        if self._fma is not None:
+            return self._fused_sum(self._as_ordered_terms(expr, order=order))
+        return self._print_sum(expr, order)
+
+    def _print_sum(self, expr, order=None):
+        """A sum as sympy prints it (its ``_print_Add``, which
+        :func:`dhdyn.codegen.sympy_path` puts back here)."""
         terms = self._as_ordered_terms(expr, order=order)
         prec = _precedence(expr)
         out = []
@@ -171,6 +183,38 @@ class CPrinter(C99CodePrinter):
                 out.extend([sign, t])
         sign = out.pop(0)
         return ("" if sign == "+" else sign) + " ".join(out)
+
+    def _fused_sum(self, terms) -> str:
+        """t1 + t2 + ... + tn, taken from the left as C takes ``t1 + t2 + ... + tn``, each
+        term after the first that is a product x * y added by ``fma(x, y, sum so far)``: one
+        rounding instead of two, the same sum otherwise (a term that is not a product, or
+        whose last factor is a division, is added as before)."""
+        text = self._print(terms[0])
+        for term in terms[1:]:
+            parts = self._factors(term)
+            if parts is not None:
+                text = f"{self._fma}({parts[0]}, {parts[1]}, {text})"
+                continue
+            t = self._print(term)
+            text = f"{text} - {t[1:]}" if t.startswith("-") else f"{text} + {t}"
+        return text
+
+    def _factors(self, term) -> tuple[str, str] | None:
+        """(x, y) printed, for a product ``term`` = x * y of its last factor y and the rest
+        x (the number in front included, its sign too); None for anything else, or a
+        product whose last factor is a division (printed ``a/b``, kept so)."""
+        if not term.is_Mul:
+            return None
+        c, rest = term.as_coeff_Mul()
+        factors = sp.Mul.make_args(rest)
+        last = factors[-1]
+        if last.is_Pow and last.exp.is_negative:
+            return None
+        head = factors[:-1]
+        if not head and c in (1, -1):
+            return None  # -y: subtracted, not multiplied by -1
+        x = _keep_coeff(c, sp.Mul(*head, evaluate=False)) if head else c
+        return self._print(x), self._print(last)
 
     def _print_Mul(self, expr):
         if expr in self.math_macros:  # C99CodePrinter's wrapper (no macros here)

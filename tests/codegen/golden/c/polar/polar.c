@@ -22,6 +22,16 @@
 
 #include "polar.h"
 
+/* a * b + c rounded once where the target has a fused multiply-add (FP_FAST_FMA), else as
+ * two operations (a software fma() is slow): the functions below take every product after a
+ * sum's first term with it, and the batches' kernels the same, so that a batch and single
+ * calls agree bit for bit. */
+#if defined(FP_FAST_FMA) || defined(__FP_FAST_FMA)
+#define polar_FMA(a, b, c) fma(a, b, c)
+#else
+#define polar_FMA(a, b, c) ((a) * (b) + (c))
+#endif
+
 /* States per block of the _batch functions: they run blocks of this many states through
  * loops a compiler vectorises across states (one SIMD lane each), the rest one by one. */
 #ifndef polar_BLOCK
@@ -119,7 +129,7 @@ void polar_inverse_dynamics(const polar_params *p, const double *q, const double
     const double t1_ = t0_*qd[0];
     const double t2_ = cos(q[0]);
     const double t3_ = sin(q[0]);
-    const double t4_ = t2_*p->gravity[0] + t3_*p->gravity[1];
+    const double t4_ = polar_FMA(t3_, p->gravity[1], t2_*p->gravity[0]);
     const double t5_ = q[1]*qdd[0];
     const double t6_ = t1_ + t5_ - t4_;
     const double t7_ = p->derived[3]*t6_;
@@ -134,7 +144,7 @@ void polar_inverse_dynamics(const polar_params *p, const double *q, const double
     const double t16_ = t13_ + t14_ + t9_ - t15_;
     const double t17_ = (qd[0]*qd[0]);
     const double t18_ = t17_*q[1];
-    const double t19_ = t2_*p->gravity[1] - t3_*p->gravity[0];
+    const double t19_ = polar_FMA(-t3_, p->gravity[0], t2_*p->gravity[1]);
     const double t20_ = t19_ + qdd[1] - t18_;
     const double t21_ = t20_*p->m2;
     const double t22_ = p->derived[3]*t17_;
@@ -166,7 +176,7 @@ static void polar_inverse_dynamics_block(const polar_params *restrict p, const d
         const double t1_ = t0_*qd_T[0][l];
         const double t2_ = c_T[0][l];
         const double t3_ = s_T[0][l];
-        const double t4_ = t2_*p->gravity[0] + t3_*p->gravity[1];
+        const double t4_ = polar_FMA(t3_, p->gravity[1], t2_*p->gravity[0]);
         const double t5_ = q_T[1][l]*qdd_T[0][l];
         const double t6_ = t1_ + t5_ - t4_;
         const double t7_ = p->derived[3]*t6_;
@@ -181,7 +191,7 @@ static void polar_inverse_dynamics_block(const polar_params *restrict p, const d
         const double t16_ = t13_ + t14_ + t9_ - t15_;
         const double t17_ = (qd_T[0][l]*qd_T[0][l]);
         const double t18_ = t17_*q_T[1][l];
-        const double t19_ = t2_*p->gravity[1] - t3_*p->gravity[0];
+        const double t19_ = polar_FMA(-t3_, p->gravity[0], t2_*p->gravity[1]);
         const double t20_ = t19_ + qdd_T[1][l] - t18_;
         const double t21_ = t20_*p->m2;
         const double t22_ = p->derived[3]*t17_;
@@ -212,7 +222,7 @@ void polar_mass_matrix(const polar_params *p, const double *q, double *B)
 {
     const double t0_ = p->derived[3]*q[1];
     const double t1_ = (q[1]*q[1]);
-    const double t2_ = p->derived[2] - 2*t0_ + t1_*p->m2;
+    const double t2_ = polar_FMA(t1_, p->m2, polar_FMA(-2, t0_, p->derived[2]));
     const double t3_ = p->derived[0] + t2_;
     B[0] = t3_;
     B[1] = 0;
@@ -234,7 +244,7 @@ static void polar_mass_matrix_block(const polar_params *restrict p, const double
     for (l = 0; l < polar_BLOCK; ++l) {
         const double t0_ = p->derived[3]*q_T[1][l];
         const double t1_ = (q_T[1][l]*q_T[1][l]);
-        const double t2_ = p->derived[2] - 2*t0_ + t1_*p->m2;
+        const double t2_ = polar_FMA(t1_, p->m2, polar_FMA(-2, t0_, p->derived[2]));
         const double t3_ = p->derived[0] + t2_;
         B_T[0][l] = t3_;
         B_T[1][l] = 0;
@@ -276,7 +286,7 @@ void polar_coriolis_matrix(const polar_params *p, const double *q, const double 
     const double t11_ = 2*t10_;
     const double t12_ = t11_*p->m2;
     const double t13_ = p->derived[3]*qd[0];
-    const double t14_ = -t12_ + 2*t13_;
+    const double t14_ = polar_FMA(2, t13_, -t12_);
     C[0] = (1.0/2.0)*t4_;
     C[1] = (1.0/2.0)*t9_;
     C[2] = (1.0/2.0)*t14_;
@@ -311,7 +321,7 @@ static void polar_coriolis_matrix_block(const polar_params *restrict p, const do
         const double t11_ = 2*t10_;
         const double t12_ = t11_*p->m2;
         const double t13_ = p->derived[3]*qd_T[0][l];
-        const double t14_ = -t12_ + 2*t13_;
+        const double t14_ = polar_FMA(2, t13_, -t12_);
         C_T[0][l] = (1.0/2.0)*t4_;
         C_T[1][l] = (1.0/2.0)*t9_;
         C_T[2][l] = (1.0/2.0)*t14_;
@@ -404,13 +414,13 @@ void polar_gravity_torques(const polar_params *p, const double *q, double *g)
 {
     const double t0_ = cos(q[0]);
     const double t1_ = sin(q[0]);
-    const double t2_ = t0_*p->gravity[0] + t1_*p->gravity[1];
+    const double t2_ = polar_FMA(t1_, p->gravity[1], t0_*p->gravity[0]);
     const double t3_ = p->derived[3]*t2_;
     const double t4_ = p->derived[1]*t2_;
     const double t5_ = t2_*p->m2;
     const double t6_ = t5_*q[1];
     const double t7_ = t3_ - t4_ - t6_;
-    const double t8_ = t0_*p->gravity[1] - t1_*p->gravity[0];
+    const double t8_ = polar_FMA(-t1_, p->gravity[0], t0_*p->gravity[1]);
     const double t9_ = t8_*p->m2;
     g[0] = t7_;
     g[1] = t9_;
@@ -433,13 +443,13 @@ static void polar_gravity_torques_block(const polar_params *restrict p, const do
     for (l = 0; l < polar_BLOCK; ++l) {
         const double t0_ = c_T[0][l];
         const double t1_ = s_T[0][l];
-        const double t2_ = t0_*p->gravity[0] + t1_*p->gravity[1];
+        const double t2_ = polar_FMA(t1_, p->gravity[1], t0_*p->gravity[0]);
         const double t3_ = p->derived[3]*t2_;
         const double t4_ = p->derived[1]*t2_;
         const double t5_ = t2_*p->m2;
         const double t6_ = t5_*q_T[1][l];
         const double t7_ = t3_ - t4_ - t6_;
-        const double t8_ = t0_*p->gravity[1] - t1_*p->gravity[0];
+        const double t8_ = polar_FMA(-t1_, p->gravity[0], t0_*p->gravity[1]);
         const double t9_ = t8_*p->m2;
         g_T[0][l] = t7_;
         g_T[1][l] = t9_;
