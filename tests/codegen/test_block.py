@@ -195,6 +195,7 @@ def test_libm_trig_makes_blocks_bit_equal(tmp_path, vectorise, monkeypatch):
 
     from dhdyn.codegen.c import block
     from dhdyn.codegen.compiled import OPT_FLAGS, target_flags
+    from dhdyn.codegen.toolchain import optimisation_level
 
     parted = vectorise == "parted"
     if parted:
@@ -211,8 +212,9 @@ def test_libm_trig_makes_blocks_bit_equal(tmp_path, vectorise, monkeypatch):
     (tmp_path / "driver.c").write_text(driver_source(cmodel, None, None))
     exe = tmp_path / "driver"
     flags = ["-std=c99", "-Wall", "-Wextra", "-Werror", vectorise, "-ffp-contract=off"]
-    if vectorise == "build":
-        flags = [*flags[:4], *OPT_FLAGS, *target_flags(shutil.which("gcc"))[0]]
+    if vectorise == "build":  # the compiled path's level, flags and target (FMA: PREFIX_FMA)
+        gcc = shutil.which("gcc")
+        flags = [*flags[:4], *optimisation_level(gcc), *OPT_FLAGS, *target_flags(gcc)[0]]
     sources = [str(tmp_path / f"{cmodel.prefix}.c"), str(tmp_path / "driver.c")]
     command = ["gcc", *flags, f"-D{cmodel.prefix}_LIBM_TRIG", "-o", str(exe), *sources, "-lm"]
     build = subprocess.run(command, capture_output=True, text=True)

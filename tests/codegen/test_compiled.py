@@ -339,7 +339,9 @@ def test_the_compiler_flags_are_part_of_the_cache_key(monkeypatch, tmp_path):
 def test_gcc_builds_at_o1_with_the_loop_vectoriser_and_other_compilers_at_o2(tmp_path):
     gcc = shutil.which("gcc")
     assert compiled.optimisation_level(gcc) == compiled.OPT_LEVEL
-    assert compiled.compile_flags(gcc)[:2] == ("-O1", "-ftree-loop-vectorize")
+    assert compiled.compile_flags(gcc)[:4] == (
+        "-O1", "-ftree-loop-vectorize", "-ftree-slp-vectorize", "-fipa-cp"
+    )  # fmt: skip
     fake = tmp_path / "cc"  # a compiler that is not gcc: it defines __clang__
     fake.write_text(f'#!/bin/sh\nexec {gcc} -D__clang__=1 "$@"\n')
     fake.chmod(0o755)

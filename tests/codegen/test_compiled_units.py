@@ -38,6 +38,15 @@ def test_units_define_every_function_once(monkeypatch):
     assert sorted(n for n in defined if n in once) == sorted(once)
     for unit in units:
         assert unit.startswith(text[: text.index("void puma560_default_params")])
+    # a part that only its own unit calls stays static there (with a static prototype, and
+    # none elsewhere); one another unit calls has external linkage
+    kept = 0
+    for k, unit in enumerate(units):
+        for name in re.findall(r"^static void (\w+_part\d+)\(", unit, re.M):
+            kept += 1
+            assert re.search(rf"^static void {name}\(.*\);$", unit, re.M)  # its prototype
+            assert not any(re.search(rf"\b{name}\(", u) for j, u in enumerate(units) if j != k)
+    assert kept > 0
 
 
 def test_a_build_in_units_computes_what_numpy_does(monkeypatch, tmp_path, rng):

@@ -9,8 +9,9 @@ them at once and links the objects. The generated file itself is not changed: th
 made from its text, and a text whose layout it does not recognise is compiled whole. Every
 unit is compiled with the same flags (:func:`dhdyn.codegen.compiled.compile_flags`).
 
-The big static functions (the parts, the block kernels) are given external linkage and a
-prototype in every unit, so that a unit may call one defined in another; the small static
+The big static functions (the parts, the block kernels) that another unit calls are given
+external linkage and a prototype in every unit; those only their own unit calls stay static
+(the compiler may specialise them for their callers there); the small static
 helpers (``PREFIX_sincos``, ``PREFIX_solve``) are copied, still static, into every unit that
 calls them, where the compiler can inline them as before.
 """
@@ -103,26 +104,42 @@ def split_source(text: str, units: int) -> list[str]:
     ]
     helper_names = {name for name, _ in helpers}
     placed = [c for c in chunks if c[1] not in helper_names]
-    prototypes = [line + ";" for static, _, line, _ in placed if static]
-    bodies = [
-        body.replace(line, line.removeprefix("static "), 1) if static else body
-        for static, _, line, body in placed
-    ]
-    target = sum(len(b) for b in bodies) / units
-    groups: list[list[str]] = [[]]
+    target = sum(len(c[3]) for c in placed) / units
+    groups: list[list[tuple[bool, str, str, str]]] = [[]]
     size = 0.0
-    for body in bodies:
+    for chunk in placed:
         if size >= target and len(groups) < units:
             groups.append([])
             size = 0.0
-        groups[-1].append(body)
-        size += len(body)
+        groups[-1].append(chunk)
+        size += len(chunk[3])
+    texts = ["".join(c[3] for c in group) for group in groups]
+    copies = [_helpers_needed(t, helpers) for t in texts]  # the helpers each unit holds
+    texts = [
+        t + "".join(body for name, body in helpers if name in copies[g])
+        for g, t in enumerate(texts)
+    ]
+    # a static function that only its own unit calls stays static there, with a static
+    # prototype: the compiler may then specialise it for its callers (gcc's -fipa-cp: a fifth
+    # of the 12-joint chain's rnea_derivatives); the others get external linkage and a
+    # prototype in every unit
+    shared = {
+        name
+        for g, group in enumerate(groups)
+        for static, name, _, _ in group
+        if static and any(re.search(rf"\b{name}\(", t) for k, t in enumerate(texts) if k != g)
+    }
+    prototypes = [line + ";" for static, name, line, _ in placed if static and name in shared]
     head = "\n".join(preamble) + "\n" + "\n".join(p.removeprefix("static ") for p in prototypes)
     out = []
-    for group in groups:
-        own = "".join(group)
-        needed = _helpers_needed(own, helpers)
-        out.append(head + "\n\n" + "".join(body for name, body in helpers if name in needed) + own)
+    for group, needed in zip(groups, copies, strict=True):
+        local = [line + ";" for static, name, line, _ in group if static and name not in shared]
+        own = "".join(
+            body.replace(line, line.removeprefix("static "), 1) if name in shared else body
+            for _, name, line, body in group
+        )
+        copied = "".join(body for name, body in helpers if name in needed)
+        out.append("\n".join([head, *local]) + "\n\n" + copied + own)
     return out
 
 

@@ -56,22 +56,34 @@ def _compiler_identity(path: str) -> str:
 OPT_FLAGS = ("-fno-math-errno", "-ffp-contract=off")
 """Flags of every build besides the optimisation level (:func:`optimisation_level`): no
 contraction into FMA keeps the block and the scalar paths bit for bit equal (no -ffast-math:
-it changes results). ``-ffp-contract=fast`` made puma560's ``rnea_derivatives`` 8 to 18 %
-faster, but gcc 12 then contracts a block kernel's loop and the scalar function differently
-with numeric constants: with ``PREFIX_LIBM_TRIG`` the davinci-xi's batched forward dynamics
-differed from its single calls in the last bits in 5 of 13 states, its
-forward_dynamics_derivatives in all 12 states of the blocks (not with symbolic constants), so
-it is not taken."""
+it changes results). The generated code writes its fused multiply-adds out instead
+(``PREFIX_FMA``, :class:`dhdyn.codegen.c.printer.CPrinter`), the same in both. gcc 12's own
+contraction (``-ffp-contract=fast``) contracts a block kernel's loop and the scalar function
+differently with numeric constants: with ``PREFIX_LIBM_TRIG`` the davinci-xi's batched forward
+dynamics differed from its single calls in the last bits in 5 of 13 states, its
+forward_dynamics_derivatives in all 12 states of the blocks (not with symbolic constants)."""
 
-OPT_LEVEL = ("-O1", "-ftree-loop-vectorize")
-"""The optimisation level of a build with gcc: -O1 and gcc's loop vectoriser (which -O2 turns
-on), for the block kernels of the batch functions (:mod:`dhdyn.codegen.c.block`). The
-generated code is straight-line arithmetic, which -O2's further passes (scheduling, PRE, the
-SLP vectoriser, ...) do not make faster: gcc 12, -march=native, single calls and batches
-of the same speed as at -O2 (puma560; random 12-, 24- and 48-joint chains, rnea_derivatives
-of 12 joints with its parted block kernel: within the noise of a few per cent, per function),
-35 to 40% less compiler time (48 joints: 43 s of CPU against 74 s; 24: 12.4 against 17.3).
-Without the vectoriser (-O1 alone) the batches of the block kernels are 2 to 3 times slower."""
+OPT_LEVEL = ("-O1", "-ftree-loop-vectorize", "-ftree-slp-vectorize", "-fipa-cp")
+"""The optimisation level of a build with gcc: -O1 and three passes of -O2. The loop
+vectoriser is for the block kernels of the batch functions (:mod:`dhdyn.codegen.c.block`):
+without it their batches are 2 to 3 times slower. The straight-line vectoriser (SLP) packs the
+generated fused multiply-adds (``PREFIX_FMA``) of neighbouring statements into vector
+instructions, and interprocedural constant propagation specialises a long function's parts
+(static in their translation unit, :mod:`dhdyn.codegen.compiled_units`) for their one caller:
+with both, ``rnea_derivatives`` per call from Python (``out=``, gcc 12, -march=native, one run
+each, load about 1) took 0.90 against 1.17 us for puma560, 1.21 against 1.64 us for the panda,
+3.50 against 4.1 to 4.3 us for the random 12-joint chain, 8.3 against 12.8 us for the
+24-joint one and 30 against 44 us for the 48-joint one; ``forward_dynamics_derivatives``
+1.46 against 1.74, 1.98 against 2.51, 6.3 against 7.3 to 7.9, 22.8 against 27.4 and 113
+against 128 us; batches per state within a few per cent either way (the 24- and 48-joint
+chains' 10 to 26 % faster). Neither pass alone did it (the 24-joint chain: 12.5 us with SLP
+alone, 8.0 with -fipa-cp alone but then 24 % slower batches), nor either without the fused
+multiply-adds written out (the panda's in a C loop: 1.45 us with SLP, as without it). The
+price is compiler time where parts are long: the build (two cores) of the 12-joint chain
+took 12.7 against 12.5 s, of the 24-joint one 38.3 against 27.6 s, of the 48-joint one 74
+against 51 s. The rest of -O2 (scheduling, PRE, ...) adds little for more: the whole of -O2
+took the panda's rnea_derivatives to 1.03 against 1.15 us in a C loop, at 35 to 40% more
+compiler time than -O1 (48 joints: 74 s of CPU against 43 s)."""
 
 OPT_LEVEL_FALLBACK = ("-O2",)
 """The optimisation level with a compiler other than gcc (clang vectorises loops from -O2 and
