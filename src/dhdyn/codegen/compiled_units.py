@@ -113,12 +113,12 @@ def split_source(text: str, units: int) -> list[str]:
             size = 0.0
         groups[-1].append(chunk)
         size += len(chunk[3])
-    texts = ["".join(c[3] for c in group) for group in groups]
-    copies = [_helpers_needed(t, helpers) for t in texts]  # the helpers each unit holds
-    texts = [
-        t + "".join(body for name, body in helpers if name in copies[g])
-        for g, t in enumerate(texts)
+    owns = ["".join(c[3] for c in group) for group in groups]
+    copies = [  # the helpers each unit holds, copied in
+        "".join(body for name, body in helpers if name in _helpers_needed(own, helpers))
+        for own in owns
     ]
+    texts = [own + copied for own, copied in zip(owns, copies, strict=True)]
     # a static function that only its own unit calls stays static there, with a static
     # prototype: the compiler may then specialise it for its callers (gcc's -fipa-cp: a fifth
     # of the 12-joint chain's rnea_derivatives); the others get external linkage and a
@@ -132,13 +132,12 @@ def split_source(text: str, units: int) -> list[str]:
     prototypes = [line + ";" for static, name, line, _ in placed if static and name in shared]
     head = "\n".join(preamble) + "\n" + "\n".join(p.removeprefix("static ") for p in prototypes)
     out = []
-    for group, needed in zip(groups, copies, strict=True):
+    for group, copied in zip(groups, copies, strict=True):
         local = [line + ";" for static, name, line, _ in group if static and name not in shared]
         own = "".join(
             body.replace(line, line.removeprefix("static "), 1) if name in shared else body
             for _, name, line, body in group
         )
-        copied = "".join(body for name, body in helpers if name in needed)
         out.append("\n".join([head, *local]) + "\n\n" + copied + own)
     return out
 

@@ -60,7 +60,7 @@ from collections.abc import Mapping
 from dhdyn.codegen.backend import Backend
 from dhdyn.codegen.c import composed
 from dhdyn.codegen.c.block import batch_function, block_helpers, block_macro
-from dhdyn.codegen.c.printer import CPrinter
+from dhdyn.codegen.c.printer import CPrinter, fma_macro
 from dhdyn.codegen.c.solved import forward_dynamics_batch, solve_function
 from dhdyn.codegen.common import (
     CodegenModel,
@@ -185,7 +185,7 @@ def _body(cmodel: CodegenModel, function) -> tuple[str, str]:
     temporaries = function.temporaries
     if len(temporaries) > 2 * PART_STATEMENTS:
         return _split_body(cmodel, function)
-    printer = CPrinter(BACKEND.names(cmodel, function), fma=f"{cmodel.prefix}_FMA")
+    printer = CPrinter(BACKEND.names(cmodel, function), fma=fma_macro(cmodel.prefix))
     lines = _void_lines(cmodel, function, function.free_symbols())
     for sym, expr in temporaries:
         lines.append(f"    const double {sym.name} = {printer.doprint(expr)};")
@@ -219,7 +219,7 @@ def _split_body(cmodel: CodegenModel, function) -> tuple[str, str]:
         own = {sym for sym, _ in part}
         part_names = dict(names)
         part_names.update((sym, f"s[{i}]") for sym, i in slots.items() if sym not in own)
-        printer = CPrinter(part_names, fma=f"{prefix}_FMA")
+        printer = CPrinter(part_names, fma=fma_macro(prefix))
         used = set()
         for _, expr in part:
             used |= expr.free_symbols
@@ -235,7 +235,7 @@ def _split_body(cmodel: CodegenModel, function) -> tuple[str, str]:
         )
         calls.append(f"    {prefix}_{name}_part{k}({args});")
     names.update((sym, f"s[{i}]") for sym, i in slots.items())
-    printer = CPrinter(names, fma=f"{prefix}_FMA")
+    printer = CPrinter(names, fma=fma_macro(prefix))
     lines = [f"    double s[{max(1, len(slots))}]; /* values the parts share */", *calls]
     outputs = [
         f"    {function.output}[{k}] = {printer.doprint(expr)};"
@@ -423,6 +423,7 @@ def render(cmodel: CodegenModel, *, variants: str = "all") -> dict[str, str]:
         block_macro=block_macro(prefix) if batches else "",
         block_helpers=block_helpers(prefix, "".join(functions)),
         functions="".join(functions),
+        fma=fma_macro(prefix),
         solve=solve_function(prefix, cmodel.dof),
         batch_forward_dynamics=(
             forward_dynamics_batch(prefix, cmodel.functions) if batches else ""

@@ -38,7 +38,7 @@ from collections.abc import Mapping
 
 import sympy as sp
 
-from dhdyn.codegen.c.printer import CPrinter
+from dhdyn.codegen.c.printer import CPrinter, fma_macro
 
 BLOCK = 4
 """States per block (the default of ``PREFIX_BLOCK``): four AVX2 lanes of doubles. Eight were
@@ -312,7 +312,7 @@ def block_kernel(prefix: str, function, names: Mapping[sp.Symbol, str], lanes: b
             names[s] = f"{arg.name}_T[{i}][l]"
     temporaries, outputs = function.temporaries, function.outputs
     temps = {s for s, _ in temporaries}
-    printer = _BlockPrinter(names, f"{prefix}_FMA")
+    printer = _BlockPrinter(names, fma_macro(prefix))
     calls = _calls_in_order(temporaries, outputs)
 
     ins = [f"const double *restrict {a.name}" for a in function.arguments]
@@ -436,7 +436,7 @@ def _parted(prefix: str, function, needed, printer, arrays) -> tuple[str, list[s
         own = {sym for sym, _ in chunk if sym is not None}
         names = dict(printer._names)
         names.update((s, f"x_T[{i}][l]") for s, i in slots.items() if s not in own)
-        part_printer = _BlockPrinter(names, f"{prefix}_FMA")
+        part_printer = _BlockPrinter(names, fma_macro(prefix))
         part_printer.calls = printer.calls
         body = [f"    (void){name};" for name in ("p", *arrays, "x_T", f"{out}_T")]
         body += ["    int l;", f"    for (l = 0; l < {w}; ++l) {{"]

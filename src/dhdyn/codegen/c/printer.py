@@ -105,6 +105,12 @@ def _method_of(printer: type, kind: type):
     return method
 
 
+def fma_macro(prefix: str) -> str:
+    """The name of ``PREFIX.c``'s fused multiply-add macro (``PREFIX_FMA``, defined by its
+    template): what :class:`CPrinter` is given as ``fma`` for the functions of that file."""
+    return f"{prefix}_FMA"
+
+
 class CPrinter(C99CodePrinter):
     """C99 for one generated function.
 

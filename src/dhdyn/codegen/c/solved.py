@@ -1,4 +1,5 @@
-"""The C of the batches that solve with the mass matrix: ``PREFIX_forward_dynamics_batch``
+"""The C that solves with the mass matrix: ``PREFIX_solve`` (the Cholesky solve of the forward
+dynamics and its derivatives, :func:`solve_function`), ``PREFIX_forward_dynamics_batch``
 and the block loop it shares with ``PREFIX_forward_dynamics_derivatives_batch``
 (:mod:`dhdyn.codegen.c.composed`): B and the bias of a block from their block kernels
 (:mod:`dhdyn.codegen.c.block`), then the solves.
