@@ -53,7 +53,9 @@ operations per row (benchmarks/DERIVATIVES.md), where the forward-mode tangents 
 times tau's program; C's, about 400 per row and 15 to 20 per entry.
 Each entry of a spatial vector is one temporary, a sum of products of earlier ones (not one
 temporary per operation): a generated function's statements, which decide whether the C
-backend gives it a SIMD block kernel, stay few.
+backend gives it a SIMD block kernel, stay few. The steps (a row of the forward pass, a
+row's and a column's vectors, a pair's entries) are functions of their inputs in
+:mod:`dhdyn.dynamics.rnea_derivatives_steps`; this module runs them over the model's rows.
 """
 
 from __future__ import annotations
@@ -61,7 +63,6 @@ from __future__ import annotations
 import sympy as sp
 from sympy.core.parameters import distribute
 
-from dhdyn.dynamics import recording
 from dhdyn.dynamics.drives import symbolic_drive_terms
 from dhdyn.dynamics.program import Program
 from dhdyn.dynamics.program_derivatives import expression_derivative
@@ -74,183 +75,23 @@ from dhdyn.dynamics.program_setup import (
     setup_for,
     timed,
 )
-from dhdyn.dynamics.recording import ZERO, Mat, RecordingOps, Vec
+from dhdyn.dynamics.recording import ZERO, RecordingOps, Vec
+from dhdyn.dynamics.rnea_derivatives_steps import (
+    NumericOps,
+    Spatial,
+    add_mat,
+    column_forces,
+    column_motions,
+    entries_below,
+    fold,
+    forward_row,
+    joint_vectors,
+    plus,
+)
 from dhdyn.kinematics.dh import row_transform
 from dhdyn.model.robot_model import Convention, RobotModel
 
 __all__ = ["coriolis_from_derivatives", "derivative_programs", "rnea_derivatives_program"]
-
-
-def _dot(a, b):
-    """sum a_k b_k, by the recording's canonical sums and products
-    (:func:`dhdyn.dynamics.recording._add`; they are sympy's)."""
-    return recording._add(*(recording._mul(x, y) for x, y in zip(a, b, strict=True)))
-
-
-def _cross(a, b) -> tuple:
-    a0, a1, a2 = a
-    b0, b1, b2 = b
-    return (_dot((a1, -a2), (b2, b1)), _dot((a2, -a0), (b0, b2)), _dot((a0, -a1), (b1, b0)))
-
-
-def _plus(*vectors) -> tuple:
-    return tuple(recording._add(*parts) for parts in zip(*vectors, strict=True))
-
-
-class _Spatial:
-    """Spatial algebra on pairs (angular, linear) of 3-tuples. The operations return their
-    entries unnamed (sums of products of named entries); :meth:`named` names a result, one
-    temporary per entry: an expression of a few operations is one statement of the
-    generated code, not one per operation."""
-
-    def __init__(self, program: Program):
-        self.bind = program.bind
-
-    def named(self, a):
-        return (Vec(self.bind(e) for e in a[0]), Vec(self.bind(e) for e in a[1]))
-
-    @staticmethod
-    def add(*terms):
-        return (_plus(*(t[0] for t in terms)), _plus(*(t[1] for t in terms)))
-
-    @staticmethod
-    def scale(s, a):
-        return (tuple(s * e for e in a[0]), tuple(s * e for e in a[1]))
-
-    @staticmethod
-    def cross(a, b):
-        """Motion x motion: (a.w x b.w, a.w x b.v + a.v x b.w)."""
-        return (_cross(a[0], b[0]), _plus(_cross(a[0], b[1]), _cross(a[1], b[0])))
-
-    @staticmethod
-    def cross_force(m, f):
-        """Motion x* force: (m.w x f.n + m.v x f.f, m.w x f.f)."""
-        return (_plus(_cross(m[0], f[0]), _cross(m[1], f[1])), _cross(m[0], f[1]))
-
-    def pair(self, m, f):
-        """The power of force f along motion m, named (zero parts dropped)."""
-        return self.bind(self.power(m, f))
-
-    @staticmethod
-    def power(m, f):
-        return _dot((*m[0], *m[1]), (*f[0], *f[1]))
-
-    @staticmethod
-    def inertia(Y, x, Iw=None):
-        """Y x for Y = (m, h, I): (I x.w + h x x.v, m x.v - h x x.w); ``Iw``, when given, is
-        I x.w already named."""
-        m, h, inertia = Y
-        w, v = x
-        if Iw is None:
-            Iw = tuple(sp.Add(*(inertia[r, k] * w[k] for k in range(3))) for r in range(3))
-        return (_plus(Iw, _cross(h, v)), _plus(tuple(m * e for e in v), _cross(w, h)))
-
-
-def _is_zero(v) -> bool:
-    return all(e == 0 for e in v)
-
-
-def _matmul(bind, A: Mat, B: Mat, transpose_b: bool = False) -> Mat:
-    """A B (or A B^T), each entry named."""
-
-    def b(k, j):
-        return B[j, k] if transpose_b else B[k, j]
-
-    return Mat(
-        bind(sp.Add(*(A[i, k] * b(k, j) for k in range(3)))) for i in range(3) for j in range(3)
-    )
-
-
-def _skew(v) -> Mat:
-    x, y, z = v
-    return Mat((0, -z, y, z, 0, -x, -y, x, 0))
-
-
-def _world_inertia(program, R: Mat, q_point, body):
-    """(m, h, I) of a body about origin 0 in frame 0, from its inertia about Q (at
-    ``q_point``) in its own frame (rotation ``R`` in frame 0)."""
-    bind = program.bind
-    ops = RecordingOps(program)
-    m = body.mass
-    h_q = ops.rotate(R, body.first_moment)
-    RI = _matmul(bind, R, body.inertia)
-    q = ops._vec(q_point)
-    # about origin 0: I_O = R I_Q R^T + m (|q|^2 1 - q q^T) + 2 (q . h_Q) 1 - q h_Q^T - h_Q q^T
-    # with h = h_Q + m q (about origin 0): m q q^T + q h_Q^T + h_Q q^T = q h^T + h_Q q^T and
-    # m |q|^2 + 2 q . h_Q = q . h + q . h_Q
-    h = ops._vec(_plus(h_q, tuple(m * e for e in q)))
-    diagonal = 0
-    if not _is_zero(q):
-        diagonal = bind(sp.Add(*(a * (b + c) for a, b, c in zip(q, h, h_q, strict=True))))
-    entries = []
-    for a in range(3):
-        for b in range(3):
-            if b < a:  # symmetric
-                entries.append(entries[3 * b + a])
-                continue
-            e = sp.Add(*(RI[a, k] * R[b, k] for k in range(3)))
-            e = e - q[a] * h[b] - h_q[a] * q[b]
-            entries.append(bind(e + diagonal if a == b else e))
-    return m, h, Mat(entries)
-
-
-def _gyro_matrix(bind, Y, v, momentum_angular_part):
-    """A = [W]I - I[W] - [I W] - 2 [h][V] of a body moving with v = (W, V) (see module text):
-    [h][V] = V h^T - (h . V) 1."""
-    _, h, inertia = Y
-    W, V = v
-    IW = momentum_angular_part
-    Wx = _skew(W)
-
-    def wi(a, b):  # ([W] I)[a, b]
-        return sp.Add(*(Wx[a, k] * inertia[k, b] for k in range(3)))
-
-    skew_iw = _skew(IW)
-    V2 = tuple(bind(2 * e) for e in V)  # 2 V, named: read nine times
-    hv = bind(sp.Add(*(a * b for a, b in zip(h, V2, strict=True))))  # 2 (h . V)
-    # [W]I - I[W] = [W]I + ([W]I)^T (I symmetric, [W] skew): symmetric, named once per pair
-    symmetric = {}
-    for a in range(3):
-        for b in range(a, 3):
-            symmetric[a, b] = symmetric[b, a] = bind(wi(a, b) + wi(b, a))
-    entries = []
-    for a in range(3):
-        for b in range(3):
-            e = symmetric[a, b] - skew_iw[a, b] - V2[a] * h[b]
-            entries.append(bind(e + hv if a == b else e))
-    return Mat(entries)
-
-
-def _add_mat(bind, A: Mat, B: Mat) -> Mat:
-    return Mat(bind(a + b) for a, b in zip(A.entries, B.entries, strict=True))
-
-
-def _rotate(R: Mat, v) -> tuple:
-    return tuple(_dot((R[r, 0], R[r, 1], R[r, 2]), v) for r in range(3))
-
-
-def _number(value):
-    """A number that is not rational (sin of a constant twist alpha, sqrt(2) / 2) as a Float
-    of 20 digits, else ``value``: left as sin(0.31...), a constant angle stays a library
-    call per use in a block kernel, and its products cannot fold with their neighbours'."""
-    if isinstance(value, sp.Basic) and value.is_number and not value.is_Rational:
-        return sp.Float(value.evalf(25), 20)
-    return value
-
-
-class _NumericOps(RecordingOps):
-    """RecordingOps whose sin and cos of a number are that number (:func:`_number`)."""
-
-    def _trig(self, f, x):
-        return _number(f(x)) if x.is_number else super()._trig(f, x)
-
-
-def _fold(expr):
-    """``expr`` with its sin and cos of numbers evaluated (:func:`_number`)."""
-    expr = sp.sympify(expr)
-    if expr.is_number:
-        return _number(expr)
-    return expr.replace(lambda e: isinstance(e, (sp.sin, sp.cos)) and e.args[0].is_number, _number)
 
 
 def _forward_pass(setup: Setup, program: Program, values, qd_joint, qdd_joint, base):
@@ -259,60 +100,33 @@ def _forward_pass(setup: Setup, program: Program, values, qd_joint, qdd_joint, b
     momentum P and the matrix A of BY (module text); ``base`` is (v_0, a_0). Without
     accelerations (``qdd_joint`` and a_0 None) the velocity part alone: a and f are None."""
     model = setup.model
-    ops = _NumericOps(program) if setup.substitute else RecordingOps(program)
-    sv = _Spatial(program)
-    named = sv.named
+    ops = NumericOps(program) if setup.substitute else RecordingOps(program)
     n = model.n_joints
     # with the constants substituted, their trig evaluated (:func:`_number`)
-    bodies = body_parameters(model, program, setup.substitute, _fold if setup.substitute else None)
+    bodies = body_parameters(model, program, setup.substitute, fold if setup.substitute else None)
     standard = model.convention is Convention.STANDARD
-    R0, o0, S, dV, v, a, Y, f, P, A = ([None] * n for _ in range(10))
+    rows = [None] * n
     for i, (joint, (row, body)) in enumerate(zip(model.joints, bodies, strict=True)):
         R, p = row_transform(row, values[i], model.convention, ops)
         parent = joint.parent
         if parent >= 0:
-            Rp, op = R0[parent], o0[parent]
-            R0[i] = ops.compose(Rp, R)
-            o0[i] = ops._vec(_plus(op, _rotate(Rp, ops._vec(p))))
-            v_p, a_p = v[parent], a[parent]
+            R0, o0, _, _, v, a, *_ = rows[parent]
+            above = (R0, o0, v, a)
         else:
-            Rp, op = None, ZERO
-            R0[i], o0[i] = R, ops._vec(p)
-            v_p, a_p = base
-        if joint.type.kind.moves:
-            if standard:  # about z_{i-1} through origin i-1
-                z = ops.column(Rp, 2) if Rp is not None else Vec((0, 0, 1))
-                o = op
-            else:  # about z_i through origin i
-                z, o = ops.column(R0[i], 2), o0[i]
-            z = ops._vec(z)
-            S[i] = (z, ops._vec(_cross(o, z))) if joint.type.kind.rotates else (ZERO, z)
-            v[i] = named(sv.add(v_p, sv.scale(qd_joint[i], S[i])))
-            # v_i x S_i = v_p x S_i (S_i x S_i = 0): dV_i of the derivatives, named once
-            dV[i] = named(sv.cross(v_p, S[i]))
-            if qdd_joint is not None:
-                acc = (a_p, sv.scale(qdd_joint[i], S[i]), sv.scale(qd_joint[i], dV[i]))
-                a[i] = named(sv.add(*acc))
-        else:
-            v[i], a[i] = v_p, a_p
-        Y[i] = _world_inertia(program, R0[i], op if body.at_parent_origin else o0[i], body)
-        Iw = ops._vec(_rotate(Y[i][2], v[i][0]))  # read by the momentum and by A
-        momentum = sv.inertia(Y[i], v[i], Iw)
-        if qdd_joint is None:  # BY reads the linear momentum alone
-            P[i] = ops._vec(momentum[1])
-        else:
-            momentum = named(momentum)
-            P[i] = momentum[1]
-            f[i] = named(sv.add(sv.inertia(Y[i], a[i]), sv.cross_force(v[i], momentum)))
-        A[i] = _gyro_matrix(program.bind, Y[i], v[i], Iw)
-    return S, dV, v, a, Y, f, P, A
+            above = (None, ZERO, *base)
+        kind = joint.type.kind
+        rates = (qd_joint[i], None if qdd_joint is None else qdd_joint[i])
+        rows[i] = forward_row(
+            ops, program, (kind.moves, kind.rotates, standard), R, p, body, above, rates
+        )
+    return tuple(list(part) for part in zip(*rows, strict=True))[2:]
 
 
 def _composites(model, program: Program, Y, f, P, A):
     """Tip to base: each subtree's inertia Yc, wrench F (None without the bodies' wrenches
     f), momentum Pc and Ac (sums)."""
     ops = RecordingOps(program)
-    sv = _Spatial(program)
+    sv = Spatial(program)
     bind = program.bind
     Yc, F, Pc, Ac = list(Y), list(f), list(P), list(A)
     wrenches = f[0] is not None
@@ -321,11 +135,11 @@ def _composites(model, program: Program, Y, f, P, A):
         if parent >= 0:
             m1, h1, I1 = Yc[parent]
             m2, h2, I2 = Yc[i]
-            Yc[parent] = (bind(m1 + m2), ops._vec(_plus(h1, h2)), _add_mat(bind, I1, I2))
+            Yc[parent] = (bind(m1 + m2), ops._vec(plus(h1, h2)), add_mat(bind, I1, I2))
             if wrenches:
                 F[parent] = sv.named(sv.add(F[parent], F[i]))
-            Pc[parent] = ops._vec(_plus(Pc[parent], Pc[i]))
-            Ac[parent] = _add_mat(bind, Ac[parent], Ac[i])
+            Pc[parent] = ops._vec(plus(Pc[parent], Pc[i]))
+            Ac[parent] = add_mat(bind, Ac[parent], Ac[i])
     return Yc, F, Pc, Ac
 
 
@@ -337,31 +151,23 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
     others None: the pass records no acceleration, wrench or d / d q_joint."""
     model = setup.model
     ops = RecordingOps(program)
-    sv = _Spatial(program)
-    named = sv.named
     n = model.n_joints
     full = qdd_joint is not None
     base = ((ZERO, ZERO), (ZERO, ops._vec(-Vec(gravity))) if full else None)  # v_0, a_0
     S, dVs, v, a, Y, f, P, A = _forward_pass(setup, program, values, qd_joint, qdd_joint, base)
     Yc, F, Pc, Ac = _composites(model, program, Y, f, P, A)
 
-    Pc2 = [ops._vec(2 * e for e in p) for p in Pc]  # 2 Pc_i, named: read by each BYc_i
-
-    def by(i, x):  # BYc_i x, unnamed
-        return (_rotate(Ac[i], x[0]), _cross(x[0], Pc2[i]))
-
     zero = sp.Integer(0)
     Dq, Dqd, M = ([[zero] * n for _ in range(n)] for _ in range(3))
     tau = [zero] * n
     moving = [i for i in range(n) if S[i] is not None]
-    u, w = [None] * n, [None] * n
+    u, w, Pc2 = [None] * n, [None] * n, [None] * n
+    for i in range(n):
+        Pc2[i] = ops._vec(2 * e for e in Pc[i])  # 2 Pc_i, named: read by each BYc_i
     for i in moving:
-        u[i] = named(sv.inertia(Yc[i], S[i]))
-        Ac_t = Mat(Ac[i][c, r] for r in range(3) for c in range(3))
-        twice = _cross(Pc2[i], S[i][1])
-        w[i] = ops._vec(_plus(_rotate(Ac_t, S[i][0]), twice))
+        u[i], w[i], t = joint_vectors(ops, program, Yc[i], Ac[i], Pc2[i], S[i], F[i])
         if full:
-            tau[i] = sv.pair(S[i], F[i])
+            tau[i] = t
     ancestors = [[] for _ in range(n)]
     for i, joint in enumerate(model.joints):
         if joint.parent >= 0:
@@ -370,26 +176,21 @@ def _joint_derivatives(setup: Setup, program: Program, values, qd_joint, qdd_joi
         parent = model.joints[j].parent
         v_p, a_p = (v[parent], a[parent]) if parent >= 0 else base
         dV = dVs[j]
-        dV2 = named(sv.scale(2, dV))
-        if full:
-            c = named(sv.add(sv.cross(a_p, S[j]), sv.cross(v_p, dV)))
+        dV2, c = column_motions(program, v_p, a_p if full else None, S[j], dV)
         for i in (i for i in moving if i == j or j in ancestors[i]):  # the subtree of j
             # unnamed: an entry is read once, by the output (or the coupling's products)
-            w_s = _dot(w[i], S[j][0])
+            dq, Dqd[i][j], m = entries_below(u[i], w[i], S[j], dV, dV2, c)
             if full:
-                w_dv = _dot(w[i], dV[0])
-                Dq[i][j] = sv.power(c, u[i]) + w_dv
-            Dqd[i][j] = w_s + sv.power(dV2, u[i])
-            M[i][j] = M[j][i] = sv.pair(S[j], u[i])  # named: read twice
+                Dq[i][j] = dq
+            M[i][j] = M[j][i] = program.bind(m)  # named: read twice
         above = [i for i in ancestors[j] if S[i] is not None]
         if above:
-            if full:
-                phi = named(sv.add(sv.cross_force(S[j], F[j]), sv.inertia(Yc[j], c), by(j, dV)))
-            psi = named(sv.add(by(j, S[j]), sv.inertia(Yc[j], dV2)))
+            Yc_j = (Yc[j], Ac[j], Pc2[j])
+            phi, psi = column_forces(program, Yc_j, S[j], F[j] if full else None, dV, dV2, c)
             for i in above:
                 if full:
-                    Dq[i][j] = sv.power(S[i], phi)
-                Dqd[i][j] = sv.power(S[i], psi)
+                    Dq[i][j] = Spatial.power(S[i], phi)
+                Dqd[i][j] = Spatial.power(S[i], psi)
     return (Dq, Dqd, M, tau) if full else (None, Dqd, M, None)
 
 
