@@ -37,6 +37,7 @@ import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import sympy as sp
 from sympy.core.parameters import distribute
@@ -62,6 +63,7 @@ from dhdyn.text import identifier
 # start-up: a robot's first dynamics call loads this module; the derivative recursion is only
 # for builds that generate the derivatives
 rnea_derivatives = lazy_module("dhdyn.dynamics.rnea_derivatives_program")
+rnea_derivatives_looped = lazy_module("dhdyn.dynamics.rnea_derivatives_looped")  # the same
 
 CONSTANT_MODES = ("symbolic", "numeric")
 
@@ -208,6 +210,7 @@ class CodegenModel:
     constants_mode: str
     functions: Mapping[str, GeneratedFunction] = field(default_factory=dict)
     derived: tuple[tuple[sp.Symbol, sp.Expr], ...] = ()
+    looped: Mapping[str, Any] = field(default_factory=dict)
 
     def operation_counts(self) -> dict[str, dict[str, int]]:
         """Operations of each function per state (the derived constants not included)."""
@@ -436,6 +439,12 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
     hoist = None if numeric else _Hoist(model.constant_symbols.values())
     wanted = [f for f in DERIVATIVE_FUNCTIONS if f in functions]
     derivatives = rnea_derivatives.derivative_programs(model, constants, progress) if wanted else {}
+    looped = {}
+    if "rnea_derivatives" in functions and numeric:  # the C's single call of a long chain
+        setup = rnea_derivatives.setup_for(model, constants, "symbolic")
+        steps = rnea_derivatives_looped.looped_program(setup)
+        if steps is not None:
+            looped["rnea_derivatives"] = steps
     for entry in catalogue.CATALOGUE:
         name = entry.name
         if name not in functions or entry.program == "composed":
@@ -473,6 +482,7 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
         constants_mode=constants,
         functions=generated,
         derived=tuple(hoist.assignments) if hoist is not None else (),
+        looped=looped,
     )
 
 

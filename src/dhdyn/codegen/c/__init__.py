@@ -60,6 +60,7 @@ from collections.abc import Mapping
 from dhdyn.codegen.backend import Backend
 from dhdyn.codegen.c import composed
 from dhdyn.codegen.c.block import batch_function, block_helpers, block_macro
+from dhdyn.codegen.c.looped import LOOPED_OPERATIONS, looped_body
 from dhdyn.codegen.c.printer import CPrinter, fma_macro
 from dhdyn.codegen.c.solved import forward_dynamics_batch, solve_function
 from dhdyn.codegen.common import (
@@ -291,7 +292,12 @@ def _prototypes_and_functions(
     lanes = composed.lane_kernels(composed_functions(cmodel))
     for function in cmodel.functions.values():
         single, batch, call = _signatures(prefix, function)
-        parts, body = _body(cmodel, function)
+        looped = cmodel.looped.get(function.name)
+        if looped is not None and function.count.total >= LOOPED_OPERATIONS:
+            names = BACKEND.names(cmodel, function)
+            parts, body = looped_body(cmodel, function, looped, names)
+        else:
+            parts, body = _body(cmodel, function)
         prototypes.append(f"/* {function.summary}; {function.output}: {_shape_text(function)}. */")
         identifier = BACKEND.function_name(prefix, function.name)
         prototypes.append(f"void {identifier}({single});")

@@ -1,0 +1,83 @@
+"""The single call of ``rnea_derivatives`` in loops (dhdyn.codegen.c.looped), where the
+straight-line body would be long: the same derivatives as the NumPy dual-number path
+(tests/dynamics/test_derivatives.py checks it against finite differences and Pinocchio) and
+as the straight-line block kernels of the same build's batches, on chains of every kind of
+row it takes (standard and modified DH, revolute and prismatic rows, offsets), and
+``forward_dynamics_derivatives``, which calls it. The threshold is lowered to 0 for the
+shipped arms (their straight line is the shorter); the default picks the loops for the
+12-joint random chain of the benchmarks and not for the panda."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from oracles.models import robot_file, robot_from_dict, with_random_inertials
+
+import dhdyn
+from dhdyn.codegen import c as c_backend
+from dhdyn.codegen import collect
+from dhdyn.codegen.compiled import compile_robot
+
+FUNCTIONS = ("rnea_derivatives",)
+TOL = 1e-10  # against the NumPy path, relative to the largest entry
+ROUNDING = 1e-12  # against the block kernels: the same sums in another order
+
+
+def _robot(name, rng):
+    if name == "panda (random inertials)":
+        return robot_from_dict(with_random_inertials(robot_file("panda"), rng))
+    return dhdyn.load(name)
+
+
+def _close(got, want, tol, what):
+    scale = max(1.0, float(np.abs(want).max()))
+    np.testing.assert_allclose(got, want, rtol=0, atol=tol * scale, err_msg=what)
+
+
+def _is_looped(robot) -> bool:
+    cmodel = collect(robot, "numeric", functions=(*dhdyn.codegen.EXPRESSION_FUNCTIONS, *FUNCTIONS))
+    text = c_backend.render(cmodel)[f"{cmodel.prefix}.c"]
+    return f"{cmodel.prefix}_rnea_derivatives_row0(" in text
+
+
+@pytest.mark.parametrize("name", ["puma560", "stanford", "polar", "panda (random inertials)"])
+def test_the_looped_call_equals_the_numpy_path_and_the_block_kernels(
+    name, tmp_path, rng, monkeypatch
+):
+    """puma560: standard DH with offsets; stanford and polar: a prismatic row among
+    revolute ones (two kinds of row step); the panda with random inertias: modified DH."""
+    monkeypatch.setattr(c_backend, "LOOPED_OPERATIONS", 0)
+    robot = _robot(name, rng)
+    assert _is_looped(robot)
+    fast = compile_robot(robot, cache=tmp_path, functions=FUNCTIONS)
+    n = 9  # two blocks of the SIMD width and a remainder
+    q, qd, qdd = rng.uniform(-1.5, 1.5, size=(3, n, robot.dof))
+    want = robot.inverse_dynamics_derivatives(q, qd, qdd)
+    batch = fast.rnea_derivatives(q, qd, qdd)
+    for k in range(n):
+        single = fast.rnea_derivatives(q[k], qd[k], qdd[k])
+        for part, what in enumerate(("dtau/dq", "dtau/dqd", "B")):
+            _close(single[part], want[part][k], TOL, f"{name} {what} against NumPy")
+            _close(single[part], batch[part][k], ROUNDING, f"{name} {what} against the batch")
+        B = single[2]
+        assert np.array_equal(B, B.T), "B is symmetric to the last bit"
+    tau = robot.inverse_dynamics(q, qd, qdd)
+    want_fd = robot.forward_dynamics_derivatives(q[0], qd[0], tau[0])
+    for got, w in zip(fast.forward_dynamics_derivatives(q[0], qd[0], tau[0]), want_fd, strict=True):
+        _close(got, w, 1e-9, f"{name} forward dynamics derivatives against NumPy")
+
+
+def test_the_default_threshold_picks_the_long_chain(tmp_path):
+    """The 12-joint random chain's straight line has 12,774 operations (benchmarks/
+    DERIVATIVES.md), the panda's 5,382: the loops for the first alone."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    try:
+        from chains import random_chain
+    finally:
+        sys.path.pop(0)
+    chain = random_chain(12, seed=12, folder=tmp_path)
+    assert _is_looped(chain)
+    assert not _is_looped(dhdyn.load("panda"))
