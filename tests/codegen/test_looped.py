@@ -2,8 +2,9 @@
 straight-line body would be long: the same derivatives as the NumPy dual-number path
 (tests/dynamics/test_derivatives.py checks it against finite differences and Pinocchio) and
 as the straight-line block kernels of the same build's batches, on chains of every kind of
-row it takes (standard and modified DH, revolute and prismatic rows, offsets), and
-``forward_dynamics_derivatives``, which calls it. The threshold is lowered to 0 for the
+row it takes (standard and modified DH, revolute and prismatic rows, offsets), and the
+looped ``forward_dynamics_derivatives`` (B, the bias and d tau / dqd from the recursion at
+qdd = 0, d tau / dq after the solve for qdd) as well. The threshold is lowered to 0 for the
 shipped arms (their straight line is the shorter); the default picks the loops for the
 12-joint random chain of the benchmarks and not for the panda."""
 
@@ -62,9 +63,13 @@ def test_the_looped_call_equals_the_numpy_path_and_the_block_kernels(
         B = single[2]
         assert np.array_equal(B, B.T), "B is symmetric to the last bit"
     tau = robot.inverse_dynamics(q, qd, qdd)
-    want_fd = robot.forward_dynamics_derivatives(q[0], qd[0], tau[0])
-    for got, w in zip(fast.forward_dynamics_derivatives(q[0], qd[0], tau[0]), want_fd, strict=True):
-        _close(got, w, 1e-9, f"{name} forward dynamics derivatives against NumPy")
+    want_fd = robot.forward_dynamics_derivatives(q, qd, tau)
+    batch_fd = fast.forward_dynamics_derivatives(q, qd, tau)
+    for k in range(n):
+        single = fast.forward_dynamics_derivatives(q[k], qd[k], tau[k])
+        for part, what in enumerate(("dqdd/dq", "dqdd/dqd", "B^-1")):
+            _close(single[part], want_fd[part][k], TOL, f"{name} {what} against NumPy")
+            _close(single[part], batch_fd[part][k], 1e-11, f"{name} {what} against the batch")
 
 
 def test_the_default_threshold_picks_the_long_chain(tmp_path):

@@ -30,6 +30,7 @@ from dhdyn.dynamics.program_setup import Setup, body_parameters, is_identity, jo
 from dhdyn.dynamics.recording import Mat, RecordingOps, Vec, inertia_matrix
 from dhdyn.dynamics.rnea_derivatives_steps import (
     Spatial,
+    accelerated,
     column_forces,
     column_motions,
     entries_below,
@@ -62,11 +63,13 @@ _STORED = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  # I's entries in the
 @dataclass(frozen=True)
 class Step:
     """One recorded step: ``program``'s temporaries, then ``outputs[k]`` written to entry k of
-    its output array; ``inputs`` maps each input symbol to (array, index)."""
+    its output array (entry ``slots[k]`` where given); ``inputs`` maps each input symbol to
+    (array, index). Temporaries no output reads are not written."""
 
     program: Program
     inputs: dict
     outputs: tuple
+    slots: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -86,10 +89,16 @@ class LoopedDerivatives:
     setup : Program
         What the joint values read (offsets).
     joint : Step
-        Input ``state`` (the row's, summed): output (u, w) of the row (9).
-    column : Step
-        Inputs ``parent`` (the parent's state or the base's) and ``state``: output (c, 2 dV,
-        phi, psi, S, dV) of the column (36).
+        Input ``state`` (the row's, summed): output (u, w, tau) of the row (10).
+    columns : tuple of Step
+        Inputs ``parent`` (the parent's state or the base's) and ``state``: the column's
+        vectors (c, 2 dV, phi, psi, S, dV; 36), those that qdd does not enter (2 dV, psi, S,
+        dV) by the first, the others (c, phi) by the second.
+    accelerate : Step
+        Inputs ``state`` (the row's at qdd = 0, summed), ``abar`` (the parent's part of the
+        acceleration that qdd makes) and ``x[2]`` (qdd): output (abar, a, Yc abar_p + F0)
+        of the row (18; :func:`dhdyn.dynamics.rnea_derivatives_steps.accelerated`), for the
+        forward dynamics' derivatives, which find qdd between the two halves.
     below, above : tuple of sympy.Expr
         The entries of one pair of row i and column j, of the symbols of ``pair_inputs``:
         (d tau_i / d q_j, d tau_i / d qd_j, B_ij) for row i in the subtree of column j, and
@@ -106,7 +115,8 @@ class LoopedDerivatives:
     values: tuple
     setup: Program
     joint: Step
-    column: Step
+    columns: tuple
+    accelerate: Step
     below: tuple
     above: tuple
     pair_inputs: dict
@@ -205,21 +215,39 @@ def _joint_step() -> Step:
     state = _state_inputs(inputs, "state", "s")
     ops = RecordingOps(program)
     Pc2 = ops._vec(2 * e for e in state["P"])
-    u, w, _ = joint_vectors(ops, program, state["Y"], state["A"], Pc2, state["S"], None)
-    return Step(program, inputs, (*u[0], *u[1], *w))
+    u, w, tau = joint_vectors(ops, program, state["Y"], state["A"], Pc2, state["S"], state["F"])
+    return Step(program, inputs, (*u[0], *u[1], *w, tau))
 
 
-def _column_step() -> Step:
+def _accelerate_step() -> Step:
     program, inputs = Program(), {}
-    parent = _state_inputs(inputs, "parent", "p")
     state = _state_inputs(inputs, "state", "s")
-    ops = RecordingOps(program)
-    S, dV = state["S"], state["dV"]
-    dV2, c = column_motions(program, parent["v"], parent["a"], S, dV)
-    composite = (state["Y"], state["A"], ops._vec(2 * e for e in state["P"]))
-    phi, psi = column_forces(program, composite, S, state["F"], dV, dV2, c)
-    vectors = (c, dV2, phi, psi, S, dV)
-    return Step(program, inputs, tuple(e for m in vectors for part in m for e in part))
+    abar_p = _symbols("b", 6, inputs, "abar")
+    (qdd,) = _symbols("x", 1, inputs, "x", 2)
+    motion = (Vec(abar_p[:3]), Vec(abar_p[3:]))
+    out = accelerated(program, state["S"], state["a"], state["F"], state["Y"], motion, qdd)
+    return Step(program, inputs, tuple(e for m in out for part in m for e in part))
+
+
+def _column_steps() -> tuple[Step, Step]:
+    """A column's vectors that qdd does not enter (2 dV, psi, S, dV: entries 6..11 and 18..35
+    of its output) and those it does (c, phi: 0..5 and 12..17)."""
+    steps = []
+    for accelerations in (False, True):
+        program, inputs = Program(), {}
+        parent = _state_inputs(inputs, "parent", "p")
+        state = _state_inputs(inputs, "state", "s")
+        ops = RecordingOps(program)
+        S, dV = state["S"], state["dV"]
+        a_p, F = (parent["a"], state["F"]) if accelerations else (None, None)
+        dV2, c = column_motions(program, parent["v"], a_p, S, dV)
+        composite = (state["Y"], state["A"], ops._vec(2 * e for e in state["P"]))
+        phi, psi = column_forces(program, composite, S, F, dV, dV2, c)
+        vectors = (c, phi) if accelerations else (dV2, psi, S, dV)
+        slots = (*range(6), *range(12, 18)) if accelerations else (*range(6, 12), *range(18, 36))
+        outputs = tuple(e for m in vectors for part in m for e in part)
+        steps.append(Step(program, inputs, outputs, slots))
+    return tuple(steps)
 
 
 def _pairs():
@@ -293,7 +321,8 @@ def looped_program(setup: Setup) -> LoopedDerivatives | None:
         values=tuple(rates),
         setup=program,
         joint=_joint_step(),
-        column=_column_step(),
+        columns=_column_steps(),
+        accelerate=_accelerate_step(),
         below=below,
         above=above,
         pair_inputs=pair_inputs,

@@ -278,3 +278,16 @@ def column_forces(program: Program, composite, S, F, dV, dV2, c):
         phi = sv.named(sv.add(sv.cross_force(S, F), sv.inertia(Yc, c), by(dV)))
     psi = sv.named(sv.add(by(S), sv.inertia(Yc, dV2)))
     return phi, psi
+
+
+def accelerated(program: Program, S, a0, F0, Yc, abar_p, qdd):
+    """Row i of a serial chain at accelerations qdd from its state at qdd = 0 (a0_i, F0_i):
+    abar_i = abar_p + S_i qdd_i, the part of a_i that qdd makes (abar_p its parent's, 0 at the
+    base), a_i = a0_i + abar_i and Yc_i abar_p + F0_i, named. The wrench of the subtree of i
+    is then that plus sum_{l >= i} qdd_l u_l: with abar_k = sum_{l <= k} S_l qdd_l, the
+    bodies' Y_k abar_k summed over k >= i are Yc_i abar_p + sum_{l >= i} qdd_l Yc_l S_l."""
+    sv = Spatial(program)
+    abar = sv.named(sv.add(abar_p, sv.scale(qdd, S)))
+    a = sv.named(sv.add(a0, abar))
+    F = sv.named(sv.add(F0, sv.inertia(Yc, abar_p)))
+    return abar, a, F

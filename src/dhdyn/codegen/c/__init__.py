@@ -60,7 +60,11 @@ from collections.abc import Mapping
 from dhdyn.codegen.backend import Backend
 from dhdyn.codegen.c import composed
 from dhdyn.codegen.c.block import batch_function, block_helpers, block_macro
-from dhdyn.codegen.c.looped import LOOPED_OPERATIONS, looped_body
+from dhdyn.codegen.c.looped import (
+    LOOPED_OPERATIONS,
+    looped_body,
+    looped_forward_dynamics_derivatives,
+)
 from dhdyn.codegen.c.printer import CPrinter, fma_macro
 from dhdyn.codegen.c.solved import forward_dynamics_batch, solve_function
 from dhdyn.codegen.common import (
@@ -266,6 +270,25 @@ def _split_body(cmodel: CodegenModel, function) -> tuple[str, str]:
     return "".join(texts), "\n".join(lines)
 
 
+def _looped(cmodel: CodegenModel, name: str):
+    """The recorded steps of function ``name`` where its single call is written in loops
+    (:mod:`dhdyn.codegen.c.looped`: at least :data:`LOOPED_OPERATIONS` in its straight
+    line), else None."""
+    looped = cmodel.looped.get(name)
+    if looped is None or cmodel.functions[name].count.total < LOOPED_OPERATIONS:
+        return None
+    return looped
+
+
+def _looped_fdd(cmodel: CodegenModel) -> str | None:
+    """The looped single call of ``forward_dynamics_derivatives``, or None."""
+    looped = _looped(cmodel, "rnea_derivatives")
+    if looped is None or "forward_dynamics_derivatives" not in composed_functions(cmodel):
+        return None
+    names = BACKEND.names(cmodel, cmodel.functions["rnea_derivatives"])
+    return looped_forward_dynamics_derivatives(cmodel, looped, names)
+
+
 def _shape_text(function) -> str:
     if len(function.shape) == 1:
         return f"{function.shape[0]} entries"
@@ -292,10 +315,9 @@ def _prototypes_and_functions(
     lanes = composed.lane_kernels(composed_functions(cmodel))
     for function in cmodel.functions.values():
         single, batch, call = _signatures(prefix, function)
-        looped = cmodel.looped.get(function.name)
-        if looped is not None and function.count.total >= LOOPED_OPERATIONS:
+        if _looped(cmodel, function.name) is not None:
             names = BACKEND.names(cmodel, function)
-            parts, body = looped_body(cmodel, function, looped, names)
+            parts, body = looped_body(cmodel, function, _looped(cmodel, function.name), names)
         else:
             parts, body = _body(cmodel, function)
         prototypes.append(f"/* {function.summary}; {function.output}: {_shape_text(function)}. */")
@@ -434,7 +456,9 @@ def render(cmodel: CodegenModel, *, variants: str = "all") -> dict[str, str]:
         batch_forward_dynamics=(
             forward_dynamics_batch(prefix, cmodel.functions) if batches else ""
         ),
-        composed=composed.functions(prefix, composed_functions(cmodel), cmodel.functions, batches),
+        composed=composed.functions(
+            prefix, composed_functions(cmodel), cmodel.functions, batches, _looped_fdd(cmodel)
+        ),
     )
     return {f"{prefix}.h": header, f"{prefix}.c": source}
 

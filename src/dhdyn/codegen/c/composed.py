@@ -57,13 +57,17 @@ def lane_kernels(names) -> set[str]:
     return {"rnea_derivatives"} if "forward_dynamics_derivatives" in names else set()
 
 
-def functions(prefix: str, names, generated, batches: bool) -> str:
+def functions(prefix: str, names, generated, batches: bool, scalar: str | None = None) -> str:
     """The C of the composed functions ``names`` (after ``PREFIX_forward_dynamics``);
-    ``generated``: the model's functions (name -> GeneratedFunction), for the block kernels."""
+    ``generated``: the model's functions (name -> GeneratedFunction), for the block kernels;
+    ``scalar``, when given, the single call of ``forward_dynamics_derivatives`` in place of
+    the one composed of the others (:func:`dhdyn.codegen.c.looped.
+    looped_forward_dynamics_derivatives`)."""
     if "forward_dynamics_derivatives" not in names:
         return ""
     dof = generated["mass_matrix"].shape[0]
-    text = _SCALAR.replace("${derivative_solves}", derivative_solves(dof, lanes=False))
+    text = _SCALAR if scalar is None else "${derivative_solves}\n" + scalar
+    text = text.replace("${derivative_solves}", derivative_solves(dof, lanes=False))
     if batches:
         block = derivative_solves(dof, lanes=True)
         block += "\n" + solve_block(dof)
