@@ -4,9 +4,9 @@ straight-line body would be long: the same derivatives as the NumPy dual-number 
 as the straight-line block kernels of the same build's batches, on chains of every kind of
 row it takes (standard and modified DH, revolute and prismatic rows, offsets), and the
 looped ``forward_dynamics_derivatives`` (B, the bias and d tau / dqd from the recursion at
-qdd = 0, d tau / dq after the solve for qdd) as well. The threshold is lowered to 0 for the
-shipped arms (their straight line is the shorter); the default picks the loops for the
-12-joint random chain of the benchmarks and not for the panda."""
+qdd = 0, d tau / dq after the solve for qdd) as well. The thresholds are lowered to 0 for
+the shipped arms; by default the 12-joint random chain of the benchmarks runs both in loops,
+the panda its forward dynamics' derivatives alone."""
 
 from __future__ import annotations
 
@@ -35,10 +35,16 @@ def _close(got, want, tol, what):
     np.testing.assert_allclose(got, want, rtol=0, atol=tol * scale, err_msg=what)
 
 
-def _is_looped(robot) -> bool:
+def _looped_calls(robot) -> tuple[bool, bool]:
+    """Whether the single calls of rnea_derivatives and of forward_dynamics_derivatives in
+    ``robot``'s generated C run the recorded steps."""
     cmodel = collect(robot, "numeric", functions=(*dhdyn.codegen.EXPRESSION_FUNCTIONS, *FUNCTIONS))
     text = c_backend.render(cmodel)[f"{cmodel.prefix}.c"]
-    return f"{cmodel.prefix}_rnea_derivatives_row0(" in text
+    out = []
+    for name, ret in (("rnea_derivatives", "void"), ("forward_dynamics_derivatives", "int")):
+        start = text.index(f"{ret} {cmodel.prefix}_{name}(const")
+        out.append("_rnea_derivatives_row0(K[0]" in text[start : text.index("\n}\n", start)])
+    return tuple(out)
 
 
 @pytest.mark.parametrize("name", ["puma560", "stanford", "polar", "panda (random inertials)"])
@@ -48,8 +54,9 @@ def test_the_looped_call_equals_the_numpy_path_and_the_block_kernels(
     """puma560: standard DH with offsets; stanford and polar: a prismatic row among
     revolute ones (two kinds of row step); the panda with random inertias: modified DH."""
     monkeypatch.setattr(c_backend, "LOOPED_OPERATIONS", 0)
+    monkeypatch.setattr(c_backend, "LOOPED_FDD_OPERATIONS", 0)
     robot = _robot(name, rng)
-    assert _is_looped(robot)
+    assert _looped_calls(robot) == (True, True)
     fast = compile_robot(robot, cache=tmp_path, functions=FUNCTIONS)
     n = 9  # two blocks of the SIMD width and a remainder
     q, qd, qdd = rng.uniform(-1.5, 1.5, size=(3, n, robot.dof))
@@ -72,9 +79,11 @@ def test_the_looped_call_equals_the_numpy_path_and_the_block_kernels(
             _close(single[part], batch_fd[part][k], 1e-11, f"{name} {what} against the batch")
 
 
-def test_the_default_threshold_picks_the_long_chain(tmp_path):
+def test_the_default_thresholds(tmp_path):
     """The 12-joint random chain's straight line has 12,774 operations (benchmarks/
-    DERIVATIVES.md), the panda's 5,382: the loops for the first alone."""
+    DERIVATIVES.md), the panda's 5,382, puma560's 3,682: both calls in loops for the chain,
+    the forward dynamics' alone for the panda (its Pinocchio check,
+    tests/codegen/test_derivative_codegen.py, is then of the looped one), none for puma560."""
     import sys
     from pathlib import Path
 
@@ -83,6 +92,6 @@ def test_the_default_threshold_picks_the_long_chain(tmp_path):
         from chains import random_chain
     finally:
         sys.path.pop(0)
-    chain = random_chain(12, seed=12, folder=tmp_path)
-    assert _is_looped(chain)
-    assert not _is_looped(dhdyn.load("panda"))
+    assert _looped_calls(random_chain(12, seed=12, folder=tmp_path)) == (True, True)
+    assert _looped_calls(dhdyn.load("panda")) == (False, True)
+    assert _looped_calls(dhdyn.load("puma560")) == (False, False)

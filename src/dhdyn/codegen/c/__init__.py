@@ -61,6 +61,7 @@ from dhdyn.codegen.backend import Backend
 from dhdyn.codegen.c import composed
 from dhdyn.codegen.c.block import batch_function, block_helpers, block_macro
 from dhdyn.codegen.c.looped import (
+    LOOPED_FDD_OPERATIONS,
     LOOPED_OPERATIONS,
     looped_body,
     looped_forward_dynamics_derivatives,
@@ -270,23 +271,28 @@ def _split_body(cmodel: CodegenModel, function) -> tuple[str, str]:
     return "".join(texts), "\n".join(lines)
 
 
-def _looped(cmodel: CodegenModel, name: str):
-    """The recorded steps of function ``name`` where its single call is written in loops
-    (:mod:`dhdyn.codegen.c.looped`: at least :data:`LOOPED_OPERATIONS` in its straight
-    line), else None."""
-    looped = cmodel.looped.get(name)
-    if looped is None or cmodel.functions[name].count.total < LOOPED_OPERATIONS:
+def _looped(cmodel: CodegenModel, name: str, threshold: int | None = None):
+    """The recorded steps of ``rnea_derivatives`` where the single call of function ``name``
+    is written in loops (:mod:`dhdyn.codegen.c.looped`: the straight-line
+    ``rnea_derivatives`` has at least ``threshold`` operations, default
+    :data:`LOOPED_OPERATIONS`), else None."""
+    looped = cmodel.looped.get("rnea_derivatives")
+    if name not in cmodel.functions and name not in composed_functions(cmodel):
+        return None
+    limit = LOOPED_OPERATIONS if threshold is None else threshold
+    if looped is None or cmodel.functions["rnea_derivatives"].count.total < limit:
         return None
     return looped
 
 
 def _looped_fdd(cmodel: CodegenModel) -> str | None:
     """The looped single call of ``forward_dynamics_derivatives``, or None."""
-    looped = _looped(cmodel, "rnea_derivatives")
-    if looped is None or "forward_dynamics_derivatives" not in composed_functions(cmodel):
+    looped = _looped(cmodel, "forward_dynamics_derivatives", LOOPED_FDD_OPERATIONS)
+    if looped is None:
         return None
     names = BACKEND.names(cmodel, cmodel.functions["rnea_derivatives"])
-    return looped_forward_dynamics_derivatives(cmodel, looped, names)
+    printed = _looped(cmodel, "rnea_derivatives") is not None
+    return looped_forward_dynamics_derivatives(cmodel, looped, names, printed)
 
 
 def _shape_text(function) -> str:
@@ -315,9 +321,10 @@ def _prototypes_and_functions(
     lanes = composed.lane_kernels(composed_functions(cmodel))
     for function in cmodel.functions.values():
         single, batch, call = _signatures(prefix, function)
-        if _looped(cmodel, function.name) is not None:
+        looped = _looped(cmodel, function.name) if function.name == "rnea_derivatives" else None
+        if looped is not None:
             names = BACKEND.names(cmodel, function)
-            parts, body = looped_body(cmodel, function, _looped(cmodel, function.name), names)
+            parts, body = looped_body(cmodel, function, looped, names)
         else:
             parts, body = _body(cmodel, function)
         prototypes.append(f"/* {function.summary}; {function.output}: {_shape_text(function)}. */")

@@ -40,11 +40,21 @@ from dhdyn.dynamics.rnea_derivatives_looped import (
     Step,
 )
 
-__all__ = ["LOOPED_OPERATIONS", "looped_body", "looped_forward_dynamics_derivatives"]
+__all__ = [
+    "LOOPED_FDD_OPERATIONS",
+    "LOOPED_OPERATIONS",
+    "looped_body",
+    "looped_forward_dynamics_derivatives",
+]
 
 LOOPED_OPERATIONS = 8000
-"""Operations of the straight-line ``rnea_derivatives`` from which the single call is the
+"""Operations of the straight-line ``rnea_derivatives`` from which its single call is the
 looped one (the 12-joint chain's has 12,774, panda's 5,382, puma560's 3,682)."""
+
+LOOPED_FDD_OPERATIONS = 5000
+"""The same for the single call of ``forward_dynamics_derivatives``, which the loops spare a
+mass matrix and a bias besides: the panda's took 1.54 against 1.78 us (0.87 x), a 7-joint
+random chain's 1.49 against 2.05 (0.73 x), puma560's the same as the straight line's."""
 
 
 def _c_double(value: float) -> str:
@@ -206,14 +216,15 @@ def looped_body(cmodel: CodegenModel, function, looped: LoopedDerivatives, names
 
 
 def looped_forward_dynamics_derivatives(
-    cmodel: CodegenModel, looped: LoopedDerivatives, names
+    cmodel: CodegenModel, looped: LoopedDerivatives, names, steps_printed: bool = True
 ) -> str:
     """The C of ``PREFIX_forward_dynamics_derivatives(p, q, qd, tau, D)`` of a long chain (as
     :mod:`dhdyn.codegen.c.composed` writes it for the others, after its static helper
     ``PREFIX_derivative_solves``): the recursion at qdd = 0 gives B, the bias (tau there)
     and d tau / dqd (which qdd does not enter), ``PREFIX_solve`` qdd; the rows' accelerations
     and the subtrees' wrenches then take qdd's part (``accelerated``), and d tau / dq follows
-    at that qdd. ``names`` prints the inputs (``tau`` for qdd)."""
+    at that qdd. ``names`` prints the inputs (``tau`` for qdd); without ``steps_printed``
+    (``rnea_derivatives`` is the straight line) the steps' static functions come first."""
     steps = _Looped(cmodel, looped, names)
     base, prefix = steps.base, steps.prefix
     accelerate = _step_function(
@@ -253,4 +264,5 @@ def looped_forward_dynamics_derivatives(
         "    return 0;",
     ]
     signature = f"int {prefix}_forward_dynamics_derivatives(const {prefix}_params *p, {FDD_ARGS})"
-    return accelerate + signature + "\n{\n" + "\n".join(lines) + "\n}\n"
+    parts = "" if steps_printed else steps.parts
+    return parts + accelerate + signature + "\n{\n" + "\n".join(lines) + "\n}\n"
