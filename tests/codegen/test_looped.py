@@ -95,3 +95,23 @@ def test_the_default_thresholds(tmp_path):
     assert _looped_calls(random_chain(12, seed=12, folder=tmp_path)) == (True, True)
     assert _looped_calls(dhdyn.load("panda")) == (False, True)
     assert _looped_calls(dhdyn.load("puma560")) == (False, False)
+
+
+def test_a_looped_source_is_cut_into_units(monkeypatch):
+    """The steps' definitions (``static PREFIX_NOINLINE void``) are functions the build's
+    split into translation units reads (dhdyn.codegen.compiled_units): a looped source is cut
+    into units that define each once, not compiled whole on one core."""
+    from dhdyn.codegen import compiled_units
+
+    robot = dhdyn.load("panda")  # its forward dynamics' derivatives run in loops
+    cmodel = collect(robot, "numeric", functions=(*dhdyn.codegen.EXPRESSION_FUNCTIONS, *FUNCTIONS))
+    text = c_backend.render(cmodel)["panda.c"]
+    assert "static panda_NOINLINE void panda_rnea_derivatives_row0(" in text
+    monkeypatch.setattr(compiled_units, "SPLIT_BYTES", 0)  # the panda's file is short
+    units = compiled_units.split_source(text, 2)
+    assert len(units) == 2
+    for step in ("row0", "joint", "column0", "column1", "accelerate"):
+        name = f"panda_rnea_derivatives_{step}("
+        starts = [line for u in units for line in u.split("\n") if name in line and "{" not in line]
+        definitions = [line for line in starts if not line.endswith(";")]
+        assert len(definitions) == 1, (step, starts)

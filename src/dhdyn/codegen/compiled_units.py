@@ -33,7 +33,8 @@ command (it takes seconds), and splitting only pays where gcc runs for tens of s
 HELPER_BYTES = 20_000
 """A static function shorter than this, not a part, is a helper copied where it is called."""
 
-_DEFINITION = re.compile(r"(static )?(void|int) ([A-Za-z_]\w*)\((.*)\)")
+# a definition's line; a static one may be kept out of line (PREFIX_NOINLINE, codegen/c/looped.py)
+_DEFINITION = re.compile(r"(static )?(?:\w+_NOINLINE )?(void|int) ([A-Za-z_]\w*)\((.*)\)")
 _PART = re.compile(r"_part\d+")
 
 

@@ -65,6 +65,7 @@ from dhdyn.codegen.c.looped import (
     LOOPED_OPERATIONS,
     looped_body,
     looped_forward_dynamics_derivatives,
+    looped_macro,
 )
 from dhdyn.codegen.c.printer import CPrinter, fma_macro
 from dhdyn.codegen.c.solved import forward_dynamics_batch, solve_function
@@ -285,6 +286,12 @@ def _looped(cmodel: CodegenModel, name: str, threshold: int | None = None):
     return looped
 
 
+def _any_looped(cmodel: CodegenModel) -> bool:
+    """Whether a single call of ``cmodel``'s C runs the recorded steps."""
+    fdd = _looped(cmodel, "forward_dynamics_derivatives", LOOPED_FDD_OPERATIONS)
+    return fdd is not None or _looped(cmodel, "rnea_derivatives") is not None
+
+
 def _looped_fdd(cmodel: CodegenModel) -> str | None:
     """The looped single call of ``forward_dynamics_derivatives``, or None."""
     looped = _looped(cmodel, "forward_dynamics_derivatives", LOOPED_FDD_OPERATIONS)
@@ -456,6 +463,7 @@ def render(cmodel: CodegenModel, *, variants: str = "all") -> dict[str, str]:
         defaults="\n".join(defaults),
         updates="\n".join(updates),
         block_macro=block_macro(prefix) if batches else "",
+        looped_macro=looped_macro(prefix) if _any_looped(cmodel) else "",
         block_helpers=block_helpers(prefix, "".join(functions)),
         functions="".join(functions),
         fma=fma_macro(prefix),

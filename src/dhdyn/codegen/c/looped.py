@@ -45,6 +45,8 @@ __all__ = [
     "LOOPED_OPERATIONS",
     "looped_body",
     "looped_forward_dynamics_derivatives",
+    "looped_macro",
+    "noinline_macro",
 ]
 
 LOOPED_OPERATIONS = 8000
@@ -53,8 +55,32 @@ looped one (the 12-joint chain's has 12,774, panda's 5,382, puma560's 3,682)."""
 
 LOOPED_FDD_OPERATIONS = 5000
 """The same for the single call of ``forward_dynamics_derivatives``, which the loops spare a
-mass matrix and a bias besides: the panda's took 1.54 against 1.78 us (0.87 x), a 7-joint
-random chain's 1.49 against 2.05 (0.73 x), puma560's the same as the straight line's."""
+mass matrix and a bias besides: the panda's took 1.69 against 1.92 us in a C loop (1.96 against
+2.13 from Python), a 7-joint random chain's 1.49 against 2.05, puma560's 1.53 against 1.43
+from Python (so it keeps the straight line)."""
+
+
+def noinline_macro(prefix: str) -> str:
+    """The name of the macro that keeps a step's function out of line (``PREFIX_NOINLINE``):
+    inlined into the one function that calls them, the steps made the panda's forward
+    dynamics' derivatives slower than the straight line (1.99 against 1.78 us), out of line
+    faster (1.69 against 1.92 us)."""
+    return f"{prefix}_NOINLINE"
+
+
+def looped_macro(prefix: str) -> str:
+    """The source's definition of :func:`noinline_macro` (gcc and clang's attribute, else
+    nothing)."""
+    name = noinline_macro(prefix)
+    return (
+        "\n/* the recorded steps of the derivatives stay functions of their own: a few kB that\n"
+        " * each row calls again */\n"
+        "#if defined(__GNUC__)\n"
+        f"#define {name} __attribute__((noinline))\n"
+        "#else\n"
+        f"#define {name}\n"
+        "#endif\n"
+    )
 
 
 def _c_double(value: float) -> str:
@@ -98,7 +124,8 @@ def _step_function(prefix: str, name: str, step: Step, arrays: tuple[str, ...], 
         for k, e in zip(slots, outputs, strict=True)
     ]
     args = ", ".join([*(f"const double *restrict {a}" for a in arrays), "double *restrict out"])
-    return f"static void {name}({args})\n{{\n" + "\n".join(lines) + "\n}\n\n"
+    head = f"static {noinline_macro(prefix)} void {name}({args})"
+    return head + "\n{\n" + "\n".join(lines) + "\n}\n\n"
 
 
 def _pairs(D: str, entries: tuple, parts: tuple[int, ...], copy: str | None = None) -> list[str]:
