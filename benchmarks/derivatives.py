@@ -14,7 +14,8 @@ benchmarks/chains.py):
   batched derivatives);
 - forward dynamics: ``pin.computeABADerivatives`` against the compiled
   ``forward_dynamics_derivatives`` (one C call: the forward dynamics, one ``rnea_derivatives``
-  pass at its qdd and the solves with the one Cholesky factor of B) per call (with and without
+  pass at its qdd and the solves with the one Cholesky factor of B; for a long chain the
+  recursion's steps in loops, :mod:`dhdyn.codegen.c.looped`) per call (with and without
   ``out=``) and per state in batches, timed in turn as the first table is, and the NumPy path
   per call;
 - CasADi: ``dhdyn.casadi(robot).inverse_dynamics_derivatives`` (dhdyn's forward-mode graph)
@@ -252,9 +253,12 @@ def report(rows, batch: int, load) -> str:
         )
     lines += [
         "",
-        "The compiled `forward_dynamics_derivatives`: B and the bias, a Cholesky solve for qdd, "
-        "one `rnea_derivatives` pass at that qdd, then B^-1 from the same factor and the two "
-        "products, in one C call (the batch through the block kernels).",
+        "The compiled `forward_dynamics_derivatives`, in one C call: B and the bias, a Cholesky "
+        "solve for qdd, one `rnea_derivatives` pass at that qdd, then B^-1 from the same factor "
+        "and the two products (the batch through the block kernels); for the panda and the "
+        "chain the single call runs the recursion's steps in loops, once at qdd = 0 for B, the "
+        "bias and d tau / dqd and then, after the solve, for d tau / dq "
+        "(`dhdyn.codegen.c.looped`).",
     ]
     lines += [
         "",
