@@ -60,23 +60,33 @@ def test_the_looped_call_equals_the_numpy_path_and_the_block_kernels(
     fast = compile_robot(robot, cache=tmp_path, functions=FUNCTIONS)
     n = 9  # two blocks of the SIMD width and a remainder
     q, qd, qdd = rng.uniform(-1.5, 1.5, size=(3, n, robot.dof))
-    want = robot.inverse_dynamics_derivatives(q, qd, qdd)
-    batch = fast.rnea_derivatives(q, qd, qdd)
-    for k in range(n):
-        single = fast.rnea_derivatives(q[k], qd[k], qdd[k])
-        for part, what in enumerate(("dtau/dq", "dtau/dqd", "B")):
-            _close(single[part], want[part][k], TOL, f"{name} {what} against NumPy")
-            _close(single[part], batch[part][k], ROUNDING, f"{name} {what} against the batch")
-        B = single[2]
+    singles = _check_calls(
+        fast.rnea_derivatives, (q, qd, qdd), robot.inverse_dynamics_derivatives(q, qd, qdd),
+        (f"{name} dtau/dq", f"{name} dtau/dqd", f"{name} B"), ROUNDING,
+    )  # fmt: skip
+    for _, _, B in singles:
         assert np.array_equal(B, B.T), "B is symmetric to the last bit"
     tau = robot.inverse_dynamics(q, qd, qdd)
-    want_fd = robot.forward_dynamics_derivatives(q, qd, tau)
-    batch_fd = fast.forward_dynamics_derivatives(q, qd, tau)
-    for k in range(n):
-        single = fast.forward_dynamics_derivatives(q[k], qd[k], tau[k])
-        for part, what in enumerate(("dqdd/dq", "dqdd/dqd", "B^-1")):
-            _close(single[part], want_fd[part][k], TOL, f"{name} {what} against NumPy")
-            _close(single[part], batch_fd[part][k], 1e-11, f"{name} {what} against the batch")
+    want = robot.forward_dynamics_derivatives(q, qd, tau)
+    _check_calls(
+        fast.forward_dynamics_derivatives, (q, qd, tau), want,
+        (f"{name} dqdd/dq", f"{name} dqdd/dqd", f"{name} B^-1"), 1e-11,
+    )  # fmt: skip
+
+
+def _check_calls(call, states, want, what, rounding):
+    """Each single call of ``call`` (a three-part method) against the NumPy path's ``want``
+    (to TOL) and against the batch of all the ``states`` (to ``rounding``); the single calls'
+    results."""
+    batch = call(*states)
+    singles = []
+    for k in range(len(states[0])):
+        single = call(*(s[k] for s in states))
+        for part, label in enumerate(what):
+            _close(single[part], want[part][k], TOL, f"{label} against NumPy")
+            _close(single[part], batch[part][k], rounding, f"{label} against the batch")
+        singles.append(single)
+    return singles
 
 
 def test_the_default_thresholds(tmp_path):

@@ -195,6 +195,11 @@ class CodegenModel:
         Derived constants ``d0_``, ``d1_``, ...: assignments, in order, that read only the
         constants and earlier derived constants; the functions' temporaries and outputs read
         them. Empty with numeric constants (the values are folded already).
+    looped : mapping of str to LoopedDerivatives
+        ``"rnea_derivatives"`` -> the recursion's steps recorded once each
+        (:mod:`dhdyn.dynamics.rnea_derivatives_looped`), where the model is a chain they take
+        and the constants are numeric: the C backend writes a long chain's single calls of
+        the derivatives with them (:mod:`dhdyn.codegen.c.looped`). Empty otherwise.
     """
 
     name: str
@@ -441,8 +446,7 @@ def _collect(robot, constants, functions, progress=None) -> CodegenModel:
     derivatives = rnea_derivatives.derivative_programs(model, constants, progress) if wanted else {}
     looped = {}
     if "rnea_derivatives" in functions and numeric:  # the C's single call of a long chain
-        setup = rnea_derivatives.setup_for(model, constants, "symbolic")
-        steps = rnea_derivatives_looped.looped_program(setup)
+        steps = rnea_derivatives_looped.steps_for(model)
         if steps is not None:
             looped["rnea_derivatives"] = steps
     for entry in catalogue.CATALOGUE:

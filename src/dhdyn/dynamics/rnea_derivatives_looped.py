@@ -26,7 +26,13 @@ import sympy as sp
 from dhdyn.dynamics.drives import symbolic_drive_terms
 from dhdyn.dynamics.newton_euler import BodyParameters
 from dhdyn.dynamics.program import Program
-from dhdyn.dynamics.program_setup import Setup, body_parameters, is_identity, joint_coupling
+from dhdyn.dynamics.program_setup import (
+    Setup,
+    body_parameters,
+    is_identity,
+    joint_coupling,
+    setup_for,
+)
 from dhdyn.dynamics.recording import Mat, RecordingOps, Vec, inertia_matrix
 from dhdyn.dynamics.rnea_derivatives_steps import (
     Spatial,
@@ -41,7 +47,7 @@ from dhdyn.dynamics.rnea_derivatives_steps import (
 from dhdyn.kinematics.dh import transform_from_dh
 from dhdyn.model.robot_model import Convention
 
-__all__ = ["STATE", "LoopedDerivatives", "Step", "looped_program"]
+__all__ = ["STATE", "LoopedDerivatives", "Step", "looped_program", "steps_for"]
 
 # A row's state, as the C keeps it (one array of 64 per row): the entries from "m" on are
 # the ones summed over a subtree (the body's inertia, wrench, momentum and A become the
@@ -328,3 +334,9 @@ def looped_program(setup: Setup) -> LoopedDerivatives | None:
         pair_inputs=pair_inputs,
         gravity=tuple(setup.gravity),
     )
+
+
+def steps_for(model) -> LoopedDerivatives | None:
+    """:func:`looped_program` of ``model`` with numeric constants and gravity as the generated
+    code's parameters (what the C backend prints), or None."""
+    return looped_program(setup_for(model, "numeric", "symbolic"))
