@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import platform
 import shutil
 import subprocess
 import sys
@@ -341,7 +342,7 @@ def test_compiled_forward_dynamics_derivatives_errors(tmp_path):
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
-@pytest.mark.parametrize("kernels", ["all", "parted", "derivatives only"])
+@pytest.mark.parametrize("kernels", ["all", "parted", "derivatives only", "all, no AVX"])
 def test_forward_dynamics_derivatives_batch_is_bit_for_bit_with_libm_trig(
     kernels, tmp_path, monkeypatch
 ):
@@ -350,12 +351,14 @@ def test_forward_dynamics_derivatives_batch_is_bit_for_bit_with_libm_trig(
     single call bit for bit, and both equal the NumPy path. With block kernels for B, tau
     and the derivatives; (bounds lowered, as a 12-joint chain has them) with the three in
     parts (block.PARTED_BLOCKS); and for the derivatives alone, in parts: B and tau of a
-    block then come from their scalar functions."""
+    block then come from their scalar functions. The single call's products run in AVX
+    registers where the target has AVX and FMA (composed.simd_macro); "no AVX" builds
+    without them, where every sum is the scalar code's."""
     from dhdyn.codegen import c as c_backend
     from dhdyn.codegen.c import block
     from dhdyn.codegen.compiled import OPT_FLAGS, find_compiler, target_flags
 
-    if kernels != "all":  # tau and B (196 and 98 statements) in parts of 100 references
+    if kernels not in ("all", "all, no AVX"):  # tau and B (196 and 98 statements) in parts
         monkeypatch.setattr(block, "BLOCK_MAX_STATEMENTS", 50)
         monkeypatch.setattr(block, "BLOCK_PART_REFERENCES", 100 if kernels == "parted" else 300)
     if kernels == "derivatives only":
@@ -367,6 +370,7 @@ def test_forward_dynamics_derivatives_batch_is_bit_for_bit_with_libm_trig(
     files = c_backend.render(cmodel)
     p = cmodel.prefix
     assert f"{p}_rnea_derivatives_block(" in files[f"{p}.c"]
+    assert f"#define {p}_AVX_FMA 1" in files[f"{p}.c"]
     assert (f"{p}_mass_matrix_block(" in files[f"{p}.c"]) == (kernels != "derivatives only")
     assert (f"{p}_mass_matrix_block_part1(" in files[f"{p}.c"]) == (kernels == "parted")
     assert (f"{p}_inverse_dynamics_block_part1(" in files[f"{p}.c"]) == (kernels == "parted")
@@ -394,6 +398,10 @@ def test_forward_dynamics_derivatives_batch_is_bit_for_bit_with_libm_trig(
     exe = tmp_path / "driver"
     cc = find_compiler()
     flags = [*OPT_FLAGS, *target_flags(cc)[0], "-std=c99", "-Wall", "-Wextra", "-Werror"]
+    if kernels == "all, no AVX":
+        if platform.machine() not in ("x86_64", "AMD64"):
+            pytest.skip("-mno-avx is an x86 option")
+        flags += ["-mno-avx", "-mno-fma"]
     command = [cc, *flags, f"-D{p}_LIBM_TRIG", "-o", str(exe), str(tmp_path / f"{p}.c"),
                str(tmp_path / "driver.c"), "-lm"]  # fmt: skip
     build = subprocess.run(command, capture_output=True, text=True)

@@ -464,6 +464,11 @@ def render(cmodel: CodegenModel, *, variants: str = "all") -> dict[str, str]:
         updates="\n".join(updates),
         block_macro=block_macro(prefix) if batches else "",
         looped_macro=looped_macro(prefix) if _any_looped(cmodel) else "",
+        simd_macro=(
+            composed.simd_macro(prefix)
+            if "forward_dynamics_derivatives" in composed_functions(cmodel)
+            else ""
+        ),
         block_helpers=block_helpers(prefix, "".join(functions)),
         functions="".join(functions),
         fma=fma_macro(prefix),

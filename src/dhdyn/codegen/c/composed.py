@@ -112,7 +112,10 @@ def derivative_solves(dof: int, lanes: bool) -> str:
 
     For the 12-joint chain of ``benchmarks/chains.py`` (gcc 12, -march=native: AVX2 and FMA)
     the block took 0.6 against 1.1 us per state before, the single call 1.0 against 1.0; for 6
-    and 7 joints the single call 0.16 against 0.24 and 0.24 against 0.35 us.
+    and 7 joints the single call 0.16 against 0.24 and 0.24 against 0.35 us. Where the target
+    has AVX and FMA (``PREFIX_AVX_FMA``, :func:`simd_macro`) the single call's products run
+    four columns at a time in vector registers (:func:`_vector_products`: the same sums in the
+    same order, so the bits are the same), 0.52 against 1.00 us for the chain's whole call.
     """
     w = "PREFIX_BLOCK" if lanes else "1"
     name = "PREFIX_derivative_solves_block" if lanes else "PREFIX_derivative_solves"
@@ -144,7 +147,13 @@ def derivative_solves(dof: int, lanes: bool) -> str:
         "    }",
         "    for (i = 0; i < n; ++i) { /* row i of -B^-1 dtau/dq and of -B^-1 dtau/dqd */",
     ]
-    lines += _products(runs)
+    if lanes:
+        lines += _products(runs)
+    else:  # four columns in an AVX register where there is one: the same sums
+        full = [run for run in runs if len(run) == COLUMNS]
+        rest = [run for run in runs if len(run) != COLUMNS]
+        lines += ["#if defined(PREFIX_AVX_FMA)", *_vector_products(full), *_products(rest)]
+        lines += ["#else", *_products(runs), "#endif"]
     lines += [
         "    }",
         "    for (l = 0; l < w; ++l) {",
@@ -240,6 +249,58 @@ def _products(runs) -> list[str]:
             lines.append(f"            D[l * 3 * m + m + i * n + {j}] = b{t};")
         lines += ["        }"]
     return lines
+
+
+VECTOR_RUNS = 3
+"""Runs of four columns whose two products one pass over k of the vector code sums (six
+accumulators of the sixteen AVX registers)."""
+
+
+def _vector_products(runs) -> list[str]:
+    """The lines of the single call's :func:`derivative_solves` (one state) that write row i
+    of the two products for the runs of four columns ``runs`` with AVX and FMA intrinsics:
+    each entry the same sum, in the same order, rounded the same way (``_mm256_fmadd_pd`` is
+    ``fma()`` lane by lane), as the scalar code; ``VECTOR_RUNS`` runs per pass over k. For
+    the 12-joint chain of benchmarks/chains.py the derivative solves took 0.52 against
+    1.00 us."""
+    lines = []
+    for g in range(0, len(runs), VECTOR_RUNS):
+        group = runs[g : g + VECTOR_RUNS]
+        acc = [f"a{t}" for t in range(len(group))] + [f"b{t}" for t in range(len(group))]
+        lines += [
+            "        {",
+            f"            __m256d {acc[0]} = _mm256_setzero_pd(), "
+            + ", ".join(f"{a} = {acc[0]}" for a in acc[1:])
+            + ";",
+            "            for (k = 0; k < n; ++k) {",
+            "                const __m256d c = _mm256_set1_pd(-Bi[i * n + k][0]);",
+        ]
+        for t, run in enumerate(group):
+            for a, row in ((f"a{t}", "k * n"), (f"b{t}", "m + k * n")):
+                x = f"_mm256_loadu_pd(&X[{row} + {run[0]}][0])"
+                lines.append(f"                {a} = _mm256_fmadd_pd(c, {x}, {a});")
+        lines.append("            }")
+        for t, run in enumerate(group):
+            j0 = run[0]
+            lines.append(f"            _mm256_storeu_pd(&D[i * n + {j0}], a{t});")
+            lines.append(f"            _mm256_storeu_pd(&D[m + i * n + {j0}], b{t});")
+        lines.append("        }")
+    return lines
+
+
+def simd_macro(prefix: str) -> str:
+    """The source's lines that define ``PREFIX_AVX_FMA`` (and include the intrinsics) where the
+    target has AVX and fused multiply-adds: the single call's products of
+    :func:`derivative_solves` then run four columns at a time."""
+    return (
+        "\n/* AVX and FMA: the single forward dynamics derivatives' products four columns at a\n"
+        " * time, the same sums in the same order as the scalar code (fma() lane by lane) */\n"
+        "#if defined(__AVX__) && defined(__FMA__) && \\\n"
+        "    (defined(FP_FAST_FMA) || defined(__FP_FAST_FMA))\n"
+        "#include <immintrin.h>\n"
+        f"#define {prefix}_AVX_FMA 1\n"
+        "#endif\n"
+    )
 
 
 def _factor_column(dof: int, first: bool) -> list[str]:
