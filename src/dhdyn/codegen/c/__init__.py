@@ -67,7 +67,7 @@ from dhdyn.codegen.c.looped import (
     looped_forward_dynamics_derivatives,
     looped_macro,
 )
-from dhdyn.codegen.c.printer import CPrinter, fma_macro
+from dhdyn.codegen.c.printer import CPrinter, c_double, fma_macro
 from dhdyn.codegen.c.solved import forward_dynamics_batch, solve_function
 from dhdyn.codegen.common import (
     CodegenModel,
@@ -92,12 +92,6 @@ _BATCH_NOTE = (
 _SCALAR_NOTE = " Scalar functions only, no batch versions."
 
 _SIZES = {"q": "dof", "qd": "dof", "qdd": "dof", "tau": "dof"}
-
-
-def c_double(value: float) -> str:
-    """A double literal that reads back to the same value (``repr`` has 17 digits when needed)."""
-    text = repr(float(value))
-    return text if any(ch in text for ch in ".eEn") else text + ".0"
 
 
 # Lower-case object-like macros of compilers and C libraries (gcc -std=gnu99 predefines linux

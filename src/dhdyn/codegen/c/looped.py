@@ -30,7 +30,7 @@ from __future__ import annotations
 import sympy as sp
 
 from dhdyn.codegen.c.composed import FDD_ARGS
-from dhdyn.codegen.c.printer import CPrinter, fma_macro
+from dhdyn.codegen.c.printer import CPrinter, c_double, fma_macro
 from dhdyn.codegen.common import CodegenModel
 from dhdyn.dynamics.rnea_derivatives_looped import (
     STATE,
@@ -83,14 +83,12 @@ def looped_macro(prefix: str) -> str:
     )
 
 
-def _c_double(value: float) -> str:
-    text = repr(float(value))
-    return text if any(ch in text for ch in ".en") else text + ".0"
-
-
 def _renamed(program, outputs) -> tuple[list, list]:
     """``program``'s assignments that ``outputs`` read, and ``outputs``, with its temporaries
-    named t0_, t1_, ... in order (a temporary prints as its name)."""
+    named t0_, t1_, ... in the program's order (a temporary prints as its name). Not
+    :func:`dhdyn.codegen.expressions._ordered`, which names them in first-use order: the
+    printer takes a sum's terms in the order of their names, so that would change the order
+    of the fused multiply-adds, and the last bits of the results."""
     live = set().union(*(sp.sympify(e).free_symbols for e in outputs))
     kept = []
     for sym, expr in reversed(program.assignments.items()):  # what the outputs read
@@ -159,13 +157,13 @@ def _vectors(base: str, accelerations: bool = True) -> list[str]:
     """The calls of the row's and column's steps (U[k][i], C[k][j]: the loops of the pairs run
     along a row's entries, over contiguous columns); without ``accelerations`` the column's
     vectors that qdd does not enter alone."""
-    return [
-        "    for (i = 0; i < n; ++i) {",
-        f"        {base}_joint(st[i], &U[0][i]);",
-        f"        {base}_column0(i ? st[i - 1] : base, st[i], &C[0][i]);",
-        *([f"        {base}_column1(i ? st[i - 1] : base, st[i], &C[0][i]);"] * accelerations),
-        "    }",
+    calls = [
+        f"{base}_joint(st[i], &U[0][i]);",
+        f"{base}_column0(i ? st[i - 1] : base, st[i], &C[0][i]);",
     ]
+    if accelerations:
+        calls.append(f"{base}_column1(i ? st[i - 1] : base, st[i], &C[0][i]);")
+    return ["    for (i = 0; i < n; ++i) {", *(f"        {c}" for c in calls), "    }"]
 
 
 class _Looped:
@@ -175,8 +173,19 @@ class _Looped:
     def __init__(self, cmodel: CodegenModel, looped: LoopedDerivatives, names):
         self.looped = looped
         self.prefix = prefix = cmodel.prefix
-        self.base = base = f"{prefix}_rnea_derivatives"
-        self.n = n = len(looped.rows)
+        self.base = f"{prefix}_rnea_derivatives"
+        self.n = len(looped.rows)
+        self.printer = CPrinter(names, fma=fma_macro(prefix))
+        pair = {s: f"{a}[{k}][{side}]" for s, (a, k, side) in looped.pair_inputs.items()}
+        pairs = CPrinter(pair, fma=fma_macro(prefix))
+        self.entries = tuple(
+            [pairs.doprint(e) for e in side] for side in (looped.below, looped.above)
+        )
+
+    def parts(self) -> str:
+        """The steps' static functions (printed once per file: by the first of the two that
+        runs in loops)."""
+        looped, prefix, base, n = self.looped, self.prefix, self.base, self.n
         parts = [
             _step_function(prefix, f"{base}_row{k}", step, ("k", "parent", "x"))
             for k, step in enumerate(looped.row_steps)
@@ -185,13 +194,7 @@ class _Looped:
         for k, step in enumerate(looped.columns):
             arrays = ("parent", "state")
             parts.append(_step_function(prefix, f"{base}_column{k}", step, arrays, n))
-        self.parts = "".join(parts)
-        self.printer = CPrinter(names, fma=fma_macro(prefix))
-        pair = {s: f"{a}[{k}][{side}]" for s, (a, k, side) in looped.pair_inputs.items()}
-        pairs = CPrinter(pair, fma=fma_macro(prefix))
-        self.entries = tuple(
-            [pairs.doprint(e) for e in side] for side in (looped.below, looped.above)
-        )
+        return "".join(parts)
 
     def forward(self, accelerations: bool, arrays: str = "") -> list[str]:
         """The table, the arrays, the base, the rows (at the inputs' qdd, or at 0) and the
@@ -199,7 +202,7 @@ class _Looped:
         looped, printer, base = self.looped, self.printer, self.base
         setup, values = _renamed(looped.setup, [e for rates in looped.values for e in rates])
         table = ",\n".join(
-            "        {" + ", ".join(_c_double(v) for v in numbers) + "}"
+            "        {" + ", ".join(c_double(v) for v in numbers) + "}"
             for _, numbers in looped.rows
         )
         state = f"base[{STATE_SIZE}] = {{0.0}}, st[n][{STATE_SIZE}], U[10][n], C[36][n]"
@@ -239,7 +242,7 @@ def looped_body(cmodel: CodegenModel, function, looped: LoopedDerivatives, names
     steps = _Looped(cmodel, looped, names)
     lines = steps.forward(accelerations=True) + _vectors(steps.base)
     lines += _pairs(function.output, steps.entries, (0, 1, 2))
-    return steps.parts, "\n".join(lines)
+    return steps.parts(), "\n".join(lines)
 
 
 def looped_forward_dynamics_derivatives(
@@ -291,5 +294,5 @@ def looped_forward_dynamics_derivatives(
         "    return 0;",
     ]
     signature = f"int {prefix}_forward_dynamics_derivatives(const {prefix}_params *p, {FDD_ARGS})"
-    parts = "" if steps_printed else steps.parts
+    parts = "" if steps_printed else steps.parts()
     return parts + accelerate + signature + "\n{\n" + "\n".join(lines) + "\n}\n"

@@ -105,6 +105,12 @@ def _method_of(printer: type, kind: type):
     return method
 
 
+def c_double(value: float) -> str:
+    """A double literal that reads back to the same value (``repr`` has 17 digits when needed)."""
+    text = repr(float(value))
+    return text if any(ch in text for ch in ".eEn") else text + ".0"
+
+
 def fma_macro(prefix: str) -> str:
     """The name of ``PREFIX.c``'s fused multiply-add macro (``PREFIX_FMA``, defined by its
     template): what :class:`CPrinter` is given as ``fma`` for the functions of that file."""
